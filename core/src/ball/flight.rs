@@ -1,0 +1,246 @@
+//! Point-mass ball flight under gravity and quadratic drag (thesis eq. 5.12), integrated
+//! with classical RK4, optionally together with its variational equations so that the
+//! transition matrix Φ = ∂x(t)/∂x(0) comes out of the same integration.
+//!
+//! The state is the thesis's 7-vector x = [p, v, k]: position (m), velocity (m/s) and the
+//! drag coefficient k = k_D/m (1/m), which the dynamics treat as constant.
+
+use nalgebra::{Matrix3x4, SMatrix, SVector, Vector3};
+
+pub type Vector7 = SVector<f64, 7>;
+pub type Matrix7 = SMatrix<f64, 7, 7>;
+
+/// Index of the drag coefficient in the 7-state.
+pub const DRAG: usize = 6;
+
+/// Position, velocity and drag coefficient of a ball in flight.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BallState {
+    pub position: Vector3<f64>,
+    pub velocity: Vector3<f64>,
+    pub drag: f64,
+}
+
+impl BallState {
+    pub fn new(position: Vector3<f64>, velocity: Vector3<f64>, drag: f64) -> Self {
+        Self {
+            position,
+            velocity,
+            drag,
+        }
+    }
+
+    pub fn to_vector(&self) -> Vector7 {
+        let (p, v) = (self.position, self.velocity);
+        Vector7::from([p.x, p.y, p.z, v.x, v.y, v.z, self.drag])
+    }
+
+    pub fn from_vector(x: &Vector7) -> Self {
+        Self {
+            position: x.fixed_rows::<3>(0).into(),
+            velocity: x.fixed_rows::<3>(3).into(),
+            drag: x[DRAG],
+        }
+    }
+}
+
+/// The flight dynamics ẋ = f(x) of eq. 5.12, with gravity along −z.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FlightModel {
+    /// m/s², positive
+    pub gravity: f64,
+}
+
+impl FlightModel {
+    pub fn new(gravity: f64) -> Self {
+        Self { gravity }
+    }
+
+    /// The acceleration −k·|v|·v − g·ẑ.
+    pub fn acceleration(&self, velocity: &Vector3<f64>, drag: f64) -> Vector3<f64> {
+        let mut a = -drag * velocity.norm() * velocity;
+        a.z -= self.gravity;
+        a
+    }
+
+    /// ẋ = f(x).
+    pub fn derivative(&self, x: &Vector7) -> Vector7 {
+        let v: Vector3<f64> = x.fixed_rows::<3>(3).into();
+        let a = self.acceleration(&v, x[DRAG]);
+        Vector7::from([v.x, v.y, v.z, a.x, a.y, a.z, 0.0])
+    }
+
+    /// The rows of ∂f/∂x that are not trivial: ∂a/∂[v, k] (eq. 5.14, rows 4–6,
+    /// columns 4–7). The position rows are [0 I 0] and the drag row is zero.
+    pub fn acceleration_jacobian(&self, x: &Vector7) -> Matrix3x4<f64> {
+        let v: Vector3<f64> = x.fixed_rows::<3>(3).into();
+        let k = x[DRAG];
+        let speed = v.norm();
+        let mut j = Matrix3x4::zeros();
+        // ∂(−k|v|v)/∂v = −k(|v|I + v vᵀ/|v|); at |v| = 0 the limit is 0.
+        if speed > 0.0 {
+            let dv = -k * (speed * nalgebra::Matrix3::identity() + v * v.transpose() / speed);
+            j.fixed_view_mut::<3, 3>(0, 0).copy_from(&dv);
+        }
+        j.set_column(3, &(-speed * v));
+        j
+    }
+
+    /// The full Jacobian A = ∂f/∂x of eq. 5.14.
+    pub fn jacobian(&self, x: &Vector7) -> Matrix7 {
+        let mut a = Matrix7::zeros();
+        a.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&nalgebra::Matrix3::identity());
+        a.fixed_view_mut::<3, 4>(3, 3)
+            .copy_from(&self.acceleration_jacobian(x));
+        a
+    }
+
+    /// One RK4 step of the state alone.
+    pub fn step(&self, x: &Vector7, dt: f64) -> Vector7 {
+        let k1 = self.derivative(x);
+        let k2 = self.derivative(&(x + 0.5 * dt * k1));
+        let k3 = self.derivative(&(x + 0.5 * dt * k2));
+        let k4 = self.derivative(&(x + dt * k3));
+        x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    }
+
+    /// One RK4 step of the state and of its variational equation Φ̇ = A(x)Φ, Φ(0) = I.
+    /// Returns the new state and the step's transition matrix.
+    pub fn step_with_transition(&self, x: &Vector7, dt: f64) -> (Vector7, Matrix7) {
+        let identity = Matrix7::identity();
+        let (k1, m1) = (self.derivative(x), self.a_times(x, &identity));
+        let x2 = x + 0.5 * dt * k1;
+        let (k2, m2) = (
+            self.derivative(&x2),
+            self.a_times(&x2, &(identity + 0.5 * dt * m1)),
+        );
+        let x3 = x + 0.5 * dt * k2;
+        let (k3, m3) = (
+            self.derivative(&x3),
+            self.a_times(&x3, &(identity + 0.5 * dt * m2)),
+        );
+        let x4 = x + dt * k3;
+        let (k4, m4) = (
+            self.derivative(&x4),
+            self.a_times(&x4, &(identity + dt * m3)),
+        );
+        (
+            x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4),
+            identity + dt / 6.0 * (m1 + 2.0 * m2 + 2.0 * m3 + m4),
+        )
+    }
+
+    /// A(x)·M using the sparsity of A: position rows copy M's velocity rows, the
+    /// acceleration rows take a 3×4 block, the drag row is zero.
+    fn a_times(&self, x: &Vector7, m: &Matrix7) -> Matrix7 {
+        let mut out = Matrix7::zeros();
+        out.fixed_rows_mut::<3>(0).copy_from(&m.fixed_rows::<3>(3));
+        out.fixed_rows_mut::<3>(3)
+            .copy_from(&(self.acceleration_jacobian(x) * m.fixed_rows::<4>(3)));
+        out
+    }
+
+    /// Integrates the state over `duration` (either sign) in steps of at most `max_step`.
+    pub fn propagate(&self, x: &Vector7, duration: f64, max_step: f64) -> Vector7 {
+        let (steps, dt) = split(duration, max_step);
+        (0..steps).fold(*x, |x, _| self.step(&x, dt))
+    }
+
+    /// Integrates state and transition matrix over `duration` (either sign) in steps of
+    /// at most `max_step`.
+    pub fn propagate_with_transition(
+        &self,
+        x: &Vector7,
+        duration: f64,
+        max_step: f64,
+    ) -> (Vector7, Matrix7) {
+        let (steps, dt) = split(duration, max_step);
+        (0..steps).fold((*x, Matrix7::identity()), |(x, phi), _| {
+            let (next, step_phi) = self.step_with_transition(&x, dt);
+            (next, step_phi * phi)
+        })
+    }
+}
+
+/// The number of equal steps of at most `max_step` that cover `duration`, and their
+/// (signed) length.
+pub(crate) fn split(duration: f64, max_step: f64) -> (usize, f64) {
+    if duration == 0.0 {
+        return (0, 0.0);
+    }
+    let steps = (duration.abs() / max_step).ceil().max(1.0) as usize;
+    (steps, duration / steps as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vertical_fall_with_drag_matches_the_closed_form() {
+        // v(t) = −v_t tanh(g t / v_t), z(t) = z0 − v_t²/g · ln cosh(g t / v_t)
+        let (g, k) = (9.81, 0.21);
+        let model = FlightModel::new(g);
+        let vt = (g / k).sqrt();
+        let x0 = Vector7::from([0.0, 0.0, 10.0, 0.0, 0.0, 0.0, k]);
+        for t in [0.1, 0.5, 1.0, 2.0] {
+            let x = model.propagate(&x0, t, 0.001);
+            let z = 10.0 - vt * vt / g * (g * t / vt).cosh().ln();
+            let v = -vt * (g * t / vt).tanh();
+            assert!((x[2] - z).abs() < 1e-10, "z at {t}: {} vs {z}", x[2]);
+            assert!((x[5] - v).abs() < 1e-10, "v at {t}: {} vs {v}", x[5]);
+        }
+    }
+
+    #[test]
+    fn horizontal_drag_matches_the_closed_form() {
+        // Without gravity: v(t) = v0 / (1 + k v0 t), x(t) = ln(1 + k v0 t) / k
+        let (k, v0) = (0.11, 6.0);
+        let model = FlightModel::new(0.0);
+        let x0 = Vector7::from([0.0, 0.0, 0.0, v0, 0.0, 0.0, k]);
+        let t = 0.8;
+        let x = model.propagate(&x0, t, 0.001);
+        assert!((x[0] - (1.0 + k * v0 * t).ln() / k).abs() < 1e-11);
+        assert!((x[3] - v0 / (1.0 + k * v0 * t)).abs() < 1e-11);
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences_of_the_dynamics() {
+        let model = FlightModel::new(9.81);
+        let x = Vector7::from([1.0, 0.2, 1.3, -4.0, 0.7, 2.2, 0.12]);
+        let a = model.jacobian(&x);
+        for j in 0..7 {
+            let h = 1e-6;
+            let (mut plus, mut minus) = (x, x);
+            plus[j] += h;
+            minus[j] -= h;
+            let column = (model.derivative(&plus) - model.derivative(&minus)) / (2.0 * h);
+            assert!((a.column(j) - column).abs().max() < 1e-8, "column {j}");
+        }
+    }
+
+    #[test]
+    fn transition_matrix_matches_finite_differences_of_the_flight() {
+        let model = FlightModel::new(9.81);
+        let x = Vector7::from([3.0, 0.2, 1.3, -4.5, 0.3, 2.5, 0.11]);
+        let (_, phi) = model.propagate_with_transition(&x, 0.6, 0.01);
+        for j in 0..7 {
+            let h = 1e-6;
+            let (mut plus, mut minus) = (x, x);
+            plus[j] += h;
+            minus[j] -= h;
+            let column = (model.propagate(&plus, 0.6, 0.01) - model.propagate(&minus, 0.6, 0.01))
+                / (2.0 * h);
+            assert!((phi.column(j) - column).abs().max() < 1e-7, "column {j}");
+        }
+    }
+
+    #[test]
+    fn propagation_runs_backwards_too() {
+        let model = FlightModel::new(9.81);
+        let x = Vector7::from([3.0, 0.2, 1.3, -4.5, 0.3, 2.5, 0.11]);
+        let back = model.propagate(&model.propagate(&x, 0.7, 0.005), -0.7, 0.005);
+        assert!((back - x).abs().max() < 1e-9);
+    }
+}

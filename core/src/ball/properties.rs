@@ -1,0 +1,57 @@
+//! Physical properties of the balls rally tracks.
+
+use serde::{Deserialize, Serialize};
+
+/// Standard gravity, m/s². The world frame has +z up.
+pub const STANDARD_GRAVITY: f64 = 9.80665;
+
+/// The kinds of ball with a preset, named as in config files.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BallKind {
+    TableTennis,
+    Shuttlecock,
+}
+
+/// Mass, size and drag of one ball.
+///
+/// `drag` is the thesis's k = k_D / m (eq. 5.12) in 1/m: the drag deceleration is
+/// k·|v|·v.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BallProperties {
+    /// kg
+    pub mass: f64,
+    /// m
+    pub radius: f64,
+    /// 1/m
+    pub drag: f64,
+}
+
+impl BallProperties {
+    /// A 40 mm, 2.7 g table-tennis ball; k ≈ 0.11 1/m (ρ·C_D·A / 2m with C_D ≈ 0.4).
+    pub const TABLE_TENNIS: Self = Self {
+        mass: 0.0027,
+        radius: 0.020,
+        drag: 0.11,
+    };
+
+    /// A feather shuttlecock of 5.1 g (4.74–5.50 g allowed), skirt 68 mm across;
+    /// k = g / v_t² with terminal speed v_t ≈ 6.8 m/s.
+    pub const SHUTTLECOCK: Self = Self {
+        mass: 0.0051,
+        radius: 0.034,
+        drag: 0.21,
+    };
+
+    pub fn of(kind: BallKind) -> Self {
+        match kind {
+            BallKind::TableTennis => Self::TABLE_TENNIS,
+            BallKind::Shuttlecock => Self::SHUTTLECOCK,
+        }
+    }
+
+    /// The speed at which drag balances gravity, √(g / k).
+    pub fn terminal_speed(&self, gravity: f64) -> f64 {
+        (gravity / self.drag).sqrt()
+    }
+}
