@@ -1,0 +1,416 @@
+//! The batch estimator: a Levenberg–Marquardt fit of the 7-state at the newest
+//! observation to every observation of a sliding window, through the drag flight, with
+//! the drag prior as one more residual. Its covariance, the inverse Gauss–Newton
+//! information, is the Cramér–Rao bound of the window: the accuracy reference for the
+//! EKF. The EKF's least-squares start is this same fit over its first observations.
+//!
+//! Written by hand: a 7-parameter problem whose Jacobian comes out of the flight's own
+//! variational integration; general least-squares crates would need it as a dense
+//! matrix and allocate per iteration.
+
+use nalgebra::{Cholesky, Vector3};
+
+use super::EstimatorConfig;
+use super::config::DragPrior;
+use super::estimate::{Accepted, BallEstimator, Counters, Estimate, Rejection, check_order};
+use super::window::{WINDOW_CAPACITY, Window};
+use crate::ball::flight::DRAG;
+use crate::ball::{FlightModel, Matrix7, Vector7};
+use crate::tracking::Observation;
+
+/// An observation in a fit, and whether the fit counts it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Sample {
+    pub observation: Observation,
+    pub inlier: bool,
+}
+
+impl From<Observation> for Sample {
+    fn from(observation: Observation) -> Self {
+        Self {
+            observation,
+            inlier: true,
+        }
+    }
+}
+
+/// The least-squares problem apart from its data.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FitProblem {
+    pub model: FlightModel,
+    /// Measurement noise per axis, m.
+    pub sigma: f64,
+    pub drag_prior: DragPrior,
+    /// Largest RK4 step between observations, s.
+    pub step: f64,
+    pub max_iterations: usize,
+    /// Observations whose |r|²/σ² exceeds this after a fit are dropped and the fit redone.
+    pub outlier_chi2: f64,
+}
+
+impl FitProblem {
+    pub fn new(config: &EstimatorConfig) -> Self {
+        Self {
+            model: config.flight_model(),
+            sigma: config.measurement_sigma,
+            drag_prior: config.drag_prior,
+            step: config.prediction.step,
+            max_iterations: config.batch.max_iterations,
+            outlier_chi2: config.gating.chi2,
+        }
+    }
+}
+
+/// Fewest inliers a fit accepts: 3 per observation against 7 unknowns, with margin.
+pub const MIN_FIT_OBSERVATIONS: usize = 4;
+
+/// Fits the state at the newest sample's time. `initial`, if given, is a guess at that
+/// time; otherwise a drag-free parabola starts the iteration. Marks the outliers it
+/// drops in `samples`. None with fewer than [`MIN_FIT_OBSERVATIONS`] inliers, or when
+/// the observations cannot be explained without dropping more than a quarter of them.
+pub fn fit<const CAP: usize>(
+    problem: &FitProblem,
+    samples: &mut Window<Sample, CAP>,
+    initial: Option<Vector7>,
+) -> Option<Estimate> {
+    let t_ref = samples.newest()?.observation.t;
+    let mut x = match initial {
+        Some(x) => x,
+        None => {
+            // From cold, first hold k at its prior: the problem is then nearly linear and
+            // a gross outlier has the largest residual (a free k can bend the whole fit
+            // towards it). Over a long window a wrong k leaves systematic residuals that
+            // fail this pass; it only seeds the fit, so then start afresh from the guess.
+            let mut held = *problem;
+            held.drag_prior.sigma = 1e-6;
+            admit_all(samples);
+            let guess = parabola(problem, samples, t_ref)?;
+            drop_outliers(&held, samples, t_ref, guess).unwrap_or_else(|| {
+                admit_all(samples);
+                guess
+            })
+        }
+    };
+    x = drop_outliers(problem, samples, t_ref, x)?;
+    // Give back what the final fit explains: an early pass may have judged too harshly.
+    if readmit(problem, samples, t_ref, &x) {
+        x = drop_outliers(problem, samples, t_ref, x)?;
+    }
+    let (information, _, _) = normal_equations(problem, samples, t_ref, &x);
+    let p = Cholesky::new(information)?.inverse();
+    Some(Estimate {
+        t: t_ref,
+        x,
+        p: 0.5 * (p + p.transpose()),
+    })
+}
+
+/// Fits, then drops the worst-explained inlier and refits while it lies outside the gate,
+/// up to a quarter of the samples. None if that is not enough.
+fn drop_outliers<const CAP: usize>(
+    problem: &FitProblem,
+    samples: &mut Window<Sample, CAP>,
+    t_ref: f64,
+    mut x: Vector7,
+) -> Option<Vector7> {
+    let max_dropped = samples.len() / 4;
+    let mut dropped = samples.iter().filter(|s| !s.inlier).count();
+    loop {
+        x = levenberg_marquardt(problem, samples, t_ref, x)?;
+        let (worst, worst_chi2) = worst_residual(problem, samples, t_ref, &x)?;
+        if worst_chi2 <= problem.outlier_chi2 {
+            return Some(x);
+        }
+        let inliers = samples.len() - dropped;
+        if dropped >= max_dropped || inliers <= MIN_FIT_OBSERVATIONS {
+            return None;
+        }
+        samples.get_mut(worst)?.inlier = false;
+        dropped += 1;
+    }
+}
+
+fn admit_all<const CAP: usize>(samples: &mut Window<Sample, CAP>) {
+    for i in 0..samples.len() {
+        if let Some(sample) = samples.get_mut(i) {
+            sample.inlier = true;
+        }
+    }
+}
+
+/// Marks as inliers again the dropped samples that `x` explains; true if any.
+fn readmit<const CAP: usize>(
+    problem: &FitProblem,
+    samples: &mut Window<Sample, CAP>,
+    t_ref: f64,
+    x: &Vector7,
+) -> bool {
+    let weight = problem.sigma.powi(-2);
+    let mut explained = [false; CAP];
+    walk_back(problem, samples, t_ref, x, false, |i, sample, state, _| {
+        explained[i] = !sample.inlier
+            && weight * residual(sample, state).norm_squared() <= problem.outlier_chi2;
+    });
+    let mut any = false;
+    for (i, explained) in explained.into_iter().enumerate().take(samples.len()) {
+        if let (true, Some(sample)) = (explained, samples.get_mut(i)) {
+            sample.inlier = true;
+            any = true;
+        }
+    }
+    any
+}
+
+/// Levenberg–Marquardt with Marquardt's diagonal scaling.
+fn levenberg_marquardt<const CAP: usize>(
+    problem: &FitProblem,
+    samples: &Window<Sample, CAP>,
+    t_ref: f64,
+    mut x: Vector7,
+) -> Option<Vector7> {
+    let (mut information, mut gradient, mut cost) = normal_equations(problem, samples, t_ref, &x);
+    let mut lambda = 1e-3;
+    for _ in 0..problem.max_iterations {
+        let damped = information + lambda * Matrix7::from_diagonal(&information.diagonal());
+        let step = -Cholesky::new(damped)?.solve(&gradient);
+        let trial = x + step;
+        let trial_cost = cost_at(problem, samples, t_ref, &trial);
+        if trial_cost < cost {
+            x = trial;
+            (information, gradient, cost) = normal_equations(problem, samples, t_ref, &x);
+            lambda = (lambda * 0.1).max(1e-12);
+            let converged = step
+                .iter()
+                .zip(x.iter())
+                .all(|(d, v)| d.abs() <= 1e-10 * (1.0 + v.abs()));
+            if converged {
+                break;
+            }
+        } else {
+            lambda *= 10.0;
+            if lambda > 1e12 {
+                break;
+            }
+        }
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// Walks the samples from the newest back, carrying the flight state (and, if asked,
+/// the transition matrix from t_ref) to each one's time.
+fn walk_back<const CAP: usize>(
+    problem: &FitProblem,
+    samples: &Window<Sample, CAP>,
+    t_ref: f64,
+    x: &Vector7,
+    with_transition: bool,
+    mut visit: impl FnMut(usize, &Sample, &Vector7, &Matrix7),
+) {
+    let (mut state, mut phi, mut t) = (*x, Matrix7::identity(), t_ref);
+    for (i, sample) in samples.iter().enumerate().rev() {
+        let dt = sample.observation.t - t;
+        if dt != 0.0 {
+            if with_transition {
+                let (next, step_phi) =
+                    problem
+                        .model
+                        .propagate_with_transition(&state, dt, problem.step);
+                state = next;
+                phi = step_phi * phi;
+            } else {
+                state = problem.model.propagate(&state, dt, problem.step);
+            }
+            t = sample.observation.t;
+        }
+        visit(i, sample, &state, &phi);
+    }
+}
+
+fn residual(sample: &Sample, state: &Vector7) -> Vector3<f64> {
+    state.fixed_rows::<3>(0) - sample.observation.position
+}
+
+fn prior_residual(problem: &FitProblem, x: &Vector7) -> f64 {
+    (x[DRAG] - problem.drag_prior.mean) / problem.drag_prior.sigma
+}
+
+/// JᵀWJ, JᵀWr and rᵀWr at `x`, the prior included.
+fn normal_equations<const CAP: usize>(
+    problem: &FitProblem,
+    samples: &Window<Sample, CAP>,
+    t_ref: f64,
+    x: &Vector7,
+) -> (Matrix7, Vector7, f64) {
+    let weight = problem.sigma.powi(-2);
+    let (mut information, mut gradient, mut cost) = (Matrix7::zeros(), Vector7::zeros(), 0.0);
+    walk_back(problem, samples, t_ref, x, true, |_, sample, state, phi| {
+        if sample.inlier {
+            let r = residual(sample, state);
+            let j = phi.fixed_rows::<3>(0);
+            information += weight * j.transpose() * j;
+            gradient += weight * j.transpose() * r;
+            cost += weight * r.norm_squared();
+        }
+    });
+    let prior = prior_residual(problem, x);
+    information[(DRAG, DRAG)] += problem.drag_prior.sigma.powi(-2);
+    gradient[DRAG] += prior / problem.drag_prior.sigma;
+    (information, gradient, cost + prior * prior)
+}
+
+fn cost_at<const CAP: usize>(
+    problem: &FitProblem,
+    samples: &Window<Sample, CAP>,
+    t_ref: f64,
+    x: &Vector7,
+) -> f64 {
+    let weight = problem.sigma.powi(-2);
+    let mut cost = prior_residual(problem, x).powi(2);
+    walk_back(problem, samples, t_ref, x, false, |_, sample, state, _| {
+        if sample.inlier {
+            cost += weight * residual(sample, state).norm_squared();
+        }
+    });
+    if cost.is_finite() {
+        cost
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The inlier with the largest |r|²/σ², and that value.
+fn worst_residual<const CAP: usize>(
+    problem: &FitProblem,
+    samples: &Window<Sample, CAP>,
+    t_ref: f64,
+    x: &Vector7,
+) -> Option<(usize, f64)> {
+    let weight = problem.sigma.powi(-2);
+    let mut worst: Option<(usize, f64)> = None;
+    walk_back(problem, samples, t_ref, x, false, |i, sample, state, _| {
+        let chi2 = weight * residual(sample, state).norm_squared();
+        if sample.inlier && worst.is_none_or(|(_, w)| chi2 > w) {
+            worst = Some((i, chi2));
+        }
+    });
+    worst
+}
+
+/// A starting guess: per axis the least-squares line through the positions with gravity
+/// taken out, k from its prior. Drag bends the real flight a little; LM removes that.
+fn parabola<const CAP: usize>(
+    problem: &FitProblem,
+    samples: &Window<Sample, CAP>,
+    t_ref: f64,
+) -> Option<Vector7> {
+    let gravity_term = |tau: f64| Vector3::new(0.0, 0.0, -0.5 * problem.model.gravity * tau * tau);
+    let inliers = || samples.iter().filter(|s| s.inlier);
+    let n = inliers().count() as f64;
+    if n < 2.0 {
+        return None;
+    }
+    let tau_mean = inliers().map(|s| s.observation.t - t_ref).sum::<f64>() / n;
+    let y = |s: &Sample| {
+        let tau = s.observation.t - t_ref;
+        s.observation.position - gravity_term(tau)
+    };
+    let y_mean = inliers().map(y).sum::<Vector3<f64>>() / n;
+    let (mut sxy, mut sxx) = (Vector3::zeros(), 0.0);
+    for s in inliers() {
+        let d = s.observation.t - t_ref - tau_mean;
+        sxy += d * (y(s) - y_mean);
+        sxx += d * d;
+    }
+    if sxx <= 0.0 {
+        return None;
+    }
+    let velocity = sxy / sxx;
+    let position = y_mean - velocity * tau_mean;
+    Some(Vector7::from([
+        position.x,
+        position.y,
+        position.z,
+        velocity.x,
+        velocity.y,
+        velocity.z,
+        problem.drag_prior.mean,
+    ]))
+}
+
+/// The batch fit as a causal estimator: it keeps the last `batch.window` seconds of
+/// observations and refits, warm-started, when asked for an estimate.
+#[derive(Clone, Debug)]
+pub struct BatchEstimator {
+    problem: FitProblem,
+    window: f64,
+    max_gap: f64,
+    samples: Window<Sample, WINDOW_CAPACITY>,
+    last: Option<Estimate>,
+    fresh: bool,
+    counters: Counters,
+}
+
+impl BatchEstimator {
+    pub fn new(config: &EstimatorConfig) -> Self {
+        Self {
+            problem: FitProblem::new(config),
+            window: config.batch.window,
+            max_gap: config.gating.max_gap,
+            samples: Window::default(),
+            last: None,
+            fresh: false,
+            counters: Counters::default(),
+        }
+    }
+
+    fn accept(&mut self, observation: &Observation) -> Result<Accepted, Rejection> {
+        let newest = self.samples.newest().map(|s| s.observation.t);
+        check_order(observation, newest)?;
+        if newest.is_none_or(|t| observation.t - t > self.max_gap) {
+            self.reset();
+            self.counters.tracks += 1;
+        }
+        self.samples.push(Sample::from(*observation));
+        let horizon = observation.t - self.window;
+        self.samples.drop_front_while(|s| s.observation.t < horizon);
+        self.fresh = false;
+        Ok(if self.samples.len() >= MIN_FIT_OBSERVATIONS {
+            Accepted::Updated
+        } else {
+            Accepted::Buffered
+        })
+    }
+}
+
+impl BallEstimator for BatchEstimator {
+    fn observe(&mut self, observation: &Observation) -> Result<Accepted, Rejection> {
+        let result = self.accept(observation);
+        self.counters.count(&result);
+        result
+    }
+
+    fn estimate(&mut self) -> Option<Estimate> {
+        if !self.fresh {
+            let t_ref = self.samples.newest()?.observation.t;
+            let guess = self.last.map(|e| {
+                self.problem
+                    .model
+                    .propagate(&e.x, t_ref - e.t, self.problem.step)
+            });
+            self.last = fit(&self.problem, &mut self.samples, guess)
+                .or_else(|| fit(&self.problem, &mut self.samples, None));
+            self.fresh = true;
+        }
+        self.last
+    }
+
+    fn reset(&mut self) {
+        self.samples.clear();
+        self.last = None;
+        self.fresh = false;
+    }
+
+    fn counters(&self) -> Counters {
+        self.counters
+    }
+}

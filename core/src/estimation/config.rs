@@ -1,0 +1,383 @@
+//! The ball estimators' configuration: two named presets and a TOML loader that lays a
+//! file's keys over its preset, refuses unknown keys and checks every value's range.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::ball::{BallKind, BallProperties, FlightModel, Integration, Matrix7, STANDARD_GRAVITY};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatorConfig {
+    /// Which ball; sets nothing by itself but names the drag prior's origin.
+    pub ball: BallKind,
+    /// m/s²
+    pub gravity: f64,
+    /// Tracker noise per axis (the measurement noise R = σ²I), m.
+    pub measurement_sigma: f64,
+    pub process_noise: ProcessNoise,
+    pub drag_prior: DragPrior,
+    pub start: Start,
+    pub gating: Gating,
+    pub prediction: Prediction,
+    pub batch: Batch,
+}
+
+/// Continuous-time process noise, as standard deviations per √s: Q = diag(σ²)·dt over a
+/// step dt. It stands for what the drag model leaves out (spin, wind, a varying C_D).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessNoise {
+    /// m/√s
+    pub position: f64,
+    /// (m/s)/√s
+    pub velocity: f64,
+    /// (1/m)/√s
+    pub drag: f64,
+}
+
+/// Gaussian prior on the drag coefficient k = k_D/m, 1/m.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DragPrior {
+    pub mean: f64,
+    pub sigma: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StartMethod {
+    /// A least-squares fit of (p, v, k) over the first observations, with the drag prior;
+    /// P0 is the fit's own covariance.
+    LeastSquares,
+    /// The thesis's start: the last position and the difference of the last two, with
+    /// the fixed P0 of `start.initial_sigma` (eq. 5.16).
+    TwoPoint,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Start {
+    pub method: StartMethod,
+    /// Observations gathered before the filter starts (at least 2; at least 4 for the
+    /// least-squares start).
+    pub observations: usize,
+    /// Two-point start only: standard deviations of P0 for [p, v, k].
+    pub initial_sigma: [f64; 3],
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gating {
+    /// Observations whose squared Mahalanobis distance exceeds this are outliers
+    /// (χ² with 3 degrees of freedom: 16.27 is the 99.9 % quantile). `inf` turns gating off.
+    pub chi2: f64,
+    /// After this many outliers in a row the filter has lost the ball: it restarts from
+    /// those observations.
+    pub max_consecutive_outliers: usize,
+    /// A gap longer than this between observations starts a new track, s.
+    pub max_gap: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Prediction {
+    /// RK4 step of open-loop predictions and of the filter's time updates, s.
+    pub step: f64,
+    /// The furthest ahead a crossing is searched for, s.
+    pub horizon: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Batch {
+    /// The fit uses the observations of the last `window` seconds.
+    pub window: f64,
+    /// Levenberg–Marquardt iterations at most per fit.
+    pub max_iterations: usize,
+}
+
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    #[error("invalid TOML: {0}")]
+    Toml(#[from] toml::de::Error),
+    #[error("unknown preset `{0}` (known: rally, thesis)")]
+    UnknownPreset(String),
+    #[error("`{key}` {reason}")]
+    Invalid { key: &'static str, reason: String },
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self::rally()
+    }
+}
+
+impl EstimatorConfig {
+    /// rally's defaults, tuned for a 120 Hz tracker with σ = 3 mm per axis.
+    pub fn rally() -> Self {
+        let ball = BallProperties::TABLE_TENNIS;
+        Self {
+            ball: BallKind::TableTennis,
+            gravity: STANDARD_GRAVITY,
+            measurement_sigma: 0.003,
+            process_noise: ProcessNoise {
+                position: 0.0,
+                velocity: 0.005,
+                drag: 0.0005,
+            },
+            drag_prior: DragPrior {
+                mean: ball.drag,
+                sigma: 0.03,
+            },
+            start: Start {
+                method: StartMethod::LeastSquares,
+                observations: 6,
+                initial_sigma: [0.02, 1.0, 0.2],
+            },
+            gating: Gating {
+                chi2: 16.27,
+                max_consecutive_outliers: 5,
+                max_gap: 0.25,
+            },
+            prediction: Prediction {
+                step: 0.01,
+                horizon: 3.0,
+            },
+            batch: Batch {
+                window: 1.0,
+                max_iterations: 20,
+            },
+        }
+    }
+
+    /// The thesis's filter (ch. 5.4): Q = diag(0.001², 0.1², 0.01²) per step, R = 0.03² I,
+    /// P0 = diag(0.02², 1², 0.2²) (eq. 5.16), a two-point start, no gating. The thesis
+    /// gives Q per filter step; taken here as per 120 Hz frame, so the densities are
+    /// σ·√120.
+    pub fn thesis() -> Self {
+        let per_frame = 120.0_f64.sqrt();
+        Self {
+            measurement_sigma: 0.03,
+            process_noise: ProcessNoise {
+                position: 0.001 * per_frame,
+                velocity: 0.1 * per_frame,
+                drag: 0.01 * per_frame,
+            },
+            start: Start {
+                method: StartMethod::TwoPoint,
+                observations: 2,
+                initial_sigma: [0.02, 1.0, 0.2],
+            },
+            gating: Gating {
+                chi2: f64::INFINITY,
+                ..Self::rally().gating
+            },
+            ..Self::rally()
+        }
+    }
+
+    pub fn preset(name: &str) -> Result<Self, ConfigError> {
+        match name {
+            "rally" => Ok(Self::rally()),
+            "thesis" => Ok(Self::thesis()),
+            other => Err(ConfigError::UnknownPreset(other.to_owned())),
+        }
+    }
+
+    /// Reads a config: the optional top-level key `preset` ("rally" by default) chooses
+    /// the base, every other key overrides it.
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        let mut table: toml::Table = toml::from_str(text)?;
+        let preset = match table.remove("preset") {
+            None => Self::rally(),
+            Some(toml::Value::String(name)) => Self::preset(&name)?,
+            Some(other) => {
+                return Err(ConfigError::Invalid {
+                    key: "preset",
+                    reason: format!("must be a string, got {other}"),
+                });
+            }
+        };
+        let mut merged = toml::Table::try_from(&preset).expect("a config serialises to TOML");
+        overlay(&mut merged, table);
+        let config: Self = toml::Value::Table(merged).try_into()?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks every value's range, naming the key of the first one that is off.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive("gravity", self.gravity)?;
+        positive("measurement_sigma", self.measurement_sigma)?;
+        non_negative("process_noise.position", self.process_noise.position)?;
+        non_negative("process_noise.velocity", self.process_noise.velocity)?;
+        non_negative("process_noise.drag", self.process_noise.drag)?;
+        non_negative("drag_prior.mean", self.drag_prior.mean)?;
+        positive("drag_prior.sigma", self.drag_prior.sigma)?;
+        let min_start = match self.start.method {
+            StartMethod::LeastSquares => 4,
+            StartMethod::TwoPoint => 2,
+        };
+        if !(min_start..=super::window::START_CAPACITY).contains(&self.start.observations) {
+            return Err(ConfigError::Invalid {
+                key: "start.observations",
+                reason: format!(
+                    "must be from {min_start} to {} for this start method, got {}",
+                    super::window::START_CAPACITY,
+                    self.start.observations
+                ),
+            });
+        }
+        for sigma in self.start.initial_sigma {
+            positive("start.initial_sigma", sigma)?;
+        }
+        if self.gating.chi2.is_nan() || self.gating.chi2 <= 0.0 {
+            return Err(invalid(
+                "gating.chi2",
+                "must be positive (or inf)",
+                self.gating.chi2,
+            ));
+        }
+        if self.gating.max_consecutive_outliers < 2 {
+            return Err(ConfigError::Invalid {
+                key: "gating.max_consecutive_outliers",
+                reason: format!(
+                    "must be at least 2, got {}",
+                    self.gating.max_consecutive_outliers
+                ),
+            });
+        }
+        positive("gating.max_gap", self.gating.max_gap)?;
+        positive("prediction.step", self.prediction.step)?;
+        if self.prediction.step > 0.05 {
+            return Err(invalid(
+                "prediction.step",
+                "must be at most 0.05 s",
+                self.prediction.step,
+            ));
+        }
+        positive("prediction.horizon", self.prediction.horizon)?;
+        positive("batch.window", self.batch.window)?;
+        if self.batch.max_iterations == 0 {
+            return Err(ConfigError::Invalid {
+                key: "batch.max_iterations",
+                reason: "must be at least 1, got 0".into(),
+            });
+        }
+        Ok(())
+    }
+
+    pub fn flight_model(&self) -> FlightModel {
+        FlightModel::new(self.gravity)
+    }
+
+    pub fn integration(&self) -> Integration {
+        Integration {
+            step: self.prediction.step,
+            horizon: self.prediction.horizon,
+        }
+    }
+
+    /// The continuous-time process noise density Q_c (covariance per second).
+    pub fn process_noise_density(&self) -> Matrix7 {
+        let n = self.process_noise;
+        let (p, v, k) = (n.position.powi(2), n.velocity.powi(2), n.drag.powi(2));
+        Matrix7::from_diagonal(&[p, p, p, v, v, v, k].into())
+    }
+
+    pub fn measurement_variance(&self) -> Vector3<f64> {
+        Vector3::repeat(self.measurement_sigma.powi(2))
+    }
+}
+
+/// Lays `top` over `base`, key by key, recursing into tables.
+fn overlay(base: &mut toml::Table, top: toml::Table) {
+    for (key, value) in top {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(inner)), toml::Value::Table(top_inner)) => {
+                overlay(inner, top_inner)
+            }
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
+fn invalid(key: &'static str, rule: &str, value: f64) -> ConfigError {
+    ConfigError::Invalid {
+        key,
+        reason: format!("{rule}, got {value}"),
+    }
+}
+
+fn positive(key: &'static str, value: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, "must be positive and finite", value))
+    }
+}
+
+fn non_negative(key: &'static str, value: f64) -> Result<(), ConfigError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, "must be non-negative and finite", value))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_empty_file_is_the_rally_preset() {
+        assert_eq!(
+            EstimatorConfig::from_toml_str("").unwrap(),
+            EstimatorConfig::rally()
+        );
+    }
+
+    #[test]
+    fn keys_override_their_preset() {
+        let config = EstimatorConfig::from_toml_str(
+            "preset = \"thesis\"\nmeasurement_sigma = 0.001\n[gating]\nchi2 = 20.0\n",
+        )
+        .unwrap();
+        assert_eq!(config.measurement_sigma, 0.001);
+        assert_eq!(config.gating.chi2, 20.0);
+        assert_eq!(config.start.method, StartMethod::TwoPoint);
+        assert_eq!(
+            config.gating.max_gap,
+            EstimatorConfig::thesis().gating.max_gap
+        );
+    }
+
+    #[test]
+    fn unknown_keys_are_refused_by_name() {
+        let error = EstimatorConfig::from_toml_str("[gating]\nchi3 = 1.0\n").unwrap_err();
+        assert!(error.to_string().contains("chi3"), "{error}");
+    }
+
+    #[test]
+    fn out_of_range_values_are_refused_by_name() {
+        let error = EstimatorConfig::from_toml_str("measurement_sigma = -0.1").unwrap_err();
+        assert!(error.to_string().contains("measurement_sigma"), "{error}");
+        let error = EstimatorConfig::from_toml_str("[start]\nobservations = 1").unwrap_err();
+        assert!(error.to_string().contains("start.observations"), "{error}");
+        let error = EstimatorConfig::from_toml_str("preset = \"best\"").unwrap_err();
+        assert!(error.to_string().contains("best"), "{error}");
+    }
+
+    #[test]
+    fn the_shipped_config_file_is_valid_and_is_the_default() {
+        let text = include_str!("../../../config/estimator.toml");
+        assert_eq!(
+            EstimatorConfig::from_toml_str(text).unwrap(),
+            EstimatorConfig::rally()
+        );
+    }
+}

@@ -1,0 +1,171 @@
+//! What every ball estimator gives and takes: timestamped observations in, a Gaussian
+//! estimate of [p, v, k] out, and crossing predictions made from that estimate the same
+//! way whichever estimator made it.
+
+use std::fmt;
+
+use crate::ball::crossing::{CrossingPlane, CrossingPrediction, predict_crossing_with_covariance};
+use crate::ball::{BallState, FlightModel, Integration, Matrix7, Vector7};
+use crate::tracking::Observation;
+
+use super::EstimatorConfig;
+
+/// A Gaussian estimate of the ball's 7-state at time `t`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    pub t: f64,
+    pub x: Vector7,
+    pub p: Matrix7,
+}
+
+impl Estimate {
+    pub fn state(&self) -> BallState {
+        BallState::from_vector(&self.x)
+    }
+}
+
+/// Why an observation was not used.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Rejection {
+    /// A coordinate or the timestamp is NaN or infinite.
+    NonFinite { t: f64 },
+    /// The timestamp is not after the last accepted observation's.
+    OutOfOrder { t: f64, last: f64 },
+    /// Too far from the prediction: squared Mahalanobis distance above the gate.
+    Outlier {
+        t: f64,
+        mahalanobis_sq: f64,
+        gate: f64,
+    },
+}
+
+impl fmt::Display for Rejection {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Rejection::NonFinite { t } => {
+                write!(
+                    f,
+                    "observation at t = {t} s has a non-finite timestamp or coordinate"
+                )
+            }
+            Rejection::OutOfOrder { t, last } => write!(
+                f,
+                "observation at t = {t} s is not after the last accepted one at t = {last} s"
+            ),
+            Rejection::Outlier {
+                t,
+                mahalanobis_sq,
+                gate,
+            } => write!(
+                f,
+                "observation at t = {t} s is an outlier: squared Mahalanobis distance \
+                 {mahalanobis_sq:.1} above the gate {gate}"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for Rejection {}
+
+/// What an accepted observation did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Accepted {
+    /// Kept, but there is no estimate yet (gathering the start).
+    Buffered,
+    /// The estimate (re)started from the gathered observations.
+    Started,
+    /// The estimate took it in.
+    Updated,
+}
+
+/// How many observations went which way, since construction.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    pub accepted: u64,
+    pub non_finite: u64,
+    pub out_of_order: u64,
+    pub outliers: u64,
+    /// Tracks begun: the first observation and every one after a gap.
+    pub tracks: u64,
+    /// Times the filter lost the ball (outliers in a row) and restarted.
+    pub restarts: u64,
+}
+
+impl Counters {
+    pub(crate) fn count(&mut self, result: &Result<Accepted, Rejection>) {
+        match result {
+            Ok(_) => self.accepted += 1,
+            Err(Rejection::NonFinite { .. }) => self.non_finite += 1,
+            Err(Rejection::OutOfOrder { .. }) => self.out_of_order += 1,
+            Err(Rejection::Outlier { .. }) => self.outliers += 1,
+        }
+    }
+}
+
+/// A causal estimator of one ball's flight.
+pub trait BallEstimator {
+    /// Takes one observation; observations must come in capture-time order.
+    fn observe(&mut self, observation: &Observation) -> Result<Accepted, Rejection>;
+
+    /// The current estimate, at the time of the newest accepted observation.
+    fn estimate(&mut self) -> Option<Estimate>;
+
+    /// Forgets the current ball.
+    fn reset(&mut self);
+
+    fn counters(&self) -> Counters;
+}
+
+/// Predicts plane crossings from estimates: the open-loop flight with its covariance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CrossingPredictor {
+    pub model: FlightModel,
+    pub process_noise: Matrix7,
+    pub integration: Integration,
+}
+
+impl CrossingPredictor {
+    pub fn new(config: &EstimatorConfig) -> Self {
+        Self {
+            model: config.flight_model(),
+            process_noise: config.process_noise_density(),
+            integration: config.integration(),
+        }
+    }
+
+    pub fn predict(&self, estimate: &Estimate, plane: CrossingPlane) -> Option<CrossingPrediction> {
+        predict_crossing_with_covariance(
+            &self.model,
+            estimate.t,
+            &estimate.x,
+            &estimate.p,
+            &self.process_noise,
+            plane,
+            self.integration,
+        )
+    }
+
+    /// Where the ball crosses the hitting plane x = `plane_x`.
+    pub fn hitting(&self, estimate: &Estimate, plane_x: f64) -> Option<CrossingPrediction> {
+        self.predict(estimate, CrossingPlane::hitting(plane_x))
+    }
+
+    /// Where the ball's centre falls through z = `z` (0 for the floor, or the radius).
+    pub fn landing(&self, estimate: &Estimate, z: f64) -> Option<CrossingPrediction> {
+        self.predict(estimate, CrossingPlane::floor(z))
+    }
+}
+
+/// The checks every estimator makes before it looks at an observation.
+pub(crate) fn check_order(observation: &Observation, last: Option<f64>) -> Result<(), Rejection> {
+    if !observation.is_finite() {
+        return Err(Rejection::NonFinite { t: observation.t });
+    }
+    match last {
+        Some(last) if observation.t <= last => Err(Rejection::OutOfOrder {
+            t: observation.t,
+            last,
+        }),
+        _ => Ok(()),
+    }
+}

@@ -1,0 +1,249 @@
+//! The thesis's ball filter (ch. 5.4): an EKF on x = [p, v, k] with the drag flight as
+//! process model and positions as measurements, made robust:
+//!
+//! - asynchronous observations: the filter predicts to each one's capture time, then
+//!   updates; out-of-order and non-finite ones are rejected with the reason;
+//! - outliers are gated by their Mahalanobis distance and counted; after several in a
+//!   row the filter has lost the ball and restarts from exactly those observations;
+//! - the start is a least-squares fit over the first observations with the drag prior,
+//!   and P0 is that fit's covariance, instead of the two-point difference whose poor
+//!   velocity the thesis could not recover from (Fig. A.6); the two-point start is kept
+//!   for the thesis preset.
+//!
+//! Nothing here allocates: the filter can run inside the 500 Hz tick.
+
+use nalgebra::{Matrix3, SMatrix, Vector3};
+
+use super::EstimatorConfig;
+use super::batch::{FitProblem, Sample, fit};
+use super::config::StartMethod;
+use super::ekf::{Ekf, MeasurementModel, ProcessModel};
+use super::estimate::{Accepted, BallEstimator, Counters, Estimate, Rejection, check_order};
+use super::window::{START_CAPACITY, Window};
+use crate::ball::flight::DRAG;
+use crate::ball::{FlightModel, Matrix7, Vector7};
+use crate::tracking::Observation;
+
+/// The drag flight as the EKF's process model (eq. 5.12), integrated with RK4.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BallProcess {
+    pub model: FlightModel,
+    /// Continuous-time noise density Q_c; Q = Q_c·dt.
+    pub noise_density: Matrix7,
+    pub max_step: f64,
+}
+
+impl ProcessModel<7> for BallProcess {
+    fn propagate(&self, x: &Vector7, dt: f64) -> (Vector7, Matrix7) {
+        self.model.propagate_with_transition(x, dt, self.max_step)
+    }
+
+    fn noise(&self, dt: f64) -> Matrix7 {
+        self.noise_density * dt.abs()
+    }
+}
+
+/// The tracker sees the ball's position (eq. 5.13).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PositionMeasurement {
+    pub variance: Vector3<f64>,
+}
+
+impl MeasurementModel<7, 3> for PositionMeasurement {
+    fn predict(&self, x: &Vector7) -> Vector3<f64> {
+        x.fixed_rows::<3>(0).into()
+    }
+
+    fn jacobian(&self, _: &Vector7) -> SMatrix<f64, 3, 7> {
+        let mut c = SMatrix::<f64, 3, 7>::zeros();
+        c.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&Matrix3::identity());
+        c
+    }
+
+    fn noise(&self) -> Matrix3<f64> {
+        Matrix3::from_diagonal(&self.variance)
+    }
+}
+
+/// The EKF ball filter.
+#[derive(Clone, Debug)]
+pub struct BallFilter {
+    config: EstimatorConfig,
+    process: BallProcess,
+    measurement: PositionMeasurement,
+    start: FitProblem,
+    /// The running filter and the time of its estimate; None until started.
+    tracking: Option<(Ekf<7>, f64)>,
+    /// Observations not yet in the filter: the start being gathered, or the outliers in
+    /// a row since the last update (the next start, if the ball is lost).
+    pending: Window<Sample, START_CAPACITY>,
+    last_observation: Option<f64>,
+    counters: Counters,
+}
+
+impl BallFilter {
+    pub fn new(config: &EstimatorConfig) -> Self {
+        Self {
+            config: config.clone(),
+            process: BallProcess {
+                model: config.flight_model(),
+                noise_density: config.process_noise_density(),
+                max_step: config.prediction.step,
+            },
+            measurement: PositionMeasurement {
+                variance: config.measurement_variance(),
+            },
+            start: FitProblem::new(config),
+            tracking: None,
+            pending: Window::default(),
+            last_observation: None,
+            counters: Counters::default(),
+        }
+    }
+
+    pub fn config(&self) -> &EstimatorConfig {
+        &self.config
+    }
+
+    /// Whether the filter has an estimate.
+    pub fn is_tracking(&self) -> bool {
+        self.tracking.is_some()
+    }
+
+    /// The estimate predicted forward (or back) to `t`, without changing the filter.
+    pub fn estimate_at(&self, t: f64) -> Option<Estimate> {
+        let (mut ekf, t0) = self.tracking?;
+        ekf.predict(&self.process, t - t0);
+        Some(Estimate {
+            t,
+            x: ekf.x,
+            p: ekf.p,
+        })
+    }
+
+    fn accept(&mut self, observation: &Observation) -> Result<Accepted, Rejection> {
+        check_order(observation, self.last_observation)?;
+        if self
+            .last_observation
+            .is_none_or(|last| observation.t - last > self.config.gating.max_gap)
+        {
+            self.reset();
+            self.counters.tracks += 1;
+        }
+        self.last_observation = Some(observation.t);
+        let Some((mut ekf, t)) = self.tracking else {
+            self.pending.push(Sample::from(*observation));
+            return Ok(self.try_start());
+        };
+        ekf.predict(&self.process, observation.t - t);
+        self.tracking = Some((ekf, observation.t));
+        let y = observation.position;
+        let Some(innovation) = ekf.innovation(&self.measurement, &y) else {
+            // S lost definiteness: the filter is broken; start over from this one.
+            self.restart_from(observation);
+            return Ok(Accepted::Buffered);
+        };
+        if innovation.mahalanobis_sq > self.config.gating.chi2 {
+            self.pending.push(Sample::from(*observation));
+            if self.pending.len() >= self.config.gating.max_consecutive_outliers {
+                // Lost: the filter's ball is not the one being seen. Start over from it.
+                self.tracking = None;
+                self.counters.restarts += 1;
+                if self.try_start() == Accepted::Started {
+                    return Ok(Accepted::Started);
+                }
+            }
+            return Err(Rejection::Outlier {
+                t: observation.t,
+                mahalanobis_sq: innovation.mahalanobis_sq,
+                gate: self.config.gating.chi2,
+            });
+        }
+        ekf.update(&innovation);
+        self.tracking = Some((ekf, observation.t));
+        self.pending.clear();
+        Ok(Accepted::Updated)
+    }
+
+    fn restart_from(&mut self, observation: &Observation) {
+        self.tracking = None;
+        self.pending.clear();
+        self.pending.push(Sample::from(*observation));
+    }
+
+    /// Starts the filter from the pending observations once there are enough.
+    fn try_start(&mut self) -> Accepted {
+        let start = self.config.start;
+        if self.pending.len() < start.observations {
+            return Accepted::Buffered;
+        }
+        let started = match start.method {
+            StartMethod::LeastSquares => self.least_squares_start(),
+            StartMethod::TwoPoint => self.two_point_start(),
+        };
+        match started {
+            Some(estimate) => {
+                self.tracking = Some((Ekf::new(estimate.x, estimate.p), estimate.t));
+                self.pending.clear();
+                Accepted::Started
+            }
+            None => {
+                // Not enough consistent observations yet: slide the start window on.
+                self.pending.pop_front();
+                Accepted::Buffered
+            }
+        }
+    }
+
+    fn least_squares_start(&mut self) -> Option<Estimate> {
+        fit(&self.start, &mut self.pending, None)
+    }
+
+    fn two_point_start(&self) -> Option<Estimate> {
+        let n = self.pending.len();
+        let (a, b) = (
+            self.pending.get(n - 2)?.observation,
+            self.pending.get(n - 1)?.observation,
+        );
+        let velocity = (b.position - a.position) / (b.t - a.t);
+        let [sp, sv, sk] = self.config.start.initial_sigma;
+        let mut x = Vector7::zeros();
+        x.fixed_rows_mut::<3>(0).copy_from(&b.position);
+        x.fixed_rows_mut::<3>(3).copy_from(&velocity);
+        x[DRAG] = self.config.drag_prior.mean;
+        let (p, v, k) = (sp * sp, sv * sv, sk * sk);
+        Some(Estimate {
+            t: b.t,
+            x,
+            p: Matrix7::from_diagonal(&[p, p, p, v, v, v, k].into()),
+        })
+    }
+}
+
+impl BallEstimator for BallFilter {
+    fn observe(&mut self, observation: &Observation) -> Result<Accepted, Rejection> {
+        let result = self.accept(observation);
+        self.counters.count(&result);
+        result
+    }
+
+    fn estimate(&mut self) -> Option<Estimate> {
+        let (ekf, t) = self.tracking?;
+        Some(Estimate {
+            t,
+            x: ekf.x,
+            p: ekf.p,
+        })
+    }
+
+    fn reset(&mut self) {
+        self.tracking = None;
+        self.pending.clear();
+        self.last_observation = None;
+    }
+
+    fn counters(&self) -> Counters {
+        self.counters
+    }
+}

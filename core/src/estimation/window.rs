@@ -1,0 +1,111 @@
+//! A fixed-capacity ring of the newest items, oldest first: the estimators keep their
+//! recent observations here without allocating after construction.
+
+/// Observations the filter gathers before it starts (and keeps while it is lost).
+pub const START_CAPACITY: usize = 32;
+
+/// Observations the batch estimator keeps: over 4 s at 120 Hz.
+pub const WINDOW_CAPACITY: usize = 512;
+
+#[derive(Clone, Debug)]
+pub struct Window<T: Copy + Default, const CAP: usize> {
+    items: [T; CAP],
+    /// Index of the oldest item.
+    head: usize,
+    len: usize,
+}
+
+impl<T: Copy + Default, const CAP: usize> Default for Window<T, CAP> {
+    fn default() -> Self {
+        Self {
+            items: [T::default(); CAP],
+            head: 0,
+            len: 0,
+        }
+    }
+}
+
+impl<T: Copy + Default, const CAP: usize> Window<T, CAP> {
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    pub fn clear(&mut self) {
+        self.head = 0;
+        self.len = 0;
+    }
+
+    /// Appends `item`, dropping the oldest when full.
+    pub fn push(&mut self, item: T) {
+        let slot = (self.head + self.len) % CAP;
+        self.items[slot] = item;
+        if self.len == CAP {
+            self.head = (self.head + 1) % CAP;
+        } else {
+            self.len += 1;
+        }
+    }
+
+    /// Drops the oldest item.
+    pub fn pop_front(&mut self) -> Option<T> {
+        let oldest = self.get(0).copied()?;
+        self.head = (self.head + 1) % CAP;
+        self.len -= 1;
+        Some(oldest)
+    }
+
+    /// Drops the oldest items while `stale` says so.
+    pub fn drop_front_while(&mut self, mut stale: impl FnMut(&T) -> bool) {
+        while self.get(0).is_some_and(&mut stale) {
+            self.pop_front();
+        }
+    }
+
+    /// The `i`-th item, oldest first.
+    pub fn get(&self, i: usize) -> Option<&T> {
+        if i < self.len {
+            Some(&self.items[(self.head + i) % CAP])
+        } else {
+            None
+        }
+    }
+
+    pub fn get_mut(&mut self, i: usize) -> Option<&mut T> {
+        if i < self.len {
+            Some(&mut self.items[(self.head + i) % CAP])
+        } else {
+            None
+        }
+    }
+
+    pub fn newest(&self) -> Option<&T> {
+        self.len.checked_sub(1).and_then(|i| self.get(i))
+    }
+
+    /// Oldest first; reversible.
+    pub fn iter(&self) -> impl DoubleEndedIterator<Item = &T> + ExactSizeIterator {
+        (0..self.len).map(move |i| &self.items[(self.head + i) % CAP])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keeps_the_newest_in_order() {
+        let mut w = Window::<u32, 3>::default();
+        for i in 0..5 {
+            w.push(i);
+        }
+        assert_eq!(w.iter().copied().collect::<Vec<_>>(), [2, 3, 4]);
+        assert_eq!(w.iter().rev().copied().collect::<Vec<_>>(), [4, 3, 2]);
+        assert_eq!(w.newest(), Some(&4));
+        w.drop_front_while(|&x| x < 4);
+        assert_eq!(w.iter().copied().collect::<Vec<_>>(), [4]);
+    }
+}

@@ -1,0 +1,7 @@
+//! What a ball tracker delivers, and a simulated tracker with a noise model.
+
+pub mod observation;
+pub mod simulated;
+
+pub use observation::Observation;
+pub use simulated::{TrackerNoise, simulate_track};

@@ -1,0 +1,73 @@
+//! A simulated tracker: the true flight sampled at the camera rate, with Gaussian noise,
+//! dropped frames and gross outliers.
+
+use nalgebra::Vector3;
+use rand::{Rng, RngExt};
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use super::Observation;
+use crate::ball::{FlightModel, Throw, Vector7};
+
+/// The tracker's error model.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrackerNoise {
+    /// Camera rate, Hz.
+    pub rate: f64,
+    /// Standard deviation of the position noise per axis, m.
+    pub sigma: f64,
+    /// Probability that a frame is missing.
+    pub dropout: f64,
+    /// Probability that a frame is an outlier.
+    pub outlier: f64,
+    /// An outlier jumps by up to this much on each axis (uniform in ±jump), m.
+    pub outlier_jump: f64,
+}
+
+impl Default for TrackerNoise {
+    /// A 120 Hz tracker with 3 mm noise per axis, no dropouts, no outliers.
+    fn default() -> Self {
+        Self {
+            rate: 120.0,
+            sigma: 0.003,
+            dropout: 0.0,
+            outlier: 0.0,
+            outlier_jump: 0.5,
+        }
+    }
+}
+
+/// The observations a tracker makes of `throw` from launch until `until` seconds after
+/// it, with `noise`, the first frame at a random phase of the camera period. Also returns
+/// the true state at every frame, dropped ones included.
+pub fn simulate_track(
+    model: &FlightModel,
+    throw: &Throw,
+    until: f64,
+    noise: &TrackerNoise,
+    rng: &mut impl Rng,
+) -> (Vec<Observation>, Vec<(f64, Vector7)>) {
+    let period = 1.0 / noise.rate;
+    let gaussian = Normal::new(0.0, noise.sigma.max(0.0)).expect("a finite, non-negative sigma");
+    let mut t = rng.random_range(0.0..period);
+    let mut x = model.propagate(&throw.launch.to_vector(), t, 0.001);
+    let mut observations = Vec::new();
+    let mut truth = Vec::new();
+    while t <= until {
+        truth.push((t, x));
+        let dropped = rng.random_bool(noise.dropout.clamp(0.0, 1.0));
+        if !dropped {
+            let mut p = Vector3::new(x[0], x[1], x[2]);
+            p += Vector3::from_fn(|_, _| gaussian.sample(rng));
+            if rng.random_bool(noise.outlier.clamp(0.0, 1.0)) {
+                let jump = noise.outlier_jump;
+                p += Vector3::from_fn(|_, _| rng.random_range(-jump..=jump));
+            }
+            observations.push(Observation::new(t, p));
+        }
+        x = model.propagate(&x, period, 0.001);
+        t += period;
+    }
+    (observations, truth)
+}
