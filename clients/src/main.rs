@@ -1,0 +1,48 @@
+//! `rally`: the operator CLI.
+
+mod config;
+mod demo;
+mod exp;
+mod failure;
+mod predict;
+mod progress;
+mod track_csv;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// rally — real-time robot badminton on a simulated Barrett WAM.
+#[derive(Debug, Parser)]
+#[command(name = "rally", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// The main job: the whole simulated stack, end to end.
+    Demo(demo::Args),
+    /// Predict a recorded track's hitting-plane crossing.
+    Predict(predict::Args),
+    /// The experiments.
+    #[command(subcommand)]
+    Exp(exp::Command),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Demo(args) => demo::run(args),
+        Command::Predict(args) => predict::run(args),
+        Command::Exp(command) => exp::run(command),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(failure) => {
+            eprintln!("rally: {:#}", failure.error());
+            failure.exit_code()
+        }
+    }
+}
