@@ -1,6 +1,12 @@
-//! rally-core: the pure algorithms of rally — ball flight, tracking and estimation. No
-//! I/O, no threads; what runs in the control loop allocates nothing.
+//! rally-core: the pure algorithms of rally — ball flight, tracking and estimation,
+//! policies, risk objectives and policy search, and the thesis's learning tasks. No I/O;
+//! what runs in the control loop allocates nothing. The one use of threads is rayon for
+//! a batch's rollouts, off the control path and optional.
 
 pub mod ball;
 pub mod estimation;
+pub mod policy;
+pub mod policy_search;
+pub mod risk;
+pub mod tasks;
 pub mod tracking;

@@ -1,0 +1,155 @@
+//! Feature maps φ(s) of a contextual policy's mean Mᵀφ(s) (thesis eq. 2.4).
+
+use nalgebra::{DMatrix, DVector};
+use rand::Rng;
+use rand::RngExt;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+/// The features of a policy's mean. Both maps start with the bias φ₀ = 1, so the
+/// episodic policy N(μ, Σ) is the contextual one with φ(s) = [1] and M = μᵀ.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Features {
+    /// φ(s) = [1]: the episodic upper-level policy (eq. 2.3), blind to the context.
+    Bias,
+    RandomFourier(RandomFourierFeatures),
+}
+
+impl Features {
+    /// The number of features, the bias included.
+    pub fn len(&self) -> usize {
+        match self {
+            Features::Bias => 1,
+            Features::RandomFourier(rff) => rff.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// The dimension of the context s the map expects (0 for [`Features::Bias`]).
+    pub fn context_dim(&self) -> usize {
+        match self {
+            Features::Bias => 0,
+            Features::RandomFourier(rff) => rff.context_dim(),
+        }
+    }
+
+    /// φ(s) into `out` (length [`Features::len`]).
+    pub fn evaluate(&self, context: &[f64], out: &mut [f64]) {
+        match self {
+            Features::Bias => out[0] = 1.0,
+            Features::RandomFourier(rff) => rff.evaluate(context, out),
+        }
+    }
+}
+
+/// Random Fourier features φᵢ(s) = cos(Σⱼ Wᵢⱼ sⱼ / ν + φᵢ) (eq. 2.5) with W ~ N(0, 1),
+/// phases uniform in [0, 2π), and the bias φ₀ = 1 (W₀ = 0, φ₀ = 0).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RandomFourierFeatures {
+    /// W, features × context dimensions; row 0 is zero.
+    weights: DMatrix<f64>,
+    phases: DVector<f64>,
+    bandwidth: f64,
+}
+
+impl RandomFourierFeatures {
+    /// `count` features in all (the bias among them) over contexts of `context_dim`
+    /// dimensions, with bandwidth ν.
+    pub fn new(count: usize, context_dim: usize, bandwidth: f64, rng: &mut impl Rng) -> Self {
+        assert!(count >= 1, "at least the bias feature");
+        assert!(bandwidth > 0.0 && bandwidth.is_finite(), "bandwidth must be > 0");
+        let mut weights = DMatrix::from_fn(count, context_dim, |_, _| {
+            StandardNormal.sample(rng)
+        });
+        weights.row_mut(0).fill(0.0);
+        let mut phases =
+            DVector::from_fn(count, |_, _| rng.random_range(0.0..std::f64::consts::TAU));
+        phases[0] = 0.0;
+        Self {
+            weights,
+            phases,
+            bandwidth,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.phases.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    pub fn context_dim(&self) -> usize {
+        self.weights.ncols()
+    }
+
+    pub fn bandwidth(&self) -> f64 {
+        self.bandwidth
+    }
+
+    pub fn evaluate(&self, context: &[f64], out: &mut [f64]) {
+        debug_assert_eq!(context.len(), self.context_dim());
+        for (i, value) in out.iter_mut().enumerate().take(self.len()) {
+            let projection: f64 = (0..context.len())
+                .map(|j| self.weights[(i, j)] * context[j])
+                .sum();
+            *value = (projection / self.bandwidth + self.phases[i]).cos();
+        }
+        out[0] = 1.0;
+    }
+}
+
+/// The bandwidth the thesis suggests (after Rajeswaran et al.): the mean pairwise
+/// Euclidean distance of sampled states. None for fewer than two states or when all
+/// coincide.
+pub fn mean_pairwise_distance(states: &[DVector<f64>]) -> Option<f64> {
+    let n = states.len();
+    if n < 2 {
+        return None;
+    }
+    let mut sum = 0.0;
+    for i in 0..n {
+        for j in i + 1..n {
+            sum += (&states[i] - &states[j]).norm();
+        }
+    }
+    let mean = sum / (n * (n - 1) / 2) as f64;
+    (mean > 0.0 && mean.is_finite()).then_some(mean)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand::rngs::SmallRng;
+
+    #[test]
+    fn first_feature_is_the_bias_and_the_rest_are_cosines() {
+        let mut rng = SmallRng::seed_from_u64(3);
+        let rff = RandomFourierFeatures::new(50, 2, 0.7, &mut rng);
+        let mut phi = vec![0.0; 50];
+        rff.evaluate(&[0.3, -1.2], &mut phi);
+        assert_eq!(phi[0], 1.0);
+        assert!(phi.iter().all(|v| v.abs() <= 1.0));
+        // At s = 0 each feature is the cosine of its phase.
+        rff.evaluate(&[0.0, 0.0], &mut phi);
+        for i in 1..50 {
+            assert!((phi[i] - rff.phases[i].cos()).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn mean_pairwise_distance_of_a_square() {
+        let corners = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]]
+            .map(|c| DVector::from_row_slice(&c))
+            .to_vec();
+        // Four sides of 1 and two diagonals of √2 over six pairs.
+        let expected = (4.0 + 2.0 * 2f64.sqrt()) / 6.0;
+        assert!((mean_pairwise_distance(&corners).unwrap() - expected).abs() < 1e-15);
+        assert_eq!(mean_pairwise_distance(&corners[..1]), None);
+    }
+}

@@ -1,0 +1,380 @@
+//! The linear-Gaussian upper-level policy π(θ|s) = N(θ | Mᵀφ(s), diag(σ²)) (thesis eqs.
+//! 2.3–2.4), with σ learned through log σ so that it stays positive under any step.
+//!
+//! Its parameter vector ω is [vec(M) column by column, log σ]: every algorithm sees
+//! the policy only through ω, ∇ω log π (A.1–A.5) and the weighted ML fit (A.6–A.10).
+
+use nalgebra::{DMatrix, DVector};
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use super::Features;
+
+/// ln(2π)/2
+const HALF_LN_TAU: f64 = 0.918_938_533_204_672_8;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PolicyError {
+    #[error("policy parameters: expected {expected} numbers, got {got}")]
+    WrongLength { expected: usize, got: usize },
+    #[error("policy parameter {index} is not finite ({value})")]
+    NonFinite { index: usize, value: f64 },
+    #[error("weighted fit: {0}")]
+    Fit(&'static str),
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GaussianPolicy {
+    features: Features,
+    /// M: features × action dimensions.
+    weights: DMatrix<f64>,
+    log_sigma: DVector<f64>,
+}
+
+impl GaussianPolicy {
+    /// The episodic policy N(μ, diag(σ²)).
+    pub fn episodic(mean: &DVector<f64>, sigma: &DVector<f64>) -> Self {
+        assert_eq!(mean.len(), sigma.len());
+        Self {
+            features: Features::Bias,
+            weights: DMatrix::from_row_slice(1, mean.len(), mean.as_slice()),
+            log_sigma: sigma.map(f64::ln),
+        }
+    }
+
+    /// The contextual policy N(Mᵀφ(s), diag(σ²)) starting from M = 0 but for the bias
+    /// row, which holds `mean`: at first every context gets the same θ distribution.
+    pub fn contextual(features: Features, mean: &DVector<f64>, sigma: &DVector<f64>) -> Self {
+        assert_eq!(mean.len(), sigma.len());
+        let mut weights = DMatrix::zeros(features.len(), mean.len());
+        weights.row_mut(0).copy_from(&mean.transpose());
+        Self {
+            features,
+            weights,
+            log_sigma: sigma.map(f64::ln),
+        }
+    }
+
+    pub fn features(&self) -> &Features {
+        &self.features
+    }
+
+    /// The dimension of θ.
+    pub fn action_dim(&self) -> usize {
+        self.log_sigma.len()
+    }
+
+    pub fn feature_count(&self) -> usize {
+        self.weights.nrows()
+    }
+
+    /// The dimension of ω.
+    pub fn parameter_count(&self) -> usize {
+        self.weights.len() + self.log_sigma.len()
+    }
+
+    pub fn weights(&self) -> &DMatrix<f64> {
+        &self.weights
+    }
+
+    pub fn sigma(&self) -> DVector<f64> {
+        self.log_sigma.map(f64::exp)
+    }
+
+    pub fn parameters(&self) -> DVector<f64> {
+        DVector::from_iterator(
+            self.parameter_count(),
+            self.weights.iter().chain(self.log_sigma.iter()).copied(),
+        )
+    }
+
+    /// Sets ω, refusing a vector of the wrong length or with a non-finite entry.
+    pub fn set_parameters(&mut self, omega: &[f64]) -> Result<(), PolicyError> {
+        if omega.len() != self.parameter_count() {
+            return Err(PolicyError::WrongLength {
+                expected: self.parameter_count(),
+                got: omega.len(),
+            });
+        }
+        if let Some((index, &value)) = omega.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(PolicyError::NonFinite { index, value });
+        }
+        let (m, s) = omega.split_at(self.weights.len());
+        self.weights.as_mut_slice().copy_from_slice(m);
+        self.log_sigma.as_mut_slice().copy_from_slice(s);
+        Ok(())
+    }
+
+    /// The mean Mᵀφ into `out`.
+    pub fn mean(&self, phi: &[f64], out: &mut [f64]) {
+        for (j, value) in out.iter_mut().enumerate() {
+            *value = self.weights.column(j).iter().zip(phi).map(|(m, p)| m * p).sum();
+        }
+    }
+
+    /// θ ~ π(·|φ) into `out`.
+    pub fn sample(&self, phi: &[f64], rng: &mut impl Rng, out: &mut [f64]) {
+        self.mean(phi, out);
+        for (value, log_sigma) in out.iter_mut().zip(self.log_sigma.iter()) {
+            let z: f64 = StandardNormal.sample(rng);
+            *value += log_sigma.exp() * z;
+        }
+    }
+
+    pub fn log_density(&self, phi: &[f64], theta: &[f64]) -> f64 {
+        (0..self.action_dim())
+            .map(|j| {
+                let mean: f64 = self.weights.column(j).iter().zip(phi).map(|(m, p)| m * p).sum();
+                let z = (theta[j] - mean) / self.log_sigma[j].exp();
+                -0.5 * z * z - self.log_sigma[j] - HALF_LN_TAU
+            })
+            .sum()
+    }
+
+    /// ∇ω log π(θ|φ) into `out` (length [`Self::parameter_count`]):
+    /// ∂/∂M_fj = φ_f (θ_j − μ_j)/σ_j² (A.4) and ∂/∂log σ_j = (θ_j − μ_j)²/σ_j² − 1 (A.3
+    /// times σ_j).
+    pub fn score(&self, phi: &[f64], theta: &[f64], out: &mut [f64]) {
+        let features = self.feature_count();
+        let (m, s) = out.split_at_mut(self.weights.len());
+        for j in 0..self.action_dim() {
+            let mean: f64 = self.weights.column(j).iter().zip(phi).map(|(w, p)| w * p).sum();
+            let inv_var = (-2.0 * self.log_sigma[j]).exp();
+            let residual = theta[j] - mean;
+            for (f, value) in m[j * features..(j + 1) * features].iter_mut().enumerate() {
+                *value = phi[f] * residual * inv_var;
+            }
+            s[j] = residual * residual * inv_var - 1.0;
+        }
+    }
+
+    /// KL(self ‖ other) of the two θ distributions at features φ.
+    pub fn kl_divergence(&self, other: &Self, phi: &[f64]) -> f64 {
+        (0..self.action_dim())
+            .map(|j| {
+                let (mu_p, mu_q) = (self.mean_at(phi, j), other.mean_at(phi, j));
+                let ratio = (2.0 * (self.log_sigma[j] - other.log_sigma[j])).exp();
+                let shift = (mu_p - mu_q) * (mu_p - mu_q) * (-2.0 * other.log_sigma[j]).exp();
+                other.log_sigma[j] - self.log_sigma[j] + 0.5 * (ratio + shift - 1.0)
+            })
+            .sum()
+    }
+
+    /// Adds ∇ω of KL(old ‖ self) at φ, with respect to this policy's parameters, to `out`.
+    pub fn add_kl_gradient(&self, old: &Self, phi: &[f64], out: &mut [f64]) {
+        let features = self.feature_count();
+        let (m, s) = out.split_at_mut(self.weights.len());
+        for j in 0..self.action_dim() {
+            let (mu_old, mu_new) = (old.mean_at(phi, j), self.mean_at(phi, j));
+            let inv_var = (-2.0 * self.log_sigma[j]).exp();
+            let old_var = (2.0 * old.log_sigma[j]).exp();
+            for (f, value) in m[j * features..(j + 1) * features].iter_mut().enumerate() {
+                *value += phi[f] * (mu_new - mu_old) * inv_var;
+            }
+            s[j] += 1.0 - (old_var + (mu_old - mu_new) * (mu_old - mu_new)) * inv_var;
+        }
+    }
+
+    /// The weighted maximum-likelihood fit (A.6–A.10) to θs (columns of `actions`) with
+    /// features (columns of `features`) and weights d ≥ 0: M by weighted ridge
+    /// regression (ridge relative to the largest diagonal entry, so that 800 features
+    /// and a few hundred samples stay solvable), σ² by the unbiased weighted variance
+    /// (A.8), each σ kept at least `min_sigma` so that exploration never collapses.
+    pub fn fit_weighted(
+        &mut self,
+        features: &DMatrix<f64>,
+        actions: &DMatrix<f64>,
+        weights: &[f64],
+        min_sigma: f64,
+        ridge: f64,
+    ) -> Result<(), PolicyError> {
+        let n = weights.len();
+        let sum: f64 = weights.iter().sum();
+        let sum_sq: f64 = weights.iter().map(|d| d * d).sum();
+        if !(sum > 0.0 && sum.is_finite()) {
+            return Err(PolicyError::Fit("the weights sum to zero or are not finite"));
+        }
+        let z = (sum * sum - sum_sq) / sum;
+        if z <= 0.0 {
+            return Err(PolicyError::Fit("all weight on one sample"));
+        }
+        // Φᵀ D Φ and Φᵀ D Θ, with samples as columns: A = Σ dᵢ φᵢφᵢᵀ, B = Σ dᵢ φᵢθᵢᵀ.
+        let scaled = DMatrix::from_fn(features.nrows(), n, |f, i| features[(f, i)] * weights[i]);
+        let mut a = &scaled * features.transpose();
+        let b = &scaled * actions.transpose();
+        let scale = a.diagonal().max();
+        for f in 0..a.nrows() {
+            a[(f, f)] += ridge * scale;
+        }
+        let cholesky = a
+            .cholesky()
+            .ok_or(PolicyError::Fit("the weighted feature matrix is singular"))?;
+        let weights_m = cholesky.solve(&b);
+        if weights_m.iter().any(|v| !v.is_finite()) {
+            return Err(PolicyError::Fit("the mean came out non-finite"));
+        }
+        self.weights = weights_m;
+        let mut mean = vec![0.0; self.action_dim()];
+        let mut variance = vec![0.0; self.action_dim()];
+        for i in 0..n {
+            self.mean(features.column(i).as_slice(), &mut mean);
+            for j in 0..self.action_dim() {
+                let r = actions[(j, i)] - mean[j];
+                variance[j] += weights[i] * r * r;
+            }
+        }
+        for (j, v) in variance.iter().enumerate() {
+            self.log_sigma[j] = (v / z).sqrt().max(min_sigma).ln();
+        }
+        Ok(())
+    }
+
+    fn mean_at(&self, phi: &[f64], j: usize) -> f64 {
+        self.weights.column(j).iter().zip(phi).map(|(m, p)| m * p).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::RandomFourierFeatures;
+    use rand::SeedableRng;
+    use rand::rngs::SmallRng;
+
+    fn contextual() -> (GaussianPolicy, Vec<f64>, Vec<f64>) {
+        let mut rng = SmallRng::seed_from_u64(7);
+        let rff = RandomFourierFeatures::new(5, 2, 0.8, &mut rng);
+        let mut policy = GaussianPolicy::contextual(
+            Features::RandomFourier(rff),
+            &DVector::from_row_slice(&[1.0, -2.0]),
+            &DVector::from_row_slice(&[0.5, 1.5]),
+        );
+        let omega = policy.parameters().map(|v| v + 0.3 * (v * 13.0).sin());
+        policy.set_parameters(omega.as_slice()).unwrap();
+        let mut phi = vec![0.0; 5];
+        policy.features().evaluate(&[0.4, -0.3], &mut phi);
+        (policy, phi, vec![0.7, -1.1])
+    }
+
+    #[test]
+    fn score_matches_finite_differences_of_the_log_density() {
+        let (policy, phi, theta) = contextual();
+        let mut score = vec![0.0; policy.parameter_count()];
+        policy.score(&phi, &theta, &mut score);
+        let omega = policy.parameters();
+        for k in 0..omega.len() {
+            let h = 1e-6;
+            let mut p = policy.clone();
+            let mut plus = omega.clone();
+            plus[k] += h;
+            p.set_parameters(plus.as_slice()).unwrap();
+            let up = p.log_density(&phi, &theta);
+            let mut minus = omega.clone();
+            minus[k] -= h;
+            p.set_parameters(minus.as_slice()).unwrap();
+            let down = p.log_density(&phi, &theta);
+            let fd = (up - down) / (2.0 * h);
+            assert!((score[k] - fd).abs() < 1e-7, "ω[{k}]: {} vs {fd}", score[k]);
+        }
+    }
+
+    #[test]
+    fn kl_gradient_matches_finite_differences() {
+        let (policy, phi, _) = contextual();
+        let mut old = policy.clone();
+        let shifted = policy.parameters().map(|v| v * 0.9 + 0.05);
+        old.set_parameters(shifted.as_slice()).unwrap();
+        let mut gradient = vec![0.0; policy.parameter_count()];
+        policy.add_kl_gradient(&old, &phi, &mut gradient);
+        let omega = policy.parameters();
+        for k in 0..omega.len() {
+            let h = 1e-6;
+            let kl_at = |delta: f64| {
+                let mut p = policy.clone();
+                let mut o = omega.clone();
+                o[k] += delta;
+                p.set_parameters(o.as_slice()).unwrap();
+                old.kl_divergence(&p, &phi)
+            };
+            let fd = (kl_at(h) - kl_at(-h)) / (2.0 * h);
+            assert!((gradient[k] - fd).abs() < 1e-7, "ω[{k}]: {} vs {fd}", gradient[k]);
+        }
+        assert!(policy.kl_divergence(&policy, &phi).abs() < 1e-15);
+    }
+
+    #[test]
+    fn sample_fisher_matrix_matches_the_closed_form() {
+        // For N(μ, σ²) in (μ, log σ) the Fisher matrix is diag(1/σ², 2).
+        let sigma = [0.5, 2.0];
+        let policy = GaussianPolicy::episodic(
+            &DVector::from_row_slice(&[1.0, -3.0]),
+            &DVector::from_row_slice(&sigma),
+        );
+        let mut rng = SmallRng::seed_from_u64(11);
+        let n = 200_000;
+        let mut fisher = DMatrix::<f64>::zeros(4, 4);
+        let (mut theta, mut score) = (vec![0.0; 2], vec![0.0; 4]);
+        for _ in 0..n {
+            policy.sample(&[1.0], &mut rng, &mut theta);
+            policy.score(&[1.0], &theta, &mut score);
+            let g = DVector::from_row_slice(&score);
+            fisher += &g * g.transpose();
+        }
+        fisher /= n as f64;
+        let expected = DMatrix::from_diagonal(&DVector::from_row_slice(&[
+            1.0 / (sigma[0] * sigma[0]),
+            1.0 / (sigma[1] * sigma[1]),
+            2.0,
+            2.0,
+        ]));
+        // Monte-Carlo error of a 4th moment over 2e5 samples: about 1 %.
+        for i in 0..4 {
+            for j in 0..4 {
+                let tolerance = 0.03 * expected[(i, i)].max(expected[(j, j)]);
+                assert!(
+                    (fisher[(i, j)] - expected[(i, j)]).abs() < tolerance,
+                    "F[{i},{j}] = {} vs {}",
+                    fisher[(i, j)],
+                    expected[(i, j)]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn weighted_fit_with_equal_weights_is_the_sample_mean_and_unbiased_variance() {
+        let actions = DMatrix::from_row_slice(1, 4, &[1.0, 2.0, 4.0, 7.0]);
+        let features = DMatrix::from_element(1, 4, 1.0);
+        let mut policy = GaussianPolicy::episodic(
+            &DVector::from_element(1, 0.0),
+            &DVector::from_element(1, 1.0),
+        );
+        policy
+            .fit_weighted(&features, &actions, &[2.0; 4], 1e-9, 0.0)
+            .unwrap();
+        assert!((policy.weights()[(0, 0)] - 3.5).abs() < 1e-12);
+        // Unbiased sample variance of [1, 2, 4, 7]: 7.
+        assert!((policy.sigma()[0] - 7f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_parameters_are_refused_by_name() {
+        let (mut policy, _, _) = contextual();
+        let before = policy.clone();
+        assert_eq!(
+            policy.set_parameters(&[0.0; 3]),
+            Err(PolicyError::WrongLength {
+                expected: 12,
+                got: 3
+            })
+        );
+        let mut omega = policy.parameters();
+        omega[4] = f64::NAN;
+        assert!(matches!(
+            policy.set_parameters(omega.as_slice()),
+            Err(PolicyError::NonFinite { index: 4, .. })
+        ));
+        assert_eq!(policy, before);
+    }
+}

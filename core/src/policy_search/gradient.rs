@@ -1,0 +1,68 @@
+//! The likelihood-ratio policy gradient (thesis eqs. 2.6–2.13, 3.8–3.11) stepped with
+//! Adam.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::adam::Adam;
+use super::{Batch, PolicyUpdate, Update, UpdateError};
+use crate::policy::GaussianPolicy;
+use crate::risk::Objective;
+
+/// G: column i is ∇ω log π(θᵢ|sᵢ).
+pub fn score_matrix(policy: &GaussianPolicy, batch: &Batch) -> DMatrix<f64> {
+    let p = policy.parameter_count();
+    let mut scores = DMatrix::zeros(p, batch.len());
+    for (i, column) in scores.as_mut_slice().chunks_exact_mut(p).enumerate() {
+        policy.score(batch.features_of(i), batch.action_of(i), column);
+    }
+    scores
+}
+
+/// ∇ω J ≈ (1/N) G a, with a the objective's gradient coefficients.
+pub fn objective_gradient(
+    scores: &DMatrix<f64>,
+    batch: &Batch,
+    objective: &Objective,
+) -> DVector<f64> {
+    let mut a = DVector::zeros(batch.len());
+    objective.advantages(&batch.returns, a.as_mut_slice());
+    scores * a / batch.len() as f64
+}
+
+/// Vanilla policy gradient with Adam.
+#[derive(Clone, Debug)]
+pub struct PolicyGradient {
+    adam: Adam,
+}
+
+impl PolicyGradient {
+    pub fn new(learning_rate: f64) -> Self {
+        Self {
+            adam: Adam::new(learning_rate),
+        }
+    }
+}
+
+impl PolicyUpdate for PolicyGradient {
+    fn update(
+        &mut self,
+        policy: &mut GaussianPolicy,
+        batch: &Batch,
+        objective: &Objective,
+    ) -> Result<Update, UpdateError> {
+        let scores = score_matrix(policy, batch);
+        let gradient = objective_gradient(&scores, batch, objective);
+        let step = self.adam.step(&gradient);
+        let old = policy.clone();
+        policy.set_parameters((policy.parameters() + step).as_slice())?;
+        Ok(Update::measured(&old, policy, batch))
+    }
+}
+
+/// The mean KL(old ‖ new) over the batch's contexts.
+pub fn mean_kl(old: &GaussianPolicy, new: &GaussianPolicy, batch: &Batch) -> f64 {
+    (0..batch.len())
+        .map(|i| old.kl_divergence(new, batch.features_of(i)))
+        .sum::<f64>()
+        / batch.len() as f64
+}

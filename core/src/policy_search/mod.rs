@@ -1,0 +1,65 @@
+//! Episodic policy search on upper-level Gaussian policies (thesis ch. 2.2 and 3.2): PG,
+//! NPG, PPO and REPS, each for the episodic and the contextual policy, each for any
+//! risk objective (REPS aside: it is risk-neutral by definition and risk-seeking in
+//! effect).
+
+mod adam;
+mod algorithm;
+mod gradient;
+mod natural;
+mod ppo;
+mod reps;
+mod rollout;
+mod trainer;
+
+pub use adam::Adam;
+pub use algorithm::Algorithm;
+pub use gradient::{PolicyGradient, mean_kl, objective_gradient, score_matrix};
+pub use natural::NaturalPolicyGradient;
+pub use ppo::{Ppo, Surrogate};
+pub use reps::{DualSolution, Reps, solve_dual};
+pub use rollout::{Batch, Task, column};
+pub use trainer::{Iteration, Trainer};
+
+use crate::policy::{GaussianPolicy, PolicyError};
+use crate::risk::Objective;
+
+/// What one policy update did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Update {
+    /// The realised mean KL(old ‖ new) over the batch's contexts.
+    pub kl: f64,
+    /// REPS's Lagrange multiplier.
+    pub eta: Option<f64>,
+}
+
+impl Update {
+    fn measured(old: &GaussianPolicy, new: &GaussianPolicy, batch: &Batch) -> Self {
+        Self {
+            kl: mean_kl(old, new, batch),
+            eta: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum UpdateError {
+    #[error("a rollout returned a non-finite return ({0})")]
+    NonFiniteReturn(f64),
+    #[error("{0}")]
+    Numerical(&'static str),
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+}
+
+/// One policy-update rule.
+pub trait PolicyUpdate: Send {
+    /// Improves `policy` from `batch`, sampled from it, for `objective`. On an error the
+    /// policy is left as it was.
+    fn update(
+        &mut self,
+        policy: &mut GaussianPolicy,
+        batch: &Batch,
+        objective: &Objective,
+    ) -> Result<Update, UpdateError>;
+}

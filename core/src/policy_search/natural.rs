@@ -1,0 +1,49 @@
+//! The natural policy gradient (thesis eqs. 2.14–2.16): the gradient premultiplied by the
+//! inverse sample Fisher matrix, with the step sized so that the quadratic KL model
+//! ½ δωᵀ F δω equals the bound.
+
+use nalgebra::DMatrix;
+
+use super::gradient::{objective_gradient, score_matrix};
+use super::{Batch, PolicyUpdate, Update, UpdateError};
+use crate::policy::GaussianPolicy;
+use crate::risk::Objective;
+
+#[derive(Clone, Debug)]
+pub struct NaturalPolicyGradient {
+    /// The KL each step may move the policy, in the Fisher metric.
+    pub kl_bound: f64,
+    /// Added to F's diagonal, relative to its mean diagonal entry: keeps F invertible
+    /// when there are fewer samples than parameters or a direction carries no score.
+    pub damping: f64,
+}
+
+impl PolicyUpdate for NaturalPolicyGradient {
+    fn update(
+        &mut self,
+        policy: &mut GaussianPolicy,
+        batch: &Batch,
+        objective: &Objective,
+    ) -> Result<Update, UpdateError> {
+        let scores = score_matrix(policy, batch);
+        let gradient = objective_gradient(&scores, batch, objective);
+        let mut fisher: DMatrix<f64> = &scores * scores.transpose() / batch.len() as f64;
+        let damping = self.damping * fisher.diagonal().mean();
+        for k in 0..fisher.nrows() {
+            fisher[(k, k)] += damping.max(f64::MIN_POSITIVE);
+        }
+        let direction = fisher
+            .cholesky()
+            .ok_or(UpdateError::Numerical("the Fisher matrix is not positive definite"))?
+            .solve(&gradient);
+        let curvature = gradient.dot(&direction);
+        if !(curvature > 0.0 && curvature.is_finite()) {
+            // A zero gradient: nothing to learn from this batch.
+            return Ok(Update::default());
+        }
+        let step = (2.0 * self.kl_bound / curvature).sqrt();
+        let old = policy.clone();
+        policy.set_parameters((policy.parameters() + step * direction).as_slice())?;
+        Ok(Update::measured(&old, policy, batch))
+    }
+}

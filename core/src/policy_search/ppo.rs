@@ -1,0 +1,112 @@
+//! Proximal policy optimisation on the upper-level policy (thesis eqs. 2.20–2.23):
+//! several Adam epochs per batch on the clipped surrogate, or on the surrogate with an
+//! adaptive KL penalty. The advantages are the objective's gradient coefficients (so
+//! the exponential utility enters as in eq. 3.11), normalised per batch.
+
+use nalgebra::DVector;
+use serde::{Deserialize, Serialize};
+
+use super::adam::Adam;
+use super::{Batch, PolicyUpdate, Update, UpdateError};
+use crate::policy::GaussianPolicy;
+use crate::risk::Objective;
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Surrogate {
+    /// min(rA, clip(r, 1 − ε, 1 + ε)A) (eq. 2.22).
+    Clipped { epsilon: f64 },
+    /// rA − β KL(old ‖ new), β doubled or halved towards the target KL δ (eq. 2.21).
+    AdaptiveKl { target: f64, initial_beta: f64 },
+}
+
+#[derive(Clone, Debug)]
+pub struct Ppo {
+    pub surrogate: Surrogate,
+    pub epochs: usize,
+    adam: Adam,
+    beta: f64,
+}
+
+impl Ppo {
+    pub fn new(surrogate: Surrogate, epochs: usize, learning_rate: f64) -> Self {
+        let beta = match surrogate {
+            Surrogate::AdaptiveKl { initial_beta, .. } => initial_beta,
+            Surrogate::Clipped { .. } => 0.0,
+        };
+        Self {
+            surrogate,
+            epochs,
+            adam: Adam::new(learning_rate),
+            beta,
+        }
+    }
+
+    /// The current KL penalty β (0 for the clipped surrogate).
+    pub fn beta(&self) -> f64 {
+        self.beta
+    }
+}
+
+impl PolicyUpdate for Ppo {
+    fn update(
+        &mut self,
+        policy: &mut GaussianPolicy,
+        batch: &Batch,
+        objective: &Objective,
+    ) -> Result<Update, UpdateError> {
+        let n = batch.len();
+        let mut advantages = vec![0.0; n];
+        objective.advantages(&batch.returns, &mut advantages);
+        let spread = (advantages.iter().map(|a| a * a).sum::<f64>() / n as f64).sqrt();
+        if !(spread > 0.0 && spread.is_finite()) {
+            return Ok(Update::default());
+        }
+        advantages.iter_mut().for_each(|a| *a /= spread);
+        let old = policy.clone();
+        let old_log_density: Vec<f64> = (0..n)
+            .map(|i| old.log_density(batch.features_of(i), batch.action_of(i)))
+            .collect();
+        let p = policy.parameter_count();
+        let mut score = vec![0.0; p];
+        for _ in 0..self.epochs {
+            let mut gradient = DVector::zeros(p);
+            for i in 0..n {
+                let (phi, theta) = (batch.features_of(i), batch.action_of(i));
+                let ratio = (policy.log_density(phi, theta) - old_log_density[i]).exp();
+                let a = advantages[i];
+                if let Surrogate::Clipped { epsilon } = self.surrogate {
+                    // The clipped term's gradient is zero where it binds.
+                    if (a > 0.0 && ratio > 1.0 + epsilon) || (a < 0.0 && ratio < 1.0 - epsilon) {
+                        continue;
+                    }
+                }
+                policy.score(phi, theta, &mut score);
+                for (g, s) in gradient.iter_mut().zip(&score) {
+                    *g += a * ratio * s;
+                }
+            }
+            if let Surrogate::AdaptiveKl { .. } = self.surrogate {
+                let mut kl_gradient = vec![0.0; p];
+                for i in 0..n {
+                    policy.add_kl_gradient(&old, batch.features_of(i), &mut kl_gradient);
+                }
+                for (g, k) in gradient.iter_mut().zip(&kl_gradient) {
+                    *g -= self.beta * k;
+                }
+            }
+            gradient /= n as f64;
+            let step = self.adam.step(&gradient);
+            policy.set_parameters((policy.parameters() + step).as_slice())?;
+        }
+        let update = Update::measured(&old, policy, batch);
+        if let Surrogate::AdaptiveKl { target, .. } = self.surrogate {
+            if update.kl >= 1.5 * target {
+                self.beta *= 2.0;
+            } else if update.kl <= target / 1.5 {
+                self.beta /= 2.0;
+            }
+        }
+        Ok(update)
+    }
+}

@@ -1,0 +1,192 @@
+//! Relative entropy policy search (thesis eqs. 2.17–2.19, 3.13): reweight the batch by
+//! exp(R/η) with η from the dual, then refit the policy by weighted maximum likelihood.
+//!
+//! The dual g(η) = ηε + η log mean exp(R/η) is convex with g'(η) = ε − KL(p_η ‖ u), p_η
+//! the normalised weights and u uniform: so η is the root of KL(p_η ‖ u) = ε, which falls
+//! monotonically in η. It is found by Newton's method in log η (dKL/d log η = −Var_p(R)/η²)
+//! inside a bisection bracket — a 1-D root no optimisation crate makes simpler, and one
+//! where Adam on the dual is known to misbehave. Every exponential is shifted by the
+//! best return, so no scale of R overflows.
+
+use super::{Batch, PolicyUpdate, Update, UpdateError};
+use crate::policy::GaussianPolicy;
+use crate::risk::Objective;
+
+/// The dual's solution for one batch.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DualSolution {
+    pub eta: f64,
+    /// The normalised weights p_η (sum 1).
+    pub weights: Vec<f64>,
+    /// KL(p_η ‖ uniform): ε unless the bound cannot bind.
+    pub kl: f64,
+    /// g(η).
+    pub dual: f64,
+}
+
+/// Solves the REPS dual for `returns` and KL bound `epsilon`.
+pub fn solve_dual(returns: &[f64], epsilon: f64) -> Result<DualSolution, UpdateError> {
+    if returns.is_empty() {
+        return Err(UpdateError::Numerical("REPS needs at least one return"));
+    }
+    if let Some(r) = returns.iter().find(|r| !r.is_finite()) {
+        return Err(UpdateError::NonFiniteReturn(*r));
+    }
+    if !(epsilon > 0.0 && epsilon.is_finite()) {
+        return Err(UpdateError::Numerical("REPS: epsilon must be > 0"));
+    }
+    let best = returns.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let worst = returns.iter().copied().fold(f64::INFINITY, f64::min);
+    let spread = best - worst;
+    let mut weights = vec![0.0; returns.len()];
+    if spread == 0.0 {
+        // Every return the same: any η is optimal, the weights are uniform.
+        weights.fill(1.0 / returns.len() as f64);
+        return Ok(DualSolution {
+            eta: f64::INFINITY,
+            weights,
+            kl: 0.0,
+            dual: best,
+        });
+    }
+    let (mut lo, mut hi) = ((spread * 1e-8).ln(), (spread * 1e8).ln());
+    let mut log_eta = spread.ln();
+    let kl_at = |log_eta: f64, weights: &mut [f64]| -> (f64, f64) {
+        let eta = log_eta.exp();
+        let mut sum = 0.0;
+        for (w, r) in weights.iter_mut().zip(returns) {
+            *w = ((r - best) / eta).exp();
+            sum += *w;
+        }
+        let (mut kl, mut mean, mut second) = (0.0, 0.0, 0.0);
+        let n = returns.len() as f64;
+        for (w, r) in weights.iter_mut().zip(returns) {
+            *w /= sum;
+            if *w > 0.0 {
+                kl += *w * (*w * n).ln();
+            }
+            mean += *w * r;
+            second += *w * r * r;
+        }
+        let variance = (second - mean * mean).max(0.0);
+        (kl - epsilon, -variance / (eta * eta))
+    };
+    if kl_at(lo, &mut weights).0 < 0.0 {
+        // Even the greediest η keeps the KL below ε (ties at the best return).
+        log_eta = lo;
+    } else {
+        for _ in 0..100 {
+            let (f, slope) = kl_at(log_eta, &mut weights);
+            if f.abs() < 1e-12 * epsilon.max(1e-3) {
+                break;
+            }
+            if f > 0.0 {
+                lo = log_eta;
+            } else {
+                hi = log_eta;
+            }
+            let newton = log_eta - f / slope;
+            log_eta = if slope < 0.0 && newton > lo && newton < hi {
+                newton
+            } else {
+                0.5 * (lo + hi)
+            };
+            if hi - lo < 1e-14 {
+                break;
+            }
+        }
+    }
+    let (f, _) = kl_at(log_eta, &mut weights);
+    let eta = log_eta.exp();
+    let log_mean = returns.iter().map(|r| ((r - best) / eta).exp()).sum::<f64>().ln()
+        - (returns.len() as f64).ln();
+    Ok(DualSolution {
+        eta,
+        weights,
+        kl: f + epsilon,
+        dual: eta * epsilon + eta * log_mean + best,
+    })
+}
+
+/// REPS with the weighted ML fit of A.6–A.10.
+#[derive(Clone, Debug)]
+pub struct Reps {
+    pub epsilon: f64,
+    /// No σ of the refitted policy falls below this: the weights of a tiny η sit on a
+    /// handful of samples and would collapse exploration in one step.
+    pub min_sigma: f64,
+    /// Ridge of the contextual mean regression, relative to its largest diagonal entry.
+    pub ridge: f64,
+}
+
+impl PolicyUpdate for Reps {
+    /// REPS maximises the expected return: the objective does not enter, which is the
+    /// point of the thesis's experiment (REPS is risk-seeking by construction).
+    fn update(
+        &mut self,
+        policy: &mut GaussianPolicy,
+        batch: &Batch,
+        _objective: &Objective,
+    ) -> Result<Update, UpdateError> {
+        let solution = solve_dual(&batch.returns, self.epsilon)?;
+        let old = policy.clone();
+        policy.fit_weighted(
+            &batch.features,
+            &batch.actions,
+            &solution.weights,
+            self.min_sigma,
+            self.ridge,
+        )?;
+        let mut update = Update::measured(&old, policy, batch);
+        update.eta = Some(solution.eta);
+        Ok(update)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dual_matches_the_known_solution() {
+        let solution = solve_dual(&[1.0, 2.0, 3.0, 4.0, 5.0], 0.5).unwrap();
+        assert!((solution.eta - 1.16478).abs() < 1e-5, "η = {}", solution.eta);
+        let expected = [0.01884, 0.04446, 0.10492, 0.24758, 0.58420];
+        for (w, e) in solution.weights.iter().zip(expected) {
+            assert!((w - e).abs() < 1e-5, "{w} vs {e}");
+        }
+        assert!((solution.kl - 0.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn eta_minimises_the_dual() {
+        let returns = [0.3, -1.0, 2.5, 2.4, 0.0, 1.1];
+        let solution = solve_dual(&returns, 0.2).unwrap();
+        let g = |eta: f64| {
+            let best = 2.5;
+            let mean = returns.iter().map(|r| ((r - best) / eta).exp()).sum::<f64>() / 6.0;
+            eta * 0.2 + eta * mean.ln() + best
+        };
+        assert!((g(solution.eta) - solution.dual).abs() < 1e-12);
+        for factor in [0.9, 0.99, 1.01, 1.1] {
+            assert!(g(solution.eta * factor) > solution.dual);
+        }
+    }
+
+    #[test]
+    fn no_scale_of_returns_overflows() {
+        for scale in [1e-9, 1.0, 1e6, 1e12] {
+            let returns: Vec<f64> = (0..1000).map(|i| scale * ((i * 37 % 101) as f64)).collect();
+            let solution = solve_dual(&returns, 0.1).unwrap();
+            assert!(solution.weights.iter().all(|w| w.is_finite()));
+            assert!((solution.kl - 0.1).abs() < 1e-9, "scale {scale}: KL {}", solution.kl);
+            assert!((solution.eta / scale - solve_dual(&returns.iter().map(|r| r / scale).collect::<Vec<_>>(), 0.1).unwrap().eta).abs() < 1e-6);
+        }
+        assert!(matches!(
+            solve_dual(&[1.0, f64::NAN], 0.1),
+            Err(UpdateError::NonFiniteReturn(_))
+        ));
+        let flat = solve_dual(&[2.0; 4], 0.1).unwrap();
+        assert_eq!(flat.weights, vec![0.25; 4]);
+    }
+}

@@ -1,0 +1,93 @@
+//! The learning loop: sample a batch from the policy, update, repeat.
+
+use super::{Batch, PolicyUpdate, Task, Update, UpdateError};
+use crate::policy::GaussianPolicy;
+use crate::risk::Objective;
+
+/// What one iteration saw (on the batch it sampled, before its update) and did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Iteration {
+    pub index: u64,
+    pub mean_return: f64,
+    pub variance_return: f64,
+    /// The objective J on the batch.
+    pub objective: f64,
+    pub update: Update,
+}
+
+/// One learning run of `policy` on `task`. Deterministic in `seed`, on any number of
+/// threads.
+pub struct Trainer<'t, T: Task> {
+    pub task: &'t T,
+    pub policy: GaussianPolicy,
+    pub objective: Objective,
+    update: Box<dyn PolicyUpdate>,
+    batch: Batch,
+    seed: u64,
+    iteration: u64,
+    /// Run each batch's rollouts on rayon's pool.
+    pub parallel: bool,
+}
+
+impl<'t, T: Task> Trainer<'t, T> {
+    pub fn new(
+        task: &'t T,
+        policy: GaussianPolicy,
+        objective: Objective,
+        update: Box<dyn PolicyUpdate>,
+        episodes: usize,
+        seed: u64,
+    ) -> Self {
+        let batch = Batch::new(task, &policy, episodes);
+        Self {
+            task,
+            policy,
+            objective,
+            update,
+            batch,
+            seed,
+            iteration: 0,
+            parallel: false,
+        }
+    }
+
+    /// The last batch sampled.
+    pub fn batch(&self) -> &Batch {
+        &self.batch
+    }
+
+    /// One iteration: a fresh batch, one update.
+    pub fn step(&mut self) -> Result<Iteration, UpdateError> {
+        self.batch.collect(
+            self.task,
+            &self.policy,
+            self.seed,
+            self.iteration,
+            self.parallel,
+        );
+        if let Some(r) = self.batch.returns.iter().find(|r| !r.is_finite()) {
+            return Err(UpdateError::NonFiniteReturn(*r));
+        }
+        let returns = &self.batch.returns;
+        let n = returns.len() as f64;
+        let mean_return = returns.iter().sum::<f64>() / n;
+        let variance_return = returns
+            .iter()
+            .map(|r| (r - mean_return) * (r - mean_return))
+            .sum::<f64>()
+            / n;
+        let objective = self.objective.value(returns);
+        let update = self
+            .update
+            .update(&mut self.policy, &self.batch, &self.objective)?;
+        let iteration = Iteration {
+            index: self.iteration,
+            mean_return,
+            variance_return,
+            objective,
+            update,
+        };
+        self.iteration += 1;
+        Ok(iteration)
+    }
+}
