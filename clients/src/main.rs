@@ -4,6 +4,7 @@ mod config;
 mod demo;
 mod exp;
 mod failure;
+mod plot;
 mod predict;
 mod progress;
 mod track_csv;

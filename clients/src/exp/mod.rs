@@ -1,5 +1,7 @@
 //! `rally exp`: the experiments, one subcommand each.
 
+pub mod learning;
+pub mod portfolio;
 pub mod prediction;
 
 use crate::failure::Failure;
@@ -9,10 +11,13 @@ pub enum Command {
     /// Ball prediction accuracy and robustness of the EKF, the batch fit and the
     /// thesis-tuned filter on simulated throws.
     Prediction(prediction::Args),
+    /// Portfolio management (thesis ch. 4.1): risk-sensitive PG/NPG/PPO over γ, REPS over ε.
+    Portfolio(portfolio::Args),
 }
 
 pub fn run(command: &Command) -> Result<(), Failure> {
     match command {
         Command::Prediction(args) => prediction::run(args),
+        Command::Portfolio(args) => portfolio::run(args),
     }
 }

@@ -60,10 +60,11 @@ impl RandomFourierFeatures {
     /// dimensions, with bandwidth ν.
     pub fn new(count: usize, context_dim: usize, bandwidth: f64, rng: &mut impl Rng) -> Self {
         assert!(count >= 1, "at least the bias feature");
-        assert!(bandwidth > 0.0 && bandwidth.is_finite(), "bandwidth must be > 0");
-        let mut weights = DMatrix::from_fn(count, context_dim, |_, _| {
-            StandardNormal.sample(rng)
-        });
+        assert!(
+            bandwidth > 0.0 && bandwidth.is_finite(),
+            "bandwidth must be > 0"
+        );
+        let mut weights = DMatrix::from_fn(count, context_dim, |_, _| StandardNormal.sample(rng));
         weights.row_mut(0).fill(0.0);
         let mut phases =
             DVector::from_fn(count, |_, _| rng.random_range(0.0..std::f64::consts::TAU));
@@ -137,8 +138,8 @@ mod tests {
         assert!(phi.iter().all(|v| v.abs() <= 1.0));
         // At s = 0 each feature is the cosine of its phase.
         rff.evaluate(&[0.0, 0.0], &mut phi);
-        for i in 1..50 {
-            assert!((phi[i] - rff.phases[i].cos()).abs() < 1e-15);
+        for (value, phase) in phi.iter().zip(rff.phases.iter()).skip(1) {
+            assert!((value - phase.cos()).abs() < 1e-15);
         }
     }
 

@@ -30,6 +30,15 @@ pub struct GaussianPolicy {
     /// M: features × action dimensions.
     weights: DMatrix<f64>,
     log_sigma: DVector<f64>,
+    /// The exploration floor: no σ goes below exp(this). Gradient methods on a
+    /// risk-averse objective otherwise shrink exploration until learning stops (thesis
+    /// Fig. 3.4); −∞ means no floor.
+    #[serde(default = "no_floor")]
+    min_log_sigma: f64,
+}
+
+fn no_floor() -> f64 {
+    f64::NEG_INFINITY
 }
 
 impl GaussianPolicy {
@@ -40,6 +49,7 @@ impl GaussianPolicy {
             features: Features::Bias,
             weights: DMatrix::from_row_slice(1, mean.len(), mean.as_slice()),
             log_sigma: sigma.map(f64::ln),
+            min_log_sigma: f64::NEG_INFINITY,
         }
     }
 
@@ -53,7 +63,15 @@ impl GaussianPolicy {
             features,
             weights,
             log_sigma: sigma.map(f64::ln),
+            min_log_sigma: f64::NEG_INFINITY,
         }
+    }
+
+    /// Keeps every σ at or above `min_sigma` from now on (0 for no floor).
+    pub fn with_min_sigma(mut self, min_sigma: f64) -> Self {
+        self.min_log_sigma = min_sigma.ln();
+        self.log_sigma.apply(|l| *l = l.max(self.min_log_sigma));
+        self
     }
 
     pub fn features(&self) -> &Features {
@@ -103,13 +121,21 @@ impl GaussianPolicy {
         let (m, s) = omega.split_at(self.weights.len());
         self.weights.as_mut_slice().copy_from_slice(m);
         self.log_sigma.as_mut_slice().copy_from_slice(s);
+        let floor = self.min_log_sigma;
+        self.log_sigma.apply(|l| *l = l.max(floor));
         Ok(())
     }
 
     /// The mean Mᵀφ into `out`.
     pub fn mean(&self, phi: &[f64], out: &mut [f64]) {
         for (j, value) in out.iter_mut().enumerate() {
-            *value = self.weights.column(j).iter().zip(phi).map(|(m, p)| m * p).sum();
+            *value = self
+                .weights
+                .column(j)
+                .iter()
+                .zip(phi)
+                .map(|(m, p)| m * p)
+                .sum();
         }
     }
 
@@ -125,7 +151,13 @@ impl GaussianPolicy {
     pub fn log_density(&self, phi: &[f64], theta: &[f64]) -> f64 {
         (0..self.action_dim())
             .map(|j| {
-                let mean: f64 = self.weights.column(j).iter().zip(phi).map(|(m, p)| m * p).sum();
+                let mean: f64 = self
+                    .weights
+                    .column(j)
+                    .iter()
+                    .zip(phi)
+                    .map(|(m, p)| m * p)
+                    .sum();
                 let z = (theta[j] - mean) / self.log_sigma[j].exp();
                 -0.5 * z * z - self.log_sigma[j] - HALF_LN_TAU
             })
@@ -139,7 +171,13 @@ impl GaussianPolicy {
         let features = self.feature_count();
         let (m, s) = out.split_at_mut(self.weights.len());
         for j in 0..self.action_dim() {
-            let mean: f64 = self.weights.column(j).iter().zip(phi).map(|(w, p)| w * p).sum();
+            let mean: f64 = self
+                .weights
+                .column(j)
+                .iter()
+                .zip(phi)
+                .map(|(w, p)| w * p)
+                .sum();
             let inv_var = (-2.0 * self.log_sigma[j]).exp();
             let residual = theta[j] - mean;
             for (f, value) in m[j * features..(j + 1) * features].iter_mut().enumerate() {
@@ -193,7 +231,9 @@ impl GaussianPolicy {
         let sum: f64 = weights.iter().sum();
         let sum_sq: f64 = weights.iter().map(|d| d * d).sum();
         if !(sum > 0.0 && sum.is_finite()) {
-            return Err(PolicyError::Fit("the weights sum to zero or are not finite"));
+            return Err(PolicyError::Fit(
+                "the weights sum to zero or are not finite",
+            ));
         }
         let z = (sum * sum - sum_sq) / sum;
         if z <= 0.0 {
@@ -225,13 +265,18 @@ impl GaussianPolicy {
             }
         }
         for (j, v) in variance.iter().enumerate() {
-            self.log_sigma[j] = (v / z).sqrt().max(min_sigma).ln();
+            self.log_sigma[j] = (v / z).sqrt().max(min_sigma).ln().max(self.min_log_sigma);
         }
         Ok(())
     }
 
     fn mean_at(&self, phi: &[f64], j: usize) -> f64 {
-        self.weights.column(j).iter().zip(phi).map(|(m, p)| m * p).sum()
+        self.weights
+            .column(j)
+            .iter()
+            .zip(phi)
+            .map(|(m, p)| m * p)
+            .sum()
     }
 }
 
@@ -298,7 +343,11 @@ mod tests {
                 old.kl_divergence(&p, &phi)
             };
             let fd = (kl_at(h) - kl_at(-h)) / (2.0 * h);
-            assert!((gradient[k] - fd).abs() < 1e-7, "ω[{k}]: {} vs {fd}", gradient[k]);
+            assert!(
+                (gradient[k] - fd).abs() < 1e-7,
+                "ω[{k}]: {} vs {fd}",
+                gradient[k]
+            );
         }
         assert!(policy.kl_divergence(&policy, &phi).abs() < 1e-15);
     }

@@ -5,7 +5,7 @@ use nalgebra::{DMatrix, DVector};
 
 use super::adam::Adam;
 use super::{Batch, PolicyUpdate, Update, UpdateError};
-use crate::policy::GaussianPolicy;
+use crate::policy::{Features, GaussianPolicy};
 use crate::risk::Objective;
 
 /// G: column i is ∇ω log π(θᵢ|sᵢ).
@@ -61,6 +61,10 @@ impl PolicyUpdate for PolicyGradient {
 
 /// The mean KL(old ‖ new) over the batch's contexts.
 pub fn mean_kl(old: &GaussianPolicy, new: &GaussianPolicy, batch: &Batch) -> f64 {
+    if matches!(new.features(), Features::Bias) {
+        // The same distribution in every context.
+        return old.kl_divergence(new, &[1.0]);
+    }
     (0..batch.len())
         .map(|i| old.kl_divergence(new, batch.features_of(i)))
         .sum::<f64>()

@@ -34,7 +34,9 @@ impl PolicyUpdate for NaturalPolicyGradient {
         }
         let direction = fisher
             .cholesky()
-            .ok_or(UpdateError::Numerical("the Fisher matrix is not positive definite"))?
+            .ok_or(UpdateError::Numerical(
+                "the Fisher matrix is not positive definite",
+            ))?
             .solve(&gradient);
         let curvature = gradient.dot(&direction);
         if !(curvature > 0.0 && curvature.is_finite()) {

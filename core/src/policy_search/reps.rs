@@ -98,7 +98,11 @@ pub fn solve_dual(returns: &[f64], epsilon: f64) -> Result<DualSolution, UpdateE
     }
     let (f, _) = kl_at(log_eta, &mut weights);
     let eta = log_eta.exp();
-    let log_mean = returns.iter().map(|r| ((r - best) / eta).exp()).sum::<f64>().ln()
+    let log_mean = returns
+        .iter()
+        .map(|r| ((r - best) / eta).exp())
+        .sum::<f64>()
+        .ln()
         - (returns.len() as f64).ln();
     Ok(DualSolution {
         eta,
@@ -150,7 +154,11 @@ mod tests {
     #[test]
     fn dual_matches_the_known_solution() {
         let solution = solve_dual(&[1.0, 2.0, 3.0, 4.0, 5.0], 0.5).unwrap();
-        assert!((solution.eta - 1.16478).abs() < 1e-5, "η = {}", solution.eta);
+        assert!(
+            (solution.eta - 1.16478).abs() < 1e-5,
+            "η = {}",
+            solution.eta
+        );
         let expected = [0.01884, 0.04446, 0.10492, 0.24758, 0.58420];
         for (w, e) in solution.weights.iter().zip(expected) {
             assert!((w - e).abs() < 1e-5, "{w} vs {e}");
@@ -164,7 +172,11 @@ mod tests {
         let solution = solve_dual(&returns, 0.2).unwrap();
         let g = |eta: f64| {
             let best = 2.5;
-            let mean = returns.iter().map(|r| ((r - best) / eta).exp()).sum::<f64>() / 6.0;
+            let mean = returns
+                .iter()
+                .map(|r| ((r - best) / eta).exp())
+                .sum::<f64>()
+                / 6.0;
             eta * 0.2 + eta * mean.ln() + best
         };
         assert!((g(solution.eta) - solution.dual).abs() < 1e-12);
@@ -179,8 +191,19 @@ mod tests {
             let returns: Vec<f64> = (0..1000).map(|i| scale * ((i * 37 % 101) as f64)).collect();
             let solution = solve_dual(&returns, 0.1).unwrap();
             assert!(solution.weights.iter().all(|w| w.is_finite()));
-            assert!((solution.kl - 0.1).abs() < 1e-9, "scale {scale}: KL {}", solution.kl);
-            assert!((solution.eta / scale - solve_dual(&returns.iter().map(|r| r / scale).collect::<Vec<_>>(), 0.1).unwrap().eta).abs() < 1e-6);
+            assert!(
+                (solution.kl - 0.1).abs() < 1e-9,
+                "scale {scale}: KL {}",
+                solution.kl
+            );
+            assert!(
+                (solution.eta / scale
+                    - solve_dual(&returns.iter().map(|r| r / scale).collect::<Vec<_>>(), 0.1)
+                        .unwrap()
+                        .eta)
+                    .abs()
+                    < 1e-6
+            );
         }
         assert!(matches!(
             solve_dual(&[1.0, f64::NAN], 0.1),

@@ -85,7 +85,11 @@ impl Batch {
                 policy
                     .features()
                     .evaluate(column(contexts, i), column_mut(features, i));
-                policy.sample(column(&self.features, i), &mut rng, column_mut(&mut self.actions, i));
+                policy.sample(
+                    column(&self.features, i),
+                    &mut rng,
+                    column_mut(&mut self.actions, i),
+                );
             }
         }
         // Then the rollouts, the expensive part.
@@ -99,9 +103,15 @@ impl Batch {
             }
         };
         if parallel {
-            self.returns.par_chunks_mut(CHUNK).enumerate().for_each(run_chunk);
+            self.returns
+                .par_chunks_mut(CHUNK)
+                .enumerate()
+                .for_each(run_chunk);
         } else {
-            self.returns.chunks_mut(CHUNK).enumerate().for_each(run_chunk);
+            self.returns
+                .chunks_mut(CHUNK)
+                .enumerate()
+                .for_each(run_chunk);
         }
     }
 }

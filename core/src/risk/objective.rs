@@ -86,7 +86,10 @@ impl Objective {
         if self.gamma().is_finite() {
             Ok(())
         } else {
-            Err(format!("objective: gamma must be finite, got {}", self.gamma()))
+            Err(format!(
+                "objective: gamma must be finite, got {}",
+                self.gamma()
+            ))
         }
     }
 }

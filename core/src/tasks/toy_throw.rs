@@ -11,9 +11,15 @@ use crate::policy_search::Task;
 /// Where the ball starts.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ToyStart {
-    Fixed { x0: f64, y0: f64 },
+    Fixed {
+        x0: f64,
+        y0: f64,
+    },
     /// s = [x₀, y₀] ~ N(mean, diag(σ²)) each rollout, y₀ folded to ≥ 0 (eq. 4.8 needs it).
-    Random { mean: [f64; 2], sigma: [f64; 2] },
+    Random {
+        mean: [f64; 2],
+        sigma: [f64; 2],
+    },
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]

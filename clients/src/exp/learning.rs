@@ -1,0 +1,152 @@
+//! What the policy-search experiments share: running many seeded learning runs in
+//! parallel with one progress bar, and writing their outputs.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use indicatif::ProgressBar;
+use rally_core::policy::GaussianPolicy;
+use rally_core::policy_search::{Algorithm, Iteration, Task, Trainer};
+use rally_core::risk::Objective;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::failure::Failure;
+
+/// One learning run to do.
+#[derive(Clone, Debug)]
+pub struct RunSpec {
+    pub algorithm: Algorithm,
+    pub objective: Objective,
+    pub seed: u64,
+    pub iterations: usize,
+    pub episodes: usize,
+}
+
+/// A finished run: its final policy and its learning curve.
+pub struct RunOutcome {
+    pub spec: RunSpec,
+    pub policy: GaussianPolicy,
+    pub curve: Vec<Iteration>,
+}
+
+/// Runs every spec from `initial(spec)`, the runs in parallel (each run's batches
+/// serially, which is the better split when runs outnumber cores).
+pub fn run_all<T: Task>(
+    task: &T,
+    specs: &[RunSpec],
+    initial: impl Fn(&RunSpec) -> GaussianPolicy + Sync,
+    bar: &ProgressBar,
+) -> Result<Vec<RunOutcome>, Failure> {
+    specs
+        .par_iter()
+        .map(|spec| {
+            let policy = initial(spec);
+            let mut trainer = Trainer::new(
+                task,
+                policy,
+                spec.objective,
+                spec.algorithm.build(),
+                spec.episodes,
+                spec.seed,
+            );
+            let mut curve = Vec::with_capacity(spec.iterations);
+            for _ in 0..spec.iterations {
+                let iteration = trainer.step().map_err(|e| {
+                    Failure::Failed(anyhow::anyhow!(
+                        "{} run with seed {}: {e}",
+                        spec.algorithm.name(),
+                        spec.seed
+                    ))
+                })?;
+                curve.push(iteration);
+                bar.inc(1);
+            }
+            Ok(RunOutcome {
+                spec: spec.clone(),
+                policy: trainer.policy,
+                curve,
+            })
+        })
+        .collect()
+}
+
+/// Creates the output folder.
+pub fn out_dir(out: &Option<PathBuf>) -> Result<Option<&Path>, Failure> {
+    if let Some(dir) = out {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating {}", dir.display()))
+            .map_err(Failure::Failed)?;
+    }
+    Ok(out.as_deref())
+}
+
+/// One JSON object per line on stdout.
+pub fn print_json_lines<R: Serialize>(rows: &[R]) -> Result<(), Failure> {
+    let mut stdout = std::io::stdout().lock();
+    for row in rows {
+        let line = serde_json::to_string(row).map_err(|e| Failure::Failed(e.into()))?;
+        writeln!(stdout, "{line}").map_err(|e| Failure::Failed(e.into()))?;
+    }
+    Ok(())
+}
+
+/// Writes `rows` as CSV to `path`.
+pub fn write_csv<R: Serialize>(
+    path: &Path,
+    rows: impl IntoIterator<Item = R>,
+) -> Result<(), Failure> {
+    let mut writer = csv::Writer::from_path(path)
+        .with_context(|| format!("creating {}", path.display()))
+        .map_err(Failure::Failed)?;
+    for row in rows {
+        writer
+            .serialize(row)
+            .with_context(|| format!("writing {}", path.display()))
+            .map_err(Failure::Failed)?;
+    }
+    writer.flush().map_err(|e| Failure::Failed(e.into()))?;
+    Ok(())
+}
+
+/// Mean and standard deviation over seeds.
+pub fn mean_std(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let v: Vec<f64> = values.collect();
+    let n = v.len().max(1) as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// One row of a learning curve, for CSV.
+#[derive(Serialize)]
+pub struct CurveRow<'a> {
+    pub algo: &'a str,
+    pub parameter: f64,
+    pub seed: u64,
+    pub iteration: u64,
+    pub objective: f64,
+    pub mean_return: f64,
+    pub variance_return: f64,
+    pub kl: f64,
+}
+
+pub fn curve_rows<'a>(
+    outcomes: &'a [RunOutcome],
+    parameter: impl Fn(&RunSpec) -> f64 + 'a,
+) -> impl Iterator<Item = CurveRow<'a>> + 'a {
+    outcomes.iter().flat_map(move |o| {
+        let p = parameter(&o.spec);
+        o.curve.iter().map(move |it| CurveRow {
+            algo: o.spec.algorithm.name(),
+            parameter: p,
+            seed: o.spec.seed,
+            iteration: it.index,
+            objective: it.objective,
+            mean_return: it.mean_return,
+            variance_return: it.variance_return,
+            kl: it.update.kl,
+        })
+    })
+}

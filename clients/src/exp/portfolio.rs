@@ -1,0 +1,491 @@
+//! `rally exp portfolio` (thesis ch. 4.1): learn a softmax allocation over 30 Gaussian
+//! assets with PG, NPG or PPO on the exponential utility over γ, or with REPS on the
+//! mean return over ε (every mean 4, from an equal allocation), and compare each final
+//! policy with the analytic optimum.
+
+use std::path::PathBuf;
+
+use nalgebra::DVector;
+use rally_core::policy::GaussianPolicy;
+use rally_core::policy_search::{Algorithm, Surrogate};
+use rally_core::risk::{Objective, log_mean_exp};
+use rally_core::tasks::{Portfolio, softmax};
+use rand::SeedableRng;
+use rand::rngs::SmallRng;
+use serde::Serialize;
+
+use super::learning::{self, RunOutcome, RunSpec};
+use crate::failure::Failure;
+use crate::plot::{self, Chart, Scale, Series};
+use crate::progress;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Algo {
+    Pg,
+    Npg,
+    Ppo,
+    Reps,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    #[arg(long, value_enum, default_value_t = Algo::Pg)]
+    algo: Algo,
+    /// Risk factors of the exponential utility (PG, NPG, PPO).
+    #[arg(long, value_delimiter = ',', default_values_t = [0.1, 1.0, 5.0, 10.0], allow_negative_numbers = true)]
+    gammas: Vec<f64>,
+    /// KL bounds (REPS).
+    #[arg(long, value_delimiter = ',', default_values_t = [0.3, 0.1, 0.01, 0.001])]
+    epsilons: Vec<f64>,
+    #[arg(long, default_value_t = 10)]
+    seeds: u64,
+    /// Iterations per run [default: pg 2000, npg 300, ppo 300, reps 800].
+    #[arg(long)]
+    iterations: Option<usize>,
+    /// Adam's step for PG and PPO [default: 0.01].
+    #[arg(long)]
+    learning_rate: Option<f64>,
+    /// Exploration floor on every σ of the policy.
+    #[arg(long, default_value_t = 0.0)]
+    min_sigma: f64,
+    /// Episodes per iteration.
+    #[arg(long, default_value_t = 1000)]
+    samples: usize,
+    /// Write CSV and PNG figures here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// One JSON object per run on stdout.
+    #[arg(long)]
+    json: bool,
+    #[arg(long)]
+    quiet: bool,
+}
+
+impl Algo {
+    fn algorithm(self, epsilon: f64, learning_rate: Option<f64>) -> Algorithm {
+        match self {
+            Algo::Pg => Algorithm::Pg {
+                learning_rate: learning_rate.unwrap_or(0.01),
+            },
+            Algo::Npg => Algorithm::Npg {
+                kl_bound: 0.05,
+                damping: 1e-4,
+            },
+            Algo::Ppo => Algorithm::Ppo {
+                surrogate: Surrogate::Clipped { epsilon: 0.2 },
+                epochs: 10,
+                learning_rate: learning_rate.unwrap_or(0.01),
+            },
+            Algo::Reps => Algorithm::Reps {
+                epsilon,
+                min_sigma: 0.05,
+                ridge: 0.0,
+            },
+        }
+    }
+
+    fn iterations(self) -> usize {
+        match self {
+            Algo::Pg => 2000,
+            Algo::Npg | Algo::Ppo => 300,
+            Algo::Reps => 800,
+        }
+    }
+}
+
+/// One run's result, a JSON line.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunResult {
+    pub algo: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gamma: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub epsilon: Option<f64>,
+    pub seed: u64,
+    /// E[R] and Var[R] of the learnt allocation softmax(μ).
+    #[serde(rename = "mean_R")]
+    pub mean_r: f64,
+    #[serde(rename = "var_R")]
+    pub var_r: f64,
+    /// Its objective: the exponential utility (the mean for REPS).
+    #[serde(rename = "J_risk")]
+    pub j_risk: f64,
+    /// The objective of the stochastic final policy, its exploration included.
+    #[serde(rename = "J_policy")]
+    pub j_policy: f64,
+    /// The analytic optimum of that objective over allocations.
+    #[serde(rename = "J_optimum")]
+    pub j_optimum: f64,
+    /// The final exploration, mean σ over θ's components.
+    pub sigma: f64,
+    /// The learnt allocation softmax(μ).
+    pub allocation: Vec<f64>,
+}
+
+pub fn run(args: &Args) -> Result<(), Failure> {
+    let reps = args.algo == Algo::Reps;
+    let portfolio = if reps {
+        Portfolio::equal_means()
+    } else {
+        Portfolio::thesis()
+    };
+    let parameters = if reps { &args.epsilons } else { &args.gammas };
+    if let Some(bad) = parameters
+        .iter()
+        .find(|p| !p.is_finite() || (reps && **p <= 0.0))
+    {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "{} must be finite{}: got {bad}",
+            if reps { "--epsilons" } else { "--gammas" },
+            if reps { " and > 0" } else { "" }
+        )));
+    }
+    if args.samples < 2 {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "--samples must be at least 2"
+        )));
+    }
+    let out = learning::out_dir(&args.out)?;
+    let iterations = args.iterations.unwrap_or(args.algo.iterations());
+    let specs = run_specs(args, parameters, iterations);
+    let bar = progress::bar((specs.len() * iterations) as u64, args.quiet, "portfolio");
+    let start = std::time::Instant::now();
+    let floor = args.min_sigma;
+    let outcomes = learning::run_all(
+        &portfolio,
+        &specs,
+        |_| initial_policy(&portfolio).with_min_sigma(floor),
+        &bar,
+    )?;
+    bar.finish_and_clear();
+    let elapsed = start.elapsed();
+    let results: Vec<RunResult> = outcomes
+        .iter()
+        .map(|o| evaluate(&portfolio, o, reps, args.algo))
+        .collect();
+    if args.json {
+        learning::print_json_lines(&results)?;
+    } else {
+        print_summary(&results, parameters, reps, elapsed);
+    }
+    if let Some(dir) = out {
+        write_outputs(dir, &outcomes, &results, parameters, reps, &portfolio)?;
+    }
+    Ok(())
+}
+
+fn run_specs(args: &Args, parameters: &[f64], iterations: usize) -> Vec<RunSpec> {
+    let reps = args.algo == Algo::Reps;
+    parameters
+        .iter()
+        .flat_map(|&p| {
+            (0..args.seeds).map(move |seed| RunSpec {
+                algorithm: args.algo.algorithm(p, args.learning_rate),
+                objective: if reps {
+                    Objective::Neutral
+                } else {
+                    Objective::Exponential { gamma: p }
+                },
+                seed,
+                iterations,
+                episodes: args.samples,
+            })
+        })
+        .collect()
+}
+
+/// θ ~ N(0, I): the equal allocation on average, with room to explore.
+pub fn initial_policy(portfolio: &Portfolio) -> GaussianPolicy {
+    let n = portfolio.assets();
+    GaussianPolicy::episodic(&DVector::zeros(n), &DVector::from_element(n, 1.0))
+}
+
+/// The learnt allocation x = softmax(μ) of the final policy, judged exactly: R is
+/// Gaussian given x, so E[R], Var[R] and the exponential utility are closed forms. Also
+/// the stochastic policy's own utility (exploration included), from 20 000 allocations
+/// it samples: E[exp(−γR)] = E_θ[exp(−γm(θ) + γ²v(θ)/2)].
+pub fn evaluate(portfolio: &Portfolio, outcome: &RunOutcome, reps: bool, algo: Algo) -> RunResult {
+    let policy = &outcome.policy;
+    let gamma = outcome.spec.objective.gamma();
+    let mean_theta: Vec<f64> = policy.weights().row(0).iter().copied().collect();
+    let allocation = softmax(&mean_theta);
+    let (mean_r, var_r) = portfolio.moments(&allocation);
+    let mut rng = SmallRng::seed_from_u64(0xE7A1 ^ outcome.spec.seed);
+    let mut theta = vec![0.0; portfolio.assets()];
+    let exponents: Vec<f64> = (0..20_000)
+        .map(|_| {
+            policy.sample(&[1.0], &mut rng, &mut theta);
+            let (m, v) = portfolio.moments(&softmax(&theta));
+            if reps || gamma == 0.0 {
+                m
+            } else {
+                -gamma * m + 0.5 * gamma * gamma * v
+            }
+        })
+        .collect();
+    let (j_risk, j_policy, j_optimum) = if reps || gamma == 0.0 {
+        let policy_mean = exponents.iter().sum::<f64>() / exponents.len() as f64;
+        (mean_r, policy_mean, portfolio.means.max())
+    } else {
+        let optimum = portfolio.optimal_allocation(gamma);
+        (
+            portfolio.utility(&allocation, gamma),
+            -log_mean_exp(exponents.iter().copied()) / gamma,
+            portfolio.utility(&optimum, gamma),
+        )
+    };
+    RunResult {
+        algo: match algo {
+            Algo::Pg => "pg",
+            Algo::Npg => "npg",
+            Algo::Ppo => "ppo",
+            Algo::Reps => "reps",
+        },
+        gamma: (!reps).then_some(gamma),
+        epsilon: match outcome.spec.algorithm {
+            Algorithm::Reps { epsilon, .. } => Some(epsilon),
+            _ => None,
+        },
+        seed: outcome.spec.seed,
+        mean_r,
+        var_r,
+        j_risk,
+        j_policy,
+        j_optimum,
+        sigma: policy.sigma().mean(),
+        allocation: allocation.iter().copied().collect(),
+    }
+}
+
+fn parameter_of(result: &RunResult) -> f64 {
+    result.gamma.or(result.epsilon).unwrap_or(0.0)
+}
+
+fn print_summary(
+    results: &[RunResult],
+    parameters: &[f64],
+    reps: bool,
+    elapsed: std::time::Duration,
+) {
+    let name = if reps { "ε" } else { "γ" };
+    println!(
+        "{:>8} {:>14} {:>14} {:>14} {:>10} {:>10}",
+        name, "E[R]", "Var[R]", "J_risk", "optimum", "gap %"
+    );
+    for &p in parameters {
+        let runs: Vec<&RunResult> = results.iter().filter(|r| parameter_of(r) == p).collect();
+        let (mean, mean_sd) = learning::mean_std(runs.iter().map(|r| r.mean_r));
+        let (var, var_sd) = learning::mean_std(runs.iter().map(|r| r.var_r));
+        let (j, j_sd) = learning::mean_std(runs.iter().map(|r| r.j_risk));
+        let optimum = runs.first().map_or(f64::NAN, |r| r.j_optimum);
+        let worst_gap = runs
+            .iter()
+            .map(|r| 100.0 * (r.j_optimum - r.j_risk) / r.j_optimum.abs())
+            .fold(f64::NEG_INFINITY, f64::max);
+        println!(
+            "{p:>8} {mean:>8.4}±{mean_sd:<5.3} {var:>8.4}±{var_sd:<5.3} {j:>8.4}±{j_sd:<5.3} {optimum:>10.4} {:>10}",
+            if reps {
+                "-".to_owned()
+            } else {
+                format!("{worst_gap:.3}")
+            }
+        );
+    }
+    println!(
+        "{} runs in {:.1} s{}",
+        results.len(),
+        elapsed.as_secs_f64(),
+        if reps {
+            ""
+        } else {
+            "; gap: the worst seed's distance below the optimum"
+        }
+    );
+}
+
+#[derive(Serialize)]
+struct RunRow<'a> {
+    algo: &'a str,
+    parameter: f64,
+    seed: u64,
+    mean_r: f64,
+    var_r: f64,
+    j_risk: f64,
+    j_optimum: f64,
+    allocation: String,
+}
+
+fn write_outputs(
+    dir: &std::path::Path,
+    outcomes: &[RunOutcome],
+    results: &[RunResult],
+    parameters: &[f64],
+    reps: bool,
+    portfolio: &Portfolio,
+) -> Result<(), Failure> {
+    let algo = results.first().map_or("pg", |r| r.algo);
+    let prefix = format!("portfolio_{algo}");
+    learning::write_csv(
+        &dir.join(format!("{prefix}_runs.csv")),
+        results.iter().map(|r| RunRow {
+            algo: r.algo,
+            parameter: parameter_of(r),
+            seed: r.seed,
+            mean_r: r.mean_r,
+            var_r: r.var_r,
+            j_risk: r.j_risk,
+            j_optimum: r.j_optimum,
+            allocation: r
+                .allocation
+                .iter()
+                .map(|x| format!("{x:.6}"))
+                .collect::<Vec<_>>()
+                .join(" "),
+        }),
+    )?;
+    learning::write_csv(
+        &dir.join(format!("{prefix}_convergence.csv")),
+        learning::curve_rows(outcomes, |s| match s.algorithm {
+            Algorithm::Reps { epsilon, .. } => epsilon,
+            _ => s.objective.gamma(),
+        }),
+    )?;
+    let name = if reps { "ε" } else { "γ" };
+    let by_parameter = |p: f64| results.iter().filter(move |r| parameter_of(r) == p);
+    // Return distributions: the mixture over seeds of each run's N(E[R], Var[R]).
+    let distributions: Vec<Series> = parameters
+        .iter()
+        .map(|&p| {
+            let runs: Vec<&RunResult> = by_parameter(p).collect();
+            let lo = runs
+                .iter()
+                .map(|r| r.mean_r - 4.0 * r.var_r.sqrt())
+                .fold(f64::INFINITY, f64::min);
+            let hi = runs
+                .iter()
+                .map(|r| r.mean_r + 4.0 * r.var_r.sqrt())
+                .fold(f64::NEG_INFINITY, f64::max);
+            let points = (0..=300)
+                .map(|k| {
+                    let x = lo + (hi - lo) * k as f64 / 300.0;
+                    let density = runs
+                        .iter()
+                        .map(|r| {
+                            let s = r.var_r.sqrt().max(1e-9);
+                            (-(x - r.mean_r).powi(2) / (2.0 * s * s)).exp()
+                                / (s * (std::f64::consts::TAU).sqrt())
+                        })
+                        .sum::<f64>()
+                        / runs.len() as f64;
+                    (x, density)
+                })
+                .collect();
+            Series {
+                name: format!("{name} = {p}"),
+                points,
+            }
+        })
+        .collect();
+    let figure = |file: &str| dir.join(format!("{prefix}_{file}.png"));
+    let failed = |e: anyhow::Error| Failure::Failed(e);
+    plot::lines(
+        &figure("returns"),
+        &Chart {
+            title: &format!("Portfolio ({algo}): distribution of R of the final policy"),
+            x_label: "R",
+            y_label: "density",
+            x_scale: Scale::Linear,
+        },
+        &distributions,
+    )
+    .map_err(failed)?;
+    let moments = |f: fn(&RunResult) -> f64| {
+        parameters
+            .iter()
+            .map(|&p| (p, learning::mean_std(by_parameter(p).map(f)).0))
+            .collect::<Vec<_>>()
+    };
+    plot::lines(
+        &figure("mean_variance"),
+        &Chart {
+            title: &format!("Portfolio ({algo}): E[R] and Var[R] against {name}"),
+            x_label: name,
+            y_label: "",
+            x_scale: Scale::SymLog,
+        },
+        &[
+            Series {
+                name: "E[R]".into(),
+                points: moments(|r| r.mean_r),
+            },
+            Series {
+                name: "Var[R]".into(),
+                points: moments(|r| r.var_r),
+            },
+        ],
+    )
+    .map_err(failed)?;
+    let allocations: Vec<Series> = parameters
+        .iter()
+        .map(|&p| {
+            let runs: Vec<&RunResult> = by_parameter(p).collect();
+            let points = (0..portfolio.assets())
+                .map(|i| {
+                    let x = runs.iter().map(|r| r.allocation[i]).sum::<f64>() / runs.len() as f64;
+                    ((i + 1) as f64, x)
+                })
+                .collect();
+            Series {
+                name: format!("{name} = {p}"),
+                points,
+            }
+        })
+        .collect();
+    plot::lines(
+        &figure("allocation"),
+        &Chart {
+            title: &format!("Portfolio ({algo}): allocation (asset 1 riskiest)"),
+            x_label: "asset",
+            y_label: "share of capital",
+            x_scale: Scale::Linear,
+        },
+        &allocations,
+    )
+    .map_err(failed)?;
+    let convergence: Vec<Series> = parameters
+        .iter()
+        .map(|&p| {
+            let runs: Vec<&RunOutcome> = outcomes
+                .iter()
+                .filter(|o| match o.spec.algorithm {
+                    Algorithm::Reps { epsilon, .. } => epsilon == p,
+                    _ => o.spec.objective.gamma() == p,
+                })
+                .collect();
+            let len = runs.iter().map(|o| o.curve.len()).min().unwrap_or(0);
+            let points = (0..len)
+                .map(|k| {
+                    let j =
+                        runs.iter().map(|o| o.curve[k].objective).sum::<f64>() / runs.len() as f64;
+                    (k as f64, j)
+                })
+                .collect();
+            Series {
+                name: format!("{name} = {p}"),
+                points,
+            }
+        })
+        .collect();
+    plot::lines(
+        &figure("convergence"),
+        &Chart {
+            title: &format!("Portfolio ({algo}): objective on each batch, mean over seeds"),
+            x_label: "iteration",
+            y_label: if reps { "E[R]" } else { "J_risk" },
+            x_scale: Scale::Linear,
+        },
+        &convergence,
+    )
+    .map_err(failed)?;
+    Ok(())
+}

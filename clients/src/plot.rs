@@ -1,0 +1,145 @@
+//! PNG figures with plotters and an embedded font (Ubuntu Light, from egui's font
+//! crate), so a headless machine without fonts draws them the same.
+
+use std::path::Path;
+use std::sync::Once;
+
+use anyhow::{Context, anyhow};
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+const FONT: &str = "sans-serif";
+const SIZE: (u32, u32) = (900, 600);
+
+fn register_font() -> anyhow::Result<()> {
+    static REGISTER: Once = Once::new();
+    let mut result = Ok(());
+    REGISTER.call_once(|| {
+        result = plotters::style::register_font(
+            FONT,
+            FontStyle::Normal,
+            epaint_default_fonts::UBUNTU_LIGHT,
+        )
+        .map_err(|_| anyhow!("the embedded font does not load"));
+    });
+    result
+}
+
+/// One line (with markers) of a chart.
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// How an axis is scaled.
+#[derive(Clone, Copy, PartialEq)]
+pub enum Scale {
+    Linear,
+    /// Symmetric log: sign(x)·log10(1 + |x|/0.001), so ±γ over decades share one axis.
+    SymLog,
+}
+
+impl Scale {
+    fn map(self, x: f64) -> f64 {
+        match self {
+            Scale::Linear => x,
+            Scale::SymLog => x.signum() * (1.0 + x.abs() / 1e-3).log10(),
+        }
+    }
+}
+
+pub struct Chart<'a> {
+    pub title: &'a str,
+    pub x_label: &'a str,
+    pub y_label: &'a str,
+    pub x_scale: Scale,
+}
+
+/// A line chart of `series` into the PNG `path`.
+pub fn lines(path: &Path, chart: &Chart, series: &[Series]) -> anyhow::Result<()> {
+    register_font()?;
+    let mapped: Vec<Vec<(f64, f64)>> = series
+        .iter()
+        .map(|s| {
+            s.points
+                .iter()
+                .map(|&(x, y)| (chart.x_scale.map(x), y))
+                .filter(|(x, y)| x.is_finite() && y.is_finite())
+                .collect()
+        })
+        .collect();
+    let (x_range, y_range) = bounds(mapped.iter().flatten().copied());
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut plot = ChartBuilder::on(&root)
+        .caption(chart.title, (FONT, 24))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x_range, y_range)?;
+    let x_scale = chart.x_scale;
+    let format_x = move |x: &f64| match x_scale {
+        Scale::Linear => format!("{x:.3}"),
+        Scale::SymLog => {
+            let v = x.signum() * (10f64.powf(x.abs()) - 1.0) * 1e-3;
+            format!("{v:.2}")
+        }
+    };
+    plot.configure_mesh()
+        .x_desc(chart.x_label)
+        .y_desc(chart.y_label)
+        .label_style((FONT, 15))
+        .x_label_formatter(&format_x)
+        .draw()?;
+    for (k, (s, points)) in series.iter().zip(&mapped).enumerate() {
+        let color = Palette99::pick(k).to_rgba();
+        plot.draw_series(LineSeries::new(
+            points.iter().copied(),
+            color.stroke_width(2),
+        ))?
+        .label(s.name.clone())
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2)));
+        if points.len() <= 40 {
+            plot.draw_series(points.iter().map(|&p| Circle::new(p, 3, color.filled())))?;
+        }
+    }
+    if series.len() > 1 {
+        plot.configure_series_labels()
+            .label_font((FONT, 15))
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+    }
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+fn bounds(
+    points: impl Iterator<Item = (f64, f64)>,
+) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (x, y) in points {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    let pad = |lo: f64, hi: f64| {
+        if !(lo.is_finite() && hi.is_finite()) {
+            return 0.0..1.0;
+        }
+        let margin = if hi > lo {
+            0.05 * (hi - lo)
+        } else {
+            0.5 * lo.abs().max(1.0)
+        };
+        (lo - margin)..(hi + margin)
+    };
+    (pad(x0, x1), pad(y0, y1))
+}
