@@ -226,3 +226,47 @@ fn portfolio_npg_trades_return_for_variance_as_gamma_grows() {
         assert!(pair[1].1 < pair[0].1, "Var[R] must fall: {moments:?}");
     }
 }
+
+/// Thesis ch. 4.2.2 (Fig. 4.8): on the toy throw, risk aversion lowers the launch speed
+/// and with it the landing variance of eq. 4.12; risk seeking raises them.
+#[test]
+fn toy_throw_speed_and_landing_variance_follow_gamma() {
+    use rally_core::tasks::ToyThrow;
+    let toy = ToyThrow::thesis();
+    let speed = |gamma: f64| {
+        let mut v0 = 0.0;
+        for seed in 0..3 {
+            let mut trainer = Trainer::new(
+                &toy,
+                GaussianPolicy::episodic(
+                    &DVector::from_row_slice(&[3.0, 3.0]),
+                    &DVector::from_element(2, 1.0),
+                ),
+                Objective::Exponential { gamma },
+                Algorithm::Npg {
+                    kl_bound: 0.02,
+                    damping: 1e-4,
+                }
+                .build(),
+                1000,
+                seed,
+            );
+            for _ in 0..300 {
+                trainer.step().expect("an update");
+            }
+            let mean = trainer.policy.weights().row(0).clone_owned();
+            v0 += mean.norm() / 3.0;
+            let variance = toy.landing_variance([mean[0], mean[1]]);
+            assert!(variance.is_finite());
+        }
+        v0
+    };
+    let speeds: Vec<f64> = [-100.0, -0.01, 5.0, 100.0].map(speed).to_vec();
+    assert!(
+        speeds.windows(2).all(|w| w[1] < w[0]),
+        "v0 must fall from seeking to averse: {speeds:?}"
+    );
+    // Var[x₁] (eq. 4.12) grows with the launch speed along the target's curve.
+    let at = |v: f64| toy.landing_variance([v / 2f64.sqrt(), v / 2f64.sqrt()]);
+    assert!(at(speeds[3]) < at(speeds[2]) && at(speeds[1]) < at(speeds[0]));
+}

@@ -3,6 +3,7 @@
 pub mod learning;
 pub mod portfolio;
 pub mod prediction;
+pub mod toy;
 
 use crate::failure::Failure;
 
@@ -13,11 +14,14 @@ pub enum Command {
     Prediction(prediction::Args),
     /// Portfolio management (thesis ch. 4.1): risk-sensitive PG/NPG/PPO over γ, REPS over ε.
     Portfolio(portfolio::Args),
+    /// The badminton toy throw (thesis ch. 4.2.2): risk-sensitive NPG over ±γ.
+    Toy(toy::Args),
 }
 
 pub fn run(command: &Command) -> Result<(), Failure> {
     match command {
         Command::Prediction(args) => prediction::run(args),
         Command::Portfolio(args) => portfolio::run(args),
+        Command::Toy(args) => toy::run(args),
     }
 }

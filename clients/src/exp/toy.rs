@@ -1,0 +1,230 @@
+//! `rally exp toy` (thesis ch. 4.2.1–4.2.2): the 2-D badminton throw with velocity
+//! noise σ_κ = 0.6 m/s and the absolute-error cost, learnt with risk-sensitive NPG over
+//! γ; the figure is Fig. 4.8 (v₀, e, C, Var[C], Var[x₁] against γ).
+
+use std::path::PathBuf;
+
+use nalgebra::DVector;
+use rally_core::policy::GaussianPolicy;
+use rally_core::policy_search::Algorithm;
+use rally_core::risk::Objective;
+use rally_core::tasks::ToyThrow;
+use rand::SeedableRng;
+use rand::rngs::SmallRng;
+use serde::Serialize;
+
+use super::learning::{self, RunOutcome, RunSpec};
+use crate::failure::Failure;
+use crate::plot::{self, Chart, Scale, Series};
+use crate::progress;
+
+const THESIS_GAMMAS: [f64; 14] = [
+    -1000.0, -100.0, -10.0, -5.0, -1.0, -0.1, -0.01, 0.01, 0.1, 1.0, 5.0, 10.0, 100.0, 1000.0,
+];
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Risk factors; negative is risk-seeking.
+    #[arg(long, value_delimiter = ',', default_values_t = THESIS_GAMMAS, allow_negative_numbers = true)]
+    gammas: Vec<f64>,
+    #[arg(long, default_value_t = 10)]
+    seeds: u64,
+    #[arg(long, default_value_t = 300)]
+    iterations: usize,
+    /// Episodes per iteration.
+    #[arg(long, default_value_t = 1000)]
+    samples: usize,
+    /// NPG's KL bound per step.
+    #[arg(long, default_value_t = 0.02)]
+    kl_bound: f64,
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[arg(long)]
+    json: bool,
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// One run's final policy, judged on 20 000 fresh throws.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunResult {
+    pub gamma: f64,
+    pub seed: u64,
+    /// |μ_u|, the mean launch speed, m/s.
+    pub v0: f64,
+    /// E[τ − x₁], m: positive undershoots.
+    pub error: f64,
+    /// E[C] = E|τ − x₁|.
+    pub cost: f64,
+    pub var_cost: f64,
+    /// The system's variance of x₁ at the mean action (eq. 4.12), exploration aside.
+    pub var_x1: f64,
+}
+
+pub fn run(args: &Args) -> Result<(), Failure> {
+    if let Some(bad) = args.gammas.iter().find(|g| !g.is_finite() || **g == 0.0) {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "--gammas must be finite and non-zero: got {bad}"
+        )));
+    }
+    if args.samples < 2 {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "--samples must be at least 2"
+        )));
+    }
+    let out = learning::out_dir(&args.out)?;
+    let toy = ToyThrow::thesis();
+    let specs: Vec<RunSpec> = args
+        .gammas
+        .iter()
+        .flat_map(|&gamma| {
+            (0..args.seeds).map(move |seed| RunSpec {
+                algorithm: Algorithm::Npg {
+                    kl_bound: args.kl_bound,
+                    damping: 1e-4,
+                },
+                objective: Objective::Exponential { gamma },
+                seed,
+                iterations: args.iterations,
+                episodes: args.samples,
+            })
+        })
+        .collect();
+    let bar = progress::bar((specs.len() * args.iterations) as u64, args.quiet, "toy");
+    let outcomes = learning::run_all(&toy, &specs, |_| initial_policy(), &bar)?;
+    bar.finish_and_clear();
+    let results: Vec<RunResult> = outcomes.iter().map(|o| evaluate(&toy, o)).collect();
+    if args.json {
+        learning::print_json_lines(&results)?;
+    } else {
+        println!(
+            "{:>8} {:>8} {:>9} {:>8} {:>8} {:>8}",
+            "γ", "v0", "error", "E[C]", "Var[C]", "Var[x1]"
+        );
+        for (gamma, row) in summary(&args.gammas, &results) {
+            println!(
+                "{gamma:>8} {:>8.3} {:>9.3} {:>8.3} {:>8.3} {:>8.3}",
+                row.v0, row.error, row.cost, row.var_cost, row.var_x1
+            );
+        }
+    }
+    if let Some(dir) = out {
+        write_outputs(dir, &outcomes, &results, &args.gammas)?;
+    }
+    Ok(())
+}
+
+/// u ~ N([3, 3], I): short of the 5 m target, so learning has somewhere to go.
+fn initial_policy() -> GaussianPolicy {
+    GaussianPolicy::episodic(
+        &DVector::from_row_slice(&[3.0, 3.0]),
+        &DVector::from_element(2, 1.0),
+    )
+}
+
+fn evaluate(toy: &ToyThrow, outcome: &RunOutcome) -> RunResult {
+    let policy = &outcome.policy;
+    let mut rng = SmallRng::seed_from_u64(0x70E ^ outcome.spec.seed);
+    let mut u = [0.0; 2];
+    let n = 20_000;
+    let (mut x1s, mut costs) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for _ in 0..n {
+        policy.sample(&[1.0], &mut rng, &mut u);
+        let x1 = landing(toy, &u, &mut rng);
+        x1s.push(x1);
+        costs.push((toy.target - x1).abs());
+    }
+    let (mean_x1, _) = moments(&x1s);
+    let (cost, var_cost) = moments(&costs);
+    let mean = policy.weights().row(0);
+    let var_x1 = toy.landing_variance([mean[0], mean[1]]);
+    RunResult {
+        gamma: outcome.spec.objective.gamma(),
+        seed: outcome.spec.seed,
+        v0: mean.norm(),
+        error: toy.target - mean_x1,
+        cost,
+        var_cost,
+        var_x1,
+    }
+}
+
+fn landing(toy: &ToyThrow, u: &[f64; 2], rng: &mut SmallRng) -> f64 {
+    use rand_distr::{Distribution, StandardNormal};
+    let kx: f64 = StandardNormal.sample(rng);
+    let ky: f64 = StandardNormal.sample(rng);
+    toy.landing(0.0, 0.0, u[0] + toy.noise[0] * kx, u[1] + toy.noise[1] * ky)
+}
+
+fn moments(values: &[f64]) -> (f64, f64) {
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    (
+        mean,
+        values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n,
+    )
+}
+
+/// The mean over seeds of every field, per γ.
+fn summary(gammas: &[f64], results: &[RunResult]) -> Vec<(f64, RunResult)> {
+    gammas
+        .iter()
+        .map(|&gamma| {
+            let runs: Vec<&RunResult> = results.iter().filter(|r| r.gamma == gamma).collect();
+            let mean = |f: fn(&RunResult) -> f64| learning::mean_std(runs.iter().map(|r| f(r))).0;
+            (
+                gamma,
+                RunResult {
+                    gamma,
+                    seed: 0,
+                    v0: mean(|r| r.v0),
+                    error: mean(|r| r.error),
+                    cost: mean(|r| r.cost),
+                    var_cost: mean(|r| r.var_cost),
+                    var_x1: mean(|r| r.var_x1),
+                },
+            )
+        })
+        .collect()
+}
+
+fn write_outputs(
+    dir: &std::path::Path,
+    outcomes: &[RunOutcome],
+    results: &[RunResult],
+    gammas: &[f64],
+) -> Result<(), Failure> {
+    learning::write_csv(&dir.join("toy_runs.csv"), results.iter())?;
+    learning::write_csv(
+        &dir.join("toy_convergence.csv"),
+        learning::curve_rows(outcomes, |s| s.objective.gamma()),
+    )?;
+    let rows = summary(gammas, results);
+    let series = |name: &str, f: fn(&RunResult) -> f64| Series {
+        name: name.to_owned(),
+        points: rows.iter().map(|(g, r)| (*g, f(r))).collect(),
+    };
+    let chart = |title: &'static str| Chart {
+        title,
+        x_label: "γ (symmetric log scale)",
+        y_label: "",
+        x_scale: Scale::SymLog,
+    };
+    plot::lines(
+        &dir.join("toy_velocity_error.png"),
+        &chart("Toy throw (NPG): launch speed v0 and error e against γ"),
+        &[series("v0 m/s", |r| r.v0), series("e m", |r| r.error)],
+    )
+    .map_err(Failure::Failed)?;
+    plot::lines(
+        &dir.join("toy_variance.png"),
+        &chart("Toy throw (NPG): cost and variances against γ"),
+        &[
+            series("E[C]", |r| r.cost),
+            series("Var[C]", |r| r.var_cost),
+            series("Var[x1]", |r| r.var_x1),
+        ],
+    )
+    .map_err(Failure::Failed)?;
+    Ok(())
+}
