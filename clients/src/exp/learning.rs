@@ -14,6 +14,20 @@ use serde::Serialize;
 
 use crate::failure::Failure;
 
+/// Where an experiment's results go.
+#[derive(Debug, clap::Args)]
+pub struct OutputArgs {
+    /// Write CSV and PNG figures into this folder.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// One JSON object per run on stdout instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
 /// One learning run to do.
 #[derive(Clone, Debug)]
 pub struct RunSpec {

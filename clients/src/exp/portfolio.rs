@@ -3,8 +3,6 @@
 //! mean return over ε (every mean 4, from an equal allocation), and compare each final
 //! policy with the analytic optimum.
 
-use std::path::PathBuf;
-
 use nalgebra::DVector;
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Algorithm, Surrogate};
@@ -51,14 +49,8 @@ pub struct Args {
     /// Episodes per iteration.
     #[arg(long, default_value_t = 1000)]
     samples: usize,
-    /// Write CSV and PNG figures here.
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// One JSON object per run on stdout.
-    #[arg(long)]
-    json: bool,
-    #[arg(long)]
-    quiet: bool,
+    #[command(flatten)]
+    output: learning::OutputArgs,
 }
 
 impl Algo {
@@ -145,10 +137,14 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             "--samples must be at least 2"
         )));
     }
-    let out = learning::out_dir(&args.out)?;
+    let out = learning::out_dir(&args.output.out)?;
     let iterations = args.iterations.unwrap_or(args.algo.iterations());
     let specs = run_specs(args, parameters, iterations);
-    let bar = progress::bar((specs.len() * iterations) as u64, args.quiet, "portfolio");
+    let bar = progress::bar(
+        (specs.len() * iterations) as u64,
+        args.output.quiet,
+        "portfolio",
+    );
     let start = std::time::Instant::now();
     let floor = args.min_sigma;
     let outcomes = learning::run_all(
@@ -163,7 +159,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         .iter()
         .map(|o| evaluate(&portfolio, o, reps, args.algo))
         .collect();
-    if args.json {
+    if args.output.json {
         learning::print_json_lines(&results)?;
     } else {
         print_summary(&results, parameters, reps, elapsed);

@@ -2,8 +2,6 @@
 //! noise σ_κ = 0.6 m/s and the absolute-error cost, learnt with risk-sensitive NPG over
 //! γ; the figure is Fig. 4.8 (v₀, e, C, Var[C], Var[x₁] against γ).
 
-use std::path::PathBuf;
-
 use nalgebra::DVector;
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::Algorithm;
@@ -37,12 +35,8 @@ pub struct Args {
     /// NPG's KL bound per step.
     #[arg(long, default_value_t = 0.02)]
     kl_bound: f64,
-    #[arg(long)]
-    out: Option<PathBuf>,
-    #[arg(long)]
-    json: bool,
-    #[arg(long)]
-    quiet: bool,
+    #[command(flatten)]
+    output: learning::OutputArgs,
 }
 
 /// One run's final policy, judged on 20 000 fresh throws.
@@ -72,7 +66,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             "--samples must be at least 2"
         )));
     }
-    let out = learning::out_dir(&args.out)?;
+    let out = learning::out_dir(&args.output.out)?;
     let toy = ToyThrow::thesis();
     let specs: Vec<RunSpec> = args
         .gammas
@@ -90,11 +84,15 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             })
         })
         .collect();
-    let bar = progress::bar((specs.len() * args.iterations) as u64, args.quiet, "toy");
+    let bar = progress::bar(
+        (specs.len() * args.iterations) as u64,
+        args.output.quiet,
+        "toy",
+    );
     let outcomes = learning::run_all(&toy, &specs, |_| initial_policy(), &bar)?;
     bar.finish_and_clear();
     let results: Vec<RunResult> = outcomes.iter().map(|o| evaluate(&toy, o)).collect();
-    if args.json {
+    if args.output.json {
         learning::print_json_lines(&results)?;
     } else {
         println!(

@@ -129,13 +129,7 @@ impl GaussianPolicy {
     /// The mean Mᵀφ into `out`.
     pub fn mean(&self, phi: &[f64], out: &mut [f64]) {
         for (j, value) in out.iter_mut().enumerate() {
-            *value = self
-                .weights
-                .column(j)
-                .iter()
-                .zip(phi)
-                .map(|(m, p)| m * p)
-                .sum();
+            *value = self.mean_at(phi, j);
         }
     }
 
@@ -151,14 +145,7 @@ impl GaussianPolicy {
     pub fn log_density(&self, phi: &[f64], theta: &[f64]) -> f64 {
         (0..self.action_dim())
             .map(|j| {
-                let mean: f64 = self
-                    .weights
-                    .column(j)
-                    .iter()
-                    .zip(phi)
-                    .map(|(m, p)| m * p)
-                    .sum();
-                let z = (theta[j] - mean) / self.log_sigma[j].exp();
+                let z = (theta[j] - self.mean_at(phi, j)) / self.log_sigma[j].exp();
                 -0.5 * z * z - self.log_sigma[j] - HALF_LN_TAU
             })
             .sum()
@@ -171,15 +158,8 @@ impl GaussianPolicy {
         let features = self.feature_count();
         let (m, s) = out.split_at_mut(self.weights.len());
         for j in 0..self.action_dim() {
-            let mean: f64 = self
-                .weights
-                .column(j)
-                .iter()
-                .zip(phi)
-                .map(|(w, p)| w * p)
-                .sum();
             let inv_var = (-2.0 * self.log_sigma[j]).exp();
-            let residual = theta[j] - mean;
+            let residual = theta[j] - self.mean_at(phi, j);
             for (f, value) in m[j * features..(j + 1) * features].iter_mut().enumerate() {
                 *value = phi[f] * residual * inv_var;
             }
