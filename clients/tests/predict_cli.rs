@@ -16,6 +16,21 @@ fn rally(args: &[&str]) -> Output {
         .expect("rally runs")
 }
 
+/// `rally predict --track TRACK --plane-x 0 --horizon 0.3` and `extra`.
+fn predict(track: &str, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "predict",
+        "--track",
+        track,
+        "--plane-x",
+        "0",
+        "--horizon",
+        "0.3",
+    ];
+    args.extend_from_slice(extra);
+    rally(&args)
+}
+
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let path = dir.join(name);
     std::fs::write(&path, text).expect("write");
@@ -72,18 +87,7 @@ fn predicts_the_exact_crossing_of_an_exact_track_causally() {
     let file = write(dir.path(), "track.csv", &csv(&track));
     let file = file.to_str().unwrap();
     for estimator in ["ekf", "batch"] {
-        let out = json(&rally(&[
-            "predict",
-            "--track",
-            file,
-            "--plane-x",
-            "0",
-            "--horizon",
-            "0.3",
-            "--estimator",
-            estimator,
-            "--json",
-        ]));
+        let out = json(&predict(file, &["--estimator", estimator, "--json"]));
         let f = |k: &str| {
             out[k]
                 .as_f64()
@@ -112,18 +116,10 @@ fn predicts_the_exact_crossing_of_an_exact_track_causally() {
         // Causal: cutting the track right after t_pred changes nothing.
         let cut: Vec<_> = track.iter().copied().filter(|o| o.t <= t_pred).collect();
         let cut_file = write(dir.path(), "cut.csv", &csv(&cut));
-        let again = json(&rally(&[
-            "predict",
-            "--track",
+        let again = json(&predict(
             cut_file.to_str().unwrap(),
-            "--plane-x",
-            "0",
-            "--horizon",
-            "0.3",
-            "--estimator",
-            estimator,
-            "--json",
-        ]));
+            &["--estimator", estimator, "--json"],
+        ));
         assert_eq!(again, out, "{estimator} looked past t_pred");
     }
 }
@@ -133,15 +129,7 @@ fn prints_a_readable_line_without_json() {
     let dir = tempfile::tempdir().unwrap();
     let (track, _, _) = exact_throw();
     let file = write(dir.path(), "track.csv", &csv(&track));
-    let out = rally(&[
-        "predict",
-        "--track",
-        file.to_str().unwrap(),
-        "--plane-x",
-        "0",
-        "--horizon",
-        "0.3",
-    ]);
+    let out = predict(file.to_str().unwrap(), &[]);
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("crossing x = 0.000 m at t ="), "{text}");
@@ -149,15 +137,7 @@ fn prints_a_readable_line_without_json() {
 
 fn refused(dir: &Path, text: &str, expected: &[&str]) {
     let file = write(dir, "bad.csv", text);
-    let out = rally(&[
-        "predict",
-        "--track",
-        file.to_str().unwrap(),
-        "--plane-x",
-        "0",
-        "--horizon",
-        "0.3",
-    ]);
+    let out = predict(file.to_str().unwrap(), &[]);
     assert_eq!(out.status.code(), Some(2), "exit code for {text:?}");
     let stderr = String::from_utf8_lossy(&out.stderr);
     for needle in expected {
@@ -188,15 +168,7 @@ fn bad_files_are_refused_with_the_line_and_exit_code_2() {
     refused(d, "t,x,y,z\n0.0,3.0,NaN,1.0\n", &["line 2", "not finite"]);
     refused(d, "t,x,y,z\n", &["no observations"]);
     refused(d, "", &["no observations"]);
-    let out = rally(&[
-        "predict",
-        "--track",
-        "/nonexistent/track.csv",
-        "--plane-x",
-        "0",
-        "--horizon",
-        "0.3",
-    ]);
+    let out = predict("/nonexistent/track.csv", &[]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/track.csv"));
 }
@@ -207,17 +179,10 @@ fn bad_configs_are_refused_with_the_key() {
     let (track, _, _) = exact_throw();
     let file = write(dir.path(), "track.csv", &csv(&track));
     let config = write(dir.path(), "bad.toml", "[gating]\nchi2 = -1.0\n");
-    let out = rally(&[
-        "predict",
-        "--track",
+    let out = predict(
         file.to_str().unwrap(),
-        "--plane-x",
-        "0",
-        "--horizon",
-        "0.3",
-        "--config",
-        config.to_str().unwrap(),
-    ]);
+        &["--config", config.to_str().unwrap()],
+    );
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("gating.chi2"));
     // The shipped config and the thesis preset both work.
@@ -226,18 +191,10 @@ fn bad_configs_are_refused_with_the_key() {
         "preset = \"thesis\"\n",
     ] {
         let config = write(dir.path(), "good.toml", text);
-        let out = rally(&[
-            "predict",
-            "--track",
+        let out = predict(
             file.to_str().unwrap(),
-            "--plane-x",
-            "0",
-            "--horizon",
-            "0.3",
-            "--config",
-            config.to_str().unwrap(),
-            "--json",
-        ]);
+            &["--config", config.to_str().unwrap(), "--json"],
+        );
         json(&out);
     }
 }

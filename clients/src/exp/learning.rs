@@ -124,13 +124,20 @@ pub fn write_csv<R: Serialize>(
     Ok(())
 }
 
+/// Mean and (population) variance.
+pub fn mean_variance(values: &[f64]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    (
+        mean,
+        values.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n,
+    )
+}
+
 /// Mean and standard deviation over seeds.
 pub fn mean_std(values: impl Iterator<Item = f64>) -> (f64, f64) {
-    let v: Vec<f64> = values.collect();
-    let n = v.len().max(1) as f64;
-    let mean = v.iter().sum::<f64>() / n;
-    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
-    (mean, var.sqrt())
+    let (mean, variance) = mean_variance(&values.collect::<Vec<_>>());
+    (mean, variance.sqrt())
 }
 
 /// One row of a learning curve, for CSV.

@@ -157,7 +157,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let elapsed = start.elapsed();
     let results: Vec<RunResult> = outcomes
         .iter()
-        .map(|o| evaluate(&portfolio, o, reps, args.algo))
+        .map(|o| evaluate(&portfolio, o, reps))
         .collect();
     if args.output.json {
         learning::print_json_lines(&results)?;
@@ -200,7 +200,7 @@ pub fn initial_policy(portfolio: &Portfolio) -> GaussianPolicy {
 /// Gaussian given x, so E[R], Var[R] and the exponential utility are closed forms. Also
 /// the stochastic policy's own utility (exploration included), from 20 000 allocations
 /// it samples: E[exp(−γR)] = E_θ[exp(−γm(θ) + γ²v(θ)/2)].
-pub fn evaluate(portfolio: &Portfolio, outcome: &RunOutcome, reps: bool, algo: Algo) -> RunResult {
+pub fn evaluate(portfolio: &Portfolio, outcome: &RunOutcome, reps: bool) -> RunResult {
     let policy = &outcome.policy;
     let gamma = outcome.spec.objective.gamma();
     let mean_theta: Vec<f64> = policy.weights().row(0).iter().copied().collect();
@@ -231,17 +231,9 @@ pub fn evaluate(portfolio: &Portfolio, outcome: &RunOutcome, reps: bool, algo: A
         )
     };
     RunResult {
-        algo: match algo {
-            Algo::Pg => "pg",
-            Algo::Npg => "npg",
-            Algo::Ppo => "ppo",
-            Algo::Reps => "reps",
-        },
+        algo: outcome.spec.algorithm.name(),
         gamma: (!reps).then_some(gamma),
-        epsilon: match outcome.spec.algorithm {
-            Algorithm::Reps { epsilon, .. } => Some(epsilon),
-            _ => None,
-        },
+        epsilon: reps.then(|| swept(&outcome.spec)),
         seed: outcome.spec.seed,
         mean_r,
         var_r,
@@ -250,6 +242,14 @@ pub fn evaluate(portfolio: &Portfolio, outcome: &RunOutcome, reps: bool, algo: A
         j_optimum,
         sigma: policy.sigma().mean(),
         allocation: allocation.iter().copied().collect(),
+    }
+}
+
+/// The swept value of a run: ε for REPS, γ otherwise.
+fn swept(spec: &RunSpec) -> f64 {
+    match spec.algorithm {
+        Algorithm::Reps { epsilon, .. } => epsilon,
+        _ => spec.objective.gamma(),
     }
 }
 
@@ -341,10 +341,7 @@ fn write_outputs(
     )?;
     learning::write_csv(
         &dir.join(format!("{prefix}_convergence.csv")),
-        learning::curve_rows(outcomes, |s| match s.algorithm {
-            Algorithm::Reps { epsilon, .. } => epsilon,
-            _ => s.objective.gamma(),
-        }),
+        learning::curve_rows(outcomes, swept),
     )?;
     let name = if reps { "ε" } else { "γ" };
     let by_parameter = |p: f64| results.iter().filter(move |r| parameter_of(r) == p);
@@ -451,13 +448,7 @@ fn write_outputs(
     let convergence: Vec<Series> = parameters
         .iter()
         .map(|&p| {
-            let runs: Vec<&RunOutcome> = outcomes
-                .iter()
-                .filter(|o| match o.spec.algorithm {
-                    Algorithm::Reps { epsilon, .. } => epsilon == p,
-                    _ => o.spec.objective.gamma() == p,
-                })
-                .collect();
+            let runs: Vec<&RunOutcome> = outcomes.iter().filter(|o| swept(&o.spec) == p).collect();
             let len = runs.iter().map(|o| o.curve.len()).min().unwrap_or(0);
             let points = (0..len)
                 .map(|k| {

@@ -128,12 +128,12 @@ fn evaluate(toy: &ToyThrow, outcome: &RunOutcome) -> RunResult {
     let (mut x1s, mut costs) = (Vec::with_capacity(n), Vec::with_capacity(n));
     for _ in 0..n {
         policy.sample(&[1.0], &mut rng, &mut u);
-        let x1 = landing(toy, &u, &mut rng);
+        let x1 = toy.sample_landing(&[], &u, &mut rng);
         x1s.push(x1);
         costs.push((toy.target - x1).abs());
     }
-    let (mean_x1, _) = moments(&x1s);
-    let (cost, var_cost) = moments(&costs);
+    let (mean_x1, _) = learning::mean_variance(&x1s);
+    let (cost, var_cost) = learning::mean_variance(&costs);
     let mean = policy.weights().row(0);
     let var_x1 = toy.landing_variance([mean[0], mean[1]]);
     RunResult {
@@ -145,22 +145,6 @@ fn evaluate(toy: &ToyThrow, outcome: &RunOutcome) -> RunResult {
         var_cost,
         var_x1,
     }
-}
-
-fn landing(toy: &ToyThrow, u: &[f64; 2], rng: &mut SmallRng) -> f64 {
-    use rand_distr::{Distribution, StandardNormal};
-    let kx: f64 = StandardNormal.sample(rng);
-    let ky: f64 = StandardNormal.sample(rng);
-    toy.landing(0.0, 0.0, u[0] + toy.noise[0] * kx, u[1] + toy.noise[1] * ky)
-}
-
-fn moments(values: &[f64]) -> (f64, f64) {
-    let n = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / n;
-    (
-        mean,
-        values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n,
-    )
 }
 
 /// The mean over seeds of every field, per γ.

@@ -126,6 +126,11 @@ impl GaussianPolicy {
         Ok(())
     }
 
+    /// ω ← ω + δω, refused like [`Self::set_parameters`].
+    pub fn step_parameters(&mut self, delta: &DVector<f64>) -> Result<(), PolicyError> {
+        self.set_parameters((self.parameters() + delta).as_slice())
+    }
+
     /// The mean Mᵀφ into `out`.
     pub fn mean(&self, phi: &[f64], out: &mut [f64]) {
         for (j, value) in out.iter_mut().enumerate() {

@@ -54,7 +54,7 @@ impl PolicyUpdate for PolicyGradient {
         let gradient = objective_gradient(&scores, batch, objective);
         let step = self.adam.step(&gradient);
         let old = policy.clone();
-        policy.set_parameters((policy.parameters() + step).as_slice())?;
+        policy.step_parameters(&step)?;
         Ok(Update::measured(&old, policy, batch))
     }
 }

@@ -45,7 +45,7 @@ impl PolicyUpdate for NaturalPolicyGradient {
         }
         let step = (2.0 * self.kl_bound / curvature).sqrt();
         let old = policy.clone();
-        policy.set_parameters((policy.parameters() + step * direction).as_slice())?;
+        policy.step_parameters(&(step * direction))?;
         Ok(Update::measured(&old, policy, batch))
     }
 }

@@ -97,7 +97,7 @@ impl PolicyUpdate for Ppo {
             }
             gradient /= n as f64;
             let step = self.adam.step(&gradient);
-            policy.set_parameters((policy.parameters() + step).as_slice())?;
+            policy.step_parameters(&step)?;
         }
         let update = Update::measured(&old, policy, batch);
         if let Surrogate::AdaptiveKl { target, .. } = self.surrogate {

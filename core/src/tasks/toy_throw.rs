@@ -69,6 +69,14 @@ impl ToyThrow {
         }
     }
 
+    /// One noisy throw's x₁ for action u = θ in context s (v₀ = u + κ).
+    pub fn sample_landing(&self, context: &[f64], u: &[f64], rng: &mut SmallRng) -> f64 {
+        let (x0, y0) = self.start_of(context);
+        let kx: f64 = StandardNormal.sample(rng);
+        let ky: f64 = StandardNormal.sample(rng);
+        self.landing(x0, y0, u[0] + self.noise[0] * kx, u[1] + self.noise[1] * ky)
+    }
+
     /// Var[x₁] for the action u from the origin (eq. 4.12).
     pub fn landing_variance(&self, u: [f64; 2]) -> f64 {
         let [sx, sy] = self.noise;
@@ -95,12 +103,7 @@ impl Task for ToyThrow {
     }
 
     fn rollout(&self, context: &[f64], theta: &[f64], rng: &mut SmallRng) -> f64 {
-        let (x0, y0) = self.start_of(context);
-        let kx: f64 = StandardNormal.sample(rng);
-        let ky: f64 = StandardNormal.sample(rng);
-        let vx = theta[0] + self.noise[0] * kx;
-        let vy = theta[1] + self.noise[1] * ky;
-        -(self.target - self.landing(x0, y0, vx, vy)).abs()
+        -(self.target - self.sample_landing(context, theta, rng)).abs()
     }
 }
 
