@@ -79,11 +79,8 @@ pub fn lines(path: &Path, chart: &Chart, series: &[Series]) -> anyhow::Result<()
         .build_cartesian_2d(x_range, y_range)?;
     let x_scale = chart.x_scale;
     let format_x = move |x: &f64| match x_scale {
-        Scale::Linear => format!("{x:.3}"),
-        Scale::SymLog => {
-            let v = x.signum() * (10f64.powf(x.abs()) - 1.0) * 1e-3;
-            format!("{v:.2}")
-        }
+        Scale::Linear => tick(*x),
+        Scale::SymLog => tick(x.signum() * (10f64.powf(x.abs()) - 1.0) * 1e-3),
     };
     plot.configure_mesh()
         .x_desc(chart.x_label)
@@ -113,6 +110,106 @@ pub fn lines(path: &Path, chart: &Chart, series: &[Series]) -> anyhow::Result<()
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
+}
+
+/// One arrow of a quiver plot, on a cell of the grid shaded by `value`.
+pub struct Arrow {
+    pub at: (f64, f64),
+    pub direction: (f64, f64),
+    pub value: f64,
+}
+
+/// A quiver plot into the PNG `path`: each arrow on its grid cell (`spacing` wide and
+/// high), the cells shaded by value (viridis, bright = high). Arrows keep their
+/// direction on screen; their lengths are relative, capped at a cell, so where they
+/// shrink to points the field vanishes.
+pub fn quiver(
+    path: &Path,
+    chart: &Chart,
+    spacing: (f64, f64),
+    arrows: &[Arrow],
+) -> anyhow::Result<()> {
+    register_font()?;
+    let (sx, sy) = spacing;
+    let (x_range, y_range) = bounds(arrows.iter().flat_map(|a| {
+        [
+            (a.at.0 - 0.5 * sx, a.at.1 - 0.5 * sy),
+            (a.at.0 + 0.5 * sx, a.at.1 + 0.5 * sy),
+        ]
+    }));
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut plot = ChartBuilder::on(&root)
+        .caption(chart.title, (FONT, 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x_range, y_range)?;
+    plot.configure_mesh()
+        .disable_mesh()
+        .x_desc(chart.x_label)
+        .y_desc(chart.y_label)
+        .label_style((FONT, 15))
+        .x_label_formatter(&|x| tick(*x))
+        .y_label_formatter(&|y| tick(*y))
+        .draw()?;
+    let finite = || arrows.iter().map(|a| a.value).filter(|v| v.is_finite());
+    let lo = finite().fold(f64::INFINITY, f64::min);
+    let hi = finite().fold(f64::NEG_INFINITY, f64::max).max(lo + 1e-12);
+    plot.draw_series(arrows.iter().map(|a| {
+        let color = ViridisRGB::get_color_normalized(a.value.clamp(lo, hi), lo, hi);
+        let (x, y) = a.at;
+        Rectangle::new(
+            [(x - 0.5 * sx, y - 0.5 * sy), (x + 0.5 * sx, y + 0.5 * sy)],
+            color.filled(),
+        )
+    }))?;
+    // Lengths in grid cells, relative to the 75th percentile so one huge arrow does not
+    // flatten the others.
+    let cells = |a: &Arrow| (a.direction.0 / sx).hypot(a.direction.1 / sy);
+    let mut lengths: Vec<f64> = arrows.iter().map(cells).filter(|l| l.is_finite()).collect();
+    lengths.sort_by(f64::total_cmp);
+    let reference = lengths
+        .get(lengths.len() * 3 / 4)
+        .copied()
+        .filter(|l| *l > 0.0)
+        .unwrap_or(1.0);
+    for a in arrows {
+        let length = cells(a);
+        if !(length > 0.0 && length.is_finite()) {
+            continue;
+        }
+        let drawn = 0.8 * (length / reference).min(1.0);
+        let (ux, uy) = (a.direction.0 / sx / length, a.direction.1 / sy / length);
+        let (x, y) = a.at;
+        let tip = (x + drawn * ux * 0.5 * sx, y + drawn * uy * 0.5 * sy);
+        let tail = (x - drawn * ux * 0.5 * sx, y - drawn * uy * 0.5 * sy);
+        let head = 0.3 * drawn;
+        let barb = |turn: f64| {
+            let (c, s) = (turn.cos(), turn.sin());
+            let (bx, by) = (-(ux * c - uy * s), -(ux * s + uy * c));
+            (tip.0 + head * bx * 0.5 * sx, tip.1 + head * by * 0.5 * sy)
+        };
+        let style = WHITE.stroke_width(2);
+        plot.draw_series([
+            PathElement::new([tail, tip], style),
+            PathElement::new([barb(0.5), tip, barb(-0.5)], style),
+        ])?;
+    }
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// A tick label without trailing zeros: 50, 0.25, 1e-3.
+fn tick(x: f64) -> String {
+    let text = format!("{x:.3}");
+    let text = text.trim_end_matches('0').trim_end_matches('.');
+    if text == "-0" {
+        "0".to_owned()
+    } else {
+        text.to_owned()
+    }
 }
 
 fn bounds(

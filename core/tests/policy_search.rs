@@ -149,8 +149,25 @@ fn contextual_policies_learn_the_mapping_from_context() {
             min_sigma: 1e-3,
             ridge: 1e-6,
         },
-        // PPO is left out here: with one global baseline it does not converge on this
-        // task yet (see docs/policy-search.md).
+        Algorithm::Npg {
+            kl_bound: 0.05,
+            damping: 1e-4,
+        },
+        // PPO's ten Adam epochs per batch at 0.01 collapse σ before the mean has found
+        // its way, and the clipped ratios then stop it: 0.003 leaves it time.
+        Algorithm::Ppo {
+            surrogate: Surrogate::Clipped { epsilon: 0.2 },
+            epochs: 10,
+            learning_rate: 0.003,
+        },
+        Algorithm::Ppo {
+            surrogate: Surrogate::AdaptiveKl {
+                target: 0.01,
+                initial_beta: 1.0,
+            },
+            epochs: 10,
+            learning_rate: 0.01,
+        },
     ] {
         let learnt = train(
             &Tracking,

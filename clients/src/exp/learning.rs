@@ -13,6 +13,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::failure::Failure;
+use crate::plot::Series;
 
 /// Where an experiment's results go.
 #[derive(Debug, clap::Args)]
@@ -151,6 +152,7 @@ pub struct CurveRow<'a> {
     pub mean_return: f64,
     pub variance_return: f64,
     pub kl: f64,
+    pub exploration: f64,
 }
 
 pub fn curve_rows<'a>(
@@ -168,6 +170,35 @@ pub fn curve_rows<'a>(
             mean_return: it.mean_return,
             variance_return: it.variance_return,
             kl: it.update.kl,
+            exploration: it.exploration,
         })
     })
+}
+
+/// One series per swept value (`name` = value): `value` of each iteration, averaged
+/// over that value's seeds.
+pub fn mean_curves(
+    outcomes: &[RunOutcome],
+    swept_values: &[f64],
+    swept: impl Fn(&RunSpec) -> f64,
+    value: impl Fn(&Iteration) -> f64,
+    name: &str,
+) -> Vec<Series> {
+    swept_values
+        .iter()
+        .map(|&p| {
+            let runs: Vec<&RunOutcome> = outcomes.iter().filter(|o| swept(&o.spec) == p).collect();
+            let len = runs.iter().map(|o| o.curve.len()).min().unwrap_or(0);
+            let points = (0..len)
+                .map(|k| {
+                    let sum: f64 = runs.iter().map(|o| value(&o.curve[k])).sum();
+                    (k as f64, sum / runs.len() as f64)
+                })
+                .collect();
+            Series {
+                name: format!("{name} = {p}"),
+                points,
+            }
+        })
+        .collect()
 }

@@ -1,9 +1,11 @@
 //! `rally exp`: the experiments, one subcommand each.
 
+pub mod gradient_field;
 pub mod learning;
 pub mod portfolio;
 pub mod prediction;
 pub mod toy;
+pub mod toy_contextual;
 
 use crate::failure::Failure;
 
@@ -16,6 +18,11 @@ pub enum Command {
     Portfolio(portfolio::Args),
     /// The badminton toy throw (thesis ch. 4.2.2): risk-sensitive NPG over ±γ.
     Toy(toy::Args),
+    /// The toy throw from random starts (thesis ch. 4.2.4): risk-sensitive PPO with a
+    /// contextual RFF policy over ±γ.
+    ToyContextual(toy_contextual::Args),
+    /// Where risk-sensitive PG and NPG point (thesis Figs. 3.4 and 4.9), as quiver plots.
+    GradientField(gradient_field::Args),
 }
 
 pub fn run(command: &Command) -> Result<(), Failure> {
@@ -23,5 +30,7 @@ pub fn run(command: &Command) -> Result<(), Failure> {
         Command::Prediction(args) => prediction::run(args),
         Command::Portfolio(args) => portfolio::run(args),
         Command::Toy(args) => toy::run(args),
+        Command::ToyContextual(args) => toy_contextual::run(args),
+        Command::GradientField(args) => gradient_field::run(args),
     }
 }

@@ -445,24 +445,7 @@ fn write_outputs(
         &allocations,
     )
     .map_err(failed)?;
-    let convergence: Vec<Series> = parameters
-        .iter()
-        .map(|&p| {
-            let runs: Vec<&RunOutcome> = outcomes.iter().filter(|o| swept(&o.spec) == p).collect();
-            let len = runs.iter().map(|o| o.curve.len()).min().unwrap_or(0);
-            let points = (0..len)
-                .map(|k| {
-                    let j =
-                        runs.iter().map(|o| o.curve[k].objective).sum::<f64>() / runs.len() as f64;
-                    (k as f64, j)
-                })
-                .collect();
-            Series {
-                name: format!("{name} = {p}"),
-                points,
-            }
-        })
-        .collect();
+    let convergence = learning::mean_curves(outcomes, parameters, swept, |it| it.objective, name);
     plot::lines(
         &figure("convergence"),
         &Chart {

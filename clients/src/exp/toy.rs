@@ -56,16 +56,7 @@ pub struct RunResult {
 }
 
 pub fn run(args: &Args) -> Result<(), Failure> {
-    if let Some(bad) = args.gammas.iter().find(|g| !g.is_finite() || **g == 0.0) {
-        return Err(Failure::BadInput(anyhow::anyhow!(
-            "--gammas must be finite and non-zero: got {bad}"
-        )));
-    }
-    if args.samples < 2 {
-        return Err(Failure::BadInput(anyhow::anyhow!(
-            "--samples must be at least 2"
-        )));
-    }
+    check_sweep(&args.gammas, args.samples)?;
     let out = learning::out_dir(&args.output.out)?;
     let toy = ToyThrow::thesis();
     let specs: Vec<RunSpec> = args
@@ -92,22 +83,53 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let outcomes = learning::run_all(&toy, &specs, |_| initial_policy(), &bar)?;
     bar.finish_and_clear();
     let results: Vec<RunResult> = outcomes.iter().map(|o| evaluate(&toy, o)).collect();
-    if args.output.json {
-        learning::print_json_lines(&results)?;
-    } else {
-        println!(
-            "{:>8} {:>8} {:>9} {:>8} {:>8} {:>8}",
-            "γ", "v0", "error", "E[C]", "Var[C]", "Var[x1]"
-        );
-        for (gamma, row) in summary(&args.gammas, &results) {
-            println!(
-                "{gamma:>8} {:>8.3} {:>9.3} {:>8.3} {:>8.3} {:>8.3}",
-                row.v0, row.error, row.cost, row.var_cost, row.var_x1
-            );
-        }
-    }
+    report(&args.output, &results, &args.gammas)?;
     if let Some(dir) = out {
-        write_outputs(dir, &outcomes, &results, &args.gammas)?;
+        write_outputs(
+            dir,
+            "toy",
+            "Toy throw (NPG)",
+            &outcomes,
+            &results,
+            &args.gammas,
+        )?;
+    }
+    Ok(())
+}
+
+/// Refuses a zero or non-finite γ and batches too small for a variance.
+pub fn check_sweep(gammas: &[f64], samples: usize) -> Result<(), Failure> {
+    if let Some(bad) = gammas.iter().find(|g| !g.is_finite() || **g == 0.0) {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "--gammas must be finite and non-zero: got {bad}"
+        )));
+    }
+    if samples < 2 {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "--samples must be at least 2"
+        )));
+    }
+    Ok(())
+}
+
+/// JSON lines, or a table of the means over seeds.
+pub fn report(
+    output: &learning::OutputArgs,
+    results: &[RunResult],
+    gammas: &[f64],
+) -> Result<(), Failure> {
+    if output.json {
+        return learning::print_json_lines(results);
+    }
+    println!(
+        "{:>8} {:>8} {:>9} {:>8} {:>8} {:>8}",
+        "γ", "v0", "error", "E[C]", "Var[C]", "Var[x1]"
+    );
+    for (gamma, row) in summary(gammas, results) {
+        println!(
+            "{gamma:>8} {:>8.3} {:>9.3} {:>8.3} {:>8.3} {:>8.3}",
+            row.v0, row.error, row.cost, row.var_cost, row.var_x1
+        );
     }
     Ok(())
 }
@@ -148,7 +170,7 @@ fn evaluate(toy: &ToyThrow, outcome: &RunOutcome) -> RunResult {
 }
 
 /// The mean over seeds of every field, per γ.
-fn summary(gammas: &[f64], results: &[RunResult]) -> Vec<(f64, RunResult)> {
+pub fn summary(gammas: &[f64], results: &[RunResult]) -> Vec<(f64, RunResult)> {
     gammas
         .iter()
         .map(|&gamma| {
@@ -170,42 +192,76 @@ fn summary(gammas: &[f64], results: &[RunResult]) -> Vec<(f64, RunResult)> {
         .collect()
 }
 
-fn write_outputs(
+/// `{prefix}_runs.csv`, `{prefix}_convergence.csv` and the figures of Fig. 4.8 / 4.10
+/// (quantities against γ) and A.5 (objective and exploration per iteration).
+pub fn write_outputs(
     dir: &std::path::Path,
+    prefix: &str,
+    title: &str,
     outcomes: &[RunOutcome],
     results: &[RunResult],
     gammas: &[f64],
 ) -> Result<(), Failure> {
-    learning::write_csv(&dir.join("toy_runs.csv"), results.iter())?;
+    let gamma_of = |s: &RunSpec| s.objective.gamma();
+    learning::write_csv(&dir.join(format!("{prefix}_runs.csv")), results.iter())?;
     learning::write_csv(
-        &dir.join("toy_convergence.csv"),
-        learning::curve_rows(outcomes, |s| s.objective.gamma()),
+        &dir.join(format!("{prefix}_convergence.csv")),
+        learning::curve_rows(outcomes, gamma_of),
     )?;
     let rows = summary(gammas, results);
     let series = |name: &str, f: fn(&RunResult) -> f64| Series {
         name: name.to_owned(),
         points: rows.iter().map(|(g, r)| (*g, f(r))).collect(),
     };
-    let chart = |title: &'static str| Chart {
-        title,
-        x_label: "γ (symmetric log scale)",
-        y_label: "",
-        x_scale: Scale::SymLog,
-    };
+    fn against_gamma(title: &str) -> Chart<'_> {
+        Chart {
+            title,
+            x_label: "γ (symmetric log scale)",
+            y_label: "",
+            x_scale: Scale::SymLog,
+        }
+    }
+    fn per_iteration<'a>(title: &'a str, y_label: &'a str) -> Chart<'a> {
+        Chart {
+            title,
+            x_label: "iteration",
+            y_label,
+            x_scale: Scale::Linear,
+        }
+    }
+    let figure = |name: &str| dir.join(format!("{prefix}_{name}.png"));
     plot::lines(
-        &dir.join("toy_velocity_error.png"),
-        &chart("Toy throw (NPG): launch speed v0 and error e against γ"),
+        &figure("velocity_error"),
+        &against_gamma(&format!("{title}: launch speed v0 and error e against γ")),
         &[series("v0 m/s", |r| r.v0), series("e m", |r| r.error)],
     )
     .map_err(Failure::Failed)?;
     plot::lines(
-        &dir.join("toy_variance.png"),
-        &chart("Toy throw (NPG): cost and variances against γ"),
+        &figure("variance"),
+        &against_gamma(&format!("{title}: cost and variances against γ")),
         &[
             series("E[C]", |r| r.cost),
             series("Var[C]", |r| r.var_cost),
             series("Var[x1]", |r| r.var_x1),
         ],
+    )
+    .map_err(Failure::Failed)?;
+    plot::lines(
+        &figure("convergence"),
+        &per_iteration(
+            &format!("{title}: objective on each batch, mean over seeds"),
+            "J = -1/γ log E[exp(-γR)]",
+        ),
+        &learning::mean_curves(outcomes, gammas, gamma_of, |it| it.objective, "γ"),
+    )
+    .map_err(Failure::Failed)?;
+    plot::lines(
+        &figure("exploration"),
+        &per_iteration(
+            &format!("{title}: exploration, mean over seeds"),
+            "mean σ, m/s",
+        ),
+        &learning::mean_curves(outcomes, gammas, gamma_of, |it| it.exploration, "γ"),
     )
     .map_err(Failure::Failed)?;
     Ok(())

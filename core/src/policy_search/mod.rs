@@ -15,7 +15,7 @@ mod trainer;
 pub use adam::Adam;
 pub use algorithm::Algorithm;
 pub use gradient::{PolicyGradient, mean_kl, objective_gradient, score_matrix};
-pub use natural::NaturalPolicyGradient;
+pub use natural::{NaturalPolicyGradient, natural_direction};
 pub use ppo::{Ppo, Surrogate};
 pub use reps::{DualSolution, Reps, solve_dual};
 pub use rollout::{Batch, Task, column};

@@ -2,7 +2,7 @@
 //! inverse sample Fisher matrix, with the step sized so that the quadratic KL model
 //! ½ δωᵀ F δω equals the bound.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 
 use super::gradient::{objective_gradient, score_matrix};
 use super::{Batch, PolicyUpdate, Update, UpdateError};
@@ -27,17 +27,7 @@ impl PolicyUpdate for NaturalPolicyGradient {
     ) -> Result<Update, UpdateError> {
         let scores = score_matrix(policy, batch);
         let gradient = objective_gradient(&scores, batch, objective);
-        let mut fisher: DMatrix<f64> = &scores * scores.transpose() / batch.len() as f64;
-        let damping = self.damping * fisher.diagonal().mean();
-        for k in 0..fisher.nrows() {
-            fisher[(k, k)] += damping.max(f64::MIN_POSITIVE);
-        }
-        let direction = fisher
-            .cholesky()
-            .ok_or(UpdateError::Numerical(
-                "the Fisher matrix is not positive definite",
-            ))?
-            .solve(&gradient);
+        let direction = natural_direction(&scores, &gradient, self.damping)?;
         let curvature = gradient.dot(&direction);
         if !(curvature > 0.0 && curvature.is_finite()) {
             // A zero gradient: nothing to learn from this batch.
@@ -48,4 +38,24 @@ impl PolicyUpdate for NaturalPolicyGradient {
         policy.step_parameters(&(step * direction))?;
         Ok(Update::measured(&old, policy, batch))
     }
+}
+
+/// F⁻¹g with the sample Fisher matrix F = G Gᵀ/N of the score columns G, damped by
+/// `damping` times F's mean diagonal entry.
+pub fn natural_direction(
+    scores: &DMatrix<f64>,
+    gradient: &DVector<f64>,
+    damping: f64,
+) -> Result<DVector<f64>, UpdateError> {
+    let mut fisher: DMatrix<f64> = scores * scores.transpose() / scores.ncols() as f64;
+    let damping = damping * fisher.diagonal().mean();
+    for k in 0..fisher.nrows() {
+        fisher[(k, k)] += damping.max(f64::MIN_POSITIVE);
+    }
+    Ok(fisher
+        .cholesky()
+        .ok_or(UpdateError::Numerical(
+            "the Fisher matrix is not positive definite",
+        ))?
+        .solve(gradient))
 }

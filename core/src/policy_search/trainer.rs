@@ -13,6 +13,8 @@ pub struct Iteration {
     /// The objective J on the batch.
     pub objective: f64,
     pub update: Update,
+    /// The mean exploration σ over θ's components after the update.
+    pub exploration: f64,
 }
 
 /// One learning run of `policy` on `task`. Deterministic in `seed`, on any number of
@@ -86,6 +88,7 @@ impl<'t, T: Task> Trainer<'t, T> {
             variance_return,
             objective,
             update,
+            exploration: self.policy.sigma().mean(),
         };
         self.iteration += 1;
         Ok(iteration)

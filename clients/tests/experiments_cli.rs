@@ -1,0 +1,114 @@
+//! The policy-search experiments as a user runs them: the real binary, its JSON lines,
+//! checked against the thesis's findings and the toy's physics.
+
+use std::process::Command;
+
+use serde_json::Value;
+
+fn json_lines(args: &[&str]) -> Vec<Value> {
+    let output = Command::new(env!("CARGO_BIN_EXE_rally"))
+        .args(args)
+        .output()
+        .expect("rally runs");
+    assert!(
+        output.status.success(),
+        "rally {args:?}: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    String::from_utf8_lossy(&output.stdout)
+        .lines()
+        .map(|line| serde_json::from_str(line).expect("a JSON line"))
+        .collect()
+}
+
+fn number(row: &Value, field: &str) -> f64 {
+    row[field]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{field} in {row}"))
+}
+
+/// Figs. 3.4 and 4.9: risk aversion turns more arrows towards less exploration, and
+/// moves the toy's best launch to a lower speed (Var[x₁] grows with speed, eq. 4.12);
+/// risk seeking does the opposite.
+#[test]
+fn gradient_fields_lean_with_the_risk() {
+    let cells = json_lines(&[
+        "exp",
+        "gradient-field",
+        "--grid",
+        "11",
+        "--samples",
+        "6000",
+        "--json",
+        "--quiet",
+    ]);
+    assert_eq!(cells.len(), 9 * 11 * 11);
+    let panel = |figure: &str, algo: &str, sign: f64| -> Vec<&Value> {
+        cells
+            .iter()
+            .filter(|c| {
+                let gamma = number(c, "gamma");
+                // f64::signum(0) is 1: compare the signs by hand.
+                let side = if gamma > 0.0 {
+                    1.0
+                } else if gamma < 0.0 {
+                    -1.0
+                } else {
+                    0.0
+                };
+                c["figure"] == figure && c["algo"] == algo && side == sign
+            })
+            .collect()
+    };
+    for algo in ["pg", "npg"] {
+        let shrinking = |sign: f64| {
+            let cells = panel("linear", algo, sign);
+            cells.iter().filter(|c| number(c, "dy") < 0.0).count() as f64 / cells.len() as f64
+        };
+        let (averse, neutral, seeking) = (shrinking(1.0), shrinking(0.0), shrinking(-1.0));
+        assert!(
+            averse >= neutral && neutral > seeking,
+            "{algo}: share of arrows shrinking σ {averse} {neutral} {seeking}"
+        );
+    }
+    let best_speed = |sign: f64| {
+        let cells = panel("toy", "npg", sign);
+        let best = cells
+            .iter()
+            .max_by(|a, b| number(a, "objective").total_cmp(&number(b, "objective")))
+            .expect("cells");
+        number(best, "x").hypot(number(best, "y"))
+    };
+    let (averse, neutral, seeking) = (best_speed(1.0), best_speed(0.0), best_speed(-1.0));
+    assert!(
+        averse < neutral && neutral < seeking,
+        "best launch speeds {averse} {neutral} {seeking}"
+    );
+}
+
+/// Contextual PPO learns to reach the 5 m target from random starts: the initial policy
+/// (u = [3, 3] m/s everywhere) lands near 2 m, over 3 m short.
+#[test]
+fn contextual_ppo_learns_to_reach_the_target_from_any_start() {
+    let runs = json_lines(&[
+        "exp",
+        "toy-contextual",
+        "--gammas",
+        "0.01",
+        "--seeds",
+        "1",
+        "--iterations",
+        "150",
+        "--features",
+        "20",
+        "--json",
+        "--quiet",
+    ]);
+    assert_eq!(runs.len(), 1);
+    let (error, cost) = (number(&runs[0], "error"), number(&runs[0], "cost"));
+    // Velocity noise 0.6 m/s alone costs about 0.5 m on average at the target.
+    assert!(
+        error.abs() < 0.25 && cost < 0.9,
+        "error {error}, cost {cost}"
+    );
+}
