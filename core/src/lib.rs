@@ -8,5 +8,6 @@ pub mod estimation;
 pub mod policy;
 pub mod policy_search;
 pub mod risk;
+pub mod robot;
 pub mod tasks;
 pub mod tracking;

@@ -1,0 +1,13 @@
+//! The robot: the arm's kinematic chain from its URDF, forward kinematics, the geometric
+//! Jacobian and inverse kinematics, and the racket on it.
+
+mod hitting;
+mod ik;
+mod kinematics;
+mod model;
+mod racket;
+
+pub use hitting::HittingArea;
+pub use ik::{IkFailed, IkOptions, IkSolution};
+pub use model::{Arm, Frame, Joint, ModelError};
+pub use racket::Racket;

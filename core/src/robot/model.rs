@@ -1,0 +1,166 @@
+//! The arm as a serial chain read from a URDF (urdf-rs): its revolute joints from the
+//! root to a tool link, and the named frames fixed on the way.
+
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+
+/// One revolute joint: its fixed origin in the previous joint's frame (the fixed joints
+/// before it folded in), its axis, and its limits.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Joint {
+    pub name: String,
+    pub origin: Isometry3<f64>,
+    pub axis: Unit<Vector3<f64>>,
+    /// Position range, rad.
+    pub lower: f64,
+    pub upper: f64,
+    /// |q̇| limit, rad/s.
+    pub velocity: f64,
+    /// |τ| limit, N·m.
+    pub effort: f64,
+}
+
+/// A link's frame: fixed `offset` from the frame of joint `after` (None: the root).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    pub name: String,
+    pub after: Option<usize>,
+    pub offset: Isometry3<f64>,
+}
+
+/// The chain from the URDF's root link to a tool link.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Arm {
+    pub root: String,
+    pub joints: Vec<Joint>,
+    /// Every link on the chain, the root and the tool included.
+    pub frames: Vec<Frame>,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ModelError {
+    #[error("the URDF does not parse: {0}")]
+    Parse(String),
+    #[error("the URDF has no link named `{0}`")]
+    NoSuchLink(String),
+    #[error("joint `{joint}` is of type {kind}: only revolute and fixed joints are supported")]
+    UnsupportedJoint { joint: String, kind: String },
+    #[error("joint `{joint}` has a zero axis")]
+    ZeroAxis { joint: String },
+    #[error("joint `{joint}` has limits lower {lower} > upper {upper}")]
+    BadLimits {
+        joint: String,
+        lower: f64,
+        upper: f64,
+    },
+}
+
+impl Arm {
+    /// The chain from the URDF's root to `tool`, parsed from the URDF text.
+    pub fn from_urdf(text: &str, tool: &str) -> Result<Self, ModelError> {
+        let robot =
+            urdf_rs::read_from_string(text).map_err(|e| ModelError::Parse(e.to_string()))?;
+        if !robot.links.iter().any(|l| l.name == tool) {
+            return Err(ModelError::NoSuchLink(tool.to_owned()));
+        }
+        // Walk up from the tool to the root, then replay downwards.
+        let mut path = Vec::new();
+        let mut link = tool.to_owned();
+        while let Some(joint) = robot.joints.iter().find(|j| j.child.link == link) {
+            path.push(joint);
+            link = joint.parent.link.clone();
+        }
+        path.reverse();
+        let mut joints = Vec::new();
+        let mut frames = vec![Frame {
+            name: link.clone(),
+            after: None,
+            offset: Isometry3::identity(),
+        }];
+        let mut pending = Isometry3::identity();
+        for joint in path {
+            let origin = pending * pose(&joint.origin);
+            match joint.joint_type {
+                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                    let [x, y, z] = joint.axis.xyz.0;
+                    let axis = Unit::try_new(Vector3::new(x, y, z), 1e-12).ok_or_else(|| {
+                        ModelError::ZeroAxis {
+                            joint: joint.name.clone(),
+                        }
+                    })?;
+                    let continuous = joint.joint_type == urdf_rs::JointType::Continuous;
+                    let (lower, upper) = if continuous {
+                        (f64::NEG_INFINITY, f64::INFINITY)
+                    } else {
+                        (joint.limit.lower, joint.limit.upper)
+                    };
+                    if lower > upper {
+                        return Err(ModelError::BadLimits {
+                            joint: joint.name.clone(),
+                            lower,
+                            upper,
+                        });
+                    }
+                    joints.push(Joint {
+                        name: joint.name.clone(),
+                        origin,
+                        axis,
+                        lower,
+                        upper,
+                        velocity: joint.limit.velocity,
+                        effort: joint.limit.effort,
+                    });
+                    pending = Isometry3::identity();
+                    frames.push(Frame {
+                        name: joint.child.link.clone(),
+                        after: Some(joints.len() - 1),
+                        offset: Isometry3::identity(),
+                    });
+                }
+                urdf_rs::JointType::Fixed => {
+                    pending = origin;
+                    frames.push(Frame {
+                        name: joint.child.link.clone(),
+                        after: joints.len().checked_sub(1),
+                        offset: pending,
+                    });
+                }
+                ref other => {
+                    return Err(ModelError::UnsupportedJoint {
+                        joint: joint.name.clone(),
+                        kind: format!("{other:?}"),
+                    });
+                }
+            }
+        }
+        Ok(Self {
+            root: link,
+            joints,
+            frames,
+        })
+    }
+
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    pub fn frame(&self, name: &str) -> Option<&Frame> {
+        self.frames.iter().find(|f| f.name == name)
+    }
+
+    /// The joint whose range `q` leaves first, with its index.
+    pub fn out_of_range(&self, q: &[f64]) -> Option<(usize, &Joint)> {
+        self.joints
+            .iter()
+            .enumerate()
+            .find(|(i, j)| !(q[*i] >= j.lower && q[*i] <= j.upper))
+    }
+}
+
+fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
+    let [x, y, z] = p.xyz.0;
+    let [roll, pitch, yaw] = p.rpy.0;
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+    )
+}

@@ -1,0 +1,185 @@
+//! The WAM model of config/wam7.urdf against the DH closed form, finite differences and
+//! the racket's geometry; IK over the whole hitting area.
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rally_core::robot::{Arm, HittingArea, IkOptions, Racket};
+
+use rand::rngs::SmallRng;
+use rand::{RngExt, SeedableRng};
+
+const URDF: &str = include_str!("../../config/wam7.urdf");
+
+fn wam() -> Arm {
+    Arm::from_urdf(URDF, "racket_head").expect("the WAM URDF loads")
+}
+
+/// libbarrett's wam7w.conf: (α/π, a, d) per joint.
+const DH: [(f64, f64, f64); 7] = [
+    (-0.5, 0.0, 0.0),
+    (0.5, 0.0, 0.0),
+    (-0.5, 0.045, 0.55),
+    (0.5, -0.045, 0.0),
+    (-0.5, 0.0, 0.30),
+    (0.5, 0.0, 0.0),
+    (0.0, 0.0, 0.0609),
+];
+
+/// Π Rz(qᵢ) Tz(dᵢ) Tx(aᵢ) Rx(αᵢ): the flange.
+fn dh_flange(q: &[f64]) -> Isometry3<f64> {
+    let mut pose = Isometry3::identity();
+    for (&(alpha, a, d), &angle) in DH.iter().zip(q) {
+        pose = pose
+            * Isometry3::rotation(Vector3::z() * angle)
+            * Isometry3::translation(a, 0.0, d)
+            * Isometry3::rotation(Vector3::x() * alpha * std::f64::consts::PI);
+    }
+    pose
+}
+
+fn random_q(arm: &Arm, rng: &mut SmallRng) -> Vec<f64> {
+    arm.joints
+        .iter()
+        .map(|j| rng.random_range(j.lower..j.upper))
+        .collect()
+}
+
+#[test]
+fn the_urdf_has_the_wams_joints_and_limits() {
+    let arm = wam();
+    assert_eq!(arm.dof(), 7);
+    let ranges = [
+        (-2.6, 2.6),
+        (-2.0, 2.0),
+        (-2.8, 2.8),
+        (-0.9, 3.1),
+        (-4.76, 1.24),
+        (-1.6, 1.6),
+        (-3.0, 3.0),
+    ];
+    let efforts = [25.0, 20.0, 15.0, 15.0, 5.0, 5.0, 5.0];
+    for ((joint, (lo, hi)), effort) in arm.joints.iter().zip(ranges).zip(efforts) {
+        assert_eq!((joint.lower, joint.upper, joint.effort), (lo, hi, effort));
+        assert!(joint.velocity > 0.0);
+    }
+    assert_eq!(
+        arm.out_of_range(&[0.0, 0.0, 0.0, 3.2, 0.0, 0.0, 0.0])
+            .map(|(i, _)| i),
+        Some(3)
+    );
+}
+
+#[test]
+fn forward_kinematics_is_the_dh_product() {
+    let arm = wam();
+    let flange = arm
+        .frame("racket")
+        .expect("the racket link sits on the flange");
+    let mut rng = SmallRng::seed_from_u64(3);
+    for _ in 0..200 {
+        let q = random_q(&arm, &mut rng);
+        let urdf = arm.pose(&q, flange);
+        let dh = dh_flange(&q);
+        assert!((urdf.translation.vector - dh.translation.vector).norm() < 1e-12);
+        assert!(urdf.rotation.angle_to(&dh.rotation) < 1e-12);
+    }
+}
+
+#[test]
+fn the_racket_head_is_054_m_out_with_its_normal_along_the_flanges_x() {
+    let arm = wam();
+    let (flange, head) = (
+        arm.frame("racket").unwrap(),
+        arm.frame("racket_head").unwrap(),
+    );
+    let mut rng = SmallRng::seed_from_u64(4);
+    let q = random_q(&arm, &mut rng);
+    let (f, h) = (arm.pose(&q, flange), arm.pose(&q, head));
+    let expected_centre = f * Point3::new(0.0, 0.0, 0.54);
+    assert!((h.translation.vector - expected_centre.coords).norm() < 1e-12);
+    assert!(
+        (h * Vector3::z() - f * Vector3::x()).norm() < 1e-12,
+        "normal"
+    );
+    assert!(
+        (h * Vector3::x() - f * Vector3::z()).norm() < 1e-12,
+        "handle to tip"
+    );
+    let racket = Racket::from_urdf(URDF, "racket_head").unwrap();
+    assert_eq!(racket.semi_axes, (0.14, 0.11));
+    assert!(racket.covers(&Point3::new(0.13, 0.0, 0.0)));
+    assert!(!racket.covers(&Point3::new(0.10, 0.08, 0.0)));
+}
+
+#[test]
+fn the_jacobian_is_the_derivative_of_forward_kinematics() {
+    let arm = wam();
+    let head = arm.frame("racket_head").unwrap();
+    let mut rng = SmallRng::seed_from_u64(5);
+    for _ in 0..20 {
+        let q = random_q(&arm, &mut rng);
+        let jacobian = arm.jacobian(&q, head);
+        let h = 1e-6;
+        for i in 0..7 {
+            let (mut plus, mut minus) = (q.clone(), q.clone());
+            plus[i] += h;
+            minus[i] -= h;
+            let (p, m) = (arm.pose(&plus, head), arm.pose(&minus, head));
+            let v = (p.translation.vector - m.translation.vector) / (2.0 * h);
+            let w = (p.rotation * m.rotation.inverse()).scaled_axis() / (2.0 * h);
+            assert!(
+                (jacobian.fixed_view::<3, 1>(0, i) - v).norm() < 1e-7,
+                "v, joint {i}"
+            );
+            assert!(
+                (jacobian.fixed_view::<3, 1>(3, i) - w).norm() < 1e-7,
+                "ω, joint {i}"
+            );
+        }
+    }
+}
+
+/// IK reaches a 9 × 5 grid over the whole 1 m × 0.5 m hitting area, racket facing the
+/// ball (its roll about the normal free), to 1 mm and 0.01 rad (the solver's tolerance is far tighter), within limits.
+#[test]
+fn inverse_kinematics_reaches_the_whole_hitting_area() {
+    let arm = wam();
+    let head = arm.frame("racket_head").unwrap();
+    let area = HittingArea::wam();
+    let seed = [0.0, -0.3, 0.0, 1.6, 0.0, 0.0, 0.0];
+    for i in 0..9 {
+        for k in 0..5 {
+            let point = area.point(i as f64 / 8.0, k as f64 / 4.0);
+            let (target, solution) = area
+                .reach(&arm, head, &point, &seed)
+                .unwrap_or_else(|| panic!("{point} is out of reach"));
+            assert!(
+                (target * Vector3::z() - Vector3::x()).norm() < 1e-12,
+                "facing +x"
+            );
+            let reached = arm.pose(solution.q.as_slice(), head);
+            assert!((reached.translation.vector - target.translation.vector).norm() < 1e-3);
+            assert!(reached.rotation.angle_to(&target.rotation) < 0.01);
+            assert!(arm.out_of_range(solution.q.as_slice()).is_none());
+        }
+    }
+}
+
+#[test]
+fn bad_urdfs_are_refused_with_the_reason() {
+    assert!(Arm::from_urdf("<robot", "x").is_err());
+    let err = Arm::from_urdf(URDF, "paddle").unwrap_err();
+    assert!(err.to_string().contains("paddle"));
+}
+
+#[test]
+fn ik_says_how_far_off_an_unreachable_pose_stays() {
+    let arm = wam();
+    let head = arm.frame("racket_head").unwrap();
+    let far = Isometry3::from_parts(Translation3::new(3.0, 0.0, 0.0), UnitQuaternion::identity());
+    let err = arm
+        .inverse_kinematics(head, &far, &[0.0; 7], &IkOptions::default())
+        .unwrap_err();
+    // The arm with its racket reaches about 1.46 m from the shoulder.
+    assert!(err.position_error > 1.4, "{err}");
+    assert!(arm.out_of_range(err.best.as_slice()).is_none());
+}
