@@ -5,6 +5,7 @@
 
 pub mod ball;
 pub mod estimation;
+pub mod movement;
 pub mod policy;
 pub mod policy_search;
 pub mod risk;

@@ -23,11 +23,11 @@ pub struct HittingArea {
 
 impl HittingArea {
     /// 1 m × 0.5 m, 0.6 m in front of the WAM's shoulder (the root of config/wam7.urdf),
-    /// from 0.25 to 0.75 m above it: all of it within reach with the racket facing +x.
+    /// from 0.35 to 0.85 m above it: all of it within reach with the racket facing +x.
     pub fn wam() -> Self {
         Self {
             plane_x: 0.6,
-            centre: (0.0, 0.5),
+            centre: (0.0, 0.6),
             size: (1.0, 0.5),
             shoulder: Point3::origin(),
         }
@@ -64,9 +64,10 @@ impl HittingArea {
 
 impl HittingArea {
     /// A racket pose facing the ball at `point` that the arm reaches, and its joint
-    /// angles: the roll about the normal is free, so the first of [`ROLLS`] that IK
-    /// solves wins, from `near` and then from `near` with the base turned towards the
-    /// point. None if none does.
+    /// angles. The roll about the normal is free: of the [`ROLLS`] IK solves, from
+    /// `near` and from `near` with the base turned towards the point, the solution
+    /// closest to `near` wins, so neighbouring points get neighbouring postures. None if
+    /// none is reached.
     pub fn reach(
         &self,
         arm: &Arm,
@@ -78,13 +79,22 @@ impl HittingArea {
         if let Some(base) = facing.first_mut() {
             *base = (point.y - self.shoulder.y).atan2(point.x - self.shoulder.x);
         }
-        [near, facing.as_slice()].iter().find_map(|seed| {
-            ROLLS.iter().find_map(|&roll| {
-                let pose = self.racket_pose(point, roll);
-                arm.inverse_kinematics(head, &pose, seed, &IkOptions::default())
-                    .ok()
-                    .map(|solution| (pose, solution))
+        let distance = |q: &nalgebra::DVector<f64>| {
+            q.iter()
+                .zip(near)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+        };
+        [near, facing.as_slice()]
+            .iter()
+            .flat_map(|seed| {
+                ROLLS.iter().filter_map(move |&roll| {
+                    let pose = self.racket_pose(point, roll);
+                    arm.inverse_kinematics(head, &pose, seed, &IkOptions::default())
+                        .ok()
+                        .map(|solution| (pose, solution))
+                })
             })
-        })
+            .min_by(|a, b| distance(&a.1.q).total_cmp(&distance(&b.1.q)))
     }
 }

@@ -1,0 +1,16 @@
+//! Movement primitives: ProMPs learnt from demonstrations and conditioned on a hitting
+//! via point, hitting DMPs, and the synthetic demonstrations the WAM learns from.
+
+mod basis;
+mod conditioning;
+mod demonstration;
+mod dmp;
+mod promp;
+mod synthetic;
+
+pub use basis::{BasisValues, GaussianBasis};
+pub use conditioning::ViaPointConditioner;
+pub use demonstration::{Demonstration, DemonstrationError, check_consistent};
+pub use dmp::{HittingDmp, Rollout};
+pub use promp::{FitOptions, JointRange, ProMp, ProMpError, StateDistribution, Trajectory};
+pub use synthetic::{REST, StrokeOptions, SyntheticStroke, Unreachable, synthetic_strokes};

@@ -1,0 +1,305 @@
+//! Probabilistic movement primitives (thesis ch. 2.3.2): a Gaussian over the basis
+//! weights of every joint, learnt from demonstrations, evaluated at any phase, and
+//! time-scaled to any duration.
+
+use nalgebra::{DMatrix, DVector};
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use super::basis::{BasisValues, GaussianBasis};
+use super::demonstration::{Demonstration, DemonstrationError, check_consistent};
+
+/// A joint's name and range, carried by the model so that via points can be checked.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JointRange {
+    pub name: String,
+    pub lower: f64,
+    pub upper: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProMp {
+    pub basis: GaussianBasis,
+    pub joints: Vec<JointRange>,
+    /// μ_w = [w₁; …; w_d], joint-major.
+    pub mean: DVector<f64>,
+    /// Σ_w with the cross-joint blocks.
+    pub covariance: DMatrix<f64>,
+    /// The demonstrations' mean duration, s.
+    pub duration: f64,
+    /// The phase of the hit in the demonstrations, when known.
+    #[serde(default)]
+    pub hit_phase: Option<f64>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FitOptions {
+    pub basis_count: usize,
+    /// λ of the per-demonstration ridge regression, relative to the mean diagonal of ΦᵀΦ.
+    pub ridge: f64,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        Self {
+            basis_count: 20,
+            ridge: 1e-8,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ProMpError {
+    #[error(transparent)]
+    Demonstration(#[from] DemonstrationError),
+    #[error("the demonstrations have {demos} joints but {ranges} joint ranges were given")]
+    JointRanges { demos: usize, ranges: usize },
+    #[error("{file}: {samples} samples cannot fit {bases} bases")]
+    TooShort {
+        file: String,
+        samples: usize,
+        bases: usize,
+    },
+    #[error("the via point puts joint {joint} at {value:.4}, outside its range [{lower}, {upper}]")]
+    OutOfRange {
+        joint: String,
+        value: f64,
+        lower: f64,
+        upper: f64,
+    },
+    #[error("{what} must be finite and positive, got {value}")]
+    NotPositive { what: &'static str, value: f64 },
+    #[error("the via point has {got} values per q and q̇, the model {expected} joints")]
+    WrongLength { got: usize, expected: usize },
+    #[error("{0}")]
+    Numerical(&'static str),
+}
+
+/// The distribution of the joint state at one time (eq. 2.32), Σ_y = 0.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StateDistribution {
+    pub q: DVector<f64>,
+    pub qd: DVector<f64>,
+    /// Covariance of [q; q̇].
+    pub covariance: DMatrix<f64>,
+}
+
+impl ProMp {
+    /// μ_w and Σ_w (eq. 2.33) from per-demonstration ridge regressions on the phase
+    /// z = (t − t₀)/duration, with `joints` the ranges via points must respect.
+    /// Positions only are regressed: the velocities then follow from the bases'
+    /// derivatives exactly, where finite differences of the samples would add noise.
+    pub fn fit(
+        demos: &[Demonstration],
+        joints: Vec<JointRange>,
+        options: &FitOptions,
+    ) -> Result<Self, ProMpError> {
+        let dof = check_consistent(demos)?;
+        if joints.len() != dof {
+            return Err(ProMpError::JointRanges {
+                demos: dof,
+                ranges: joints.len(),
+            });
+        }
+        let basis = GaussianBasis::new(options.basis_count);
+        let n = basis.len();
+        let mut values = BasisValues::new(n);
+        let mut weights = Vec::with_capacity(demos.len());
+        for demo in demos {
+            if demo.times.len() < n {
+                return Err(ProMpError::TooShort {
+                    file: demo.source.clone(),
+                    samples: demo.times.len(),
+                    bases: n,
+                });
+            }
+            let mut phi = DMatrix::zeros(demo.times.len(), n);
+            for (k, z) in demo.phases().enumerate() {
+                basis.evaluate(z, &mut values);
+                for i in 0..n {
+                    phi[(k, i)] = values.phi[i];
+                }
+            }
+            let mut gram = phi.transpose() * &phi;
+            let lambda = options.ridge * gram.trace() / n as f64;
+            for i in 0..n {
+                gram[(i, i)] += lambda;
+            }
+            let rhs = phi.transpose() * demo.positions.transpose(); // n × dof
+            let solution = gram
+                .cholesky()
+                .ok_or(ProMpError::Numerical(
+                    "the regression's normal matrix is singular",
+                ))?
+                .solve(&rhs);
+            // Joint-major stacking: column j of the n × dof solution is w_j.
+            weights.push(DVector::from_column_slice(solution.as_slice()));
+        }
+        let count = weights.len() as f64;
+        let mean = weights
+            .iter()
+            .fold(DVector::zeros(dof * n), |acc, w| acc + w)
+            / count;
+        let mut covariance = DMatrix::zeros(dof * n, dof * n);
+        for w in &weights {
+            let d = w - &mean;
+            covariance.ger(1.0 / count, &d, &d, 1.0);
+        }
+        // Fewer demonstrations than weights leave Σ_w singular: a jitter far below any
+        // demonstrated spread keeps it positive definite for sampling and conditioning.
+        let jitter = 1e-10 * covariance.diagonal().max().max(1e-12);
+        for i in 0..dof * n {
+            covariance[(i, i)] += jitter;
+        }
+        let duration = demos.iter().map(Demonstration::duration).sum::<f64>() / count;
+        Ok(Self {
+            basis,
+            joints,
+            mean,
+            covariance,
+            duration,
+            hit_phase: None,
+        })
+    }
+
+    /// The demonstrations' hit phase, or `default` when it is not known.
+    pub fn hit_phase_or(&self, default: f64) -> f64 {
+        self.hit_phase.unwrap_or(default)
+    }
+
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    pub fn basis_count(&self) -> usize {
+        self.basis.len()
+    }
+
+    /// The mean and covariance of [q; q̇] at phase z of a movement lasting `duration`.
+    pub fn distribution(&self, z: f64, duration: f64) -> StateDistribution {
+        let psi = self.observation_matrix(z, duration);
+        let mean = &psi * &self.mean;
+        let dof = self.dof();
+        StateDistribution {
+            q: mean.rows(0, dof).into_owned(),
+            qd: mean.rows(dof, dof).into_owned(),
+            covariance: &psi * &self.covariance * psi.transpose(),
+        }
+    }
+
+    /// Ψ_z: the 2d × dn map from weights to [q; q̇] at phase z.
+    pub fn observation_matrix(&self, z: f64, duration: f64) -> DMatrix<f64> {
+        let (dof, n) = (self.dof(), self.basis_count());
+        let mut values = BasisValues::new(n);
+        self.basis.evaluate(z, &mut values);
+        let mut psi = DMatrix::zeros(2 * dof, dof * n);
+        for j in 0..dof {
+            for i in 0..n {
+                psi[(j, j * n + i)] = values.phi[i];
+                psi[(dof + j, j * n + i)] = values.dphi[i] / duration;
+            }
+        }
+        psi
+    }
+
+    /// Weights drawn from N(μ_w, Σ_w).
+    pub fn sample_weights(&self, rng: &mut impl Rng) -> Result<DVector<f64>, ProMpError> {
+        let cholesky = self
+            .covariance
+            .clone()
+            .cholesky()
+            .ok_or(ProMpError::Numerical("Σ_w is not positive definite"))?;
+        let z = DVector::from_fn(self.mean.len(), |_, _| StandardNormal.sample(rng));
+        Ok(&self.mean + cholesky.l() * z)
+    }
+
+    /// The trajectory of `weights` played over `duration` seconds.
+    pub fn trajectory(&self, weights: &DVector<f64>, duration: f64) -> Trajectory {
+        Trajectory::new(self.basis.clone(), self.dof(), weights.as_slice(), duration)
+    }
+
+    /// Refuses a via point of the wrong size or outside the joint ranges.
+    pub fn check_via_point(&self, q: &[f64], qd: &[f64]) -> Result<(), ProMpError> {
+        if q.len() != self.dof() || qd.len() != self.dof() {
+            return Err(ProMpError::WrongLength {
+                got: q.len().max(qd.len()),
+                expected: self.dof(),
+            });
+        }
+        for (value, joint) in q.iter().zip(&self.joints) {
+            if !(*value >= joint.lower && *value <= joint.upper) {
+                return Err(ProMpError::OutOfRange {
+                    joint: joint.name.clone(),
+                    value: *value,
+                    lower: joint.lower,
+                    upper: joint.upper,
+                });
+            }
+        }
+        if let Some(v) = qd.iter().find(|v| !v.is_finite()) {
+            return Err(ProMpError::NotPositive {
+                what: "every q̇ (finite)",
+                value: *v,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// One weight vector played over a duration: setpoints at any time, no allocation.
+#[derive(Clone, Debug)]
+pub struct Trajectory {
+    basis: GaussianBasis,
+    dof: usize,
+    weights: Vec<f64>,
+    duration: f64,
+    values: BasisValues,
+}
+
+impl Trajectory {
+    pub fn new(basis: GaussianBasis, dof: usize, weights: &[f64], duration: f64) -> Self {
+        let values = BasisValues::new(basis.len());
+        Self {
+            basis,
+            dof,
+            weights: weights.to_vec(),
+            duration,
+            values,
+        }
+    }
+
+    pub fn duration(&self) -> f64 {
+        self.duration
+    }
+
+    pub fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    /// Replaces the weights (same length) and duration, keeping the buffers.
+    pub fn set(&mut self, weights: &[f64], duration: f64) {
+        self.weights.copy_from_slice(weights);
+        self.duration = duration;
+    }
+
+    /// q, q̇, q̈ at time t ∈ [0, duration] (clamped) into the three slices.
+    pub fn setpoint(&mut self, t: f64, q: &mut [f64], qd: &mut [f64], qdd: &mut [f64]) {
+        let z = (t / self.duration).clamp(0.0, 1.0);
+        self.basis.evaluate(z, &mut self.values);
+        let n = self.basis.len();
+        let (rate, rate2) = (1.0 / self.duration, 1.0 / (self.duration * self.duration));
+        for j in 0..self.dof {
+            let w = &self.weights[j * n..(j + 1) * n];
+            let (mut p, mut v, mut a) = (0.0, 0.0, 0.0);
+            for (i, w) in w.iter().enumerate() {
+                p += self.values.phi[i] * w;
+                v += self.values.dphi[i] * w;
+                a += self.values.ddphi[i] * w;
+            }
+            q[j] = p;
+            qd[j] = v * rate;
+            qdd[j] = a * rate2;
+        }
+    }
+}
