@@ -7,6 +7,7 @@ mod failure;
 mod plot;
 mod predict;
 mod progress;
+mod promp;
 mod track_csv;
 
 use std::process::ExitCode;
@@ -30,6 +31,9 @@ enum Command {
     /// The experiments.
     #[command(subcommand)]
     Exp(exp::Command),
+    /// Movement primitives: demonstrations, fitting, conditioning, figures.
+    #[command(subcommand)]
+    Promp(promp::Command),
 }
 
 fn main() -> ExitCode {
@@ -38,6 +42,7 @@ fn main() -> ExitCode {
         Command::Demo(args) => demo::run(args),
         Command::Predict(args) => predict::run(args),
         Command::Exp(command) => exp::run(command),
+        Command::Promp(command) => promp::run(command),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -112,6 +112,94 @@ pub fn lines(path: &Path, chart: &Chart, series: &[Series]) -> anyhow::Result<()
     Ok(())
 }
 
+/// One panel of [`bands`]: thin grey lines (say, demonstrations) under a mean with a
+/// band around it.
+pub struct BandPanel {
+    pub title: String,
+    pub lines: Vec<Vec<(f64, f64)>>,
+    pub mean: Vec<(f64, f64)>,
+    pub lower: Vec<(f64, f64)>,
+    pub upper: Vec<(f64, f64)>,
+}
+
+/// Panels in a grid of two columns into the PNG `path`, under one caption.
+pub fn bands(
+    path: &Path,
+    caption: &str,
+    x_label: &str,
+    panels: &[BandPanel],
+) -> anyhow::Result<()> {
+    register_font()?;
+    let rows = panels.len().div_ceil(2);
+    let root = BitMapBackend::new(path, (1200, 330 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled(caption, (FONT, 26))?;
+    for (panel, area) in panels.iter().zip(root.split_evenly((rows, 2))) {
+        let all = panel
+            .lines
+            .iter()
+            .flatten()
+            .chain(&panel.lower)
+            .chain(&panel.upper)
+            .copied();
+        let (x_range, y_range) = bounds(all);
+        let mut plot = ChartBuilder::on(&area)
+            .caption(&panel.title, (FONT, 18))
+            .margin(10)
+            .x_label_area_size(35)
+            .y_label_area_size(55)
+            .build_cartesian_2d(x_range, y_range)?;
+        plot.configure_mesh()
+            .x_desc(x_label)
+            .label_style((FONT, 13))
+            .x_label_formatter(&|x| tick(*x))
+            .y_label_formatter(&|y| tick(*y))
+            .draw()?;
+        let band: Vec<(f64, f64)> = panel
+            .upper
+            .iter()
+            .chain(panel.lower.iter().rev())
+            .copied()
+            .collect();
+        plot.draw_series(std::iter::once(Polygon::new(band, BLUE.mix(0.2).filled())))?;
+        for line in &panel.lines {
+            plot.draw_series(LineSeries::new(line.iter().copied(), BLACK.mix(0.25)))?;
+        }
+        plot.draw_series(LineSeries::new(
+            panel.mean.iter().copied(),
+            BLUE.stroke_width(2),
+        ))?;
+    }
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Points as dots into the PNG `path`.
+pub fn scatter(path: &Path, chart: &Chart, points: &[(f64, f64)]) -> anyhow::Result<()> {
+    register_font()?;
+    let (x_range, y_range) = bounds(points.iter().copied());
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut plot = ChartBuilder::on(&root)
+        .caption(chart.title, (FONT, 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x_range, y_range)?;
+    plot.configure_mesh()
+        .x_desc(chart.x_label)
+        .y_desc(chart.y_label)
+        .label_style((FONT, 15))
+        .x_label_formatter(&|x| tick(*x))
+        .y_label_formatter(&|y| tick(*y))
+        .draw()?;
+    plot.draw_series(points.iter().map(|&p| Circle::new(p, 5, BLUE.filled())))?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
 /// One arrow of a quiver plot, on a cell of the grid shaded by `value`.
 pub struct Arrow {
     pub at: (f64, f64),

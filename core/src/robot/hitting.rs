@@ -98,3 +98,34 @@ impl HittingArea {
             .min_by(|a, b| distance(&a.1.q).total_cmp(&distance(&b.1.q)))
     }
 }
+
+impl HittingArea {
+    /// Where and when a joint trajectory (times, dof × samples) first carries the racket
+    /// head forward (+x) through the hitting plane, interpolated between samples.
+    pub fn crossing(
+        &self,
+        arm: &Arm,
+        head: &Frame,
+        times: &[f64],
+        positions: &nalgebra::DMatrix<f64>,
+    ) -> Option<(f64, Point3<f64>)> {
+        let at = |k: usize| {
+            Point3::from(
+                arm.pose(positions.column(k).as_slice(), head)
+                    .translation
+                    .vector,
+            )
+        };
+        let mut before = at(0);
+        for k in 1..times.len() {
+            let now = at(k);
+            if before.x < self.plane_x && now.x >= self.plane_x {
+                let s = (self.plane_x - before.x) / (now.x - before.x);
+                let t = times[k - 1] + s * (times[k] - times[k - 1]);
+                return Some((t, before + (now - before) * s));
+            }
+            before = now;
+        }
+        None
+    }
+}
