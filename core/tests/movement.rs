@@ -124,10 +124,20 @@ fn a_conditioned_promp_passes_exactly_through_its_via_point() {
             );
         }
         assert!(
-            at.covariance.diagonal().max() < 1e-8,
+            at.covariance.view((0, 0), (14, 14)).diagonal().max() < 1e-8,
             "variance {}",
-            at.covariance.diagonal().max()
+            at.covariance.view((0, 0), (14, 14)).diagonal().max()
         );
+        // q̈ is the derivative of q̇.
+        let h = 1e-5;
+        let (before, after) = (
+            conditioned.distribution(phase - h, duration),
+            conditioned.distribution(phase + h, duration),
+        );
+        for j in 0..7 {
+            let fd = (after.qd[j] - before.qd[j]) / (2.0 * h * duration);
+            assert!((fd - at.qdd[j]).abs() < 1e-4 * (1.0 + fd.abs()), "q̈{j}");
+        }
         // The mean-only path gives the same weights, and the trajectory hits too.
         let mut weights = vec![0.0; promp.mean.len()];
         conditioner

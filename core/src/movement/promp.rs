@@ -81,7 +81,8 @@ pub enum ProMpError {
 pub struct StateDistribution {
     pub q: DVector<f64>,
     pub qd: DVector<f64>,
-    /// Covariance of [q; q̇].
+    pub qdd: DVector<f64>,
+    /// Covariance of [q; q̇; q̈].
     pub covariance: DMatrix<f64>,
 }
 
@@ -177,7 +178,7 @@ impl ProMp {
         self.basis.len()
     }
 
-    /// The mean and covariance of [q; q̇] at phase z of a movement lasting `duration`.
+    /// The mean and covariance of [q; q̇; q̈] at phase z of a movement lasting `duration`.
     pub fn distribution(&self, z: f64, duration: f64) -> StateDistribution {
         let psi = self.observation_matrix(z, duration);
         let mean = &psi * &self.mean;
@@ -185,20 +186,22 @@ impl ProMp {
         StateDistribution {
             q: mean.rows(0, dof).into_owned(),
             qd: mean.rows(dof, dof).into_owned(),
+            qdd: mean.rows(2 * dof, dof).into_owned(),
             covariance: &psi * &self.covariance * psi.transpose(),
         }
     }
 
-    /// Ψ_z: the 2d × dn map from weights to [q; q̇] at phase z.
+    /// Ψ_z: the 3d × dn map from weights to [q; q̇; q̈] at phase z.
     pub fn observation_matrix(&self, z: f64, duration: f64) -> DMatrix<f64> {
         let (dof, n) = (self.dof(), self.basis_count());
         let mut values = BasisValues::new(n);
         self.basis.evaluate(z, &mut values);
-        let mut psi = DMatrix::zeros(2 * dof, dof * n);
+        let mut psi = DMatrix::zeros(3 * dof, dof * n);
         for j in 0..dof {
             for i in 0..n {
                 psi[(j, j * n + i)] = values.phi[i];
                 psi[(dof + j, j * n + i)] = values.dphi[i] / duration;
+                psi[(2 * dof + j, j * n + i)] = values.ddphi[i] / (duration * duration);
             }
         }
         psi
