@@ -6,7 +6,7 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use rally_core::movement::{
-    FitOptions, JointRange, ProMp, StrokeOptions, ViaPointConditioner, synthetic_strokes,
+    FitOptions, ProMp, StrokeOptions, ViaPointConditioner, synthetic_strokes,
 };
 use rally_core::robot::{Arm, HittingArea};
 
@@ -20,16 +20,7 @@ fn model() -> (ProMp, Vec<Hit>) {
     let strokes = synthetic_strokes(&arm, &head, &HittingArea::wam(), &StrokeOptions::default())
         .expect("the hitting area is reachable");
     let demos: Vec<_> = strokes.iter().map(|s| s.demonstration.clone()).collect();
-    let ranges = arm
-        .joints
-        .iter()
-        .map(|j| JointRange {
-            name: j.name.clone(),
-            lower: j.lower,
-            upper: j.upper,
-        })
-        .collect();
-    let promp = ProMp::fit(&demos, ranges, &FitOptions::default()).expect("a ProMP");
+    let promp = ProMp::fit(&demos, arm.joint_ranges(), &FitOptions::default()).expect("a ProMP");
     let hits = strokes
         .iter()
         .map(|s| {

@@ -5,6 +5,8 @@ use std::path::Path;
 use std::sync::Once;
 
 use anyhow::{Context, anyhow};
+use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
@@ -180,20 +182,7 @@ pub fn scatter(path: &Path, chart: &Chart, points: &[(f64, f64)]) -> anyhow::Res
     register_font()?;
     let (x_range, y_range) = bounds(points.iter().copied());
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut plot = ChartBuilder::on(&root)
-        .caption(chart.title, (FONT, 22))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
-        .build_cartesian_2d(x_range, y_range)?;
-    plot.configure_mesh()
-        .x_desc(chart.x_label)
-        .y_desc(chart.y_label)
-        .label_style((FONT, 15))
-        .x_label_formatter(&|x| tick(*x))
-        .y_label_formatter(&|y| tick(*y))
-        .draw()?;
+    let mut plot = cartesian(&root, chart, x_range, y_range, true)?;
     plot.draw_series(points.iter().map(|&p| Circle::new(p, 5, BLUE.filled())))?;
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
@@ -226,21 +215,7 @@ pub fn quiver(
         ]
     }));
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut plot = ChartBuilder::on(&root)
-        .caption(chart.title, (FONT, 22))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(70)
-        .build_cartesian_2d(x_range, y_range)?;
-    plot.configure_mesh()
-        .disable_mesh()
-        .x_desc(chart.x_label)
-        .y_desc(chart.y_label)
-        .label_style((FONT, 15))
-        .x_label_formatter(&|x| tick(*x))
-        .y_label_formatter(&|y| tick(*y))
-        .draw()?;
+    let mut plot = cartesian(&root, chart, x_range, y_range, false)?;
     let finite = || arrows.iter().map(|a| a.value).filter(|v| v.is_finite());
     let lo = finite().fold(f64::INFINITY, f64::min);
     let hi = finite().fold(f64::NEG_INFINITY, f64::max).max(lo + 1e-12);
@@ -287,6 +262,37 @@ pub fn quiver(
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
+}
+
+type Plot<'b, 'a> =
+    ChartContext<'b, BitMapBackend<'a>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A white canvas with `chart`'s caption and labelled axes (a grid when `mesh`).
+fn cartesian<'b, 'a>(
+    root: &'b DrawingArea<BitMapBackend<'a>, Shift>,
+    chart: &Chart,
+    x_range: std::ops::Range<f64>,
+    y_range: std::ops::Range<f64>,
+    mesh: bool,
+) -> anyhow::Result<Plot<'b, 'a>> {
+    root.fill(&WHITE)?;
+    let mut plot = ChartBuilder::on(root)
+        .caption(chart.title, (FONT, 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x_range, y_range)?;
+    let mut axes = plot.configure_mesh();
+    if !mesh {
+        axes.disable_mesh();
+    }
+    axes.x_desc(chart.x_label)
+        .y_desc(chart.y_label)
+        .label_style((FONT, 15))
+        .x_label_formatter(&|x| tick(*x))
+        .y_label_formatter(&|y| tick(*y))
+        .draw()?;
+    Ok(plot)
 }
 
 /// A tick label without trailing zeros: 50, 0.25, 1e-3.

@@ -20,21 +20,10 @@ fn strokes() -> (Arm, Vec<SyntheticStroke>) {
     (arm, strokes)
 }
 
-fn ranges(arm: &Arm) -> Vec<JointRange> {
-    arm.joints
-        .iter()
-        .map(|j| JointRange {
-            name: j.name.clone(),
-            lower: j.lower,
-            upper: j.upper,
-        })
-        .collect()
-}
-
 fn learnt() -> (Arm, Vec<SyntheticStroke>, ProMp) {
     let (arm, strokes) = strokes();
     let demos: Vec<_> = strokes.iter().map(|s| s.demonstration.clone()).collect();
-    let promp = ProMp::fit(&demos, ranges(&arm), &FitOptions::default()).unwrap();
+    let promp = ProMp::fit(&demos, arm.joint_ranges(), &FitOptions::default()).unwrap();
     (arm, strokes, promp)
 }
 

@@ -59,22 +59,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     check_sweep(&args.gammas, args.samples)?;
     let out = learning::out_dir(&args.output.out)?;
     let toy = ToyThrow::thesis();
-    let specs: Vec<RunSpec> = args
-        .gammas
-        .iter()
-        .flat_map(|&gamma| {
-            (0..args.seeds).map(move |seed| RunSpec {
-                algorithm: Algorithm::Npg {
-                    kl_bound: args.kl_bound,
-                    damping: 1e-4,
-                },
-                objective: Objective::Exponential { gamma },
-                seed,
-                iterations: args.iterations,
-                episodes: args.samples,
-            })
-        })
-        .collect();
+    let npg = Algorithm::Npg {
+        kl_bound: args.kl_bound,
+        damping: 1e-4,
+    };
+    let specs = gamma_sweep(npg, &args.gammas, args.seeds, args.iterations, args.samples);
     let bar = progress::bar(
         (specs.len() * args.iterations) as u64,
         args.output.quiet,
@@ -95,6 +84,28 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         )?;
     }
     Ok(())
+}
+
+/// One run of `algorithm` on the exponential utility per γ and seed.
+pub fn gamma_sweep(
+    algorithm: Algorithm,
+    gammas: &[f64],
+    seeds: u64,
+    iterations: usize,
+    episodes: usize,
+) -> Vec<RunSpec> {
+    gammas
+        .iter()
+        .flat_map(|&gamma| {
+            (0..seeds).map(move |seed| RunSpec {
+                algorithm,
+                objective: Objective::Exponential { gamma },
+                seed,
+                iterations,
+                episodes,
+            })
+        })
+        .collect()
 }
 
 /// Refuses a zero or non-finite γ and batches too small for a variance.

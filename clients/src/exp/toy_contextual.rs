@@ -5,12 +5,11 @@
 use nalgebra::DVector;
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures, mean_pairwise_distance};
 use rally_core::policy_search::{Algorithm, Surrogate, Task};
-use rally_core::risk::Objective;
 use rally_core::tasks::ToyThrow;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
-use super::learning::{self, RunOutcome, RunSpec};
+use super::learning::{self, RunOutcome};
 use super::toy::{self, RunResult};
 use crate::failure::Failure;
 use crate::progress;
@@ -51,23 +50,12 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     }
     let out = learning::out_dir(&args.output.out)?;
     let task = ToyThrow::contextual();
-    let specs: Vec<RunSpec> = args
-        .gammas
-        .iter()
-        .flat_map(|&gamma| {
-            (0..args.seeds).map(move |seed| RunSpec {
-                algorithm: Algorithm::Ppo {
-                    surrogate: Surrogate::Clipped { epsilon: 0.2 },
-                    epochs: 10,
-                    learning_rate: args.learning_rate,
-                },
-                objective: Objective::Exponential { gamma },
-                seed,
-                iterations: args.iterations,
-                episodes: args.samples,
-            })
-        })
-        .collect();
+    let ppo = Algorithm::Ppo {
+        surrogate: Surrogate::Clipped { epsilon: 0.2 },
+        epochs: 10,
+        learning_rate: args.learning_rate,
+    };
+    let specs = toy::gamma_sweep(ppo, &args.gammas, args.seeds, args.iterations, args.samples);
     let bar = progress::bar(
         (specs.len() * args.iterations) as u64,
         args.output.quiet,

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
-use rally_core::movement::{Demonstration, JointRange, ProMp, check_consistent};
+use rally_core::movement::{Demonstration, ProMp, check_consistent};
 use rally_core::robot::{Arm, Frame};
 
 use crate::failure::Failure;
@@ -27,17 +27,6 @@ pub fn robot(path: &Path) -> Result<(Arm, Frame), Failure> {
         .cloned()
         .ok_or_else(|| Failure::BadInput(anyhow!("{} has no {HEAD_LINK} link", path.display())))?;
     Ok((arm, head))
-}
-
-pub fn joint_ranges(arm: &Arm) -> Vec<JointRange> {
-    arm.joints
-        .iter()
-        .map(|j| JointRange {
-            name: j.name.clone(),
-            lower: j.lower,
-            upper: j.upper,
-        })
-        .collect()
 }
 
 /// Every `*.csv` in `dir`, in name order, checked to share one joint count.

@@ -35,7 +35,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         basis_count: args.bases,
         ..FitOptions::default()
     };
-    let mut model = ProMp::fit(&demos, files::joint_ranges(&arm), &options)
+    let mut model = ProMp::fit(&demos, arm.joint_ranges(), &options)
         .map_err(|e| Failure::BadInput(e.into()))?;
     // The hit: where the racket head first passes forward through the hitting plane.
     let area = HittingArea::wam();

@@ -15,10 +15,6 @@ pub struct IkOptions {
     pub damping: f64,
     /// The largest joint step per iteration, rad.
     pub max_step: f64,
-    /// The pull, per iteration, towards the seed posture in the Jacobian's null space:
-    /// a redundant arm then settles on the solution nearest the seed instead of
-    /// wherever it drifts, so neighbouring targets get neighbouring solutions.
-    pub posture_gain: f64,
 }
 
 impl Default for IkOptions {
@@ -29,7 +25,6 @@ impl Default for IkOptions {
             max_iterations: 300,
             damping: 0.05,
             max_step: 0.2,
-            posture_gain: 0.0,
         }
     }
 }
@@ -68,10 +63,9 @@ impl Arm {
     ) -> Result<IkSolution, IkFailed> {
         let mut q = DVector::from_column_slice(seed);
         self.clamp(&mut q);
-        let posture = q.clone();
         let lambda2 = options.damping * options.damping;
         let mut error = pose_error(&self.pose(q.as_slice(), frame), target);
-        for iteration in 0..options.max_iterations {
+        for iteration in 0..=options.max_iterations {
             let (position_error, orientation_error) = norms(&error);
             if position_error < options.position_tolerance
                 && orientation_error < options.orientation_tolerance
@@ -82,6 +76,9 @@ impl Arm {
                     orientation_error,
                     iterations: iteration,
                 });
+            }
+            if iteration == options.max_iterations {
+                break;
             }
             let mut jacobian = self.jacobian(q.as_slice(), frame);
             // Damping fades as the error does, so the last steps are Gauss–Newton.
@@ -105,9 +102,6 @@ impl Arm {
                 };
                 step = free;
             }
-            if options.posture_gain > 0.0 {
-                step += null_space_step(&jacobian, &((&posture - &q) * options.posture_gain));
-            }
             let largest = step.amax();
             if largest > options.max_step {
                 step *= options.max_step / largest;
@@ -117,16 +111,6 @@ impl Arm {
             error = pose_error(&self.pose(q.as_slice(), frame), target);
         }
         let (position_error, orientation_error) = norms(&error);
-        if position_error < options.position_tolerance
-            && orientation_error < options.orientation_tolerance
-        {
-            return Ok(IkSolution {
-                q,
-                position_error,
-                orientation_error,
-                iterations: options.max_iterations,
-            });
-        }
         Err(IkFailed {
             position_error,
             orientation_error,
@@ -151,15 +135,6 @@ fn dls_step(
     let gram: Matrix6<f64> = jacobian * jacobian.transpose() + Matrix6::identity() * damping;
     let cholesky = gram.cholesky()?;
     Some(jacobian.transpose() * cholesky.solve(error))
-}
-
-/// The part of `pull` that leaves the frame's pose alone: (I − J⁺J)·pull.
-fn null_space_step(jacobian: &nalgebra::Matrix6xX<f64>, pull: &DVector<f64>) -> DVector<f64> {
-    let gram: Matrix6<f64> = jacobian * jacobian.transpose() + Matrix6::identity() * 1e-9;
-    match gram.cholesky() {
-        Some(c) => pull - jacobian.transpose() * c.solve(&(jacobian * pull)),
-        None => DVector::zeros(pull.len()),
-    }
 }
 
 /// [target position − position; rotation vector of target·currentᵀ], in the root frame.

@@ -143,6 +143,18 @@ impl Arm {
         self.joints.len()
     }
 
+    /// Every joint's name and range, as movement primitives check via points against.
+    pub fn joint_ranges(&self) -> Vec<crate::movement::JointRange> {
+        self.joints
+            .iter()
+            .map(|j| crate::movement::JointRange {
+                name: j.name.clone(),
+                lower: j.lower,
+                upper: j.upper,
+            })
+            .collect()
+    }
+
     pub fn frame(&self, name: &str) -> Option<&Frame> {
         self.frames.iter().find(|f| f.name == name)
     }
