@@ -141,6 +141,21 @@ fn a_conditioned_promp_passes_exactly_through_its_via_point() {
     }
 }
 
+/// Every synthetic stroke stays inside the joint ranges.
+#[test]
+fn the_synthetic_strokes_respect_the_joint_ranges() {
+    let (arm, strokes) = strokes();
+    for (k, stroke) in strokes.iter().enumerate() {
+        for q in stroke.demonstration.positions.column_iter() {
+            let q: Vec<f64> = q.iter().copied().collect();
+            assert!(
+                arm.out_of_range(&q).is_none(),
+                "stroke {k} leaves a range: {q:?}"
+            );
+        }
+    }
+}
+
 /// The demonstrations against the learnt distribution: at least 93 % of their samples
 /// lie in the mean ± 2σ band, and every one within √(N − 1)·σ, the furthest any of N
 /// points can lie from the mean of a Gaussian fitted to them by maximum likelihood.

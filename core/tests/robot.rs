@@ -150,7 +150,7 @@ fn inverse_kinematics_reaches_the_whole_hitting_area() {
         for k in 0..5 {
             let point = area.point(i as f64 / 8.0, k as f64 / 4.0);
             let (target, solution) = area
-                .reach(&arm, head, &point, &seed)
+                .reach(&arm, head, &point, &seed, &IkOptions::default())
                 .unwrap_or_else(|| panic!("{point} is out of reach"));
             assert!(
                 (target * Vector3::z() - Vector3::x()).norm() < 1e-12,

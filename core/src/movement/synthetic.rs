@@ -12,7 +12,7 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 
 use super::demonstration::Demonstration;
-use crate::robot::{Arm, Frame, HittingArea};
+use crate::robot::{Arm, Frame, HittingArea, IkOptions};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StrokeOptions {
@@ -87,8 +87,13 @@ pub fn synthetic_strokes(
         z: p.z,
     };
     let rest = &REST[..arm.dof().min(7)];
+    // A hit posture 0.1 rad inside every range leaves the swing through it room.
+    let ik = IkOptions {
+        limit_margin: 0.1,
+        ..IkOptions::default()
+    };
     let (_, reference) = area
-        .reach(arm, head, &centre, rest)
+        .reach(arm, head, &centre, rest, &ik)
         .ok_or_else(|| unreachable(&centre))?;
     let mut order: Vec<usize> = (0..points.len()).collect();
     order.sort_by(|&a, &b| {
@@ -105,9 +110,9 @@ pub fn synthetic_strokes(
             .min_by(|a, b| (a.0 - point).norm().total_cmp(&(b.0 - point).norm()))
             .expect("the centre is solved");
         let (_, solution) = area
-            .reach(arm, head, &point, seed.as_slice())
-            .or_else(|| area.reach(arm, head, &point, solved[0].1.as_slice()))
-            .or_else(|| area.reach(arm, head, &point, rest))
+            .reach(arm, head, &point, seed.as_slice(), &ik)
+            .or_else(|| area.reach(arm, head, &point, solved[0].1.as_slice(), &ik))
+            .or_else(|| area.reach(arm, head, &point, rest, &ik))
             .ok_or_else(|| unreachable(&point))?;
         solved.push((point, solution.q.clone()));
         postures[k] = solution.q;

@@ -74,6 +74,7 @@ impl HittingArea {
         head: &Frame,
         point: &Point3<f64>,
         near: &[f64],
+        options: &IkOptions,
     ) -> Option<(Isometry3<f64>, IkSolution)> {
         let mut facing = near.to_vec();
         if let Some(base) = facing.first_mut() {
@@ -90,7 +91,7 @@ impl HittingArea {
             .flat_map(|seed| {
                 ROLLS.iter().filter_map(move |&roll| {
                     let pose = self.racket_pose(point, roll);
-                    arm.inverse_kinematics(head, &pose, seed, &IkOptions::default())
+                    arm.inverse_kinematics(head, &pose, seed, options)
                         .ok()
                         .map(|solution| (pose, solution))
                 })

@@ -15,6 +15,8 @@ pub struct IkOptions {
     pub damping: f64,
     /// The largest joint step per iteration, rad.
     pub max_step: f64,
+    /// Solutions keep this far inside every joint range, rad.
+    pub limit_margin: f64,
 }
 
 impl Default for IkOptions {
@@ -25,6 +27,7 @@ impl Default for IkOptions {
             max_iterations: 300,
             damping: 0.05,
             max_step: 0.2,
+            limit_margin: 0.0,
         }
     }
 }
@@ -62,7 +65,8 @@ impl Arm {
         options: &IkOptions,
     ) -> Result<IkSolution, IkFailed> {
         let mut q = DVector::from_column_slice(seed);
-        self.clamp(&mut q);
+        let margin = options.limit_margin;
+        self.clamp(&mut q, margin);
         let lambda2 = options.damping * options.damping;
         let mut error = pose_error(&self.pose(q.as_slice(), frame), target);
         for iteration in 0..=options.max_iterations {
@@ -90,7 +94,8 @@ impl Arm {
             // others make up for it, instead of the clamp eating the step.
             let mut blocked = false;
             for (i, joint) in self.joints.iter().enumerate() {
-                if (q[i] <= joint.lower && step[i] < 0.0) || (q[i] >= joint.upper && step[i] > 0.0)
+                if (q[i] <= joint.lower + margin && step[i] < 0.0)
+                    || (q[i] >= joint.upper - margin && step[i] > 0.0)
                 {
                     jacobian.column_mut(i).fill(0.0);
                     blocked = true;
@@ -107,7 +112,7 @@ impl Arm {
                 step *= options.max_step / largest;
             }
             q += step;
-            self.clamp(&mut q);
+            self.clamp(&mut q, margin);
             error = pose_error(&self.pose(q.as_slice(), frame), target);
         }
         let (position_error, orientation_error) = norms(&error);
@@ -119,9 +124,9 @@ impl Arm {
         })
     }
 
-    fn clamp(&self, q: &mut DVector<f64>) {
+    fn clamp(&self, q: &mut DVector<f64>, margin: f64) {
         for (value, joint) in q.iter_mut().zip(&self.joints) {
-            *value = value.clamp(joint.lower, joint.upper);
+            *value = value.clamp(joint.lower + margin, joint.upper - margin);
         }
     }
 }

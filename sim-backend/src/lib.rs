@@ -1,0 +1,6 @@
+//! rally's simulated WAM backend: a rapier3d world with the arm, its racket, a ball with
+//! aerodynamic drag, a launcher and the floor.
+
+pub mod arm;
+pub mod config;
+pub mod world;

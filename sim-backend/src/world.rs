@@ -1,0 +1,320 @@
+//! The simulated world: the arm, the ball with drag, the floor; stepped one control
+//! period at a time with the last joint command held, and the ball's events detected.
+
+use nalgebra::Vector3;
+use rally_core::ball::{BallProperties, FlightModel, Throw};
+use rand::SeedableRng;
+use rand::rngs::SmallRng;
+use rapier3d_f64::prelude::*;
+
+use crate::arm::{ArmError, HeadMaterial, JointState, SimArm, vector};
+use crate::config::SimConfig;
+
+/// What happened to the ball, on the sim clock.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum BallEvent {
+    Launch {
+        t: f64,
+        p: Vector3<f64>,
+        v: Vector3<f64>,
+    },
+    /// The ball's centre passed the hitting plane (moving −x).
+    Crossing { t: f64, p: Vector3<f64> },
+    /// The ball bounced off the racket's head in the step ending at t, at p: its velocity
+    /// and the strings' (where it touched) before and after that step.
+    Contact {
+        t: f64,
+        p: Vector3<f64>,
+        v_in: Vector3<f64>,
+        v_out: Vector3<f64>,
+        racket_in: Vector3<f64>,
+        racket_out: Vector3<f64>,
+    },
+    /// The first floor contact.
+    Landing { t: f64, p: Vector3<f64> },
+}
+
+/// Why a joint command was refused (the arm then holds).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rejection {
+    NonFinite,
+    OutOfRange,
+}
+
+struct Ball {
+    body: RigidBodyHandle,
+    collider: ColliderHandle,
+    properties: BallProperties,
+    previous: Vector3<f64>,
+    previous_velocity: Vector3<f64>,
+    /// The strings' velocity at the ball's position, last step.
+    previous_strings: Vector3<f64>,
+    crossed: bool,
+    /// Whether this contact's bounce has been reported.
+    bounced: bool,
+    landed: bool,
+}
+
+pub struct World {
+    physics: PhysicsWorld,
+    pub config: SimConfig,
+    pub arm: SimArm,
+    floor: ColliderHandle,
+    ball: Option<Ball>,
+    time: f64,
+    /// When the command being held arrived.
+    commanded_at: f64,
+    holding: bool,
+    events: Vec<BallEvent>,
+    pub rejected: u64,
+    pub rng: SmallRng,
+}
+
+const ARM_GROUP: Group = Group::GROUP_1;
+const BALL_GROUP: Group = Group::GROUP_2;
+const FLOOR_GROUP: Group = Group::GROUP_3;
+
+impl World {
+    pub fn new(urdf: &str, config: SimConfig, seed: u64) -> Result<Self, ArmError> {
+        let mut physics = PhysicsWorld::new();
+        physics.gravity = Vector::new(0.0, 0.0, -config.physics.gravity);
+        physics.integration_parameters.dt = config.physics.step;
+        physics.integration_parameters.num_solver_iterations = config.physics.substeps;
+        // The arm touches the ball only; its links neither collide with each other nor
+        // with the floor (the real one has no floor sensor either).
+        let arm = SimArm::build(
+            &mut physics,
+            urdf,
+            &config.arm,
+            HeadMaterial {
+                restitution: config.racket.restitution,
+                friction: config.racket.friction,
+            },
+            InteractionGroups::new(ARM_GROUP, BALL_GROUP, InteractionTestMode::And),
+        )?;
+        let ground = physics.insert_body(RigidBodyBuilder::fixed());
+        let floor = physics.insert_collider(
+            ColliderBuilder::halfspace(rapier3d_f64::na::Unit::new_unchecked(Vector::Z))
+                .restitution(config.ball.floor_restitution)
+                .restitution_combine_rule(CoefficientCombineRule::Max)
+                .collision_groups(InteractionGroups::new(
+                    FLOOR_GROUP,
+                    BALL_GROUP,
+                    InteractionTestMode::And,
+                )),
+            Some(ground),
+        );
+        let rest: [f64; 7] = std::array::from_fn(|i| config.arm.rest[i]);
+        let mut world = Self {
+            physics,
+            arm,
+            floor,
+            ball: None,
+            time: 0.0,
+            commanded_at: 0.0,
+            holding: false,
+            events: Vec::with_capacity(16),
+            rejected: 0,
+            rng: SmallRng::seed_from_u64(seed),
+            config,
+        };
+        world.arm.set_targets(&mut world.physics, &rest, &[0.0; 7]);
+        Ok(world)
+    }
+
+    /// The sim clock, s.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The racket head's pose in the world frame.
+    pub fn head_pose_in_world(&self) -> nalgebra::Isometry3<f64> {
+        self.arm.head_pose(&self.physics)
+    }
+
+    pub fn arm_state(&self) -> JointState {
+        self.arm.state(&self.physics)
+    }
+
+    /// Whether the arm holds its position for want of fresh commands.
+    pub fn holding(&self) -> bool {
+        self.holding
+    }
+
+    /// Takes a joint setpoint, held until the next; refused (and counted) when not finite
+    /// or outside the joint ranges.
+    pub fn command(&mut self, q: &[f64; 7], qd: &[f64; 7]) -> Result<(), Rejection> {
+        if q.iter().chain(qd).any(|v| !v.is_finite()) {
+            self.rejected += 1;
+            return Err(Rejection::NonFinite);
+        }
+        if self.arm.model.out_of_range(q).is_some() {
+            self.rejected += 1;
+            return Err(Rejection::OutOfRange);
+        }
+        self.commanded_at = self.time;
+        self.holding = false;
+        self.arm.set_targets(&mut self.physics, q, qd);
+        Ok(())
+    }
+
+    /// Throws a ball: it appears at the throw's launch state now.
+    pub fn launch(&mut self, throw: &Throw) {
+        if let Some(old) = self.ball.take() {
+            self.physics.remove_body_with_colliders(old.body, true);
+        }
+        let properties = self.config.ball.properties();
+        let p = throw.launch.position;
+        let v = throw.launch.velocity;
+        let body = self.physics.insert_body(
+            RigidBodyBuilder::dynamic()
+                .translation(vector(&p))
+                .linvel(vector(&v))
+                .ccd_enabled(true)
+                .can_sleep(false),
+        );
+        let collider = self.physics.insert_collider(
+            ColliderBuilder::ball(properties.radius)
+                .mass(properties.mass)
+                .restitution(0.0)
+                .friction(self.config.racket.friction)
+                .collision_groups(InteractionGroups::new(
+                    BALL_GROUP,
+                    ARM_GROUP | FLOOR_GROUP,
+                    InteractionTestMode::And,
+                )),
+            Some(body),
+        );
+        self.ball = Some(Ball {
+            body,
+            collider,
+            properties,
+            previous: p,
+            previous_velocity: v,
+            previous_strings: Vector3::zeros(),
+            crossed: false,
+            bounced: false,
+            landed: false,
+        });
+        self.events.push(BallEvent::Launch { t: self.time, p, v });
+    }
+
+    /// A throw drawn from the launcher's distribution (seeded), with this ball's drag.
+    pub fn random_throw(&mut self) -> Throw {
+        let model = FlightModel::new(self.config.physics.gravity);
+        let drag = self.config.ball.properties().drag;
+        self.config
+            .launcher
+            .clone()
+            .sample(&model, drag, &mut self.rng)
+    }
+
+    /// The ball's position and velocity, if one is in the air or on the floor.
+    pub fn ball_state(&self) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let ball = self.ball.as_ref()?;
+        let body = &self.physics.bodies[ball.body];
+        let (p, v) = (body.translation(), body.linvel());
+        Some((Vector3::new(p.x, p.y, p.z), Vector3::new(v.x, v.y, v.z)))
+    }
+
+    /// The events since the last call.
+    pub fn drain_events(&mut self) -> impl Iterator<Item = BallEvent> + '_ {
+        self.events.drain(..)
+    }
+
+    /// One control period: the physics steps it holds, the command held throughout;
+    /// past the command timeout the arm holds where it is.
+    pub fn step_period(&mut self) {
+        if !self.holding && self.time - self.commanded_at > self.config.arm.command_timeout {
+            let now = self.arm_state();
+            self.holding = true;
+            self.arm.set_targets(&mut self.physics, &now.q, &[0.0; 7]);
+        }
+        for _ in 0..self.config.steps_per_period() {
+            self.step_physics();
+        }
+    }
+
+    fn step_physics(&mut self) {
+        let dt = self.config.physics.step;
+        let g = self.config.physics.gravity;
+        if let Some(ball) = &self.ball {
+            // Drag −m·k·|v|·v at the step's midpoint velocity, so it does not lag a step.
+            let body = &mut self.physics.bodies[ball.body];
+            let v = body.linvel();
+            let v = Vector3::new(v.x, v.y, v.z);
+            let k = ball.properties.drag;
+            let accel = |v: &Vector3<f64>| -k * v.norm() * v - Vector3::new(0.0, 0.0, g);
+            let mid = v + 0.5 * dt * accel(&v);
+            let force = -ball.properties.mass * k * mid.norm() * mid;
+            body.reset_forces(false);
+            body.add_force(vector(&force), true);
+        }
+        self.physics.step();
+        self.time += dt;
+        self.detect_events();
+    }
+
+    fn detect_events(&mut self) {
+        let Some(ball) = self.ball.as_mut() else {
+            return;
+        };
+        let body = &self.physics.bodies[ball.body];
+        let (p, v) = (body.translation(), body.linvel());
+        let (p, v) = (Vector3::new(p.x, p.y, p.z), Vector3::new(v.x, v.y, v.z));
+        let t = self.time;
+        let plane = self.config.launcher.plane_x;
+        if !ball.crossed && ball.previous.x > plane && p.x <= plane {
+            let s = (ball.previous.x - plane) / (ball.previous.x - p.x);
+            let dt = self.config.physics.step;
+            self.events.push(BallEvent::Crossing {
+                t: t - dt + s * dt,
+                p: ball.previous + (p - ball.previous) * s,
+            });
+            ball.crossed = true;
+        }
+        let touching = |other: ColliderHandle| {
+            self.physics
+                .narrow_phase
+                .contact_pair(ball.collider, other)
+                .is_some_and(|pair| pair.has_any_active_contact())
+        };
+        let on_racket = touching(self.arm.head_collider);
+        let strings = |at: &Vector3<f64>| {
+            let u = self.physics.bodies[self.arm.racket_body()].velocity_at_point(vector(at));
+            Vector3::new(u.x, u.y, u.z)
+        };
+        // Contact pairs turn active a little before the strings are reached (rapier
+        // predicts contacts), so the bounce is the step in which the ball, relative to
+        // the strings, turns from approaching to leaving; restitution relates the
+        // velocities on either side of it.
+        if on_racket {
+            let head = self.arm.head_pose(&self.physics);
+            let normal = head * nalgebra::Vector3::z();
+            let side = (p - head.translation.vector).dot(&normal).signum();
+            let u = strings(&p);
+            let approach = (ball.previous_velocity - ball.previous_strings).dot(&normal) * side;
+            let leave = (v - u).dot(&normal) * side;
+            if !ball.bounced && approach < 0.0 && leave >= 0.0 {
+                self.events.push(BallEvent::Contact {
+                    t,
+                    p,
+                    v_in: ball.previous_velocity,
+                    v_out: v,
+                    racket_in: ball.previous_strings,
+                    racket_out: u,
+                });
+                ball.bounced = true;
+            }
+        } else {
+            ball.bounced = false;
+        }
+        ball.previous_velocity = v;
+        ball.previous_strings = strings(&p);
+        if !ball.landed && touching(self.floor) {
+            ball.landed = true;
+            self.events.push(BallEvent::Landing { t, p });
+        }
+        ball.previous = p;
+    }
+}
