@@ -5,6 +5,7 @@
 
 pub mod ball;
 pub mod estimation;
+pub mod ipc;
 pub mod movement;
 pub mod policy;
 pub mod policy_search;

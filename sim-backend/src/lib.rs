@@ -2,5 +2,6 @@
 //! aerodynamic drag, a launcher and the floor.
 
 pub mod arm;
+pub mod backend;
 pub mod config;
 pub mod world;

@@ -136,9 +136,14 @@ impl World {
         self.arm.state(&self.physics)
     }
 
-    /// Whether the arm holds its position for want of fresh commands.
+    /// Whether the arm holds its position (for want of fresh commands, or asked to).
     pub fn holding(&self) -> bool {
         self.holding
+    }
+
+    /// Whether the last command is older than the command timeout.
+    pub fn timed_out(&self) -> bool {
+        self.time - self.commanded_at > self.config.arm.command_timeout
     }
 
     /// Takes a joint setpoint, held until the next; refused (and counted) when not finite
@@ -156,6 +161,13 @@ impl World {
         self.holding = false;
         self.arm.set_targets(&mut self.physics, q, qd);
         Ok(())
+    }
+
+    /// Holds the arm where it is now (a Hold command, or no commands).
+    pub fn hold(&mut self) {
+        let now = self.arm_state();
+        self.holding = true;
+        self.arm.set_targets(&mut self.physics, &now.q, &[0.0; 7]);
     }
 
     /// Throws a ball: it appears at the throw's launch state now.
@@ -225,10 +237,8 @@ impl World {
     /// One control period: the physics steps it holds, the command held throughout;
     /// past the command timeout the arm holds where it is.
     pub fn step_period(&mut self) {
-        if !self.holding && self.time - self.commanded_at > self.config.arm.command_timeout {
-            let now = self.arm_state();
-            self.holding = true;
-            self.arm.set_targets(&mut self.physics, &now.q, &[0.0; 7]);
+        if !self.holding && self.timed_out() {
+            self.hold();
         }
         for _ in 0..self.config.steps_per_period() {
             self.step_physics();

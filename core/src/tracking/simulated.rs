@@ -23,6 +23,9 @@ pub struct TrackerNoise {
     pub outlier: f64,
     /// An outlier jumps by up to this much on each axis (uniform in ±jump), m.
     pub outlier_jump: f64,
+    /// Delay from capture to publication, s (the timestamp stays the capture time).
+    #[serde(default)]
+    pub latency: f64,
 }
 
 impl Default for TrackerNoise {
@@ -34,7 +37,25 @@ impl Default for TrackerNoise {
             dropout: 0.0,
             outlier: 0.0,
             outlier_jump: 0.5,
+            latency: 0.0,
         }
+    }
+}
+
+impl TrackerNoise {
+    /// What the camera reports of a ball truly at `truth`: nothing (a dropped frame), or
+    /// the position with Gaussian noise, sometimes thrown off as an outlier.
+    pub fn observe(&self, truth: &Vector3<f64>, rng: &mut impl Rng) -> Option<Vector3<f64>> {
+        if rng.random_bool(self.dropout.clamp(0.0, 1.0)) {
+            return None;
+        }
+        let gaussian = Normal::new(0.0, self.sigma.max(0.0)).ok()?;
+        let mut p = truth + Vector3::from_fn(|_, _| gaussian.sample(rng));
+        if rng.random_bool(self.outlier.clamp(0.0, 1.0)) {
+            let jump = self.outlier_jump;
+            p += Vector3::from_fn(|_, _| rng.random_range(-jump..=jump));
+        }
+        Some(p)
     }
 }
 
@@ -49,21 +70,13 @@ pub fn simulate_track(
     rng: &mut impl Rng,
 ) -> (Vec<Observation>, Vec<(f64, Vector7)>) {
     let period = 1.0 / noise.rate;
-    let gaussian = Normal::new(0.0, noise.sigma.max(0.0)).expect("a finite, non-negative sigma");
     let mut t = rng.random_range(0.0..period);
     let mut x = model.propagate(&throw.launch.to_vector(), t, 0.001);
     let mut observations = Vec::new();
     let mut truth = Vec::new();
     while t <= until {
         truth.push((t, x));
-        let dropped = rng.random_bool(noise.dropout.clamp(0.0, 1.0));
-        if !dropped {
-            let mut p = Vector3::new(x[0], x[1], x[2]);
-            p += Vector3::from_fn(|_, _| gaussian.sample(rng));
-            if rng.random_bool(noise.outlier.clamp(0.0, 1.0)) {
-                let jump = noise.outlier_jump;
-                p += Vector3::from_fn(|_, _| rng.random_range(-jump..=jump));
-            }
+        if let Some(p) = noise.observe(&Vector3::new(x[0], x[1], x[2]), rng) {
             observations.push(Observation::new(t, p));
         }
         x = model.propagate(&x, period, 0.001);

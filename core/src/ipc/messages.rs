@@ -1,0 +1,204 @@
+//! The messages between rally's processes. Every one is `#[repr(C)]`, fixed-size and
+//! `Copy`, so iceoryx2 moves it through shared memory without serialising; they all live
+//! here, in one crate, because iceoryx2 matches payload types by their type name.
+//! Times are nanoseconds on the sim clock (lockstep) or CLOCK_MONOTONIC since the
+//! backend started (real time); every message carries its sequence number.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// The arm's joint count.
+pub const DOF: usize = 7;
+
+/// What a joint command asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum CommandMode {
+    /// Track the setpoints (q, q̇, q̈, plus the feed-forward torque if flagged).
+    Track = 1,
+    /// Hold the current position; the setpoints are ignored.
+    Hold = 2,
+}
+
+/// rallyd → backend, 500 Hz.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct JointCommand {
+    /// Strictly increasing; a command that does not increase it is rejected.
+    pub sequence: u64,
+    /// When rallyd computed it, on the backend's clock (the time of the state it used).
+    pub timestamp_ns: u64,
+    /// A `CommandMode` as u32; anything else is rejected.
+    pub mode: u32,
+    /// 1 when `torque` is to be added as feed-forward.
+    pub has_torque: u32,
+    pub q: [f64; DOF],
+    pub qd: [f64; DOF],
+    pub qdd: [f64; DOF],
+    pub torque: [f64; DOF],
+}
+
+impl JointCommand {
+    pub fn track(
+        sequence: u64,
+        timestamp_ns: u64,
+        q: [f64; DOF],
+        qd: [f64; DOF],
+        qdd: [f64; DOF],
+    ) -> Self {
+        Self {
+            sequence,
+            timestamp_ns,
+            mode: CommandMode::Track as u32,
+            has_torque: 0,
+            q,
+            qd,
+            qdd,
+            torque: [0.0; DOF],
+        }
+    }
+
+    pub fn mode(&self) -> Option<CommandMode> {
+        match self.mode {
+            1 => Some(CommandMode::Track),
+            2 => Some(CommandMode::Hold),
+            _ => None,
+        }
+    }
+}
+
+/// Why the backend rejected the last rejected command.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum CommandRejection {
+    None = 0,
+    NonFinite = 1,
+    UnknownMode = 2,
+    /// Older than the command timeout, or not newer than the last accepted one.
+    Stale = 3,
+    OutOfRange = 4,
+}
+
+/// Status bits of a joint state.
+pub mod status {
+    /// Tracking the last command.
+    pub const TRACKING: u32 = 1;
+    /// Holding position: no command yet, a Hold command, or commands timed out.
+    pub const HOLDING: u32 = 1 << 1;
+    /// Commands stopped for longer than the timeout (cleared when they return).
+    pub const COMMAND_TIMEOUT: u32 = 1 << 2;
+    /// The last command was rejected (see `last_rejection`).
+    pub const REJECTED: u32 = 1 << 3;
+    /// The backend is in a fault it does not recover from by itself.
+    pub const FAULT: u32 = 1 << 4;
+}
+
+/// backend → rallyd, 500 Hz.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct JointState {
+    pub sequence: u64,
+    pub timestamp_ns: u64,
+    pub q: [f64; DOF],
+    pub qd: [f64; DOF],
+    /// The torque the joint controller applied, N·m.
+    pub torque: [f64; DOF],
+    /// `status` bits.
+    pub status: u32,
+    /// A `CommandRejection` as u32.
+    pub last_rejection: u32,
+    pub rejected_commands: u64,
+    /// The sequence of the command being tracked (0 before the first).
+    pub command_sequence: u64,
+}
+
+/// sim → tracker feed and scoring: the ball's true state, every control period.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct BallTruth {
+    pub sequence: u64,
+    pub timestamp_ns: u64,
+    /// The launch this ball belongs to (0: no ball).
+    pub launch_id: u64,
+    pub position: [f64; 3],
+    pub velocity: [f64; 3],
+}
+
+/// The kind of a sim event.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum EventKind {
+    Launch = 1,
+    Crossing = 2,
+    Contact = 3,
+    Landing = 4,
+}
+
+/// sim → anyone: what happened to a ball.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct SimEvent {
+    pub sequence: u64,
+    pub timestamp_ns: u64,
+    pub launch_id: u64,
+    /// An `EventKind` as u32.
+    pub kind: u32,
+    pub position: [f64; 3],
+    /// Launch: the launch velocity; contact: the velocity leaving the racket.
+    pub velocity: [f64; 3],
+}
+
+/// operator / learner → sim: throw a ball.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct LaunchRequest {
+    /// Launch speed, m/s; 0 for the launcher's random flight time.
+    pub speed: f64,
+    /// Aim point (y, z) on the hitting plane, used when `has_target` is 1.
+    pub target: [f64; 2],
+    pub has_target: u32,
+    /// Draw the throw from this seed when `has_seed` is 1 (else the sim's own stream).
+    pub has_seed: u32,
+    pub seed: u64,
+}
+
+/// sim → requester.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct LaunchResponse {
+    /// 0 when refused.
+    pub launch_id: u64,
+    pub timestamp_ns: u64,
+    pub position: [f64; 3],
+    pub velocity: [f64; 3],
+    /// The ball's drag k, 1/m, and radius, m.
+    pub drag: f64,
+    pub radius: f64,
+}
+
+/// tracker feed → rallyd: one ball observation, 120 Hz.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct BallObservation {
+    pub sequence: u64,
+    /// When the camera saw it (not when it was published).
+    pub timestamp_ns: u64,
+    pub position: [f64; 3],
+}
+
+/// sim → everyone in lockstep: the time to follow.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct SimClock {
+    pub sequence: u64,
+    pub timestamp_ns: u64,
+}
+
+/// Seconds to the nanoseconds messages carry.
+pub fn to_ns(seconds: f64) -> u64 {
+    (seconds * 1e9).round().max(0.0) as u64
+}
+
+/// Nanoseconds to seconds.
+pub fn to_seconds(ns: u64) -> f64 {
+    ns as f64 * 1e-9
+}

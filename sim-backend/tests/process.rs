@@ -1,0 +1,270 @@
+//! `rally-sim` as a process: real iceoryx2 shared memory between it and this test, each
+//! test under its own file prefix so they run in parallel and leave nothing behind.
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use rally_core::ipc::messages::{
+    CommandMode, CommandRejection, EventKind, JointCommand, JointState, LaunchRequest,
+    LaunchResponse, SimEvent, status,
+};
+use rally_core::ipc::{PREFIX_VARIABLE, open_node_with_prefix, pub_sub, services};
+
+const REST: [f64; 7] = rally_core::movement::REST;
+
+struct Sim {
+    child: Child,
+    node: Node<ipc::Service>,
+    commands: Publisher<ipc::Service, JointCommand, ()>,
+    states: Subscriber<ipc::Service, JointState, ()>,
+    events: Subscriber<ipc::Service, SimEvent, ()>,
+    sequence: u64,
+    last: Option<JointState>,
+}
+
+impl Sim {
+    fn start(prefix: &str, mode: &str) -> Self {
+        let node = open_node_with_prefix("test", Some(prefix)).unwrap();
+        let commands = pub_sub::<JointCommand>(&node, services::JOINT_COMMAND, 0).unwrap();
+        let states = pub_sub::<JointState>(&node, services::JOINT_STATE, 1).unwrap();
+        let events = pub_sub::<SimEvent>(&node, services::SIM_EVENTS, 16).unwrap();
+        let mut sim = Self {
+            child: Command::new(env!("CARGO_BIN_EXE_rally-sim"))
+                .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+                .arg(mode)
+                .env(PREFIX_VARIABLE, prefix)
+                .stderr(Stdio::null())
+                .spawn()
+                .expect("rally-sim starts"),
+            commands: commands.publisher_builder().create().unwrap(),
+            states: states.subscriber_builder().create().unwrap(),
+            events: events.subscriber_builder().create().unwrap(),
+            node,
+            sequence: 0,
+            last: None,
+        };
+        sim.last = Some(
+            sim.next_state(Duration::from_secs(10))
+                .expect("the sim's first state"),
+        );
+        sim
+    }
+
+    /// The next state newer than the last one seen.
+    fn next_state(&mut self, within: Duration) -> Option<JointState> {
+        let until = Instant::now() + within;
+        let newest = self.last.map_or(0, |s| s.sequence);
+        while Instant::now() < until {
+            while let Some(sample) = self.states.receive().unwrap() {
+                if sample.sequence > newest {
+                    self.last = Some(*sample);
+                    return self.last;
+                }
+            }
+            std::thread::sleep(Duration::from_micros(50));
+        }
+        None
+    }
+
+    /// The newest state queued now, without waiting.
+    fn newest_state(&mut self) -> Option<JointState> {
+        while let Some(sample) = self.states.receive().unwrap() {
+            self.last = Some(*sample);
+        }
+        self.last
+    }
+
+    fn now(&self) -> u64 {
+        self.last.map_or(0, |s| s.timestamp_ns)
+    }
+
+    /// Sends `command` and, in lockstep, waits for the period it buys.
+    fn send(&mut self, mut command: JointCommand) -> JointState {
+        if command.sequence == 0 {
+            self.sequence += 1;
+            command.sequence = self.sequence;
+        }
+        self.commands.send_copy(command).unwrap();
+        self.next_state(Duration::from_secs(5))
+            .expect("a state per command")
+    }
+
+    fn track(&mut self, q: [f64; 7]) -> JointState {
+        let command = JointCommand::track(0, self.now(), q, [0.0; 7], [0.0; 7]);
+        self.send(command)
+    }
+
+    fn launch(&self, request: LaunchRequest) -> LaunchResponse {
+        let name: ServiceName = services::LAUNCH.try_into().unwrap();
+        let service = self
+            .node
+            .service_builder(&name)
+            .request_response::<LaunchRequest, LaunchResponse>()
+            .max_clients(16)
+            .open_or_create()
+            .unwrap();
+        let client = service.client_builder().create().unwrap();
+        let pending = client.send_copy(request).unwrap();
+        let until = Instant::now() + Duration::from_secs(5);
+        while Instant::now() < until {
+            if let Some(response) = pending.receive().unwrap() {
+                return *response;
+            }
+            std::thread::sleep(Duration::from_micros(100));
+        }
+        panic!("no launch response");
+    }
+
+    fn stop(mut self) -> std::process::ExitStatus {
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status();
+        self.child.wait().unwrap()
+    }
+}
+
+impl Drop for Sim {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A test's own iceoryx2 domain, removed when the test ends (after its processes).
+struct Domain(String);
+
+impl Domain {
+    fn new(test: &str) -> Self {
+        Self(format!("rally_t_{}_{test}_", std::process::id()))
+    }
+}
+
+impl Drop for Domain {
+    fn drop(&mut self) {
+        let _ = rally_core::ipc::remove_domain(&self.0);
+    }
+}
+
+/// Lockstep: each command advances the sim clock by exactly one period; bad commands are
+/// rejected, counted and named, the arm keeping its last good one.
+#[test]
+fn lockstep_advances_one_period_per_command_and_rejects_bad_ones() {
+    let domain = Domain::new("lockstep");
+    let mut sim = Sim::start(&domain.0, "--lockstep");
+    let start = sim.now();
+    for k in 1..=50u64 {
+        let state = sim.track(REST);
+        assert_eq!(state.timestamp_ns, start + k * 2_000_000, "period {k}");
+        assert!(state.status & status::TRACKING != 0);
+    }
+    let mut bad = JointCommand::track(0, sim.now(), REST, [0.0; 7], [0.0; 7]);
+    bad.q[1] = f64::NAN;
+    let state = sim.send(bad);
+    assert_eq!(state.last_rejection, CommandRejection::NonFinite as u32);
+    let mut bad = JointCommand::track(0, sim.now(), REST, [0.0; 7], [0.0; 7]);
+    bad.mode = 9;
+    assert_eq!(
+        sim.send(bad).last_rejection,
+        CommandRejection::UnknownMode as u32
+    );
+    let stale = JointCommand::track(
+        0,
+        sim.now().saturating_sub(1_000_000_000),
+        REST,
+        [0.0; 7],
+        [0.0; 7],
+    );
+    let state = sim.send(stale);
+    assert_eq!(state.last_rejection, CommandRejection::Stale as u32);
+    assert_eq!(state.rejected_commands, 3);
+    assert!(state.status & status::REJECTED != 0);
+    let state = sim.track(REST);
+    assert_eq!(
+        state.status & status::REJECTED,
+        0,
+        "a good command clears the flag"
+    );
+    let mut hold = JointCommand::track(0, sim.now(), REST, [0.0; 7], [0.0; 7]);
+    hold.mode = CommandMode::Hold as u32;
+    assert!(sim.send(hold).status & status::HOLDING != 0);
+    assert!(sim.stop().success(), "SIGTERM ends it cleanly");
+}
+
+/// A launch is answered, and its events arrive on the sim clock as the sim runs.
+#[test]
+fn a_launched_ball_crosses_and_lands() {
+    let domain = Domain::new("launch");
+    let mut sim = Sim::start(&domain.0, "--lockstep");
+    let response = sim.launch(LaunchRequest {
+        speed: 0.0,
+        target: [0.0, 1.1],
+        has_target: 1,
+        has_seed: 1,
+        seed: 3,
+    });
+    assert_eq!(response.launch_id, 1);
+    assert!(response.drag > 0.1 && response.radius == 0.02);
+    let mut kinds = Vec::new();
+    let mut crossing = None;
+    for _ in 0..1500 {
+        sim.track(REST);
+        while let Some(event) = sim.events.receive().unwrap() {
+            if event.launch_id == response.launch_id {
+                kinds.push(event.kind);
+                if event.kind == EventKind::Crossing as u32 {
+                    crossing = Some(*event);
+                }
+            }
+        }
+        if kinds.contains(&(EventKind::Landing as u32)) {
+            break;
+        }
+    }
+    assert_eq!(
+        kinds.first(),
+        Some(&(EventKind::Launch as u32)),
+        "{kinds:?}"
+    );
+    let crossing = crossing.expect("the ball crosses the hitting plane");
+    // It was aimed at (0, 1.1) on the plane x = 0.6 (the racket at rest is below it).
+    assert!((crossing.position[0] - 0.6).abs() < 1e-9);
+    assert!(
+        (crossing.position[1]).abs() < 0.01 && (crossing.position[2] - 1.1).abs() < 0.01,
+        "{:?}",
+        crossing.position
+    );
+    assert!(kinds.contains(&(EventKind::Landing as u32)), "{kinds:?}");
+}
+
+/// Real time: when commands stop the arm holds and the state says so; it resumes.
+#[test]
+fn when_commands_stop_the_arm_holds_and_resumes() {
+    let domain = Domain::new("timeout");
+    let mut sim = Sim::start(&domain.0, "--realtime");
+    for _ in 0..20 {
+        let state = sim.track(REST);
+        assert_eq!(state.status & status::COMMAND_TIMEOUT, 0);
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    let quiet = sim.newest_state().expect("states keep coming");
+    assert!(
+        quiet.status & status::COMMAND_TIMEOUT != 0 && quiet.status & status::HOLDING != 0,
+        "{:b}",
+        quiet.status
+    );
+    let resumed = sim.track(REST);
+    let resumed = if resumed.status & status::TRACKING != 0 {
+        resumed
+    } else {
+        sim.next_state(Duration::from_secs(1)).unwrap()
+    };
+    assert!(
+        resumed.status & status::TRACKING != 0,
+        "{:b}",
+        resumed.status
+    );
+    assert!(sim.stop().success());
+}
