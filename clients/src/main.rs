@@ -4,6 +4,7 @@ mod config;
 mod demo;
 mod exp;
 mod failure;
+mod live;
 mod plot;
 mod predict;
 mod progress;
@@ -31,6 +32,10 @@ enum Command {
     /// The experiments.
     #[command(subcommand)]
     Exp(exp::Command),
+    /// Ask the running sim to throw a ball and report its events.
+    Launch(live::launch::Args),
+    /// The tracker feed: the sim's ball through a noise model, or a recording replayed.
+    Tracker(live::tracker::Args),
     /// Movement primitives: demonstrations, fitting, conditioning, figures.
     #[command(subcommand)]
     Promp(promp::Command),
@@ -43,6 +48,8 @@ fn main() -> ExitCode {
         Command::Predict(args) => predict::run(args),
         Command::Exp(command) => exp::run(command),
         Command::Promp(command) => promp::run(command),
+        Command::Launch(args) => live::launch::run(args),
+        Command::Tracker(args) => live::tracker::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -230,3 +230,14 @@ mod tests {
         assert_eq!(ok.steps_per_period(), 2);
     }
 }
+
+#[cfg(test)]
+mod shipped {
+    /// config/sim.toml parses and says what the defaults are.
+    #[test]
+    fn the_shipped_config_is_the_defaults() {
+        let text = include_str!("../../config/sim.toml");
+        let config = super::SimConfig::from_toml(text).expect("config/sim.toml parses");
+        assert_eq!(config, super::SimConfig::default());
+    }
+}

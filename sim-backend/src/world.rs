@@ -322,8 +322,21 @@ impl World {
         ball.previous_velocity = v;
         ball.previous_strings = strings(&p);
         if !ball.landed && touching(self.floor) {
+            // Rapier reports the contact a little ahead (its prediction distance): carry
+            // the ball on to where its centre is one radius above the floor.
             ball.landed = true;
-            self.events.push(BallEvent::Landing { t, p });
+            let above = p.z - ball.properties.radius;
+            let ahead = if v.z < 0.0 {
+                (above / -v.z).max(0.0)
+            } else {
+                0.0
+            };
+            let mut landing = p + v * ahead;
+            landing.z = ball.properties.radius;
+            self.events.push(BallEvent::Landing {
+                t: t + ahead,
+                p: landing,
+            });
         }
         ball.previous = p;
     }

@@ -84,3 +84,51 @@ pub fn simulate_track(
     }
     (observations, truth)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ball::ThrowDistribution;
+    use rand::SeedableRng;
+    use rand::rngs::SmallRng;
+
+    /// Over 1000 throws the frames have the configured statistics: zero-mean errors of σ
+    /// per axis and the dropout rate, within their sampling errors.
+    #[test]
+    fn a_thousand_throws_have_the_configured_noise() {
+        let model = FlightModel::new(9.81);
+        let noise = TrackerNoise {
+            dropout: 0.02,
+            ..TrackerNoise::default()
+        };
+        let mut rng = SmallRng::seed_from_u64(5);
+        let (mut errors, mut frames, mut seen) = (Vec::new(), 0usize, 0usize);
+        for _ in 0..1000 {
+            let throw = ThrowDistribution::default().sample(&model, 0.11, &mut rng);
+            let (observations, truth) = simulate_track(&model, &throw, 0.6, &noise, &mut rng);
+            frames += truth.len();
+            seen += observations.len();
+            for o in &observations {
+                let (_, x) = truth
+                    .iter()
+                    .find(|(t, _)| *t == o.t)
+                    .expect("the frame's truth");
+                errors.extend((0..3).map(|i| o.position[i] - x[i]));
+            }
+        }
+        let n = errors.len() as f64;
+        let mean = errors.iter().sum::<f64>() / n;
+        let sigma = (errors.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt();
+        assert!(mean.abs() < 4.0 * 0.003 / n.sqrt(), "mean {mean}");
+        assert!(
+            (sigma - 0.003).abs() < 4.0 * 0.003 / (2.0 * n).sqrt(),
+            "σ {sigma}"
+        );
+        let dropped = 1.0 - seen as f64 / frames as f64;
+        let spread = (0.02 * 0.98 / frames as f64).sqrt();
+        assert!(
+            (dropped - 0.02).abs() < 4.0 * spread,
+            "dropped {dropped} of {frames}"
+        );
+    }
+}

@@ -1,0 +1,171 @@
+//! `rally launch`: asks the running sim to throw one ball and reports its events.
+
+use std::io::Write;
+use std::time::Duration;
+
+use anyhow::anyhow;
+use iceoryx2::prelude::*;
+use rally_core::ipc::messages::{EventKind, LaunchRequest, LaunchResponse, SimEvent, to_seconds};
+use rally_core::ipc::{pub_sub, services};
+use serde::Serialize;
+
+use super::{ipc_failure, node, poll};
+use crate::failure::Failure;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Launch speed, m/s [default: the launcher's random flight time].
+    #[arg(long)]
+    speed: Option<f64>,
+    /// Aim point y,z on the hitting plane, m [default: random in the launcher's area].
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    target: Option<Vec<f64>>,
+    /// Seed of the throw [default: the sim's own random stream].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Give up waiting for the landing after this many seconds of wall time.
+    #[arg(long, default_value_t = 10.0)]
+    timeout: f64,
+    /// One JSON object instead of lines of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Serialize, Default)]
+struct Point {
+    t: f64,
+    p: [f64; 3],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    v: Option<[f64; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    v_out: Option<[f64; 3]>,
+}
+
+#[derive(Serialize)]
+struct Report {
+    launch: Point,
+    k: f64,
+    radius: f64,
+    crossing: Option<Point>,
+    contact: Option<Point>,
+    landing: Option<Point>,
+}
+
+pub fn run(args: &Args) -> Result<(), Failure> {
+    let speed = args.speed.unwrap_or(0.0);
+    if !(speed >= 0.0 && speed.is_finite()) {
+        return Err(Failure::BadInput(anyhow!("--speed must be finite and > 0")));
+    }
+    let target = args.target.clone().unwrap_or_default();
+    if args.target.is_some() && target.len() != 2 || target.iter().any(|v| !v.is_finite()) {
+        return Err(Failure::BadInput(anyhow!(
+            "--target must be two finite numbers y,z"
+        )));
+    }
+    let node = node("rally-launch")?;
+    // Listen before asking, so no event is missed.
+    let events = pub_sub::<SimEvent>(&node, services::SIM_EVENTS, 16)
+        .map_err(|e| Failure::Failed(anyhow!(e)))?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| ipc_failure("subscribing to the sim's events")(&e))?;
+    let name: ServiceName = services::LAUNCH
+        .try_into()
+        .map_err(|e| ipc_failure("service name")(&e))?;
+    let service = node
+        .service_builder(&name)
+        .request_response::<LaunchRequest, LaunchResponse>()
+        .max_clients(16)
+        .open_or_create()
+        .map_err(|e| ipc_failure("opening the launch service")(&e))?;
+    let client = service
+        .client_builder()
+        .create()
+        .map_err(|e| ipc_failure("launch client")(&e))?;
+    let request = LaunchRequest {
+        speed,
+        target: [
+            target.first().copied().unwrap_or(0.0),
+            target.get(1).copied().unwrap_or(0.0),
+        ],
+        has_target: u32::from(target.len() == 2),
+        has_seed: u32::from(args.seed.is_some()),
+        seed: args.seed.unwrap_or(0),
+    };
+    let pending = client
+        .send_copy(request)
+        .map_err(|e| ipc_failure("sending the launch request")(&e))?;
+    let response = poll(Duration::from_secs(2), || {
+        pending
+            .receive()
+            .map(|r| r.map(|r| *r))
+            .map_err(|e| ipc_failure("receiving the launch response")(&e))
+    })?
+    .ok_or_else(|| Failure::Failed(anyhow!("no sim answered within 2 s: is rally-sim running?")))?;
+    let mut report = Report {
+        launch: Point {
+            t: to_seconds(response.timestamp_ns),
+            p: response.position,
+            v: Some(response.velocity),
+            ..Point::default()
+        },
+        k: response.drag,
+        radius: response.radius,
+        crossing: None,
+        contact: None,
+        landing: None,
+    };
+    let _ = poll(Duration::from_secs_f64(args.timeout.max(0.0)), || {
+        while let Some(event) = events
+            .receive()
+            .map_err(|e| ipc_failure("receiving events")(&e))?
+        {
+            if event.launch_id != response.launch_id {
+                continue;
+            }
+            let point = Point {
+                t: to_seconds(event.timestamp_ns),
+                p: event.position,
+                ..Point::default()
+            };
+            match event.kind {
+                k if k == EventKind::Crossing as u32 => report.crossing = Some(point),
+                k if k == EventKind::Contact as u32 && report.contact.is_none() => {
+                    report.contact = Some(Point {
+                        v_out: Some(event.velocity),
+                        ..point
+                    })
+                }
+                k if k == EventKind::Landing as u32 => {
+                    report.landing = Some(point);
+                    return Ok(Some(()));
+                }
+                _ => {}
+            }
+        }
+        Ok(None)
+    })?;
+    let mut stdout = std::io::stdout().lock();
+    if args.json {
+        let text = serde_json::to_string(&report).map_err(|e| Failure::Failed(e.into()))?;
+        writeln!(stdout, "{text}")?;
+    } else {
+        let show = |p: &Option<Point>| {
+            p.as_ref().map_or("—".to_owned(), |p| {
+                format!(
+                    "t {:.3} s at ({:.3}, {:.3}, {:.3}) m",
+                    p.t, p.p[0], p.p[1], p.p[2]
+                )
+            })
+        };
+        writeln!(
+            stdout,
+            "launch {} (k {:.3} 1/m, radius {} m)",
+            response.launch_id, report.k, report.radius
+        )?;
+        writeln!(stdout, "crossing {}", show(&report.crossing))?;
+        writeln!(stdout, "contact  {}", show(&report.contact))?;
+        writeln!(stdout, "landing  {}", show(&report.landing))?;
+    }
+    Ok(())
+}

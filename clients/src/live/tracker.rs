@@ -1,0 +1,240 @@
+//! `rally tracker`: the tracker feed. From the sim it samples the ball's true state at
+//! the camera rate on the sim clock and publishes it through the noise model; from a
+//! recorded CSV it replays the rows on their own timestamps. `--record` writes what it
+//! publishes, in the form replay reads. (An OptiTrack NatNet source would be a third
+//! `Source` feeding the same publisher.)
+
+use std::collections::VecDeque;
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, anyhow};
+use nalgebra::Vector3;
+use rally_core::ipc::messages::{BallObservation, BallTruth, to_ns, to_seconds};
+use rally_core::ipc::{pub_sub, services};
+use rally_core::tracking::TrackerNoise;
+use rand::SeedableRng;
+use rand::rngs::SmallRng;
+
+use super::{IpcNode, ipc_failure, node};
+use crate::failure::Failure;
+use crate::track_csv::read_track;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Source {
+    /// The running sim's true ball state through the noise model.
+    Sim,
+    /// A recorded CSV (t,x,y,z).
+    Replay,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    #[arg(long, value_enum)]
+    source: Source,
+    /// The recording to replay (with `--source replay`).
+    file: Option<PathBuf>,
+    /// Write every published observation to this CSV.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Camera rate, Hz.
+    #[arg(long, default_value_t = 120.0)]
+    rate: f64,
+    /// Position noise per axis (1σ), m.
+    #[arg(long, default_value_t = 0.003)]
+    sigma: f64,
+    /// Share of frames dropped.
+    #[arg(long, default_value_t = 0.02)]
+    dropout: f64,
+    /// Share of frames that are outliers.
+    #[arg(long, default_value_t = 0.0)]
+    outlier: f64,
+    /// How far an outlier jumps per axis (uniform ±), m.
+    #[arg(long, default_value_t = 0.5)]
+    outlier_jump: f64,
+    /// Capture-to-publication delay, s.
+    #[arg(long, default_value_t = 0.0)]
+    latency: f64,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Stop after this long (sim time for the sim, wall time for a replay), s.
+    #[arg(long)]
+    duration: Option<f64>,
+}
+
+pub fn run(args: &Args) -> Result<(), Failure> {
+    let noise = TrackerNoise {
+        rate: args.rate,
+        sigma: args.sigma,
+        dropout: args.dropout,
+        outlier: args.outlier,
+        outlier_jump: args.outlier_jump,
+        latency: args.latency,
+    };
+    let checks = [
+        ("--rate", noise.rate > 0.0 && noise.rate.is_finite()),
+        ("--sigma", noise.sigma >= 0.0 && noise.sigma.is_finite()),
+        ("--dropout", (0.0..=1.0).contains(&noise.dropout)),
+        ("--outlier", (0.0..=1.0).contains(&noise.outlier)),
+        (
+            "--outlier-jump",
+            noise.outlier_jump >= 0.0 && noise.outlier_jump.is_finite(),
+        ),
+        (
+            "--latency",
+            noise.latency >= 0.0 && noise.latency.is_finite(),
+        ),
+    ];
+    if let Some((name, _)) = checks.iter().find(|(_, ok)| !ok) {
+        return Err(Failure::BadInput(anyhow!("{name} is out of range")));
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+        .map_err(|e| Failure::Failed(anyhow!("installing the signal handler: {e}")))?;
+    let node = node("rally-tracker")?;
+    let publisher = pub_sub::<BallObservation>(&node, services::OBSERVATIONS, 0)
+        .map_err(|e| Failure::Failed(anyhow!(e)))?
+        .publisher_builder()
+        .create()
+        .map_err(|e| ipc_failure("creating the observation publisher")(&e))?;
+    let mut recorder = match &args.record {
+        Some(path) => {
+            let mut file = std::io::BufWriter::new(
+                std::fs::File::create(path)
+                    .with_context(|| format!("creating {}", path.display()))?,
+            );
+            writeln!(file, "t,x,y,z")?;
+            Some(file)
+        }
+        None => None,
+    };
+    let mut sequence = 0u64;
+    let mut publish = |timestamp_ns: u64, p: &Vector3<f64>| -> Result<(), Failure> {
+        sequence += 1;
+        publisher
+            .send_copy(BallObservation {
+                sequence,
+                timestamp_ns,
+                position: [p.x, p.y, p.z],
+            })
+            .map_err(|e| ipc_failure("publishing an observation")(&e))?;
+        if let Some(file) = recorder.as_mut() {
+            // Nanosecond times and shortest round-trip positions: a replay reads back
+            // exactly what was published.
+            writeln!(
+                file,
+                "{:.9},{},{},{}",
+                to_seconds(timestamp_ns),
+                p.x,
+                p.y,
+                p.z
+            )?;
+        }
+        Ok(())
+    };
+    match args.source {
+        Source::Sim => from_sim(&node, &noise, args, &stop, &mut publish)?,
+        Source::Replay => {
+            let path = args.file.as_ref().ok_or_else(|| {
+                Failure::BadInput(anyhow!("--source replay needs the FILE to replay"))
+            })?;
+            let track = read_track(path).map_err(|e| Failure::BadInput(e.into()))?;
+            let start = Instant::now();
+            let first = track.first().map_or(0.0, |o| o.t);
+            for observation in &track {
+                if stop.load(Ordering::SeqCst)
+                    || args.duration.is_some_and(|d| observation.t - first > d)
+                {
+                    break;
+                }
+                let due = start + Duration::from_secs_f64(observation.t - first);
+                let now = Instant::now();
+                if due > now {
+                    std::thread::sleep(due - now);
+                }
+                publish(to_ns(observation.t), &observation.position)?;
+            }
+        }
+    }
+    if let Some(mut file) = recorder {
+        file.flush()?;
+    }
+    Ok(())
+}
+
+/// Publishes (and records) one observation: capture time, position.
+type Publish<'a> = dyn FnMut(u64, &Vector3<f64>) -> Result<(), Failure> + 'a;
+
+/// Samples the sim's ball truth at the camera rate on the sim clock (between two truths
+/// the ball moves along their chord, 2 ms apart), through the noise model, published
+/// `latency` later on the sim clock.
+fn from_sim(
+    node: &IpcNode,
+    noise: &TrackerNoise,
+    args: &Args,
+    stop: &AtomicBool,
+    publish: &mut Publish,
+) -> Result<(), Failure> {
+    let truths = pub_sub::<BallTruth>(node, services::BALL_TRUTH, 1)
+        .map_err(|e| Failure::Failed(anyhow!(e)))?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| ipc_failure("subscribing to the ball truth")(&e))?;
+    let mut rng = SmallRng::seed_from_u64(args.seed);
+    let period = 1.0 / noise.rate;
+    let mut previous: Option<BallTruth> = None;
+    let mut next_frame = 0.0;
+    let mut pending: VecDeque<(f64, u64, Vector3<f64>)> = VecDeque::new();
+    let mut started: Option<f64> = None;
+    while !stop.load(Ordering::SeqCst) {
+        let Some(truth) = truths
+            .receive()
+            .map_err(|e| ipc_failure("receiving the ball truth")(&e))?
+        else {
+            std::thread::sleep(Duration::from_micros(200));
+            continue;
+        };
+        let truth = *truth;
+        let now = to_seconds(truth.timestamp_ns);
+        let first = *started.get_or_insert(now);
+        if args.duration.is_some_and(|d| now - first > d) {
+            break;
+        }
+        match previous {
+            Some(before) if before.launch_id == truth.launch_id && truth.launch_id != 0 => {
+                let t0 = to_seconds(before.timestamp_ns);
+                let (p0, p1) = (
+                    Vector3::from(before.position),
+                    Vector3::from(truth.position),
+                );
+                while next_frame <= now && now > t0 {
+                    let s = (next_frame - t0) / (now - t0);
+                    let at = p0 + (p1 - p0) * s;
+                    if let Some(seen) = noise.observe(&at, &mut rng) {
+                        pending.push_back((next_frame + noise.latency, to_ns(next_frame), seen));
+                    }
+                    next_frame += period;
+                }
+            }
+            _ if truth.launch_id != 0 => {
+                // A new ball: the camera's next frame on its grid.
+                next_frame = (now / period).ceil() * period;
+            }
+            _ => {}
+        }
+        while pending
+            .front()
+            .is_some_and(|(release, _, _)| *release <= now + 1e-12)
+        {
+            if let Some((_, stamp, p)) = pending.pop_front() {
+                publish(stamp, &p)?;
+            }
+        }
+        previous = Some(truth);
+    }
+    Ok(())
+}

@@ -1,0 +1,236 @@
+//! `rally launch` and `rally tracker` against a running `rally-sim`: real processes over
+//! real shared memory, each test in its own iceoryx2 domain.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::Duration;
+
+use serde_json::Value;
+
+/// A test's own iceoryx2 domain; its last file is removed when the test ends.
+struct Domain(String);
+
+impl Domain {
+    fn new(test: &str) -> Self {
+        Self(format!("rally_c_{}_{test}_", std::process::id()))
+    }
+
+    fn command(&self, program: &Path) -> Command {
+        let mut command = Command::new(program);
+        command
+            .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+            .env(rally_core::ipc::PREFIX_VARIABLE, &self.0);
+        command
+    }
+
+    fn rally(&self, args: &[&str]) -> Output {
+        self.command(Path::new(env!("CARGO_BIN_EXE_rally")))
+            .args(args)
+            .output()
+            .expect("rally runs")
+    }
+
+    /// `rally-sim --realtime`, built beside `rally` by `cargo test --workspace`.
+    fn sim(&self) -> Sim {
+        let path = Path::new(env!("CARGO_BIN_EXE_rally")).with_file_name("rally-sim");
+        assert!(
+            path.exists(),
+            "{} is missing: build the workspace (cargo test --workspace)",
+            path.display()
+        );
+        let child = self
+            .command(&path)
+            .arg("--realtime")
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("rally-sim starts");
+        std::thread::sleep(Duration::from_millis(300));
+        Sim(child)
+    }
+}
+
+impl Drop for Domain {
+    fn drop(&mut self) {
+        let _ = rally_core::ipc::remove_domain(&self.0);
+    }
+}
+
+struct Sim(Child);
+
+impl Drop for Sim {
+    fn drop(&mut self) {
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.0.id().to_string()])
+            .status();
+        let _ = self.0.wait();
+    }
+}
+
+fn json(output: &Output) -> Value {
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).expect("one JSON object")
+}
+
+fn number(v: &Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("a number: {v}"))
+}
+
+#[test]
+fn rally_launch_reports_the_throws_events() {
+    let domain = Domain::new("launch");
+    let _sim = domain.sim();
+    let report = json(&domain.rally(&["launch", "--target", "0.1,1.0", "--seed", "4", "--json"]));
+    assert_eq!(number(&report["k"]), 0.11);
+    let radius = number(&report["radius"]);
+    let launch = &report["launch"];
+    assert!(
+        number(&launch["p"][0]) > 3.0 && number(&launch["v"][0]) < 0.0,
+        "{report}"
+    );
+    let crossing = &report["crossing"];
+    assert!((number(&crossing["p"][0]) - 0.6).abs() < 1e-9, "{report}");
+    assert!(
+        (number(&crossing["p"][1]) - 0.1).abs() < 0.01
+            && (number(&crossing["p"][2]) - 1.0).abs() < 0.01,
+        "{report}"
+    );
+    assert!(number(&crossing["t"]) > number(&launch["t"]));
+    let landing = &report["landing"];
+    assert!(
+        (number(&landing["p"][2]) - radius).abs() < 1e-12,
+        "{report}"
+    );
+    assert!(number(&landing["t"]) > number(&crossing["t"]));
+    assert!(
+        report["contact"].is_null(),
+        "the arm at rest is below the ball: {report}"
+    );
+    // Without a sim there is no answer, and it says so.
+    let lonely = Domain::new("nosim");
+    let output = lonely.rally(&["launch"]);
+    assert!(!output.status.success());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("is rally-sim running"));
+}
+
+/// The sim source: frames on the 120 Hz grid of the sim clock with the configured noise
+/// and dropout rate; a replay of the recording publishes exactly the same observations.
+#[test]
+fn the_tracker_feed_has_its_noise_model_and_replays_exactly() {
+    let domain = Domain::new("tracker");
+    let _sim = domain.sim();
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("feed.csv");
+    let mut tracker = domain
+        .command(Path::new(env!("CARGO_BIN_EXE_rally")))
+        .args([
+            "tracker",
+            "--source",
+            "sim",
+            "--sigma",
+            "0.003",
+            "--dropout",
+            "0.2",
+            "--duration",
+            "5.5",
+            "--record",
+        ])
+        .arg(&recording)
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    for seed in ["1", "2", "3"] {
+        json(&domain.rally(&["launch", "--seed", seed, "--json"]));
+    }
+    assert!(tracker.wait().unwrap().success());
+    let rows = read(&recording);
+    assert!(rows.len() > 150, "{} observations", rows.len());
+    let period = 1.0 / 120.0;
+    for (t, _) in &rows {
+        let k = (t / period).round();
+        assert!(
+            (t - k * period).abs() < 2e-9,
+            "t = {t} is off the camera grid"
+        );
+    }
+    // Runs of consecutive frames (one ball each, split at gaps): dropped frames and
+    // second differences, whose noise part has variance 6σ² per axis.
+    let (mut expected, mut seen, mut second) = (0usize, 0usize, Vec::new());
+    {
+        let frames: Vec<(i64, [f64; 3])> = rows
+            .iter()
+            .map(|(t, p)| ((t / period).round() as i64, *p))
+            .collect();
+        let mut start = 0;
+        for i in 1..=frames.len() {
+            // A gap of more than 10 frames, or a jump, is a new ball.
+            let jump = |i: usize| (0..3).any(|a| (frames[i].1[a] - frames[i - 1].1[a]).abs() > 0.3);
+            if i == frames.len() || frames[i].0 - frames[i - 1].0 > 10 || jump(i) {
+                let run = &frames[start..i];
+                expected += (run[run.len() - 1].0 - run[0].0 + 1) as usize;
+                seen += run.len();
+                for w in run.windows(3) {
+                    if w[1].0 == w[0].0 + 1 && w[2].0 == w[1].0 + 1 {
+                        for axis in 0..3 {
+                            second.push(w[2].1[axis] - 2.0 * w[1].1[axis] + w[0].1[axis]);
+                        }
+                    }
+                }
+                start = i;
+            }
+        }
+    }
+    let dropped = 1.0 - seen as f64 / expected as f64;
+    assert!(
+        (dropped - 0.2).abs() < 0.07,
+        "dropped {dropped} of {expected} frames"
+    );
+    // The median absolute deviation, robust to the few triples a bounce or a new launch
+    // spans: σ_second = 1.4826·MAD, and σ_second² = 6σ².
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let centre = median(&mut second.clone());
+    let mut deviations: Vec<f64> = second.iter().map(|d| (d - centre).abs()).collect();
+    let sigma = 1.4826 * median(&mut deviations) / 6f64.sqrt();
+    assert!(
+        (sigma - 0.003).abs() < 0.0006,
+        "σ {sigma} from {} second differences",
+        second.len()
+    );
+    // Replay: what it publishes, recorded again, is the recording.
+    let again = dir.path().join("again.csv");
+    let output = domain.rally(&[
+        "tracker",
+        "--source",
+        "replay",
+        recording.to_str().unwrap(),
+        "--record",
+        again.to_str().unwrap(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert_eq!(
+        std::fs::read_to_string(&recording).unwrap(),
+        std::fs::read_to_string(&again).unwrap()
+    );
+}
+
+fn read(path: &PathBuf) -> Vec<(f64, [f64; 3])> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|line| {
+            let v: Vec<f64> = line.split(',').map(|f| f.parse().unwrap()).collect();
+            (v[0], [v[1], v[2], v[3]])
+        })
+        .collect()
+}
