@@ -1,52 +1,214 @@
-//! `rally demo`: the whole simulated stack, end to end — once it exists. Today rally has
-//! its first half of the loop, ball estimation; the demo shows that part honestly and
-//! says what is not there yet.
+//! `rally demo`: the simulated stack as far as it exists, end to end and as separate
+//! processes over iceoryx2: `rally-sim` (the rapier3d world, real time), `rally tracker`
+//! (the sim's ball through the 120 Hz noise model), and this process running the EKF on
+//! the published observations, predicting each ball's hitting-plane crossing 0.3 s ahead
+//! and checking it against the sim's own crossing event. rallyd and the learned policy
+//! are not there yet, so the arm stays at rest and no ball is hit; the demo says so.
 
-use rally_core::ball::{FlightModel, ThrowDistribution};
-use rally_core::estimation::evaluation::{Scoring, score_throw, simulate_tracked_throw};
-use rally_core::estimation::{BallFilter, CrossingPredictor, EstimatorConfig};
-use rally_core::tracking::TrackerNoise;
-use rand::{SeedableRng, rngs::StdRng};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::anyhow;
+use iceoryx2::prelude::*;
+use nalgebra::Vector3;
+use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
+use rally_core::ipc::messages::{
+    BallObservation, EventKind, JointState, LaunchRequest, LaunchResponse, SimEvent, to_seconds,
+};
+use rally_core::ipc::{PREFIX_VARIABLE, open_node_with_prefix, pub_sub, remove_domain, services};
+use rally_core::tracking::Observation;
 
 use crate::failure::Failure;
+use crate::live::{ipc_failure, poll};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Number of balls to throw.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 5)]
     throws: usize,
     #[arg(long, default_value_t = 1)]
     seed: u64,
 }
 
+/// The demo's processes and its iceoryx2 domain, stopped and removed however it ends.
+struct Stack {
+    prefix: String,
+    children: Vec<Child>,
+}
+
+impl Drop for Stack {
+    fn drop(&mut self) {
+        for child in &mut self.children {
+            let _ = Command::new("kill")
+                .args(["-TERM", &child.id().to_string()])
+                .status();
+        }
+        for child in &mut self.children {
+            let _ = child.wait();
+        }
+        let _ = remove_domain(&self.prefix);
+    }
+}
+
+const HORIZON: f64 = 0.3;
+
 pub fn run(args: &Args) -> Result<(), Failure> {
-    println!("rally demo — what exists today: simulated throws, a noisy 120 Hz tracker, and the");
-    println!("EKF predicting where each ball crosses the hitting plane 0.3 s before it does.\n");
-    let config = EstimatorConfig::rally();
-    let model = FlightModel::new(config.gravity);
-    let distribution = ThrowDistribution::default();
-    let noise = TrackerNoise::default();
-    let predictor = CrossingPredictor::new(&config);
-    let scoring = Scoring {
-        plane_x: distribution.plane_x,
-        horizon: 0.3,
-        divergence_after: None,
-    };
-    let mut filter = BallFilter::new(&config);
-    let mut rng = StdRng::seed_from_u64(args.seed);
+    println!("rally demo — rally-sim (rapier3d, real time) throws table-tennis balls at the WAM;");
     println!(
-        "{:>5} {:>10} {:>10} {:>10} {:>11} {:>11}",
-        "ball", "true y m", "true z m", "err y mm", "err z mm", "err t ms"
+        "rally tracker publishes them at 120 Hz with 3 mm noise and 2 % dropouts; this process"
+    );
+    println!(
+        "runs the EKF on that feed and predicts each crossing of the hitting plane 0.3 s ahead.\n"
+    );
+    let here = std::env::current_exe().map_err(|e| Failure::Failed(e.into()))?;
+    let sim_binary: PathBuf = here.with_file_name("rally-sim");
+    if !sim_binary.exists() {
+        return Err(Failure::Failed(anyhow!(
+            "{} is not built: run `cargo build --release --workspace` first (the README's demo command does)",
+            sim_binary.display()
+        )));
+    }
+    let prefix = format!("rally_demo_{}_", std::process::id());
+    let mut stack = Stack {
+        prefix: prefix.clone(),
+        children: Vec::new(),
+    };
+    let spawn = |program: &PathBuf, arguments: &[&str]| -> Result<Child, Failure> {
+        Command::new(program)
+            .args(arguments)
+            .env(PREFIX_VARIABLE, &prefix)
+            .stderr(Stdio::null())
+            .spawn()
+            .map_err(|e| Failure::Failed(anyhow!("starting {}: {e}", program.display())))
+    };
+    let urdf = here
+        .parent()
+        .and_then(|p| p.parent())
+        .and_then(|p| p.parent())
+        .map(|root| root.join("config/wam7.urdf"))
+        .filter(|p| p.exists())
+        .unwrap_or_else(|| PathBuf::from("config/wam7.urdf"));
+    let urdf_arg = urdf.to_string_lossy().into_owned();
+    stack
+        .children
+        .push(spawn(&sim_binary, &["--realtime", "--urdf", &urdf_arg])?);
+    let seed = args.seed.to_string();
+    stack.children.push(spawn(
+        &here,
+        &["tracker", "--source", "sim", "--seed", &seed],
+    )?);
+
+    let node = open_node_with_prefix("rally-demo", Some(&prefix))
+        .map_err(|e| Failure::Failed(anyhow!(e)))?;
+    let subscribe = |name| pub_sub::<SimEvent>(&node, name, 16);
+    let events = subscribe(services::SIM_EVENTS)
+        .map_err(|e| Failure::Failed(anyhow!(e)))?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| ipc_failure("subscribing to events")(&e))?;
+    let observations = pub_sub::<BallObservation>(&node, services::OBSERVATIONS, 0)
+        .map_err(|e| Failure::Failed(anyhow!(e)))?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| ipc_failure("subscribing to observations")(&e))?;
+    let states = pub_sub::<JointState>(&node, services::JOINT_STATE, 1)
+        .map_err(|e| Failure::Failed(anyhow!(e)))?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| ipc_failure("subscribing to joint states")(&e))?;
+    let name: ServiceName = services::LAUNCH
+        .try_into()
+        .map_err(|e| ipc_failure("service name")(&e))?;
+    let launcher = node
+        .service_builder(&name)
+        .request_response::<LaunchRequest, LaunchResponse>()
+        .max_clients(16)
+        .open_or_create()
+        .map_err(|e| ipc_failure("opening the launch service")(&e))?
+        .client_builder()
+        .create()
+        .map_err(|e| ipc_failure("launch client")(&e))?;
+    poll(Duration::from_secs(10), || {
+        states
+            .receive()
+            .map(|s| s.map(|_| ()))
+            .map_err(|e| ipc_failure("joint states")(&e))
+    })?
+    .ok_or_else(|| Failure::Failed(anyhow!("rally-sim did not come up within 10 s")))?;
+    // Let the tracker connect before the first ball.
+    std::thread::sleep(Duration::from_millis(300));
+
+    let config = EstimatorConfig::rally();
+    let predictor = CrossingPredictor::new(&config);
+    let mut filter = BallFilter::new(&config);
+    println!(
+        "{:>5} {:>10} {:>10} {:>10} {:>10} {:>10} {:>12}",
+        "ball", "true y m", "true z m", "err y mm", "err z mm", "err t ms", "observations"
     );
     let (mut sum_y, mut sum_z, mut n) = (0.0, 0.0, 0);
     for ball in 1..=args.throws {
-        let tracked = simulate_tracked_throw(&model, 0.11, &distribution, &noise, &mut rng);
-        let score = score_throw(&mut filter, &predictor, &tracked, &scoring);
-        let c = tracked.crossing.position;
-        match score.error {
-            Some(e) => {
+        filter.reset();
+        let request = LaunchRequest {
+            speed: 0.0,
+            target: [0.0; 2],
+            has_target: 0,
+            has_seed: 1,
+            seed: args.seed * 1000 + ball as u64,
+        };
+        let pending = launcher
+            .send_copy(request)
+            .map_err(|e| ipc_failure("launching")(&e))?;
+        let launch = poll(Duration::from_secs(2), || {
+            pending
+                .receive()
+                .map(|r| r.map(|r| *r))
+                .map_err(|e| ipc_failure("launch response")(&e))
+        })?
+        .ok_or_else(|| Failure::Failed(anyhow!("the sim did not answer the launch")))?;
+        let launched_at = to_seconds(launch.timestamp_ns);
+        let (mut prediction, mut crossing, mut seen) = (None, None, 0usize);
+        let until = Instant::now() + Duration::from_secs(4);
+        'ball: while Instant::now() < until {
+            while let Some(o) = observations
+                .receive()
+                .map_err(|e| ipc_failure("observations")(&e))?
+            {
+                let t = to_seconds(o.timestamp_ns);
+                if t < launched_at || crossing.is_some() {
+                    continue;
+                }
+                seen += 1;
+                let _ = filter.observe(&Observation::new(t, Vector3::from(o.position)));
+                if prediction.is_none()
+                    && let Some(estimate) = filter.estimate()
+                    && let Some(p) = predictor.hitting(&estimate, launch.plane_x)
+                    && p.crossing.time - t <= HORIZON
+                {
+                    prediction = Some(p.crossing);
+                }
+            }
+            while let Some(event) = events.receive().map_err(|e| ipc_failure("events")(&e))? {
+                if event.launch_id != launch.launch_id {
+                    continue;
+                }
+                if event.kind == EventKind::Crossing as u32 {
+                    crossing = Some((
+                        to_seconds(event.timestamp_ns),
+                        Vector3::from(event.position),
+                    ));
+                }
+                if event.kind == EventKind::Landing as u32 {
+                    break 'ball;
+                }
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+        match (crossing, prediction) {
+            (Some((t, c)), Some(p)) => {
+                let e = Vector3::new(p.time - t, p.position.y - c.y, p.position.z - c.z);
                 println!(
-                    "{ball:>5} {:>10.3} {:>10.3} {:>10.2} {:>11.2} {:>11.2}",
+                    "{ball:>5} {:>10.3} {:>10.3} {:>10.2} {:>10.2} {:>10.2} {seen:>12}",
                     c.y,
                     c.z,
                     e.y * 1e3,
@@ -57,7 +219,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 sum_z += e.z.abs();
                 n += 1;
             }
-            None => println!("{ball:>5} {:>10.3} {:>10.3}   no prediction", c.y, c.z),
+            (Some((_, c)), None) => println!(
+                "{ball:>5} {:>10.3} {:>10.3}   no prediction 0.3 s ahead",
+                c.y, c.z
+            ),
+            (None, _) => println!("{ball:>5}   the ball did not cross the plane"),
         }
     }
     if n > 0 {
@@ -67,8 +233,10 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             sum_z / n as f64 * 1e3
         );
     }
-    println!("\nNot there yet: the WAM model and its ProMP hitting movements, the rapier3d sim");
-    println!("backend, the rallyd control daemon, the tracker feed over iceoryx2, and the learned");
-    println!("hitting policy. Until they land, no ball is hit and no process is started.");
+    println!(
+        "\nNot there yet: the rallyd control daemon and the learned hitting policy. Until they"
+    );
+    println!("land, the arm holds its rest posture and no ball is hit.");
+    drop(stack);
     Ok(())
 }

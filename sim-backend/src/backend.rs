@@ -197,6 +197,7 @@ impl Backend {
             velocity: throw.launch.velocity.into(),
             drag: properties.drag,
             radius: properties.radius,
+            plane_x: launcher.plane_x,
         }
     }
 }

@@ -173,6 +173,8 @@ pub struct LaunchResponse {
     /// The ball's drag k, 1/m, and radius, m.
     pub drag: f64,
     pub radius: f64,
+    /// The hitting plane x = plane_x the launcher aims through, m.
+    pub plane_x: f64,
 }
 
 /// tracker feed → rallyd: one ball observation, 120 Hz.
