@@ -5,6 +5,7 @@
 
 pub mod ball;
 pub mod estimation;
+pub mod hitting;
 pub mod ipc;
 pub mod movement;
 pub mod policy;

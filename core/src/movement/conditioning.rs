@@ -66,6 +66,34 @@ impl ViaPointConditioner {
         self.phase
     }
 
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    /// The joints' names and ranges via points are checked against.
+    pub fn joints(&self) -> &[JointRange] {
+        &self.joints
+    }
+
+    /// The unconditioned ProMP at the via point for a movement of `duration`: mean and
+    /// standard deviation of q and of q̇ (eq. 2.32), into the four slices.
+    pub fn prior(
+        &self,
+        duration: f64,
+        mean_q: &mut [f64],
+        sd_q: &mut [f64],
+        mean_qd: &mut [f64],
+        sd_qd: &mut [f64],
+    ) {
+        let rate = 1.0 / duration;
+        for j in 0..self.joints.len() {
+            mean_q[j] = self.m_q[j];
+            sd_q[j] = self.s_qq[(j, j)].max(0.0).sqrt();
+            mean_qd[j] = self.m_z[j] * rate;
+            sd_qd[j] = self.s_zz[(j, j)].max(0.0).sqrt() * rate;
+        }
+    }
+
     /// The conditioned mean weights into `out` for via point (q, q̇) at time
     /// phase·`duration`, with observation noise of standard deviation `noise` on every
     /// value (0: pass exactly through it). No allocation unless it fails.

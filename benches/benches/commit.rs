@@ -1,0 +1,83 @@
+//! The commit rallyd makes in one tick: predict the crossing (with covariance) from the
+//! EKF's estimate, evaluate an 800-feature policy on s = [x_b; ẋ_b; T], sample θ, map it
+//! to ρ, condition the ProMP. Criterion gives the typical time; the 99th percentile, the
+//! bar (< 250 µs), comes from 20 000 timed commits in an hdrhistogram.
+//! `cargo bench -p rally-benches --bench commit`.
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use hdrhistogram::Histogram;
+use nalgebra::DVector;
+use rally_benches::{estimate_ahead, tracked_throw};
+use rally_core::estimation::{CrossingPredictor, EstimatorConfig};
+use rally_core::hitting::{CONTEXT_DIM, Committer};
+use rally_core::movement::{FitOptions, ProMp, StrokeOptions, synthetic_strokes};
+use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
+use rally_core::robot::{Arm, HittingArea};
+use rand::SeedableRng;
+use rand::rngs::SmallRng;
+
+fn committer() -> Committer {
+    let arm =
+        Arm::from_urdf(include_str!("../../config/wam7.urdf"), "racket_head").expect("the URDF");
+    let head = arm.frame("racket_head").expect("a racket head").clone();
+    let strokes = synthetic_strokes(&arm, &head, &HittingArea::wam(), &StrokeOptions::default())
+        .expect("strokes");
+    let demos: Vec<_> = strokes.iter().map(|s| s.demonstration.clone()).collect();
+    let promp = ProMp::fit(&demos, arm.joint_ranges(), &FitOptions::default()).expect("a ProMP");
+    let mut rng = SmallRng::seed_from_u64(1);
+    let rff = RandomFourierFeatures::new(800, CONTEXT_DIM, 1.0, &mut rng);
+    let policy = GaussianPolicy::contextual(
+        Features::RandomFourier(rff),
+        &DVector::zeros(14),
+        &DVector::from_element(14, 0.3),
+    );
+    Committer::new(&promp, 0.52, policy).expect("the policy fits")
+}
+
+fn commit(c: &mut Criterion) {
+    let config = EstimatorConfig::rally();
+    let predictor = CrossingPredictor::new(&config);
+    let tracked = tracked_throw(1);
+    let estimate = estimate_ahead(&tracked, 0.3);
+    let plane = tracked.crossing.position.x;
+    let mut committer = committer();
+    let mut rng = SmallRng::seed_from_u64(2);
+    let mut once = || {
+        let prediction = predictor
+            .hitting(black_box(&estimate), plane)
+            .expect("ahead of the plane");
+        let horizon = prediction.crossing.time - estimate.t;
+        let weights = committer
+            .commit(&prediction.crossing, horizon, 1.2, true, &mut rng)
+            .expect("commits");
+        black_box(weights[0])
+    };
+    let mut histogram = Histogram::<u64>::new(3).expect("a histogram");
+    for _ in 0..1000 {
+        once();
+    }
+    for _ in 0..20_000 {
+        let start = Instant::now();
+        once();
+        histogram
+            .record(start.elapsed().as_nanos() as u64)
+            .expect("in range");
+    }
+    println!(
+        "commit (prediction + 800-feature policy + ρ + conditioning), 20 000 runs: p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs",
+        histogram.value_at_quantile(0.5) as f64 / 1e3,
+        histogram.value_at_quantile(0.99) as f64 / 1e3,
+        histogram.value_at_quantile(0.999) as f64 / 1e3,
+        histogram.max() as f64 / 1e3
+    );
+    c.bench_function(
+        "commit: prediction + 800-feature policy + ρ + conditioning",
+        |b| b.iter(&mut once),
+    );
+}
+
+criterion_group!(benches, commit);
+criterion_main!(benches);

@@ -1,0 +1,114 @@
+//! The commit: from the predicted crossing and the horizon T to the weights of the
+//! conditioned, time-scaled ProMP — state, policy sample, ρ, conditioning — in one tick
+//! and without allocating.
+
+use rand::Rng;
+
+use super::meta::{MetaParameterBounds, meta_parameters};
+use super::{CONTEXT_DIM, context};
+use crate::ball::Crossing;
+use crate::movement::{ProMp, ProMpError, ViaPointConditioner};
+use crate::policy::GaussianPolicy;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CommitError {
+    #[error(
+        "the policy expects a {expected}-dimensional state and {actions} actions; the hit has {CONTEXT_DIM} and {rho}"
+    )]
+    Dimensions {
+        expected: usize,
+        actions: usize,
+        rho: usize,
+    },
+    #[error(transparent)]
+    ProMp(#[from] ProMpError),
+}
+
+pub struct Committer {
+    pub policy: GaussianPolicy,
+    conditioner: ViaPointConditioner,
+    bounds: MetaParameterBounds,
+    /// How many σ of the ProMP at the hit ρ may span (3 in the thesis).
+    pub width: f64,
+    phi: Vec<f64>,
+    pub context: [f64; CONTEXT_DIM],
+    pub theta: Vec<f64>,
+    pub rho: Vec<f64>,
+    pub weights: Vec<f64>,
+}
+
+impl Committer {
+    /// For `promp` hit at phase `hit_phase`, with `policy` over s = [x_b; ẋ_b; T] and
+    /// θ of 2·dof values.
+    pub fn new(promp: &ProMp, hit_phase: f64, policy: GaussianPolicy) -> Result<Self, CommitError> {
+        let dof = promp.dof();
+        Self::check(&policy, dof)?;
+        Ok(Self {
+            phi: vec![0.0; policy.feature_count()],
+            theta: vec![0.0; 2 * dof],
+            rho: vec![0.0; 2 * dof],
+            weights: vec![0.0; promp.mean.len()],
+            conditioner: ViaPointConditioner::new(promp, hit_phase),
+            bounds: MetaParameterBounds::new(dof),
+            width: 3.0,
+            context: [0.0; CONTEXT_DIM],
+            policy,
+        })
+    }
+
+    /// Refuses a policy whose state or action sizes do not fit the task.
+    pub fn check(policy: &GaussianPolicy, dof: usize) -> Result<(), CommitError> {
+        let features = policy.features().context_dim();
+        let fits_state = features == CONTEXT_DIM || features == 0;
+        if !fits_state || policy.action_dim() != 2 * dof {
+            return Err(CommitError::Dimensions {
+                expected: features,
+                actions: policy.action_dim(),
+                rho: 2 * dof,
+            });
+        }
+        Ok(())
+    }
+
+    /// Swaps the policy (between episodes), refusing one that does not fit. The buffers
+    /// are resized here, never in a commit.
+    pub fn set_policy(&mut self, policy: GaussianPolicy) -> Result<(), CommitError> {
+        Self::check(&policy, self.conditioner.dof())?;
+        self.phi.resize(policy.feature_count(), 0.0);
+        self.policy = policy;
+        Ok(())
+    }
+
+    /// Commits to hitting the ball predicted at `crossing`, `horizon` s from now: θ drawn
+    /// from the policy (its mean when `explore` is false), ρ(θ), and the ProMP conditioned
+    /// on ρ over a movement of `duration` s, whose weights are then in `self.weights`.
+    pub fn commit(
+        &mut self,
+        crossing: &Crossing,
+        horizon: f64,
+        duration: f64,
+        explore: bool,
+        rng: &mut impl Rng,
+    ) -> Result<&[f64], CommitError> {
+        self.context = context(crossing, horizon);
+        self.policy
+            .features()
+            .evaluate(&self.context, &mut self.phi);
+        if explore {
+            self.policy.sample(&self.phi, rng, &mut self.theta);
+        } else {
+            self.policy.mean(&self.phi, &mut self.theta);
+        }
+        self.bounds.update(&self.conditioner, duration, self.width);
+        meta_parameters(&self.theta, &self.bounds, &mut self.rho);
+        let dof = self.conditioner.dof();
+        let (q, qd) = self.rho.split_at(dof);
+        self.conditioner
+            .condition_mean(q, qd, duration, 0.0, &mut self.weights)?;
+        Ok(&self.weights)
+    }
+
+    pub fn bounds(&self) -> &MetaParameterBounds {
+        &self.bounds
+    }
+}

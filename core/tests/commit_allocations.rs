@@ -1,0 +1,69 @@
+//! The commit allocates nothing once set up: counted with a global allocator (its own
+//! test binary, so no other test's allocations are counted).
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use nalgebra::{DVector, Vector3};
+use rally_core::ball::Crossing;
+use rally_core::hitting::{CONTEXT_DIM, Committer};
+use rally_core::movement::{FitOptions, ProMp, StrokeOptions, synthetic_strokes};
+use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
+use rally_core::robot::{Arm, HittingArea};
+use rand::SeedableRng;
+use rand::rngs::SmallRng;
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn a_commit_allocates_nothing() {
+    let arm = Arm::from_urdf(include_str!("../../config/wam7.urdf"), "racket_head").unwrap();
+    let head = arm.frame("racket_head").unwrap().clone();
+    let strokes =
+        synthetic_strokes(&arm, &head, &HittingArea::wam(), &StrokeOptions::default()).unwrap();
+    let demos: Vec<_> = strokes.iter().map(|s| s.demonstration.clone()).collect();
+    let promp = ProMp::fit(&demos, arm.joint_ranges(), &FitOptions::default()).unwrap();
+    let mut rng = SmallRng::seed_from_u64(1);
+    let rff = RandomFourierFeatures::new(800, CONTEXT_DIM, 1.0, &mut rng);
+    let policy = GaussianPolicy::contextual(
+        Features::RandomFourier(rff),
+        &DVector::zeros(14),
+        &DVector::from_element(14, 0.3),
+    );
+    let mut committer = Committer::new(&promp, 0.52, policy).unwrap();
+    let crossing = Crossing {
+        time: 0.8,
+        position: Vector3::new(0.6, 0.1, 1.1),
+        velocity: Vector3::new(-6.0, 0.2, -1.0),
+    };
+    committer
+        .commit(&crossing, 0.3, 1.5, true, &mut rng)
+        .unwrap();
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    for k in 0..100 {
+        let duration = 1.2 + 0.005 * k as f64;
+        committer
+            .commit(&crossing, 0.3, duration, true, &mut rng)
+            .unwrap();
+    }
+    assert_eq!(
+        ALLOCATIONS.load(Ordering::SeqCst) - before,
+        0,
+        "allocations in 100 commits"
+    );
+}
