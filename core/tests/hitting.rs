@@ -56,10 +56,10 @@ fn a_zero_policy_commits_to_the_promps_own_mean() {
     let mean: Vec<f64> = at.q.iter().chain(at.qd.iter()).copied().collect();
     let bounds = committer.bounds();
     let mut unclipped = 0;
-    for i in 0..14 {
-        let centred = (0.5 * (bounds.min[i] + bounds.max[i]) - mean[i]).abs() < 1e-9;
+    for (i, m) in mean.iter().enumerate() {
+        let centred = (0.5 * (bounds.min[i] + bounds.max[i]) - m).abs() < 1e-9;
         if centred {
-            assert!((committer.rho[i] - mean[i]).abs() < 1e-9, "ρ{i}");
+            assert!((committer.rho[i] - m).abs() < 1e-9, "ρ{i}");
             unclipped += 1;
         }
     }
