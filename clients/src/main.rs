@@ -36,6 +36,10 @@ enum Command {
     Launch(live::launch::Args),
     /// The tracker feed: the sim's ball through a noise model, or a recording replayed.
     Tracker(live::tracker::Args),
+    /// rallyd's state, faults, policy version and loop timing.
+    Status(live::status::StatusArgs),
+    /// rallyd's episode reports, as JSON lines.
+    Episodes(live::status::EpisodesArgs),
     /// Movement primitives: demonstrations, fitting, conditioning, figures.
     #[command(subcommand)]
     Promp(promp::Command),
@@ -50,6 +54,8 @@ fn main() -> ExitCode {
         Command::Promp(command) => promp::run(command),
         Command::Launch(args) => live::launch::run(args),
         Command::Tracker(args) => live::tracker::run(args),
+        Command::Status(args) => live::status::status(args),
+        Command::Episodes(args) => live::status::episodes(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

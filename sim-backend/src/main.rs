@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
 use clap::Parser;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use rally_core::ipc::messages::{
     BallTruth, JointCommand, JointState, LaunchRequest, LaunchResponse, SimClock, SimEvent,
@@ -139,6 +140,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         period
     );
     let mut deadline = Instant::now() + period;
+    let mut last_connect = Instant::now();
     while !stop.load(Ordering::SeqCst) {
         while let Some(request) = launches.receive().map_err(|e| anyhow!("{e:?}"))? {
             let response = backend.launch(&request);
@@ -147,6 +149,14 @@ fn run(args: &Args) -> anyhow::Result<()> {
         if args.lockstep {
             // Each command, accepted or rejected (and counted), is one period.
             let Some(command) = commands.receive().map_err(|e| anyhow!("{e:?}"))? else {
+                // Waiting for a command: hand the last state (history) to processes that
+                // subscribed since, or they would wait for it forever.
+                if last_connect.elapsed() > Duration::from_millis(5) {
+                    let _ = states.update_connections();
+                    let _ = balls.update_connections();
+                    let _ = clock.update_connections();
+                    last_connect = Instant::now();
+                }
                 std::thread::sleep(Duration::from_micros(20));
                 continue;
             };

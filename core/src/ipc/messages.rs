@@ -204,3 +204,109 @@ pub fn to_ns(seconds: f64) -> u64 {
 pub fn to_seconds(ns: u64) -> f64 {
     ns as f64 * 1e-9
 }
+
+/// rallyd's episode phase, as in telemetry and reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Phase {
+    Idle = 0,
+    Tracking = 1,
+    Committed = 2,
+    Swing = 3,
+    Retract = 4,
+    Fault = 5,
+}
+
+impl Phase {
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Idle => "idle",
+            Phase::Tracking => "tracking",
+            Phase::Committed => "committed",
+            Phase::Swing => "swing",
+            Phase::Retract => "retract",
+            Phase::Fault => "fault",
+        }
+    }
+
+    pub fn from_u32(value: u32) -> Option<Self> {
+        [
+            Phase::Idle,
+            Phase::Tracking,
+            Phase::Committed,
+            Phase::Swing,
+            Phase::Retract,
+            Phase::Fault,
+        ]
+        .into_iter()
+        .find(|p| *p as u32 == value)
+    }
+}
+
+/// Fault bits of rallyd's telemetry.
+pub mod faults {
+    /// Joint states stopped or went stale: the arm is told to hold.
+    pub const BACKEND_STALE: u32 = 1;
+    /// A setpoint was not finite: the arm holds and the swing is abandoned.
+    pub const NON_FINITE_SETPOINT: u32 = 1 << 1;
+    /// The backend reports a fault.
+    pub const BACKEND_FAULT: u32 = 1 << 2;
+
+    pub const NAMES: [(u32, &str); 3] = [
+        (BACKEND_STALE, "backend_stale"),
+        (NON_FINITE_SETPOINT, "non_finite_setpoint"),
+        (BACKEND_FAULT, "backend_fault"),
+    ];
+}
+
+/// rallyd → operator, 10 Hz.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct Telemetry {
+    pub sequence: u64,
+    pub timestamp_ns: u64,
+    /// A `Phase` as u32.
+    pub phase: u32,
+    /// `faults` bits.
+    pub faults: u32,
+    pub policy_version: u64,
+    pub ticks: u64,
+    pub overruns: u64,
+    /// Tick-start lateness against the deadline, µs.
+    pub jitter_p50_us: f64,
+    pub jitter_p99_us: f64,
+    pub jitter_max_us: f64,
+    pub episodes: u64,
+    /// The EKF's ball position, velocity and k (zeros when not tracking).
+    pub ball: [f64; 7],
+}
+
+/// rallyd → learner: one ball's episode.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct EpisodeReport {
+    pub sequence: u64,
+    pub timestamp_ns: u64,
+    /// 1 when rallyd committed to a swing, 0 when it let the ball go (see `reason`).
+    pub committed: u32,
+    /// Why not: 0 committed, 1 out of reach, 2 tracker lost, 3 commit failed.
+    pub reason: u32,
+    pub policy_version: u64,
+    /// s = [x_b; ẋ_b; T].
+    pub context: [f64; 7],
+    pub theta: [f64; 14],
+    pub rho: [f64; 14],
+    /// The predicted crossing: time (ns, backend clock) and position.
+    pub predicted_time_ns: u64,
+    pub predicted_position: [f64; 3],
+    /// The EKF's ball and the racket head (forward kinematics of the measured joints),
+    /// world frame, at the planned hitting time.
+    pub ball_at_hit: [f64; 3],
+    pub racket_at_hit: [f64; 3],
+    /// 1 when the tracker saw the ball turn back after the hitting time.
+    pub hit: u32,
+    pub has_landing: u32,
+    pub landing: [f64; 3],
+    /// The thesis's cost (eq. 5.5).
+    pub cost: f64,
+}

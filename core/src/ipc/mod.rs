@@ -15,6 +15,8 @@ pub mod services {
     pub const SIM_CLOCK: &str = "rally/sim/clock";
     pub const LAUNCH: &str = "rally/sim/launch";
     pub const OBSERVATIONS: &str = "rally/tracker/observations";
+    pub const TELEMETRY: &str = "rally/daemon/telemetry";
+    pub const EPISODES: &str = "rally/daemon/episodes";
 }
 
 /// The environment variable that sets the iceoryx2 file prefix, so that parallel tests

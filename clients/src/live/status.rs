@@ -1,0 +1,181 @@
+//! `rally status` (rallyd's telemetry) and `rally episodes` (its episode reports).
+
+use std::io::Write;
+use std::time::Duration;
+
+use anyhow::anyhow;
+use rally_core::ipc::messages::{EpisodeReport, Phase, Telemetry, faults, to_seconds};
+use rally_core::ipc::{pub_sub, services};
+use serde::Serialize;
+
+use super::{ipc_failure, node, poll};
+use crate::failure::Failure;
+
+#[derive(Debug, clap::Args)]
+pub struct StatusArgs {
+    /// One JSON object instead of lines of text.
+    #[arg(long)]
+    json: bool,
+    /// Wait this long for telemetry, s.
+    #[arg(long, default_value_t = 2.0)]
+    timeout: f64,
+}
+
+#[derive(Serialize)]
+struct Status {
+    state: &'static str,
+    faults: Vec<&'static str>,
+    policy_version: u64,
+    ticks: u64,
+    overruns: u64,
+    jitter_p50_us: f64,
+    jitter_p99_us: f64,
+    jitter_max_us: f64,
+    episodes: u64,
+    time: f64,
+    ball: [f64; 7],
+}
+
+pub fn status(args: &StatusArgs) -> Result<(), Failure> {
+    let node = node("rally-status")?;
+    let subscriber = pub_sub::<Telemetry>(&node, services::TELEMETRY, 1)
+        .map_err(|e| Failure::Failed(anyhow!(e)))?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| ipc_failure("subscribing to telemetry")(&e))?;
+    let t = poll(Duration::from_secs_f64(args.timeout.max(0.0)), || {
+        subscriber
+            .receive()
+            .map(|s| s.map(|s| *s))
+            .map_err(|e| ipc_failure("telemetry")(&e))
+    })?
+    .ok_or_else(|| {
+        Failure::Failed(anyhow!(
+            "no telemetry within {} s: is rallyd running?",
+            args.timeout
+        ))
+    })?;
+    let status = Status {
+        state: Phase::from_u32(t.phase).map_or("unknown", Phase::name),
+        faults: faults::NAMES
+            .iter()
+            .filter(|(bit, _)| t.faults & bit != 0)
+            .map(|(_, name)| *name)
+            .collect(),
+        policy_version: t.policy_version,
+        ticks: t.ticks,
+        overruns: t.overruns,
+        jitter_p50_us: t.jitter_p50_us,
+        jitter_p99_us: t.jitter_p99_us,
+        jitter_max_us: t.jitter_max_us,
+        episodes: t.episodes,
+        time: to_seconds(t.timestamp_ns),
+        ball: t.ball,
+    };
+    let mut out = std::io::stdout().lock();
+    if args.json {
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(&status).map_err(|e| Failure::Failed(e.into()))?
+        )?;
+    } else {
+        writeln!(
+            out,
+            "rallyd {} (faults: {}), policy v{}, {} ticks, {} overruns, jitter p50 {:.0} µs p99 {:.0} µs max {:.0} µs, {} episodes",
+            status.state,
+            if status.faults.is_empty() {
+                "none".to_owned()
+            } else {
+                status.faults.join(", ")
+            },
+            status.policy_version,
+            status.ticks,
+            status.overruns,
+            status.jitter_p50_us,
+            status.jitter_p99_us,
+            status.jitter_max_us,
+            status.episodes
+        )?;
+    }
+    Ok(())
+}
+
+#[derive(Debug, clap::Args)]
+pub struct EpisodesArgs {
+    /// Stop after this many reports.
+    #[arg(long, default_value_t = 1)]
+    count: usize,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 30.0)]
+    timeout: f64,
+}
+
+#[derive(Serialize)]
+struct Episode {
+    sequence: u64,
+    t: f64,
+    committed: bool,
+    reason: &'static str,
+    policy_version: u64,
+    context: [f64; 7],
+    theta: [f64; 14],
+    rho: [f64; 14],
+    predicted_t: f64,
+    predicted_p: [f64; 3],
+    ball_at_hit: [f64; 3],
+    racket_at_hit: [f64; 3],
+    hit: bool,
+    landing: Option<[f64; 3]>,
+    cost: f64,
+}
+
+/// Prints rallyd's episode reports as JSON lines as they come.
+pub fn episodes(args: &EpisodesArgs) -> Result<(), Failure> {
+    let node = node("rally-episodes")?;
+    let subscriber = pub_sub::<EpisodeReport>(&node, services::EPISODES, 16)
+        .map_err(|e| Failure::Failed(anyhow!(e)))?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| ipc_failure("subscribing to episodes")(&e))?;
+    let mut out = std::io::stdout().lock();
+    let mut seen = 0;
+    let _ = poll(Duration::from_secs_f64(args.timeout.max(0.0)), || {
+        while let Some(r) = subscriber
+            .receive()
+            .map_err(|e| ipc_failure("episodes")(&e))?
+        {
+            let episode = Episode {
+                sequence: r.sequence,
+                t: to_seconds(r.timestamp_ns),
+                committed: r.committed == 1,
+                reason: ["committed", "out of reach", "tracker lost", "commit failed"]
+                    .get(r.reason as usize)
+                    .copied()
+                    .unwrap_or("unknown"),
+                policy_version: r.policy_version,
+                context: r.context,
+                theta: r.theta,
+                rho: r.rho,
+                predicted_t: to_seconds(r.predicted_time_ns),
+                predicted_p: r.predicted_position,
+                ball_at_hit: r.ball_at_hit,
+                racket_at_hit: r.racket_at_hit,
+                hit: r.hit == 1,
+                landing: (r.has_landing == 1).then_some(r.landing),
+                cost: r.cost,
+            };
+            writeln!(
+                out,
+                "{}",
+                serde_json::to_string(&episode).map_err(|e| Failure::Failed(e.into()))?
+            )?;
+            seen += 1;
+            if seen >= args.count {
+                return Ok(Some(()));
+            }
+        }
+        Ok(None)
+    })?;
+    Ok(())
+}

@@ -1,0 +1,86 @@
+//! Time for the loop: the wall clock with absolute-deadline sleeps (clock_nanosleep with
+//! TIMER_ABSTIME, woken early and spun to the deadline), and the real-time set-up.
+//! Written on libc: std has no absolute sleep, and these are four system calls.
+
+/// CLOCK_MONOTONIC now, ns.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // Safety: a valid out-pointer; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleeps until `deadline_ns` on CLOCK_MONOTONIC: the kernel wakes the thread `spin_ns`
+/// early, and it spins the rest, since the kernel's wake-up is late by tens to hundreds
+/// of µs on a loaded machine. Returns how late it woke, ns.
+pub fn sleep_until(deadline_ns: u64, spin_ns: u64) -> u64 {
+    let early = deadline_ns.saturating_sub(spin_ns);
+    if monotonic_ns() < early {
+        let ts = libc::timespec {
+            tv_sec: (early / 1_000_000_000) as libc::time_t,
+            tv_nsec: (early % 1_000_000_000) as libc::c_long,
+        };
+        // Safety: a valid timespec; an interrupted sleep simply ends early and spins.
+        unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            );
+        }
+    }
+    loop {
+        let now = monotonic_ns();
+        if now >= deadline_ns {
+            return now - deadline_ns;
+        }
+        std::hint::spin_loop();
+    }
+}
+
+/// What the real-time set-up achieved; every refusal is a warning, never an exit.
+#[derive(Debug, Default)]
+pub struct RealtimeReport {
+    pub warnings: Vec<String>,
+}
+
+/// SCHED_FIFO at `priority` (0: skip), mlockall, CPU pinning, 1 ns timer slack.
+pub fn setup_realtime(priority: i32, lock_memory: bool, cpu: Option<usize>) -> RealtimeReport {
+    let mut report = RealtimeReport::default();
+    let errno = || std::io::Error::last_os_error();
+    // Safety: plain system calls on the calling thread / process with valid arguments.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0);
+        if lock_memory && libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) != 0 {
+            report.warnings.push(format!(
+                "mlockall refused ({}): memory may be paged",
+                errno()
+            ));
+        }
+        if priority > 0 {
+            let param = libc::sched_param {
+                sched_priority: priority,
+            };
+            if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) != 0 {
+                report.warnings.push(format!(
+                    "SCHED_FIFO {priority} refused ({}): running SCHED_OTHER, expect more jitter",
+                    errno()
+                ));
+            }
+        }
+        if let Some(cpu) = cpu {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+                report
+                    .warnings
+                    .push(format!("pinning to CPU {cpu} refused ({})", errno()));
+            }
+        }
+    }
+    report
+}

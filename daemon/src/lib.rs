@@ -1,0 +1,6 @@
+//! rallyd: the fixed-rate control daemon (docs/daemon.md).
+
+pub mod clock;
+pub mod config;
+pub mod controller;
+pub mod safety;

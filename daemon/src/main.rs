@@ -1,0 +1,238 @@
+//! `rallyd --config FILE [--lockstep]`: the control daemon process.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, anyhow};
+use clap::Parser;
+use hdrhistogram::Histogram;
+use nalgebra::DVector;
+use rally_core::estimation::EstimatorConfig;
+use rally_core::ipc::messages::{
+    BallObservation, EpisodeReport, JointCommand, JointState, Phase, Telemetry, to_ns, to_seconds,
+};
+use rally_core::ipc::{open_node, pub_sub, services};
+use rally_core::movement::ProMp;
+use rally_core::policy::GaussianPolicy;
+use rallyd::clock::{monotonic_ns, setup_realtime, sleep_until};
+use rallyd::config::RallydConfig;
+use rallyd::controller::Controller;
+
+#[derive(Debug, Parser)]
+#[command(name = "rallyd", version, about = "rally's control daemon")]
+struct Args {
+    /// The config; the defaults (config/rallyd.toml) without it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Follow the sim clock: one tick per joint state.
+    #[arg(long)]
+    lockstep: bool,
+}
+
+/// Observations drained per tick at most (120 Hz: one or two per 2 ms).
+const OBSERVATION_CAPACITY: usize = 64;
+
+fn main() -> std::process::ExitCode {
+    match run(&Args::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rallyd: {e:#}");
+            std::process::ExitCode::from(1)
+        }
+    }
+}
+
+fn read(path: &PathBuf) -> anyhow::Result<String> {
+    std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
+    let config = match &args.config {
+        Some(path) => {
+            RallydConfig::from_toml(&read(path)?).with_context(|| path.display().to_string())?
+        }
+        None => RallydConfig::default(),
+    };
+    let urdf = read(&config.files.urdf)?;
+    let promp: ProMp = serde_json::from_str(&read(&config.files.promp)?)
+        .with_context(|| config.files.promp.display().to_string())?;
+    let policy = match &config.files.policy {
+        Some(path) => serde_json::from_str::<GaussianPolicy>(&read(path)?)
+            .with_context(|| path.display().to_string())?,
+        // The zero policy: θ = 0, the ProMP's own mean at the hit.
+        None => GaussianPolicy::episodic(&DVector::zeros(14), &DVector::from_element(14, 0.5)),
+    };
+    let estimator = match &config.files.estimator {
+        Some(path) => EstimatorConfig::from_toml_str(&read(path)?)
+            .map_err(|e| anyhow!("{}: {e}", path.display()))?,
+        None => EstimatorConfig::rally(),
+    };
+    let period_ns = to_ns(config.control.period);
+    let state_timeout_ns = to_ns(config.control.state_timeout);
+    let spin_ns = config.realtime.spin_us * 1000;
+    let mut controller = Controller::new(config.clone(), &urdf, &promp, policy, &estimator)?;
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+        .context("installing the signal handler")?;
+    let node = open_node("rallyd")?;
+    let err = |e: &dyn std::fmt::Debug| anyhow!("{e:?}");
+    let states = pub_sub::<JointState>(&node, services::JOINT_STATE, 1)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| err(&e))?;
+    let observations = pub_sub::<BallObservation>(&node, services::OBSERVATIONS, 0)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| err(&e))?;
+    let commands = pub_sub::<JointCommand>(&node, services::JOINT_COMMAND, 0)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| err(&e))?;
+    let telemetry = pub_sub::<Telemetry>(&node, services::TELEMETRY, 1)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| err(&e))?;
+    let episodes = pub_sub::<EpisodeReport>(&node, services::EPISODES, 16)?
+        .publisher_builder()
+        .create()
+        .map_err(|e| err(&e))?;
+
+    if !args.lockstep {
+        let report = setup_realtime(
+            config.realtime.fifo_priority,
+            config.realtime.lock_memory,
+            config.realtime.cpu,
+        );
+        for warning in &report.warnings {
+            eprintln!("rallyd: warning: {warning}");
+        }
+    }
+    eprintln!(
+        "rallyd: {} mode, period {} µs",
+        if args.lockstep {
+            "lockstep"
+        } else {
+            "real-time"
+        },
+        period_ns / 1000
+    );
+
+    // Start-up allocations, all of them: the loop below allocates nothing.
+    let mut jitter =
+        Histogram::<u64>::new_with_bounds(1, 1_000_000_000, 3).map_err(|e| anyhow!("{e}"))?;
+    let mut drained = [BallObservation {
+        sequence: 0,
+        timestamp_ns: 0,
+        position: [0.0; 3],
+    }; OBSERVATION_CAPACITY];
+    let mut latest: Option<JointState> = None;
+    let mut received_at = 0u64;
+    let (mut ticks, mut overruns, mut telemetry_sequence) = (0u64, 0u64, 0u64);
+    let mut deadline = monotonic_ns() + period_ns;
+    let mut stopping = false;
+    loop {
+        if stop.load(Ordering::SeqCst) && !stopping {
+            stopping = true;
+        }
+        // Finish or abort a swing safely, then leave.
+        if stopping
+            && matches!(
+                controller.phase,
+                Phase::Idle | Phase::Tracking | Phase::Fault
+            )
+        {
+            break;
+        }
+        let mut fresh = false;
+        if args.lockstep {
+            // One tick per new state; the watchdog still runs on the wall clock.
+            let wall = monotonic_ns();
+            while let Some(sample) = states.receive().map_err(|e| err(&e))? {
+                latest = Some(*sample);
+                received_at = wall;
+                fresh = true;
+            }
+            if !fresh {
+                // No new state: wait, and once states are overdue tick as stale once a
+                // period, so the watchdog runs on the wall clock even with the sim dead.
+                if wall.saturating_sub(received_at) <= state_timeout_ns || wall < deadline {
+                    std::thread::sleep(std::time::Duration::from_micros(20));
+                    continue;
+                }
+                deadline = wall + period_ns;
+            }
+        } else {
+            let late = sleep_until(deadline, spin_ns);
+            let _ = jitter.record(late.max(1));
+            deadline += period_ns;
+            let now = monotonic_ns();
+            if now > deadline {
+                // Missed ticks are counted and skipped, never run back to back.
+                let missed = (now - deadline) / period_ns + 1;
+                overruns += missed;
+                deadline += missed * period_ns;
+            }
+            let wall = monotonic_ns();
+            while let Some(sample) = states.receive().map_err(|e| err(&e))? {
+                latest = Some(*sample);
+                received_at = wall;
+            }
+        }
+        let Some(state) = latest else {
+            continue;
+        };
+        let wall = monotonic_ns();
+        let stale = wall.saturating_sub(received_at) > state_timeout_ns;
+        // The backend's clock now: its last stamp plus the wall time since (0 in lockstep).
+        let now = to_seconds(
+            state.timestamp_ns
+                + if args.lockstep {
+                    0
+                } else {
+                    wall.saturating_sub(received_at)
+                },
+        );
+        let mut count = 0;
+        while count < OBSERVATION_CAPACITY {
+            let Some(o) = observations.receive().map_err(|e| err(&e))? else {
+                break;
+            };
+            drained[count] = *o;
+            count += 1;
+        }
+        let command = *controller.tick(now, &state, stale, &drained[..count]);
+        commands.send_copy(command).map_err(|e| err(&e))?;
+        if let Some(report) = controller.finished.take() {
+            episodes.send_copy(report).map_err(|e| err(&e))?;
+        }
+        ticks += 1;
+        if ticks % 50 == 0 {
+            telemetry_sequence += 1;
+            let quantile = |q: f64| jitter.value_at_quantile(q) as f64 / 1e3;
+            telemetry
+                .send_copy(Telemetry {
+                    sequence: telemetry_sequence,
+                    timestamp_ns: state.timestamp_ns,
+                    phase: controller.phase as u32,
+                    faults: controller.faults,
+                    policy_version: controller.policy_version,
+                    ticks,
+                    overruns,
+                    jitter_p50_us: quantile(0.5),
+                    jitter_p99_us: quantile(0.99),
+                    jitter_max_us: jitter.max() as f64 / 1e3,
+                    episodes: controller.episodes,
+                    ball: controller.estimate,
+                })
+                .map_err(|e| err(&e))?;
+        }
+    }
+    eprintln!(
+        "rallyd: stopped after {ticks} ticks, {overruns} overruns, {} episodes",
+        controller.episodes
+    );
+    Ok(())
+}

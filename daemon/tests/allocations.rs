@@ -1,0 +1,106 @@
+//! A tick allocates nothing once rallyd is set up: a whole episode — tracking, commit,
+//! swing, retract — run through the controller under a counting global allocator.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use nalgebra::{DVector, Vector3};
+use rally_core::ball::{BallState, FlightModel, Throw, throw::aim};
+use rally_core::estimation::EstimatorConfig;
+use rally_core::ipc::messages::{BallObservation, JointState, Phase, status, to_ns};
+use rally_core::movement::ProMp;
+use rally_core::policy::GaussianPolicy;
+use rallyd::config::RallydConfig;
+use rallyd::controller::Controller;
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn a_whole_episode_of_ticks_allocates_nothing() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../");
+    let urdf = std::fs::read_to_string(format!("{root}config/wam7.urdf")).unwrap();
+    let promp: ProMp =
+        serde_json::from_str(&std::fs::read_to_string(format!("{root}config/promp.json")).unwrap())
+            .unwrap();
+    let policy = GaussianPolicy::episodic(&DVector::zeros(14), &DVector::from_element(14, 0.5));
+    let config = RallydConfig::default();
+    let rest: [f64; 7] = std::array::from_fn(|j| config.control.rest[j]);
+    let mut controller =
+        Controller::new(config, &urdf, &promp, policy, &EstimatorConfig::rally()).unwrap();
+    // A ball aimed at (0.6, 0, 1.1), 0.8 s away, seen every 1/120 s.
+    let model = FlightModel::new(9.80665);
+    let start = Vector3::new(3.6, 0.0, 1.2);
+    let target = Vector3::new(0.6, 0.0, 1.1);
+    let throw = Throw {
+        launch: BallState::new(start, aim(&model, &start, 0.11, &target, 0.8), 0.11),
+        target,
+        flight_time: 0.8,
+    };
+    let mut state = JointState {
+        sequence: 0,
+        timestamp_ns: 0,
+        q: rest,
+        qd: [0.0; 7],
+        torque: [0.0; 7],
+        status: status::TRACKING,
+        last_rejection: 0,
+        rejected_commands: 0,
+        command_sequence: 0,
+    };
+    let mut observation = [BallObservation {
+        sequence: 0,
+        timestamp_ns: 0,
+        position: [0.0; 3],
+    }];
+    let mut next_frame = 0.0;
+    let (mut phases, mut counted_from) = ([false; 6], None);
+    for tick in 0..2000u64 {
+        let now = tick as f64 * 0.002;
+        state.sequence = tick + 1;
+        state.timestamp_ns = to_ns(now);
+        let seen = if now >= next_frame && now < 1.0 {
+            let x = model.propagate(&throw.launch.to_vector(), next_frame, 0.001);
+            observation[0] = BallObservation {
+                sequence: tick,
+                timestamp_ns: to_ns(next_frame),
+                position: [x[0], x[1], x[2]],
+            };
+            next_frame += 1.0 / 120.0;
+            1
+        } else {
+            0
+        };
+        // From the tenth tick on, every allocation counts.
+        if tick == 10 {
+            counted_from = Some(ALLOCATIONS.load(Ordering::SeqCst));
+        }
+        let command = *controller.tick(now, &state, false, &observation[..seen]);
+        state.q = command.q;
+        state.qd = command.qd;
+        phases[controller.phase as usize] = true;
+        let _ = controller.finished.take();
+    }
+    let allocations = ALLOCATIONS.load(Ordering::SeqCst) - counted_from.unwrap();
+    assert!(
+        phases[Phase::Tracking as usize]
+            && phases[Phase::Swing as usize]
+            && phases[Phase::Retract as usize],
+        "{phases:?}"
+    );
+    assert_eq!(allocations, 0, "allocations in 1990 ticks");
+}
