@@ -2,8 +2,9 @@
 //! processes over iceoryx2: `rally-sim` (the rapier3d world, real time), `rally tracker`
 //! (the sim's ball through the 120 Hz noise model), and this process running the EKF on
 //! the published observations, predicting each ball's hitting-plane crossing 0.3 s ahead
-//! and checking it against the sim's own crossing event. rallyd and the learned policy
-//! are not there yet, so the arm stays at rest and no ball is hit; the demo says so.
+//! and checking it against the sim's own crossing event. rallyd does not hit yet and the
+//! learned policy is not there, so the arm stays at rest and no ball is hit; the demo says
+//! so.
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};

@@ -2,12 +2,14 @@
 
 use std::process::ExitCode;
 
-/// A failed command: bad input from the user (exit 2, like a usage error) or a failure
-/// of the work itself (exit 1).
+/// A failed command: bad input from the user (exit 2, like a usage error), a failure of
+/// the work itself (exit 1), or a refusal by the process asked (exit 3: a rejected
+/// policy push).
 #[derive(Debug)]
 pub enum Failure {
     BadInput(anyhow::Error),
     Failed(anyhow::Error),
+    Rejected(anyhow::Error),
 }
 
 impl Failure {
@@ -19,12 +21,13 @@ impl Failure {
         match self {
             Failure::BadInput(_) => ExitCode::from(2),
             Failure::Failed(_) => ExitCode::from(1),
+            Failure::Rejected(_) => ExitCode::from(3),
         }
     }
 
     pub fn error(&self) -> &anyhow::Error {
         match self {
-            Failure::BadInput(e) | Failure::Failed(e) => e,
+            Failure::BadInput(e) | Failure::Failed(e) | Failure::Rejected(e) => e,
         }
     }
 }

@@ -36,6 +36,9 @@ enum Command {
     Launch(live::launch::Args),
     /// The tracker feed: the sim's ball through a noise model, or a recording replayed.
     Tracker(live::tracker::Args),
+    /// Push a hitting policy to rallyd.
+    #[command(subcommand)]
+    Policy(live::policy::Command),
     /// rallyd's state, faults, policy version and loop timing.
     Status(live::status::StatusArgs),
     /// rallyd's episode reports, as JSON lines.
@@ -55,6 +58,7 @@ fn main() -> ExitCode {
         Command::Launch(args) => live::launch::run(args),
         Command::Tracker(args) => live::tracker::run(args),
         Command::Status(args) => live::status::status(args),
+        Command::Policy(command) => live::policy::run(command),
         Command::Episodes(args) => live::status::episodes(args),
     };
     match result {

@@ -118,14 +118,16 @@ impl Controller {
         })
     }
 
-    /// Swaps the policy; only between episodes (the caller waits for `Phase::Idle`).
+    /// Swaps in `policy` as `version` and hands back the old one; only between episodes
+    /// (the caller waits for `Phase::Idle`).
     pub fn set_policy(
         &mut self,
         policy: GaussianPolicy,
-    ) -> Result<u64, rally_core::hitting::CommitError> {
-        self.committer.set_policy(policy)?;
-        self.policy_version += 1;
-        Ok(self.policy_version)
+        version: u64,
+    ) -> Result<GaussianPolicy, rally_core::hitting::CommitError> {
+        let old = self.committer.set_policy(policy)?;
+        self.policy_version = version;
+        Ok(old)
     }
 
     pub fn policy(&self) -> &GaussianPolicy {

@@ -3,4 +3,5 @@
 pub mod clock;
 pub mod config;
 pub mod controller;
+pub mod policy_slot;
 pub mod safety;

@@ -18,6 +18,7 @@ use rally_core::policy::GaussianPolicy;
 use rallyd::clock::{monotonic_ns, setup_realtime, sleep_until};
 use rallyd::config::RallydConfig;
 use rallyd::controller::Controller;
+use rallyd::policy_slot::{Slot, serve};
 
 #[derive(Debug, Parser)]
 #[command(name = "rallyd", version, about = "rally's control daemon")]
@@ -78,6 +79,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
         .context("installing the signal handler")?;
     let node = open_node("rallyd")?;
+    let slot = Arc::new(Slot::default());
+    let policy_thread = serve(slot.clone(), promp.dof(), stop.clone())?;
     let err = |e: &dyn std::fmt::Debug| anyhow!("{e:?}");
     let states = pub_sub::<JointState>(&node, services::JOINT_STATE, 1)?
         .subscriber_builder()
@@ -203,6 +206,15 @@ fn run(args: &Args) -> anyhow::Result<()> {
             drained[count] = *o;
             count += 1;
         }
+        // A pushed policy takes effect between episodes, never in a swing.
+        if controller.phase == Phase::Idle
+            && let Ok(mut pending) = slot.pending.try_lock()
+            && let Some((version, policy)) = pending.take()
+            && let Ok(old) = controller.set_policy(policy, version)
+            && let Ok(mut retired) = slot.retired.try_lock()
+        {
+            *retired = Some(old);
+        }
         let command = *controller.tick(now, &state, stale, &drained[..count]);
         commands.send_copy(command).map_err(|e| err(&e))?;
         if let Some(report) = controller.finished.take() {
@@ -230,6 +242,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 .map_err(|e| err(&e))?;
         }
     }
+    stop.store(true, Ordering::SeqCst);
+    let _ = policy_thread.join();
     eprintln!(
         "rallyd: stopped after {ticks} ticks, {overruns} overruns, {} episodes",
         controller.episodes

@@ -1,6 +1,7 @@
 //! Commands that talk to running processes over iceoryx2: `rally launch`, `rally tracker`.
 
 pub mod launch;
+pub mod policy;
 pub mod status;
 pub mod tracker;
 

@@ -43,8 +43,12 @@ impl Committer {
     pub fn new(promp: &ProMp, hit_phase: f64, policy: GaussianPolicy) -> Result<Self, CommitError> {
         let dof = promp.dof();
         Self::check(&policy, dof)?;
+        // Room for the largest policy a push can bring, so a swap never allocates.
+        let mut phi =
+            Vec::with_capacity(policy.feature_count().max(crate::ipc::policy::MAX_FEATURES));
+        phi.resize(policy.feature_count(), 0.0);
         Ok(Self {
-            phi: vec![0.0; policy.feature_count()],
+            phi,
             theta: vec![0.0; 2 * dof],
             rho: vec![0.0; 2 * dof],
             weights: vec![0.0; promp.mean.len()],
@@ -70,13 +74,13 @@ impl Committer {
         Ok(())
     }
 
-    /// Swaps the policy (between episodes), refusing one that does not fit. The buffers
-    /// are resized here, never in a commit.
-    pub fn set_policy(&mut self, policy: GaussianPolicy) -> Result<(), CommitError> {
+    /// Swaps the policy (between episodes), refusing one that does not fit, and hands
+    /// back the old one (to be dropped off the control path). Within the capacity set up
+    /// front (any policy a push can bring) this allocates nothing.
+    pub fn set_policy(&mut self, policy: GaussianPolicy) -> Result<GaussianPolicy, CommitError> {
         Self::check(&policy, self.conditioner.dof())?;
         self.phi.resize(policy.feature_count(), 0.0);
-        self.policy = policy;
-        Ok(())
+        Ok(std::mem::replace(&mut self.policy, policy))
     }
 
     /// Commits to hitting the ball predicted at `crossing`, `horizon` s from now: θ drawn

@@ -2,6 +2,7 @@
 //! (`messages`), the service names and the one way every process opens its node.
 
 pub mod messages;
+pub mod policy;
 
 use iceoryx2::config::Config;
 use iceoryx2::prelude::*;
@@ -17,6 +18,7 @@ pub mod services {
     pub const OBSERVATIONS: &str = "rally/tracker/observations";
     pub const TELEMETRY: &str = "rally/daemon/telemetry";
     pub const EPISODES: &str = "rally/daemon/episodes";
+    pub const POLICY: &str = "rally/daemon/policy";
 }
 
 /// The environment variable that sets the iceoryx2 file prefix, so that parallel tests

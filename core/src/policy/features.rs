@@ -76,6 +76,27 @@ impl RandomFourierFeatures {
         }
     }
 
+    /// Features from their parts: W (features × context, row 0 the bias's zeros),
+    /// phases and bandwidth; None when they do not fit together or are not finite.
+    pub fn from_parts(weights: DMatrix<f64>, phases: DVector<f64>, bandwidth: f64) -> Option<Self> {
+        let fits = weights.nrows() == phases.len() && !phases.is_empty();
+        let finite = weights.iter().chain(phases.iter()).all(|v| v.is_finite());
+        (fits && finite && bandwidth > 0.0 && bandwidth.is_finite()).then_some(Self {
+            weights,
+            phases,
+            bandwidth,
+        })
+    }
+
+    /// W, features × context dimensions.
+    pub fn projection(&self) -> &DMatrix<f64> {
+        &self.weights
+    }
+
+    pub fn phases(&self) -> &DVector<f64> {
+        &self.phases
+    }
+
     pub fn len(&self) -> usize {
         self.phases.len()
     }

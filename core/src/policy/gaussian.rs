@@ -22,6 +22,10 @@ pub enum PolicyError {
     NonFinite { index: usize, value: f64 },
     #[error("weighted fit: {0}")]
     Fit(&'static str),
+    #[error("σ of action {index} is {value}: every σ must be finite and > 0")]
+    NonPositiveSigma { index: usize, value: f64 },
+    #[error("the random Fourier features do not fit together (projection rows, phases, bandwidth)")]
+    BadFeatures,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -33,12 +37,18 @@ pub struct GaussianPolicy {
     /// The exploration floor: no σ goes below exp(this). Gradient methods on a
     /// risk-averse objective otherwise shrink exploration until learning stops (thesis
     /// Fig. 3.4); −∞ means no floor.
-    #[serde(default = "no_floor")]
+    /// JSON has no −∞: it is written as null, and null (or nothing) reads back as −∞.
+    #[serde(default = "no_floor", deserialize_with = "floor_or_none")]
     min_log_sigma: f64,
 }
 
 fn no_floor() -> f64 {
     f64::NEG_INFINITY
+}
+
+fn floor_or_none<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
+    let floor: Option<f64> = serde::Deserialize::deserialize(deserializer)?;
+    Ok(floor.unwrap_or(f64::NEG_INFINITY))
 }
 
 impl GaussianPolicy {
@@ -65,6 +75,69 @@ impl GaussianPolicy {
             log_sigma: sigma.map(f64::ln),
             min_log_sigma: f64::NEG_INFINITY,
         }
+    }
+
+    /// A policy from its parts: M (features × actions) and σ; refused when the sizes do
+    /// not fit or a value is not finite, or a σ is not positive.
+    pub fn from_parts(
+        features: Features,
+        weights: DMatrix<f64>,
+        sigma: &DVector<f64>,
+    ) -> Result<Self, PolicyError> {
+        if weights.nrows() != features.len() || weights.ncols() != sigma.len() {
+            return Err(PolicyError::WrongLength {
+                expected: features.len() * sigma.len(),
+                got: weights.len(),
+            });
+        }
+        let policy = Self {
+            features,
+            weights,
+            log_sigma: sigma.map(f64::ln),
+            min_log_sigma: f64::NEG_INFINITY,
+        };
+        if let Some((index, &value)) = sigma
+            .iter()
+            .enumerate()
+            .find(|(_, s)| !(**s > 0.0 && s.is_finite()))
+        {
+            return Err(PolicyError::NonPositiveSigma { index, value });
+        }
+        policy.validate()?;
+        Ok(policy)
+    }
+
+    /// Checks what deserialisation does not: sizes that fit and finite values.
+    pub fn validate(&self) -> Result<(), PolicyError> {
+        if self.weights.nrows() != self.features.len()
+            || self.weights.ncols() != self.log_sigma.len()
+        {
+            return Err(PolicyError::WrongLength {
+                expected: self.features.len() * self.log_sigma.len(),
+                got: self.weights.len(),
+            });
+        }
+        if let Some((index, &value)) = self
+            .weights
+            .iter()
+            .chain(self.log_sigma.iter())
+            .enumerate()
+            .find(|(_, v)| !v.is_finite())
+        {
+            return Err(PolicyError::NonFinite { index, value });
+        }
+        if let Features::RandomFourier(rff) = &self.features {
+            let inner = rff
+                .projection()
+                .iter()
+                .chain(rff.phases().iter())
+                .all(|v| v.is_finite());
+            let fits = rff.projection().nrows() == rff.phases().len();
+            if !(inner && fits && rff.bandwidth() > 0.0 && rff.bandwidth().is_finite()) {
+                return Err(PolicyError::BadFeatures);
+            }
+        }
+        Ok(())
     }
 
     /// Keeps every σ at or above `min_sigma` from now on (0 for no floor).

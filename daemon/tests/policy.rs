@@ -1,0 +1,161 @@
+//! Pushing policies to a running rallyd: a good one is accepted and takes effect between
+//! episodes; malformed ones (wrong dimensions, NaN, negative σ) are rejected with the
+//! reason while the old one keeps running.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use nalgebra::DVector;
+use rally_core::ipc::messages::Telemetry;
+use rally_core::ipc::policy::{PolicyAnswer, PolicyMessage};
+use rally_core::ipc::{PREFIX_VARIABLE, open_node_with_prefix, pub_sub, remove_domain, services};
+use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
+use rand::SeedableRng;
+use rand::rngs::SmallRng;
+
+struct Domain(String);
+
+impl Drop for Domain {
+    fn drop(&mut self) {
+        let _ = remove_domain(&self.0);
+    }
+}
+
+struct Process(Child);
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.0.id().to_string()])
+            .status();
+        let _ = self.0.wait();
+    }
+}
+
+fn sibling(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_BIN_EXE_rallyd")).with_file_name(name)
+}
+
+fn start(domain: &Domain, program: &Path, args: &[&str]) -> Process {
+    Process(
+        Command::new(program)
+            .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+            .args(args)
+            .env(PREFIX_VARIABLE, &domain.0)
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("starts"),
+    )
+}
+
+fn push_file(domain: &Domain, file: &Path) -> Output {
+    Command::new(sibling("rally"))
+        .args(["policy", "push"])
+        .arg(file)
+        .env(PREFIX_VARIABLE, &domain.0)
+        .output()
+        .unwrap()
+}
+
+fn policy(actions: usize) -> GaussianPolicy {
+    let mut rng = SmallRng::seed_from_u64(4);
+    let rff = RandomFourierFeatures::new(100, 7, 1.0, &mut rng);
+    GaussianPolicy::contextual(
+        Features::RandomFourier(rff),
+        &DVector::zeros(actions),
+        &DVector::from_element(actions, 0.2),
+    )
+}
+
+#[test]
+fn good_policies_are_taken_and_bad_ones_refused_with_the_reason() {
+    let domain = Domain(format!("rally_p_{}_", std::process::id()));
+    let _sim = start(&domain, &sibling("rally-sim"), &["--lockstep"]);
+    let _rallyd = start(
+        &domain,
+        Path::new(env!("CARGO_BIN_EXE_rallyd")),
+        &["--lockstep"],
+    );
+    std::thread::sleep(Duration::from_millis(500));
+    let dir = tempfile::tempdir().unwrap();
+    let good = dir.path().join("good.json");
+    std::fs::write(&good, serde_json::to_string(&policy(14)).unwrap()).unwrap();
+    let output = push_file(&domain, &good);
+    assert_eq!(
+        output.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(String::from_utf8_lossy(&output.stdout).contains("accepted: policy version 2"));
+    let wrong = dir.path().join("wrong.json");
+    std::fs::write(&wrong, serde_json::to_string(&policy(5)).unwrap()).unwrap();
+    let output = push_file(&domain, &wrong);
+    assert_eq!(output.status.code(), Some(3));
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        text.contains("rejected")
+            && text.contains("14")
+            && text.contains("version 2 keeps running"),
+        "{text}"
+    );
+    // NaN and a negative σ, straight into the message (JSON carries neither).
+    let node = open_node_with_prefix("test", Some(&domain.0)).unwrap();
+    let name: ServiceName = services::POLICY.try_into().unwrap();
+    let client = node
+        .service_builder(&name)
+        .request_response::<PolicyMessage, PolicyAnswer>()
+        .max_clients(16)
+        .open_or_create()
+        .unwrap()
+        .client_builder()
+        .create()
+        .unwrap();
+    let message = PolicyMessage::from_policy(&policy(14)).unwrap();
+    let ask = |m: &PolicyMessage| {
+        let pending = client.send_copy(*m).unwrap();
+        let until = Instant::now() + Duration::from_secs(3);
+        while Instant::now() < until {
+            if let Some(answer) = pending.receive().unwrap() {
+                return *answer;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        panic!("no answer");
+    };
+    let mut nan = message.clone();
+    nan.weights[7] = f64::NAN;
+    let answer = ask(&nan);
+    assert_eq!(answer.accepted, 0);
+    assert!(
+        answer.reason().contains("not finite"),
+        "{}",
+        answer.reason()
+    );
+    let mut negative = message;
+    negative.sigma[2] = -0.5;
+    let answer = ask(&negative);
+    assert!(
+        answer.accepted == 0 && answer.reason().contains("σ"),
+        "{}",
+        answer.reason()
+    );
+    assert_eq!(answer.version, 2);
+    // The accepted one is running (rallyd is idle, so it took it at once).
+    let telemetry = pub_sub::<Telemetry>(&node, services::TELEMETRY, 1)
+        .unwrap()
+        .subscriber_builder()
+        .create()
+        .unwrap();
+    let until = Instant::now() + Duration::from_secs(3);
+    let mut version = 0;
+    while Instant::now() < until && version != 2 {
+        if let Some(t) = telemetry.receive().unwrap() {
+            version = t.policy_version;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    assert_eq!(version, 2);
+}
