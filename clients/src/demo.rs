@@ -235,9 +235,12 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         );
     }
     println!(
-        "\nNot there yet: the rallyd control daemon and the learned hitting policy. Until they"
+        "\nNot in this demo yet: rallyd swinging the arm (it tracks, commits and swings in its"
     );
-    println!("land, the arm holds its rest posture and no ball is hit.");
+    println!(
+        "lockstep test, but its swings do not reach the ball yet) and the learned policy. The"
+    );
+    println!("arm holds its rest posture and no ball is hit.");
     drop(stack);
     Ok(())
 }
