@@ -136,6 +136,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let (mut ticks, mut overruns, mut telemetry_sequence) = (0u64, 0u64, 0u64);
     let mut deadline = monotonic_ns() + period_ns;
     let mut stopping = false;
+    let mut last_reported = (u32::MAX, 0u32);
     loop {
         if stop.load(Ordering::SeqCst) && !stopping {
             stopping = true;
@@ -221,7 +222,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
             episodes.send_copy(report).map_err(|e| err(&e))?;
         }
         ticks += 1;
-        if ticks % 50 == 0 {
+        // 10 Hz, and at once when the phase or the faults change.
+        let changed = (controller.phase as u32, controller.faults) != last_reported;
+        if ticks % 50 == 0 || changed {
+            last_reported = (controller.phase as u32, controller.faults);
             telemetry_sequence += 1;
             let quantile = |q: f64| jitter.value_at_quantile(q) as f64 / 1e3;
             telemetry
