@@ -239,6 +239,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                     overruns,
                     jitter_p50_us: quantile(0.5),
                     jitter_p99_us: quantile(0.99),
+                    jitter_p999_us: quantile(0.999),
                     jitter_max_us: jitter.max() as f64 / 1e3,
                     episodes: controller.episodes,
                     ball: controller.estimate,

@@ -275,6 +275,7 @@ pub struct Telemetry {
     /// Tick-start lateness against the deadline, µs.
     pub jitter_p50_us: f64,
     pub jitter_p99_us: f64,
+    pub jitter_p999_us: f64,
     pub jitter_max_us: f64,
     pub episodes: u64,
     /// The EKF's ball position, velocity and k (zeros when not tracking).
