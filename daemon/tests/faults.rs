@@ -1,64 +1,15 @@
 //! rallyd when things go wrong, with real processes: the sim killed mid-swing, SIGTERM
 //! mid-swing, rallyd itself killed and restarted.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+mod common;
+
 use std::time::{Duration, Instant};
 
+use common::{Domain, launch};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use rally_core::ipc::messages::{LaunchRequest, LaunchResponse, Phase, Telemetry, faults};
-use rally_core::ipc::{PREFIX_VARIABLE, open_node_with_prefix, pub_sub, remove_domain, services};
-
-struct Domain(String);
-
-impl Drop for Domain {
-    fn drop(&mut self) {
-        let _ = remove_domain(&self.0);
-    }
-}
-
-struct Process(Child);
-
-impl Process {
-    fn signal(&mut self, signal: &str) {
-        let _ = Command::new("kill")
-            .args([signal, &self.0.id().to_string()])
-            .status();
-    }
-}
-
-impl Drop for Process {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn sibling(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_BIN_EXE_rallyd")).with_file_name(name)
-}
-
-fn start(domain: &Domain, program: &Path, args: &[&str]) -> Process {
-    Process(
-        Command::new(program)
-            .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-            .args(args)
-            .env(PREFIX_VARIABLE, &domain.0)
-            .stderr(Stdio::null())
-            .stdout(Stdio::null())
-            .spawn()
-            .expect("starts"),
-    )
-}
-
-fn rallyd(domain: &Domain) -> Process {
-    start(
-        domain,
-        Path::new(env!("CARGO_BIN_EXE_rallyd")),
-        &["--lockstep"],
-    )
-}
+use rally_core::ipc::messages::{Phase, Telemetry, faults};
+use rally_core::ipc::{pub_sub, services};
 
 struct Watcher {
     node: Node<ipc::Service>,
@@ -67,7 +18,7 @@ struct Watcher {
 
 impl Watcher {
     fn new(domain: &Domain) -> Self {
-        let node = open_node_with_prefix("test", Some(&domain.0)).unwrap();
+        let node = domain.node();
         let telemetry = pub_sub::<Telemetry>(&node, services::TELEMETRY, 1)
             .unwrap()
             .subscriber_builder()
@@ -95,39 +46,8 @@ impl Watcher {
     }
 
     fn launch(&self) {
-        let name: ServiceName = services::LAUNCH.try_into().unwrap();
-        let client = self
-            .node
-            .service_builder(&name)
-            .request_response::<LaunchRequest, LaunchResponse>()
-            .max_clients(16)
-            .open_or_create()
-            .unwrap()
-            .client_builder()
-            .create()
-            .unwrap();
-        let pending = client
-            .send_copy(LaunchRequest {
-                speed: 0.0,
-                target: [0.0, 1.1],
-                has_target: 1,
-                has_seed: 1,
-                seed: 9,
-            })
-            .unwrap();
-        let until = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < until {
-            if pending.receive().unwrap().is_some() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        panic!("no launch answer");
+        launch(&self.node, [0.0, 1.1], 9);
     }
-}
-
-fn domain(test: &str) -> Domain {
-    Domain(format!("rally_f_{}_{test}_", std::process::id()))
 }
 
 fn swinging(t: &Telemetry) -> bool {
@@ -138,15 +58,11 @@ fn swinging(t: &Telemetry) -> bool {
 /// watchdog puts it into fault within 50 ms, and it recovers when a new sim starts.
 #[test]
 fn a_sim_killed_mid_swing_is_a_fault_rallyd_recovers_from() {
-    let domain = domain("kill_sim");
+    let domain = Domain::new("kill_sim");
     let watcher = Watcher::new(&domain);
-    let mut sim = start(&domain, &sibling("rally-sim"), &["--lockstep"]);
-    let _rallyd = rallyd(&domain);
-    let _tracker = start(
-        &domain,
-        &sibling("rally"),
-        &["tracker", "--source", "sim", "--dropout", "0"],
-    );
+    let mut sim = domain.sim();
+    let _rallyd = domain.rallyd();
+    let _tracker = domain.tracker();
     std::thread::sleep(Duration::from_millis(500));
     watcher.launch();
     watcher
@@ -159,7 +75,7 @@ fn a_sim_killed_mid_swing_is_a_fault_rallyd_recovers_from() {
     assert!(fault.faults & faults::BACKEND_STALE != 0);
     eprintln!("fault {took:?} after the kill");
     assert!(took < Duration::from_millis(50), "fault after {took:?}");
-    let _again = start(&domain, &sibling("rally-sim"), &["--lockstep"]);
+    let _again = domain.sim();
     watcher
         .until(Duration::from_secs(10), |t| {
             t.faults == 0 && t.phase != Phase::Fault as u32
@@ -170,15 +86,11 @@ fn a_sim_killed_mid_swing_is_a_fault_rallyd_recovers_from() {
 /// SIGTERM mid-swing: rallyd finishes the swing, retracts to rest and exits 0 within 1 s.
 #[test]
 fn sigterm_mid_swing_ends_at_rest_with_exit_zero() {
-    let domain = domain("sigterm");
+    let domain = Domain::new("sigterm");
     let watcher = Watcher::new(&domain);
-    let _sim = start(&domain, &sibling("rally-sim"), &["--lockstep"]);
-    let mut daemon = rallyd(&domain);
-    let _tracker = start(
-        &domain,
-        &sibling("rally"),
-        &["tracker", "--source", "sim", "--dropout", "0"],
-    );
+    let _sim = domain.sim();
+    let mut daemon = domain.rallyd();
+    let _tracker = domain.tracker();
     std::thread::sleep(Duration::from_millis(500));
     watcher.launch();
     watcher
@@ -204,10 +116,10 @@ fn sigterm_mid_swing_ends_at_rest_with_exit_zero() {
 /// rallyd killed with SIGKILL and started again: no manual clean-up, it runs.
 #[test]
 fn a_restart_after_kill_nine_just_works() {
-    let domain = domain("restart");
+    let domain = Domain::new("restart");
     let watcher = Watcher::new(&domain);
-    let _sim = start(&domain, &sibling("rally-sim"), &["--lockstep"]);
-    let mut first = rallyd(&domain);
+    let _sim = domain.sim();
+    let mut first = domain.rallyd();
     watcher
         .until(Duration::from_secs(10), |t| t.ticks > 100)
         .expect("rallyd runs");
@@ -215,7 +127,7 @@ fn a_restart_after_kill_nine_just_works() {
     let _ = first.0.wait();
     // Whatever the first one published is old news.
     while watcher.telemetry.receive().unwrap().is_some() {}
-    let _second = rallyd(&domain);
+    let _second = domain.rallyd();
     watcher
         .until(Duration::from_secs(10), |t| t.ticks > 100)
         .expect("the restarted rallyd runs");

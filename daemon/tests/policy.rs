@@ -2,53 +2,21 @@
 //! episodes; malformed ones (wrong dimensions, NaN, negative σ) are rejected with the
 //! reason while the old one keeps running.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant};
+mod common;
 
+use std::path::Path;
+use std::process::{Command, Output};
+use std::time::Duration;
+
+use common::{Domain, sibling, within};
 use iceoryx2::prelude::*;
 use nalgebra::DVector;
 use rally_core::ipc::messages::Telemetry;
 use rally_core::ipc::policy::{PolicyAnswer, PolicyMessage};
-use rally_core::ipc::{PREFIX_VARIABLE, open_node_with_prefix, pub_sub, remove_domain, services};
+use rally_core::ipc::{PREFIX_VARIABLE, pub_sub, services};
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
-
-struct Domain(String);
-
-impl Drop for Domain {
-    fn drop(&mut self) {
-        let _ = remove_domain(&self.0);
-    }
-}
-
-struct Process(Child);
-
-impl Drop for Process {
-    fn drop(&mut self) {
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.0.id().to_string()])
-            .status();
-        let _ = self.0.wait();
-    }
-}
-
-fn sibling(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_BIN_EXE_rallyd")).with_file_name(name)
-}
-
-fn start(domain: &Domain, program: &Path, args: &[&str]) -> Process {
-    Process(
-        Command::new(program)
-            .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-            .args(args)
-            .env(PREFIX_VARIABLE, &domain.0)
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("starts"),
-    )
-}
 
 fn push_file(domain: &Domain, file: &Path) -> Output {
     Command::new(sibling("rally"))
@@ -71,13 +39,9 @@ fn policy(actions: usize) -> GaussianPolicy {
 
 #[test]
 fn good_policies_are_taken_and_bad_ones_refused_with_the_reason() {
-    let domain = Domain(format!("rally_p_{}_", std::process::id()));
-    let _sim = start(&domain, &sibling("rally-sim"), &["--lockstep"]);
-    let _rallyd = start(
-        &domain,
-        Path::new(env!("CARGO_BIN_EXE_rallyd")),
-        &["--lockstep"],
-    );
+    let domain = Domain::new("policy");
+    let _sim = domain.sim();
+    let _rallyd = domain.rallyd();
     std::thread::sleep(Duration::from_millis(500));
     let dir = tempfile::tempdir().unwrap();
     let good = dir.path().join("good.json");
@@ -102,7 +66,7 @@ fn good_policies_are_taken_and_bad_ones_refused_with_the_reason() {
         "{text}"
     );
     // NaN and a negative σ, straight into the message (JSON carries neither).
-    let node = open_node_with_prefix("test", Some(&domain.0)).unwrap();
+    let node = domain.node();
     let name: ServiceName = services::POLICY.try_into().unwrap();
     let client = node
         .service_builder(&name)
@@ -116,14 +80,10 @@ fn good_policies_are_taken_and_bad_ones_refused_with_the_reason() {
     let message = PolicyMessage::from_policy(&policy(14)).unwrap();
     let ask = |m: &PolicyMessage| {
         let pending = client.send_copy(*m).unwrap();
-        let until = Instant::now() + Duration::from_secs(3);
-        while Instant::now() < until {
-            if let Some(answer) = pending.receive().unwrap() {
-                return *answer;
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        panic!("no answer");
+        within(Duration::from_secs(3), || {
+            pending.receive().unwrap().map(|a| *a)
+        })
+        .expect("an answer")
     };
     let mut nan = message.clone();
     nan.weights[7] = f64::NAN;
@@ -149,13 +109,12 @@ fn good_policies_are_taken_and_bad_ones_refused_with_the_reason() {
         .subscriber_builder()
         .create()
         .unwrap();
-    let until = Instant::now() + Duration::from_secs(3);
-    let mut version = 0;
-    while Instant::now() < until && version != 2 {
-        if let Some(t) = telemetry.receive().unwrap() {
-            version = t.policy_version;
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    assert_eq!(version, 2);
+    let running = within(Duration::from_secs(3), || {
+        telemetry
+            .receive()
+            .unwrap()
+            .map(|t| t.policy_version)
+            .filter(|v| *v == 2)
+    });
+    assert_eq!(running, Some(2));
 }
