@@ -5,7 +5,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{Domain, launch};
+use common::{Domain, launch, timing};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rally_core::ipc::messages::{Phase, Telemetry, faults};
@@ -58,6 +58,7 @@ fn swinging(t: &Telemetry) -> bool {
 /// watchdog puts it into fault within 50 ms, and it recovers when a new sim starts.
 #[test]
 fn a_sim_killed_mid_swing_is_a_fault_rallyd_recovers_from() {
+    let _serial = timing();
     let domain = Domain::new("kill_sim");
     let watcher = Watcher::new(&domain);
     let mut sim = domain.sim();
@@ -86,6 +87,7 @@ fn a_sim_killed_mid_swing_is_a_fault_rallyd_recovers_from() {
 /// SIGTERM mid-swing: rallyd finishes the swing, retracts to rest and exits 0 within 1 s.
 #[test]
 fn sigterm_mid_swing_ends_at_rest_with_exit_zero() {
+    let _serial = timing();
     let domain = Domain::new("sigterm");
     let watcher = Watcher::new(&domain);
     let _sim = domain.sim();
@@ -116,6 +118,7 @@ fn sigterm_mid_swing_ends_at_rest_with_exit_zero() {
 /// rallyd killed with SIGKILL and started again: no manual clean-up, it runs.
 #[test]
 fn a_restart_after_kill_nine_just_works() {
+    let _serial = timing();
     let domain = Domain::new("restart");
     let watcher = Watcher::new(&domain);
     let _sim = domain.sim();

@@ -11,6 +11,17 @@ use iceoryx2::prelude::*;
 use rally_core::ipc::messages::{LaunchRequest, LaunchResponse};
 use rally_core::ipc::{PREFIX_VARIABLE, open_node_with_prefix, remove_domain, services};
 
+/// Held by the tests that time things on the wall clock, so that they do not share the
+/// two cores with each other's processes.
+pub static TIMING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// The timing lock, whether or not an earlier holder panicked.
+pub fn timing() -> std::sync::MutexGuard<'static, ()> {
+    TIMING
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 /// A test's iceoryx2 domain; its last file is removed when the test ends.
 pub struct Domain(pub String);
 
