@@ -20,7 +20,7 @@
   Joint ranges (rad): ±2.6, ±2.0, ±2.8, −0.9…3.1, −4.76…1.24, ±1.6, ±3.0 (libbarrett).
   Effort limits (N·m): 25, 20, 15, 15, 5, 5, 5, the torque limits libbarrett's joint
   control applies (the motors peak higher).
-  Velocity limits (rad/s): rally's choice, 3.0 for J1–J4 and 6.0 for J5–J7. libbarrett
+  Velocity limits (rad/s): rally's choice, 5.0 for J1–J4 and 6.0 for J5–J7. libbarrett
   publishes no per-joint limit (its safety module limits Cartesian speeds); these allow a
   3–5 m/s racket head while keeping the heavy joints moderate.
   Collision shapes: cylinders and spheres approximating the housings.
@@ -55,7 +55,7 @@
     <child link="link1"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.6" upper="2.6" effort="25" velocity="3"/>
+    <limit lower="-2.6" upper="2.6" effort="25" velocity="5"/>
   </joint>
   <!-- shoulder yaw housing -->
   <link name="link1">
@@ -79,7 +79,7 @@
     <child link="link2"/>
     <origin xyz="0 0 0" rpy="-1.5707963267949 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2" upper="2" effort="20" velocity="3"/>
+    <limit lower="-2" upper="2" effort="20" velocity="5"/>
   </joint>
   <!-- shoulder pitch housing -->
   <link name="link2">
@@ -103,7 +103,7 @@
     <child link="link3"/>
     <origin xyz="0 0 0" rpy="1.5707963267949 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.8" upper="2.8" effort="15" velocity="3"/>
+    <limit lower="-2.8" upper="2.8" effort="15" velocity="5"/>
   </joint>
   <!-- upper arm, 0.55 m along z -->
   <link name="link3">
@@ -127,7 +127,7 @@
     <child link="link4"/>
     <origin xyz="0.045 0 0.55" rpy="-1.5707963267949 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.9" upper="3.1" effort="15" velocity="3"/>
+    <limit lower="-0.9" upper="3.1" effort="15" velocity="5"/>
   </joint>
   <!-- elbow and forearm: the forearm runs 0.30 m along −y of this frame -->
   <link name="link4">

@@ -57,19 +57,31 @@ const HORIZON: f64 = 0.3;
 pub fn run(args: &Args) -> Result<(), Failure> {
     println!("rally demo — rally-sim (rapier3d, real time) throws table-tennis balls at the WAM;");
     println!(
-        "rally tracker publishes them at 120 Hz with 3 mm noise and 2 % dropouts; this process"
+        "rally tracker publishes them at 120 Hz with 3 mm noise and 2 % dropouts; rallyd tracks"
     );
     println!(
-        "runs the EKF on that feed and predicts each crossing of the hitting plane 0.3 s ahead.\n"
+        "them, commits 0.45 s before each crossing and swings the arm at 500 Hz; this process"
     );
+    println!("runs its own EKF on the feed, predicting each crossing 0.3 s ahead, and watches.\n");
     let here = std::env::current_exe().map_err(|e| Failure::Failed(e.into()))?;
     let sim_binary: PathBuf = here.with_file_name("rally-sim");
-    if !sim_binary.exists() {
-        return Err(Failure::Failed(anyhow!(
-            "{} is not built: run `cargo build --release --workspace` first (the README's demo command does)",
-            sim_binary.display()
-        )));
+    let daemon_binary: PathBuf = here.with_file_name("rallyd");
+    for binary in [&sim_binary, &daemon_binary] {
+        if !binary.exists() {
+            return Err(Failure::Failed(anyhow!(
+                "{} is not built: run `cargo build --release --workspace` first (the README's demo command does)",
+                binary.display()
+            )));
+        }
     }
+    // The repository (target/release/rally → ../../): the processes read config/ from it.
+    let root = here
+        .parent()
+        .and_then(|p| p.parent())
+        .and_then(|p| p.parent())
+        .filter(|root| root.join("config/wam7.urdf").exists())
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("."));
     let prefix = format!("rally_demo_{}_", std::process::id());
     let mut stack = Stack {
         prefix: prefix.clone(),
@@ -78,22 +90,14 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let spawn = |program: &PathBuf, arguments: &[&str]| -> Result<Child, Failure> {
         Command::new(program)
             .args(arguments)
+            .current_dir(&root)
             .env(PREFIX_VARIABLE, &prefix)
             .stderr(Stdio::null())
             .spawn()
             .map_err(|e| Failure::Failed(anyhow!("starting {}: {e}", program.display())))
     };
-    let urdf = here
-        .parent()
-        .and_then(|p| p.parent())
-        .and_then(|p| p.parent())
-        .map(|root| root.join("config/wam7.urdf"))
-        .filter(|p| p.exists())
-        .unwrap_or_else(|| PathBuf::from("config/wam7.urdf"));
-    let urdf_arg = urdf.to_string_lossy().into_owned();
-    stack
-        .children
-        .push(spawn(&sim_binary, &["--realtime", "--urdf", &urdf_arg])?);
+    stack.children.push(spawn(&sim_binary, &["--realtime"])?);
+    stack.children.push(spawn(&daemon_binary, &[])?);
     let seed = args.seed.to_string();
     stack.children.push(spawn(
         &here,
@@ -145,9 +149,9 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let mut filter = BallFilter::new(&config);
     println!(
         "{:>5} {:>10} {:>10} {:>10} {:>10} {:>10} {:>12}",
-        "ball", "true y m", "true z m", "err y mm", "err z mm", "err t ms", "observations"
+        "ball", "true y m", "true z m", "err y mm", "err z mm", "err t ms", "rallyd"
     );
-    let (mut sum_y, mut sum_z, mut n) = (0.0, 0.0, 0);
+    let (mut sum_y, mut sum_z, mut n, mut hits) = (0.0, 0.0, 0, 0);
     for ball in 1..=args.throws {
         filter.reset();
         let request = LaunchRequest {
@@ -168,7 +172,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         })?
         .ok_or_else(|| Failure::Failed(anyhow!("the sim did not answer the launch")))?;
         let launched_at = to_seconds(launch.timestamp_ns);
-        let (mut prediction, mut crossing, mut seen) = (None, None, 0usize);
+        let (mut prediction, mut crossing, mut hit) = (None, None, false);
         let until = Instant::now() + Duration::from_secs(4);
         'ball: while Instant::now() < until {
             while let Some(o) = observations
@@ -179,7 +183,6 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 if t < launched_at || crossing.is_some() {
                     continue;
                 }
-                seen += 1;
                 let _ = filter.observe(&Observation::new(t, Vector3::from(o.position)));
                 if prediction.is_none()
                     && let Some(estimate) = filter.estimate()
@@ -199,17 +202,23 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                         Vector3::from(event.position),
                     ));
                 }
+                // A racket contact that sends the ball back towards +x is a hit.
+                if event.kind == EventKind::Contact as u32 && event.velocity[0] > 0.0 {
+                    hit = true;
+                }
                 if event.kind == EventKind::Landing as u32 {
                     break 'ball;
                 }
             }
             std::thread::sleep(Duration::from_micros(500));
         }
+        hits += usize::from(hit);
+        let verdict = if hit { "hit" } else { "missed" };
         match (crossing, prediction) {
             (Some((t, c)), Some(p)) => {
                 let e = Vector3::new(p.time - t, p.position.y - c.y, p.position.z - c.z);
                 println!(
-                    "{ball:>5} {:>10.3} {:>10.3} {:>10.2} {:>10.2} {:>10.2} {seen:>12}",
+                    "{ball:>5} {:>10.3} {:>10.3} {:>10.2} {:>10.2} {:>10.2} {verdict:>12}",
                     c.y,
                     c.z,
                     e.y * 1e3,
@@ -221,11 +230,13 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 n += 1;
             }
             (Some((_, c)), None) => println!(
-                "{ball:>5} {:>10.3} {:>10.3}   no prediction 0.3 s ahead",
+                "{ball:>5} {:>10.3} {:>10.3}   no prediction 0.3 s ahead {verdict:>10}",
                 c.y, c.z
             ),
-            (None, _) => println!("{ball:>5}   the ball did not cross the plane"),
+            (None, _) => println!("{ball:>5}   met the racket before the plane {verdict:>22}"),
         }
+        // The arm retracts after a swing; the next ball waits for it.
+        std::thread::sleep(Duration::from_millis(1500));
     }
     if n > 0 {
         println!(
@@ -235,12 +246,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         );
     }
     println!(
-        "\nNot in this demo yet: rallyd swinging the arm (it tracks, commits and swings in its"
+        "\nrallyd hit {hits} of {} balls with the zero policy: θ = 0 plays the ProMP's mean",
+        args.throws
     );
-    println!(
-        "lockstep test, but its swings do not reach the ball yet) and the learned policy. The"
-    );
-    println!("arm holds its rest posture and no ball is hit.");
+    println!("stroke, blind to where the ball goes, so it hits balls near the area's centre. The");
+    println!("learned policy that aims each stroke (the thesis's 10 % → 95 %) is not there yet.");
     drop(stack);
     Ok(())
 }

@@ -83,7 +83,7 @@ fn number(v: &Value) -> f64 {
 fn rally_launch_reports_the_throws_events() {
     let domain = Domain::new("launch");
     let _sim = domain.sim();
-    let report = json(&domain.rally(&["launch", "--target", "0.1,1.0", "--seed", "4", "--json"]));
+    let report = json(&domain.rally(&["launch", "--target=-0.4,0.9", "--seed", "4", "--json"]));
     assert_eq!(number(&report["k"]), 0.11);
     let radius = number(&report["radius"]);
     let launch = &report["launch"];
@@ -94,8 +94,8 @@ fn rally_launch_reports_the_throws_events() {
     let crossing = &report["crossing"];
     assert!((number(&crossing["p"][0]) - 0.6).abs() < 1e-9, "{report}");
     assert!(
-        (number(&crossing["p"][1]) - 0.1).abs() < 0.01
-            && (number(&crossing["p"][2]) - 1.0).abs() < 0.01,
+        (number(&crossing["p"][1]) + 0.4).abs() < 0.01
+            && (number(&crossing["p"][2]) - 0.9).abs() < 0.01,
         "{report}"
     );
     assert!(number(&crossing["t"]) > number(&launch["t"]));
@@ -107,7 +107,7 @@ fn rally_launch_reports_the_throws_events() {
     assert!(number(&landing["t"]) > number(&crossing["t"]));
     assert!(
         report["contact"].is_null(),
-        "the arm at rest is below the ball: {report}"
+        "the racket at rest is 0.5 m away from this ball: {report}"
     );
     // Without a sim there is no answer, and it says so.
     let lonely = Domain::new("nosim");

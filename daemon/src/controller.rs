@@ -373,8 +373,9 @@ impl Controller {
 
     fn record_hit(&mut self, state: &JointState) {
         self.hit_recorded = true;
-        let racket = self.mount * self.arm.pose(&state.q, &self.head).translation.vector;
-        self.report.racket_at_hit = racket.into();
+        let head = self.arm.pose(&state.q, &self.head).translation.vector;
+        let racket = self.mount * nalgebra::Point3::from(head);
+        self.report.racket_at_hit = racket.coords.into();
         self.report.ball_at_hit = self.report.predicted_position;
         if let Some(estimate) = self.filter.estimate() {
             self.report.ball_at_hit = [estimate.x[0], estimate.x[1], estimate.x[2]];

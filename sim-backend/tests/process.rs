@@ -200,7 +200,7 @@ fn a_launched_ball_crosses_and_lands() {
     let mut sim = Sim::start(&domain.0, "--lockstep");
     let response = sim.launch(LaunchRequest {
         speed: 0.0,
-        target: [0.0, 1.1],
+        target: [-0.4, 0.9],
         has_target: 1,
         has_seed: 1,
         seed: 3,
@@ -229,10 +229,10 @@ fn a_launched_ball_crosses_and_lands() {
         "{kinds:?}"
     );
     let crossing = crossing.expect("the ball crosses the hitting plane");
-    // It was aimed at (0, 1.1) on the plane x = 0.6 (the racket at rest is below it).
+    // It was aimed at (−0.4, 0.9) on the plane x = 0.6, half a metre from the racket at rest.
     assert!((crossing.position[0] - 0.6).abs() < 1e-9);
     assert!(
-        (crossing.position[1]).abs() < 0.01 && (crossing.position[2] - 1.1).abs() < 0.01,
+        (crossing.position[1] + 0.4).abs() < 0.01 && (crossing.position[2] - 0.9).abs() < 0.01,
         "{:?}",
         crossing.position
     );

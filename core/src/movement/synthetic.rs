@@ -57,8 +57,14 @@ pub struct Unreachable {
     pub z: f64,
 }
 
-/// A comfortable posture with the racket low in front, where every stroke starts and ends.
-pub const REST: [f64; 7] = [0.0, 0.8, 0.0, 1.6, 0.0, 0.0, 0.0];
+/// Where IK starts for the area's centre: the arm reaching forward, elbow bent. From it
+/// IK finds the one configuration every stroke then shares.
+const IK_SEED: [f64; 7] = [0.0, 0.8, 0.0, 1.6, 0.0, 0.0, 0.0];
+
+/// The ready posture every stroke starts and ends in: near the posture that hits the
+/// area's centre, racket drawn back a little, so a stroke's joints travel little and a
+/// stroke fits the 0.45 s between rallyd's commit and the hit.
+pub const REST: [f64; 7] = [-1.0, 1.2, 1.3, 1.7, -1.8, -1.4, -0.5];
 
 pub fn synthetic_strokes(
     arm: &Arm,
@@ -86,7 +92,7 @@ pub fn synthetic_strokes(
         y: p.y,
         z: p.z,
     };
-    let rest = &REST[..arm.dof().min(7)];
+    let rest = &IK_SEED[..arm.dof().min(7)];
     // A hit posture 0.1 rad inside every range leaves the swing through it room.
     let ik = IkOptions {
         limit_margin: 0.1,
@@ -103,17 +109,33 @@ pub fn synthetic_strokes(
     });
     let mut solved: Vec<(Point3<f64>, DVector<f64>)> = vec![(centre, reference.q)];
     let mut postures = vec![DVector::zeros(0); points.len()];
+    // A solution more than this far (rad, any joint) from its neighbour's is another
+    // configuration: the point moves a tenth of the way to the centre and tries again.
+    const SAME_CONFIGURATION: f64 = 1.0;
+    let mut points = points;
     for k in order {
-        let point = points[k];
-        let (_, seed) = solved
-            .iter()
-            .min_by(|a, b| (a.0 - point).norm().total_cmp(&(b.0 - point).norm()))
-            .expect("the centre is solved");
-        let (_, solution) = area
-            .reach(arm, head, &point, seed.as_slice(), &ik)
-            .or_else(|| area.reach(arm, head, &point, solved[0].1.as_slice(), &ik))
-            .or_else(|| area.reach(arm, head, &point, rest, &ik))
-            .ok_or_else(|| unreachable(&point))?;
+        let mut point = points[k];
+        let mut found = None;
+        for _ in 0..8 {
+            let seed = solved
+                .iter()
+                .min_by(|a, b| (a.0 - point).norm().total_cmp(&(b.0 - point).norm()))
+                .map(|(_, q)| q.clone())
+                .expect("the centre is solved");
+            let near = |q: &DVector<f64>| (q - &seed).amax() < SAME_CONFIGURATION;
+            let solution = area
+                .reach(arm, head, &point, seed.as_slice(), &ik)
+                .or_else(|| area.reach(arm, head, &point, solved[0].1.as_slice(), &ik))
+                .map(|(_, s)| s)
+                .filter(|s| near(&s.q));
+            if let Some(solution) = solution {
+                found = Some(solution);
+                break;
+            }
+            point = centre + (point - centre) * 0.9;
+        }
+        let solution = found.ok_or_else(|| unreachable(&points[k]))?;
+        points[k] = point;
         solved.push((point, solution.q.clone()));
         postures[k] = solution.q;
     }
@@ -166,11 +188,11 @@ fn stroke(
         REST.get(i).copied().unwrap_or(0.0) + posture[i]
     }));
     let (hold, up, swing, follow, down) = (
-        0.1 * vary(rng, spread),
-        0.55 * vary(rng, spread),
+        0.05 * vary(rng, spread),
         0.30 * vary(rng, spread),
+        0.25 * vary(rng, spread),
         0.20 * vary(rng, spread),
-        0.60 * vary(rng, spread),
+        0.45 * vary(rng, spread),
     );
     let back = within(&hit_q - &hit_qd * (0.5 * swing * vary(rng, spread * 2.0)));
     let through = within(&hit_q + &hit_qd * (0.5 * follow * vary(rng, spread * 2.0)));
