@@ -13,9 +13,9 @@ use nalgebra::DVector;
 use rally_benches::{estimate_ahead, tracked_throw};
 use rally_core::estimation::{CrossingPredictor, EstimatorConfig};
 use rally_core::hitting::{CONTEXT_DIM, Committer};
-use rally_core::movement::{FitOptions, ProMp, StrokeOptions, synthetic_strokes};
+use rally_core::movement::synthetic_promp;
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
-use rally_core::robot::{Arm, HittingArea};
+use rally_core::robot::Arm;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
@@ -23,10 +23,7 @@ fn committer() -> Committer {
     let arm =
         Arm::from_urdf(include_str!("../../config/wam7.urdf"), "racket_head").expect("the URDF");
     let head = arm.frame("racket_head").expect("a racket head").clone();
-    let strokes = synthetic_strokes(&arm, &head, &HittingArea::wam(), &StrokeOptions::default())
-        .expect("strokes");
-    let demos: Vec<_> = strokes.iter().map(|s| s.demonstration.clone()).collect();
-    let promp = ProMp::fit(&demos, arm.joint_ranges(), &FitOptions::default()).expect("a ProMP");
+    let promp = synthetic_promp(&arm, &head).expect("the synthetic strokes' ProMP");
     let mut rng = SmallRng::seed_from_u64(1);
     let rff = RandomFourierFeatures::new(800, CONTEXT_DIM, 1.0, &mut rng);
     let policy = GaussianPolicy::contextual(

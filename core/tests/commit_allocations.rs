@@ -7,9 +7,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use nalgebra::{DVector, Vector3};
 use rally_core::ball::Crossing;
 use rally_core::hitting::{CONTEXT_DIM, Committer};
-use rally_core::movement::{FitOptions, ProMp, StrokeOptions, synthetic_strokes};
+use rally_core::movement::synthetic_promp;
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
-use rally_core::robot::{Arm, HittingArea};
+use rally_core::robot::Arm;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
@@ -34,10 +34,7 @@ static GLOBAL: Counting = Counting;
 fn a_commit_allocates_nothing() {
     let arm = Arm::from_urdf(include_str!("../../config/wam7.urdf"), "racket_head").unwrap();
     let head = arm.frame("racket_head").unwrap().clone();
-    let strokes =
-        synthetic_strokes(&arm, &head, &HittingArea::wam(), &StrokeOptions::default()).unwrap();
-    let demos: Vec<_> = strokes.iter().map(|s| s.demonstration.clone()).collect();
-    let promp = ProMp::fit(&demos, arm.joint_ranges(), &FitOptions::default()).unwrap();
+    let promp = synthetic_promp(&arm, &head).unwrap();
     let mut rng = SmallRng::seed_from_u64(1);
     let rff = RandomFourierFeatures::new(800, CONTEXT_DIM, 1.0, &mut rng);
     let policy = GaussianPolicy::contextual(

@@ -4,21 +4,16 @@
 use nalgebra::{DVector, Vector3};
 use rally_core::ball::Crossing;
 use rally_core::hitting::{CONTEXT_DIM, Committer, MetaParameterBounds, meta_parameters};
-use rally_core::movement::{
-    FitOptions, ProMp, StrokeOptions, ViaPointConditioner, synthetic_strokes,
-};
+use rally_core::movement::{ProMp, ViaPointConditioner, synthetic_promp};
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
-use rally_core::robot::{Arm, HittingArea};
+use rally_core::robot::Arm;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
 fn promp() -> ProMp {
     let arm = Arm::from_urdf(include_str!("../../config/wam7.urdf"), "racket_head").unwrap();
     let head = arm.frame("racket_head").unwrap().clone();
-    let strokes =
-        synthetic_strokes(&arm, &head, &HittingArea::wam(), &StrokeOptions::default()).unwrap();
-    let demos: Vec<_> = strokes.iter().map(|s| s.demonstration.clone()).collect();
-    ProMp::fit(&demos, arm.joint_ranges(), &FitOptions::default()).unwrap()
+    synthetic_promp(&arm, &head).unwrap()
 }
 
 fn policy(features: usize, sigma: f64) -> GaussianPolicy {

@@ -13,4 +13,7 @@ pub use conditioning::ViaPointConditioner;
 pub use demonstration::{Demonstration, DemonstrationError, check_consistent};
 pub use dmp::{HittingDmp, Rollout};
 pub use promp::{FitOptions, JointRange, ProMp, ProMpError, StateDistribution, Trajectory};
-pub use synthetic::{REST, StrokeOptions, SyntheticStroke, Unreachable, synthetic_strokes};
+pub use synthetic::{
+    REST, StrokeOptions, SyntheticError, SyntheticStroke, Unreachable, synthetic_promp,
+    synthetic_strokes,
+};

@@ -258,3 +258,23 @@ fn quintic(
     let h_p1 = 10.0 * s3 - 15.0 * s4 + 6.0 * s5;
     p0 * h_p0 + v0 * (span * h_v0) + v1 * (span * h_v1) + p1 * h_p1
 }
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SyntheticError {
+    #[error(transparent)]
+    Unreachable(#[from] Unreachable),
+    #[error(transparent)]
+    ProMp(#[from] super::promp::ProMpError),
+}
+
+/// The ProMP of the default synthetic strokes on `arm` over the WAM's hitting area (what
+/// `rally promp fit --demos config/demos` writes to config/promp.json, hit phase aside).
+pub fn synthetic_promp(arm: &Arm, head: &Frame) -> Result<super::promp::ProMp, SyntheticError> {
+    let strokes = synthetic_strokes(arm, head, &HittingArea::wam(), &StrokeOptions::default())?;
+    let demos: Vec<Demonstration> = strokes.into_iter().map(|s| s.demonstration).collect();
+    Ok(super::promp::ProMp::fit(
+        &demos,
+        arm.joint_ranges(),
+        &super::promp::FitOptions::default(),
+    )?)
+}
