@@ -5,7 +5,7 @@
 //! `new`; a tick allocates nothing (tests/allocations.rs counts).
 
 use nalgebra::{Isometry3, Vector3};
-use rally_core::ball::CrossingPrediction;
+use rally_core::ball::Crossing;
 use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
 use rally_core::hitting::{Committer, HitOutcome, cost};
 use rally_core::ipc::messages::{
@@ -37,6 +37,7 @@ pub struct Controller {
     arm: Arm,
     head: Frame,
     mount: Isometry3<f64>,
+    rest: [f64; DOF],
     filter: BallFilter,
     predictor: CrossingPredictor,
     committer: Committer,
@@ -88,6 +89,7 @@ impl Controller {
         Ok(Self {
             trajectory: promp.trajectory(&promp.mean, promp.duration),
             mount: Isometry3::translation(mx, my, mz),
+            rest: std::array::from_fn(|j| config.control.rest.get(j).copied().unwrap_or(0.0)),
             filter: BallFilter::new(estimator),
             predictor: CrossingPredictor::new(estimator),
             rng: SmallRng::seed_from_u64(config.hitting.seed),
@@ -159,7 +161,7 @@ impl Controller {
             self.start_retract(now, &state.q);
         }
         self.observe(observations);
-        let mut q = self.config.control.rest_array();
+        let mut q = self.rest;
         let (mut qd, mut qdd) = ([0.0; DOF], [0.0; DOF]);
         match self.phase {
             Phase::Idle | Phase::Tracking => self.track_and_maybe_commit(now, state),
@@ -194,9 +196,8 @@ impl Controller {
         }
         if self.phase == Phase::Retract {
             let s = ((now - self.retract_start) / self.config.control.retract_time).min(1.0);
-            let rest = self.config.control.rest_array();
             for j in 0..DOF {
-                let span = rest[j] - self.retract_from[j];
+                let span = self.rest[j] - self.retract_from[j];
                 q[j] = self.retract_from[j] + span * smoothstep(s);
                 qd[j] = span * dsmoothstep(s) / self.config.control.retract_time;
             }
@@ -280,36 +281,34 @@ impl Controller {
             self.let_go(reason::TRACKER_LOST, now, None);
             return;
         }
-        let Some(prediction) = self
+        // The crossing alone, no covariance: this runs every tracking tick.
+        let Some(crossing) = self
             .predictor
-            .hitting(&estimate, self.config.hitting.plane_x)
+            .hitting_mean(&estimate, self.config.hitting.plane_x)
         else {
             // On or past the plane already.
             self.let_go(reason::OUT_OF_REACH, now, None);
             return;
         };
-        let to_go = prediction.crossing.time - now;
+        let to_go = crossing.time - now;
         if to_go > self.config.hitting.horizon {
             return;
         }
         if to_go < 0.5 * self.config.hitting.horizon {
             // Tracked too late to swing in time.
-            self.let_go(reason::OUT_OF_REACH, now, Some(&prediction));
+            self.let_go(reason::OUT_OF_REACH, now, Some(&crossing));
             return;
         }
-        if !self.reachable(&prediction) {
-            self.let_go(reason::OUT_OF_REACH, now, Some(&prediction));
+        if !self.reachable(&crossing) {
+            self.let_go(reason::OUT_OF_REACH, now, Some(&crossing));
             return;
         }
         let duration = to_go / self.hit_phase;
         let explore = self.config.hitting.explore;
-        match self.committer.commit(
-            &prediction.crossing,
-            to_go,
-            duration,
-            explore,
-            &mut self.rng,
-        ) {
+        match self
+            .committer
+            .commit(&crossing, to_go, duration, explore, &mut self.rng)
+        {
             Ok(weights) => {
                 self.trajectory.set(weights, duration);
                 let (mut q0, mut qd0, mut qdd0) = ([0.0; DOF], [0.0; DOF], [0.0; DOF]);
@@ -321,32 +320,32 @@ impl Controller {
                 self.swing_duration = duration;
                 self.hit_recorded = false;
                 self.min_x_after_hit = f64::INFINITY;
-                self.begin_report(now, &prediction, reason::COMMITTED);
+                self.begin_report(now, &crossing, reason::COMMITTED);
                 self.report.committed = 1;
                 self.phase = Phase::Committed;
                 // This ball's later observations only tell whether it was hit; the
                 // filter starts afresh for the next one.
                 self.filter.reset();
-                self.ignore_until = prediction.crossing.time + 0.6;
+                self.ignore_until = crossing.time + 0.6;
             }
-            Err(_) => self.let_go(reason::COMMIT_FAILED, now, Some(&prediction)),
+            Err(_) => self.let_go(reason::COMMIT_FAILED, now, Some(&crossing)),
         }
     }
 
-    fn reachable(&self, prediction: &CrossingPrediction) -> bool {
+    fn reachable(&self, crossing: &Crossing) -> bool {
         let h = &self.config.hitting;
-        let c = prediction.crossing.position;
+        let c = crossing.position;
         (c.y - h.area_center[0]).abs() <= 0.5 * h.area_size[0]
             && (c.z - h.area_center[1]).abs() <= 0.5 * h.area_size[1]
     }
 
     /// Lets this ball go: reports why (if it was coming at all) and ignores it until it
     /// must be gone.
-    fn let_go(&mut self, why: u32, now: f64, prediction: Option<&CrossingPrediction>) {
-        match prediction {
-            Some(p) => {
-                self.begin_report(now, p, why);
-                self.ignore_until = p.crossing.time + 1.0;
+    fn let_go(&mut self, why: u32, now: f64, crossing: Option<&Crossing>) {
+        match crossing {
+            Some(c) => {
+                self.begin_report(now, c, why);
+                self.ignore_until = c.time + 1.0;
                 self.finish_episode();
             }
             // A ball that never heads for the plane (or a lost track) is no episode.
@@ -356,13 +355,13 @@ impl Controller {
         self.phase = Phase::Idle;
     }
 
-    fn begin_report(&mut self, now: f64, prediction: &CrossingPrediction, why: u32) {
+    fn begin_report(&mut self, now: f64, crossing: &Crossing, why: u32) {
         let mut report = empty_report();
         report.timestamp_ns = to_ns(now);
         report.reason = why;
         report.policy_version = self.policy_version;
-        report.predicted_time_ns = to_ns(prediction.crossing.time);
-        report.predicted_position = prediction.crossing.position.into();
+        report.predicted_time_ns = to_ns(crossing.time);
+        report.predicted_position = crossing.position.into();
         report.context = self.committer.context;
         if why == reason::COMMITTED {
             report.theta.copy_from_slice(&self.committer.theta[..14]);
@@ -376,10 +375,9 @@ impl Controller {
         let head = self.arm.pose(&state.q, &self.head).translation.vector;
         let racket = self.mount * nalgebra::Point3::from(head);
         self.report.racket_at_hit = racket.coords.into();
+        // The ball where it was predicted at the commit: the filter was reset then, so
+        // what it tracks now is the next ball, if any.
         self.report.ball_at_hit = self.report.predicted_position;
-        if let Some(estimate) = self.filter.estimate() {
-            self.report.ball_at_hit = [estimate.x[0], estimate.x[1], estimate.x[2]];
-        }
     }
 
     fn start_retract(&mut self, now: f64, from: &[f64; DOF]) {
@@ -406,12 +404,6 @@ impl Controller {
         self.report.sequence = self.episodes;
         self.finished = Some(self.report);
         self.report = empty_report();
-    }
-}
-
-impl crate::config::ControlConfig {
-    pub fn rest_array(&self) -> [f64; DOF] {
-        std::array::from_fn(|j| self.rest.get(j).copied().unwrap_or(0.0))
     }
 }
 

@@ -45,13 +45,12 @@ impl Watcher {
         None
     }
 
-    fn launch(&self) {
+    /// Throws a ball at the area's centre and waits until rallyd swings at it.
+    fn launch_and_wait_for_the_swing(&self) {
         launch(&self.node, [0.0, 1.1], 9);
+        self.until(Duration::from_secs(20), |t| t.phase == Phase::Swing as u32)
+            .expect("rallyd swings");
     }
-}
-
-fn swinging(t: &Telemetry) -> bool {
-    t.phase == Phase::Swing as u32
 }
 
 /// The sim killed with SIGKILL mid-swing: the sim clock stops, rallyd's wall-clock
@@ -65,10 +64,7 @@ fn a_sim_killed_mid_swing_is_a_fault_rallyd_recovers_from() {
     let _rallyd = domain.rallyd();
     let _tracker = domain.tracker();
     std::thread::sleep(Duration::from_millis(500));
-    watcher.launch();
-    watcher
-        .until(Duration::from_secs(20), swinging)
-        .expect("rallyd swings");
+    watcher.launch_and_wait_for_the_swing();
     sim.signal("-KILL");
     let (fault, took) = watcher
         .until(Duration::from_secs(2), |t| t.phase == Phase::Fault as u32)
@@ -94,19 +90,10 @@ fn sigterm_mid_swing_ends_at_rest_with_exit_zero() {
     let mut daemon = domain.rallyd();
     let _tracker = domain.tracker();
     std::thread::sleep(Duration::from_millis(500));
-    watcher.launch();
-    watcher
-        .until(Duration::from_secs(20), swinging)
-        .expect("rallyd swings");
-    let start_time = Instant::now();
-    daemon.signal("-TERM");
-    let status = daemon.0.wait().unwrap();
+    watcher.launch_and_wait_for_the_swing();
+    let (status, took) = daemon.terminate();
     assert!(status.success(), "{status}");
-    assert!(
-        start_time.elapsed() < Duration::from_secs(1),
-        "took {:?}",
-        start_time.elapsed()
-    );
+    assert!(took < Duration::from_secs(1), "took {took:?}");
     // It left only once back at rest: its last word was idle.
     let mut last = None;
     while let Some(t) = watcher.telemetry.receive().unwrap() {

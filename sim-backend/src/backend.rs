@@ -114,18 +114,12 @@ impl Backend {
     }
 
     pub fn ball_truth(&self) -> BallTruth {
-        let (p, v) = self
-            .world
-            .ball_state()
-            .unwrap_or((Vector3::zeros(), Vector3::zeros()));
+        let ball = self.world.ball_state();
+        let (p, v) = ball.unwrap_or((Vector3::zeros(), Vector3::zeros()));
         BallTruth {
             sequence: self.state_sequence,
             timestamp_ns: self.now_ns(),
-            launch_id: if self.world.ball_state().is_some() {
-                self.launch_id
-            } else {
-                0
-            },
+            launch_id: if ball.is_some() { self.launch_id } else { 0 },
             position: p.into(),
             velocity: v.into(),
         }

@@ -4,7 +4,9 @@
 
 use std::fmt;
 
-use crate::ball::crossing::{CrossingPlane, CrossingPrediction, predict_crossing_with_covariance};
+use crate::ball::crossing::{
+    Crossing, CrossingPlane, CrossingPrediction, predict_crossing, predict_crossing_with_covariance,
+};
 use crate::ball::{BallState, FlightModel, Integration, Matrix7, Vector7};
 use crate::tracking::Observation;
 
@@ -148,6 +150,18 @@ impl CrossingPredictor {
     /// Where the ball crosses the hitting plane x = `plane_x`.
     pub fn hitting(&self, estimate: &Estimate, plane_x: f64) -> Option<CrossingPrediction> {
         self.predict(estimate, CrossingPlane::hitting(plane_x))
+    }
+
+    /// Where the ball crosses x = `plane_x`, without the covariance: what a loop that
+    /// only needs the crossing itself should call, every tick (no transition matrices).
+    pub fn hitting_mean(&self, estimate: &Estimate, plane_x: f64) -> Option<Crossing> {
+        predict_crossing(
+            &self.model,
+            estimate.t,
+            &estimate.x,
+            CrossingPlane::hitting(plane_x),
+            self.integration,
+        )
     }
 
     /// Where the ball's centre falls through z = `z` (0 for the floor, or the radius).
