@@ -98,7 +98,9 @@ pub fn aim(
     target: &Vector3<f64>,
     flight_time: f64,
 ) -> Vector3<f64> {
-    const STEP: f64 = 0.002;
+    // RK4 at 10 ms is exact to ~1e-9 m over a throw (the flight's time constant is
+    // seconds), and aiming runs for every ball a learner draws.
+    const STEP: f64 = 0.01;
     let mut velocity = (target - start) / flight_time;
     velocity.z += 0.5 * model.gravity * flight_time;
     for _ in 0..20 {

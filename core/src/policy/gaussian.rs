@@ -245,6 +245,53 @@ impl GaussianPolicy {
         }
     }
 
+    /// The means Mᵀφ of every episode at once: `features` is features × N, the result
+    /// actions × N (one matrix product instead of N·actions dot products).
+    pub fn means(&self, features: &DMatrix<f64>) -> DMatrix<f64> {
+        self.weights.tr_mul(features)
+    }
+
+    /// log π(θᵢ|φᵢ) of every episode into `out`, from the θs (actions × N) and their
+    /// means from [`Self::means`].
+    pub fn log_densities(&self, actions: &DMatrix<f64>, means: &DMatrix<f64>, out: &mut [f64]) {
+        let inv_sigma = self.log_sigma.map(|l| (-l).exp());
+        let normaliser = self.log_sigma.sum() + HALF_LN_TAU * self.action_dim() as f64;
+        for (i, value) in out.iter_mut().enumerate() {
+            let mut quadratic = 0.0;
+            for j in 0..self.action_dim() {
+                let z = (actions[(j, i)] - means[(j, i)]) * inv_sigma[j];
+                quadratic += z * z;
+            }
+            *value = -0.5 * quadratic - normaliser;
+        }
+    }
+
+    /// Σᵢ wᵢ ∇ω log π(θᵢ|φᵢ) over a batch, batched: the M block is Φ·Cᵀ with
+    /// Cⱼᵢ = wᵢ(θⱼᵢ − μⱼᵢ)/σⱼ², one matrix product.
+    pub fn weighted_score(
+        &self,
+        features: &DMatrix<f64>,
+        actions: &DMatrix<f64>,
+        means: &DMatrix<f64>,
+        weights: &[f64],
+    ) -> DVector<f64> {
+        let inv_var = self.log_sigma.map(|l| (-2.0 * l).exp());
+        let mut c = actions - means;
+        let mut log_sigma_part = DVector::zeros(self.action_dim());
+        for (i, w) in weights.iter().enumerate() {
+            for j in 0..self.action_dim() {
+                let residual = c[(j, i)];
+                log_sigma_part[j] += w * (residual * residual * inv_var[j] - 1.0);
+                c[(j, i)] = w * residual * inv_var[j];
+            }
+        }
+        let m_part = features * c.transpose();
+        DVector::from_iterator(
+            self.parameter_count(),
+            m_part.iter().chain(log_sigma_part.iter()).copied(),
+        )
+    }
+
     /// KL(self ‖ other) of the two θ distributions at features φ.
     pub fn kl_divergence(&self, other: &Self, phi: &[f64]) -> f64 {
         (0..self.action_dim())
@@ -380,6 +427,40 @@ mod tests {
             let fd = (up - down) / (2.0 * h);
             assert!((score[k] - fd).abs() < 1e-7, "ω[{k}]: {} vs {fd}", score[k]);
         }
+    }
+
+    #[test]
+    fn the_batched_densities_and_score_equal_the_per_episode_ones() {
+        use rand::RngExt;
+        let (policy, _, _) = contextual();
+        let mut rng = SmallRng::seed_from_u64(3);
+        let n = 9;
+        let mut features = DMatrix::zeros(5, n);
+        let mut actions = DMatrix::zeros(2, n);
+        let weights: Vec<f64> = (0..n).map(|i| (i as f64 - 4.0) * 0.3).collect();
+        let mut expected = DVector::zeros(policy.parameter_count());
+        let mut score = vec![0.0; policy.parameter_count()];
+        let mut densities = Vec::new();
+        for (i, weight) in weights.iter().enumerate() {
+            let s = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+            let mut phi = vec![0.0; 5];
+            policy.features().evaluate(&s, &mut phi);
+            let mut theta = vec![0.0; 2];
+            policy.sample(&phi, &mut rng, &mut theta);
+            features.column_mut(i).copy_from_slice(&phi);
+            actions.column_mut(i).copy_from_slice(&theta);
+            policy.score(&phi, &theta, &mut score);
+            expected += DVector::from_column_slice(&score) * *weight;
+            densities.push(policy.log_density(&phi, &theta));
+        }
+        let means = policy.means(&features);
+        let mut batched = vec![0.0; n];
+        policy.log_densities(&actions, &means, &mut batched);
+        for (a, b) in batched.iter().zip(&densities) {
+            assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        }
+        let got = policy.weighted_score(&features, &actions, &means, &weights);
+        assert!((got - expected).amax() < 1e-12);
     }
 
     #[test]

@@ -3,7 +3,6 @@
 //! adaptive KL penalty. The advantages are the objective's gradient coefficients (so
 //! the exponential utility enters as in eq. 3.11), normalised per batch.
 
-use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
 use super::adam::Adam;
@@ -64,30 +63,35 @@ impl PolicyUpdate for Ppo {
         }
         advantages.iter_mut().for_each(|a| *a /= spread);
         let old = policy.clone();
-        let old_log_density: Vec<f64> = (0..n)
-            .map(|i| old.log_density(batch.features_of(i), batch.action_of(i)))
-            .collect();
-        let p = policy.parameter_count();
-        let mut score = vec![0.0; p];
+        // Batched: every epoch is two matrix products over the batch, so an 800-feature
+        // policy with 14 actions updates in milliseconds.
+        let mut old_log_density = vec![0.0; n];
+        old.log_densities(
+            &batch.actions,
+            &old.means(&batch.features),
+            &mut old_log_density,
+        );
+        let mut log_density = vec![0.0; n];
+        let mut weights = vec![0.0; n];
         for _ in 0..self.epochs {
-            let mut gradient = DVector::zeros(p);
+            let means = policy.means(&batch.features);
+            policy.log_densities(&batch.actions, &means, &mut log_density);
             for i in 0..n {
-                let (phi, theta) = (batch.features_of(i), batch.action_of(i));
-                let ratio = (policy.log_density(phi, theta) - old_log_density[i]).exp();
+                let ratio = (log_density[i] - old_log_density[i]).exp();
                 let a = advantages[i];
-                if let Surrogate::Clipped { epsilon } = self.surrogate {
-                    // The clipped term's gradient is zero where it binds.
-                    if (a > 0.0 && ratio > 1.0 + epsilon) || (a < 0.0 && ratio < 1.0 - epsilon) {
-                        continue;
+                // The clipped term's gradient is zero where it binds.
+                let binds = match self.surrogate {
+                    Surrogate::Clipped { epsilon } => {
+                        (a > 0.0 && ratio > 1.0 + epsilon) || (a < 0.0 && ratio < 1.0 - epsilon)
                     }
-                }
-                policy.score(phi, theta, &mut score);
-                for (g, s) in gradient.iter_mut().zip(&score) {
-                    *g += a * ratio * s;
-                }
+                    Surrogate::AdaptiveKl { .. } => false,
+                };
+                weights[i] = if binds { 0.0 } else { a * ratio };
             }
+            let mut gradient =
+                policy.weighted_score(&batch.features, &batch.actions, &means, &weights);
             if let Surrogate::AdaptiveKl { .. } = self.surrogate {
-                let mut kl_gradient = vec![0.0; p];
+                let mut kl_gradient = vec![0.0; policy.parameter_count()];
                 for i in 0..n {
                     policy.add_kl_gradient(&old, batch.features_of(i), &mut kl_gradient);
                 }

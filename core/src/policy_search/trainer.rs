@@ -53,6 +53,12 @@ impl<'t, T: Task> Trainer<'t, T> {
         }
     }
 
+    /// Continues a run from its `iteration` (a checkpoint's): the batches drawn from
+    /// here on are the ones the uninterrupted run would have drawn.
+    pub fn resume_at(&mut self, iteration: u64) {
+        self.iteration = iteration;
+    }
+
     /// The last batch sampled.
     pub fn batch(&self) -> &Batch {
         &self.batch
