@@ -51,8 +51,9 @@ pub struct HittingConfig {
     pub plane_x: f64,
     /// The arm's shoulder in the world (the URDF root), m.
     pub mount: [f64; 3],
-    /// Commit when the ball is this long from the plane: the thesis's T, s.
-    pub horizon: f64,
+    /// Commit when the ball is T from the plane, T (the thesis's) drawn per ball from
+    /// [min, max], s; equal ends for one fixed T.
+    pub horizon: [f64; 2],
     /// Swing only at predicted crossings inside this area of the plane (y, z centre and
     /// width, height), m.
     pub area_center: [f64; 2],
@@ -106,7 +107,7 @@ impl Default for HittingConfig {
         Self {
             plane_x: 0.6,
             mount: [0.0, 0.0, 0.5],
-            horizon: 0.45,
+            horizon: [0.50, 0.60],
             area_center: [0.0, 1.1],
             area_size: [1.0, 0.5],
             explore: false,
@@ -186,7 +187,14 @@ impl RallydConfig {
             ));
         }
         let h = &self.hitting;
-        positive("hitting.horizon", h.horizon)?;
+        positive("hitting.horizon", h.horizon[0])?;
+        if h.horizon[1] < h.horizon[0] {
+            return Err(bad(
+                "hitting.horizon",
+                h.horizon[1],
+                "the range's max is below its min",
+            ));
+        }
         positive("hitting.area_size", h.area_size[0].min(h.area_size[1]))?;
         Ok(())
     }
@@ -204,7 +212,7 @@ mod tests {
                 .to_string()
                 .contains("periodd")
         );
-        let err = RallydConfig::from_toml("[hitting]\nhorizon = -1.0\n").unwrap_err();
+        let err = RallydConfig::from_toml("[hitting]\nhorizon = [-1.0, 0.5]\n").unwrap_err();
         assert!(err.to_string().contains("hitting.horizon"), "{err}");
         let err = RallydConfig::from_toml("[realtime]\nfifo_priority = 120\n").unwrap_err();
         assert!(err.to_string().contains("realtime.fifo_priority"), "{err}");

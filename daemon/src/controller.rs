@@ -16,8 +16,8 @@ use rally_core::movement::{ProMp, Trajectory};
 use rally_core::policy::GaussianPolicy;
 use rally_core::robot::{Arm, Frame};
 use rally_core::tracking::Observation;
-use rand::SeedableRng;
 use rand::rngs::SmallRng;
+use rand::{RngExt, SeedableRng};
 
 use crate::config::RallydConfig;
 use crate::safety::{NonFinite, Safety};
@@ -53,6 +53,8 @@ pub struct Controller {
     last_observation: f64,
     /// Observations of a ball let go are ignored until then.
     ignore_until: f64,
+    /// This ball's T: the time before the crossing at which to commit, s.
+    horizon: f64,
     swing_start: f64,
     swing_duration: f64,
     start_offset: [f64; DOF],
@@ -105,6 +107,7 @@ impl Controller {
             sequence: 0,
             last_observation: f64::NEG_INFINITY,
             ignore_until: f64::NEG_INFINITY,
+            horizon: config.hitting.horizon[0],
             swing_start: 0.0,
             swing_duration: 1.0,
             start_offset: [0.0; DOF],
@@ -276,6 +279,15 @@ impl Controller {
             return;
         };
         self.estimate = estimate.x.into();
+        if self.phase == Phase::Idle {
+            // A new ball: its T.
+            let [lo, hi] = self.config.hitting.horizon;
+            self.horizon = if hi > lo {
+                self.rng.random_range(lo..=hi)
+            } else {
+                lo
+            };
+        }
         self.phase = Phase::Tracking;
         if now - self.last_observation > self.config.control.tracker_timeout {
             self.let_go(reason::TRACKER_LOST, now, None);
@@ -291,10 +303,10 @@ impl Controller {
             return;
         };
         let to_go = crossing.time - now;
-        if to_go > self.config.hitting.horizon {
+        if to_go > self.horizon {
             return;
         }
-        if to_go < 0.5 * self.config.hitting.horizon {
+        if to_go < 0.5 * self.horizon {
             // Tracked too late to swing in time.
             self.let_go(reason::OUT_OF_REACH, now, Some(&crossing));
             return;

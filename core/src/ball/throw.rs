@@ -39,7 +39,8 @@ pub struct ThrowDistribution {
 }
 
 impl Default for ThrowDistribution {
-    /// Table-tennis throws from 3–3.6 m that cross a 1 m × 0.5 m area after 0.65–0.9 s.
+    /// Table-tennis throws from 3–3.6 m that cross a 1 m × 0.5 m area after 0.8–1.05 s: time
+    /// enough to track a ball for a quarter of a second before a 0.5–0.6 s stroke.
     fn default() -> Self {
         Self {
             plane_x: 0.0,
@@ -48,7 +49,7 @@ impl Default for ThrowDistribution {
             launch_z: [1.0, 1.4],
             area_center: [0.0, 1.1],
             area_size: [1.0, 0.5],
-            flight_time: [0.65, 0.9],
+            flight_time: [0.8, 1.05],
         }
     }
 }

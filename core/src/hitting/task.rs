@@ -5,8 +5,13 @@
 //! drag flight to the floor — scored by eq. 5.5.
 //!
 //! The ProMP conditioned on ρ passes exactly through it (tests in movement/), so the
-//! head at the hit follows from ρ alone and the conditioning itself is rallyd's job; the
-//! ProMP enters here through the bounds of ρ, which depend on the stroke's duration.
+//! head at the hit follows from ρ alone. The conditioned, time-scaled stroke is still
+//! played here, to check it against the joints' velocity limits: rallyd's safety layer
+//! clamps a faster setpoint, the arm then lags its plan and misses, so a stroke that is
+//! too fast is a miss here too, with a penalty that grows with the excess so that the
+//! learner is led back to strokes the arm can play (an addition to eq. 5.5).
+
+use std::sync::Mutex;
 
 use nalgebra::{Isometry3, Translation3, Vector3};
 use rand::RngExt;
@@ -19,13 +24,19 @@ use super::{CONTEXT_DIM, HitOutcome, cost};
 use crate::ball::crossing::predict_crossing;
 use crate::ball::throw::Interval;
 use crate::ball::{BallProperties, CrossingPlane, FlightModel, Integration, ThrowDistribution};
-use crate::movement::{ProMp, ViaPointConditioner};
+use crate::movement::{ProMp, Trajectory, ViaPointConditioner};
 use crate::policy_search::Task;
 use crate::robot::{Arm, Frame, ModelError, Racket};
 
 /// How long around the planned instant the racket's pose is taken to hold, s: a ball
 /// further from the strings' plane than this many seconds of closing speed is a miss.
 const CONTACT_WINDOW: f64 = 0.02;
+
+/// Points along a stroke at which its joint velocities are checked.
+const FEASIBILITY_SAMPLES: usize = 48;
+
+/// Cost per unit of velocity excess, Σⱼ max(0, max_t |q̇ⱼ|/q̇ⱼ,max − 1).
+const EXCESS_COST: f64 = 10.0;
 
 /// What the learner is told about the world; the sim's config supplies the first five so
 /// that the learner trains on the launcher's throws and the sim's racket.
@@ -56,7 +67,7 @@ pub struct TaskConfig {
 impl Default for TaskConfig {
     fn default() -> Self {
         Self {
-            horizon: [0.40, 0.50],
+            horizon: [0.50, 0.60],
             target: [5.0, 0.0, 0.0],
             width: 3.0,
         }
@@ -68,6 +79,9 @@ impl Default for TaskConfig {
 pub struct Stroke {
     pub outcome: HitOutcome,
     pub strike: Option<Strike>,
+    /// Σⱼ max(0, max_t |q̇ⱼ(t)|/q̇ⱼ,max − 1) over the conditioned stroke; > 0 is a stroke
+    /// the safety layer would clip.
+    pub velocity_excess: f64,
     pub cost: f64,
 }
 
@@ -84,8 +98,24 @@ pub struct HittingTask {
     head: Frame,
     racket: Racket,
     mount: Isometry3<f64>,
+    /// A stroke's playback, cloned into each thread's scratch.
+    trajectory: Trajectory,
     conditioner: ViaPointConditioner,
+    velocity_limits: Vec<f64>,
     hit_phase: f64,
+    /// Conditioning and playback buffers, one set per thread at work (rollouts run on
+    /// rayon); a set is taken for one evaluation and put back.
+    scratch: Mutex<Vec<Scratch>>,
+}
+
+struct Scratch {
+    conditioner: ViaPointConditioner,
+    trajectory: Trajectory,
+    bounds: MetaParameterBounds,
+    rho: Vec<f64>,
+    weights: Vec<f64>,
+    /// q, q̇, q̈ of one setpoint and the peak |q̇| so far, per joint.
+    joints: [Vec<f64>; 4],
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -126,6 +156,9 @@ impl HittingTask {
             flight: FlightModel::new(world.gravity),
             mount: Isometry3::from_parts(Translation3::new(mx, my, mz), Default::default()),
             conditioner: ViaPointConditioner::new(promp, hit_phase),
+            velocity_limits: arm.joints.iter().map(|j| j.velocity).collect(),
+            trajectory: promp.trajectory(&promp.mean, promp.duration),
+            scratch: Mutex::new(Vec::new()),
             hit_phase,
             world,
             arm,
@@ -145,17 +178,24 @@ impl HittingTask {
 
     /// The stroke θ plays on the ball of `context` (s = [x_b; ẋ_b; T]), scored.
     pub fn evaluate(&self, context: &[f64], theta: &[f64]) -> Stroke {
+        let mut scratch = self.take_scratch();
+        let stroke = self.evaluate_with(&mut scratch, context, theta);
+        if let Ok(mut pool) = self.scratch.lock() {
+            pool.push(scratch);
+        }
+        stroke
+    }
+
+    fn evaluate_with(&self, scratch: &mut Scratch, context: &[f64], theta: &[f64]) -> Stroke {
         let dof = self.arm.dof();
         let horizon = context[6];
-        let mut bounds = MetaParameterBounds::new(dof);
-        bounds.update(
-            &self.conditioner,
-            horizon / self.hit_phase,
-            self.world.task.width,
-        );
-        let mut rho = vec![0.0; 2 * dof];
-        meta_parameters(theta, &bounds, &mut rho);
-        let (q, qd) = rho.split_at(dof);
+        let duration = horizon / self.hit_phase;
+        scratch
+            .bounds
+            .update(&self.conditioner, duration, self.world.task.width);
+        meta_parameters(theta, &scratch.bounds, &mut scratch.rho);
+        let velocity_excess = self.velocity_excess(scratch, duration);
+        let (q, qd) = scratch.rho.split_at(dof);
         let pose = self.mount * self.arm.pose(q, &self.head);
         let twist = self.arm.twist(q, qd, &self.head);
         let ball = Vector3::new(context[0], context[1], context[2]);
@@ -168,17 +208,63 @@ impl HittingTask {
             &ball_velocity,
             self.world.restitution,
             CONTACT_WINDOW,
-        );
+        )
+        .filter(|_| velocity_excess == 0.0);
         let outcome = HitOutcome {
             ball_at_hit: ball,
             racket_at_hit: pose.translation.vector,
             landing: strike.and_then(|s| self.landing(&s)),
         };
         Stroke {
-            cost: cost(&outcome, &Vector3::from(self.world.task.target)),
+            cost: cost(&outcome, &Vector3::from(self.world.task.target))
+                + EXCESS_COST * velocity_excess,
             outcome,
             strike,
+            velocity_excess,
         }
+    }
+
+    /// Conditions the ProMP on the ρ in `scratch` and plays it over `duration`:
+    /// Σⱼ max(0, max_t |q̇ⱼ|/q̇ⱼ,max − 1), or infinity when it cannot be conditioned.
+    fn velocity_excess(&self, scratch: &mut Scratch, duration: f64) -> f64 {
+        let dof = self.arm.dof();
+        let (q, qd) = scratch.rho.split_at(dof);
+        if scratch
+            .conditioner
+            .condition_mean(q, qd, duration, 0.0, &mut scratch.weights)
+            .is_err()
+        {
+            return f64::INFINITY;
+        }
+        scratch.trajectory.set(&scratch.weights, duration);
+        let [q, qd, qdd, peak] = &mut scratch.joints;
+        peak.fill(0.0);
+        for k in 0..=FEASIBILITY_SAMPLES {
+            let t = duration * k as f64 / FEASIBILITY_SAMPLES as f64;
+            scratch.trajectory.setpoint(t, q, qd, qdd);
+            for (peak, v) in peak.iter_mut().zip(qd.iter()) {
+                *peak = peak.max(v.abs());
+            }
+        }
+        peak.iter()
+            .zip(&self.velocity_limits)
+            .map(|(peak, limit)| (peak / limit - 1.0).max(0.0))
+            .sum()
+    }
+
+    fn take_scratch(&self) -> Scratch {
+        let pooled = self.scratch.lock().ok().and_then(|mut pool| pool.pop());
+        pooled.unwrap_or_else(|| {
+            let dof = self.arm.dof();
+            Scratch {
+                conditioner: self.conditioner.clone(),
+                trajectory: self.trajectory.clone(),
+                bounds: MetaParameterBounds::new(dof),
+                rho: vec![0.0; 2 * dof],
+                weights: vec![0.0; self.trajectory.weights().len()],
+                joints: std::array::from_fn(|_| vec![0.0; dof]),
+            }
+        })
     }
 
     /// Where a struck ball first reaches the floor (its centre one radius above it).
@@ -221,5 +307,97 @@ impl Task for HittingTask {
 
     fn rollout(&self, context: &[f64], theta: &[f64], _rng: &mut SmallRng) -> f64 {
         -self.evaluate(context, theta).cost
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn task() -> HittingTask {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let urdf = std::fs::read_to_string(root.join("config/wam7.urdf")).unwrap();
+        let promp: ProMp =
+            serde_json::from_str(&std::fs::read_to_string(root.join("config/promp.json")).unwrap())
+                .unwrap();
+        let world = HittingWorld {
+            throws: ThrowDistribution {
+                plane_x: 0.6,
+                area_center: [0.0, 1.1],
+                ..ThrowDistribution::default()
+            },
+            ball: BallProperties::TABLE_TENNIS,
+            gravity: 9.81,
+            restitution: 0.8,
+            mount: [0.0, 0.0, 0.5],
+            task: TaskConfig::default(),
+        };
+        HittingTask::new(world, &urdf, &promp).unwrap()
+    }
+
+    /// The ball of a context placed where the head of θ's stroke is at the hit, flying
+    /// into its face at 4 m/s.
+    fn ball_on_the_strings(task: &HittingTask, theta: &[f64], offset: Vector3<f64>) -> [f64; 7] {
+        let head = task.evaluate(&[0.6, 0.0, 1.1, -4.0, 0.0, 0.0, 0.55], theta);
+        let p = head.outcome.racket_at_hit + offset;
+        [p.x, p.y, p.z, -4.0, 0.0, 0.0, 0.55]
+    }
+
+    #[test]
+    fn a_ball_on_the_strings_is_hit_and_costs_only_its_landing() {
+        let task = task();
+        let theta = [0.0; 14];
+        let context = ball_on_the_strings(&task, &theta, Vector3::zeros());
+        let stroke = task.evaluate(&context, &theta);
+        assert_eq!(
+            stroke.velocity_excess, 0.0,
+            "the ProMP's mean stroke is playable"
+        );
+        let strike = stroke.strike.expect("a hit");
+        assert!(strike.delay.abs() < 1e-9);
+        let landing = stroke.outcome.landing.expect("a landing");
+        assert!((landing.z - BallProperties::TABLE_TENNIS.radius).abs() < 1e-6);
+        let target = Vector3::from(task.world().task.target);
+        assert!((stroke.cost - (target - landing).abs().sum()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_ball_beside_the_racket_is_missed_and_costs_its_distance() {
+        let task = task();
+        let theta = [0.0; 14];
+        let beside = Vector3::new(0.0, 0.3, 0.0);
+        let context = ball_on_the_strings(&task, &theta, beside);
+        let stroke = task.evaluate(&context, &theta);
+        assert!(!stroke.hit());
+        assert!((stroke.cost - (100.0 * 0.3 + 10.0)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_stroke_too_fast_for_the_joints_is_a_miss_with_a_penalty() {
+        let task = task();
+        // θ at the sigmoid's edges asks for the largest joint velocities at the hit.
+        let theta = [
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 6.0, 6.0, 6.0, 6.0, 6.0, 6.0, 6.0,
+        ];
+        let context = ball_on_the_strings(&task, &theta, Vector3::zeros());
+        let stroke = task.evaluate(&context, &theta);
+        assert!(stroke.velocity_excess > 0.0);
+        assert!(!stroke.hit());
+        assert!(stroke.cost >= 10.0 + EXCESS_COST * stroke.velocity_excess - 1e-9);
+    }
+
+    #[test]
+    fn contexts_cross_the_plane_inside_the_area_with_t_in_range() {
+        use rand::SeedableRng;
+        let task = task();
+        let mut rng = SmallRng::seed_from_u64(3);
+        let mut s = [0.0; 7];
+        for _ in 0..200 {
+            task.sample_context(&mut rng, &mut s);
+            assert!((s[0] - 0.6).abs() < 1e-6, "on the plane: {s:?}");
+            assert!(s[1].abs() <= 0.5 + 1e-6 && (s[2] - 1.1).abs() <= 0.25 + 1e-6);
+            assert!(s[3] < 0.0, "towards the robot");
+            assert!((0.5..=0.6).contains(&s[6]));
+        }
     }
 }
