@@ -4,6 +4,7 @@ mod config;
 mod demo;
 mod exp;
 mod failure;
+mod learn;
 mod live;
 mod plot;
 mod predict;
@@ -27,6 +28,8 @@ struct Cli {
 enum Command {
     /// The main job: the whole simulated stack, end to end.
     Demo(demo::Args),
+    /// Learn the hitting policy on the fast kinematic task (thesis ch. 5.3).
+    Learn(learn::Args),
     /// Predict a recorded track's hitting-plane crossing.
     Predict(predict::Args),
     /// The experiments.
@@ -53,6 +56,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Demo(args) => demo::run(args),
         Command::Predict(args) => predict::run(args),
+        Command::Learn(args) => learn::run(args),
         Command::Exp(command) => exp::run(command),
         Command::Promp(command) => promp::run(command),
         Command::Launch(args) => live::launch::run(args),

@@ -179,11 +179,44 @@ pub fn bands(
 
 /// Points as dots into the PNG `path`.
 pub fn scatter(path: &Path, chart: &Chart, points: &[(f64, f64)]) -> anyhow::Result<()> {
+    scatter_groups(
+        path,
+        chart,
+        &[Series {
+            name: String::new(),
+            points: points.to_vec(),
+        }],
+    )
+}
+
+/// Groups of points as dots, one colour and legend entry per group, into the PNG `path`.
+pub fn scatter_groups(path: &Path, chart: &Chart, groups: &[Series]) -> anyhow::Result<()> {
     register_font()?;
-    let (x_range, y_range) = bounds(points.iter().copied());
+    let (x_range, y_range) = bounds(groups.iter().flat_map(|g| g.points.iter().copied()));
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     let mut plot = cartesian(&root, chart, x_range, y_range, true)?;
-    plot.draw_series(points.iter().map(|&p| Circle::new(p, 5, BLUE.filled())))?;
+    for (k, group) in groups.iter().enumerate() {
+        let color = if groups.len() == 1 {
+            BLUE.to_rgba()
+        } else {
+            Palette99::pick(k).to_rgba()
+        };
+        plot.draw_series(
+            group
+                .points
+                .iter()
+                .map(|&p| Circle::new(p, 5, color.filled())),
+        )?
+        .label(group.name.clone())
+        .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
+    }
+    if groups.len() > 1 {
+        plot.configure_series_labels()
+            .label_font((FONT, 15))
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+    }
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())

@@ -49,6 +49,8 @@ pub struct Controller {
     pub faults: u32,
     pub policy_version: u64,
     pub episodes: u64,
+    /// Commits so far (the tick that commits increments it).
+    pub commits: u64,
     sequence: u64,
     last_observation: f64,
     /// Observations of a ball let go are ignored until then.
@@ -104,6 +106,7 @@ impl Controller {
             faults: 0,
             policy_version: 1,
             episodes: 0,
+            commits: 0,
             sequence: 0,
             last_observation: f64::NEG_INFINITY,
             ignore_until: f64::NEG_INFINITY,
@@ -334,6 +337,7 @@ impl Controller {
                 self.min_x_after_hit = f64::INFINITY;
                 self.begin_report(now, &crossing, reason::COMMITTED);
                 self.report.committed = 1;
+                self.commits += 1;
                 self.phase = Phase::Committed;
                 // This ball's later observations only tell whether it was hit; the
                 // filter starts afresh for the next one.

@@ -126,6 +126,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
     // Start-up allocations, all of them: the loop below allocates nothing.
     let mut jitter =
         Histogram::<u64>::new_with_bounds(1, 1_000_000_000, 3).map_err(|e| anyhow!("{e}"))?;
+    let mut commit_time =
+        Histogram::<u64>::new_with_bounds(1, 1_000_000_000, 3).map_err(|e| anyhow!("{e}"))?;
     let mut drained = [BallObservation {
         sequence: 0,
         timestamp_ns: 0,
@@ -216,7 +218,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
         {
             *retired = Some(old);
         }
+        let (began, commits) = (monotonic_ns(), controller.commits);
         let command = *controller.tick(now, &state, stale, &drained[..count]);
+        if controller.commits != commits {
+            let _ = commit_time.record((monotonic_ns() - began).max(1));
+        }
         commands.send_copy(command).map_err(|e| err(&e))?;
         if let Some(report) = controller.finished.take() {
             episodes.send_copy(report).map_err(|e| err(&e))?;
@@ -241,6 +247,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
                     jitter_p99_us: quantile(0.99),
                     jitter_p999_us: quantile(0.999),
                     jitter_max_us: jitter.max() as f64 / 1e3,
+                    commit_p99_us: commit_time.value_at_quantile(0.99) as f64 / 1e3,
+                    commit_max_us: commit_time.max() as f64 / 1e3,
                     episodes: controller.episodes,
                     ball: controller.estimate,
                 })

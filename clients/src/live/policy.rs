@@ -52,7 +52,15 @@ pub fn run(command: &Command) -> Result<(), Failure> {
 
 /// Sends `message` to rallyd's policy slot and waits for the answer.
 pub fn push(message: &PolicyMessage, timeout: f64) -> Result<PolicyAnswer, Failure> {
-    let node = node("rally-policy")?;
+    push_from(&node("rally-policy")?, message, timeout)
+}
+
+/// [`push`] from a node of the caller's (and so its iceoryx2 domain).
+pub fn push_from(
+    node: &super::IpcNode,
+    message: &PolicyMessage,
+    timeout: f64,
+) -> Result<PolicyAnswer, Failure> {
     let name: ServiceName = services::POLICY
         .try_into()
         .map_err(|e| ipc_failure("service name")(&e))?;

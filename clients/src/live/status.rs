@@ -32,6 +32,8 @@ struct Status {
     jitter_p99_us: f64,
     jitter_p999_us: f64,
     jitter_max_us: f64,
+    commit_p99_us: f64,
+    commit_max_us: f64,
     episodes: u64,
     time: f64,
     ball: [f64; 7],
@@ -70,6 +72,8 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
         jitter_p99_us: t.jitter_p99_us,
         jitter_p999_us: t.jitter_p999_us,
         jitter_max_us: t.jitter_max_us,
+        commit_p99_us: t.commit_p99_us,
+        commit_max_us: t.commit_max_us,
         episodes: t.episodes,
         time: to_seconds(t.timestamp_ns),
         ball: t.ball,
@@ -84,7 +88,7 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
     } else {
         writeln!(
             out,
-            "rallyd {} (faults: {}), policy v{}, {} ticks, {} overruns, jitter p50 {:.0} µs p99 {:.0} µs max {:.0} µs, {} episodes",
+            "rallyd {} (faults: {}), policy v{}, {} ticks, {} overruns, jitter p50 {:.0} µs p99 {:.0} µs max {:.0} µs, commit p99 {:.0} µs, {} episodes",
             status.state,
             if status.faults.is_empty() {
                 "none".to_owned()
@@ -97,6 +101,7 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
             status.jitter_p50_us,
             status.jitter_p99_us,
             status.jitter_max_us,
+            status.commit_p99_us,
             status.episodes
         )?;
     }

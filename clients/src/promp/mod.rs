@@ -3,7 +3,7 @@
 
 mod condition;
 mod demos;
-mod files;
+pub mod files;
 mod fit;
 mod plot;
 

@@ -277,6 +277,9 @@ pub struct Telemetry {
     pub jitter_p99_us: f64,
     pub jitter_p999_us: f64,
     pub jitter_max_us: f64,
+    /// How long the ticks that committed took (prediction, policy, ρ, conditioning), µs.
+    pub commit_p99_us: f64,
+    pub commit_max_us: f64,
     pub episodes: u64,
     /// The EKF's ball position, velocity and k (zeros when not tracking).
     pub ball: [f64; 7],

@@ -1,0 +1,475 @@
+//! `rally demo`: the main job, the whole simulated stack end to end as separate
+//! processes over iceoryx2 — `rally-sim` (the rapier3d WAM and launcher), `rally tracker`
+//! (the sim's ball through the 120 Hz noise model) and `rallyd` (EKF, commit, policy,
+//! ProMP, 500 Hz playback) — with a learned hitting policy pushed to rallyd. It throws
+//! balls, counts the hits from the sim's own contact events, and summarises.
+
+mod figures;
+mod policy;
+mod stack;
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::anyhow;
+use iceoryx2::prelude::*;
+use nalgebra::Vector3;
+use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
+use rally_core::ipc::messages::{
+    BallObservation, EpisodeReport, EventKind, LaunchRequest, LaunchResponse, Phase, SimEvent,
+    Telemetry, to_seconds,
+};
+use rally_core::ipc::policy::PolicyMessage;
+use rally_core::ipc::{open_node_with_prefix, pub_sub, services};
+use rally_core::tracking::Observation;
+use serde::Serialize;
+
+use crate::failure::Failure;
+use crate::live::{IpcNode, ipc_failure, poll};
+use stack::Stack;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Balls to throw.
+    #[arg(long, default_value_t = 50)]
+    throws: usize,
+    /// The hitting policy (JSON, from `rally learn`); without it one is learned for this
+    /// setup, or taken from the cache if it was learned before.
+    #[arg(long)]
+    policy: Option<PathBuf>,
+    /// The sim steps once per rallyd command: deterministic timing, as fast as the
+    /// processes go (the default).
+    #[arg(long, conflicts_with = "realtime")]
+    lockstep: bool,
+    /// The sim runs on the wall clock and rallyd on its 500 Hz timer.
+    #[arg(long)]
+    realtime: bool,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Figures, CSV and the processes' logs go here.
+    #[arg(long, default_value = "target/rally-demo")]
+    out: PathBuf,
+    /// End with one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// One ball, as the sim saw it and rallyd reported it.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Ball {
+    pub ball: usize,
+    /// The true crossing of the hitting plane (y, z), if the ball got there.
+    pub crossing: Option<[f64; 2]>,
+    /// rallyd's predicted crossing at the commit, and whether it committed.
+    pub predicted: Option<[f64; 2]>,
+    pub committed: bool,
+    /// Why rallyd let the ball go, when it did.
+    pub let_go: Option<&'static str>,
+    /// The racket sent the ball back (a sim contact with the ball leaving towards +x).
+    pub hit: bool,
+    /// Where the ball first touched the floor.
+    pub landing: Option<[f64; 3]>,
+    /// rallyd's cost of the episode (eq. 5.5).
+    pub cost: Option<f64>,
+}
+
+/// The run's summary, also the `--json` line.
+#[derive(Debug, Serialize)]
+struct Summary {
+    mode: &'static str,
+    throws: usize,
+    hits: usize,
+    hit_rate: f64,
+    committed: usize,
+    mean_landing_error: f64,
+    mean_cost: f64,
+    commit_p99_us: f64,
+    jitter_p99_us: f64,
+    overruns: u64,
+    faults: u64,
+    policy: String,
+    out: PathBuf,
+    seconds: f64,
+}
+
+/// The predictions of the first ball, for the figure like the thesis's Fig. 5.4:
+/// (time before the true crossing, predicted y, predicted z).
+pub type PredictionTrace = Vec<(f64, f64, f64)>;
+
+pub fn run(args: &Args) -> Result<(), Failure> {
+    let started = Instant::now();
+    let lockstep = !args.realtime;
+    let here = std::env::current_exe().map_err(|e| Failure::Failed(e.into()))?;
+    let (sim_binary, daemon_binary) = (
+        here.with_file_name("rally-sim"),
+        here.with_file_name("rallyd"),
+    );
+    for binary in [&sim_binary, &daemon_binary] {
+        if !binary.exists() {
+            return Err(Failure::Failed(anyhow!(
+                "{} is not built: run `cargo build --release --workspace` first (the README's demo command does)",
+                binary.display()
+            )));
+        }
+    }
+    // The repository (target/release/rally → ../../): the processes read config/ from it.
+    let root = here
+        .ancestors()
+        .nth(3)
+        .filter(|root| root.join("config/wam7.urdf").exists())
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("."));
+    let out = if args.out.is_absolute() {
+        args.out.clone()
+    } else {
+        root.join(&args.out)
+    };
+    std::fs::create_dir_all(&out)
+        .map_err(|e| Failure::Failed(anyhow!("creating {}: {e}", out.display())))?;
+    let chosen = policy::choose(args.policy.as_deref(), &root, args.quiet)?;
+    let message = PolicyMessage::from_policy(&chosen.policy)
+        .map_err(|e| Failure::BadInput(anyhow!("the policy does not fit rallyd: {e}")))?;
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    // Ctrl-C stops the demo; dropping the stack then stops every child.
+    let _ = ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst));
+
+    let mut stack = Stack::new(root.clone());
+    let mode = if lockstep { "--lockstep" } else { "--realtime" };
+    stack.spawn(
+        "rally-sim",
+        &sim_binary,
+        &[mode],
+        &out.join("rally-sim.log"),
+    )?;
+    let daemon_args: &[&str] = if lockstep { &["--lockstep"] } else { &[] };
+    stack.spawn(
+        "rallyd",
+        &daemon_binary,
+        daemon_args,
+        &out.join("rallyd.log"),
+    )?;
+    let seed = args.seed.to_string();
+    stack.spawn(
+        "rally tracker",
+        &here,
+        &["tracker", "--source", "sim", "--seed", &seed],
+        &out.join("tracker.log"),
+    )?;
+
+    let node = open_node_with_prefix("rally-demo", Some(&stack.prefix))
+        .map_err(|e| Failure::Failed(anyhow!(e)))?;
+    let mut ports = Ports::open(&node)?;
+    // rallyd is up when it publishes telemetry; then the policy goes in.
+    let first = wait_for(&mut stack, &stop, Duration::from_secs(20), || {
+        ports.telemetry()
+    })?
+    .ok_or_else(|| Failure::Failed(anyhow!("rallyd sent no telemetry within 20 s")))?;
+    let answer = crate::live::policy::push_from(&node, &message, 5.0)?;
+    if answer.accepted != 1 {
+        return Err(Failure::Rejected(anyhow!(
+            "rallyd rejected the policy: {}",
+            answer.reason()
+        )));
+    }
+    if !args.json {
+        println!("rally demo — {} balls, {} mode", args.throws, &mode[2..]);
+        println!(
+            "policy: {} → rallyd policy version {}",
+            chosen.source, answer.version
+        );
+        println!("output: {}\n", out.display());
+    }
+    let mut last_telemetry = first;
+    // Let the tracker connect before the first ball.
+    std::thread::sleep(Duration::from_millis(300));
+
+    let config = EstimatorConfig::rally();
+    let predictor = CrossingPredictor::new(&config);
+    let mut filter = BallFilter::new(&config);
+    let mut trace: PredictionTrace = Vec::new();
+    let mut balls = Vec::with_capacity(args.throws);
+    let mut faults = 0u64;
+    let bar = crate::progress::bar(args.throws as u64, args.quiet || args.json, "balls");
+    for index in 1..=args.throws {
+        // The next ball waits for the arm to be back at rest.
+        wait_for(&mut stack, &stop, Duration::from_secs(30), || {
+            Ok(ports.telemetry()?.filter(|t| t.phase == Phase::Idle as u32))
+        })?
+        .ok_or_else(|| Failure::Failed(anyhow!("rallyd did not come back to idle within 30 s")))?;
+        let request = LaunchRequest {
+            speed: 0.0,
+            target: [0.0; 2],
+            has_target: 0,
+            has_seed: 1,
+            seed: args.seed * 1000 + index as u64,
+        };
+        let pending = ports
+            .launcher
+            .send_copy(request)
+            .map_err(|e| ipc_failure("launching")(&e))?;
+        let launch = wait_for(&mut stack, &stop, Duration::from_secs(5), || {
+            pending
+                .receive()
+                .map(|r| r.map(|r| *r))
+                .map_err(|e| ipc_failure("launch response")(&e))
+        })?
+        .ok_or_else(|| Failure::Failed(anyhow!("the sim did not answer the launch")))?;
+        let launched_at = to_seconds(launch.timestamp_ns);
+        filter.reset();
+        let mut ball = Ball {
+            ball: index,
+            ..Ball::default()
+        };
+        let mut predictions = Vec::new();
+        let mut landed = false;
+        let until = Instant::now() + Duration::from_secs(30);
+        // The ball is done once it has landed and rallyd is back at rest (its episode
+        // report is published when the retract ends).
+        let mut done = false;
+        while !done && Instant::now() < until {
+            stack.check()?;
+            if stop.load(Ordering::SeqCst) {
+                return Err(Failure::Failed(anyhow!(
+                    "interrupted: every process stopped"
+                )));
+            }
+            while let Some(e) = ports
+                .events
+                .receive()
+                .map_err(|e| ipc_failure("events")(&e))?
+            {
+                if e.launch_id != launch.launch_id {
+                    continue;
+                }
+                match e.kind {
+                    k if k == EventKind::Crossing as u32 => {
+                        ball.crossing = Some([e.position[1], e.position[2]]);
+                        predictions
+                            .iter_mut()
+                            .for_each(|p: &mut (f64, f64, f64)| p.0 -= to_seconds(e.timestamp_ns));
+                    }
+                    k if k == EventKind::Contact as u32 && e.velocity[0] > 0.0 => ball.hit = true,
+                    k if k == EventKind::Landing as u32 && !landed => {
+                        ball.landing = Some(e.position);
+                        landed = true;
+                    }
+                    _ => {}
+                }
+            }
+            while let Some(o) = ports
+                .observations
+                .receive()
+                .map_err(|e| ipc_failure("observations")(&e))?
+            {
+                let t = to_seconds(o.timestamp_ns);
+                if index == 1 && t >= launched_at && ball.crossing.is_none() {
+                    let _ = filter.observe(&Observation::new(t, Vector3::from(o.position)));
+                    if let Some(estimate) = filter.estimate()
+                        && let Some(c) = predictor.hitting_mean(&estimate, launch.plane_x)
+                    {
+                        predictions.push((t, c.position.y, c.position.z));
+                    }
+                }
+            }
+            while let Some(report) = ports
+                .episodes
+                .receive()
+                .map_err(|e| ipc_failure("episodes")(&e))?
+            {
+                let report: EpisodeReport = *report;
+                // This ball's swing; a ball let go (say, the previous one bouncing back)
+                // counts only while no swing is known.
+                if to_seconds(report.predicted_time_ns) < launched_at || ball.committed {
+                    continue;
+                }
+                ball.committed = report.committed == 1;
+                ball.let_go = match report.reason {
+                    0 => None,
+                    1 => Some("out of reach"),
+                    2 => Some("tracker lost"),
+                    _ => Some("commit failed"),
+                };
+                ball.predicted = Some([report.predicted_position[1], report.predicted_position[2]]);
+                ball.cost = Some(report.cost);
+            }
+            while let Some(t) = ports.telemetry()? {
+                if t.phase == Phase::Fault as u32 && last_telemetry.phase != Phase::Fault as u32 {
+                    faults += 1;
+                }
+                last_telemetry = t;
+            }
+            // One more pass over the reports once the ball is done.
+            done = landed && last_telemetry.phase == Phase::Idle as u32;
+            std::thread::sleep(Duration::from_micros(300));
+        }
+        if index == 1 && ball.crossing.is_some() {
+            trace = predictions;
+        }
+        balls.push(ball);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    // The last telemetry after the last ball.
+    std::thread::sleep(Duration::from_millis(200));
+    while let Some(t) = ports.telemetry()? {
+        last_telemetry = t;
+    }
+    drop(stack);
+
+    let target = Vector3::from(crate::learn::config::LearnConfig::default().task.target);
+    let hits = balls.iter().filter(|b| b.hit).count();
+    let landings: Vec<f64> = balls
+        .iter()
+        .filter(|b| b.hit)
+        .filter_map(|b| b.landing)
+        .map(|l| (Vector3::from(l) - target).xy().norm())
+        .collect();
+    let costs: Vec<f64> = balls.iter().filter_map(|b| b.cost).collect();
+    let mean = |v: &[f64]| {
+        if v.is_empty() {
+            f64::NAN
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
+    let summary = Summary {
+        mode: &mode[2..],
+        throws: balls.len(),
+        hits,
+        hit_rate: hits as f64 / balls.len().max(1) as f64,
+        committed: balls.iter().filter(|b| b.committed).count(),
+        mean_landing_error: mean(&landings),
+        mean_cost: mean(&costs),
+        commit_p99_us: last_telemetry.commit_p99_us,
+        jitter_p99_us: last_telemetry.jitter_p99_us,
+        overruns: last_telemetry.overruns,
+        faults,
+        policy: chosen.source,
+        out: out.clone(),
+        seconds: started.elapsed().as_secs_f64(),
+    };
+    figures::write(&out, &balls, &trace, target)?;
+    print_summary(&summary, args.json)
+}
+
+fn print_summary(s: &Summary, json: bool) -> Result<(), Failure> {
+    let mut out = std::io::stdout().lock();
+    if json {
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(s).map_err(|e| Failure::Failed(e.into()))?
+        )?;
+        return Ok(());
+    }
+    let rows: [(&str, String); 11] = [
+        ("balls", s.throws.to_string()),
+        ("hits", s.hits.to_string()),
+        ("hit rate", format!("{:.1} %", 100.0 * s.hit_rate)),
+        ("committed swings", s.committed.to_string()),
+        (
+            "mean landing error",
+            format!("{:.2} m from τ_des", s.mean_landing_error),
+        ),
+        ("mean cost (eq. 5.5)", format!("{:.2}", s.mean_cost)),
+        ("commit latency p99", format!("{:.1} µs", s.commit_p99_us)),
+        (
+            "loop jitter p99",
+            if s.mode == "lockstep" {
+                "– (lockstep: no timer)".into()
+            } else {
+                format!("{:.1} µs", s.jitter_p99_us)
+            },
+        ),
+        ("overruns", s.overruns.to_string()),
+        ("faults", s.faults.to_string()),
+        ("wall time", format!("{:.0} s", s.seconds)),
+    ];
+    for (name, value) in rows {
+        writeln!(out, "{name:>22}  {value}")?;
+    }
+    writeln!(out, "\nfigures: {}", s.out.display())?;
+    Ok(())
+}
+
+/// Polls `f` until it yields or `within` passes, failing early when a child dies or the
+/// user interrupts.
+fn wait_for<T>(
+    stack: &mut Stack,
+    stop: &AtomicBool,
+    within: Duration,
+    mut f: impl FnMut() -> Result<Option<T>, Failure>,
+) -> Result<Option<T>, Failure> {
+    let until = Instant::now() + within;
+    while Instant::now() < until {
+        stack.check()?;
+        if stop.load(Ordering::SeqCst) {
+            return Err(Failure::Failed(anyhow!(
+                "interrupted: every process stopped"
+            )));
+        }
+        if let Some(v) = poll(Duration::from_millis(20), &mut f)? {
+            return Ok(Some(v));
+        }
+    }
+    Ok(None)
+}
+
+/// The demo's iceoryx2 ports.
+struct Ports {
+    events: iceoryx2::port::subscriber::Subscriber<ipc::Service, SimEvent, ()>,
+    observations: iceoryx2::port::subscriber::Subscriber<ipc::Service, BallObservation, ()>,
+    episodes: iceoryx2::port::subscriber::Subscriber<ipc::Service, EpisodeReport, ()>,
+    telemetry: iceoryx2::port::subscriber::Subscriber<ipc::Service, Telemetry, ()>,
+    launcher: iceoryx2::port::client::Client<ipc::Service, LaunchRequest, (), LaunchResponse, ()>,
+}
+
+impl Ports {
+    fn open(node: &IpcNode) -> Result<Self, Failure> {
+        fn subscriber<T: core::fmt::Debug + ZeroCopySend + 'static>(
+            node: &IpcNode,
+            name: &str,
+            history: usize,
+        ) -> Result<iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>, Failure> {
+            pub_sub::<T>(node, name, history)
+                .map_err(|e| Failure::Failed(anyhow!(e)))?
+                .subscriber_builder()
+                .create()
+                .map_err(|e| ipc_failure("subscribing")(&e))
+        }
+        let name: ServiceName = services::LAUNCH
+            .try_into()
+            .map_err(|e| ipc_failure("service name")(&e))?;
+        let launcher = node
+            .service_builder(&name)
+            .request_response::<LaunchRequest, LaunchResponse>()
+            .max_clients(16)
+            .open_or_create()
+            .map_err(|e| ipc_failure("opening the launch service")(&e))?
+            .client_builder()
+            .create()
+            .map_err(|e| ipc_failure("launch client")(&e))?;
+        Ok(Self {
+            events: subscriber(node, services::SIM_EVENTS, 16)?,
+            observations: subscriber(node, services::OBSERVATIONS, 0)?,
+            episodes: subscriber(node, services::EPISODES, 16)?,
+            telemetry: subscriber(node, services::TELEMETRY, 1)?,
+            launcher,
+        })
+    }
+
+    fn telemetry(&mut self) -> Result<Option<Telemetry>, Failure> {
+        self.telemetry
+            .receive()
+            .map(|s| s.map(|s| *s))
+            .map_err(|e| ipc_failure("telemetry")(&e))
+    }
+}

@@ -1,0 +1,127 @@
+//! Which policy the demo plays: the one given, or one learned for this very setup and
+//! cached, or one learned now (and cached for the next run).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::anyhow;
+use rally_core::policy::GaussianPolicy;
+
+use crate::failure::Failure;
+use crate::learn::{self, config::LearnConfig};
+
+/// The policy and where it came from, for the demo to say.
+pub struct Chosen {
+    pub policy: GaussianPolicy,
+    pub source: String,
+}
+
+pub fn choose(given: Option<&Path>, root: &Path, quiet: bool) -> Result<Chosen, Failure> {
+    if let Some(path) = given {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Failure::BadInput(anyhow!("reading {}: {e}", path.display())))?;
+        let policy: GaussianPolicy = serde_json::from_str(&text)
+            .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))?;
+        policy
+            .validate()
+            .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))?;
+        return Ok(Chosen {
+            policy,
+            source: format!("given: {}", path.display()),
+        });
+    }
+    let config_path = root.join("config/learn.toml");
+    let mut config = LearnConfig::load(Some(&config_path))?;
+    for file in [
+        &mut config.files.urdf,
+        &mut config.files.promp,
+        &mut config.files.sim,
+    ] {
+        *file = root.join(&*file);
+    }
+    let args = learn_args(cache_path(&config)?);
+    if let Ok(text) = std::fs::read_to_string(&args.out)
+        && let Ok(policy) = serde_json::from_str::<GaussianPolicy>(&text)
+        && policy.validate().is_ok()
+    {
+        return Ok(Chosen {
+            policy,
+            source: format!("cached: {} (delete it to learn afresh)", args.out.display()),
+        });
+    }
+    eprintln!(
+        "rally demo: no policy given and none cached for this setup: learning one \
+         (PPO, {} iterations × {} rollouts, {} features) …",
+        args.iterations, args.rollouts, args.features
+    );
+    let args = learn::Args { quiet, ..args };
+    let learned = learn::learn(&args, &config)?;
+    Ok(Chosen {
+        source: format!(
+            "learned now in {:.0} s (fast evaluation: {:.1} % hit), cached at {}",
+            learned.seconds,
+            100.0 * learned.evaluation.hit_rate,
+            args.out.display()
+        ),
+        policy: learned.policy,
+    })
+}
+
+/// The thesis's settings: PPO, 800 iterations of 100 rollouts on 800 features.
+fn learn_args(out: PathBuf) -> learn::Args {
+    learn::Args {
+        algo: learn::config::AlgorithmName::Ppo,
+        iterations: 800,
+        rollouts: 100,
+        features: 800,
+        gamma: 0.0,
+        seed: 1,
+        out,
+        resume: false,
+        checkpoint_every: 50,
+        eval_balls: 1000,
+        config: None,
+        push: false,
+        json: false,
+        quiet: false,
+    }
+}
+
+/// The user's cache (`$XDG_CACHE_HOME/rally` or `~/.cache/rally`, else target/), one
+/// file per setup: its name hashes every input the learning reads, so a changed config,
+/// ProMP or robot learns anew.
+fn cache_path(config: &LearnConfig) -> Result<PathBuf, Failure> {
+    let dir = std::env::var_os("XDG_CACHE_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))
+        .map(|d| d.join("rally"))
+        .unwrap_or_else(|| PathBuf::from("target/rally-cache"));
+    let mut key = Fnv::default();
+    key.write(
+        toml::to_string(config)
+            .map_err(|e| Failure::Failed(e.into()))?
+            .as_bytes(),
+    );
+    for file in [&config.files.urdf, &config.files.promp, &config.files.sim] {
+        key.write(&std::fs::read(file).unwrap_or_default());
+    }
+    key.write(env!("CARGO_PKG_VERSION").as_bytes());
+    Ok(dir.join(format!("policy-{:016x}.json", key.0)))
+}
+
+/// FNV-1a, 64 bit: a stable hash for cache keys (std's hasher may change between
+/// releases, and a cache key needs nothing stronger).
+struct Fnv(u64);
+
+impl Default for Fnv {
+    fn default() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv {
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 = (self.0 ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+}

@@ -1,0 +1,205 @@
+//! config/learn.toml: the learning task's settings, the initial policy, each algorithm's
+//! step sizes, and the files the world comes from. The throws, the ball and the racket
+//! are read from the sim's own config, so the learner trains on the launcher's throws.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, anyhow};
+use rally_core::hitting::{HittingWorld, TaskConfig};
+use rally_core::policy_search::{Algorithm, Surrogate};
+use rally_sim::config::SimConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::failure::Failure;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LearnConfig {
+    pub task: TaskConfig,
+    pub policy: PolicyConfig,
+    pub ppo: Algorithm,
+    pub reps: Algorithm,
+    pub npg: Algorithm,
+    pub pg: Algorithm,
+    pub files: Files,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyConfig {
+    /// The initial exploration σ of every θ component (θ lives in sigmoid space: θ = 0
+    /// is the ProMP's mean at the hit, ±2 spans most of ±3σ of it).
+    pub sigma: f64,
+    /// No σ goes below this.
+    pub min_sigma: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Files {
+    pub urdf: PathBuf,
+    pub promp: PathBuf,
+    /// The sim's config: throws, ball, racket, gravity and the arm's mount.
+    pub sim: PathBuf,
+}
+
+impl Default for LearnConfig {
+    fn default() -> Self {
+        Self {
+            task: TaskConfig::default(),
+            policy: PolicyConfig::default(),
+            ppo: Algorithm::Ppo {
+                surrogate: Surrogate::Clipped { epsilon: 0.2 },
+                epochs: 10,
+                // Adam moves every weight by about its step, so the mean Mᵀφ moves by
+                // up to features × step: 3e-3 suits 50 features, 3e-4 the thesis's 800.
+                learning_rate: 0.0003,
+            },
+            reps: Algorithm::Reps {
+                epsilon: 0.5,
+                min_sigma: 0.01,
+                ridge: 1e-6,
+            },
+            npg: Algorithm::Npg {
+                kl_bound: 0.05,
+                damping: 1e-3,
+            },
+            pg: Algorithm::Pg {
+                learning_rate: 0.01,
+            },
+            files: Files::default(),
+        }
+    }
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        Self {
+            sigma: 0.2,
+            min_sigma: 0.01,
+        }
+    }
+}
+
+impl Default for Files {
+    fn default() -> Self {
+        Self {
+            urdf: "config/wam7.urdf".into(),
+            promp: "config/promp.json".into(),
+            sim: "config/sim.toml".into(),
+        }
+    }
+}
+
+impl LearnConfig {
+    /// The config in `path`, or every default when there is none.
+    pub fn load(path: Option<&Path>) -> Result<Self, Failure> {
+        let Some(path) = path else {
+            return Ok(Self::default());
+        };
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read the config {}", path.display()))
+            .map_err(Failure::BadInput)?;
+        let config: Self = toml::from_str(&text)
+            .map_err(|e| Failure::BadInput(anyhow!("config {}: {e}", path.display())))?;
+        config
+            .validate()
+            .map_err(|e| Failure::BadInput(anyhow!("config {}: {e}", path.display())))?;
+        Ok(config)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let [lo, hi] = self.task.horizon;
+        if !(lo > 0.0 && hi >= lo && hi < 2.0) {
+            return Err(format!(
+                "task.horizon = [{lo}, {hi}]: want 0 < min ≤ max < 2 s"
+            ));
+        }
+        if !(self.task.width > 0.0 && self.task.width.is_finite()) {
+            return Err(format!("task.width = {}: want > 0", self.task.width));
+        }
+        let PolicyConfig { sigma, min_sigma } = self.policy;
+        if !(sigma > 0.0 && sigma.is_finite() && min_sigma > 0.0 && min_sigma <= sigma) {
+            return Err(format!(
+                "policy.sigma = {sigma}, policy.min_sigma = {min_sigma}: want 0 < min_sigma ≤ sigma"
+            ));
+        }
+        for (key, algorithm, name) in [
+            ("ppo", &self.ppo, "ppo"),
+            ("reps", &self.reps, "reps"),
+            ("npg", &self.npg, "npg"),
+            ("pg", &self.pg, "pg"),
+        ] {
+            if algorithm.name() != name {
+                return Err(format!(
+                    "[{key}] must be kind = \"{name}\", not \"{}\"",
+                    algorithm.name()
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    pub fn algorithm(&self, name: AlgorithmName) -> Algorithm {
+        match name {
+            AlgorithmName::Ppo => self.ppo,
+            AlgorithmName::Reps => self.reps,
+            AlgorithmName::Npg => self.npg,
+            AlgorithmName::Pg => self.pg,
+        }
+    }
+
+    /// The world as the sim sees it (its config file, or the sim's defaults when the
+    /// file is missing), with this config's task.
+    pub fn world(&self) -> Result<HittingWorld, Failure> {
+        let sim = match std::fs::read_to_string(&self.files.sim) {
+            Ok(text) => SimConfig::from_toml(&text).map_err(|e| {
+                Failure::BadInput(anyhow!("sim config {}: {e}", self.files.sim.display()))
+            })?,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => SimConfig::default(),
+            Err(e) => {
+                return Err(Failure::BadInput(anyhow!(
+                    "cannot read the sim config {}: {e}",
+                    self.files.sim.display()
+                )));
+            }
+        };
+        Ok(HittingWorld {
+            ball: sim.ball.properties(),
+            gravity: sim.physics.gravity,
+            restitution: sim.racket.restitution,
+            mount: sim.arm.mount,
+            throws: sim.launcher,
+            task: self.task.clone(),
+        })
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AlgorithmName {
+    Ppo,
+    Reps,
+    Npg,
+    Pg,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_config_is_the_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/learn.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        let config: LearnConfig = toml::from_str(&text).unwrap();
+        assert_eq!(config, LearnConfig::default());
+    }
+
+    #[test]
+    fn a_bad_horizon_is_named() {
+        let mut config = LearnConfig::default();
+        config.task.horizon = [0.5, 0.4];
+        assert!(config.validate().unwrap_err().contains("task.horizon"));
+    }
+}

@@ -1,0 +1,79 @@
+//! A policy's hit rate and cost on fresh throws, and on the batch it just played.
+
+use rally_core::hitting::HittingTask;
+use rally_core::policy::GaussianPolicy;
+use rally_core::policy_search::{Batch, Task, column};
+use rand::SeedableRng;
+use rand::rngs::SmallRng;
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// How a policy did over a set of balls.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Evaluation {
+    pub balls: usize,
+    pub hits: usize,
+    pub hit_rate: f64,
+    pub mean_cost: f64,
+    /// Mean distance of the hit balls' landing points from τ_des, m (NaN with no hit).
+    pub landing_error: f64,
+}
+
+impl Evaluation {
+    fn of(strokes: impl Iterator<Item = rally_core::hitting::Stroke>, target: [f64; 3]) -> Self {
+        let (mut balls, mut hits, mut cost, mut landing) = (0, 0, 0.0, 0.0);
+        let target = nalgebra::Vector3::from(target);
+        for stroke in strokes {
+            balls += 1;
+            cost += stroke.cost;
+            if stroke.hit() {
+                hits += 1;
+                if let Some(at) = stroke.outcome.landing {
+                    landing += (at - target).xy().norm();
+                }
+            }
+        }
+        Self {
+            balls,
+            hits,
+            hit_rate: hits as f64 / balls.max(1) as f64,
+            mean_cost: cost / balls.max(1) as f64,
+            landing_error: if hits > 0 {
+                landing / hits as f64
+            } else {
+                f64::NAN
+            },
+        }
+    }
+}
+
+/// The policy's mean (no exploration) on `balls` fresh throws drawn from `seed`.
+pub fn evaluate(
+    task: &HittingTask,
+    policy: &GaussianPolicy,
+    balls: usize,
+    seed: u64,
+) -> Evaluation {
+    let strokes: Vec<_> = (0..balls)
+        .into_par_iter()
+        .map(|ball| {
+            let mut rng = SmallRng::seed_from_u64(seed ^ (ball as u64).wrapping_mul(0x9E37_79B9));
+            let mut context = [0.0; 7];
+            task.sample_context(&mut rng, &mut context);
+            let mut phi = vec![0.0; policy.feature_count()];
+            policy.features().evaluate(&context, &mut phi);
+            let mut theta = vec![0.0; policy.action_dim()];
+            policy.mean(&phi, &mut theta);
+            task.evaluate(&context, &theta)
+        })
+        .collect();
+    Evaluation::of(strokes.into_iter(), task.world().task.target)
+}
+
+/// How the batch's own episodes went (the rollouts are deterministic in (s, θ), so
+/// replaying them gives the strokes the learner saw).
+pub fn of_batch(task: &HittingTask, batch: &Batch) -> Evaluation {
+    let strokes =
+        (0..batch.len()).map(|i| task.evaluate(column(&batch.contexts, i), batch.action_of(i)));
+    Evaluation::of(strokes, task.world().task.target)
+}

@@ -1,0 +1,400 @@
+//! The `rally learn` command: one learning run of the hitting policy.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, anyhow};
+use nalgebra::DVector;
+use rally_core::hitting::HittingTask;
+use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures, mean_pairwise_distance};
+use rally_core::policy_search::{Task, Trainer};
+use rally_core::risk::Objective;
+use rand::SeedableRng;
+use rand::rngs::SmallRng;
+use serde::{Deserialize, Serialize};
+
+use super::config::{AlgorithmName, LearnConfig};
+use super::evaluation::{self, Evaluation, evaluate};
+use crate::failure::Failure;
+use crate::plot::{self, Chart, Scale, Series};
+use crate::progress;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    #[arg(long, value_enum, default_value_t = AlgorithmName::Ppo)]
+    pub algo: AlgorithmName,
+    #[arg(long, default_value_t = 800)]
+    pub iterations: u64,
+    /// Episodes per iteration.
+    #[arg(long, default_value_t = 100)]
+    pub rollouts: usize,
+    /// Random Fourier features of the state, the bias among them.
+    #[arg(long, default_value_t = 800)]
+    pub features: usize,
+    /// Risk factor of the exponential utility (0: risk-neutral; > 0 averse, < 0 seeking).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub gamma: f64,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Where the learned policy goes (JSON, what `rally policy push` and rallyd read).
+    /// The checkpoint and the learning curve (CSV, PNG) go beside it.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Continue from the checkpoint beside `--out`.
+    #[arg(long)]
+    pub resume: bool,
+    /// Write a checkpoint every this many iterations.
+    #[arg(long, default_value_t = 50)]
+    pub checkpoint_every: u64,
+    /// Fresh throws of the final evaluation of the policy's mean.
+    #[arg(long, default_value_t = 1000)]
+    pub eval_balls: usize,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Push the learned policy to the running rallyd and print its answer.
+    #[arg(long)]
+    pub push: bool,
+    /// End with one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// One iteration of the learning curve, measured on the batch it sampled.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CurvePoint {
+    pub iteration: u64,
+    pub mean_cost: f64,
+    pub hit_rate: f64,
+    pub exploration: f64,
+    pub kl: f64,
+}
+
+/// What a checkpoint holds: the run's settings, where it got to, its policy and curve.
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    algo: AlgorithmName,
+    seed: u64,
+    rollouts: usize,
+    features: usize,
+    gamma: f64,
+    iteration: u64,
+    policy: GaussianPolicy,
+    curve: Vec<CurvePoint>,
+}
+
+/// A finished run.
+pub struct Learned {
+    pub policy: GaussianPolicy,
+    pub curve: Vec<CurvePoint>,
+    pub evaluation: Evaluation,
+    pub seconds: f64,
+    pub episodes: u64,
+}
+
+pub fn run(args: &Args) -> Result<(), Failure> {
+    let config = LearnConfig::load(args.config.as_deref())?;
+    let learned = learn(args, &config)?;
+    let figure = write_curve(&args.out, &learned.curve)?;
+    let mut out = std::io::stdout().lock();
+    let e = &learned.evaluation;
+    if !args.json {
+        writeln!(out, "{:>10} {:>10} {:>10}", "iteration", "hit rate", "cost")?;
+        for point in learned
+            .curve
+            .iter()
+            .filter(|p| reported(p.iteration, args.iterations))
+        {
+            writeln!(
+                out,
+                "{:>10} {:>9.1}% {:>10.2}",
+                point.iteration,
+                100.0 * point.hit_rate,
+                point.mean_cost
+            )?;
+        }
+        writeln!(
+            out,
+            "\npolicy mean on {} fresh throws: hit rate {:.1} %, mean cost {:.2}, landing {:.2} m from τ_des",
+            e.balls,
+            100.0 * e.hit_rate,
+            e.mean_cost,
+            e.landing_error
+        )?;
+        writeln!(
+            out,
+            "{} episodes in {:.1} s; policy {}, learning curve {}",
+            learned.episodes,
+            learned.seconds,
+            args.out.display(),
+            figure.display()
+        )?;
+    }
+    let answer = if args.push {
+        let message = rally_core::ipc::policy::PolicyMessage::from_policy(&learned.policy)
+            .map_err(|e| Failure::Failed(anyhow!("the learned policy does not fit a push: {e}")))?;
+        let answer = crate::live::policy::push(&message, 2.0)?;
+        if !args.json {
+            if answer.accepted == 1 {
+                writeln!(
+                    out,
+                    "rallyd accepted it as policy version {}",
+                    answer.version
+                )?;
+            } else {
+                writeln!(out, "rallyd rejected it: {}", answer.reason())?;
+            }
+        }
+        Some(answer)
+    } else {
+        None
+    };
+    if args.json {
+        let line = serde_json::json!({
+            "algo": args.algo,
+            "iterations": args.iterations,
+            "rollouts": args.rollouts,
+            "features": args.features,
+            "gamma": args.gamma,
+            "seed": args.seed,
+            "hit_rate": e.hit_rate,
+            "mean_cost": e.mean_cost,
+            "landing_error": e.landing_error,
+            "eval_balls": e.balls,
+            "episodes": learned.episodes,
+            "seconds": learned.seconds,
+            "hit_rate_at": learned.curve.iter()
+                .filter(|p| reported(p.iteration, args.iterations))
+                .map(|p| (p.iteration.to_string(), serde_json::json!(p.hit_rate)))
+                .collect::<serde_json::Map<_, _>>(),
+            "policy": args.out,
+            "curve": figure,
+            "pushed": answer.map(|a| serde_json::json!({
+                "accepted": a.accepted == 1, "version": a.version, "reason": a.reason(),
+            })),
+        });
+        writeln!(out, "{line}")?;
+    }
+    match answer {
+        Some(a) if a.accepted != 1 => Err(Failure::Rejected(anyhow!("{}", a.reason()))),
+        _ => Ok(()),
+    }
+}
+
+/// The iterations the summary shows: the thesis's 0, 100, 400 and the last.
+fn reported(iteration: u64, iterations: u64) -> bool {
+    [0, 100, 400].contains(&iteration) || iteration + 1 == iterations
+}
+
+/// Learns a policy as `args` say, writing it (and checkpoints) to `args.out`.
+pub fn learn(args: &Args, config: &LearnConfig) -> Result<Learned, Failure> {
+    if args.rollouts < 2 || args.features == 0 || args.iterations == 0 {
+        return Err(Failure::BadInput(anyhow!(
+            "--rollouts must be ≥ 2, --features and --iterations ≥ 1"
+        )));
+    }
+    let objective = Objective::Exponential { gamma: args.gamma };
+    objective
+        .validate()
+        .map_err(|e| Failure::BadInput(anyhow!("--gamma: {e}")))?;
+    let task = task(config)?;
+    let checkpoint_path = beside(&args.out, "checkpoint.json");
+    let (policy, mut curve, start) = match resume(args, &checkpoint_path)? {
+        Some(checkpoint) => (checkpoint.policy, checkpoint.curve, checkpoint.iteration),
+        None => (
+            initial_policy(&task, args.features, config.policy.sigma, args.seed)
+                .with_min_sigma(config.policy.min_sigma),
+            Vec::new(),
+            0,
+        ),
+    };
+    let algorithm = config.algorithm(args.algo);
+    let mut trainer = Trainer::new(
+        &task,
+        policy,
+        objective,
+        algorithm.build(),
+        args.rollouts,
+        args.seed,
+    );
+    trainer.parallel = true;
+    trainer.resume_at(start);
+    let bar = progress::bar(args.iterations, args.quiet, "learning");
+    bar.set_position(start);
+    let started = Instant::now();
+    for iteration in start..args.iterations {
+        let step = trainer
+            .step()
+            .map_err(|e| Failure::Failed(anyhow!("iteration {iteration}: {e}")))?;
+        let batch = evaluation::of_batch(&task, trainer.batch());
+        curve.push(CurvePoint {
+            iteration,
+            mean_cost: batch.mean_cost,
+            hit_rate: batch.hit_rate,
+            exploration: step.exploration,
+            kl: step.update.kl,
+        });
+        bar.set_message(format!("hit {:.0} %", 100.0 * batch.hit_rate));
+        bar.inc(1);
+        let done = iteration + 1;
+        if done % args.checkpoint_every.max(1) == 0 && done < args.iterations {
+            let checkpoint = Checkpoint {
+                algo: args.algo,
+                seed: args.seed,
+                rollouts: args.rollouts,
+                features: args.features,
+                gamma: args.gamma,
+                iteration: done,
+                policy: trainer.policy.clone(),
+                curve: curve.clone(),
+            };
+            write_json(&checkpoint_path, &checkpoint)?;
+        }
+    }
+    bar.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+    let policy = trainer.policy;
+    write_json(&args.out, &policy)?;
+    let _ = std::fs::remove_file(&checkpoint_path);
+    let evaluation = evaluate(&task, &policy, args.eval_balls, args.seed ^ 0xE7A1);
+    Ok(Learned {
+        episodes: (args.iterations - start) * args.rollouts as u64,
+        policy,
+        curve,
+        evaluation,
+        seconds,
+    })
+}
+
+/// The hitting task of `config`: its world, the URDF and the ProMP it names.
+pub fn task(config: &LearnConfig) -> Result<HittingTask, Failure> {
+    let urdf = std::fs::read_to_string(&config.files.urdf)
+        .with_context(|| format!("reading the robot {}", config.files.urdf.display()))
+        .map_err(Failure::BadInput)?;
+    let promp = crate::promp::files::read_model(&config.files.promp)?;
+    HittingTask::new(config.world()?, &urdf, &promp)
+        .map_err(|e| Failure::BadInput(anyhow!("the hitting task: {e}")))
+}
+
+/// θ = 0 (the ProMP's mean at the hit) in every state, exploration `sigma`, on `count`
+/// RFFs of s with the thesis's bandwidth: the mean pairwise distance of sampled states.
+pub fn initial_policy(task: &HittingTask, count: usize, sigma: f64, seed: u64) -> GaussianPolicy {
+    let mut rng = SmallRng::seed_from_u64(0xFEA7 ^ seed);
+    let states: Vec<DVector<f64>> = (0..200)
+        .map(|_| {
+            let mut s = DVector::zeros(task.context_dim());
+            task.sample_context(&mut rng, s.as_mut_slice());
+            s
+        })
+        .collect();
+    let bandwidth = mean_pairwise_distance(&states).unwrap_or(1.0);
+    let features = Features::RandomFourier(RandomFourierFeatures::new(
+        count,
+        task.context_dim(),
+        bandwidth,
+        &mut rng,
+    ));
+    let dim = task.action_dim();
+    GaussianPolicy::contextual(
+        features,
+        &DVector::zeros(dim),
+        &DVector::from_element(dim, sigma),
+    )
+}
+
+fn resume(args: &Args, path: &Path) -> Result<Option<Checkpoint>, Failure> {
+    if !args.resume {
+        return Ok(None);
+    }
+    let text = match std::fs::read_to_string(path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(Failure::BadInput(anyhow!(
+                "--resume: there is no checkpoint {}",
+                path.display()
+            )));
+        }
+        Err(e) => return Err(Failure::Failed(anyhow!("reading {}: {e}", path.display()))),
+    };
+    let checkpoint: Checkpoint = serde_json::from_str(&text)
+        .map_err(|e| Failure::BadInput(anyhow!("checkpoint {}: {e}", path.display())))?;
+    checkpoint
+        .policy
+        .validate()
+        .map_err(|e| Failure::BadInput(anyhow!("checkpoint {}: {e}", path.display())))?;
+    let same = checkpoint.algo == args.algo
+        && checkpoint.seed == args.seed
+        && checkpoint.rollouts == args.rollouts
+        && checkpoint.features == args.features
+        && checkpoint.gamma == args.gamma;
+    if !same {
+        return Err(Failure::BadInput(anyhow!(
+            "checkpoint {} is of another run ({:?}, seed {}, {} rollouts, {} features, γ = {}): \
+             resume with the same settings",
+            path.display(),
+            checkpoint.algo,
+            checkpoint.seed,
+            checkpoint.rollouts,
+            checkpoint.features,
+            checkpoint.gamma
+        )));
+    }
+    Ok(Some(checkpoint))
+}
+
+/// `out` with its extension replaced by `suffix`: policy.json → policy.checkpoint.json.
+pub fn beside(out: &Path, suffix: &str) -> PathBuf {
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    out.with_file_name(format!("{stem}.{suffix}"))
+}
+
+fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), Failure> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating {}", dir.display()))
+            .map_err(Failure::Failed)?;
+    }
+    let text = serde_json::to_string(value).map_err(|e| Failure::Failed(e.into()))?;
+    // Write then rename: an interrupted run never leaves half a file.
+    let partial = beside(path, "partial");
+    std::fs::write(&partial, text)
+        .and_then(|()| std::fs::rename(&partial, path))
+        .with_context(|| format!("writing {}", path.display()))
+        .map_err(Failure::Failed)
+}
+
+/// The learning curve as CSV and PNG beside the policy; returns the PNG's path.
+fn write_curve(out: &Path, curve: &[CurvePoint]) -> Result<PathBuf, Failure> {
+    crate::exp::learning::write_csv(&beside(out, "curve.csv"), curve)?;
+    let png = beside(out, "curve.png");
+    let series = [
+        Series {
+            name: "hit rate, %".into(),
+            points: curve
+                .iter()
+                .map(|p| (p.iteration as f64, 100.0 * p.hit_rate))
+                .collect(),
+        },
+        Series {
+            name: "mean cost (eq. 5.5)".into(),
+            points: curve
+                .iter()
+                .map(|p| (p.iteration as f64, p.mean_cost))
+                .collect(),
+        },
+    ];
+    let chart = Chart {
+        title: "Learning to hit (thesis Fig. 5.6)",
+        x_label: "iteration",
+        y_label: "hit rate % / cost",
+        x_scale: Scale::Linear,
+    };
+    plot::lines(&png, &chart, &series).map_err(Failure::Failed)?;
+    Ok(png)
+}

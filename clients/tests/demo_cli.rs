@@ -1,0 +1,165 @@
+//! `rally demo` end to end in lockstep: rally-sim, rally tracker and rallyd as real
+//! processes over real shared memory (the demo gives them a domain of its own), with a
+//! policy learnt by `rally learn`.
+
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+fn rally(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rally"))
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .args(args)
+        .output()
+        .expect("rally runs")
+}
+
+fn last_json(output: &Output) -> Value {
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let line = stdout.lines().last().unwrap_or_default();
+    serde_json::from_str(line)
+        .unwrap_or_else(|e| panic!("{e}: {stdout}\n{}", String::from_utf8_lossy(&output.stderr)))
+}
+
+fn learn(dir: &Path, name: &str, iterations: &str) -> String {
+    let out = dir.join(name).to_string_lossy().into_owned();
+    let learned = rally(&[
+        "learn",
+        "--iterations",
+        iterations,
+        "--eval-balls",
+        "200",
+        "--out",
+        &out,
+        "--quiet",
+        "--json",
+    ]);
+    assert!(
+        learned.status.success(),
+        "{}",
+        String::from_utf8_lossy(&learned.stderr)
+    );
+    out
+}
+
+fn demo(dir: &Path, policy: &str, throws: &str) -> Value {
+    let out = dir.join(format!("demo-{throws}-{}", policy.len()));
+    let run = rally(&[
+        "demo",
+        "--lockstep",
+        "--throws",
+        throws,
+        "--policy",
+        policy,
+        "--json",
+        "--quiet",
+        "--out",
+        &out.to_string_lossy(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    for figure in ["hitting_plane.png", "landing.png", "balls.csv"] {
+        assert!(out.join(figure).exists(), "{figure} written");
+    }
+    last_json(&run)
+}
+
+#[test]
+fn a_learnt_policy_hits_what_the_untrained_one_misses_through_the_whole_stack() {
+    let dir = tempfile::tempdir().unwrap();
+    let trained = learn(dir.path(), "trained.json", "400");
+    let untrained = learn(dir.path(), "untrained.json", "1");
+    let throws = "12";
+    let with_trained = demo(dir.path(), &trained, throws);
+    let with_untrained = demo(dir.path(), &untrained, throws);
+    let hits = |v: &Value| v["hits"].as_u64().unwrap();
+    for run in [&with_trained, &with_untrained] {
+        assert_eq!(run["throws"].as_u64(), Some(12));
+        assert_eq!(run["faults"].as_u64(), Some(0), "{run}");
+        assert_eq!(
+            run["overruns"].as_u64(),
+            Some(0),
+            "lockstep never overruns: {run}"
+        );
+    }
+    assert!(
+        hits(&with_trained) > hits(&with_untrained) && hits(&with_trained) >= 3,
+        "trained {with_trained}\nuntrained {with_untrained}"
+    );
+}
+
+/// The pids of `parent`'s children named `name`, from /proc.
+fn children(parent: u32, name: &str) -> Vec<i32> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(stat) = std::fs::read_to_string(entry.path().join("stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid …
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        let comm = &stat[open + 1..close];
+        let ppid = stat[close + 2..].split_whitespace().nth(1);
+        if comm == name && ppid == Some(&parent.to_string()) {
+            found.push(stat[..open].trim().parse().unwrap());
+        }
+    }
+    found
+}
+
+#[test]
+fn a_child_that_dies_mid_demo_ends_it_with_an_error_and_nothing_left_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let policy = learn(dir.path(), "policy.json", "1");
+    let mut demo = Command::new(env!("CARGO_BIN_EXE_rally"))
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .args([
+            "demo",
+            "--lockstep",
+            "--throws",
+            "200",
+            "--policy",
+            &policy,
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(dir.path().join("demo"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Once the balls fly, kill rallyd.
+    std::thread::sleep(Duration::from_secs(4));
+    let rallyd = children(demo.id(), "rallyd");
+    assert_eq!(rallyd.len(), 1, "the demo runs one rallyd");
+    unsafe { libc::kill(rallyd[0], libc::SIGKILL) };
+    let killed = Instant::now();
+    let status = loop {
+        if let Some(status) = demo.try_wait().unwrap() {
+            break status;
+        }
+        assert!(
+            killed.elapsed() < Duration::from_secs(15),
+            "the demo did not stop"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(demo.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("rallyd exited"), "{stderr}");
+    assert!(children(demo.id(), "rally-sim").is_empty());
+    let prefix = format!("rally_demo_{}_", demo.id());
+    let left: Vec<_> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().contains(&prefix))
+        .collect();
+    assert!(left.is_empty(), "shared memory left behind: {left:?}");
+}
