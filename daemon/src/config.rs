@@ -109,7 +109,7 @@ impl Default for HittingConfig {
             mount: [0.0, 0.0, 0.5],
             horizon: [0.50, 0.60],
             area_center: [0.0, 1.1],
-            area_size: [1.0, 0.5],
+            area_size: [1.2, 0.7],
             explore: false,
             target: [5.0, 0.0, 0.0],
             seed: 1,

@@ -58,7 +58,7 @@ pub fn write(
         &[landings, goal],
     )
     .map_err(Failure::Failed)?;
-    if let Some(truth) = balls.first().and_then(|b| b.crossing)
+    if let Some(truth) = balls.iter().find_map(|b| b.crossing)
         && !trace.is_empty()
     {
         let series = |name: &str, f: fn(&(f64, f64, f64)) -> f64, true_value: f64| {
@@ -78,7 +78,7 @@ pub fn write(
         plot::lines(
             &out.join("ekf_prediction.png"),
             &chart(
-                "Ball 1: the EKF's predicted crossing against the truth (Fig. 5.4)",
+                "The EKF's predicted crossing of one ball against the truth (Fig. 5.4)",
                 "time to the crossing (s)",
                 "m",
             ),

@@ -270,7 +270,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 .map_err(|e| ipc_failure("observations")(&e))?
             {
                 let t = to_seconds(o.timestamp_ns);
-                if index == 1 && t >= launched_at && ball.crossing.is_none() {
+                if trace.is_empty() && t >= launched_at && ball.crossing.is_none() {
                     let _ = filter.observe(&Observation::new(t, Vector3::from(o.position)));
                     if let Some(estimate) = filter.estimate()
                         && let Some(c) = predictor.hitting_mean(&estimate, launch.plane_x)
@@ -310,7 +310,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             done = landed && last_telemetry.phase == Phase::Idle as u32;
             std::thread::sleep(Duration::from_micros(300));
         }
-        if index == 1 && ball.crossing.is_some() {
+        if trace.is_empty() && ball.crossing.is_some() {
             trace = predictions;
         }
         balls.push(ball);
