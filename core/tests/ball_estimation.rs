@@ -46,6 +46,15 @@ fn predict_ahead(
         .expect("the ball crosses the plane")
 }
 
+/// The throws these tests were calibrated on: 0.65–0.9 s from launch to the plane (the
+/// launcher's default now flies 0.8–1.05 s, to leave time for the stroke).
+fn throws() -> ThrowDistribution {
+    ThrowDistribution {
+        flight_time: [0.65, 0.9],
+        ..ThrowDistribution::default()
+    }
+}
+
 #[test]
 fn drag_free_exact_track_predicts_the_parabolas_crossing() {
     // Truth in closed form, not from the integrator: p(t) = p0 + v0 t − ½ g t² ẑ.
@@ -91,13 +100,8 @@ fn zero_noise_tracks_give_the_exact_crossing() {
     let mut rng = StdRng::seed_from_u64(3);
     for _ in 0..10 {
         // k equal to the prior mean: exact data then has a zero-residual fit.
-        let tracked = simulate_tracked_throw(
-            &model,
-            config.drag_prior.mean,
-            &ThrowDistribution::default(),
-            &noise,
-            &mut rng,
-        );
+        let tracked =
+            simulate_tracked_throw(&model, config.drag_prior.mean, &throws(), &noise, &mut rng);
         let truth = tracked.crossing;
         for mut estimator in estimators(&config) {
             let c = predict_ahead(
@@ -166,7 +170,7 @@ fn tracked_throws(n: usize, noise: &TrackerNoise, seed: u64) -> Vec<TrackedThrow
         .map(|i| {
             let mut rng = StdRng::seed_from_u64(seed * 1_000_003 + i as u64);
             let drag = rng.random_range(0.10..=0.13);
-            simulate_tracked_throw(&model, drag, &ThrowDistribution::default(), noise, &mut rng)
+            simulate_tracked_throw(&model, drag, &throws(), noise, &mut rng)
         })
         .collect()
 }
@@ -267,7 +271,7 @@ fn filter_is_consistent_by_nees() {
     for run in 0..runs {
         let mut rng = StdRng::seed_from_u64(1000 + run);
         let drag = config.drag_prior.mean + config.drag_prior.sigma * normal.sample(&mut rng);
-        let aimed = ThrowDistribution::default().sample(&model, drag.max(0.0), &mut rng);
+        let aimed = throws().sample(&model, drag.max(0.0), &mut rng);
         let mut x = aimed.launch.to_vector();
         let mut filter = BallFilter::new(&config);
         let (dt, substeps) = (1.0 / 120.0, 8);
@@ -312,7 +316,7 @@ fn filter_is_consistent_by_nees() {
 fn bad_observations_are_rejected_with_their_reason_and_counted() {
     let config = EstimatorConfig::rally();
     let model = config.flight_model();
-    let aimed = ThrowDistribution::default().sample(&model, 0.11, &mut StdRng::seed_from_u64(5));
+    let aimed = throws().sample(&model, 0.11, &mut StdRng::seed_from_u64(5));
     let at = |t: f64| {
         let x = throw::state_at(&model, &aimed, t);
         Observation::new(t, Vector3::new(x[0], x[1], x[2]))
@@ -371,7 +375,7 @@ fn a_filter_that_lost_the_ball_restarts_on_the_new_one() {
     let config = EstimatorConfig::rally();
     let model = config.flight_model();
     let mut rng = StdRng::seed_from_u64(8);
-    let first = ThrowDistribution::default().sample(&model, 0.11, &mut rng);
+    let first = throws().sample(&model, 0.11, &mut rng);
     let mut second = first;
     second.launch.position.y += 0.4;
     let at = |throw: &Throw, t: f64| {

@@ -183,3 +183,61 @@ fn ik_says_how_far_off_an_unreachable_pose_stays() {
     assert!(err.position_error > 1.4, "{err}");
     assert!(arm.out_of_range(err.best.as_slice()).is_none());
 }
+
+/// M_jj is twice the kinetic energy with joint j alone turning at 1 rad/s; the energy
+/// from finite differences of every link's centre of mass and its spin.
+#[test]
+fn the_inertia_diagonal_is_twice_the_kinetic_energy_of_one_turning_joint() {
+    let arm = wam();
+    assert!(arm.bodies.len() >= 7, "every link has its inertial");
+    let mut rng = SmallRng::seed_from_u64(9);
+    let mut poses = vec![Isometry3::identity(); 7];
+    for _ in 0..20 {
+        let q: Vec<f64> = arm
+            .joints
+            .iter()
+            .map(|j| rng.random_range(j.lower.max(-2.0)..j.upper.min(2.0)))
+            .collect();
+        let mut diagonal = vec![0.0; 7];
+        arm.inertia_diagonal(&q, &mut poses, &mut diagonal);
+        for j in 0..7 {
+            let h = 1e-6;
+            let at = |delta: f64| {
+                let mut q = q.clone();
+                q[j] += delta;
+                let mut poses = vec![Isometry3::identity(); 7];
+                arm.joint_poses(&q, &mut poses);
+                arm.bodies
+                    .iter()
+                    .map(|b| poses[b.after] * b.offset)
+                    .collect::<Vec<_>>()
+            };
+            let (plus, minus, here) = (at(h), at(-h), at(0.0));
+            let mut poses_here = vec![Isometry3::identity(); 7];
+            arm.joint_poses(&q, &mut poses_here);
+            let axis = poses_here[j].rotation * arm.joints[j].axis.into_inner();
+            let energy: f64 = arm
+                .bodies
+                .iter()
+                .enumerate()
+                .map(|(b, body)| {
+                    let v = (plus[b].translation.vector - minus[b].translation.vector) / (2.0 * h);
+                    let omega = if body.after >= j {
+                        axis
+                    } else {
+                        Vector3::zeros()
+                    };
+                    let r = here[b].rotation.to_rotation_matrix();
+                    let inertia = r * body.inertia * r.transpose();
+                    0.5 * body.mass * v.norm_squared() + 0.5 * omega.dot(&(inertia * omega))
+                })
+                .sum();
+            assert!(
+                (diagonal[j] - 2.0 * energy).abs() < 1e-6 * (1.0 + diagonal[j]),
+                "joint {j}: {} vs {}",
+                diagonal[j],
+                2.0 * energy
+            );
+        }
+    }
+}

@@ -58,6 +58,8 @@ pub struct HittingConfig {
     /// width, height), m.
     pub area_center: [f64; 2],
     pub area_size: [f64; 2],
+    /// Observations below this height, m, start or feed no track (a ball on the floor).
+    pub track_above: f64,
     /// Sample θ from the policy (learning) or take its mean (evaluation).
     pub explore: bool,
     /// τ_des of the cost, where the ball should land, m.
@@ -110,6 +112,7 @@ impl Default for HittingConfig {
             horizon: [0.50, 0.60],
             area_center: [0.0, 1.1],
             area_size: [1.2, 0.7],
+            track_above: 0.3,
             explore: false,
             target: [5.0, 0.0, 0.0],
             seed: 1,

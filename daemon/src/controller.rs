@@ -12,7 +12,7 @@ use rally_core::ipc::messages::{
     BallObservation, EpisodeReport, JointCommand, JointState, Phase, faults, status, to_ns,
     to_seconds,
 };
-use rally_core::movement::{ProMp, Trajectory};
+use rally_core::movement::{ProMp, StartBlend, Trajectory, dsmoothstep, smoothstep};
 use rally_core::policy::GaussianPolicy;
 use rally_core::robot::{Arm, Frame};
 use rally_core::tracking::Observation;
@@ -182,17 +182,14 @@ impl Controller {
                     self.start_retract(now, &end);
                 } else {
                     self.trajectory.setpoint(t, &mut q, &mut qd, &mut qdd);
-                    // Blend from where the arm was over the first 30 % of the swing, so
-                    // the setpoint starts where the arm is.
-                    let s = (t / (0.3 * self.swing_duration)).min(1.0);
-                    let (fade, dfade) = (
-                        1.0 - smoothstep(s),
-                        -dsmoothstep(s) / (0.3 * self.swing_duration),
+                    // The setpoint starts where the arm is.
+                    StartBlend::RALLYD.apply(
+                        t,
+                        self.swing_duration,
+                        &self.start_offset,
+                        &mut q,
+                        &mut qd,
                     );
-                    for j in 0..DOF {
-                        q[j] += self.start_offset[j] * fade;
-                        qd[j] += self.start_offset[j] * dfade;
-                    }
                     if !self.hit_recorded && t >= self.hit_phase * self.swing_duration {
                         self.record_hit(state);
                     }
@@ -268,7 +265,12 @@ impl Controller {
                 }
                 continue;
             }
-            // The next ball may be tracked while the arm retracts.
+            // The next ball may be tracked while the arm retracts; a ball on or near the
+            // floor (the last one rolling) is no incoming ball and would only hold the
+            // filter while the next one flies.
+            if p.z < self.config.hitting.track_above {
+                continue;
+            }
             if matches!(self.phase, Phase::Idle | Phase::Tracking | Phase::Retract) {
                 let _ = self.filter.observe(&Observation::new(t, p));
             }
@@ -364,8 +366,9 @@ impl Controller {
                 self.ignore_until = c.time + 1.0;
                 self.finish_episode();
             }
-            // A ball that never heads for the plane (or a lost track) is no episode.
-            None => self.ignore_until = now + 0.5,
+            // A ball that never heads for the plane (or a lost track) is no episode; a
+            // moment's pause, not longer: the next ball may be in the air already.
+            None => self.ignore_until = now + 0.1,
         }
         self.filter.reset();
         self.phase = Phase::Idle;
@@ -441,19 +444,5 @@ fn empty_report() -> EpisodeReport {
         has_landing: 0,
         landing: [0.0; 3],
         cost: 0.0,
-    }
-}
-
-/// 3s² − 2s³ on [0, 1]: a smooth start and stop.
-fn smoothstep(s: f64) -> f64 {
-    let s = s.clamp(0.0, 1.0);
-    s * s * (3.0 - 2.0 * s)
-}
-
-fn dsmoothstep(s: f64) -> f64 {
-    if (0.0..=1.0).contains(&s) {
-        6.0 * s * (1.0 - s)
-    } else {
-        0.0
     }
 }

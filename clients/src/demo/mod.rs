@@ -197,6 +197,12 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let mut trace: PredictionTrace = Vec::new();
     let mut balls = Vec::with_capacity(args.throws);
     let mut faults = 0u64;
+    // Every episode report, as `rally episodes` prints them.
+    let episodes_path = out.join("episodes.jsonl");
+    let mut episode_log = std::io::BufWriter::new(
+        std::fs::File::create(&episodes_path)
+            .map_err(|e| Failure::Failed(anyhow!("creating {}: {e}", episodes_path.display())))?,
+    );
     let bar = crate::progress::bar(args.throws as u64, args.quiet || args.json, "balls");
     for index in 1..=args.throws {
         // The next ball waits for the arm to be back at rest.
@@ -285,18 +291,17 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 .map_err(|e| ipc_failure("episodes")(&e))?
             {
                 let report: EpisodeReport = *report;
+                let line = serde_json::to_string(&crate::live::status::Episode::from(&report))
+                    .map_err(|e| Failure::Failed(e.into()))?;
+                writeln!(episode_log, "{line}")?;
                 // This ball's swing; a ball let go (say, the previous one bouncing back)
                 // counts only while no swing is known.
                 if to_seconds(report.predicted_time_ns) < launched_at || ball.committed {
                     continue;
                 }
                 ball.committed = report.committed == 1;
-                ball.let_go = match report.reason {
-                    0 => None,
-                    1 => Some("out of reach"),
-                    2 => Some("tracker lost"),
-                    _ => Some("commit failed"),
-                };
+                ball.let_go = (report.committed == 0)
+                    .then(|| crate::live::status::reason_name(report.reason));
                 ball.predicted = Some([report.predicted_position[1], report.predicted_position[2]]);
                 ball.cost = Some(report.cost);
             }
@@ -317,6 +322,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         bar.inc(1);
     }
     bar.finish_and_clear();
+    episode_log.flush()?;
     // The last telemetry after the last ball.
     std::thread::sleep(Duration::from_millis(200));
     while let Some(t) = ports.telemetry()? {

@@ -169,6 +169,7 @@ impl LearnConfig {
             gravity: sim.physics.gravity,
             restitution: sim.racket.restitution,
             mount: sim.arm.mount,
+            rest: sim.arm.rest,
             throws: sim.launcher,
             task: self.task.clone(),
         })

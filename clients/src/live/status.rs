@@ -118,8 +118,9 @@ pub struct EpisodesArgs {
     timeout: f64,
 }
 
+/// An episode report as JSON shows it.
 #[derive(Serialize)]
-struct Episode {
+pub struct Episode {
     sequence: u64,
     t: f64,
     committed: bool,
@@ -137,6 +138,36 @@ struct Episode {
     cost: f64,
 }
 
+/// Why rallyd let a ball go (`EpisodeReport::reason`), by name.
+pub fn reason_name(reason: u32) -> &'static str {
+    ["committed", "out of reach", "tracker lost", "commit failed"]
+        .get(reason as usize)
+        .copied()
+        .unwrap_or("unknown")
+}
+
+impl From<&EpisodeReport> for Episode {
+    fn from(r: &EpisodeReport) -> Self {
+        Self {
+            sequence: r.sequence,
+            t: to_seconds(r.timestamp_ns),
+            committed: r.committed == 1,
+            reason: reason_name(r.reason),
+            policy_version: r.policy_version,
+            context: r.context,
+            theta: r.theta,
+            rho: r.rho,
+            predicted_t: to_seconds(r.predicted_time_ns),
+            predicted_p: r.predicted_position,
+            ball_at_hit: r.ball_at_hit,
+            racket_at_hit: r.racket_at_hit,
+            hit: r.hit == 1,
+            landing: (r.has_landing == 1).then_some(r.landing),
+            cost: r.cost,
+        }
+    }
+}
+
 /// Prints rallyd's episode reports as JSON lines as they come.
 pub fn episodes(args: &EpisodesArgs) -> Result<(), Failure> {
     let node = node("rally-episodes")?;
@@ -152,26 +183,7 @@ pub fn episodes(args: &EpisodesArgs) -> Result<(), Failure> {
             .receive()
             .map_err(|e| ipc_failure("episodes")(&e))?
         {
-            let episode = Episode {
-                sequence: r.sequence,
-                t: to_seconds(r.timestamp_ns),
-                committed: r.committed == 1,
-                reason: ["committed", "out of reach", "tracker lost", "commit failed"]
-                    .get(r.reason as usize)
-                    .copied()
-                    .unwrap_or("unknown"),
-                policy_version: r.policy_version,
-                context: r.context,
-                theta: r.theta,
-                rho: r.rho,
-                predicted_t: to_seconds(r.predicted_time_ns),
-                predicted_p: r.predicted_position,
-                ball_at_hit: r.ball_at_hit,
-                racket_at_hit: r.racket_at_hit,
-                hit: r.hit == 1,
-                landing: (r.has_landing == 1).then_some(r.landing),
-                cost: r.cost,
-            };
+            let episode = Episode::from(&*r);
             writeln!(
                 out,
                 "{}",

@@ -24,7 +24,7 @@ use super::{CONTEXT_DIM, HitOutcome, cost};
 use crate::ball::crossing::predict_crossing;
 use crate::ball::throw::Interval;
 use crate::ball::{BallProperties, CrossingPlane, FlightModel, Integration, ThrowDistribution};
-use crate::movement::{ProMp, Trajectory, ViaPointConditioner};
+use crate::movement::{ProMp, StartBlend, Trajectory, ViaPointConditioner};
 use crate::policy_search::Task;
 use crate::robot::{Arm, Frame, ModelError, Racket};
 
@@ -34,6 +34,10 @@ const CONTACT_WINDOW: f64 = 0.02;
 
 /// Points along a stroke at which its joint velocities are checked.
 const FEASIBILITY_SAMPLES: usize = 48;
+
+/// How far inside the joint ranges a stroke must stay, rad: rallyd's safety layer clamps
+/// setpoints this far inside them (`control.limit_margin`).
+const RANGE_MARGIN: f64 = 0.02;
 
 /// Cost per unit of velocity excess, Σⱼ max(0, max_t |q̇ⱼ|/q̇ⱼ,max − 1).
 const EXCESS_COST: f64 = 10.0;
@@ -49,6 +53,8 @@ pub struct HittingWorld {
     pub restitution: f64,
     /// The arm's shoulder (URDF root) in the world; the arm is mounted upright.
     pub mount: [f64; 3],
+    /// Where the arm waits for a ball and starts each stroke from, rad.
+    pub rest: Vec<f64>,
     pub task: TaskConfig,
 }
 
@@ -74,14 +80,27 @@ impl Default for TaskConfig {
     }
 }
 
+/// What a stroke asks beyond the arm's limits; 0 is within them.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Demand {
+    /// Σⱼ max(0, peak |q̇ⱼ| / q̇ⱼ,max − 1): the safety layer would clamp the setpoints, so
+    /// a stroke with any is a miss.
+    pub speed: f64,
+    /// Σⱼ max(0, peak |M_jj q̈ⱼ| / τⱼ,max − 1) plus the furthest the stroke leaves a
+    /// joint's range (rad): the motors saturate or the setpoints are clamped and the arm
+    /// lags its plan. Reported, not scored: even the ProMP's mean stroke asks J1 for 1.5×
+    /// its 25 N·m at T = 0.55 s, and a cost on it (tried at 2 and 10 per unit) cost hits
+    /// in the evaluation without winning any through the stack.
+    pub strain: f64,
+}
+
 /// One evaluated stroke.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Stroke {
     pub outcome: HitOutcome,
     pub strike: Option<Strike>,
-    /// Σⱼ max(0, max_t |q̇ⱼ(t)|/q̇ⱼ,max − 1) over the conditioned stroke; > 0 is a stroke
-    /// the safety layer would clip.
-    pub velocity_excess: f64,
+    /// What the conditioned stroke asks of the arm beyond its limits.
+    pub demand: Demand,
     pub cost: f64,
 }
 
@@ -102,6 +121,8 @@ pub struct HittingTask {
     trajectory: Trajectory,
     conditioner: ViaPointConditioner,
     velocity_limits: Vec<f64>,
+    /// The joint ranges a stroke must stay in, [`RANGE_MARGIN`] inside the URDF's.
+    ranges: Vec<(f64, f64)>,
     hit_phase: f64,
     /// Conditioning and playback buffers, one set per thread at work (rollouts run on
     /// rayon); a set is taken for one evaluation and put back.
@@ -114,8 +135,12 @@ struct Scratch {
     bounds: MetaParameterBounds,
     rho: Vec<f64>,
     weights: Vec<f64>,
-    /// q, q̇, q̈ of one setpoint and the peak |q̇| so far, per joint.
-    joints: [Vec<f64>; 4],
+    /// q, q̇, q̈ of one setpoint, the peak |q̇| so far and the start's offset, per joint.
+    joints: [Vec<f64>; 5],
+    poses: Vec<Isometry3<f64>>,
+    inertia: Vec<f64>,
+    /// The peak torque so far, per joint.
+    torque: Vec<f64>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -126,6 +151,8 @@ pub enum TaskError {
     Joints { promp: usize, arm: usize },
     #[error("the ProMP has no hit phase (fit it with `rally promp fit`)")]
     NoHitPhase,
+    #[error("the rest posture has {got} joints, the arm {arm}")]
+    Rest { got: usize, arm: usize },
     #[error("the horizon range [{0}, {1}] s must be positive and ordered")]
     Horizon(f64, f64),
 }
@@ -147,6 +174,12 @@ impl HittingTask {
             });
         }
         let hit_phase = promp.hit_phase.ok_or(TaskError::NoHitPhase)?;
+        if world.rest.len() != arm.dof() {
+            return Err(TaskError::Rest {
+                got: world.rest.len(),
+                arm: arm.dof(),
+            });
+        }
         let [lo, hi] = world.task.horizon;
         if !(lo > 0.0 && hi >= lo) {
             return Err(TaskError::Horizon(lo, hi));
@@ -157,6 +190,11 @@ impl HittingTask {
             mount: Isometry3::from_parts(Translation3::new(mx, my, mz), Default::default()),
             conditioner: ViaPointConditioner::new(promp, hit_phase),
             velocity_limits: arm.joints.iter().map(|j| j.velocity).collect(),
+            ranges: arm
+                .joints
+                .iter()
+                .map(|j| (j.lower + RANGE_MARGIN, j.upper - RANGE_MARGIN))
+                .collect(),
             trajectory: promp.trajectory(&promp.mean, promp.duration),
             scratch: Mutex::new(Vec::new()),
             hit_phase,
@@ -194,7 +232,7 @@ impl HittingTask {
             .bounds
             .update(&self.conditioner, duration, self.world.task.width);
         meta_parameters(theta, &scratch.bounds, &mut scratch.rho);
-        let velocity_excess = self.velocity_excess(scratch, duration);
+        let demand = self.demand(scratch, duration);
         let (q, qd) = scratch.rho.split_at(dof);
         let pose = self.mount * self.arm.pose(q, &self.head);
         let twist = self.arm.twist(q, qd, &self.head);
@@ -209,7 +247,7 @@ impl HittingTask {
             self.world.restitution,
             CONTACT_WINDOW,
         )
-        .filter(|_| velocity_excess == 0.0);
+        .filter(|_| demand.speed == 0.0);
         let outcome = HitOutcome {
             ball_at_hit: ball,
             racket_at_hit: pose.translation.vector,
@@ -217,16 +255,17 @@ impl HittingTask {
         };
         Stroke {
             cost: cost(&outcome, &Vector3::from(self.world.task.target))
-                + EXCESS_COST * velocity_excess,
+                + EXCESS_COST * demand.speed,
             outcome,
             strike,
-            velocity_excess,
+            demand,
         }
     }
 
-    /// Conditions the ProMP on the ρ in `scratch` and plays it over `duration`:
-    /// Σⱼ max(0, max_t |q̇ⱼ|/q̇ⱼ,max − 1), or infinity when it cannot be conditioned.
-    fn velocity_excess(&self, scratch: &mut Scratch, duration: f64) -> f64 {
+    /// Conditions the ProMP on the ρ in `scratch` and plays it over `duration`, as rallyd
+    /// would: what it asks of the arm beyond its limits (infinite when the ProMP cannot be
+    /// conditioned).
+    fn demand(&self, scratch: &mut Scratch, duration: f64) -> Demand {
         let dof = self.arm.dof();
         let (q, qd) = scratch.rho.split_at(dof);
         if scratch
@@ -234,22 +273,59 @@ impl HittingTask {
             .condition_mean(q, qd, duration, 0.0, &mut scratch.weights)
             .is_err()
         {
-            return f64::INFINITY;
+            return Demand {
+                speed: f64::INFINITY,
+                strain: 0.0,
+            };
         }
         scratch.trajectory.set(&scratch.weights, duration);
-        let [q, qd, qdd, peak] = &mut scratch.joints;
+        let [q, qd, qdd, peak, offset] = &mut scratch.joints;
+        // Played as rallyd plays it: from the rest posture, blended into the stroke.
+        scratch.trajectory.setpoint(0.0, q, qd, qdd);
+        for ((offset, rest), start) in offset.iter_mut().zip(&self.world.rest).zip(q.iter()) {
+            *offset = rest - start;
+        }
         peak.fill(0.0);
+        // Beyond a joint's range (rad) — clamped by the safety layer, so the arm leaves
+        // the plan and has to catch up — counts as much as the same excess of speed.
+        let mut out_of_range = 0.0f64;
+        // The torque each joint's motor needs, |M_jj q̈_j| (gravity is compensated; the
+        // coupling between joints left out), against its limit.
+        let (poses, inertia, torque) = (
+            &mut scratch.poses,
+            &mut scratch.inertia,
+            &mut scratch.torque,
+        );
+        torque.fill(0.0);
         for k in 0..=FEASIBILITY_SAMPLES {
             let t = duration * k as f64 / FEASIBILITY_SAMPLES as f64;
             scratch.trajectory.setpoint(t, q, qd, qdd);
+            StartBlend::RALLYD.apply(t, duration, offset, q, qd);
             for (peak, v) in peak.iter_mut().zip(qd.iter()) {
                 *peak = peak.max(v.abs());
             }
+            for (q, (lower, upper)) in q.iter().zip(&self.ranges) {
+                out_of_range = out_of_range.max((lower - q).max(q - upper));
+            }
+            self.arm.inertia_diagonal(q, poses, inertia);
+            for ((torque, m), a) in torque.iter_mut().zip(inertia.iter()).zip(qdd.iter()) {
+                *torque = torque.max((m * a).abs());
+            }
         }
-        peak.iter()
+        let speed: f64 = peak
+            .iter()
             .zip(&self.velocity_limits)
             .map(|(peak, limit)| (peak / limit - 1.0).max(0.0))
-            .sum()
+            .sum();
+        let effort: f64 = torque
+            .iter()
+            .zip(&self.arm.joints)
+            .map(|(torque, joint)| (torque / joint.effort - 1.0).max(0.0))
+            .sum();
+        Demand {
+            speed,
+            strain: effort + out_of_range.max(0.0),
+        }
     }
 
     fn take_scratch(&self) -> Scratch {
@@ -263,6 +339,9 @@ impl HittingTask {
                 rho: vec![0.0; 2 * dof],
                 weights: vec![0.0; self.trajectory.weights().len()],
                 joints: std::array::from_fn(|_| vec![0.0; dof]),
+                poses: vec![Isometry3::identity(); dof],
+                inertia: vec![0.0; dof],
+                torque: vec![0.0; dof],
             }
         })
     }
@@ -330,6 +409,7 @@ mod tests {
             gravity: 9.81,
             restitution: 0.8,
             mount: [0.0, 0.0, 0.5],
+            rest: crate::movement::REST.to_vec(),
             task: TaskConfig::default(),
         };
         HittingTask::new(world, &urdf, &promp).unwrap()
@@ -350,7 +430,7 @@ mod tests {
         let context = ball_on_the_strings(&task, &theta, Vector3::zeros());
         let stroke = task.evaluate(&context, &theta);
         assert_eq!(
-            stroke.velocity_excess, 0.0,
+            stroke.demand.speed, 0.0,
             "the ProMP's mean stroke is playable"
         );
         let strike = stroke.strike.expect("a hit");
@@ -381,9 +461,9 @@ mod tests {
         ];
         let context = ball_on_the_strings(&task, &theta, Vector3::zeros());
         let stroke = task.evaluate(&context, &theta);
-        assert!(stroke.velocity_excess > 0.0);
+        assert!(stroke.demand.speed > 0.0);
         assert!(!stroke.hit());
-        assert!(stroke.cost >= 10.0 + EXCESS_COST * stroke.velocity_excess - 1e-9);
+        assert!(stroke.cost >= 10.0 + EXCESS_COST * stroke.demand.speed - 1e-9);
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! via point, hitting DMPs, and the synthetic demonstrations the WAM learns from.
 
 mod basis;
+mod blend;
 mod conditioning;
 mod demonstration;
 mod dmp;
@@ -9,6 +10,7 @@ mod promp;
 mod synthetic;
 
 pub use basis::{BasisValues, GaussianBasis};
+pub use blend::{StartBlend, dsmoothstep, smoothstep};
 pub use conditioning::ViaPointConditioner;
 pub use demonstration::{Demonstration, DemonstrationError, check_consistent};
 pub use dmp::{HittingDmp, Rollout};

@@ -1,7 +1,7 @@
 //! The arm as a serial chain read from a URDF (urdf-rs): its revolute joints from the
 //! root to a tool link, and the named frames fixed on the way.
 
-use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
 
 /// One revolute joint: its fixed origin in the previous joint's frame (the fixed joints
 /// before it folded in), its axis, and its limits.
@@ -27,6 +27,16 @@ pub struct Frame {
     pub offset: Isometry3<f64>,
 }
 
+/// The mass of one moving link: its centre-of-mass frame fixed `offset` from the frame of
+/// joint `after`, its mass and its inertia about the centre of mass in that frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Body {
+    pub after: usize,
+    pub offset: Isometry3<f64>,
+    pub mass: f64,
+    pub inertia: Matrix3<f64>,
+}
+
 /// The chain from the URDF's root link to a tool link.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Arm {
@@ -34,6 +44,8 @@ pub struct Arm {
     pub joints: Vec<Joint>,
     /// Every link on the chain, the root and the tool included.
     pub frames: Vec<Frame>,
+    /// The links that move, with their inertials (links without one weigh nothing).
+    pub bodies: Vec<Body>,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -132,10 +144,27 @@ impl Arm {
                 }
             }
         }
+        let bodies = frames
+            .iter()
+            .filter_map(|frame| {
+                let after = frame.after?;
+                let link = robot.links.iter().find(|l| l.name == frame.name)?;
+                let i = &link.inertial.inertia;
+                (link.inertial.mass.value > 0.0).then(|| Body {
+                    after,
+                    offset: frame.offset * pose(&link.inertial.origin),
+                    mass: link.inertial.mass.value,
+                    inertia: Matrix3::new(
+                        i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+                    ),
+                })
+            })
+            .collect();
         Ok(Self {
             root: link,
             joints,
             frames,
+            bodies,
         })
     }
 
