@@ -451,18 +451,7 @@ impl Ports {
                 .create()
                 .map_err(|e| ipc_failure("subscribing")(&e))
         }
-        let name: ServiceName = services::LAUNCH
-            .try_into()
-            .map_err(|e| ipc_failure("service name")(&e))?;
-        let launcher = node
-            .service_builder(&name)
-            .request_response::<LaunchRequest, LaunchResponse>()
-            .max_clients(16)
-            .open_or_create()
-            .map_err(|e| ipc_failure("opening the launch service")(&e))?
-            .client_builder()
-            .create()
-            .map_err(|e| ipc_failure("launch client")(&e))?;
+        let launcher = crate::live::launch::launch_client(node)?;
         Ok(Self {
             events: subscriber(node, services::SIM_EVENTS, 16)?,
             observations: subscriber(node, services::OBSERVATIONS, 0)?,

@@ -69,19 +69,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         .subscriber_builder()
         .create()
         .map_err(|e| ipc_failure("subscribing to the sim's events")(&e))?;
-    let name: ServiceName = services::LAUNCH
-        .try_into()
-        .map_err(|e| ipc_failure("service name")(&e))?;
-    let service = node
-        .service_builder(&name)
-        .request_response::<LaunchRequest, LaunchResponse>()
-        .max_clients(16)
-        .open_or_create()
-        .map_err(|e| ipc_failure("opening the launch service")(&e))?;
-    let client = service
-        .client_builder()
-        .create()
-        .map_err(|e| ipc_failure("launch client")(&e))?;
+    let client = launch_client(&node)?;
     let request = LaunchRequest {
         speed,
         target: [
@@ -168,4 +156,24 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         writeln!(stdout, "landing  {}", show(&report.landing))?;
     }
     Ok(())
+}
+
+/// A client of the sim's launch service on `node`.
+pub fn launch_client(
+    node: &super::IpcNode,
+) -> Result<
+    iceoryx2::port::client::Client<ipc::Service, LaunchRequest, (), LaunchResponse, ()>,
+    Failure,
+> {
+    let name: ServiceName = services::LAUNCH
+        .try_into()
+        .map_err(|e| ipc_failure("service name")(&e))?;
+    node.service_builder(&name)
+        .request_response::<LaunchRequest, LaunchResponse>()
+        .max_clients(16)
+        .open_or_create()
+        .map_err(|e| ipc_failure("opening the launch service")(&e))?
+        .client_builder()
+        .create()
+        .map_err(|e| ipc_failure("launch client")(&e))
 }
