@@ -189,6 +189,7 @@ impl Controller {
                         &self.start_offset,
                         &mut q,
                         &mut qd,
+                        &mut qdd,
                     );
                     if !self.hit_recorded && t >= self.hit_phase * self.swing_duration {
                         self.record_hit(state);

@@ -17,15 +17,19 @@ pub struct Evaluation {
     pub mean_cost: f64,
     /// Mean distance of the hit balls' landing points from τ_des, m (NaN with no hit).
     pub landing_error: f64,
+    /// The share of strokes that ask a motor for more than its torque limit on the way
+    /// to the hit (counted as misses).
+    pub strained: f64,
 }
 
 impl Evaluation {
     fn of(strokes: impl Iterator<Item = rally_core::hitting::Stroke>, target: [f64; 3]) -> Self {
-        let (mut balls, mut hits, mut cost, mut landing) = (0, 0, 0.0, 0.0);
+        let (mut balls, mut hits, mut cost, mut landing, mut strained) = (0, 0, 0.0, 0.0, 0);
         let target = nalgebra::Vector3::from(target);
         for stroke in strokes {
             balls += 1;
             cost += stroke.cost;
+            strained += usize::from(stroke.demand.torque > 0.0);
             if stroke.hit() {
                 hits += 1;
                 if let Some(at) = stroke.outcome.landing {
@@ -43,6 +47,7 @@ impl Evaluation {
             } else {
                 f64::NAN
             },
+            strained: strained as f64 / balls.max(1) as f64,
         }
     }
 }

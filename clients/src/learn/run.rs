@@ -118,11 +118,13 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         }
         writeln!(
             out,
-            "\npolicy mean on {} fresh throws: hit rate {:.1} %, mean cost {:.2}, landing {:.2} m from τ_des",
+            "\npolicy mean on {} fresh throws: hit rate {:.1} %, mean cost {:.2}, landing {:.2} m from τ_des;\n\
+             {:.0} % of its strokes ask a motor for more than its torque limit before the hit",
             e.balls,
             100.0 * e.hit_rate,
             e.mean_cost,
-            e.landing_error
+            e.landing_error,
+            100.0 * e.strained
         )?;
         writeln!(
             out,
@@ -163,6 +165,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             "hit_rate": e.hit_rate,
             "mean_cost": e.mean_cost,
             "landing_error": e.landing_error,
+            "strained": e.strained,
             "eval_balls": e.balls,
             "episodes": learned.episodes,
             "seconds": learned.seconds,

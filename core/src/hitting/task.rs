@@ -32,14 +32,14 @@ use crate::robot::{Arm, Frame, ModelError, Racket};
 /// further from the strings' plane than this many seconds of closing speed is a miss.
 const CONTACT_WINDOW: f64 = 0.02;
 
-/// Points along a stroke at which its joint velocities are checked.
+/// Points along a stroke's approach to the hit at which it is checked against the limits.
 const FEASIBILITY_SAMPLES: usize = 48;
 
 /// How far inside the joint ranges a stroke must stay, rad: rallyd's safety layer clamps
 /// setpoints this far inside them (`control.limit_margin`).
 const RANGE_MARGIN: f64 = 0.02;
 
-/// Cost per unit of velocity excess, Σⱼ max(0, max_t |q̇ⱼ|/q̇ⱼ,max − 1).
+/// Cost per unit of [`Demand::total`].
 const EXCESS_COST: f64 = 10.0;
 
 /// What the learner is told about the world; the sim's config supplies the first five so
@@ -80,18 +80,23 @@ impl Default for TaskConfig {
     }
 }
 
-/// What a stroke asks beyond the arm's limits; 0 is within them.
+/// What a stroke asks of the arm beyond its limits on the way to the hit (the
+/// follow-through may lag harmlessly); all zero is a stroke the arm plays as planned.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Demand {
-    /// Σⱼ max(0, peak |q̇ⱼ| / q̇ⱼ,max − 1): the safety layer would clamp the setpoints, so
-    /// a stroke with any is a miss.
+    /// Σⱼ max(0, peak |q̇ⱼ| / q̇ⱼ,max − 1): rallyd's safety layer would clamp the setpoints.
     pub speed: f64,
-    /// Σⱼ max(0, peak |M_jj q̈ⱼ| / τⱼ,max − 1) plus the furthest the stroke leaves a
-    /// joint's range (rad): the motors saturate or the setpoints are clamped and the arm
-    /// lags its plan. Reported, not scored: even the ProMP's mean stroke asks J1 for 1.5×
-    /// its 25 N·m at T = 0.55 s, and a cost on it (tried at 2 and 10 per unit) cost hits
-    /// in the evaluation without winning any through the stack.
-    pub strain: f64,
+    /// Σⱼ max(0, peak |M_jj q̈ⱼ| / τⱼ,max − 1): the motor saturates (gravity is
+    /// compensated; the coupling between joints is left out).
+    pub torque: f64,
+    /// The furthest the stroke leaves a joint's range, rad: clamped by the safety layer.
+    pub range: f64,
+}
+
+impl Demand {
+    pub fn total(&self) -> f64 {
+        self.speed + self.torque + self.range
+    }
 }
 
 /// One evaluated stroke.
@@ -255,7 +260,7 @@ impl HittingTask {
         };
         Stroke {
             cost: cost(&outcome, &Vector3::from(self.world.task.target))
-                + EXCESS_COST * demand.speed,
+                + EXCESS_COST * demand.total(),
             outcome,
             strike,
             demand,
@@ -275,7 +280,7 @@ impl HittingTask {
         {
             return Demand {
                 speed: f64::INFINITY,
-                strain: 0.0,
+                ..Demand::default()
             };
         }
         scratch.trajectory.set(&scratch.weights, duration);
@@ -286,21 +291,18 @@ impl HittingTask {
             *offset = rest - start;
         }
         peak.fill(0.0);
-        // Beyond a joint's range (rad) — clamped by the safety layer, so the arm leaves
-        // the plan and has to catch up — counts as much as the same excess of speed.
         let mut out_of_range = 0.0f64;
-        // The torque each joint's motor needs, |M_jj q̈_j| (gravity is compensated; the
-        // coupling between joints left out), against its limit.
         let (poses, inertia, torque) = (
             &mut scratch.poses,
             &mut scratch.inertia,
             &mut scratch.torque,
         );
         torque.fill(0.0);
+        let hit = self.hit_phase * duration;
         for k in 0..=FEASIBILITY_SAMPLES {
-            let t = duration * k as f64 / FEASIBILITY_SAMPLES as f64;
+            let t = hit * k as f64 / FEASIBILITY_SAMPLES as f64;
             scratch.trajectory.setpoint(t, q, qd, qdd);
-            StartBlend::RALLYD.apply(t, duration, offset, q, qd);
+            StartBlend::RALLYD.apply(t, duration, offset, q, qd, qdd);
             for (peak, v) in peak.iter_mut().zip(qd.iter()) {
                 *peak = peak.max(v.abs());
             }
@@ -317,14 +319,15 @@ impl HittingTask {
             .zip(&self.velocity_limits)
             .map(|(peak, limit)| (peak / limit - 1.0).max(0.0))
             .sum();
-        let effort: f64 = torque
+        let torque: f64 = torque
             .iter()
             .zip(&self.arm.joints)
             .map(|(torque, joint)| (torque / joint.effort - 1.0).max(0.0))
             .sum();
         Demand {
             speed,
-            strain: effort + out_of_range.max(0.0),
+            torque,
+            range: out_of_range.max(0.0),
         }
     }
 
@@ -418,9 +421,9 @@ mod tests {
     /// The ball of a context placed where the head of θ's stroke is at the hit, flying
     /// into its face at 4 m/s.
     fn ball_on_the_strings(task: &HittingTask, theta: &[f64], offset: Vector3<f64>) -> [f64; 7] {
-        let head = task.evaluate(&[0.6, 0.0, 1.1, -4.0, 0.0, 0.0, 0.55], theta);
+        let head = task.evaluate(&[0.6, 0.0, 1.1, -4.0, 0.0, 0.0, 0.6], theta);
         let p = head.outcome.racket_at_hit + offset;
-        [p.x, p.y, p.z, -4.0, 0.0, 0.0, 0.55]
+        [p.x, p.y, p.z, -4.0, 0.0, 0.0, 0.6]
     }
 
     #[test]
@@ -430,7 +433,8 @@ mod tests {
         let context = ball_on_the_strings(&task, &theta, Vector3::zeros());
         let stroke = task.evaluate(&context, &theta);
         assert_eq!(
-            stroke.demand.speed, 0.0,
+            stroke.demand.total(),
+            0.0,
             "the ProMP's mean stroke is playable"
         );
         let strike = stroke.strike.expect("a hit");
@@ -449,7 +453,11 @@ mod tests {
         let context = ball_on_the_strings(&task, &theta, beside);
         let stroke = task.evaluate(&context, &theta);
         assert!(!stroke.hit());
-        assert!((stroke.cost - (100.0 * 0.3 + 10.0)).abs() < 1e-9);
+        assert!(
+            (stroke.cost - (100.0 * 0.3 + 10.0)).abs() < 1e-9,
+            "{:?}",
+            stroke.demand
+        );
     }
 
     #[test]
@@ -461,9 +469,9 @@ mod tests {
         ];
         let context = ball_on_the_strings(&task, &theta, Vector3::zeros());
         let stroke = task.evaluate(&context, &theta);
-        assert!(stroke.demand.speed > 0.0);
+        assert!(stroke.demand.total() > 0.0);
         assert!(!stroke.hit());
-        assert!(stroke.cost >= 10.0 + EXCESS_COST * stroke.demand.speed - 1e-9);
+        assert!(stroke.cost >= 10.0 + EXCESS_COST * stroke.demand.total() - 1e-9);
     }
 
     #[test]

@@ -27,15 +27,35 @@ impl StartBlend {
     /// What rallyd plays: the offset gone after 30 % of the stroke, well before the hit.
     pub const RALLYD: Self = Self { fraction: 0.3 };
 
-    /// Adds `offset`·fade(t) to `q` and its rate to `qd`, at `t` into a stroke of
-    /// `duration`.
-    pub fn apply(&self, t: f64, duration: f64, offset: &[f64], q: &mut [f64], qd: &mut [f64]) {
+    /// Adds `offset`·fade(t) to `q` and its first and second rates to `qd` and `qdd`, at
+    /// `t` into a stroke of `duration`.
+    pub fn apply(
+        &self,
+        t: f64,
+        duration: f64,
+        offset: &[f64],
+        q: &mut [f64],
+        qd: &mut [f64],
+        qdd: &mut [f64],
+    ) {
         let span = self.fraction * duration;
         let s = t / span;
-        let (fade, rate) = (1.0 - smoothstep(s), -dsmoothstep(s) / span);
-        for ((q, qd), offset) in q.iter_mut().zip(qd.iter_mut()).zip(offset) {
+        let fade = 1.0 - smoothstep(s);
+        let rate = -dsmoothstep(s) / span;
+        let curvature = if (0.0..=1.0).contains(&s) {
+            -(6.0 - 12.0 * s) / (span * span)
+        } else {
+            0.0
+        };
+        for (((q, qd), qdd), offset) in q
+            .iter_mut()
+            .zip(qd.iter_mut())
+            .zip(qdd.iter_mut())
+            .zip(offset)
+        {
             *q += offset * fade;
             *qd += offset * rate;
+            *qdd += offset * curvature;
         }
     }
 }
@@ -45,13 +65,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_blend_starts_at_the_offset_ends_at_zero_and_its_rate_is_its_derivative() {
+    fn the_blend_starts_at_the_offset_ends_at_zero_and_its_rates_are_its_derivatives() {
         let blend = StartBlend::RALLYD;
         let offset = [0.4, -0.2];
         let at = |t: f64| {
-            let (mut q, mut qd) = ([0.0; 2], [0.0; 2]);
-            blend.apply(t, 1.0, &offset, &mut q, &mut qd);
-            (q, qd)
+            let (mut q, mut qd, mut qdd) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+            blend.apply(t, 1.0, &offset, &mut q, &mut qd, &mut qdd);
+            (q, qd, qdd)
         };
         assert_eq!(at(0.0).0, offset);
         assert_eq!(at(0.3).0, [0.0, 0.0]);
