@@ -72,14 +72,14 @@ fn demo(dir: &Path, policy: &str, throws: &str) -> Value {
 #[test]
 fn a_learnt_policy_hits_what_the_untrained_one_misses_through_the_whole_stack() {
     let dir = tempfile::tempdir().unwrap();
-    let trained = learn(dir.path(), "trained.json", "400");
+    let trained = learn(dir.path(), "trained.json", "800");
     let untrained = learn(dir.path(), "untrained.json", "1");
-    let throws = "12";
+    let throws = "20";
     let with_trained = demo(dir.path(), &trained, throws);
     let with_untrained = demo(dir.path(), &untrained, throws);
     let hits = |v: &Value| v["hits"].as_u64().unwrap();
     for run in [&with_trained, &with_untrained] {
-        assert_eq!(run["throws"].as_u64(), Some(12));
+        assert_eq!(run["throws"].as_u64(), Some(20));
         assert_eq!(run["faults"].as_u64(), Some(0), "{run}");
         assert_eq!(
             run["overruns"].as_u64(),
@@ -88,7 +88,8 @@ fn a_learnt_policy_hits_what_the_untrained_one_misses_through_the_whole_stack() 
         );
     }
     assert!(
-        hits(&with_trained) > hits(&with_untrained) && hits(&with_trained) >= 3,
+        // Measured over 100 balls: about 70 % against 15–30 %.
+        hits(&with_trained) >= hits(&with_untrained) + 4 && hits(&with_trained) >= 8,
         "trained {with_trained}\nuntrained {with_untrained}"
     );
 }
