@@ -87,8 +87,8 @@ fn learn_args(out: PathBuf) -> learn::Args {
 }
 
 /// The user's cache (`$XDG_CACHE_HOME/rally` or `~/.cache/rally`, else target/), one
-/// file per setup: its name hashes every input the learning reads, so a changed config,
-/// ProMP or robot learns anew.
+/// file per setup: its name hashes every input the learning reads and the rally binary,
+/// so a changed config, ProMP, robot or build learns anew.
 fn cache_path(config: &LearnConfig) -> Result<PathBuf, Failure> {
     let dir = std::env::var_os("XDG_CACHE_HOME")
         .map(PathBuf::from)
@@ -104,7 +104,10 @@ fn cache_path(config: &LearnConfig) -> Result<PathBuf, Failure> {
     for file in [&config.files.urdf, &config.files.promp, &config.files.sim] {
         key.write(&std::fs::read(file).unwrap_or_default());
     }
-    key.write(env!("CARGO_PKG_VERSION").as_bytes());
+    // And the learner itself: a rebuilt rally may learn differently.
+    if let Ok(exe) = std::env::current_exe() {
+        key.write(&std::fs::read(exe).unwrap_or_default());
+    }
     Ok(dir.join(format!("policy-{:016x}.json", key.0)))
 }
 
