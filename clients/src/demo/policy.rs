@@ -66,24 +66,17 @@ pub fn choose(given: Option<&Path>, root: &Path, quiet: bool) -> Result<Chosen, 
     })
 }
 
-/// The thesis's settings: PPO, 800 iterations of 100 rollouts on 800 features.
+/// `rally learn`'s own defaults — the thesis's settings: PPO, 800 iterations of 100
+/// rollouts on 800 features — writing to `out`.
 fn learn_args(out: PathBuf) -> learn::Args {
-    learn::Args {
-        algo: learn::config::AlgorithmName::Ppo,
-        iterations: 800,
-        rollouts: 100,
-        features: 800,
-        gamma: 0.0,
-        seed: 1,
-        out,
-        resume: false,
-        checkpoint_every: 50,
-        eval_balls: 1000,
-        config: None,
-        push: false,
-        json: false,
-        quiet: false,
+    #[derive(clap::Parser)]
+    struct Learn {
+        #[command(flatten)]
+        args: learn::Args,
     }
+    let mut args = <Learn as clap::Parser>::parse_from(["learn", "--out", "-"]).args;
+    args.out = out;
+    args
 }
 
 /// The user's cache (`$XDG_CACHE_HOME/rally` or `~/.cache/rally`, else target/), one
@@ -126,5 +119,21 @@ impl Fnv {
         for b in bytes {
             self.0 = (self.0 ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_demo_learns_with_the_thesis_settings() {
+        let args = learn_args(PathBuf::from("p.json"));
+        assert_eq!(args.algo, learn::config::AlgorithmName::Ppo);
+        assert_eq!(
+            (args.iterations, args.rollouts, args.features),
+            (800, 100, 800)
+        );
+        assert_eq!((args.gamma, args.out), (0.0, PathBuf::from("p.json")));
     }
 }

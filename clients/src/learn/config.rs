@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, anyhow};
+use anyhow::anyhow;
 use rally_core::hitting::{HittingWorld, TaskConfig};
 use rally_core::policy_search::{Algorithm, Surrogate};
 use rally_sim::config::SimConfig;
@@ -97,10 +97,7 @@ impl LearnConfig {
         let Some(path) = path else {
             return Ok(Self::default());
         };
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read the config {}", path.display()))
-            .map_err(Failure::BadInput)?;
-        let config: Self = toml::from_str(&text)
+        let config: Self = toml::from_str(&crate::config::read(path)?)
             .map_err(|e| Failure::BadInput(anyhow!("config {}: {e}", path.display())))?;
         config
             .validate()
@@ -124,15 +121,15 @@ impl LearnConfig {
                 "policy.sigma = {sigma}, policy.min_sigma = {min_sigma}: want 0 < min_sigma ≤ sigma"
             ));
         }
-        for (key, algorithm, name) in [
-            ("ppo", &self.ppo, "ppo"),
-            ("reps", &self.reps, "reps"),
-            ("npg", &self.npg, "npg"),
-            ("pg", &self.pg, "pg"),
+        for (name, algorithm) in [
+            ("ppo", &self.ppo),
+            ("reps", &self.reps),
+            ("npg", &self.npg),
+            ("pg", &self.pg),
         ] {
             if algorithm.name() != name {
                 return Err(format!(
-                    "[{key}] must be kind = \"{name}\", not \"{}\"",
+                    "[{name}] must be kind = \"{name}\", not \"{}\"",
                     algorithm.name()
                 ));
             }
