@@ -21,6 +21,9 @@ pub struct ControlConfig {
     pub period: f64,
     /// Joint states older than this (wall clock) are a fault, s.
     pub state_timeout: f64,
+    /// The same in lockstep, where the sim's time stops while it is descheduled: only a
+    /// sim that stays silent this long is dead, s.
+    pub lockstep_state_timeout: f64,
     /// No observation for this long before the commit abandons the ball, s.
     pub tracker_timeout: f64,
     /// Time from the end of a swing back to rest, s.
@@ -85,6 +88,7 @@ impl Default for ControlConfig {
         Self {
             period: 0.002,
             state_timeout: 0.02,
+            lockstep_state_timeout: 0.25,
             tracker_timeout: 0.1,
             retract_time: 1.0,
             rest: rally_core::movement::REST.to_vec(),
@@ -166,6 +170,7 @@ impl RallydConfig {
         let c = &self.control;
         positive("control.period", c.period)?;
         positive("control.state_timeout", c.state_timeout)?;
+        positive("control.lockstep_state_timeout", c.lockstep_state_timeout)?;
         positive("control.tracker_timeout", c.tracker_timeout)?;
         positive("control.retract_time", c.retract_time)?;
         if c.rest.len() != 7 || c.rest.iter().any(|v| !v.is_finite()) {

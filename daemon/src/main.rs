@@ -70,7 +70,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
         None => EstimatorConfig::rally(),
     };
     let period_ns = to_ns(config.control.period);
-    let state_timeout_ns = to_ns(config.control.state_timeout);
+    let state_timeout_ns = to_ns(if args.lockstep {
+        config.control.lockstep_state_timeout
+    } else {
+        config.control.state_timeout
+    });
     let spin_ns = config.realtime.spin_us * 1000;
     let mut controller = Controller::new(config.clone(), &urdf, &promp, policy, &estimator)?;
 

@@ -54,7 +54,8 @@ impl Watcher {
 }
 
 /// The sim killed with SIGKILL mid-swing: the sim clock stops, rallyd's wall-clock
-/// watchdog puts it into fault within 50 ms, and it recovers when a new sim starts.
+/// watchdog puts it into fault within its lockstep timeout and 50 ms, and it recovers
+/// when a new sim starts.
 #[test]
 fn a_sim_killed_mid_swing_is_a_fault_rallyd_recovers_from() {
     let _serial = timing();
@@ -71,7 +72,11 @@ fn a_sim_killed_mid_swing_is_a_fault_rallyd_recovers_from() {
         .expect("rallyd faults");
     assert!(fault.faults & faults::BACKEND_STALE != 0);
     eprintln!("fault {took:?} after the kill");
-    assert!(took < Duration::from_millis(50), "fault after {took:?}");
+    let timeout = rallyd::config::ControlConfig::default().lockstep_state_timeout;
+    assert!(
+        took < Duration::from_secs_f64(timeout + 0.05),
+        "fault after {took:?}"
+    );
     let _again = domain.sim();
     watcher
         .until(Duration::from_secs(10), |t| {

@@ -93,6 +93,8 @@ struct Summary {
     jitter_p99_us: f64,
     overruns: u64,
     faults: u64,
+    /// The kinds of fault seen, by name.
+    fault_names: Vec<&'static str>,
     policy: String,
     out: PathBuf,
     seconds: f64,
@@ -196,7 +198,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let mut filter = BallFilter::new(&config);
     let mut trace: PredictionTrace = Vec::new();
     let mut balls = Vec::with_capacity(args.throws);
-    let mut faults = 0u64;
+    let (mut faults, mut fault_flags) = (0u64, 0u32);
     // Every episode report, as `rally episodes` prints them.
     let episodes_path = out.join("episodes.jsonl");
     let mut episode_log = std::io::BufWriter::new(
@@ -309,6 +311,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 if t.phase == Phase::Fault as u32 && last_telemetry.phase != Phase::Fault as u32 {
                     faults += 1;
                 }
+                fault_flags |= t.faults;
                 last_telemetry = t;
             }
             // One more pass over the reports once the ball is done.
@@ -358,6 +361,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         jitter_p99_us: last_telemetry.jitter_p99_us,
         overruns: last_telemetry.overruns,
         faults,
+        fault_names: rally_core::ipc::messages::faults::names(fault_flags).collect(),
         policy: chosen.source,
         out: out.clone(),
         seconds: started.elapsed().as_secs_f64(),
@@ -396,7 +400,14 @@ fn print_summary(s: &Summary, json: bool) -> Result<(), Failure> {
             },
         ),
         ("overruns", s.overruns.to_string()),
-        ("faults", s.faults.to_string()),
+        (
+            "faults",
+            if s.faults == 0 {
+                "0".into()
+            } else {
+                format!("{} ({})", s.faults, s.fault_names.join(", "))
+            },
+        ),
         ("wall time", format!("{:.0} s", s.seconds)),
     ];
     for (name, value) in rows {

@@ -60,11 +60,7 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
     })?;
     let status = Status {
         state: Phase::from_u32(t.phase).map_or("unknown", Phase::name),
-        faults: faults::NAMES
-            .iter()
-            .filter(|(bit, _)| t.faults & bit != 0)
-            .map(|(_, name)| *name)
-            .collect(),
+        faults: faults::names(t.faults).collect(),
         policy_version: t.policy_version,
         ticks: t.ticks,
         overruns: t.overruns,

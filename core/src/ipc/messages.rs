@@ -257,6 +257,14 @@ pub mod faults {
         (NON_FINITE_SETPOINT, "non_finite_setpoint"),
         (BACKEND_FAULT, "backend_fault"),
     ];
+
+    /// The names of the bits set in `flags`.
+    pub fn names(flags: u32) -> impl Iterator<Item = &'static str> {
+        NAMES
+            .into_iter()
+            .filter(move |(bit, _)| flags & bit != 0)
+            .map(|(_, name)| name)
+    }
 }
 
 /// rallyd → operator, 10 Hz.
