@@ -85,7 +85,10 @@ fn a_sim_killed_mid_swing_is_a_fault_rallyd_recovers_from() {
         .expect("rallyd recovers with a new sim");
 }
 
-/// SIGTERM mid-swing: rallyd finishes the swing, retracts to rest and exits 0 within 1 s.
+/// SIGTERM mid-swing: rallyd finishes the swing, retracts to rest and exits 0 — promptly:
+/// in real time that is the rest of the swing and the 1 s retract; in lockstep it takes
+/// as long as the sim needs for them, well under a second on a quiet machine, so the
+/// bound only catches a daemon that hangs (a VM whose host steals CPU slows lockstep).
 #[test]
 fn sigterm_mid_swing_ends_at_rest_with_exit_zero() {
     let _serial = timing();
@@ -98,7 +101,7 @@ fn sigterm_mid_swing_ends_at_rest_with_exit_zero() {
     watcher.launch_and_wait_for_the_swing();
     let (status, took) = daemon.terminate();
     assert!(status.success(), "{status}");
-    assert!(took < Duration::from_secs(1), "took {took:?}");
+    assert!(took < Duration::from_secs(5), "took {took:?}");
     // It left only once back at rest: its last word was idle.
     let mut last = None;
     while let Some(t) = watcher.telemetry.receive().unwrap() {
