@@ -52,6 +52,8 @@ pub struct Controller {
     /// Commits so far (the tick that commits increments it).
     pub commits: u64,
     sequence: u64,
+    /// The newest observation drained, whatever became of it (for latency tracing).
+    observation_sequence: u64,
     last_observation: f64,
     /// Observations of a ball let go are ignored until then.
     ignore_until: f64,
@@ -108,6 +110,7 @@ impl Controller {
             episodes: 0,
             commits: 0,
             sequence: 0,
+            observation_sequence: 0,
             last_observation: f64::NEG_INFINITY,
             ignore_until: f64::NEG_INFINITY,
             horizon: config.hitting.horizon[0],
@@ -214,6 +217,7 @@ impl Controller {
         match self.safety.filter(&mut q, &mut qd, &mut qdd) {
             Ok(()) => {
                 self.command = JointCommand::track(self.sequence, state.timestamp_ns, q, qd, qdd);
+                self.command.observation_sequence = self.observation_sequence;
                 &self.command
             }
             Err(NonFinite) => {
@@ -235,12 +239,14 @@ impl Controller {
             [0.0; DOF],
         );
         self.command.mode = rally_core::ipc::messages::CommandMode::Hold as u32;
+        self.command.observation_sequence = self.observation_sequence;
         self.safety.reset(&state.q);
         &self.command
     }
 
     fn observe(&mut self, observations: &[BallObservation]) {
         for o in observations {
+            self.observation_sequence = self.observation_sequence.max(o.sequence);
             let t = to_seconds(o.timestamp_ns);
             let swinging = matches!(self.phase, Phase::Swing | Phase::Retract | Phase::Committed);
             if t <= self.last_observation || (t < self.ignore_until && !swinging) {

@@ -1,4 +1,4 @@
-//! `rallyd --config FILE [--lockstep]`: the control daemon process.
+//! `rallyd --config FILE [--lockstep | --clocked-by-backend]`: the control daemon process.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -27,8 +27,12 @@ struct Args {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Follow the sim clock: one tick per joint state.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "clocked_by_backend")]
     lockstep: bool,
+    /// Let a real-time backend clock the loop, as a robot clocks libfranka's: one tick
+    /// per new joint state, with the real-time set-up and watchdog; no timer of its own.
+    #[arg(long)]
+    clocked_by_backend: bool,
 }
 
 /// Observations drained per tick at most (120 Hz: one or two per 2 ms).
@@ -70,6 +74,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
         None => EstimatorConfig::rally(),
     };
     let period_ns = to_ns(config.control.period);
+    // One tick per new state, the backend's clock followed.
+    let per_state = args.lockstep || args.clocked_by_backend;
     let state_timeout_ns = to_ns(if args.lockstep {
         config.control.lockstep_state_timeout
     } else {
@@ -121,6 +127,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
         "rallyd: {} mode, period {} µs",
         if args.lockstep {
             "lockstep"
+        } else if args.clocked_by_backend {
+            "real-time, clocked by the backend,"
         } else {
             "real-time"
         },
@@ -157,7 +165,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
             break;
         }
         let mut fresh = false;
-        if args.lockstep {
+        if per_state {
             // One tick per new state; the watchdog still runs on the wall clock.
             let wall = monotonic_ns();
             while let Some(sample) = states.receive().map_err(|e| err(&e))? {
@@ -166,6 +174,14 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 fresh = true;
             }
             if !fresh {
+                // A backend that clocks the loop sends its next state a period after the
+                // last: spin for it from spin_us before (a sleep's wake-up would delay
+                // the tick by tens of µs), as the own timer spins to its deadline.
+                let due = received_at + period_ns;
+                if args.clocked_by_backend && wall + spin_ns >= due && wall < due + spin_ns {
+                    std::hint::spin_loop();
+                    continue;
+                }
                 // No new state: wait, and once states are overdue tick as stale once a
                 // period, so the watchdog runs on the wall clock even with the sim dead.
                 if wall.saturating_sub(received_at) <= state_timeout_ns || wall < deadline {
@@ -196,10 +212,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
         };
         let wall = monotonic_ns();
         let stale = wall.saturating_sub(received_at) > state_timeout_ns;
-        // The backend's clock now: its last stamp plus the wall time since (0 in lockstep).
+        // The backend's clock now: its last stamp plus the wall time since (0 when it
+        // clocks the loop).
         let now = to_seconds(
             state.timestamp_ns
-                + if args.lockstep {
+                + if per_state {
                     0
                 } else {
                     wall.saturating_sub(received_at)
@@ -223,10 +240,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
             *retired = Some(old);
         }
         let (began, commits) = (monotonic_ns(), controller.commits);
-        let command = *controller.tick(now, &state, stale, &drained[..count]);
+        let mut command = *controller.tick(now, &state, stale, &drained[..count]);
         if controller.commits != commits {
             let _ = commit_time.record((monotonic_ns() - began).max(1));
         }
+        command.published_ns = monotonic_ns();
         commands.send_copy(command).map_err(|e| err(&e))?;
         if let Some(report) = controller.finished.take() {
             episodes.send_copy(report).map_err(|e| err(&e))?;

@@ -1,5 +1,6 @@
 //! A tick allocates nothing once rallyd is set up: a whole episode — tracking, commit,
-//! swing, retract — run through the controller under a counting global allocator.
+//! swing, retract — run through the controller under a counting global allocator. Each of
+//! its commands names the newest observation taken in (what latency tracing matches on).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -31,7 +32,7 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 #[test]
-fn a_whole_episode_of_ticks_allocates_nothing() {
+fn a_whole_episode_of_ticks_allocates_nothing_and_traces_its_observations() {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../");
     let urdf = std::fs::read_to_string(format!("{root}config/wam7.urdf")).unwrap();
     let promp: ProMp =
@@ -69,6 +70,7 @@ fn a_whole_episode_of_ticks_allocates_nothing() {
     }];
     let mut next_frame = 0.0;
     let (mut phases, mut counted_from) = ([false; 6], None);
+    let (mut newest, mut traced) = (0, true);
     for tick in 0..2000u64 {
         let now = tick as f64 * 0.002;
         state.sequence = tick + 1;
@@ -81,6 +83,7 @@ fn a_whole_episode_of_ticks_allocates_nothing() {
                 position: [x[0], x[1], x[2]],
             };
             next_frame += 1.0 / 120.0;
+            newest = tick;
             1
         } else {
             0
@@ -90,6 +93,7 @@ fn a_whole_episode_of_ticks_allocates_nothing() {
             counted_from = Some(ALLOCATIONS.load(Ordering::SeqCst));
         }
         let command = *controller.tick(now, &state, false, &observation[..seen]);
+        traced &= command.observation_sequence == newest;
         state.q = command.q;
         state.qd = command.qd;
         phases[controller.phase as usize] = true;
@@ -103,4 +107,5 @@ fn a_whole_episode_of_ticks_allocates_nothing() {
         "{phases:?}"
     );
     assert_eq!(allocations, 0, "allocations in 1990 ticks");
+    assert!(traced, "every command names the newest observation drained");
 }

@@ -35,6 +35,11 @@ pub struct JointCommand {
     pub qd: [f64; DOF],
     pub qdd: [f64; DOF],
     pub torque: [f64; DOF],
+    /// For tracing latency (backends ignore both): the sequence of the newest tracker
+    /// observation rallyd had taken in when it computed this command (0: none yet), and
+    /// when it published it on CLOCK_MONOTONIC, ns.
+    pub observation_sequence: u64,
+    pub published_ns: u64,
 }
 
 impl JointCommand {
@@ -54,6 +59,8 @@ impl JointCommand {
             qd,
             qdd,
             torque: [0.0; DOF],
+            observation_sequence: 0,
+            published_ns: 0,
         }
     }
 
