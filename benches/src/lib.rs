@@ -1,4 +1,11 @@
-//! Fixtures shared by rally's benchmarks: realistic inputs built once, outside the timing.
+//! What rally's benchmarks share: realistic inputs built once, outside the timing (here),
+//! the processes the end-to-end benchmarks start, a mirroring backend, latency
+//! summaries and the CPU time a VM's host steals meanwhile.
+
+pub mod latencies;
+pub mod mirror;
+pub mod processes;
+pub mod steal;
 
 use rally_core::ball::{FlightModel, ThrowDistribution};
 use rally_core::estimation::evaluation::{TrackedThrow, simulate_tracked_throw};
