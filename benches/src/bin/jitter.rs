@@ -1,78 +1,204 @@
-//! The loop-timing benchmark: with `rally-sim --realtime` running beside it, first a bare
-//! loop that only sleeps to the same absolute 2 ms deadlines the same way rallyd does
-//! (what this machine can do), then rallyd itself in real time, each for `--seconds`;
-//! tick-start lateness percentiles and overruns of both, side by side.
-//! `cargo run --release -p rally-benches --bin jitter -- --seconds 60`
+//! The loop-timing benchmark: a bare loop that only sleeps to the same absolute 2 ms
+//! deadlines the same way rallyd does (what this machine can do), then rallyd itself in
+//! real time, each for `--seconds`, under three loads: quiet (a mirroring backend, no
+//! sim), with `rally-sim --realtime` as the backend, and with the sim and `rally learn`
+//! (both cores busy) beside. Tick-start lateness percentiles and overruns, side by side.
+//! `target/release/jitter [--seconds 60] [--json]`
 
-use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use hdrhistogram::Histogram;
-use rally_core::ipc::messages::Telemetry;
-use rally_core::ipc::{PREFIX_VARIABLE, open_node_with_prefix, pub_sub, remove_domain, services};
+use clap::Parser;
+use rally_benches::latencies::{Latencies, histogram};
+use rally_benches::mirror::{Mirror, publish_states};
+use rally_benches::processes::{Domain, Process};
+use rally_benches::steal::CpuTimes;
+use rally_core::ipc::messages::{DOF, JointCommand, Telemetry};
+use rally_core::ipc::{open_node_with_prefix, pub_sub, services};
 use rallyd::clock::{monotonic_ns, setup_realtime, sleep_until};
 use rallyd::config::RallydConfig;
+use serde::Serialize;
 
-struct Process(Child);
+#[derive(Debug, Parser)]
+#[command(about = "rallyd's loop jitter against a bare loop's, under three loads")]
+struct Args {
+    /// How long each loop runs under each load, s.
+    #[arg(long, default_value_t = 60.0)]
+    seconds: f64,
+    /// One JSON object on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+}
 
-impl Drop for Process {
-    fn drop(&mut self) {
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.0.id().to_string()])
-            .status();
-        let _ = self.0.wait();
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Load {
+    Quiet,
+    Sim,
+    SimAndLearner,
+}
+
+impl Load {
+    fn name(self) -> &'static str {
+        match self {
+            Load::Quiet => "quiet",
+            Load::Sim => "sim",
+            Load::SimAndLearner => "sim+learner",
+        }
     }
 }
 
+#[derive(Debug, Serialize)]
+struct Timing {
+    lateness: Latencies,
+    overruns: u64,
+    /// CPU time the hypervisor took meanwhile, %.
+    steal_percent: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Condition {
+    load: &'static str,
+    bare: Timing,
+    rallyd: Timing,
+    /// rallyd's p99 over the bare loop's.
+    ratio_p99: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    seconds: f64,
+    conditions: Vec<Condition>,
+    /// Headline figures: with the sim running beside (the demo's load).
+    loop_p99_us: f64,
+    bare_loop_p99_us: f64,
+    loop_overruns: u64,
+    bare_loop_overruns: u64,
+    /// Ticks per loop and load.
+    ticks: u64,
+    warnings: Vec<String>,
+}
+
 fn main() {
-    let seconds: f64 = std::env::args()
-        .skip_while(|a| a != "--seconds")
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(60.0);
-    let here = std::env::current_exe().expect("the benchmark's path");
-    let bin = |name: &str| here.with_file_name(name);
-    for name in ["rally-sim", "rallyd"] {
-        assert!(
-            bin(name).exists(),
-            "{} is missing: cargo build --release --workspace",
-            bin(name).display()
-        );
-    }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let prefix = format!("rally_jitter_{}_", std::process::id());
-    let spawn = |name: &str, args: &[&str]| {
-        Process(
-            Command::new(bin(name))
-                .current_dir(&root)
-                .args(args)
-                .env(PREFIX_VARIABLE, &prefix)
-                .stderr(Stdio::null())
-                .spawn()
-                .expect("starts"),
-        )
-    };
+    let args = Args::parse();
     let config = RallydConfig::default();
     let period = (config.control.period * 1e9) as u64;
-    let spin = config.realtime.spin_us * 1000;
-    let sim = spawn("rally-sim", &["--realtime"]);
+    let mut warnings = Vec::new();
+    let conditions: Vec<Condition> = [Load::Quiet, Load::Sim, Load::SimAndLearner]
+        .into_iter()
+        .map(|load| measure(load, &config, args.seconds, &mut warnings))
+        .collect();
+    warnings.sort();
+    warnings.dedup();
+    let sim = &conditions[1];
+    let report = Report {
+        seconds: args.seconds,
+        loop_p99_us: sim.rallyd.lateness.p99_us,
+        bare_loop_p99_us: sim.bare.lateness.p99_us,
+        loop_overruns: sim.rallyd.overruns,
+        bare_loop_overruns: sim.bare.overruns,
+        ticks: (args.seconds * 1e9) as u64 / period,
+        warnings,
+        conditions,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&report).expect("serialisable"));
+        return;
+    }
+    for w in &report.warnings {
+        println!("warning: {w}");
+    }
+    println!(
+        "{} s per loop and load, period {} µs; tick-start lateness, µs:",
+        report.seconds,
+        period / 1000
+    );
+    println!("{} {:>9} {:>7}", Latencies::header(), "overruns", "steal");
+    for c in &report.conditions {
+        for (name, t) in [("bare loop", &c.bare), ("rallyd", &c.rallyd)] {
+            let row = t.lateness.row(&format!("{}: {name}", c.load));
+            println!("{row} {:>9} {:>6.1}%", t.overruns, t.steal_percent);
+        }
+    }
+    for c in &report.conditions {
+        println!("{}: rallyd p99 / bare p99 = {:.2}", c.load, c.ratio_p99);
+    }
+    println!(
+        "with the sim: rallyd p99 {:.1} µs (bar < 100 µs, ≤ 1.2 × bare), overruns {} vs bare {} (of {} ticks)",
+        report.loop_p99_us, report.loop_overruns, report.bare_loop_overruns, report.ticks
+    );
+}
+
+/// The bare loop and then rallyd, each for `seconds`, under `load`.
+fn measure(
+    load: Load,
+    config: &RallydConfig,
+    seconds: f64,
+    warnings: &mut Vec<String>,
+) -> Condition {
+    let domain = Domain::new("jitter");
+    let period = (config.control.period * 1e9) as u64;
+    let stop = Arc::new(AtomicBool::new(false));
+    // The backend: the sim, or this process mirroring rallyd's commands.
+    let mut rest = [0.0; DOF];
+    rest.copy_from_slice(&config.control.rest);
+    let mirror = Arc::new(Mutex::new(Mirror::at(rest)));
+    let (_sim, backend) = if load == Load::Quiet {
+        let (prefix, stop, mirror) = (domain.prefix.clone(), stop.clone(), mirror.clone());
+        let thread = std::thread::spawn(move || publish_states(&prefix, period, &stop, &mirror));
+        (None, Some(thread))
+    } else {
+        (Some(domain.spawn("rally-sim", &["--realtime"])), None)
+    };
+    let learner_out =
+        std::env::temp_dir().join(format!("rally-jitter-{}.json", std::process::id()));
+    let _learner = (load == Load::SimAndLearner).then(|| {
+        domain.spawn(
+            "rally",
+            &[
+                "learn",
+                "--iterations",
+                "1000000",
+                "--quiet",
+                "--out",
+                &learner_out.to_string_lossy(),
+            ],
+        )
+    });
     std::thread::sleep(Duration::from_millis(500));
 
-    // The bare loop, in its own thread with rallyd's real-time set-up.
-    let bare = std::thread::spawn(move || {
-        let report = setup_realtime(
-            config.realtime.fifo_priority,
-            config.realtime.lock_memory,
-            config.realtime.cpu,
-        );
-        let mut histogram =
-            Histogram::<u64>::new_with_bounds(1, 1_000_000_000, 3).expect("a histogram");
+    let bare = bare_loop(config, seconds, warnings);
+    let rallyd = run_rallyd(&domain, seconds, &mirror);
+    stop.store(true, Ordering::SeqCst);
+    if let Some(thread) = backend {
+        let _ = thread.join();
+    }
+    for file in ["json", "checkpoint.json", "curve.csv", "curve.png"] {
+        let _ = std::fs::remove_file(learner_out.with_extension(file));
+    }
+    Condition {
+        load: load.name(),
+        ratio_p99: rallyd.lateness.p99_us / bare.lateness.p99_us.max(1e-3),
+        bare,
+        rallyd,
+    }
+}
+
+/// A loop that sleeps to absolute deadlines exactly as rallyd's does, in a thread with
+/// rallyd's real-time set-up, and does nothing else.
+fn bare_loop(config: &RallydConfig, seconds: f64, warnings: &mut Vec<String>) -> Timing {
+    let realtime = config.realtime.clone();
+    let period = (config.control.period * 1e9) as u64;
+    let cpu = CpuTimes::now();
+    let thread = std::thread::spawn(move || {
+        let report = setup_realtime(realtime.fifo_priority, realtime.lock_memory, realtime.cpu);
+        let spin = realtime.spin_us * 1000;
+        let mut h = histogram();
         let (mut deadline, mut overruns) = (monotonic_ns() + period, 0u64);
         let end = monotonic_ns() + (seconds * 1e9) as u64;
         while deadline < end {
             let late = sleep_until(deadline, spin);
-            let _ = histogram.record(late.max(1));
+            let _ = h.record(late.max(1));
             deadline += period;
             let now = monotonic_ns();
             if now > deadline {
@@ -81,57 +207,57 @@ fn main() {
                 deadline += missed * period;
             }
         }
-        (histogram, overruns, report.warnings)
+        (h, overruns, report.warnings)
     });
-    let (histogram, bare_overruns, warnings) = bare.join().expect("the bare loop");
-    for w in &warnings {
-        println!("warning: {w}");
+    let (h, overruns, thread_warnings) = thread.join().expect("the bare loop");
+    warnings.extend(thread_warnings);
+    Timing {
+        lateness: Latencies::of(&h),
+        overruns,
+        steal_percent: cpu.steal_percent_since(),
     }
-    let rallyd = spawn("rallyd", &[]);
-    let node = open_node_with_prefix("jitter", Some(&prefix)).expect("a node");
+}
+
+/// rallyd in real time for `seconds`; its own lateness histogram, from its telemetry.
+/// Commands feed the mirror (ignored when the sim is the backend).
+fn run_rallyd(domain: &Domain, seconds: f64, mirror: &Mutex<Mirror>) -> Timing {
+    let node = open_node_with_prefix("jitter", Some(&domain.prefix)).expect("a node");
     let telemetry = pub_sub::<Telemetry>(&node, services::TELEMETRY, 1)
         .expect("telemetry")
         .subscriber_builder()
         .create()
         .expect("a subscriber");
-    std::thread::sleep(Duration::from_secs_f64(seconds));
+    let commands = pub_sub::<JointCommand>(&node, services::JOINT_COMMAND, 0)
+        .expect("commands")
+        .subscriber_builder()
+        .create()
+        .expect("a subscriber");
+    let cpu = CpuTimes::now();
+    let rallyd: Process = domain.spawn("rallyd", &[]);
+    let end = monotonic_ns() + (seconds * 1e9) as u64;
     let mut last = None;
-    while let Some(t) = telemetry.receive().expect("telemetry") {
-        last = Some(*t);
+    while monotonic_ns() < end {
+        while let Ok(Some(c)) = commands.receive() {
+            if let Ok(mut m) = mirror.lock() {
+                m.follow(&c);
+            }
+        }
+        while let Ok(Some(t)) = telemetry.receive() {
+            last = Some(*t);
+        }
+        std::thread::sleep(Duration::from_millis(1));
     }
     drop(rallyd);
-    drop(sim);
-    let _ = remove_domain(&prefix);
     let t = last.expect("rallyd's telemetry");
-    let q = |p: f64| histogram.value_at_quantile(p) as f64 / 1e3;
-    let ticks = (seconds * 1e9) as u64 / period;
-    println!(
-        "{seconds} s each, period {} µs, sim running beside; tick-start lateness, µs:",
-        period / 1000
-    );
-    println!(
-        "{:<10} {:>8} {:>8} {:>8} {:>9} {:>10}",
-        "", "p50", "p99", "p99.9", "max", "overruns"
-    );
-    println!(
-        "{:<10} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>10}",
-        "bare loop",
-        q(0.5),
-        q(0.99),
-        q(0.999),
-        histogram.max() as f64 / 1e3,
-        bare_overruns
-    );
-    println!(
-        "{:<10} {:>8.1} {:>8.1} {:>8.1} {:>9.1} {:>10}",
-        "rallyd", t.jitter_p50_us, t.jitter_p99_us, t.jitter_p999_us, t.jitter_max_us, t.overruns
-    );
-    println!(
-        "rallyd p99 / bare p99 = {:.2} (bar ≤ 1.2, and p99 < 100 µs); overruns {} vs bare {} + {:.0} (0.05 % of {} ticks)",
-        t.jitter_p99_us / q(0.99).max(1e-3),
-        t.overruns,
-        bare_overruns,
-        0.0005 * ticks as f64,
-        ticks
-    );
+    Timing {
+        lateness: Latencies {
+            samples: t.ticks,
+            p50_us: t.jitter_p50_us,
+            p99_us: t.jitter_p99_us,
+            p999_us: t.jitter_p999_us,
+            max_us: t.jitter_max_us,
+        },
+        overruns: t.overruns,
+        steal_percent: cpu.steal_percent_since(),
+    }
 }
