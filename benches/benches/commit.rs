@@ -2,14 +2,15 @@
 //! EKF's estimate, evaluate an 800-feature policy on s = [x_b; ẋ_b; T], sample θ, map it
 //! to ρ, condition the ProMP. Criterion gives the typical time; the 99th percentile, the
 //! bar (< 250 µs), comes from 20 000 timed commits in an hdrhistogram.
-//! `cargo bench -p rally-benches --bench commit`.
+//! `cargo bench -p rally-benches --bench commit`; with `RALLY_BENCH_OUT=DIR` the
+//! percentiles also go to DIR/commit.json (benches/run-all reads them).
 
 use std::hint::black_box;
 use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use hdrhistogram::Histogram;
 use nalgebra::DVector;
+use rally_benches::latencies::{Latencies, histogram};
 use rally_benches::{estimate_ahead, tracked_throw};
 use rally_core::estimation::{CrossingPredictor, EstimatorConfig};
 use rally_core::hitting::{CONTEXT_DIM, Committer};
@@ -52,7 +53,7 @@ fn commit(c: &mut Criterion) {
             .expect("commits");
         black_box(weights[0])
     };
-    let mut histogram = Histogram::<u64>::new(3).expect("a histogram");
+    let mut histogram = histogram();
     for _ in 0..1000 {
         once();
     }
@@ -63,13 +64,16 @@ fn commit(c: &mut Criterion) {
             .record(start.elapsed().as_nanos() as u64)
             .expect("in range");
     }
+    let l = Latencies::of(&histogram);
     println!(
-        "commit (prediction + 800-feature policy + ρ + conditioning), 20 000 runs: p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs",
-        histogram.value_at_quantile(0.5) as f64 / 1e3,
-        histogram.value_at_quantile(0.99) as f64 / 1e3,
-        histogram.value_at_quantile(0.999) as f64 / 1e3,
-        histogram.max() as f64 / 1e3
+        "commit (prediction + 800-feature policy + ρ + conditioning), {} runs: p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs",
+        l.samples, l.p50_us, l.p99_us, l.p999_us, l.max_us
     );
+    if let Some(dir) = std::env::var_os("RALLY_BENCH_OUT") {
+        let path = std::path::Path::new(&dir).join("commit.json");
+        let json = serde_json::to_string(&l).expect("serialisable");
+        std::fs::write(&path, json).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    }
     c.bench_function(
         "commit: prediction + 800-feature policy + ρ + conditioning",
         |b| b.iter(&mut once),
