@@ -16,6 +16,7 @@ use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use rally_benches::latencies::{Latencies, histogram};
 use rally_benches::processes::Domain;
+use rally_benches::steal::CpuTimes;
 use rally_core::ipc::{PREFIX_VARIABLE, open_node, open_node_with_prefix, pub_sub};
 use serde::Serialize;
 
@@ -94,6 +95,8 @@ struct Report {
     pipe_oneway_p50_us: f64,
     /// p50 of the Unix socket over iceoryx2's.
     uds_over_iceoryx2: f64,
+    /// CPU time the hypervisor took meanwhile, %.
+    steal_percent: f64,
 }
 
 fn main() {
@@ -103,6 +106,7 @@ fn main() {
         return;
     }
     let n = args.round_trips;
+    let cpu = CpuTimes::now();
     let iceoryx2 = Latencies::of(&ping_iceoryx2(n));
     let uds = Latencies::of(&ping_uds(n));
     let pipe = Latencies::of(&ping_pipe(n));
@@ -113,6 +117,7 @@ fn main() {
         uds_oneway_p50_us: uds.p50_us,
         pipe_oneway_p50_us: pipe.p50_us,
         uds_over_iceoryx2: uds.p50_us / iceoryx2.p50_us,
+        steal_percent: cpu.steal_percent_since(),
         iceoryx2,
         uds,
         pipe,
@@ -127,8 +132,8 @@ fn main() {
     println!("{}", report.uds.row("Unix domain socket"));
     println!("{}", report.pipe.row("pipe"));
     println!(
-        "Unix socket / iceoryx2 at p50: {:.1}× (bar ≥ 5×); iceoryx2 p50 {:.2} µs (bar < 2 µs)",
-        report.uds_over_iceoryx2, report.iceoryx2_oneway_p50_us
+        "Unix socket / iceoryx2 at p50: {:.1}× (bar ≥ 5×); iceoryx2 p50 {:.2} µs (bar < 2 µs); {:.1} % of the CPU time stolen by the host",
+        report.uds_over_iceoryx2, report.iceoryx2_oneway_p50_us, report.steal_percent
     );
 }
 
