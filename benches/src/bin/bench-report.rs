@@ -318,3 +318,26 @@ fn jitter_table(jitter: &Value) -> String {
     }
     t
 }
+
+#[cfg(test)]
+mod tests {
+    use super::replace_block;
+
+    #[test]
+    fn a_block_is_replaced_and_everything_around_it_kept() {
+        let docs = "intro\n<!-- run-all:ipc -->\nold\n<!-- /run-all:ipc -->\nprose\n";
+        let new = replace_block(docs, "ipc", "| new |\n").unwrap();
+        assert_eq!(
+            new,
+            "intro\n<!-- run-all:ipc -->\n| new |\n<!-- /run-all:ipc -->\nprose\n"
+        );
+        // Again: the same text, nothing accumulates.
+        assert_eq!(replace_block(&new, "ipc", "| new |\n").unwrap(), new);
+    }
+
+    #[test]
+    fn a_missing_marker_is_named() {
+        let error = replace_block("no markers", "jitter", "").unwrap_err();
+        assert!(error.contains("<!-- run-all:jitter -->"), "{error}");
+    }
+}

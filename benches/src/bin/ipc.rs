@@ -265,11 +265,19 @@ fn pong(transport: Transport, socket: Option<&PathBuf>) {
                 .publisher_builder()
                 .create()
                 .expect("a publisher");
-            loop {
+            let parent = std::os::unix::process::parent_id();
+            for polls in 0u64.. {
                 match ping.receive() {
                     Ok(Some(m)) if m.sequence == STOP => return,
                     Ok(Some(m)) => {
                         let _ = pong.send_copy(*m);
+                    }
+                    // Now and then: a pinging process that died leaves no spinning orphan.
+                    Ok(None)
+                        if polls % (1 << 20) == 0
+                            && std::os::unix::process::parent_id() != parent =>
+                    {
+                        return;
                     }
                     Ok(None) => std::hint::spin_loop(),
                     Err(_) => return,
