@@ -209,6 +209,17 @@ fn ping_iceoryx2(n: u64) -> Histogram<u64> {
     h
 }
 
+/// Round trips over a byte stream: write the message, read its echo.
+fn measure_stream(n: u64, to: &mut impl Write, from: &mut impl Read) -> Histogram<u64> {
+    let mut buffer = [0; SIZE];
+    measure(n, |sequence| {
+        to.write_all(&Message::new(sequence).to_bytes())
+            .expect("ping");
+        from.read_exact(&mut buffer).expect("pong");
+        debug_assert_eq!(Message::sequence_of(&buffer), sequence);
+    })
+}
+
 fn ping_uds(n: u64) -> Histogram<u64> {
     let path = std::env::temp_dir().join(format!("rally-ipc-{}.sock", std::process::id()));
     let _ = std::fs::remove_file(&path);
@@ -216,15 +227,12 @@ fn ping_uds(n: u64) -> Histogram<u64> {
     let mut child = start_pong(Transport::Uds, |c| {
         c.arg("--socket").arg(&path);
     });
-    let (mut stream, _) = listener.accept().expect("the pong process connects");
-    let mut buffer = [0; SIZE];
-    let h = measure(n, |sequence| {
-        stream
-            .write_all(&Message::new(sequence).to_bytes())
-            .expect("ping");
-        stream.read_exact(&mut buffer).expect("pong");
-        debug_assert_eq!(Message::sequence_of(&buffer), sequence);
-    });
+    let (stream, _) = listener.accept().expect("the pong process connects");
+    let h = measure_stream(
+        n,
+        &mut stream.try_clone().expect("a second handle"),
+        &mut &stream,
+    );
     drop(stream);
     let _ = child.wait();
     let _ = std::fs::remove_file(&path);
@@ -237,14 +245,7 @@ fn ping_pipe(n: u64) -> Histogram<u64> {
     });
     let mut to_child = child.stdin.take().expect("the child's stdin");
     let mut from_child = child.stdout.take().expect("the child's stdout");
-    let mut buffer = [0; SIZE];
-    let h = measure(n, |sequence| {
-        to_child
-            .write_all(&Message::new(sequence).to_bytes())
-            .expect("ping");
-        from_child.read_exact(&mut buffer).expect("pong");
-        debug_assert_eq!(Message::sequence_of(&buffer), sequence);
-    });
+    let h = measure_stream(n, &mut to_child, &mut from_child);
     drop(to_child);
     let _ = child.wait();
     h
