@@ -6,7 +6,7 @@
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use rally_core::ipc::messages::{DOF, JointCommand, JointState, status};
+use rally_core::ipc::messages::{DOF, JointCommand, JointState};
 use rally_core::ipc::{open_node_with_prefix, pub_sub, services};
 use rallyd::clock::{monotonic_ns, setup_realtime, sleep_until};
 
@@ -50,17 +50,7 @@ pub fn publish_states(prefix: &str, period_ns: u64, stop: &AtomicBool, mirror: &
         deadline += period_ns;
         let Ok(m) = mirror.lock() else { return };
         sequence += 1;
-        let state = JointState {
-            sequence,
-            timestamp_ns: monotonic_ns(),
-            q: m.q,
-            qd: m.qd,
-            torque: [0.0; DOF],
-            status: status::TRACKING,
-            last_rejection: 0,
-            rejected_commands: 0,
-            command_sequence: m.command_sequence,
-        };
+        let state = JointState::tracking(sequence, monotonic_ns(), m.q, m.qd, m.command_sequence);
         drop(m);
         let _ = states.send_copy(state);
     }

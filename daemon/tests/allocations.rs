@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use nalgebra::{DVector, Vector3};
 use rally_core::ball::{BallState, FlightModel, Throw, throw::aim};
 use rally_core::estimation::EstimatorConfig;
-use rally_core::ipc::messages::{BallObservation, JointState, Phase, status, to_ns};
+use rally_core::ipc::messages::{BallObservation, JointState, Phase, to_ns};
 use rally_core::movement::ProMp;
 use rally_core::policy::GaussianPolicy;
 use rallyd::config::RallydConfig;
@@ -52,17 +52,7 @@ fn a_whole_episode_of_ticks_allocates_nothing_and_traces_its_observations() {
         target,
         flight_time: 0.8,
     };
-    let mut state = JointState {
-        sequence: 0,
-        timestamp_ns: 0,
-        q: rest,
-        qd: [0.0; 7],
-        torque: [0.0; 7],
-        status: status::TRACKING,
-        last_rejection: 0,
-        rejected_commands: 0,
-        command_sequence: 0,
-    };
+    let mut state = JointState::tracking(0, 0, rest, [0.0; 7], 0);
     let mut observation = [BallObservation {
         sequence: 0,
         timestamp_ns: 0,

@@ -8,7 +8,7 @@ use std::collections::HashSet;
 use std::time::Duration;
 
 use common::{Domain, timing};
-use rally_core::ipc::messages::{JointCommand, JointState, Phase, Telemetry, faults, status};
+use rally_core::ipc::messages::{JointCommand, JointState, Phase, Telemetry, faults};
 use rally_core::ipc::{pub_sub, services};
 use rallyd::config::RallydConfig;
 
@@ -43,17 +43,7 @@ fn each_state_is_answered_by_a_command_of_its_own_and_silence_is_a_fault() {
     for sequence in 1..=1000u64 {
         let stamp = 1_000_000_000 + sequence * 2_000_000;
         states
-            .send_copy(JointState {
-                sequence,
-                timestamp_ns: stamp,
-                q: rest,
-                qd: [0.0; 7],
-                torque: [0.0; 7],
-                status: status::TRACKING,
-                last_rejection: 0,
-                rejected_commands: 0,
-                command_sequence: 0,
-            })
+            .send_copy(JointState::tracking(sequence, stamp, rest, [0.0; 7], 0))
             .unwrap();
         sent.insert(stamp);
         std::thread::sleep(Duration::from_millis(2));

@@ -118,6 +118,30 @@ pub struct JointState {
     pub command_sequence: u64,
 }
 
+impl JointState {
+    /// An arm tracking its command at (q, q̇), no torque reported, nothing rejected: what
+    /// a mirroring backend (benchmarks, tests) publishes.
+    pub fn tracking(
+        sequence: u64,
+        timestamp_ns: u64,
+        q: [f64; DOF],
+        qd: [f64; DOF],
+        command_sequence: u64,
+    ) -> Self {
+        Self {
+            sequence,
+            timestamp_ns,
+            q,
+            qd,
+            torque: [0.0; DOF],
+            status: status::TRACKING,
+            last_rejection: 0,
+            rejected_commands: 0,
+            command_sequence,
+        }
+    }
+}
+
 /// sim → tracker feed and scoring: the ball's true state, every control period.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[repr(C)]
