@@ -2,7 +2,7 @@
 //! the racket's geometry; IK over the whole hitting area.
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use rally_core::robot::{Arm, HittingArea, IkOptions, Racket};
+use rally_core::robot::{Arm, DynamicsScratch, HittingArea, IkOptions, Racket};
 
 use rand::rngs::SmallRng;
 use rand::{RngExt, SeedableRng};
@@ -237,6 +237,99 @@ fn the_inertia_diagonal_is_twice_the_kinetic_energy_of_one_turning_joint() {
                 "joint {j}: {} vs {}",
                 diagonal[j],
                 2.0 * energy
+            );
+        }
+    }
+}
+
+/// Inverse dynamics obeys Lagrange's equations, τ = d/dt ∂T/∂q̇ − ∂T/∂q + ∂V/∂q, along
+/// swinging trajectories, with the links' kinetic energy T and potential energy V taken
+/// from forward kinematics alone (velocities by finite differences).
+#[test]
+fn inverse_dynamics_obeys_lagranges_equations() {
+    let arm = wam();
+    let gravity = Vector3::new(0.0, 0.0, -9.81);
+    let links = |q: &[f64]| {
+        let mut poses = vec![Isometry3::identity(); 7];
+        arm.joint_poses(q, &mut poses);
+        arm.bodies
+            .iter()
+            .map(|b| (b, poses[b.after] * b.offset))
+            .collect::<Vec<_>>()
+    };
+    let along = |q: &[f64], qd: &[f64], s: f64| -> Vec<f64> {
+        q.iter().zip(qd).map(|(q, v)| q + s * v).collect()
+    };
+    let kinetic = |q: &[f64], qd: &[f64]| -> f64 {
+        let h = 1e-5;
+        let (plus, minus, here) = (links(&along(q, qd, h)), links(&along(q, qd, -h)), links(q));
+        plus.iter()
+            .zip(&minus)
+            .zip(&here)
+            .map(|(((body, p), (_, m)), (_, at))| {
+                let v = (p.translation.vector - m.translation.vector) / (2.0 * h);
+                let w = (p.rotation * m.rotation.inverse()).scaled_axis() / (2.0 * h);
+                let r = at.rotation.to_rotation_matrix();
+                let inertia = r * body.inertia * r.transpose();
+                0.5 * body.mass * v.norm_squared() + 0.5 * w.dot(&(inertia * w))
+            })
+            .sum()
+    };
+    let potential = |q: &[f64]| -> f64 {
+        links(q)
+            .iter()
+            .map(|(body, pose)| -body.mass * gravity.dot(&pose.translation.vector))
+            .sum()
+    };
+    let nudged = |x: &[f64], i: usize, by: f64| -> Vec<f64> {
+        let mut x = x.to_vec();
+        x[i] += by;
+        x
+    };
+    let mut rng = SmallRng::seed_from_u64(4);
+    let mut scratch = DynamicsScratch::new(&arm);
+    for _ in 0..6 {
+        // q(t) = q₀ + A sin(Ωt + φ) per joint, velocities up to a few rad/s.
+        let swing: Vec<(f64, f64, f64, f64)> = (0..7)
+            .map(|_| {
+                (
+                    rng.random_range(-1.5..1.5),
+                    rng.random_range(0.2..0.8),
+                    rng.random_range(2.0..6.0),
+                    rng.random_range(0.0..6.0),
+                )
+            })
+            .collect();
+        let state = |t: f64| {
+            let q: Vec<f64> = swing.iter().map(|(q0, a, w, p)| q0 + a * (w * t + p).sin()).collect();
+            let qd: Vec<f64> = swing.iter().map(|(_, a, w, p)| a * w * (w * t + p).cos()).collect();
+            let qdd: Vec<f64> =
+                swing.iter().map(|(_, a, w, p)| -a * w * w * (w * t + p).sin()).collect();
+            (q, qd, qdd)
+        };
+        let t = 0.3;
+        let (q, qd, qdd) = state(t);
+        let mut torque = [0.0; 7];
+        arm.inverse_dynamics(&q, &qd, &qdd, &gravity, &mut scratch, &mut torque);
+        // T is quadratic in q̇: a central difference of unit step is its exact gradient.
+        let momentum = |t: f64, i: usize| {
+            let (q, qd, _) = state(t);
+            0.5 * (kinetic(&q, &nudged(&qd, i, 1.0)) - kinetic(&q, &nudged(&qd, i, -1.0)))
+        };
+        let (dt, dq) = (1e-4, 1e-4);
+        let largest = torque.iter().fold(0.0f64, |m, t| m.max(t.abs()));
+        assert!(largest > 1.0, "a swing that asks for torque: {torque:?}");
+        for i in 0..7 {
+            let d_momentum = (momentum(t + dt, i) - momentum(t - dt, i)) / (2.0 * dt);
+            let d_kinetic =
+                (kinetic(&nudged(&q, i, dq), &qd) - kinetic(&nudged(&q, i, -dq), &qd)) / (2.0 * dq);
+            let d_potential = (potential(&nudged(&q, i, dq)) - potential(&nudged(&q, i, -dq))) / (2.0 * dq);
+            let lagrange = d_momentum - d_kinetic + d_potential;
+            assert!(
+                (torque[i] - lagrange).abs() < 1e-3 * (1.0 + largest),
+                "joint {}: Newton–Euler {} N·m, Lagrange {lagrange} N·m",
+                i + 1,
+                torque[i]
             );
         }
     }
