@@ -184,70 +184,13 @@ fn ik_says_how_far_off_an_unreachable_pose_stays() {
     assert!(arm.out_of_range(err.best.as_slice()).is_none());
 }
 
-/// M_jj is twice the kinetic energy with joint j alone turning at 1 rad/s; the energy
-/// from finite differences of every link's centre of mass and its spin.
-#[test]
-fn the_inertia_diagonal_is_twice_the_kinetic_energy_of_one_turning_joint() {
-    let arm = wam();
-    assert!(arm.bodies.len() >= 7, "every link has its inertial");
-    let mut rng = SmallRng::seed_from_u64(9);
-    let mut poses = vec![Isometry3::identity(); 7];
-    for _ in 0..20 {
-        let q: Vec<f64> = arm
-            .joints
-            .iter()
-            .map(|j| rng.random_range(j.lower.max(-2.0)..j.upper.min(2.0)))
-            .collect();
-        let mut diagonal = vec![0.0; 7];
-        arm.inertia_diagonal(&q, &mut poses, &mut diagonal);
-        for j in 0..7 {
-            let h = 1e-6;
-            let at = |delta: f64| {
-                let mut q = q.clone();
-                q[j] += delta;
-                let mut poses = vec![Isometry3::identity(); 7];
-                arm.joint_poses(&q, &mut poses);
-                arm.bodies
-                    .iter()
-                    .map(|b| poses[b.after] * b.offset)
-                    .collect::<Vec<_>>()
-            };
-            let (plus, minus, here) = (at(h), at(-h), at(0.0));
-            let mut poses_here = vec![Isometry3::identity(); 7];
-            arm.joint_poses(&q, &mut poses_here);
-            let axis = poses_here[j].rotation * arm.joints[j].axis.into_inner();
-            let energy: f64 = arm
-                .bodies
-                .iter()
-                .enumerate()
-                .map(|(b, body)| {
-                    let v = (plus[b].translation.vector - minus[b].translation.vector) / (2.0 * h);
-                    let omega = if body.after >= j {
-                        axis
-                    } else {
-                        Vector3::zeros()
-                    };
-                    let r = here[b].rotation.to_rotation_matrix();
-                    let inertia = r * body.inertia * r.transpose();
-                    0.5 * body.mass * v.norm_squared() + 0.5 * omega.dot(&(inertia * omega))
-                })
-                .sum();
-            assert!(
-                (diagonal[j] - 2.0 * energy).abs() < 1e-6 * (1.0 + diagonal[j]),
-                "joint {j}: {} vs {}",
-                diagonal[j],
-                2.0 * energy
-            );
-        }
-    }
-}
-
 /// Inverse dynamics obeys Lagrange's equations, τ = d/dt ∂T/∂q̇ − ∂T/∂q + ∂V/∂q, along
 /// swinging trajectories, with the links' kinetic energy T and potential energy V taken
 /// from forward kinematics alone (velocities by finite differences).
 #[test]
 fn inverse_dynamics_obeys_lagranges_equations() {
     let arm = wam();
+    assert!(arm.bodies.len() >= 7, "every link has its inertial");
     let gravity = Vector3::new(0.0, 0.0, -9.81);
     let links = |q: &[f64]| {
         let mut poses = vec![Isometry3::identity(); 7];
@@ -301,10 +244,18 @@ fn inverse_dynamics_obeys_lagranges_equations() {
             })
             .collect();
         let state = |t: f64| {
-            let q: Vec<f64> = swing.iter().map(|(q0, a, w, p)| q0 + a * (w * t + p).sin()).collect();
-            let qd: Vec<f64> = swing.iter().map(|(_, a, w, p)| a * w * (w * t + p).cos()).collect();
-            let qdd: Vec<f64> =
-                swing.iter().map(|(_, a, w, p)| -a * w * w * (w * t + p).sin()).collect();
+            let q: Vec<f64> = swing
+                .iter()
+                .map(|(q0, a, w, p)| q0 + a * (w * t + p).sin())
+                .collect();
+            let qd: Vec<f64> = swing
+                .iter()
+                .map(|(_, a, w, p)| a * w * (w * t + p).cos())
+                .collect();
+            let qdd: Vec<f64> = swing
+                .iter()
+                .map(|(_, a, w, p)| -a * w * w * (w * t + p).sin())
+                .collect();
             (q, qd, qdd)
         };
         let t = 0.3;
@@ -323,7 +274,8 @@ fn inverse_dynamics_obeys_lagranges_equations() {
             let d_momentum = (momentum(t + dt, i) - momentum(t - dt, i)) / (2.0 * dt);
             let d_kinetic =
                 (kinetic(&nudged(&q, i, dq), &qd) - kinetic(&nudged(&q, i, -dq), &qd)) / (2.0 * dq);
-            let d_potential = (potential(&nudged(&q, i, dq)) - potential(&nudged(&q, i, -dq))) / (2.0 * dq);
+            let d_potential =
+                (potential(&nudged(&q, i, dq)) - potential(&nudged(&q, i, -dq))) / (2.0 * dq);
             let lagrange = d_momentum - d_kinetic + d_potential;
             assert!(
                 (torque[i] - lagrange).abs() < 1e-3 * (1.0 + largest),

@@ -44,32 +44,6 @@ impl Arm {
         jacobian
     }
 
-    /// The inertia each joint drives at `q`, kg·m²: the diagonal of the joint-space mass
-    /// matrix, M_jj = Σ over the links beyond joint j of m|z_j × (c − o_j)|² + z_jᵀ I z_j
-    /// (the parallel-axis theorem about joint j's axis). `poses` is scratch for
-    /// [`Self::joint_poses`]. Written here because it is one sum; a rigid-body dynamics
-    /// crate would bring much more than the learner's torque check needs.
-    pub fn inertia_diagonal(&self, q: &[f64], poses: &mut [Isometry3<f64>], out: &mut [f64]) {
-        self.joint_poses(q, poses);
-        out.fill(0.0);
-        for body in &self.bodies {
-            let frame = poses[body.after] * body.offset;
-            let centre = frame.translation.vector;
-            let rotation = frame.rotation.to_rotation_matrix();
-            let inertia = rotation * body.inertia * rotation.transpose();
-            for (j, (pose, joint)) in poses
-                .iter()
-                .zip(&self.joints)
-                .enumerate()
-                .take(body.after + 1)
-            {
-                let axis = pose.rotation * joint.axis.into_inner();
-                let lever = axis.cross(&(centre - pose.translation.vector));
-                out[j] += body.mass * lever.norm_squared() + axis.dot(&(inertia * axis));
-            }
-        }
-    }
-
     /// The twist [v; ω] of `frame` at joint state (q, q̇).
     pub fn twist(&self, q: &[f64], qd: &[f64], frame: &Frame) -> Vector6<f64> {
         self.jacobian(q, frame) * nalgebra::DVector::from_column_slice(qd)
