@@ -113,7 +113,7 @@ impl Default for HittingConfig {
         Self {
             plane_x: 0.6,
             mount: [0.0, 0.0, 0.5],
-            horizon: [0.50, 0.60],
+            horizon: [0.60, 0.70],
             area_center: [0.0, 1.1],
             area_size: [1.2, 0.7],
             track_above: 0.3,

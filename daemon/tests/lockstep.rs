@@ -35,10 +35,10 @@ fn a_thrown_ball_is_tracked_committed_swung_at_and_reported() {
     })
     .expect("an episode report");
     assert_eq!(report.committed, 1, "reason {}", report.reason);
-    // The commit came at this ball's horizon T, drawn from [0.5, 0.6] s before the
+    // The commit came at this ball's horizon T, drawn from [0.6, 0.7] s before the
     // predicted crossing, which is the aim point (0, 1.1) on the plane x = 0.6.
     assert!(
-        (0.49..=0.6).contains(&report.context[6]),
+        (0.59..=0.7).contains(&report.context[6]),
         "T = {}",
         report.context[6]
     );

@@ -52,8 +52,10 @@ impl Default for LearnConfig {
                 surrogate: Surrogate::Clipped { epsilon: 0.2 },
                 epochs: 10,
                 // Adam moves every weight by about its step, so the mean Mᵀφ moves by
-                // up to features × step: 3e-3 suits 50 features, 3e-4 the thesis's 800.
-                learning_rate: 0.0003,
+                // up to features × step: 3e-3 suits 50 features, 1.5e-4 the thesis's 800
+                // (at 3e-4 the batch KL reached 1–8 nats and two of three seeds
+                // collapsed late in the run).
+                learning_rate: 0.00015,
             },
             reps: Algorithm::Reps {
                 epsilon: 0.5,

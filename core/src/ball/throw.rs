@@ -40,7 +40,7 @@ pub struct ThrowDistribution {
 
 impl Default for ThrowDistribution {
     /// Table-tennis throws from 3–3.6 m that cross a 1 m × 0.5 m area after 0.8–1.05 s: time
-    /// enough to track a ball for a quarter of a second before a 0.5–0.6 s stroke.
+    /// enough to track a ball for 0.1–0.45 s before a 0.6–0.7 s stroke.
     fn default() -> Self {
         Self {
             plane_x: 0.0,

@@ -26,7 +26,7 @@ use crate::ball::throw::Interval;
 use crate::ball::{BallProperties, CrossingPlane, FlightModel, Integration, ThrowDistribution};
 use crate::movement::{ProMp, StartBlend, Trajectory, ViaPointConditioner};
 use crate::policy_search::Task;
-use crate::robot::{Arm, Frame, ModelError, Racket};
+use crate::robot::{Arm, DynamicsScratch, Frame, ModelError, Racket};
 
 /// How long around the planned instant the racket's pose is taken to hold, s: a ball
 /// further from the strings' plane than this many seconds of closing speed is a miss.
@@ -73,7 +73,7 @@ pub struct TaskConfig {
 impl Default for TaskConfig {
     fn default() -> Self {
         Self {
-            horizon: [0.50, 0.60],
+            horizon: [0.60, 0.70],
             target: [5.0, 0.0, 0.0],
             width: 3.0,
         }
@@ -86,8 +86,8 @@ impl Default for TaskConfig {
 pub struct Demand {
     /// Σⱼ max(0, peak |q̇ⱼ| / q̇ⱼ,max − 1): rallyd's safety layer would clamp the setpoints.
     pub speed: f64,
-    /// Σⱼ max(0, peak |M_jj q̈ⱼ| / τⱼ,max − 1): the motor saturates (gravity is
-    /// compensated; the coupling between joints is left out).
+    /// Σⱼ max(0, peak |τⱼ| / τⱼ,max − 1), τ from the arm's inverse dynamics without
+    /// gravity (compensated, as in the sim): the motor saturates and the arm lags.
     pub torque: f64,
     /// The furthest the stroke leaves a joint's range, rad: clamped by the safety layer.
     pub range: f64,
@@ -142,10 +142,10 @@ struct Scratch {
     weights: Vec<f64>,
     /// q, q̇, q̈ of one setpoint, the peak |q̇| so far and the start's offset, per joint.
     joints: [Vec<f64>; 5],
-    poses: Vec<Isometry3<f64>>,
-    inertia: Vec<f64>,
-    /// The peak torque so far, per joint.
+    dynamics: DynamicsScratch,
+    /// The inertial torques of one setpoint and their peaks so far, per joint.
     torque: Vec<f64>,
+    peak_torque: Vec<f64>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -292,12 +292,12 @@ impl HittingTask {
         }
         peak.fill(0.0);
         let mut out_of_range = 0.0f64;
-        let (poses, inertia, torque) = (
-            &mut scratch.poses,
-            &mut scratch.inertia,
+        let (dynamics, torque, peak_torque) = (
+            &mut scratch.dynamics,
             &mut scratch.torque,
+            &mut scratch.peak_torque,
         );
-        torque.fill(0.0);
+        peak_torque.fill(0.0);
         let hit = self.hit_phase * duration;
         for k in 0..=FEASIBILITY_SAMPLES {
             let t = hit * k as f64 / FEASIBILITY_SAMPLES as f64;
@@ -309,9 +309,10 @@ impl HittingTask {
             for (q, (lower, upper)) in q.iter().zip(&self.ranges) {
                 out_of_range = out_of_range.max((lower - q).max(q - upper));
             }
-            self.arm.inertia_diagonal(q, poses, inertia);
-            for ((torque, m), a) in torque.iter_mut().zip(inertia.iter()).zip(qdd.iter()) {
-                *torque = torque.max((m * a).abs());
+            self.arm
+                .inverse_dynamics(q, qd, qdd, &Vector3::zeros(), dynamics, torque);
+            for (peak, tau) in peak_torque.iter_mut().zip(torque.iter()) {
+                *peak = peak.max(tau.abs());
             }
         }
         let speed: f64 = peak
@@ -319,7 +320,7 @@ impl HittingTask {
             .zip(&self.velocity_limits)
             .map(|(peak, limit)| (peak / limit - 1.0).max(0.0))
             .sum();
-        let torque: f64 = torque
+        let torque: f64 = peak_torque
             .iter()
             .zip(&self.arm.joints)
             .map(|(torque, joint)| (torque / joint.effort - 1.0).max(0.0))
@@ -342,9 +343,9 @@ impl HittingTask {
                 rho: vec![0.0; 2 * dof],
                 weights: vec![0.0; self.trajectory.weights().len()],
                 joints: std::array::from_fn(|_| vec![0.0; dof]),
-                poses: vec![Isometry3::identity(); dof],
-                inertia: vec![0.0; dof],
+                dynamics: DynamicsScratch::new(&self.arm),
                 torque: vec![0.0; dof],
+                peak_torque: vec![0.0; dof],
             }
         })
     }
@@ -485,7 +486,7 @@ mod tests {
             assert!((s[0] - 0.6).abs() < 1e-6, "on the plane: {s:?}");
             assert!(s[1].abs() <= 0.5 + 1e-6 && (s[2] - 1.1).abs() <= 0.25 + 1e-6);
             assert!(s[3] < 0.0, "towards the robot");
-            assert!((0.5..=0.6).contains(&s[6]));
+            assert!((0.6..=0.7).contains(&s[6]));
         }
     }
 }

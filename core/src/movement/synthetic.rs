@@ -63,7 +63,7 @@ const IK_SEED: [f64; 7] = [0.0, 0.8, 0.0, 1.6, 0.0, 0.0, 0.0];
 
 /// The ready posture every stroke starts and ends in: near the posture that hits the
 /// area's centre, racket drawn back a little, so a stroke's joints travel little and a
-/// stroke fits the 0.45 s between rallyd's commit and the hit.
+/// stroke fits the 0.6–0.7 s between rallyd's commit and the hit.
 pub const REST: [f64; 7] = [-1.0, 1.2, 1.3, 1.7, -1.8, -1.4, -0.5];
 
 pub fn synthetic_strokes(
