@@ -209,6 +209,30 @@ fn batches_are_the_same_on_one_thread_or_many() {
     assert_ne!(serial.returns, other.returns);
 }
 
+/// Episodes played elsewhere (rallyd's reports) make the batch the trainer would have
+/// made of them: the same features, actions and returns.
+#[test]
+fn a_batch_of_episodes_played_elsewhere_is_the_batch_collected_from_them() {
+    let mut rng = SmallRng::seed_from_u64(2);
+    let features = Features::RandomFourier(RandomFourierFeatures::new(20, 1, 1.0, &mut rng));
+    let policy = GaussianPolicy::contextual(
+        features,
+        &DVector::from_element(1, 0.0),
+        &DVector::from_element(1, 0.5),
+    );
+    let mut collected = Batch::new(&Tracking, &policy, 50);
+    collected.collect(&Tracking, &policy, 5, 0, false);
+    let episodes = (0..collected.len()).map(|i| {
+        (
+            rally_core::policy_search::column(&collected.contexts, i),
+            collected.action_of(i),
+            collected.returns[i],
+        )
+    });
+    let rebuilt = Batch::from_episodes(&policy, episodes);
+    assert_eq!(rebuilt, collected);
+}
+
 /// Thesis ch. 4.1 with NPG: the learnt allocation's utility approaches the water-filling
 /// optimum, and E[R] and Var[R] fall strictly as γ grows (Fig. 4.1b).
 #[test]

@@ -270,7 +270,7 @@ fn inverse_dynamics_obeys_lagranges_equations() {
         let (dt, dq) = (1e-4, 1e-4);
         let largest = torque.iter().fold(0.0f64, |m, t| m.max(t.abs()));
         assert!(largest > 1.0, "a swing that asks for torque: {torque:?}");
-        for i in 0..7 {
+        for (i, newton_euler) in torque.iter().enumerate() {
             let d_momentum = (momentum(t + dt, i) - momentum(t - dt, i)) / (2.0 * dt);
             let d_kinetic =
                 (kinetic(&nudged(&q, i, dq), &qd) - kinetic(&nudged(&q, i, -dq), &qd)) / (2.0 * dq);
@@ -278,10 +278,9 @@ fn inverse_dynamics_obeys_lagranges_equations() {
                 (potential(&nudged(&q, i, dq)) - potential(&nudged(&q, i, -dq))) / (2.0 * dq);
             let lagrange = d_momentum - d_kinetic + d_potential;
             assert!(
-                (torque[i] - lagrange).abs() < 1e-3 * (1.0 + largest),
-                "joint {}: Newton–Euler {} N·m, Lagrange {lagrange} N·m",
-                i + 1,
-                torque[i]
+                (newton_euler - lagrange).abs() < 1e-3 * (1.0 + largest),
+                "joint {}: Newton–Euler {newton_euler} N·m, Lagrange {lagrange} N·m",
+                i + 1
             );
         }
     }

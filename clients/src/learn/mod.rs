@@ -1,10 +1,12 @@
 //! `rally learn`: learns the hitting policy — the meta-parameters of the hitting ProMP for
 //! every incoming ball (thesis ch. 5.3) — on the fast kinematic task, with the
 //! policy-search library; checkpoints, a learning curve (Fig. 5.6), a final evaluation of
-//! the policy's mean on fresh throws, and optionally a push to the running rallyd.
+//! the policy's mean on fresh throws, and optionally a push to the running rallyd; or,
+//! with `--online`, learning from the episodes the running rallyd plays.
 
 pub mod config;
 mod evaluation;
+mod online;
 mod run;
 
 pub use run::{Args, learn, run};

@@ -24,6 +24,7 @@ use crate::progress;
 pub struct Args {
     #[arg(long, value_enum, default_value_t = AlgorithmName::Ppo)]
     pub algo: AlgorithmName,
+    /// Policy updates (with `--online`: one per `--rollouts` episodes from rallyd).
     #[arg(long, default_value_t = 800)]
     pub iterations: u64,
     /// Episodes per iteration.
@@ -61,6 +62,17 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Learn from the episodes the running rallyd plays (it must explore: `[hitting]
+    /// explore = true`) instead of the fast kinematic task; each update is pushed to it.
+    #[arg(long, conflicts_with = "resume")]
+    pub online: bool,
+    /// With `--online`: the policy to start from (e.g. one learnt offline) [default: a
+    /// fresh one, θ = the ProMP's mean].
+    #[arg(long, requires = "online")]
+    pub from: Option<PathBuf>,
+    /// With `--online`: fail when rallyd reports no episode for this long, s.
+    #[arg(long, default_value_t = 60.0, requires = "online")]
+    pub episode_timeout: f64,
 }
 
 /// One iteration of the learning curve, measured on the batch it sampled.
@@ -97,6 +109,9 @@ pub struct Learned {
 
 pub fn run(args: &Args) -> Result<(), Failure> {
     let config = LearnConfig::load(args.config.as_deref())?;
+    if args.online {
+        return super::online::run(args, &config);
+    }
     let learned = learn(args, &config)?;
     let figure = write_curve(&args.out, &learned.curve)?;
     let mut out = std::io::stdout().lock();
@@ -357,7 +372,7 @@ pub fn beside(out: &Path, suffix: &str) -> PathBuf {
     out.with_file_name(format!("{stem}.{suffix}"))
 }
 
-fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), Failure> {
+pub(super) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), Failure> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("creating {}", dir.display()))
@@ -373,7 +388,7 @@ fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), Failure> {
 }
 
 /// The learning curve as CSV and PNG beside the policy; returns the PNG's path.
-fn write_curve(out: &Path, curve: &[CurvePoint]) -> Result<PathBuf, Failure> {
+pub(super) fn write_curve(out: &Path, curve: &[CurvePoint]) -> Result<PathBuf, Failure> {
     crate::exp::learning::write_csv(&beside(out, "curve.csv"), curve)?;
     let png = beside(out, "curve.png");
     let series = [

@@ -47,6 +47,32 @@ impl Batch {
         }
     }
 
+    /// A batch of episodes played elsewhere — on a robot, by rallyd — with θ sampled
+    /// from `policy`: each episode's context, θ and return.
+    pub fn from_episodes<'a>(
+        policy: &GaussianPolicy,
+        episodes: impl ExactSizeIterator<Item = (&'a [f64], &'a [f64], f64)>,
+    ) -> Self {
+        let n = episodes.len();
+        let mut episodes = episodes.peekable();
+        let context_dim = episodes.peek().map_or(0, |(context, _, _)| context.len());
+        let mut batch = Self {
+            contexts: DMatrix::zeros(context_dim, n),
+            features: DMatrix::zeros(policy.feature_count(), n),
+            actions: DMatrix::zeros(policy.action_dim(), n),
+            returns: vec![0.0; n],
+        };
+        for (i, (context, theta, ret)) in episodes.enumerate() {
+            column_mut(&mut batch.contexts, i).copy_from_slice(context);
+            policy
+                .features()
+                .evaluate(context, column_mut(&mut batch.features, i));
+            column_mut(&mut batch.actions, i).copy_from_slice(theta);
+            batch.returns[i] = ret;
+        }
+        batch
+    }
+
     pub fn len(&self) -> usize {
         self.returns.len()
     }

@@ -35,17 +35,24 @@ impl Domain {
     }
 
     /// `program` (a binary of the workspace) in this domain, from the repository root.
-    pub fn start(&self, program: &Path, args: &[&str]) -> Process {
+    pub fn command(&self, program: &Path, args: &[&str]) -> Command {
         assert!(
             program.exists(),
             "{} is missing: build the workspace",
             program.display()
         );
+        let mut command = Command::new(program);
+        command
+            .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+            .args(args)
+            .env(PREFIX_VARIABLE, &self.0);
+        command
+    }
+
+    /// [`Self::command`] started, its output discarded.
+    pub fn start(&self, program: &Path, args: &[&str]) -> Process {
         Process(
-            Command::new(program)
-                .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-                .args(args)
-                .env(PREFIX_VARIABLE, &self.0)
+            self.command(program, args)
                 .stderr(Stdio::null())
                 .stdout(Stdio::null())
                 .spawn()

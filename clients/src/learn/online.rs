@@ -1,0 +1,246 @@
+//! `rally learn --online`: learning from rallyd's episode reports, as on the robot (thesis
+//! Algorithm 1). The learner pushes its policy, collects `--rollouts` committed episodes
+//! that rallyd played with that version — rallyd samples θ itself (`[hitting] explore`) —
+//! updates the policy on them with the chosen algorithm and pushes the result, for
+//! `--iterations` updates. The policy is written after every update, so stopping the run
+//! (Ctrl-C) loses at most the batch being collected.
+
+use std::io::Write;
+use std::time::{Duration, Instant};
+
+use anyhow::anyhow;
+use iceoryx2::prelude::*;
+use rally_core::ipc::messages::EpisodeReport;
+use rally_core::ipc::policy::PolicyMessage;
+use rally_core::ipc::{pub_sub, services};
+use rally_core::policy::GaussianPolicy;
+use rally_core::policy_search::{Batch, PolicyUpdate};
+use rally_core::risk::Objective;
+
+use super::config::LearnConfig;
+use super::run::{Args, CurvePoint, initial_policy, task, write_curve, write_json};
+use crate::failure::Failure;
+use crate::live::{IpcNode, ipc_failure, node, poll};
+use crate::progress;
+
+/// One committed episode rallyd played with the policy being learnt.
+struct Episode {
+    context: [f64; 7],
+    theta: [f64; 14],
+    cost: f64,
+    hit: bool,
+}
+
+pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
+    if args.rollouts < 2 || args.iterations == 0 {
+        return Err(Failure::BadInput(anyhow!(
+            "--rollouts must be ≥ 2 and --iterations ≥ 1"
+        )));
+    }
+    if !(args.episode_timeout > 0.0 && args.episode_timeout.is_finite()) {
+        return Err(Failure::BadInput(anyhow!(
+            "--episode-timeout must be a positive number of seconds"
+        )));
+    }
+    let objective = Objective::Exponential { gamma: args.gamma };
+    objective
+        .validate()
+        .map_err(|e| Failure::BadInput(anyhow!("--gamma: {e}")))?;
+    let mut policy = starting_policy(args, config)?;
+    let mut algorithm = config.algorithm(args.algo).build();
+    let node = node("rally-learn")?;
+    let episodes = pub_sub::<EpisodeReport>(&node, services::EPISODES, 16)
+        .map_err(|e| Failure::Failed(anyhow!(e)))?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| ipc_failure("subscribing to rallyd's episode reports")(&e))?;
+    let bar = progress::bar(args.iterations, args.quiet, "learning online");
+    let started = Instant::now();
+    let mut curve = Vec::new();
+    let mut version = push(&node, &policy)?;
+    for iteration in 0..args.iterations {
+        let batch = collect(&episodes, version, args, &bar)?;
+        if iteration == 0 {
+            check_exploring(&policy, &batch)?;
+        }
+        let hits = batch.iter().filter(|e| e.hit).count();
+        let mean_cost = batch.iter().map(|e| e.cost).sum::<f64>() / batch.len() as f64;
+        let update = improve(&mut policy, algorithm.as_mut(), &objective, &batch)
+            .map_err(|e| Failure::Failed(anyhow!("update {iteration}: {e}")))?;
+        curve.push(CurvePoint {
+            iteration,
+            mean_cost,
+            hit_rate: hits as f64 / batch.len() as f64,
+            exploration: policy.sigma().mean(),
+            kl: update.kl,
+        });
+        write_json(&args.out, &policy)?;
+        version = push(&node, &policy)?;
+        bar.set_message(format!(
+            "hit {:.0} %, policy version {version}",
+            100.0 * hits as f64 / batch.len() as f64
+        ));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let figure = write_curve(&args.out, &curve)?;
+    let last = curve.last().copied();
+    let mut out = std::io::stdout().lock();
+    if args.json {
+        let line = serde_json::json!({
+            "online": true,
+            "algo": args.algo,
+            "updates": curve.len(),
+            "rollouts": args.rollouts,
+            "gamma": args.gamma,
+            "episodes": curve.len() * args.rollouts,
+            "hit_rate": last.map(|p| p.hit_rate),
+            "mean_cost": last.map(|p| p.mean_cost),
+            "hit_rate_per_update": curve.iter().map(|p| p.hit_rate).collect::<Vec<_>>(),
+            "seconds": started.elapsed().as_secs_f64(),
+            "policy": args.out,
+            "policy_version": version,
+            "curve": figure,
+        });
+        writeln!(out, "{line}")?;
+    } else {
+        writeln!(out, "{:>8} {:>10} {:>10}", "update", "hit rate", "cost")?;
+        for p in &curve {
+            writeln!(
+                out,
+                "{:>8} {:>9.1}% {:>10.2}",
+                p.iteration,
+                100.0 * p.hit_rate,
+                p.mean_cost
+            )?;
+        }
+        writeln!(
+            out,
+            "{} episodes from rallyd in {:.1} s; policy {} (rallyd runs it as version {version}), \
+             learning curve {}",
+            curve.len() * args.rollouts,
+            started.elapsed().as_secs_f64(),
+            args.out.display(),
+            figure.display()
+        )?;
+    }
+    Ok(())
+}
+
+/// `--from`, or a fresh policy as offline learning starts from (θ = the ProMP's mean).
+fn starting_policy(args: &Args, config: &LearnConfig) -> Result<GaussianPolicy, Failure> {
+    let Some(path) = &args.from else {
+        let task = task(config)?;
+        return Ok(
+            initial_policy(&task, args.features, config.policy.sigma, args.seed)
+                .with_min_sigma(config.policy.min_sigma),
+        );
+    };
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Failure::BadInput(anyhow!("reading --from {}: {e}", path.display())))?;
+    let policy: GaussianPolicy = serde_json::from_str(&text)
+        .map_err(|e| Failure::BadInput(anyhow!("--from {}: {e}", path.display())))?;
+    policy
+        .validate()
+        .map_err(|e| Failure::BadInput(anyhow!("--from {}: {e}", path.display())))?;
+    Ok(policy.with_min_sigma(config.policy.min_sigma))
+}
+
+/// Pushes `policy` to rallyd; its version there.
+fn push(node: &IpcNode, policy: &GaussianPolicy) -> Result<u64, Failure> {
+    let message = PolicyMessage::from_policy(policy)
+        .map_err(|e| Failure::BadInput(anyhow!("the policy does not fit a push: {e}")))?;
+    let answer = crate::live::policy::push_from(node, &message, 2.0)?;
+    if answer.accepted != 1 {
+        return Err(Failure::Rejected(anyhow!(
+            "rallyd rejected the policy: {}",
+            answer.reason()
+        )));
+    }
+    Ok(answer.version)
+}
+
+/// The next `--rollouts` committed episodes played with policy `version`; reports of
+/// earlier versions (a swing under way when the push came) and balls let go are skipped.
+fn collect(
+    subscriber: &iceoryx2::port::subscriber::Subscriber<ipc::Service, EpisodeReport, ()>,
+    version: u64,
+    args: &Args,
+    bar: &indicatif::ProgressBar,
+) -> Result<Vec<Episode>, Failure> {
+    let mut batch = Vec::with_capacity(args.rollouts);
+    while batch.len() < args.rollouts {
+        let timeout = Duration::from_secs_f64(args.episode_timeout);
+        let report = poll(timeout, || {
+            subscriber
+                .receive()
+                .map_err(|e| ipc_failure("receiving an episode report")(&e))
+                .map(|sample| sample.map(|s| *s))
+        })?
+        .ok_or_else(|| {
+            Failure::Failed(anyhow!(
+                "no episode report from rallyd for {} s: is it running, and are balls \
+                 being thrown (`rally launch`, or a tracker of a real launcher)?",
+                args.episode_timeout
+            ))
+        })?;
+        let usable = report.committed == 1
+            && report.policy_version == version
+            && report.cost.is_finite()
+            && report
+                .context
+                .iter()
+                .chain(&report.theta)
+                .all(|v| v.is_finite());
+        if usable {
+            batch.push(Episode {
+                context: report.context,
+                theta: report.theta,
+                cost: report.cost,
+                hit: report.hit == 1,
+            });
+            bar.set_message(format!(
+                "{} of {} episodes of version {version}",
+                batch.len(),
+                args.rollouts
+            ));
+        }
+    }
+    Ok(batch)
+}
+
+/// rallyd must sample θ for the learner to learn: with `explore = false` every θ is the
+/// policy's mean at its context.
+fn check_exploring(policy: &GaussianPolicy, batch: &[Episode]) -> Result<(), Failure> {
+    let mut phi = vec![0.0; policy.feature_count()];
+    let mut mean = vec![0.0; policy.action_dim()];
+    let sampled = batch.iter().any(|e| {
+        policy.features().evaluate(&e.context, &mut phi);
+        policy.mean(&phi, &mut mean);
+        mean.iter().zip(&e.theta).any(|(m, t)| (m - t).abs() > 1e-9)
+    });
+    if sampled {
+        Ok(())
+    } else {
+        Err(Failure::BadInput(anyhow!(
+            "rallyd plays the policy's mean, not samples of it: set `[hitting] explore = true` \
+             in its config for online learning"
+        )))
+    }
+}
+
+/// One update of `policy` from `batch` (return = −cost).
+fn improve(
+    policy: &mut GaussianPolicy,
+    algorithm: &mut dyn PolicyUpdate,
+    objective: &Objective,
+    batch: &[Episode],
+) -> Result<rally_core::policy_search::Update, rally_core::policy_search::UpdateError> {
+    let batch = Batch::from_episodes(
+        policy,
+        batch
+            .iter()
+            .map(|e| (&e.context[..], &e.theta[..], -e.cost)),
+    );
+    algorithm.update(policy, &batch, objective)
+}
