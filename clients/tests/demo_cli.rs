@@ -88,8 +88,9 @@ fn a_learnt_policy_hits_what_the_untrained_one_misses_through_the_whole_stack() 
         );
     }
     assert!(
-        // Measured over 100 balls: about 70 % against 15–30 %.
-        hits(&with_trained) >= hits(&with_untrained) + 4 && hits(&with_trained) >= 8,
+        // Measured: 195 of 200 (97.5 %) against 4 of 20; 16 of 20 is the 90 % bar
+        // less two balls of sampling error.
+        hits(&with_trained) >= hits(&with_untrained) + 4 && hits(&with_trained) >= 16,
         "trained {with_trained}\nuntrained {with_untrained}"
     );
 }
