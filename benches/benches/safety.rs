@@ -12,7 +12,12 @@ fn filter(c: &mut Criterion) {
     let arm =
         Arm::from_urdf(include_str!("../../config/wam7.urdf"), "racket_head").expect("the URDF");
     let config = RallydConfig::default();
-    let mut safety = Safety::new(&arm, config.control.limit_margin, config.control.period);
+    let mut safety = Safety::new(
+        &arm,
+        config.control.limit_margin,
+        &config.control.acceleration_limits,
+        config.control.period,
+    );
     let mut rest = [0.0; 7];
     rest.copy_from_slice(&config.control.rest);
     safety.reset(&rest);

@@ -32,6 +32,9 @@ pub struct ControlConfig {
     pub rest: Vec<f64>,
     /// Setpoints keep this far inside the joint ranges, rad.
     pub limit_margin: f64,
+    /// |q̈| limit of the setpoints per joint, rad/s² (URDF has none): a backstop against
+    /// a setpoint that jumps, above what learnt strokes use (40–80 rad/s² at their peaks).
+    pub acceleration_limits: [f64; 7],
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -93,6 +96,7 @@ impl Default for ControlConfig {
             retract_time: 1.0,
             rest: rally_core::movement::REST.to_vec(),
             limit_margin: 0.02,
+            acceleration_limits: [100.0; 7],
         }
     }
 }
@@ -185,6 +189,17 @@ impl RallydConfig {
                 "control.limit_margin",
                 c.limit_margin,
                 "must be in [0, 0.5)",
+            ));
+        }
+        if let Some(a) = c
+            .acceleration_limits
+            .iter()
+            .find(|a| !(a.is_finite() && **a > 0.0))
+        {
+            return Err(bad(
+                "control.acceleration_limits",
+                *a,
+                "every limit must be finite and > 0",
             ));
         }
         if !(1..=99).contains(&self.realtime.fifo_priority) && self.realtime.fifo_priority != 0 {
