@@ -90,7 +90,12 @@ impl Controller {
             anyhow::anyhow!("the ProMP has no hit phase (fit it with `rally promp fit`)")
         })?;
         let committer = Committer::new(promp, hit_phase, policy)?;
-        let safety = Safety::new(&arm, config.control.limit_margin, config.control.period);
+        let safety = Safety::new(
+            &arm,
+            config.control.limit_margin,
+            &config.control.acceleration_limits,
+            config.control.period,
+        );
         let [mx, my, mz] = config.hitting.mount;
         Ok(Self {
             trajectory: promp.trajectory(&promp.mean, promp.duration),
@@ -370,7 +375,10 @@ impl Controller {
         match crossing {
             Some(c) => {
                 self.begin_report(now, c, why);
-                self.ignore_until = c.time + 1.0;
+                // Until it is past the plane (and so no incoming ball), not longer: the
+                // next ball may be on its way (a second here made the next three balls
+                // come too late to swing at, one after another).
+                self.ignore_until = c.time + 0.2;
                 self.finish_episode();
             }
             // A ball that never heads for the plane (or a lost track) is no episode; a

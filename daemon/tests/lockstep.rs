@@ -6,7 +6,7 @@ mod common;
 use std::time::Duration;
 
 use common::{Domain, launch, within};
-use rally_core::ipc::messages::{EpisodeReport, Telemetry};
+use rally_core::ipc::messages::{EpisodeReport, EventKind, SimEvent, Telemetry};
 use rally_core::ipc::{pub_sub, services};
 
 /// A thrown ball is tracked, committed to and swung at, its episode reported; telemetry
@@ -59,4 +59,51 @@ fn a_thrown_ball_is_tracked_committed_swung_at_and_reported() {
     let (status, took) = rallyd.terminate();
     assert!(status.success(), "rallyd exits 0 on SIGTERM");
     assert!(took < Duration::from_secs(1), "it took {took:?}");
+}
+
+/// A ball let go (its crossing outside the hitting area) does not blind rallyd to the
+/// next one, thrown as soon as the first has landed (as `rally demo` throws them).
+#[test]
+fn the_ball_after_one_let_go_is_swung_at() {
+    let domain = Domain::new("let_go");
+    let node = domain.node();
+    let episodes = pub_sub::<EpisodeReport>(&node, services::EPISODES, 16)
+        .unwrap()
+        .subscriber_builder()
+        .create()
+        .unwrap();
+    let events = pub_sub::<SimEvent>(&node, services::SIM_EVENTS, 64)
+        .unwrap()
+        .subscriber_builder()
+        .create()
+        .unwrap();
+    let _sim = domain.sim();
+    let _rallyd = domain.rallyd();
+    let _tracker = domain.tracker();
+    std::thread::sleep(Duration::from_millis(500));
+    let next_report = || {
+        within(Duration::from_secs(20), || {
+            episodes.receive().unwrap().map(|r| *r)
+        })
+        .expect("an episode report")
+    };
+    // Aimed 0.3 m to the side of the area (1.2 m wide around y = 0).
+    let wide = launch(&node, [0.9, 1.1], 11);
+    let first = next_report();
+    assert_eq!(
+        (first.committed, first.reason),
+        (0, 1),
+        "let go: out of reach"
+    );
+    within(Duration::from_secs(20), || {
+        events
+            .receive()
+            .unwrap()
+            .map(|e| *e)
+            .filter(|e| e.launch_id == wide.launch_id && e.kind == EventKind::Landing as u32)
+    })
+    .expect("the first ball lands");
+    launch(&node, [0.0, 1.1], 12);
+    let second = next_report();
+    assert_eq!(second.committed, 1, "reason {}", second.reason);
 }
