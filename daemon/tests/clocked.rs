@@ -7,7 +7,7 @@ mod common;
 use std::collections::HashSet;
 use std::time::Duration;
 
-use common::{Domain, timing};
+use common::{Domain, subscriber, timing};
 use rally_core::ipc::messages::{JointCommand, JointState, Phase, Telemetry, faults};
 use rally_core::ipc::{pub_sub, services};
 use rallyd::config::RallydConfig;
@@ -22,16 +22,8 @@ fn each_state_is_answered_by_a_command_of_its_own_and_silence_is_a_fault() {
         .publisher_builder()
         .create()
         .unwrap();
-    let commands = pub_sub::<JointCommand>(&node, services::JOINT_COMMAND, 0)
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
-    let telemetry = pub_sub::<Telemetry>(&node, services::TELEMETRY, 1)
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
+    let commands = subscriber::<JointCommand>(&node, services::JOINT_COMMAND, 0);
+    let telemetry = subscriber::<Telemetry>(&node, services::TELEMETRY, 1);
     let _rallyd = domain.start(
         std::path::Path::new(env!("CARGO_BIN_EXE_rallyd")),
         &["--clocked-by-backend"],

@@ -5,11 +5,11 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{Domain, launch, timing};
+use common::{Domain, launch, subscriber, timing};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rally_core::ipc::messages::{Phase, Telemetry, faults};
-use rally_core::ipc::{pub_sub, services};
+use rally_core::ipc::services;
 
 struct Watcher {
     node: Node<ipc::Service>,
@@ -19,11 +19,7 @@ struct Watcher {
 impl Watcher {
     fn new(domain: &Domain) -> Self {
         let node = domain.node();
-        let telemetry = pub_sub::<Telemetry>(&node, services::TELEMETRY, 1)
-            .unwrap()
-            .subscriber_builder()
-            .create()
-            .unwrap();
+        let telemetry = subscriber::<Telemetry>(&node, services::TELEMETRY, 1);
         Self { node, telemetry }
     }
 

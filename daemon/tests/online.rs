@@ -7,9 +7,9 @@ mod common;
 use std::process::{Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{Domain, Process, launch, sibling, within};
+use common::{Domain, Process, launch, sibling, subscriber, within};
 use rally_core::ipc::messages::EpisodeReport;
-use rally_core::ipc::{pub_sub, services};
+use rally_core::ipc::services;
 use rally_core::policy::GaussianPolicy;
 
 /// What one online run gave: the learner's output and the (policy version, committed) of
@@ -17,18 +17,27 @@ use rally_core::policy::GaussianPolicy;
 struct Run {
     learner: Output,
     reports: Vec<(u64, bool)>,
+    /// The policy it started from (one iteration of offline learning) and the one it
+    /// wrote, in a folder of the run's own.
+    start: String,
+    out: String,
+    _dir: tempfile::TempDir,
 }
 
-/// The stack with rallyd exploring or not, and `rally learn --online` from `start`
-/// (2 updates of 3 episodes); balls are thrown one after another until the learner ends.
-fn online(test: &str, explore: bool, start: &str, out: &str) -> Run {
+/// The stack with rallyd exploring or not, and `rally learn --online` from an offline
+/// policy (2 updates of 3 episodes); balls are thrown one after another until the
+/// learner ends.
+fn online(test: &str, explore: bool) -> Run {
+    let dir = tempfile::tempdir().unwrap();
+    let start = offline_policy(dir.path());
+    let out = dir
+        .path()
+        .join("online.json")
+        .to_string_lossy()
+        .into_owned();
     let domain = Domain::new(test);
     let node = domain.node();
-    let episodes = pub_sub::<EpisodeReport>(&node, services::EPISODES, 16)
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
+    let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16);
     let config = tempfile::NamedTempFile::new().unwrap();
     std::fs::write(config.path(), format!("[hitting]\nexplore = {explore}\n")).unwrap();
     let config = config.path().to_string_lossy().into_owned();
@@ -43,9 +52,9 @@ fn online(test: &str, explore: bool, start: &str, out: &str) -> Run {
         "learn",
         "--online",
         "--from",
-        start,
+        &start,
         "--out",
-        out,
+        &out,
         "--iterations",
         "2",
         "--rollouts",
@@ -102,6 +111,9 @@ fn online(test: &str, explore: bool, start: &str, out: &str) -> Run {
             stderr,
         },
         reports,
+        start,
+        out,
+        _dir: dir,
     }
 }
 
@@ -135,14 +147,7 @@ fn read_policy(path: &str) -> GaussianPolicy {
 
 #[test]
 fn each_update_is_learnt_from_episodes_rallyd_played_with_the_version_before_it() {
-    let dir = tempfile::tempdir().unwrap();
-    let start = offline_policy(dir.path());
-    let out = dir
-        .path()
-        .join("online.json")
-        .to_string_lossy()
-        .into_owned();
-    let run = online("online", true, &start, &out);
+    let run = online("online", true);
     let stderr = String::from_utf8_lossy(&run.learner.stderr);
     assert!(run.learner.status.success(), "{stderr}");
     let stdout = String::from_utf8_lossy(&run.learner.stdout);
@@ -166,7 +171,7 @@ fn each_update_is_learnt_from_episodes_rallyd_played_with_the_version_before_it(
         );
     }
     // The learnt policy keeps the start's features and moved its mean.
-    let (before, after) = (read_policy(&start), read_policy(&out));
+    let (before, after) = (read_policy(&run.start), read_policy(&run.out));
     assert_eq!(before.features(), after.features());
     assert!(after.validate().is_ok());
     let moved = (before.weights() - after.weights()).amax();
@@ -178,16 +183,12 @@ fn each_update_is_learnt_from_episodes_rallyd_played_with_the_version_before_it(
 
 #[test]
 fn a_rallyd_that_does_not_explore_is_named_as_the_problem() {
-    let dir = tempfile::tempdir().unwrap();
-    let start = offline_policy(dir.path());
-    let out = dir
-        .path()
-        .join("online.json")
-        .to_string_lossy()
-        .into_owned();
-    let run = online("online_mean", false, &start, &out);
+    let run = online("online_mean", false);
     let stderr = String::from_utf8_lossy(&run.learner.stderr);
     assert_eq!(run.learner.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("explore = true"), "{stderr}");
-    assert!(!std::path::Path::new(&out).exists(), "no policy written");
+    assert!(
+        !std::path::Path::new(&run.out).exists(),
+        "no policy written"
+    );
 }

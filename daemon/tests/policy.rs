@@ -8,12 +8,12 @@ use std::path::Path;
 use std::process::{Command, Output};
 use std::time::Duration;
 
-use common::{Domain, sibling, within};
+use common::{Domain, sibling, subscriber, within};
 use iceoryx2::prelude::*;
 use nalgebra::DVector;
 use rally_core::ipc::messages::Telemetry;
 use rally_core::ipc::policy::{PolicyAnswer, PolicyMessage};
-use rally_core::ipc::{PREFIX_VARIABLE, pub_sub, services};
+use rally_core::ipc::{PREFIX_VARIABLE, services};
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
@@ -104,11 +104,7 @@ fn good_policies_are_taken_and_bad_ones_refused_with_the_reason() {
     );
     assert_eq!(answer.version, 2);
     // The accepted one is running (rallyd is idle, so it took it at once).
-    let telemetry = pub_sub::<Telemetry>(&node, services::TELEMETRY, 1)
-        .unwrap()
-        .subscriber_builder()
-        .create()
-        .unwrap();
+    let telemetry = subscriber::<Telemetry>(&node, services::TELEMETRY, 1);
     let running = within(Duration::from_secs(3), || {
         telemetry
             .receive()

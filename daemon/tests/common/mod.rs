@@ -7,9 +7,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
+use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rally_core::ipc::messages::{LaunchRequest, LaunchResponse};
-use rally_core::ipc::{PREFIX_VARIABLE, open_node_with_prefix, remove_domain, services};
+use rally_core::ipc::{PREFIX_VARIABLE, open_node_with_prefix, pub_sub, remove_domain, services};
 
 /// Held by the tests that time things on the wall clock, so that they do not share the
 /// two cores with each other's processes.
@@ -119,6 +120,19 @@ impl Drop for Process {
 /// A binary built beside rallyd.
 pub fn sibling(name: &str) -> PathBuf {
     Path::new(env!("CARGO_BIN_EXE_rallyd")).with_file_name(name)
+}
+
+/// A subscriber to `service` in the node's domain, with `history` samples of the past.
+pub fn subscriber<T: core::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    service: &str,
+    history: usize,
+) -> Subscriber<ipc::Service, T, ()> {
+    pub_sub::<T>(node, service, history)
+        .expect("the service")
+        .subscriber_builder()
+        .create()
+        .expect("a subscriber")
 }
 
 /// Polls `f` every 200 µs for up to `within`.
