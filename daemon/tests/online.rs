@@ -1,6 +1,7 @@
 //! `rally learn --online` against rallyd in lockstep with rally-sim and rally tracker, all
 //! real processes in this test's own iceoryx2 domain: the learner pushes its policy, waits
-//! for the episodes rallyd plays with that version, updates and pushes again.
+//! for the episodes rallyd plays with that version, updates and pushes again. The learner
+//! starts first and waits for rallyd.
 
 mod common;
 
@@ -38,16 +39,15 @@ fn online(test: &str, explore: bool) -> Run {
     let domain = Domain::new(test);
     let node = domain.node();
     let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16);
-    let config = tempfile::NamedTempFile::new().unwrap();
-    std::fs::write(config.path(), format!("[hitting]\nexplore = {explore}\n")).unwrap();
-    let config = config.path().to_string_lossy().into_owned();
+    let config_file = tempfile::NamedTempFile::new().unwrap();
+    std::fs::write(
+        config_file.path(),
+        format!("[hitting]\nexplore = {explore}\n"),
+    )
+    .unwrap();
+    let config = config_file.path().to_string_lossy().into_owned();
     let _sim = domain.sim();
     let _tracker = domain.tracker();
-    let _rallyd = domain.start(
-        std::path::Path::new(env!("CARGO_BIN_EXE_rallyd")),
-        &["--lockstep", "--config", &config],
-    );
-    std::thread::sleep(Duration::from_millis(500));
     let args = [
         "learn",
         "--online",
@@ -72,6 +72,13 @@ fn online(test: &str, explore: bool) -> Run {
             .spawn()
             .unwrap(),
     );
+    // rallyd comes up after the learner, which waits for it.
+    std::thread::sleep(Duration::from_millis(1000));
+    let _rallyd = domain.start(
+        std::path::Path::new(env!("CARGO_BIN_EXE_rallyd")),
+        &["--lockstep", "--config", &config],
+    );
+    std::thread::sleep(Duration::from_millis(500));
     let mut reports = Vec::new();
     let started = Instant::now();
     for seed in 0.. {

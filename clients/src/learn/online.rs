@@ -57,7 +57,8 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
     let bar = progress::bar(args.iterations, args.quiet, "learning online");
     let started = Instant::now();
     let mut curve = Vec::new();
-    let mut version = push(&node, &policy)?;
+    // rallyd may still be starting: the first push waits for it as long as an episode.
+    let mut version = push(&node, &policy, args.episode_timeout)?;
     for iteration in 0..args.iterations {
         let batch = collect(&episodes, version, args, &bar)?;
         if iteration == 0 {
@@ -75,7 +76,7 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
             kl: update.kl,
         });
         write_json(&args.out, &policy)?;
-        version = push(&node, &policy)?;
+        version = push(&node, &policy, PUSH_TIMEOUT)?;
         bar.set_message(format!(
             "hit {:.0} %, policy version {version}",
             100.0 * hits as f64 / batch.len() as f64
@@ -146,11 +147,23 @@ fn starting_policy(args: &Args, config: &LearnConfig) -> Result<GaussianPolicy, 
     Ok(policy.with_min_sigma(config.policy.min_sigma))
 }
 
-/// Pushes `policy` to rallyd; its version there.
-fn push(node: &IpcNode, policy: &GaussianPolicy) -> Result<u64, Failure> {
+/// How long rallyd has to answer a push, s.
+const PUSH_TIMEOUT: f64 = 2.0;
+
+/// Pushes `policy` to rallyd, again and again for up to `within` s while it does not
+/// answer (a request sent before its server is up is lost); its version there.
+fn push(node: &IpcNode, policy: &GaussianPolicy, within: f64) -> Result<u64, Failure> {
     let message = PolicyMessage::from_policy(policy)
         .map_err(|e| Failure::BadInput(anyhow!("the policy does not fit a push: {e}")))?;
-    let answer = crate::live::policy::push_from(node, &message, 2.0)?;
+    let until = Instant::now() + Duration::from_secs_f64(within);
+    let answer = loop {
+        match crate::live::policy::push_from(node, &message, PUSH_TIMEOUT.min(within)) {
+            Err(Failure::Failed(_)) if Instant::now() < until => {
+                std::thread::sleep(Duration::from_millis(100))
+            }
+            other => break other?,
+        }
+    };
     if answer.accepted != 1 {
         return Err(Failure::Rejected(anyhow!(
             "rallyd rejected the policy: {}",
