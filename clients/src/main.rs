@@ -7,6 +7,7 @@ mod failure;
 mod learn;
 mod live;
 mod plot;
+mod policy_file;
 mod predict;
 mod progress;
 mod promp;

@@ -3,7 +3,6 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::anyhow;
 use rally_core::policy::GaussianPolicy;
 
 use crate::failure::Failure;
@@ -17,15 +16,8 @@ pub struct Chosen {
 
 pub fn choose(given: Option<&Path>, root: &Path, quiet: bool) -> Result<Chosen, Failure> {
     if let Some(path) = given {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Failure::BadInput(anyhow!("reading {}: {e}", path.display())))?;
-        let policy: GaussianPolicy = serde_json::from_str(&text)
-            .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))?;
-        policy
-            .validate()
-            .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))?;
         return Ok(Chosen {
-            policy,
+            policy: crate::policy_file::read(path)?,
             source: format!("given: {}", path.display()),
         });
     }

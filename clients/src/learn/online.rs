@@ -137,14 +137,7 @@ fn starting_policy(args: &Args, config: &LearnConfig) -> Result<GaussianPolicy, 
                 .with_min_sigma(config.policy.min_sigma),
         );
     };
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Failure::BadInput(anyhow!("reading --from {}: {e}", path.display())))?;
-    let policy: GaussianPolicy = serde_json::from_str(&text)
-        .map_err(|e| Failure::BadInput(anyhow!("--from {}: {e}", path.display())))?;
-    policy
-        .validate()
-        .map_err(|e| Failure::BadInput(anyhow!("--from {}: {e}", path.display())))?;
-    Ok(policy.with_min_sigma(config.policy.min_sigma))
+    Ok(crate::policy_file::read(path)?.with_min_sigma(config.policy.min_sigma))
 }
 
 /// How long rallyd has to answer a push, s.

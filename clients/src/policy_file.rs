@@ -1,0 +1,20 @@
+//! A hitting policy file (a GaussianPolicy as JSON, what `rally learn` writes), read and
+//! checked, with the file named in every error.
+
+use std::path::Path;
+
+use anyhow::anyhow;
+use rally_core::policy::GaussianPolicy;
+
+use crate::failure::Failure;
+
+pub fn read(path: &Path) -> Result<GaussianPolicy, Failure> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Failure::BadInput(anyhow!("reading {}: {e}", path.display())))?;
+    let policy: GaussianPolicy = serde_json::from_str(&text)
+        .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))?;
+    policy
+        .validate()
+        .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))?;
+    Ok(policy)
+}
