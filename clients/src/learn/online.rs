@@ -18,7 +18,7 @@ use rally_core::policy_search::{Batch, PolicyUpdate};
 use rally_core::risk::Objective;
 
 use super::config::LearnConfig;
-use super::run::{Args, CurvePoint, initial_policy, task, write_curve, write_json};
+use super::run::{Args, CurvePoint, initial_policy, objective, task, write_curve, write_json};
 use crate::failure::Failure;
 use crate::live::{IpcNode, ipc_failure, node, poll};
 use crate::progress;
@@ -42,10 +42,7 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
             "--episode-timeout must be a positive number of seconds"
         )));
     }
-    let objective = Objective::Exponential { gamma: args.gamma };
-    objective
-        .validate()
-        .map_err(|e| Failure::BadInput(anyhow!("--gamma: {e}")))?;
+    let objective = objective(args)?;
     let mut policy = starting_policy(args, config)?;
     let mut algorithm = config.algorithm(args.algo).build();
     let node = node("rally-learn")?;

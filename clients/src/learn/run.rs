@@ -202,6 +202,15 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     }
 }
 
+/// The exponential utility of `--gamma` (eq. 3.4; 0 is risk-neutral).
+pub(super) fn objective(args: &Args) -> Result<Objective, Failure> {
+    let objective = Objective::Exponential { gamma: args.gamma };
+    objective
+        .validate()
+        .map_err(|e| Failure::BadInput(anyhow!("--gamma: {e}")))?;
+    Ok(objective)
+}
+
 /// The iterations the summary shows: the thesis's 0, 100, 400 and the last.
 fn reported(iteration: u64, iterations: u64) -> bool {
     [0, 100, 400].contains(&iteration) || iteration + 1 == iterations
@@ -214,10 +223,7 @@ pub fn learn(args: &Args, config: &LearnConfig) -> Result<Learned, Failure> {
             "--rollouts must be ≥ 2, --features and --iterations ≥ 1"
         )));
     }
-    let objective = Objective::Exponential { gamma: args.gamma };
-    objective
-        .validate()
-        .map_err(|e| Failure::BadInput(anyhow!("--gamma: {e}")))?;
+    let objective = objective(args)?;
     let task = task(config)?;
     let checkpoint_path = beside(&args.out, "checkpoint.json");
     let (policy, mut curve, start) = match resume(args, &checkpoint_path)? {
