@@ -23,12 +23,12 @@ use rally_core::ipc::messages::{
     Telemetry, to_seconds,
 };
 use rally_core::ipc::policy::PolicyMessage;
-use rally_core::ipc::{open_node_with_prefix, pub_sub, services};
+use rally_core::ipc::{open_node_with_prefix, services};
 use rally_core::tracking::Observation;
 use serde::Serialize;
 
 use crate::failure::Failure;
-use crate::live::{IpcNode, ipc_failure, poll};
+use crate::live::{IpcNode, ipc_failure, poll, subscriber};
 use stack::Stack;
 
 #[derive(Debug, clap::Args)]
@@ -451,17 +451,6 @@ struct Ports {
 
 impl Ports {
     fn open(node: &IpcNode) -> Result<Self, Failure> {
-        fn subscriber<T: core::fmt::Debug + ZeroCopySend + 'static>(
-            node: &IpcNode,
-            name: &str,
-            history: usize,
-        ) -> Result<iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>, Failure> {
-            pub_sub::<T>(node, name, history)
-                .map_err(|e| Failure::Failed(anyhow!(e)))?
-                .subscriber_builder()
-                .create()
-                .map_err(|e| ipc_failure("subscribing")(&e))
-        }
         let launcher = crate::live::launch::launch_client(node)?;
         Ok(Self {
             events: subscriber(node, services::SIM_EVENTS, 16)?,

@@ -12,7 +12,7 @@ use anyhow::anyhow;
 use iceoryx2::prelude::*;
 use rally_core::ipc::messages::EpisodeReport;
 use rally_core::ipc::policy::PolicyMessage;
-use rally_core::ipc::{pub_sub, services};
+use rally_core::ipc::services;
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Batch, PolicyUpdate};
 use rally_core::risk::Objective;
@@ -20,7 +20,7 @@ use rally_core::risk::Objective;
 use super::config::LearnConfig;
 use super::run::{Args, CurvePoint, initial_policy, objective, task, write_curve, write_json};
 use crate::failure::Failure;
-use crate::live::{IpcNode, ipc_failure, node, poll};
+use crate::live::{IpcNode, ipc_failure, node, poll, subscriber};
 use crate::progress;
 
 /// One committed episode rallyd played with the policy being learnt.
@@ -46,11 +46,7 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
     let mut policy = starting_policy(args, config)?;
     let mut algorithm = config.algorithm(args.algo).build();
     let node = node("rally-learn")?;
-    let episodes = pub_sub::<EpisodeReport>(&node, services::EPISODES, 16)
-        .map_err(|e| Failure::Failed(anyhow!(e)))?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| ipc_failure("subscribing to rallyd's episode reports")(&e))?;
+    let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16)?;
     let bar = progress::bar(args.iterations, args.quiet, "learning online");
     let started = Instant::now();
     let mut curve = Vec::new();

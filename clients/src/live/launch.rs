@@ -6,10 +6,10 @@ use std::time::Duration;
 use anyhow::anyhow;
 use iceoryx2::prelude::*;
 use rally_core::ipc::messages::{EventKind, LaunchRequest, LaunchResponse, SimEvent, to_seconds};
-use rally_core::ipc::{pub_sub, services};
+use rally_core::ipc::services;
 use serde::Serialize;
 
-use super::{ipc_failure, node, poll};
+use super::{ipc_failure, node, poll, subscriber};
 use crate::failure::Failure;
 
 #[derive(Debug, clap::Args)]
@@ -64,11 +64,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     }
     let node = node("rally-launch")?;
     // Listen before asking, so no event is missed.
-    let events = pub_sub::<SimEvent>(&node, services::SIM_EVENTS, 16)
-        .map_err(|e| Failure::Failed(anyhow!(e)))?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| ipc_failure("subscribing to the sim's events")(&e))?;
+    let events = subscriber::<SimEvent>(&node, services::SIM_EVENTS, 16)?;
     let client = launch_client(&node)?;
     let request = LaunchRequest {
         speed,

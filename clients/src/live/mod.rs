@@ -8,8 +8,9 @@ pub mod tracker;
 use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
+use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use rally_core::ipc::{IpcError, open_node};
+use rally_core::ipc::{IpcError, open_node, pub_sub};
 
 use crate::failure::Failure;
 
@@ -17,6 +18,19 @@ pub type IpcNode = Node<ipc::Service>;
 
 pub fn node(name: &str) -> Result<IpcNode, Failure> {
     open_node(name).map_err(|e: IpcError| Failure::Failed(anyhow!(e)))
+}
+
+/// A subscriber to `service` with `history` samples of the past; errors name the service.
+pub fn subscriber<T: core::fmt::Debug + ZeroCopySend + 'static>(
+    node: &IpcNode,
+    service: &str,
+    history: usize,
+) -> Result<Subscriber<ipc::Service, T, ()>, Failure> {
+    pub_sub::<T>(node, service, history)
+        .map_err(|e| Failure::Failed(anyhow!(e)))?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| Failure::Failed(anyhow!("subscribing to {service}: {e:?}")))
 }
 
 /// An iceoryx2 error as a failure, with what was being done.

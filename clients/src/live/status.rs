@@ -5,10 +5,10 @@ use std::time::Duration;
 
 use anyhow::anyhow;
 use rally_core::ipc::messages::{EpisodeReport, Phase, Telemetry, faults, to_seconds};
-use rally_core::ipc::{pub_sub, services};
+use rally_core::ipc::services;
 use serde::Serialize;
 
-use super::{ipc_failure, node, poll};
+use super::{ipc_failure, node, poll, subscriber};
 use crate::failure::Failure;
 
 #[derive(Debug, clap::Args)]
@@ -41,11 +41,7 @@ struct Status {
 
 pub fn status(args: &StatusArgs) -> Result<(), Failure> {
     let node = node("rally-status")?;
-    let subscriber = pub_sub::<Telemetry>(&node, services::TELEMETRY, 1)
-        .map_err(|e| Failure::Failed(anyhow!(e)))?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| ipc_failure("subscribing to telemetry")(&e))?;
+    let subscriber = subscriber::<Telemetry>(&node, services::TELEMETRY, 1)?;
     let t = poll(Duration::from_secs_f64(args.timeout.max(0.0)), || {
         subscriber
             .receive()
@@ -167,11 +163,7 @@ impl From<&EpisodeReport> for Episode {
 /// Prints rallyd's episode reports as JSON lines as they come.
 pub fn episodes(args: &EpisodesArgs) -> Result<(), Failure> {
     let node = node("rally-episodes")?;
-    let subscriber = pub_sub::<EpisodeReport>(&node, services::EPISODES, 16)
-        .map_err(|e| Failure::Failed(anyhow!(e)))?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| ipc_failure("subscribing to episodes")(&e))?;
+    let subscriber = subscriber::<EpisodeReport>(&node, services::EPISODES, 16)?;
     let mut out = std::io::stdout().lock();
     let mut seen = 0;
     let _ = poll(Duration::from_secs_f64(args.timeout.max(0.0)), || {

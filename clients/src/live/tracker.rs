@@ -19,7 +19,7 @@ use rally_core::tracking::TrackerNoise;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
-use super::{IpcNode, ipc_failure, node};
+use super::{IpcNode, ipc_failure, node, subscriber};
 use crate::failure::Failure;
 use crate::track_csv::read_track;
 
@@ -179,11 +179,7 @@ fn from_sim(
     stop: &AtomicBool,
     publish: &mut Publish,
 ) -> Result<(), Failure> {
-    let truths = pub_sub::<BallTruth>(node, services::BALL_TRUTH, 1)
-        .map_err(|e| Failure::Failed(anyhow!(e)))?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| ipc_failure("subscribing to the ball truth")(&e))?;
+    let truths = subscriber::<BallTruth>(node, services::BALL_TRUTH, 1)?;
     let mut rng = SmallRng::seed_from_u64(args.seed);
     let period = 1.0 / noise.rate;
     let mut previous: Option<BallTruth> = None;
