@@ -16,6 +16,11 @@ use rally_core::ipc::policy::{PolicyAnswer, PolicyMessage};
 use rally_core::ipc::services;
 use rally_core::policy::GaussianPolicy;
 
+/// How often the server looks for a pushed policy. Each wake-up is a timer interrupt,
+/// possibly on the loop's CPU, that delays the loop by microseconds when it lands at a
+/// deadline; pushes come between episodes, so waiting 10 ms for an answer costs nothing.
+const POLL_PERIOD: Duration = Duration::from_millis(10);
+
 #[derive(Default)]
 pub struct Slot {
     /// An accepted policy and its version, not yet in use.
@@ -79,7 +84,7 @@ pub fn serve(
             if let Ok(mut retired) = slot.retired.lock() {
                 retired.take();
             }
-            std::thread::sleep(Duration::from_millis(1));
+            std::thread::sleep(POLL_PERIOD);
         }
         drop(server);
         drop(node);
