@@ -88,6 +88,7 @@ impl<'t, T: Task> Trainer<'t, T> {
         let update = self
             .update
             .update(&mut self.policy, &self.batch, &self.objective)?;
+        self.objective.adapt(&self.batch.returns);
         let iteration = Iteration {
             index: self.iteration,
             mean_return,

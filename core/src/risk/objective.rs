@@ -1,6 +1,10 @@
 //! The objectives J(R) policy search maximises, estimated from the returns of one batch,
 //! and the per-sample coefficients aᵢ of their likelihood-ratio gradients:
 //! ∇ω J ≈ (1/N) Σ aᵢ ∇ω log π(θᵢ) (eqs. 3.8–3.11, baselines included).
+//!
+//! Beyond the thesis (its ch. 6.2.1 asks for them): CVaR_α, the mean of the worst α of
+//! the returns, and the variance-constrained mean, max E[R] s.t. Var[R] ≤ b, learnt
+//! through its Lagrangian with a multiplier that follows the constraint between batches.
 
 use serde::{Deserialize, Serialize};
 
@@ -17,7 +21,25 @@ pub enum Objective {
     Exponential { gamma: f64 },
     /// E[R] − γ/2 · Var[R] (eq. 3.6).
     MeanVariance { gamma: f64 },
+    /// CVaR_α(R) = E[R | R ≤ VaR_α], the mean of the worst α-fraction of returns, as
+    /// sup_v {v − E[(v − R)⁺]/α} (Rockafellar and Uryasev); 0 < α ≤ 1, α = 1 is the mean.
+    Cvar { alpha: f64 },
+    /// max E[R] subject to Var[R] ≤ `bound` (Tamar et al.'s variance-constrained policy
+    /// gradient), through the Lagrangian E[R] − λ(Var[R] − b): the policy ascends it for
+    /// the current λ = `multiplier` (start at 0: the plain mean), and
+    /// [`Objective::adapt`] moves λ after each batch by projected dual ascent,
+    /// λ ← max(0, λ + rate·(Var/b − 1)/√b): up while the batch's variance exceeds b,
+    /// down to 0 while it does not. The relative violation is clamped to ≤ 1 so one wild
+    /// batch cannot swing λ, and 1/√b gives λ the units of 1/R, so `rate` is scale-free.
+    VarianceBound {
+        bound: f64,
+        multiplier: f64,
+        rate: f64,
+    },
 }
+
+/// The multiplier of [`Objective::VarianceBound`] stays below this.
+const MULTIPLIER_MAX: f64 = 1e6;
 
 impl Objective {
     /// J estimated from a batch of returns. Stable for any γ and scale of R: the
@@ -31,6 +53,14 @@ impl Objective {
                 -log_mean_exp(returns.iter().map(|r| -gamma * r)) / gamma
             }
             Objective::MeanVariance { gamma } => mean - 0.5 * gamma * variance(returns, mean),
+            Objective::Cvar { alpha } => {
+                let var = value_at_risk(returns, alpha);
+                var - returns.iter().map(|r| (var - r).max(0.0)).sum::<f64>()
+                    / (alpha * returns.len() as f64)
+            }
+            Objective::VarianceBound {
+                bound, multiplier, ..
+            } => mean - multiplier * (variance(returns, mean) - bound),
         }
     }
 
@@ -40,7 +70,10 @@ impl Objective {
     /// - exponential: −(wᵢ − 1)/γ with wᵢ = exp(−γRᵢ)/mean exp(−γR), the exact gradient
     ///   (3.9) with the baseline of (3.11), computed as a softmax so nothing overflows;
     ///   it tends to Rᵢ − R̄ as γ → 0;
-    /// - mean-variance: (Rᵢ − R̄) − γ/2·((Rᵢ − R̄)² − Var R) (3.8, baselined).
+    /// - mean-variance: (Rᵢ − R̄) − γ/2·((Rᵢ − R̄)² − Var R) (3.8, baselined);
+    /// - CVaR: (Rᵢ − v)/α on the worst α of the batch, 0 elsewhere, v = VaR_α (Tamar et
+    ///   al. 2015, "Optimizing the CVaR via sampling"; v is its own baseline);
+    /// - variance bound: the mean-variance coefficients with γ = 2λ.
     pub fn advantages(&self, returns: &[f64], out: &mut [f64]) {
         let mean = mean(returns);
         match *self {
@@ -63,34 +96,106 @@ impl Objective {
                     *a = -(*a * n / sum - 1.0) / gamma;
                 }
             }
-            Objective::MeanVariance { gamma } => {
-                let var = variance(returns, mean);
+            Objective::MeanVariance { gamma } => mean_variance_advantages(returns, gamma, out),
+            Objective::VarianceBound { multiplier, .. } => {
+                mean_variance_advantages(returns, 2.0 * multiplier, out)
+            }
+            Objective::Cvar { alpha } => {
+                let var = value_at_risk(returns, alpha);
                 for (a, r) in out.iter_mut().zip(returns) {
-                    let d = r - mean;
-                    *a = d - 0.5 * gamma * (d * d - var);
+                    *a = if *r <= var { (r - var) / alpha } else { 0.0 };
                 }
             }
         }
     }
 
-    /// γ, zero for the neutral objective.
-    pub fn gamma(&self) -> f64 {
-        match *self {
-            Objective::Neutral => 0.0,
-            Objective::Exponential { gamma } | Objective::MeanVariance { gamma } => gamma,
+    /// After a batch, what the objective learns from it: the variance bound's dual
+    /// ascent step on λ (see [`Objective::VarianceBound`]); the others are fixed.
+    pub fn adapt(&mut self, returns: &[f64]) {
+        if let Objective::VarianceBound {
+            bound,
+            multiplier,
+            rate,
+        } = self
+        {
+            let violation = (variance(returns, mean(returns)) / *bound - 1.0).min(1.0);
+            *multiplier =
+                (*multiplier + *rate * violation / bound.sqrt()).clamp(0.0, MULTIPLIER_MAX);
         }
     }
 
-    /// Refuses a non-finite γ.
-    pub fn validate(&self) -> Result<(), String> {
-        if self.gamma().is_finite() {
-            Ok(())
-        } else {
-            Err(format!(
-                "objective: gamma must be finite, got {}",
-                self.gamma()
-            ))
+    /// γ of the exponential and mean-variance objectives; the mean-variance γ = 2λ the
+    /// variance bound currently trades at; zero for the neutral objective and CVaR.
+    pub fn gamma(&self) -> f64 {
+        match *self {
+            Objective::Neutral | Objective::Cvar { .. } => 0.0,
+            Objective::Exponential { gamma } | Objective::MeanVariance { gamma } => gamma,
+            Objective::VarianceBound { multiplier, .. } => 2.0 * multiplier,
         }
+    }
+
+    /// Refuses a non-finite γ, α outside (0, 1], a variance bound or rate that is not
+    /// positive and finite, and a negative multiplier.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |name: &str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("objective: {name} must be > 0 and finite, got {v}"))
+            }
+        };
+        match *self {
+            Objective::Neutral => Ok(()),
+            Objective::Exponential { gamma } | Objective::MeanVariance { gamma } => {
+                if gamma.is_finite() {
+                    Ok(())
+                } else {
+                    Err(format!("objective: gamma must be finite, got {gamma}"))
+                }
+            }
+            Objective::Cvar { alpha } => {
+                if alpha > 0.0 && alpha <= 1.0 {
+                    Ok(())
+                } else {
+                    Err(format!("objective: alpha must be in (0, 1], got {alpha}"))
+                }
+            }
+            Objective::VarianceBound {
+                bound,
+                multiplier,
+                rate,
+            } => {
+                positive("bound", bound)?;
+                positive("rate", rate)?;
+                if multiplier >= 0.0 && multiplier.is_finite() {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "objective: multiplier must be ≥ 0 and finite, got {multiplier}"
+                    ))
+                }
+            }
+        }
+    }
+}
+
+/// VaR_α: the ⌈αN⌉-th smallest return, the v at which the Rockafellar–Uryasev supremum
+/// is attained on a sample. Copies the batch (learning, not the control loop).
+fn value_at_risk(returns: &[f64], alpha: f64) -> f64 {
+    if returns.is_empty() {
+        return f64::NAN;
+    }
+    let mut sorted = returns.to_vec();
+    let k = ((alpha * returns.len() as f64).ceil() as usize).clamp(1, returns.len()) - 1;
+    *sorted.select_nth_unstable_by(k, f64::total_cmp).1
+}
+
+fn mean_variance_advantages(returns: &[f64], gamma: f64, out: &mut [f64]) {
+    let mean = mean(returns);
+    let var = variance(returns, mean);
+    for (a, r) in out.iter_mut().zip(returns) {
+        let d = r - mean;
+        *a = d - 0.5 * gamma * (d * d - var);
     }
 }
 
@@ -176,6 +281,12 @@ mod tests {
             Objective::Exponential { gamma: 2.0 },
             Objective::Exponential { gamma: -1.0 },
             Objective::MeanVariance { gamma: 2.0 },
+            // Its Lagrangian at λ = 1 is the mean-variance objective at γ = 2.
+            Objective::VarianceBound {
+                bound: 0.1,
+                multiplier: 1.0,
+                rate: 0.05,
+            },
         ] {
             let mut a = vec![0.0; n];
             objective.advantages(&returns, &mut a);
@@ -195,5 +306,103 @@ mod tests {
                 "{objective:?}: ∂log σ {d_log_sigma} vs {exact_sigma}"
             );
         }
+    }
+
+    /// Φ⁻¹(0.1), from the normal tables, and φ there.
+    const Z_TENTH: f64 = -1.281_551_565_544_600_4;
+    fn density_at_z_tenth() -> f64 {
+        (-0.5 * Z_TENTH * Z_TENTH).exp() / (2.0 * std::f64::consts::PI).sqrt()
+    }
+
+    /// R ~ N(μ, σ²): CVaR_α = μ − σ φ(Φ⁻¹(α))/α; CVaR₁ is the mean.
+    #[test]
+    fn cvar_of_gaussian_returns_is_the_closed_form() {
+        let mut rng = SmallRng::seed_from_u64(3);
+        let (mu, sigma) = (3.0, 0.5);
+        let returns: Vec<f64> = Normal::new(mu, sigma)
+            .unwrap()
+            .sample_iter(&mut rng)
+            .take(400_000)
+            .collect();
+        let cvar = Objective::Cvar { alpha: 0.1 }.value(&returns);
+        let exact = mu - sigma * density_at_z_tenth() / 0.1;
+        assert!((cvar - exact).abs() < 0.01, "{cvar} vs {exact}");
+        let mean = returns.iter().sum::<f64>() / returns.len() as f64;
+        let whole = Objective::Cvar { alpha: 1.0 }.value(&returns);
+        assert!((whole - mean).abs() < 1e-9, "{whole} vs {mean}");
+    }
+
+    #[test]
+    fn cvar_of_a_sample_is_the_mean_of_its_worst() {
+        let returns = [7.0, 1.0, 9.0, 4.0, 2.0, 10.0, 3.0, 8.0, 6.0, 5.0];
+        let cvar = Objective::Cvar { alpha: 0.3 }.value(&returns);
+        assert!((cvar - 2.0).abs() < 1e-12, "{cvar}");
+        // Between atoms the supremum interpolates: α = 0.25 is (1 + 2 + 0.5·3)/2.5.
+        let cvar = Objective::Cvar { alpha: 0.25 }.value(&returns);
+        assert!((cvar - 4.5 / 2.5).abs() < 1e-12, "{cvar}");
+    }
+
+    /// R = cθ, θ ~ N(μ, σ²): CVaR_α = cμ − |c|σφ(z_α)/α, so ∂/∂μ = c and
+    /// ∂/∂log σ = −|c|σφ(z_α)/α.
+    #[test]
+    fn cvar_gradient_matches_the_closed_form() {
+        let (c, mu, sigma, alpha) = (-1.5, 0.2, 0.4, 0.1);
+        let mut rng = SmallRng::seed_from_u64(8);
+        let n = 1_000_000;
+        let thetas: Vec<f64> = Normal::new(mu, sigma)
+            .unwrap()
+            .sample_iter(&mut rng)
+            .take(n)
+            .collect();
+        let returns: Vec<f64> = thetas.iter().map(|t| c * t).collect();
+        let mut a = vec![0.0; n];
+        Objective::Cvar { alpha }.advantages(&returns, &mut a);
+        let (mut d_mu, mut d_log_sigma) = (0.0, 0.0);
+        for (t, a) in thetas.iter().zip(&a) {
+            let z = (t - mu) / sigma;
+            d_mu += a * z / sigma;
+            d_log_sigma += a * (z * z - 1.0);
+        }
+        let (d_mu, d_log_sigma) = (d_mu / n as f64, d_log_sigma / n as f64);
+        let exact_sigma = -c.abs() * sigma * density_at_z_tenth() / alpha;
+        assert!((d_mu - c).abs() < 0.05, "∂μ {d_mu} vs {c}");
+        assert!(
+            (d_log_sigma - exact_sigma).abs() < 0.03,
+            "∂log σ {d_log_sigma} vs {exact_sigma}"
+        );
+    }
+
+    /// Dual ascent: λ rises while the variance exceeds the bound, falls to 0 while it
+    /// does not, and stays below its cap.
+    #[test]
+    fn the_variance_multiplier_follows_the_constraint() {
+        let returns = [0.0, 4.0]; // variance 4
+        let run = |bound: f64, steps: usize| {
+            let mut objective = Objective::VarianceBound {
+                bound,
+                multiplier: 1.0,
+                rate: 0.1,
+            };
+            for _ in 0..steps {
+                objective.adapt(&returns);
+            }
+            objective.gamma() / 2.0
+        };
+        assert!((run(2.0, 1) - (1.0 + 0.1 / 2f64.sqrt())).abs() < 1e-12);
+        assert!((run(8.0, 1) - (1.0 - 0.05 / 8f64.sqrt())).abs() < 1e-12);
+        assert!((run(4.0, 10) - 1.0).abs() < 1e-12);
+        assert_eq!(run(1e-9, 1000), 1e6);
+        assert_eq!(run(1e9, 1000), 0.0);
+        assert!(
+            Objective::VarianceBound {
+                bound: 0.0,
+                multiplier: 1.0,
+                rate: 0.1
+            }
+            .validate()
+            .unwrap_err()
+            .contains("bound")
+        );
+        assert!(Objective::Cvar { alpha: 1.5 }.validate().is_err());
     }
 }

@@ -89,6 +89,88 @@ impl Portfolio {
         let total = x.sum();
         x / total
     }
+
+    /// The allocation of largest mean whose variance is at most `bound` (the
+    /// variance-constrained problem). It is convex, so its KKT point is a water-filling
+    /// x*(γ) of [`Portfolio::optimal_allocation`] with the bound active, and Var(x*(γ))
+    /// falls as γ grows: γ is found by bisection in log γ. A bound at or above the best
+    /// asset's variance gives that asset alone; one below the least variance any
+    /// allocation reaches gives the minimum-variance allocation, xᵢ ∝ 1/σᵢ².
+    pub fn variance_bounded_allocation(&self, bound: f64) -> DVector<f64> {
+        let variance = |gamma: f64| self.moments(&self.optimal_allocation(gamma)).1;
+        let (mut lo, mut hi) = FRONTIER_LOG_GAMMA;
+        if variance(lo.exp()) <= bound {
+            return self.optimal_allocation(0.0);
+        }
+        if variance(hi.exp()) > bound {
+            return self.minimum_variance_allocation();
+        }
+        for _ in 0..100 {
+            let mid = 0.5 * (lo + hi);
+            if variance(mid.exp()) > bound {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        self.optimal_allocation(hi.exp())
+    }
+
+    /// xᵢ ∝ 1/σᵢ², the least variance on the simplex.
+    pub fn minimum_variance_allocation(&self) -> DVector<f64> {
+        let x = self.sigmas.map(|s| 1.0 / (s * s));
+        let total = x.sum();
+        x / total
+    }
+
+    /// CVaR_α of R for allocation x: R is Gaussian, so μᵀx − √(xᵀΣx)·φ(Φ⁻¹(α))/α.
+    pub fn cvar(&self, x: &DVector<f64>, alpha: f64) -> f64 {
+        let (mean, variance) = self.moments(x);
+        mean - variance.sqrt() * cvar_tail_factor(alpha)
+    }
+
+    /// The allocation maximising CVaR_α. CVaR is concave in x and, at a fixed variance,
+    /// rises with the mean, so its maximum lies on the frontier x*(γ), γ ≥ 0 (the best
+    /// asset alone at γ = 0): a grid over log γ, refined by golden section around the
+    /// best point.
+    pub fn cvar_optimal_allocation(&self, alpha: f64) -> DVector<f64> {
+        let (from, to) = FRONTIER_LOG_GAMMA;
+        let at = |log_gamma: f64| self.cvar(&self.optimal_allocation(log_gamma.exp()), alpha);
+        let steps = 600;
+        let grid = |k: usize| from + (to - from) * k as f64 / steps as f64;
+        let best = (0..=steps)
+            .max_by(|&i, &j| at(grid(i)).total_cmp(&at(grid(j))))
+            .unwrap_or(0);
+        let (mut a, mut b) = (grid(best.saturating_sub(1)), grid((best + 1).min(steps)));
+        let ratio = (5f64.sqrt() - 1.0) / 2.0;
+        for _ in 0..80 {
+            let (c, d) = (b - ratio * (b - a), a + ratio * (b - a));
+            if at(c) >= at(d) {
+                b = d;
+            } else {
+                a = c;
+            }
+        }
+        let refined = self.optimal_allocation((0.5 * (a + b)).exp());
+        let vertex = self.optimal_allocation(0.0);
+        if self.cvar(&vertex, alpha) > self.cvar(&refined, alpha) {
+            vertex
+        } else {
+            refined
+        }
+    }
+}
+
+/// The range of log γ the frontier is searched over.
+const FRONTIER_LOG_GAMMA: (f64, f64) = (-9.0, 14.0);
+
+/// φ(Φ⁻¹(α))/α: CVaR_α of a Gaussian is its mean less this many standard deviations.
+pub fn cvar_tail_factor(alpha: f64) -> f64 {
+    use statrs::distribution::{Continuous, ContinuousCDF, Normal};
+    let Ok(normal) = Normal::new(0.0, 1.0) else {
+        return f64::NAN;
+    };
+    normal.pdf(normal.inverse_cdf(alpha)) / alpha
 }
 
 impl Task for Portfolio {
@@ -140,6 +222,79 @@ mod tests {
                 assert!(portfolio.means[i] <= lambda + 1e-9);
             }
         }
+    }
+
+    /// Random allocations, spread and sparse, as an independent check of the optima.
+    fn random_allocations(count: usize) -> Vec<DVector<f64>> {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = SmallRng::seed_from_u64(11);
+        (0..count)
+            .map(|k| {
+                let support = 1 + k % 30;
+                let x = DVector::from_fn(30, |i, _| {
+                    if (i * 7 + k) % 30 < support {
+                        -rng.random::<f64>().max(1e-300).ln()
+                    } else {
+                        0.0
+                    }
+                });
+                let total = x.sum();
+                x / total
+            })
+            .collect()
+    }
+
+    #[test]
+    fn no_allocation_within_the_variance_bound_has_a_larger_mean() {
+        let portfolio = Portfolio::thesis();
+        let candidates = random_allocations(20_000);
+        for bound in [0.02, 0.1, 0.5, 2.0] {
+            let x = portfolio.variance_bounded_allocation(bound);
+            let (mean, variance) = portfolio.moments(&x);
+            assert!(
+                (variance - bound).abs() < 1e-9 * bound,
+                "{variance} vs {bound}"
+            );
+            for c in &candidates {
+                let (m, v) = portfolio.moments(c);
+                assert!(
+                    v > bound || m <= mean + 1e-12,
+                    "bound {bound}: {m} > {mean}"
+                );
+            }
+        }
+        // Beyond either end of the frontier.
+        assert_eq!(portfolio.variance_bounded_allocation(10.0)[0], 1.0);
+        let least = portfolio.minimum_variance_allocation();
+        assert_eq!(portfolio.variance_bounded_allocation(1e-9), least);
+    }
+
+    #[test]
+    fn no_allocation_has_a_larger_cvar() {
+        let portfolio = Portfolio::thesis();
+        let candidates = random_allocations(20_000);
+        for alpha in [0.05, 0.2, 0.5] {
+            let x = portfolio.cvar_optimal_allocation(alpha);
+            let best = portfolio.cvar(&x, alpha);
+            for c in &candidates {
+                assert!(portfolio.cvar(c, alpha) <= best + 1e-12, "α {alpha}");
+            }
+            // Nor does a small step from it along any pair of assets.
+            for (i, j) in [(0, 1), (1, 5), (3, 20), (10, 29)] {
+                let mut y = x.clone();
+                let step = 1e-4f64.min(y[i]);
+                y[i] -= step;
+                y[j] += step;
+                assert!(
+                    portfolio.cvar(&y, alpha) <= best + 1e-12,
+                    "α {alpha}, {i}→{j}"
+                );
+            }
+        }
+        // Φ⁻¹(0.1) = −1.2815515655446004 from the tables.
+        let z = -1.281_551_565_544_600_4f64;
+        let factor = (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt() / 0.1;
+        assert!((cvar_tail_factor(0.1) - factor).abs() < 1e-9);
     }
 
     #[test]
