@@ -2,7 +2,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{NaturalPolicyGradient, PolicyGradient, PolicyUpdate, Ppo, Reps, Surrogate};
+use super::{
+    NaturalPolicyGradient, PolicyGradient, PolicyUpdate, Ppo, Reps, RewardWeightedRegression,
+    Surrogate,
+};
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
@@ -21,6 +24,11 @@ pub enum Algorithm {
     },
     Reps {
         epsilon: f64,
+        min_sigma: f64,
+        ridge: f64,
+    },
+    /// Weighted ML with the objective's utility as weights (risk-averse for γ > 0).
+    Rwr {
         min_sigma: f64,
         ridge: f64,
     },
@@ -48,6 +56,9 @@ impl Algorithm {
                 min_sigma,
                 ridge,
             }),
+            Algorithm::Rwr { min_sigma, ridge } => {
+                Box::new(RewardWeightedRegression { min_sigma, ridge })
+            }
         }
     }
 
@@ -57,6 +68,7 @@ impl Algorithm {
             Algorithm::Npg { .. } => "npg",
             Algorithm::Ppo { .. } => "ppo",
             Algorithm::Reps { .. } => "reps",
+            Algorithm::Rwr { .. } => "rwr",
         }
     }
 }

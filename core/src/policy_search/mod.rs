@@ -10,6 +10,7 @@ mod natural;
 mod ppo;
 mod reps;
 mod rollout;
+mod rwr;
 mod trainer;
 
 pub use adam::Adam;
@@ -19,6 +20,7 @@ pub use natural::{NaturalPolicyGradient, natural_direction};
 pub use ppo::{Ppo, Surrogate};
 pub use reps::{DualSolution, Reps, solve_dual};
 pub use rollout::{Batch, Task, column};
+pub use rwr::{RewardWeightedRegression, utility_weights};
 pub use trainer::{Iteration, Trainer};
 
 use crate::policy::{GaussianPolicy, PolicyError};

@@ -1,5 +1,9 @@
 //! Relative entropy policy search (thesis eqs. 2.17–2.19, 3.13): reweight the batch by
 //! exp(R/η) with η from the dual, then refit the policy by weighted maximum likelihood.
+//! With the exponential objective, REPS runs on its utility U(R) = −exp(−γR)/γ instead
+//! of R (beyond the thesis, ch. 3.2.2's open question): it then maximises E[U(R)],
+//! whose certainty equivalent is the exponential objective, under the KL bound — concave
+//! in R for γ > 0, so risk-averse, where plain REPS can only be seeking.
 //!
 //! The dual g(η) = ηε + η log mean exp(R/η) is convex with g'(η) = ε − KL(p_η ‖ u), p_η
 //! the normalised weights and u uniform: so η is the root of KL(p_η ‖ u) = ε, which falls
@@ -8,7 +12,7 @@
 //! where Adam on the dual is known to misbehave. Every exponential is shifted by the
 //! best return, so no scale of R overflows.
 
-use super::{Batch, PolicyUpdate, Update, UpdateError};
+use super::{Batch, PolicyUpdate, Update, UpdateError, utility_weights};
 use crate::policy::GaussianPolicy;
 use crate::risk::Objective;
 
@@ -124,15 +128,24 @@ pub struct Reps {
 }
 
 impl PolicyUpdate for Reps {
-    /// REPS maximises the expected return: the objective does not enter, which is the
-    /// point of the thesis's experiment (REPS is risk-seeking by construction).
+    /// With the neutral objective REPS maximises the expected return, the thesis's
+    /// experiment (risk-seeking by construction); with the exponential one, the expected
+    /// utility, through an affine image of U (REPS's weights do not change under one,
+    /// and this one cannot overflow). Other objectives are refused.
     fn update(
         &mut self,
         policy: &mut GaussianPolicy,
         batch: &Batch,
-        _objective: &Objective,
+        objective: &Objective,
     ) -> Result<Update, UpdateError> {
-        let solution = solve_dual(&batch.returns, self.epsilon)?;
+        let solution = match objective {
+            Objective::Neutral => solve_dual(&batch.returns, self.epsilon)?,
+            _ => {
+                let mut utilities = vec![0.0; batch.len()];
+                utility_weights(&batch.returns, objective, &mut utilities)?;
+                solve_dual(&utilities, self.epsilon)?
+            }
+        };
         let old = policy.clone();
         policy.fit_weighted(
             &batch.features,
