@@ -43,6 +43,8 @@ pub struct RunSpec {
 pub struct RunOutcome {
     pub spec: RunSpec,
     pub policy: GaussianPolicy,
+    /// The objective at the end: an adaptive one (the variance bound's λ) has moved.
+    pub objective: Objective,
     pub curve: Vec<Iteration>,
 }
 
@@ -81,6 +83,7 @@ pub fn run_all<T: Task>(
             Ok(RunOutcome {
                 spec: spec.clone(),
                 policy: trainer.policy,
+                objective: trainer.objective,
                 curve,
             })
         })

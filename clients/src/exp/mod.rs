@@ -4,6 +4,7 @@ pub mod gradient_field;
 pub mod learning;
 pub mod portfolio;
 pub mod prediction;
+pub mod risk_measures;
 pub mod toy;
 pub mod toy_contextual;
 
@@ -23,6 +24,10 @@ pub enum Command {
     ToyContextual(toy_contextual::Args),
     /// Where risk-sensitive PG and NPG point (thesis Figs. 3.4 and 4.9), as quiver plots.
     GradientField(gradient_field::Args),
+    /// Beyond the thesis (ch. 3.2.2, 6.2.1): variance-bounded and CVaR policy gradients
+    /// against their closed forms, the variance bound on the toy throw, and risk-averse
+    /// reward-weighted regression.
+    RiskMeasures(risk_measures::Args),
 }
 
 pub fn run(command: &Command) -> Result<(), Failure> {
@@ -32,5 +37,6 @@ pub fn run(command: &Command) -> Result<(), Failure> {
         Command::Toy(args) => toy::run(args),
         Command::ToyContextual(args) => toy_contextual::run(args),
         Command::GradientField(args) => gradient_field::run(args),
+        Command::RiskMeasures(args) => risk_measures::run(args),
     }
 }

@@ -146,14 +146,14 @@ pub fn report(
 }
 
 /// u ~ N([3, 3], I): short of the 5 m target, so learning has somewhere to go.
-fn initial_policy() -> GaussianPolicy {
+pub fn initial_policy() -> GaussianPolicy {
     GaussianPolicy::episodic(
         &DVector::from_row_slice(&[3.0, 3.0]),
         &DVector::from_element(2, 1.0),
     )
 }
 
-fn evaluate(toy: &ToyThrow, outcome: &RunOutcome) -> RunResult {
+pub fn evaluate(toy: &ToyThrow, outcome: &RunOutcome) -> RunResult {
     let policy = &outcome.policy;
     let mut rng = SmallRng::seed_from_u64(0x70E ^ outcome.spec.seed);
     let mut u = [0.0; 2];
