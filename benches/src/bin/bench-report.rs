@@ -297,7 +297,7 @@ fn jitter_table(jitter: &Value) -> String {
             };
             let _ = writeln!(
                 t,
-                "| {} | {loop_name} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {:.1} % | {ratio} |",
+                "| {} | {loop_name} | {:.2} | {:.2} | {:.1} | {:.1} | {} | {:.1} % | {ratio} |",
                 c["load"].as_str().unwrap_or("?"),
                 number(&l["p50_us"]),
                 number(&l["p99_us"]),
@@ -310,8 +310,8 @@ fn jitter_table(jitter: &Value) -> String {
     }
     let _ = write!(
         t,
-        "\nTick-start lateness, µs; {} s per loop and load ({} ticks).\n",
-        jitter["seconds"], jitter["ticks"]
+        "\nTick-start lateness, µs; {} s per loop and load ({} ticks) in {} rounds, the percentiles medians over rounds.\n",
+        jitter["seconds"], jitter["ticks"], jitter["rounds"]
     );
     for w in jitter["warnings"].as_array().into_iter().flatten() {
         let _ = writeln!(t, "Warning: {}", w.as_str().unwrap_or("?"));

@@ -3,7 +3,14 @@
 //! real time, each for `--seconds`, under three loads: quiet (a mirroring backend, no
 //! sim), with `rally-sim --realtime` as the backend, and with the sim and `rally learn`
 //! (both cores busy) beside. Tick-start lateness percentiles and overruns, side by side.
-//! `target/release/jitter [--seconds 60] [--json]`
+//!
+//! The two loops alternate in `--rounds` rounds, and each percentile is the median over
+//! rounds of that round's: every start puts a loop at a new phase to the machine's other
+//! 2 ms loops (the sim's, the mirror's), whose timer interrupts delay a spin by a
+//! microsecond or so when they fall just before its deadline. One long run per loop
+//! compares two draws of that phase (p99 0.07 µs in one, 8 µs in the next); the median
+//! over rounds compares the loops. The per-round p99s are in the JSON.
+//! `target/release/jitter [--seconds 60] [--rounds 6] [--json]`
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -23,9 +30,12 @@ use serde::Serialize;
 #[derive(Debug, Parser)]
 #[command(about = "rallyd's loop jitter against a bare loop's, under three loads")]
 struct Args {
-    /// How long each loop runs under each load, s.
+    /// How long each loop runs under each load, s, in all rounds together.
     #[arg(long, default_value_t = 60.0)]
     seconds: f64,
+    /// Rounds of bare loop then rallyd per load.
+    #[arg(long, default_value_t = 6)]
+    rounds: usize,
     /// One JSON object on stdout instead of the table.
     #[arg(long)]
     json: bool,
@@ -54,6 +64,43 @@ struct Timing {
     overruns: u64,
     /// CPU time the hypervisor took meanwhile, %.
     steal_percent: f64,
+    /// Each round's p99, µs (empty for a single round's timing).
+    round_p99_us: Vec<f64>,
+}
+
+impl Timing {
+    /// The rounds together: percentiles are medians over rounds, samples and overruns
+    /// sums, the maximum the largest.
+    fn over_rounds(rounds: &[Timing]) -> Timing {
+        let median = |f: fn(&Latencies) -> f64| {
+            let mut values: Vec<f64> = rounds.iter().map(|t| f(&t.lateness)).collect();
+            values.sort_by(f64::total_cmp);
+            let n = values.len();
+            if n == 0 {
+                f64::NAN
+            } else if n % 2 == 1 {
+                values[n / 2]
+            } else {
+                0.5 * (values[n / 2 - 1] + values[n / 2])
+            }
+        };
+        Timing {
+            lateness: Latencies {
+                samples: rounds.iter().map(|t| t.lateness.samples).sum(),
+                p50_us: median(|l| l.p50_us),
+                p99_us: median(|l| l.p99_us),
+                p999_us: median(|l| l.p999_us),
+                max_us: rounds
+                    .iter()
+                    .map(|t| t.lateness.max_us)
+                    .fold(0.0, f64::max),
+            },
+            overruns: rounds.iter().map(|t| t.overruns).sum(),
+            steal_percent: rounds.iter().map(|t| t.steal_percent).sum::<f64>()
+                / rounds.len().max(1) as f64,
+            round_p99_us: rounds.iter().map(|t| t.lateness.p99_us).collect(),
+        }
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -68,6 +115,7 @@ struct Condition {
 #[derive(Debug, Serialize)]
 struct Report {
     seconds: f64,
+    rounds: usize,
     conditions: Vec<Condition>,
     /// Headline figures: with the sim running beside (the demo's load).
     loop_p99_us: f64,
@@ -81,18 +129,23 @@ struct Report {
 
 fn main() {
     let args = Args::parse();
+    if args.rounds == 0 || !(args.seconds > 0.0) {
+        eprintln!("jitter: --rounds must be at least 1 and --seconds > 0");
+        std::process::exit(2);
+    }
     let config = RallydConfig::default();
     let period = (config.control.period * 1e9) as u64;
     let mut warnings = Vec::new();
     let conditions: Vec<Condition> = [Load::Quiet, Load::Sim, Load::SimAndLearner]
         .into_iter()
-        .map(|load| measure(load, &config, args.seconds, &mut warnings))
+        .map(|load| measure(load, &config, args.seconds, args.rounds, &mut warnings))
         .collect();
     warnings.sort();
     warnings.dedup();
     let sim = &conditions[1];
     let report = Report {
         seconds: args.seconds,
+        rounds: args.rounds,
         loop_p99_us: sim.rallyd.lateness.p99_us,
         bare_loop_p99_us: sim.bare.lateness.p99_us,
         loop_overruns: sim.rallyd.overruns,
@@ -109,8 +162,9 @@ fn main() {
         println!("warning: {w}");
     }
     println!(
-        "{} s per loop and load, period {} µs; tick-start lateness, µs:",
+        "{} s per loop and load in {} rounds, period {} µs; tick-start lateness, µs (percentiles: median over rounds):",
         report.seconds,
+        report.rounds,
         period / 1000
     );
     println!("{} {:>9} {:>7}", Latencies::header(), "overruns", "steal");
@@ -129,11 +183,12 @@ fn main() {
     );
 }
 
-/// The bare loop and then rallyd, each for `seconds`, under `load`.
+/// The bare loop and then rallyd, `rounds` times, each for `seconds` in all, under `load`.
 fn measure(
     load: Load,
     config: &RallydConfig,
     seconds: f64,
+    rounds: usize,
     warnings: &mut Vec<String>,
 ) -> Condition {
     let domain = Domain::new("jitter");
@@ -167,8 +222,13 @@ fn measure(
     });
     std::thread::sleep(Duration::from_millis(500));
 
-    let bare = bare_loop(config, seconds, warnings);
-    let rallyd = run_rallyd(&domain, seconds, &mirror);
+    let per_round = seconds / rounds as f64;
+    let (mut bare, mut rallyd) = (Vec::new(), Vec::new());
+    for _ in 0..rounds {
+        bare.push(bare_loop(config, per_round, warnings));
+        rallyd.push(run_rallyd(&domain, per_round, &mirror));
+    }
+    let (bare, rallyd) = (Timing::over_rounds(&bare), Timing::over_rounds(&rallyd));
     stop.store(true, Ordering::SeqCst);
     if let Some(thread) = backend {
         let _ = thread.join();
@@ -215,6 +275,7 @@ fn bare_loop(config: &RallydConfig, seconds: f64, warnings: &mut Vec<String>) ->
         lateness: Latencies::of(&h),
         overruns,
         steal_percent: cpu.steal_percent_since(),
+        round_p99_us: Vec::new(),
     }
 }
 
@@ -259,5 +320,6 @@ fn run_rallyd(domain: &Domain, seconds: f64, mirror: &Mutex<Mirror>) -> Timing {
         },
         overruns: t.overruns,
         steal_percent: cpu.steal_percent_since(),
+        round_p99_us: Vec::new(),
     }
 }
