@@ -90,10 +90,7 @@ impl Timing {
                 p50_us: median(|l| l.p50_us),
                 p99_us: median(|l| l.p99_us),
                 p999_us: median(|l| l.p999_us),
-                max_us: rounds
-                    .iter()
-                    .map(|t| t.lateness.max_us)
-                    .fold(0.0, f64::max),
+                max_us: rounds.iter().map(|t| t.lateness.max_us).fold(0.0, f64::max),
             },
             overruns: rounds.iter().map(|t| t.overruns).sum(),
             steal_percent: rounds.iter().map(|t| t.steal_percent).sum::<f64>()
@@ -129,7 +126,7 @@ struct Report {
 
 fn main() {
     let args = Args::parse();
-    if args.rounds == 0 || !(args.seconds > 0.0) {
+    if args.rounds == 0 || args.seconds.is_nan() || args.seconds <= 0.0 {
         eprintln!("jitter: --rounds must be at least 1 and --seconds > 0");
         std::process::exit(2);
     }
