@@ -122,6 +122,39 @@ fn zero_noise_tracks_give_the_exact_crossing() {
     }
 }
 
+/// A shuttlecock, where drag dominates: thrown by the launcher's distribution (0.8–1.05
+/// s to the plane) and tracked for all of it, its k = 0.21 is recovered within 3σ by
+/// both estimators with the shuttlecock's prior, and the σ is a third of the prior's.
+#[test]
+fn a_shuttlecocks_drag_is_recovered_from_its_flight() {
+    use rally_core::ball::{BallKind, BallProperties};
+    let config = EstimatorConfig::rally().with_ball(BallKind::Shuttlecock);
+    assert_eq!(config.drag_prior.mean, BallProperties::SHUTTLECOCK.drag);
+    let model = config.flight_model();
+    let true_drag = 0.205;
+    let mut rng = StdRng::seed_from_u64(5);
+    let throw = ThrowDistribution::default().sample(&model, true_drag, &mut rng);
+    let (track, _) = rally_core::tracking::simulate_track(
+        &model,
+        &throw,
+        throw.flight_time,
+        &TrackerNoise::default(),
+        &mut rng,
+    );
+    for (name, mut estimator) in ["ekf", "batch"].into_iter().zip(estimators(&config)) {
+        for o in &track {
+            estimator.observe(o).expect("accepted");
+        }
+        let e = estimator.estimate().expect(name);
+        let (k, sigma) = (e.x[6], e.p[(6, 6)].sqrt());
+        assert!(sigma < config.drag_prior.sigma / 3.0, "{name}: σ_k {sigma}");
+        assert!(
+            (k - true_drag).abs() < 3.0 * sigma,
+            "{name}: k {k} ± {sigma}, truth {true_drag}"
+        );
+    }
+}
+
 #[test]
 fn drag_is_recovered_on_long_tracks() {
     // A 1.6 s lob with k well away from the prior: the estimate must land within 3σ of

@@ -178,6 +178,18 @@ impl EstimatorConfig {
         }
     }
 
+    /// This config for another ball: its kind and its preset's drag as the prior's mean.
+    pub fn with_ball(self, kind: BallKind) -> Self {
+        Self {
+            ball: kind,
+            drag_prior: DragPrior {
+                mean: BallProperties::of(kind).drag,
+                ..self.drag_prior
+            },
+            ..self
+        }
+    }
+
     pub fn preset(name: &str) -> Result<Self, ConfigError> {
         match name {
             "rally" => Ok(Self::rally()),
