@@ -1,14 +1,15 @@
-//! `rally exp prediction`: throws table-tennis balls at the hitting plane in simulation,
-//! tracks them with a noisy 120 Hz tracker, and scores each estimator's crossing
-//! prediction `--horizon` seconds ahead against the true flight — all estimators on the
-//! very same tracks. With `--divergence`, every prediction made after 0.3 s of track is
+//! `rally exp prediction`: throws table-tennis balls (or, with `--ball shuttlecock`,
+//! shuttlecocks, where drag dominates) at the hitting plane in simulation, tracks them
+//! with a noisy 120 Hz tracker, and scores each estimator's crossing prediction
+//! `--horizon` seconds ahead against the true flight — all estimators on the very same
+//! tracks. With `--divergence`, every prediction made after 0.3 s of track is
 //! checked as well.
 
 use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{Context, anyhow};
-use rally_core::ball::{FlightModel, ThrowDistribution};
+use rally_core::ball::{BallKind, FlightModel, ThrowDistribution};
 use rally_core::estimation::evaluation::{
     Scoring, ThrowScore, TrackedThrow, score_throw, simulate_tracked_throw,
 };
@@ -20,7 +21,7 @@ use rand::{RngExt, SeedableRng, rngs::StdRng};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::config;
+use crate::config::{self, Ball};
 use crate::failure::Failure;
 use crate::progress;
 
@@ -37,6 +38,9 @@ pub enum Estimator {
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
+    /// The balls: their drag, and without --config the estimators' drag prior.
+    #[arg(long, value_enum, default_value_t = Ball::TableTennis)]
+    ball: Ball,
     /// Number of throws.
     #[arg(long, default_value_t = 1000)]
     throws: usize,
@@ -52,9 +56,10 @@ pub struct Args {
     /// Fraction of outlier frames (jumps uniform in ±0.5 m per axis).
     #[arg(long, default_value_t = 0.0)]
     outliers: f64,
-    /// True drag coefficient of each ball, drawn uniformly from this range, 1/m.
-    #[arg(long, num_args = 2, value_names = ["MIN", "MAX"], default_values_t = [0.10, 0.13])]
-    drag: Vec<f64>,
+    /// True drag coefficient of each ball, drawn uniformly from this range, 1/m
+    /// [default: 0.10 0.13 for table tennis, 0.20 0.22 for shuttlecocks].
+    #[arg(long, num_args = 2, value_names = ["MIN", "MAX"])]
+    drag: Option<Vec<f64>>,
     /// Also check every prediction made after 0.3 s of track (slow for the batch fit).
     #[arg(long)]
     divergence: bool,
@@ -81,6 +86,7 @@ pub struct Args {
 #[derive(Debug, Serialize)]
 struct Summary {
     estimator: Estimator,
+    ball: BallKind,
     throws: usize,
     scored: usize,
     horizon: f64,
@@ -111,7 +117,10 @@ const DIVERGENCE_AFTER: f64 = 0.3;
 
 pub fn run(args: &Args) -> Result<(), Failure> {
     validate(args).map_err(Failure::BadInput)?;
-    let config = config::estimator_config(args.config.as_deref())?;
+    let config = match &args.config {
+        Some(path) => config::estimator_config(Some(path))?,
+        None => EstimatorConfig::rally().with_ball(args.ball.kind()),
+    };
     let tracked = simulate(args, &config);
     let scoring = Scoring {
         plane_x: ThrowDistribution::default().plane_x,
@@ -126,7 +135,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let mut table = Vec::new();
     for &estimator in &args.estimators {
         let config = match estimator {
-            Estimator::Thesis => EstimatorConfig::thesis(),
+            Estimator::Thesis => EstimatorConfig::thesis().with_ball(args.ball.kind()),
             Estimator::Ekf | Estimator::Batch => config.clone(),
         };
         let predictor = CrossingPredictor::new(&config);
@@ -183,13 +192,19 @@ fn validate(args: &Args) -> anyhow::Result<()> {
     if args.throws == 0 {
         return Err(anyhow!("--throws must be at least 1"));
     }
-    match args.drag[..] {
+    match drag_range(args)[..] {
         [lo, hi] if lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi => Ok(()),
         _ => Err(anyhow!(
             "--drag takes MIN MAX with 0 ≤ MIN ≤ MAX, got {:?}",
-            args.drag
+            drag_range(args)
         )),
     }
+}
+
+fn drag_range(args: &Args) -> Vec<f64> {
+    args.drag
+        .clone()
+        .unwrap_or_else(|| args.ball.drag_range().to_vec())
 }
 
 /// The throws, each from its own seeded generator so any throw can be replayed alone.
@@ -202,7 +217,8 @@ fn simulate(args: &Args, config: &EstimatorConfig) -> Vec<TrackedThrow> {
         outlier: args.outliers,
         ..TrackerNoise::default()
     };
-    let (lo, hi) = (args.drag[0], args.drag[1]);
+    let drag = drag_range(args);
+    let (lo, hi) = (drag[0], drag[1]);
     (0..args.throws)
         .into_par_iter()
         .map(|i| {
@@ -234,6 +250,7 @@ fn summarise(args: &Args, estimator: Estimator, scores: &[ThrowScore]) -> Summar
     let divergence = args.divergence;
     Summary {
         estimator,
+        ball: args.ball.kind(),
         throws: scores.len(),
         scored: scored.len(),
         horizon: args.horizon,
