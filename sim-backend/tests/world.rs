@@ -67,6 +67,37 @@ fn a_launched_ball_follows_the_cores_drag_flight() {
     );
 }
 
+/// Quadratic drag from rest: v(t) = v_t·tanh(g t / v_t), v_t = √(g/k). A shuttlecock
+/// (k = 0.21 1/m) is within 1 % of its terminal 6.8 m/s after 2 s.
+#[test]
+fn a_dropped_shuttlecock_approaches_its_terminal_speed_as_tanh() {
+    let mut config = SimConfig::default();
+    config.ball.kind = rally_core::ball::BallKind::Shuttlecock;
+    let mut world = world(config);
+    let ball = world.config.ball.properties();
+    let g = world.config.physics.gravity;
+    let terminal = ball.terminal_speed(g);
+    assert!((6.7..7.0).contains(&terminal), "v_t {terminal}");
+    world.launch(&throw(
+        Vector3::new(3.0, 2.0, 40.0),
+        Vector3::zeros(),
+        ball.drag,
+    ));
+    for seconds in [0.5, 1.0, 2.0] {
+        while world.time() < seconds - 1e-9 {
+            run(&mut world, 1);
+        }
+        let (_, v) = world.ball_state().unwrap();
+        let t = world.time();
+        let expected = terminal * (g * t / terminal).tanh();
+        assert!(
+            (-v.z - expected).abs() < 1e-3 * expected,
+            "t {t}: falling at {} m/s, tanh law {expected}",
+            -v.z
+        );
+    }
+}
+
 #[test]
 fn the_arm_holds_its_rest_posture() {
     let mut world = world(SimConfig::default());

@@ -27,12 +27,17 @@ use rally_core::ipc::{open_node_with_prefix, services};
 use rally_core::tracking::Observation;
 use serde::Serialize;
 
+use crate::config::Ball as BallChoice;
 use crate::failure::Failure;
 use crate::live::{IpcNode, ipc_failure, poll, subscriber};
 use stack::Stack;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
+    /// The ball: table-tennis balls, or shuttlecocks (the sim, rallyd and the learner
+    /// then read config/shuttlecock/).
+    #[arg(long, value_enum, default_value_t = BallChoice::TableTennis)]
+    ball: BallChoice,
     /// Balls to throw.
     #[arg(long, default_value_t = 50)]
     throws: usize,
@@ -134,7 +139,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     };
     std::fs::create_dir_all(&out)
         .map_err(|e| Failure::Failed(anyhow!("creating {}: {e}", out.display())))?;
-    let chosen = policy::choose(args.policy.as_deref(), &root, args.quiet)?;
+    let chosen = policy::choose(args.policy.as_deref(), &root, args.ball, args.quiet)?;
     let message = PolicyMessage::from_policy(&chosen.policy)
         .map_err(|e| Failure::BadInput(anyhow!("the policy does not fit rallyd: {e}")))?;
 
@@ -145,17 +150,24 @@ pub fn run(args: &Args) -> Result<(), Failure> {
 
     let mut stack = Stack::new(root.clone());
     let mode = if lockstep { "--lockstep" } else { "--realtime" };
+    let (sim_config, daemon_config) = (
+        args.ball.config_file("sim.toml"),
+        args.ball.config_file("rallyd.toml"),
+    );
     stack.spawn(
         "rally-sim",
         &sim_binary,
-        &[mode],
+        &[mode, "--config", &sim_config],
         &out.join("rally-sim.log"),
     )?;
-    let daemon_args: &[&str] = if lockstep { &["--lockstep"] } else { &[] };
+    let mut daemon_args = vec!["--config", &daemon_config];
+    if lockstep {
+        daemon_args.push("--lockstep");
+    }
     stack.spawn(
         "rallyd",
         &daemon_binary,
-        daemon_args,
+        &daemon_args,
         &out.join("rallyd.log"),
     )?;
     let seed = args.seed.to_string();
@@ -193,7 +205,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     // Let the tracker connect before the first ball.
     std::thread::sleep(Duration::from_millis(300));
 
-    let config = EstimatorConfig::rally();
+    let config = EstimatorConfig::rally().with_ball(args.ball.kind());
     let predictor = CrossingPredictor::new(&config);
     let mut filter = BallFilter::new(&config);
     let mut trace: PredictionTrace = Vec::new();

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use rally_core::policy::GaussianPolicy;
 
+use crate::config::Ball;
 use crate::failure::Failure;
 use crate::learn::{self, config::LearnConfig};
 
@@ -14,14 +15,19 @@ pub struct Chosen {
     pub source: String,
 }
 
-pub fn choose(given: Option<&Path>, root: &Path, quiet: bool) -> Result<Chosen, Failure> {
+pub fn choose(
+    given: Option<&Path>,
+    root: &Path,
+    ball: Ball,
+    quiet: bool,
+) -> Result<Chosen, Failure> {
     if let Some(path) = given {
         return Ok(Chosen {
             policy: crate::policy_file::read(path)?,
             source: format!("given: {}", path.display()),
         });
     }
-    let config_path = root.join("config/learn.toml");
+    let config_path = root.join(ball.config_file("learn.toml"));
     let mut config = LearnConfig::load(Some(&config_path))?;
     for file in [
         &mut config.files.urdf,
