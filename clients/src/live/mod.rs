@@ -1,6 +1,8 @@
-//! Commands that talk to running processes over iceoryx2: `rally launch`, `rally tracker`.
+//! Commands that talk to running processes over iceoryx2: `rally launch`, `rally tracker`
+//! (with its NatNet source), `rally status`, `rally policy push`.
 
 pub mod launch;
+pub mod natnet;
 pub mod policy;
 pub mod status;
 pub mod tracker;

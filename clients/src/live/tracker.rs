@@ -1,8 +1,8 @@
 //! `rally tracker`: the tracker feed. From the sim it samples the ball's true state at
 //! the camera rate on the sim clock and publishes it through the noise model; from a
 //! recorded CSV it replays the rows on their own timestamps. `--record` writes what it
-//! publishes, in the form replay reads. (An OptiTrack NatNet source would be a third
-//! `Source` feeding the same publisher.)
+//! publishes, in the form replay reads. From OptiTrack Motive it takes NatNet frames
+//! (`live/natnet.rs`).
 
 use std::collections::VecDeque;
 use std::io::Write;
@@ -29,6 +29,8 @@ pub enum Source {
     Sim,
     /// A recorded CSV (t,x,y,z).
     Replay,
+    /// OptiTrack Motive's NatNet data stream (the --natnet-* options).
+    Natnet,
 }
 
 #[derive(Debug, clap::Args)]
@@ -60,9 +62,11 @@ pub struct Args {
     latency: f64,
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Stop after this long (sim time for the sim, wall time for a replay), s.
+    /// Stop after this long (sim time for the sim, wall time for a replay or NatNet), s.
     #[arg(long)]
     duration: Option<f64>,
+    #[command(flatten)]
+    natnet: super::natnet::NatNetArgs,
 }
 
 pub fn run(args: &Args) -> Result<(), Failure> {
@@ -138,6 +142,9 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     };
     match args.source {
         Source::Sim => from_sim(&node, &noise, args, &stop, &mut publish)?,
+        Source::Natnet => {
+            super::natnet::run(&node, &args.natnet, args.duration, &stop, &mut publish)?
+        }
         Source::Replay => {
             let path = args.file.as_ref().ok_or_else(|| {
                 Failure::BadInput(anyhow!("--source replay needs the FILE to replay"))
@@ -167,7 +174,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
 }
 
 /// Publishes (and records) one observation: capture time, position.
-type Publish<'a> = dyn FnMut(u64, &Vector3<f64>) -> Result<(), Failure> + 'a;
+pub type Publish<'a> = dyn FnMut(u64, &Vector3<f64>) -> Result<(), Failure> + 'a;
 
 /// Samples the sim's ball truth at the camera rate on the sim clock (between two truths
 /// the ball moves along their chord, 2 ms apart), through the noise model, published
