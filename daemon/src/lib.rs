@@ -4,4 +4,5 @@ pub mod clock;
 pub mod config;
 pub mod controller;
 pub mod policy_slot;
+pub mod record;
 pub mod safety;

@@ -1,4 +1,5 @@
-//! `rallyd --config FILE [--lockstep | --clocked-by-backend]`: the control daemon process.
+//! `rallyd --config FILE [--lockstep | --clocked-by-backend] [--record FILE]`: the control
+//! daemon process; `rallyd --replay FILE` replays a recording.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -19,6 +20,7 @@ use rallyd::clock::{monotonic_ns, setup_realtime, sleep_until};
 use rallyd::config::RallydConfig;
 use rallyd::controller::Controller;
 use rallyd::policy_slot::{Slot, serve};
+use rallyd::record::{self, OBSERVATION_CAPACITY, Recorder, Setup, TickRecord};
 
 #[derive(Debug, Parser)]
 #[command(name = "rallyd", version, about = "rally's control daemon")]
@@ -33,17 +35,58 @@ struct Args {
     /// per new joint state, with the real-time set-up and watchdog; no timer of its own.
     #[arg(long)]
     clocked_by_backend: bool,
+    /// Record every tick's inputs and outputs to this file (JSON lines), for --replay.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Replay a recording through a fresh controller, print its episode reports (JSON
+    /// lines) and check every command and report against the recorded ones: exit 0 when
+    /// all match, 3 at the first that does not. Nothing else runs.
+    #[arg(long, conflicts_with_all = ["config", "lockstep", "clocked_by_backend", "record"])]
+    replay: Option<PathBuf>,
 }
 
-/// Observations drained per tick at most (120 Hz: one or two per 2 ms).
-const OBSERVATION_CAPACITY: usize = 64;
-
 fn main() -> std::process::ExitCode {
-    match run(&Args::parse()) {
+    let args = Args::parse();
+    if let Some(path) = &args.replay {
+        return replay(path);
+    }
+    match run(&args) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("rallyd: {e:#}");
             std::process::ExitCode::from(1)
+        }
+    }
+}
+
+fn replay(path: &std::path::Path) -> std::process::ExitCode {
+    let result = match record::replay(path) {
+        Ok(result) => result,
+        Err(e) => {
+            eprintln!("rallyd: {e:#}");
+            return std::process::ExitCode::from(1);
+        }
+    };
+    for episode in &result.episodes {
+        if let Ok(line) = serde_json::to_string(episode) {
+            println!("{line}");
+        }
+    }
+    let gap = result.gap_at.map_or(String::new(), |t| {
+        format!(" (stopped at a gap after tick {t})")
+    });
+    match &result.divergence {
+        None => {
+            eprintln!(
+                "rallyd: replayed {} ticks and {} episodes{gap}: every command and report as recorded",
+                result.ticks,
+                result.episodes.len()
+            );
+            std::process::ExitCode::SUCCESS
+        }
+        Some(divergence) => {
+            eprintln!("rallyd: the replay departs from the recording at {divergence}{gap}");
+            std::process::ExitCode::from(3)
         }
     }
 }
@@ -82,6 +125,24 @@ fn run(args: &Args) -> anyhow::Result<()> {
         config.control.state_timeout
     });
     let spin_ns = config.realtime.spin_us * 1000;
+    let slot = Arc::new(Slot::default());
+    let mut recorder = match &args.record {
+        Some(path) => {
+            let (accepted, policies) = std::sync::mpsc::channel();
+            if let Ok(mut recorded) = slot.recorded.lock() {
+                *recorded = Some(accepted);
+            }
+            let setup = Setup {
+                config: config.clone(),
+                urdf: urdf.clone(),
+                promp: promp.clone(),
+                estimator: estimator.clone(),
+                policy: policy.clone(),
+            };
+            Some(Recorder::start(path, &setup, policies)?)
+        }
+        None => None,
+    };
     let mut controller = Controller::new(config.clone(), &urdf, &promp, policy, &estimator)?;
 
     let stop = Arc::new(AtomicBool::new(false));
@@ -89,7 +150,6 @@ fn run(args: &Args) -> anyhow::Result<()> {
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
         .context("installing the signal handler")?;
     let node = open_node("rallyd")?;
-    let slot = Arc::new(Slot::default());
     let policy_thread = serve(slot.clone(), promp.dof(), stop.clone())?;
     let err = |e: &dyn std::fmt::Debug| anyhow!("{e:?}");
     let states = pub_sub::<JointState>(&node, services::JOINT_STATE, 1)?
@@ -246,8 +306,22 @@ fn run(args: &Args) -> anyhow::Result<()> {
         }
         command.published_ns = monotonic_ns();
         commands.send_copy(command).map_err(|e| err(&e))?;
-        if let Some(report) = controller.finished.take() {
+        let finished = controller.finished.take();
+        if let Some(report) = finished {
             episodes.send_copy(report).map_err(|e| err(&e))?;
+        }
+        if let Some((recorder, _)) = recorder.as_mut() {
+            recorder.push(&TickRecord {
+                tick: ticks,
+                now,
+                stale,
+                state,
+                observation_count: count,
+                observations: drained,
+                policy_version: controller.policy_version,
+                command,
+                episode: finished,
+            });
         }
         ticks += 1;
         // 10 Hz, and at once when the phase or the faults change.
@@ -283,5 +357,25 @@ fn run(args: &Args) -> anyhow::Result<()> {
         "rallyd: stopped after {ticks} ticks, {overruns} overruns, {} episodes",
         controller.episodes
     );
+    if let Some((recorder, writer)) = recorder {
+        let dropped = recorder.dropped();
+        // Dropping the control thread's end lets the writer finish the file.
+        drop(recorder);
+        match writer.join() {
+            Ok(Ok(())) => eprintln!(
+                "rallyd: recorded {ticks} ticks to {}{}",
+                args.record
+                    .as_deref()
+                    .map_or(String::new(), |p| p.display().to_string()),
+                if dropped > 0 {
+                    format!(", {dropped} dropped (the disk fell behind)")
+                } else {
+                    String::new()
+                }
+            ),
+            Ok(Err(e)) => eprintln!("rallyd: the recording failed: {e:#}"),
+            Err(_) => eprintln!("rallyd: the recorder thread panicked"),
+        }
+    }
     Ok(())
 }

@@ -29,6 +29,8 @@ pub struct Slot {
     pub retired: Mutex<Option<GaussianPolicy>>,
     /// The last version handed out.
     pub version: AtomicU64,
+    /// Where accepted policies go when rallyd records (`--record`).
+    pub recorded: Mutex<Option<std::sync::mpsc::Sender<(u64, GaussianPolicy)>>>,
 }
 
 /// Starts the policy server thread (its node and port are made on it: iceoryx2's ports
@@ -70,6 +72,11 @@ pub fn serve(
                 let answer = match check(&request, dof) {
                     Ok(policy) => {
                         let version = slot.version.fetch_add(1, Ordering::SeqCst) + 1;
+                        if let Ok(recorded) = slot.recorded.lock()
+                            && let Some(recorder) = recorded.as_ref()
+                        {
+                            let _ = recorder.send((version, policy.clone()));
+                        }
                         if let Ok(mut pending) = slot.pending.lock() {
                             *pending = Some((version, policy));
                         }

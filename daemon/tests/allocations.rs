@@ -1,8 +1,11 @@
 //! A tick allocates nothing once rallyd is set up: a whole episode — tracking, commit,
-//! swing, retract — run through the controller under a counting global allocator. Each of
-//! its commands names the newest observation taken in (what latency tracing matches on).
+//! swing, retract — run through the controller, and handed to the recorder, under a
+//! counting global allocator (counting this thread: the recorder's writer allocates as
+//! it likes). Each of its commands names the newest observation taken in (what latency
+//! tracing matches on), and the recording replays to the same commands.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::{DVector, Vector3};
@@ -13,14 +16,22 @@ use rally_core::movement::ProMp;
 use rally_core::policy::GaussianPolicy;
 use rallyd::config::RallydConfig;
 use rallyd::controller::Controller;
+use rallyd::record::{OBSERVATION_CAPACITY, Recorder, Setup, TickRecord, replay};
 
 struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Set on the test's thread: only its allocations count.
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        if COUNTED.with(Cell::get) {
+            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        }
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -41,8 +52,25 @@ fn a_whole_episode_of_ticks_allocates_nothing_and_traces_its_observations() {
     let policy = GaussianPolicy::episodic(&DVector::zeros(14), &DVector::from_element(14, 0.5));
     let config = RallydConfig::default();
     let rest: [f64; 7] = std::array::from_fn(|j| config.control.rest[j]);
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("ticks.jsonl");
+    let setup = Setup {
+        config: config.clone(),
+        urdf: urdf.clone(),
+        promp: promp.clone(),
+        estimator: EstimatorConfig::rally(),
+        policy: policy.clone(),
+    };
+    let (_no_pushes, policies) = std::sync::mpsc::channel();
+    let (mut recorder, writer) = Recorder::start(&recording, &setup, policies).unwrap();
     let mut controller =
         Controller::new(config, &urdf, &promp, policy, &EstimatorConfig::rally()).unwrap();
+    let mut drained = [BallObservation {
+        sequence: 0,
+        timestamp_ns: 0,
+        position: [0.0; 3],
+    }; OBSERVATION_CAPACITY];
+    COUNTED.with(|c| c.set(true));
     // A ball aimed at (0.6, 0, 1.1), 0.8 s away, seen every 1/120 s.
     let model = FlightModel::new(9.80665);
     let start = Vector3::new(3.6, 0.0, 1.2);
@@ -84,12 +112,31 @@ fn a_whole_episode_of_ticks_allocates_nothing_and_traces_its_observations() {
         }
         let command = *controller.tick(now, &state, false, &observation[..seen]);
         traced &= command.observation_sequence == newest;
+        phases[controller.phase as usize] = true;
+        drained[..seen].copy_from_slice(&observation[..seen]);
+        recorder.push(&TickRecord {
+            tick,
+            now,
+            stale: false,
+            state,
+            observation_count: seen,
+            observations: drained,
+            policy_version: controller.policy_version,
+            command,
+            episode: controller.finished.take(),
+        });
         state.q = command.q;
         state.qd = command.qd;
-        phases[controller.phase as usize] = true;
-        let _ = controller.finished.take();
     }
     let allocations = ALLOCATIONS.load(Ordering::SeqCst) - counted_from.unwrap();
+    COUNTED.with(|c| c.set(false));
+    assert_eq!(recorder.dropped(), 0);
+    drop(recorder);
+    writer.join().unwrap().unwrap();
+    let replayed = replay(&recording).unwrap();
+    assert_eq!(replayed.ticks, 2000);
+    assert_eq!(replayed.divergence, None);
+    assert_eq!(replayed.episodes.len(), 1);
     assert!(
         phases[Phase::Tracking as usize]
             && phases[Phase::Swing as usize]

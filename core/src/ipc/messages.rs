@@ -2,9 +2,11 @@
 //! `Copy`, so iceoryx2 moves it through shared memory without serialising; they all live
 //! here, in one crate, because iceoryx2 matches payload types by their type name.
 //! Times are nanoseconds on the sim clock (lockstep) or CLOCK_MONOTONIC since the
-//! backend started (real time); every message carries its sequence number.
+//! backend started (real time); every message carries its sequence number. The ones
+//! rallyd reads and writes also serialise, for its recordings.
 
 use iceoryx2::prelude::ZeroCopySend;
+use serde::{Deserialize, Serialize};
 
 /// The arm's joint count.
 pub const DOF: usize = 7;
@@ -20,7 +22,7 @@ pub enum CommandMode {
 }
 
 /// rallyd → backend, 500 Hz.
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct JointCommand {
     /// Strictly increasing; a command that does not increase it is rejected.
@@ -100,7 +102,7 @@ pub mod status {
 }
 
 /// backend → rallyd, 500 Hz.
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct JointState {
     pub sequence: u64,
@@ -209,7 +211,7 @@ pub struct LaunchResponse {
 }
 
 /// tracker feed → rallyd: one ball observation, 120 Hz.
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct BallObservation {
     pub sequence: u64,
@@ -325,7 +327,7 @@ pub struct Telemetry {
 }
 
 /// rallyd → learner: one ball's episode.
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
 pub struct EpisodeReport {
     pub sequence: u64,

@@ -1,0 +1,105 @@
+//! Record and replay with the real processes: rallyd records two episodes in lockstep,
+//! with a policy pushed between them; `rallyd --replay` reproduces both reports bit for
+//! bit from the file alone, and a recording with one observation moved by a centimetre
+//! departs from it.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use common::{Domain, launch, sibling, subscriber, within};
+use nalgebra::DVector;
+use rally_core::ipc::messages::EpisodeReport;
+use rally_core::ipc::{PREFIX_VARIABLE, services};
+use rally_core::policy::GaussianPolicy;
+use serde_json::Value;
+
+fn replay(file: &Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_rallyd"))
+        .arg("--replay")
+        .arg(file)
+        .output()
+        .expect("rallyd --replay runs")
+}
+
+#[test]
+fn a_recorded_run_replays_bit_for_bit_and_a_changed_one_departs() {
+    let domain = Domain::new("record");
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("run.jsonl");
+    let node = domain.node();
+    let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16);
+    let _sim = domain.sim();
+    let mut rallyd = domain.start(
+        Path::new(env!("CARGO_BIN_EXE_rallyd")),
+        &["--lockstep", "--record", &recording.to_string_lossy()],
+    );
+    let _tracker = domain.tracker();
+    std::thread::sleep(Duration::from_millis(500));
+    let next_report = || {
+        within(Duration::from_secs(20), || {
+            episodes.receive().unwrap().map(|r| *r)
+        })
+        .expect("an episode report")
+    };
+    launch(&node, [0.0, 1.1], 5);
+    let first = next_report();
+    // A second policy, pushed between the episodes: its mean moves θ off the ProMP's.
+    let policy = GaussianPolicy::episodic(
+        &DVector::from_element(14, 0.05),
+        &DVector::from_element(14, 0.2),
+    );
+    let file = dir.path().join("policy.json");
+    std::fs::write(&file, serde_json::to_string(&policy).unwrap()).unwrap();
+    let pushed = Command::new(sibling("rally"))
+        .args(["policy", "push"])
+        .arg(&file)
+        .env(PREFIX_VARIABLE, &domain.0)
+        .output()
+        .unwrap();
+    assert_eq!(pushed.status.code(), Some(0), "{pushed:?}");
+    std::thread::sleep(Duration::from_millis(300));
+    launch(&node, [0.1, 1.0], 6);
+    let second = next_report();
+    assert_eq!(second.policy_version, 2);
+    let (status, _) = rallyd.terminate();
+    assert!(status.success());
+
+    let output = replay(&recording);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(0), "{stderr}");
+    let replayed: Vec<EpisodeReport> = String::from_utf8_lossy(&output.stdout)
+        .lines()
+        .map(|line| serde_json::from_str(line).expect("a report"))
+        .collect();
+    assert_eq!(replayed, vec![first, second]);
+
+    // One observation of the first ball a centimetre off: the filter, the commit and
+    // every command after it change.
+    let text = std::fs::read_to_string(&recording).unwrap();
+    let mut moved = false;
+    let changed: Vec<String> = text
+        .lines()
+        .map(|line| {
+            let mut value: Value = serde_json::from_str(line).unwrap();
+            if !moved
+                && value["kind"] == "tick"
+                && value["observations"]
+                    .as_array()
+                    .is_some_and(|o| !o.is_empty())
+            {
+                let x = value["observations"][0]["position"][0].as_f64().unwrap();
+                value["observations"][0]["position"][0] = Value::from(x + 0.01);
+                moved = true;
+            }
+            value.to_string()
+        })
+        .collect();
+    let tampered = dir.path().join("tampered.jsonl");
+    std::fs::write(&tampered, changed.join("\n") + "\n").unwrap();
+    let output = replay(&tampered);
+    assert_eq!(output.status.code(), Some(3), "{output:?}");
+    assert!(String::from_utf8_lossy(&output.stderr).contains("departs"));
+}
