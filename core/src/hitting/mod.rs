@@ -1,19 +1,22 @@
 //! The hitting task of the thesis (ch. 5.3, Algorithm 1): the state a hit is chosen in,
 //! the meta-parameters ρ = [q_hit; q̇_hit] the policy's θ maps to (eqs. 5.6–5.7), the
 //! commit that turns a predicted crossing into a conditioned ProMP, the cost (5.5), and
-//! the task the policy is learned on, with its kinematic contact model.
+//! the task the policy is learned on, with its kinematic contact model, and when to
+//! commit (the timing of a hit, chosen per ball).
 
 mod commit;
 mod contact;
 mod cost;
 mod meta;
 mod task;
+mod timing;
 
 pub use commit::{CommitError, Committer};
 pub use contact::{Strike, strike};
 pub use cost::{HitOutcome, cost};
 pub use meta::{MetaParameterBounds, meta_parameters};
 pub use task::{HittingTask, HittingWorld, Stroke, TaskConfig, TaskError};
+pub use timing::Timing;
 
 use crate::ball::Crossing;
 

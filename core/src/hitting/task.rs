@@ -221,15 +221,29 @@ impl HittingTask {
 
     /// The stroke θ plays on the ball of `context` (s = [x_b; ẋ_b; T]), scored.
     pub fn evaluate(&self, context: &[f64], theta: &[f64]) -> Stroke {
+        let ball: [f64; 6] = std::array::from_fn(|i| context[i]);
+        self.evaluate_against(context, theta, &ball)
+    }
+
+    /// The stroke θ plays for the predicted ball of `context`, met by the true ball:
+    /// `ball` is its position and velocity at the instant the stroke was planned to hit
+    /// (the commit plus T). A prediction error is a miss when it leaves the strings.
+    pub fn evaluate_against(&self, context: &[f64], theta: &[f64], ball: &[f64; 6]) -> Stroke {
         let mut scratch = self.take_scratch();
-        let stroke = self.evaluate_with(&mut scratch, context, theta);
+        let stroke = self.evaluate_with(&mut scratch, context, theta, ball);
         if let Ok(mut pool) = self.scratch.lock() {
             pool.push(scratch);
         }
         stroke
     }
 
-    fn evaluate_with(&self, scratch: &mut Scratch, context: &[f64], theta: &[f64]) -> Stroke {
+    fn evaluate_with(
+        &self,
+        scratch: &mut Scratch,
+        context: &[f64],
+        theta: &[f64],
+        ball: &[f64; 6],
+    ) -> Stroke {
         let dof = self.arm.dof();
         let horizon = context[6];
         let duration = horizon / self.hit_phase;
@@ -241,8 +255,8 @@ impl HittingTask {
         let (q, qd) = scratch.rho.split_at(dof);
         let pose = self.mount * self.arm.pose(q, &self.head);
         let twist = self.arm.twist(q, qd, &self.head);
-        let ball = Vector3::new(context[0], context[1], context[2]);
-        let ball_velocity = Vector3::new(context[3], context[4], context[5]);
+        let ball_velocity = Vector3::new(ball[3], ball[4], ball[5]);
+        let ball = Vector3::new(ball[0], ball[1], ball[2]);
         let strike = strike(
             &self.racket,
             &pose,
