@@ -5,6 +5,7 @@ pub mod learning;
 pub mod portfolio;
 pub mod prediction;
 pub mod risk_measures;
+pub mod timing;
 pub mod toy;
 pub mod toy_contextual;
 
@@ -28,6 +29,9 @@ pub enum Command {
     /// against their closed forms, the variance bound on the toy throw, and risk-averse
     /// reward-weighted regression.
     RiskMeasures(risk_measures::Args),
+    /// When to commit (thesis ch. 5.6): fixed, drawn and covariance-driven horizons T
+    /// across tracker noise, on the same tracks.
+    Timing(timing::Args),
 }
 
 pub fn run(command: &Command) -> Result<(), Failure> {
@@ -38,5 +42,6 @@ pub fn run(command: &Command) -> Result<(), Failure> {
         Command::ToyContextual(args) => toy_contextual::run(args),
         Command::GradientField(args) => gradient_field::run(args),
         Command::RiskMeasures(args) => risk_measures::run(args),
+        Command::Timing(args) => timing::run(args),
     }
 }

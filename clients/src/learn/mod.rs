@@ -9,4 +9,4 @@ mod evaluation;
 mod online;
 mod run;
 
-pub use run::{Args, learn, run};
+pub use run::{Args, learn, run, task};
