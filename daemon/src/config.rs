@@ -57,9 +57,12 @@ pub struct HittingConfig {
     pub plane_x: f64,
     /// The arm's shoulder in the world (the URDF root), m.
     pub mount: [f64; 3],
-    /// Commit when the ball is T from the plane, T (the thesis's) drawn per ball from
-    /// [min, max], s; equal ends for one fixed T.
+    /// The range of T (the thesis's: the time from the commit to the crossing) the
+    /// policy learnt, [min, max], s.
     pub horizon: [f64; 2],
+    /// When in that range to commit: T drawn per ball, fixed, or as early as the
+    /// prediction's σ in the plane allows (`rally exp timing` compares them).
+    pub timing: rally_core::hitting::Timing,
     /// Swing only at predicted crossings inside this area of the plane (y, z centre and
     /// width, height), m.
     pub area_center: [f64; 2],
@@ -118,6 +121,7 @@ impl Default for HittingConfig {
             plane_x: 0.6,
             mount: [0.0, 0.0, 0.5],
             horizon: [0.60, 0.70],
+            timing: rally_core::hitting::Timing::Confident { sigma: 0.04 },
             area_center: [0.0, 1.1],
             area_size: [1.2, 0.7],
             track_above: 0.3,
@@ -149,6 +153,8 @@ pub enum ConfigError {
         value: String,
         reason: &'static str,
     },
+    #[error("{key}: {reason}")]
+    Invalid { key: &'static str, reason: String },
 }
 
 impl RallydConfig {
@@ -219,6 +225,12 @@ impl RallydConfig {
             ));
         }
         positive("hitting.area_size", h.area_size[0].min(h.area_size[1]))?;
+        h.timing
+            .validate(h.horizon)
+            .map_err(|reason| ConfigError::Invalid {
+                key: "hitting.timing",
+                reason,
+            })?;
         Ok(())
     }
 }
@@ -239,6 +251,17 @@ mod tests {
         assert!(err.to_string().contains("hitting.horizon"), "{err}");
         let err = RallydConfig::from_toml("[realtime]\nfifo_priority = 120\n").unwrap_err();
         assert!(err.to_string().contains("realtime.fifo_priority"), "{err}");
+        let err =
+            RallydConfig::from_toml("[hitting]\ntiming = { kind = \"fixed\", horizon = 0.5 }\n")
+                .unwrap_err();
+        assert!(err.to_string().contains("hitting.timing"), "{err}");
+        let confident =
+            RallydConfig::from_toml("[hitting]\ntiming = { kind = \"confident\", sigma = 0.04 }\n")
+                .unwrap();
+        assert_eq!(
+            confident.hitting.timing,
+            rally_core::hitting::Timing::Confident { sigma: 0.04 }
+        );
     }
 
     #[test]

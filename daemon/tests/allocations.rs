@@ -6,11 +6,11 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::{DVector, Vector3};
 use rally_core::ball::{BallState, FlightModel, Throw, throw::aim};
 use rally_core::estimation::EstimatorConfig;
+use rally_core::hitting::Timing;
 use rally_core::ipc::messages::{BallObservation, JointState, Phase, to_ns};
 use rally_core::movement::ProMp;
 use rally_core::policy::GaussianPolicy;
@@ -20,17 +20,20 @@ use rallyd::record::{OBSERVATION_CAPACITY, Recorder, Setup, TickRecord, replay};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
 thread_local! {
-    /// Set on the test's thread: only its allocations count.
+    /// Set on a test's thread: only its allocations count, in its own counter.
     static COUNTED: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
 }
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if COUNTED.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+            ALLOCATIONS.with(|a| a.set(a.get() + 1));
         }
         unsafe { System.alloc(layout) }
     }
@@ -44,13 +47,24 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn a_whole_episode_of_ticks_allocates_nothing_and_traces_its_observations() {
+    episode(Timing::Drawn);
+}
+
+/// The confident timing asks for the crossing's covariance every tracking tick.
+#[test]
+fn confident_timing_allocates_nothing_either() {
+    episode(Timing::Confident { sigma: 0.04 });
+}
+
+fn episode(timing: Timing) {
     let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../");
     let urdf = std::fs::read_to_string(format!("{root}config/wam7.urdf")).unwrap();
     let promp: ProMp =
         serde_json::from_str(&std::fs::read_to_string(format!("{root}config/promp.json")).unwrap())
             .unwrap();
     let policy = GaussianPolicy::episodic(&DVector::zeros(14), &DVector::from_element(14, 0.5));
-    let config = RallydConfig::default();
+    let mut config = RallydConfig::default();
+    config.hitting.timing = timing;
     let rest: [f64; 7] = std::array::from_fn(|j| config.control.rest[j]);
     let dir = tempfile::tempdir().unwrap();
     let recording = dir.path().join("ticks.jsonl");
@@ -108,7 +122,7 @@ fn a_whole_episode_of_ticks_allocates_nothing_and_traces_its_observations() {
         };
         // From the tenth tick on, every allocation counts.
         if tick == 10 {
-            counted_from = Some(ALLOCATIONS.load(Ordering::SeqCst));
+            counted_from = Some(allocations());
         }
         let command = *controller.tick(now, &state, false, &observation[..seen]);
         traced &= command.observation_sequence == newest;
@@ -128,7 +142,7 @@ fn a_whole_episode_of_ticks_allocates_nothing_and_traces_its_observations() {
         state.q = command.q;
         state.qd = command.qd;
     }
-    let allocations = ALLOCATIONS.load(Ordering::SeqCst) - counted_from.unwrap();
+    let allocations = allocations() - counted_from.unwrap();
     COUNTED.with(|c| c.set(false));
     assert_eq!(recorder.dropped(), 0);
     drop(recorder);
