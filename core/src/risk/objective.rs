@@ -231,15 +231,37 @@ mod tests {
     use rand::rngs::SmallRng;
     use rand_distr::{Distribution, Normal};
 
+    /// `n` samples of N(μ, σ²).
+    fn gaussian(seed: u64, mu: f64, sigma: f64, n: usize) -> Vec<f64> {
+        Normal::new(mu, sigma)
+            .unwrap()
+            .sample_iter(SmallRng::seed_from_u64(seed))
+            .take(n)
+            .collect()
+    }
+
+    /// 400 000 returns from N(μ, σ²).
+    fn gaussian_returns(seed: u64, mu: f64, sigma: f64) -> Vec<f64> {
+        gaussian(seed, mu, sigma, 400_000)
+    }
+
+    /// (∂/∂μ, ∂/∂log σ) of J from the coefficients `a` of θ ~ N(μ, σ²): the
+    /// likelihood-ratio estimate (1/N) Σ aᵢ ∇log π(θᵢ).
+    fn score_gradient(thetas: &[f64], a: &[f64], mu: f64, sigma: f64) -> (f64, f64) {
+        let (mut d_mu, mut d_log_sigma) = (0.0, 0.0);
+        for (t, a) in thetas.iter().zip(a) {
+            let z = (t - mu) / sigma;
+            d_mu += a * z / sigma;
+            d_log_sigma += a * (z * z - 1.0);
+        }
+        let n = thetas.len() as f64;
+        (d_mu / n, d_log_sigma / n)
+    }
+
     #[test]
     fn exponential_utility_of_gaussian_returns_is_mean_minus_half_gamma_variance() {
-        let mut rng = SmallRng::seed_from_u64(1);
         let (mu, sigma) = (3.0, 0.5);
-        let returns: Vec<f64> = Normal::new(mu, sigma)
-            .unwrap()
-            .sample_iter(&mut rng)
-            .take(400_000)
-            .collect();
+        let returns = gaussian_returns(1, mu, sigma);
         for gamma in [-2.0, 0.5, 4.0] {
             let j = Objective::Exponential { gamma }.value(&returns);
             let exact = mu - 0.5 * gamma * sigma * sigma;
@@ -268,13 +290,8 @@ mod tests {
     #[test]
     fn likelihood_ratio_gradients_match_the_analytic_ones() {
         let (c, mu, sigma) = (1.5, 0.2, 0.4);
-        let mut rng = SmallRng::seed_from_u64(5);
         let n = 1_000_000;
-        let thetas: Vec<f64> = Normal::new(mu, sigma)
-            .unwrap()
-            .sample_iter(&mut rng)
-            .take(n)
-            .collect();
+        let thetas = gaussian(5, mu, sigma, n);
         let returns: Vec<f64> = thetas.iter().map(|t| c * t).collect();
         for objective in [
             Objective::Neutral,
@@ -290,14 +307,7 @@ mod tests {
         ] {
             let mut a = vec![0.0; n];
             objective.advantages(&returns, &mut a);
-            let (mut d_mu, mut d_log_sigma) = (0.0, 0.0);
-            for (t, a) in thetas.iter().zip(&a) {
-                let z = (t - mu) / sigma;
-                d_mu += a * z / sigma;
-                d_log_sigma += a * (z * z - 1.0);
-            }
-            d_mu /= n as f64;
-            d_log_sigma /= n as f64;
+            let (d_mu, d_log_sigma) = score_gradient(&thetas, &a, mu, sigma);
             let gamma = objective.gamma();
             let (exact_mu, exact_sigma) = (c, -gamma * c * c * sigma * sigma);
             assert!((d_mu - exact_mu).abs() < 0.02, "{objective:?}: ∂μ {d_mu}");
@@ -317,13 +327,8 @@ mod tests {
     /// R ~ N(μ, σ²): CVaR_α = μ − σ φ(Φ⁻¹(α))/α; CVaR₁ is the mean.
     #[test]
     fn cvar_of_gaussian_returns_is_the_closed_form() {
-        let mut rng = SmallRng::seed_from_u64(3);
         let (mu, sigma) = (3.0, 0.5);
-        let returns: Vec<f64> = Normal::new(mu, sigma)
-            .unwrap()
-            .sample_iter(&mut rng)
-            .take(400_000)
-            .collect();
+        let returns = gaussian_returns(3, mu, sigma);
         let cvar = Objective::Cvar { alpha: 0.1 }.value(&returns);
         let exact = mu - sigma * density_at_z_tenth() / 0.1;
         assert!((cvar - exact).abs() < 0.01, "{cvar} vs {exact}");
@@ -347,23 +352,12 @@ mod tests {
     #[test]
     fn cvar_gradient_matches_the_closed_form() {
         let (c, mu, sigma, alpha) = (-1.5, 0.2, 0.4, 0.1);
-        let mut rng = SmallRng::seed_from_u64(8);
         let n = 1_000_000;
-        let thetas: Vec<f64> = Normal::new(mu, sigma)
-            .unwrap()
-            .sample_iter(&mut rng)
-            .take(n)
-            .collect();
+        let thetas = gaussian(8, mu, sigma, n);
         let returns: Vec<f64> = thetas.iter().map(|t| c * t).collect();
         let mut a = vec![0.0; n];
         Objective::Cvar { alpha }.advantages(&returns, &mut a);
-        let (mut d_mu, mut d_log_sigma) = (0.0, 0.0);
-        for (t, a) in thetas.iter().zip(&a) {
-            let z = (t - mu) / sigma;
-            d_mu += a * z / sigma;
-            d_log_sigma += a * (z * z - 1.0);
-        }
-        let (d_mu, d_log_sigma) = (d_mu / n as f64, d_log_sigma / n as f64);
+        let (d_mu, d_log_sigma) = score_gradient(&thetas, &a, mu, sigma);
         let exact_sigma = -c.abs() * sigma * density_at_z_tenth() / alpha;
         assert!((d_mu - c).abs() < 0.05, "∂μ {d_mu} vs {c}");
         assert!(
@@ -392,7 +386,7 @@ mod tests {
         assert!((run(8.0, 1) - (1.0 - 0.05 / 8f64.sqrt())).abs() < 1e-12);
         assert!((run(4.0, 10) - 1.0).abs() < 1e-12);
         assert_eq!(run(1e-9, 1000), 1e6);
-        assert_eq!(run(1e9, 1000), 0.0);
+        assert_eq!(run(8.0, 1000), 0.0);
         assert!(
             Objective::VarianceBound {
                 bound: 0.0,

@@ -9,12 +9,11 @@ use rally_core::risk::Objective;
 use rally_core::tasks::{Portfolio, softmax};
 use serde::Serialize;
 
-use super::{Args, variance_bound};
-use crate::exp::learning::{self, RunOutcome, RunSpec};
+use super::{Args, learn_all, variance_bound};
+use crate::exp::learning::{self, RunOutcome};
 use crate::exp::portfolio::initial_policy;
 use crate::failure::Failure;
 use crate::plot::{self, Chart, Scale, Series};
-use crate::progress;
 
 /// One run, a JSON line.
 #[derive(Clone, Debug, Serialize)]
@@ -58,25 +57,15 @@ pub fn run(args: &Args, out: Option<&Path>) -> Result<(), Failure> {
         .iter()
         .map(|&b| variance_bound(b, args.multiplier_rate))
         .chain(args.alphas.iter().map(|&alpha| Objective::Cvar { alpha }));
-    let specs: Vec<RunSpec> = objectives
-        .flat_map(|objective| {
-            (0..args.seeds).map(move |seed| RunSpec {
-                algorithm,
-                objective,
-                seed,
-                iterations: args.portfolio_iterations,
-                episodes: args.samples,
-            })
-        })
-        .collect();
-    let bar = progress::bar(
-        (specs.len() * args.portfolio_iterations) as u64,
-        args.output.quiet,
-        "constrained",
-    );
     let start = std::time::Instant::now();
-    let outcomes = learning::run_all(&portfolio, &specs, |_| initial_policy(&portfolio), &bar)?;
-    bar.finish_and_clear();
+    let outcomes = learn_all(
+        &portfolio,
+        objectives.map(|objective| (algorithm, objective)),
+        args.portfolio_iterations,
+        args,
+        "constrained",
+        || initial_policy(&portfolio),
+    )?;
     let rows: Vec<Row> = outcomes.iter().map(|o| evaluate(&portfolio, o)).collect();
     if args.output.json {
         learning::print_json_lines(&rows)?;

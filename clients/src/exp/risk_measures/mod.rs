@@ -13,8 +13,13 @@ mod constrained;
 mod rwr;
 mod toy;
 
-use crate::exp::learning;
+use rally_core::policy::GaussianPolicy;
+use rally_core::policy_search::{Algorithm, Task};
+use rally_core::risk::Objective;
+
+use crate::exp::learning::{self, RunOutcome, RunSpec};
 use crate::failure::Failure;
+use crate::progress;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Part {
@@ -110,9 +115,37 @@ fn check(args: &Args) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Every (algorithm, objective) of `runs` over `args.seeds` seeds, `iterations` each,
+/// from `initial`, in parallel under one progress bar named `what`.
+fn learn_all<T: Task>(
+    task: &T,
+    runs: impl IntoIterator<Item = (Algorithm, Objective)>,
+    iterations: usize,
+    args: &Args,
+    what: &str,
+    initial: impl Fn() -> GaussianPolicy + Sync,
+) -> Result<Vec<RunOutcome>, Failure> {
+    let specs: Vec<RunSpec> = runs
+        .into_iter()
+        .flat_map(|(algorithm, objective)| {
+            (0..args.seeds).map(move |seed| RunSpec {
+                algorithm,
+                objective,
+                seed,
+                iterations,
+                episodes: args.samples,
+            })
+        })
+        .collect();
+    let bar = progress::bar((specs.len() * iterations) as u64, args.output.quiet, what);
+    let outcomes = learning::run_all(task, &specs, |_| initial(), &bar)?;
+    bar.finish_and_clear();
+    Ok(outcomes)
+}
+
 /// The variance bound, from the plain mean (λ = 0).
-fn variance_bound(bound: f64, rate: f64) -> rally_core::risk::Objective {
-    rally_core::risk::Objective::VarianceBound {
+fn variance_bound(bound: f64, rate: f64) -> Objective {
+    Objective::VarianceBound {
         bound,
         multiplier: 0.0,
         rate,

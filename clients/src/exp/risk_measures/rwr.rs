@@ -13,12 +13,11 @@ use rally_core::risk::Objective;
 use rally_core::tasks::{Portfolio, softmax};
 use serde::Serialize;
 
-use super::Args;
+use super::{Args, learn_all};
 use crate::exp::learning::{self, RunOutcome, RunSpec};
 use crate::exp::portfolio::initial_policy;
 use crate::failure::Failure;
 use crate::plot::{self, Chart, Scale};
-use crate::progress;
 
 /// REPS's KL bound in the contrast runs.
 const REPS_EPSILON: f64 = 0.1;
@@ -65,25 +64,10 @@ pub fn run(args: &Args, out: Option<&Path>) -> Result<(), Failure> {
             [(rwr, utility), (reps, utility)]
         })
         .chain(std::iter::once((reps, Objective::Neutral)));
-    let specs: Vec<RunSpec> = runs
-        .flat_map(|(algorithm, objective)| {
-            (0..args.seeds).map(move |seed| RunSpec {
-                algorithm,
-                objective,
-                seed,
-                iterations: args.rwr_iterations,
-                episodes: args.samples,
-            })
-        })
-        .collect();
-    let bar = progress::bar(
-        (specs.len() * args.rwr_iterations) as u64,
-        args.output.quiet,
-        "rwr",
-    );
     let start = std::time::Instant::now();
-    let outcomes = learning::run_all(&portfolio, &specs, |_| initial_policy(&portfolio), &bar)?;
-    bar.finish_and_clear();
+    let outcomes = learn_all(&portfolio, runs, args.rwr_iterations, args, "rwr", || {
+        initial_policy(&portfolio)
+    })?;
     let rows: Vec<Row> = outcomes.iter().map(|o| evaluate(&portfolio, o)).collect();
     if args.output.json {
         learning::print_json_lines(&rows)?;

@@ -11,12 +11,11 @@ use rally_core::risk::Objective;
 use rally_core::tasks::ToyThrow;
 use serde::Serialize;
 
-use super::{Args, variance_bound};
-use crate::exp::learning::{self, RunSpec};
+use super::{Args, learn_all, variance_bound};
+use crate::exp::learning;
 use crate::exp::toy::{self as thesis_toy, RunResult};
 use crate::failure::Failure;
 use crate::plot::{self, Chart, Scale, Series};
-use crate::progress;
 
 #[derive(Clone, Debug, Serialize)]
 struct Row {
@@ -43,25 +42,10 @@ pub fn run(args: &Args, out: Option<&Path>) -> Result<(), Failure> {
         damping: 1e-4,
     };
     let runs = |objectives: Vec<Objective>, what: &str| -> Result<Vec<RunResult>, Failure> {
-        let specs: Vec<RunSpec> = objectives
-            .iter()
-            .flat_map(|&objective| {
-                (0..args.seeds).map(move |seed| RunSpec {
-                    algorithm: npg,
-                    objective,
-                    seed,
-                    iterations: args.toy_iterations,
-                    episodes: args.samples,
-                })
-            })
-            .collect();
-        let bar = progress::bar(
-            (specs.len() * args.toy_iterations) as u64,
-            args.output.quiet,
-            what,
-        );
-        let outcomes = learning::run_all(&toy, &specs, |_| thesis_toy::initial_policy(), &bar)?;
-        bar.finish_and_clear();
+        let runs = objectives.into_iter().map(|objective| (npg, objective));
+        let outcomes = learn_all(&toy, runs, args.toy_iterations, args, what, || {
+            thesis_toy::initial_policy()
+        })?;
         Ok(outcomes
             .iter()
             .map(|o| thesis_toy::evaluate(&toy, o))
