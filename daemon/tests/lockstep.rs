@@ -5,7 +5,7 @@ mod common;
 
 use std::time::Duration;
 
-use common::{Domain, launch, subscriber, within};
+use common::{Domain, launch, next_episode, subscriber, within};
 use rally_core::ipc::messages::{EpisodeReport, EventKind, SimEvent, Telemetry};
 use rally_core::ipc::services;
 
@@ -22,10 +22,7 @@ fn a_thrown_ball_is_tracked_committed_swung_at_and_reported() {
     let _tracker = domain.tracker();
     std::thread::sleep(Duration::from_millis(500));
     let launched = launch(&node, [0.0, 1.1], 5);
-    let report = within(Duration::from_secs(20), || {
-        episodes.receive().unwrap().map(|r| *r)
-    })
-    .expect("an episode report");
+    let report = next_episode(&episodes, Duration::from_secs(20)).expect("an episode report");
     assert_eq!(report.committed, 1, "reason {}", report.reason);
     // The commit came at this ball's horizon T, drawn from [0.6, 0.7] s before the
     // predicted crossing, which is the aim point (0, 1.1) on the plane x = 0.6.
@@ -67,12 +64,8 @@ fn the_ball_after_one_let_go_is_swung_at() {
     let _rallyd = domain.rallyd();
     let _tracker = domain.tracker();
     std::thread::sleep(Duration::from_millis(500));
-    let next_report = || {
-        within(Duration::from_secs(20), || {
-            episodes.receive().unwrap().map(|r| *r)
-        })
-        .expect("an episode report")
-    };
+    let next_report =
+        || next_episode(&episodes, Duration::from_secs(20)).expect("an episode report");
     // Aimed 0.3 m to the side of the area (1.2 m wide around y = 0).
     let wide = launch(&node, [0.9, 1.1], 11);
     let first = next_report();

@@ -8,7 +8,7 @@ mod common;
 use std::process::{Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{Domain, Process, launch, sibling, subscriber, within};
+use common::{Domain, Process, launch, next_episode, sibling, subscriber};
 use rally_core::ipc::messages::EpisodeReport;
 use rally_core::ipc::services;
 use rally_core::policy::GaussianPolicy;
@@ -95,9 +95,7 @@ fn online(test: &str, explore: bool) -> Run {
             1.0 + 0.05 * (seed % 4) as f64,
         ];
         launch(&node, target, seed);
-        if let Some(report) = within(Duration::from_secs(10), || {
-            episodes.receive().unwrap().map(|r| *r)
-        }) {
+        if let Some(report) = next_episode(&episodes, Duration::from_secs(10)) {
             reports.push((report.policy_version, report.committed == 1));
         }
     }

@@ -9,7 +9,7 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-use common::{Domain, launch, sibling, subscriber, within};
+use common::{Domain, launch, next_episode, sibling, subscriber};
 use nalgebra::DVector;
 use rally_core::ipc::messages::EpisodeReport;
 use rally_core::ipc::{PREFIX_VARIABLE, services};
@@ -38,12 +38,8 @@ fn a_recorded_run_replays_bit_for_bit_and_a_changed_one_departs() {
     );
     let _tracker = domain.tracker();
     std::thread::sleep(Duration::from_millis(500));
-    let next_report = || {
-        within(Duration::from_secs(20), || {
-            episodes.receive().unwrap().map(|r| *r)
-        })
-        .expect("an episode report")
-    };
+    let next_report =
+        || next_episode(&episodes, Duration::from_secs(20)).expect("an episode report");
     launch(&node, [0.0, 1.1], 5);
     let first = next_report();
     // A second policy, pushed between the episodes: its mean moves θ off the ProMP's.

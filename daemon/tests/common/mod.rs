@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use rally_core::ipc::messages::{LaunchRequest, LaunchResponse};
+use rally_core::ipc::messages::{EpisodeReport, LaunchRequest, LaunchResponse};
 use rally_core::ipc::{PREFIX_VARIABLE, open_node_with_prefix, pub_sub, remove_domain, services};
 
 /// Held by the tests that time things on the wall clock, so that they do not share the
@@ -145,6 +145,14 @@ pub fn within<T>(within: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T
         std::thread::sleep(Duration::from_micros(200));
     }
     None
+}
+
+/// The next episode report rallyd publishes, if one comes within `within`.
+pub fn next_episode(
+    episodes: &Subscriber<ipc::Service, EpisodeReport, ()>,
+    within_: Duration,
+) -> Option<EpisodeReport> {
+    within(within_, || episodes.receive().unwrap().map(|r| *r))
 }
 
 /// Throws a ball at (y, z) on the hitting plane through the sim's launch service.
