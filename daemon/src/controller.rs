@@ -5,7 +5,7 @@
 //! `new`; a tick allocates nothing (tests/allocations.rs counts).
 
 use nalgebra::{Isometry3, Vector3};
-use rally_core::ball::{Crossing, CrossingPlane};
+use rally_core::ball::Crossing;
 use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
 use rally_core::hitting::{Committer, HitOutcome, cost};
 use rally_core::ipc::messages::{
@@ -322,14 +322,7 @@ impl Controller {
         let to_go = crossing.time - now;
         let (hitting, predictor) = (&self.config.hitting, &self.predictor);
         // The crossing's σ in the plane (with its covariance), for a timing that asks.
-        let plane_sigma = || {
-            predictor
-                .predict(&estimate, CrossingPlane::hitting(hitting.plane_x))
-                .map_or(f64::INFINITY, |p| {
-                    let c = p.position_covariance();
-                    c[(1, 1)].max(c[(2, 2)]).sqrt()
-                })
-        };
+        let plane_sigma = || predictor.hitting_sigma(&estimate, hitting.plane_x);
         if !hitting
             .timing
             .commit_now(hitting.horizon, self.horizon, to_go, plane_sigma)

@@ -8,8 +8,8 @@
 use std::path::PathBuf;
 
 use anyhow::anyhow;
+use rally_core::ball::FlightModel;
 use rally_core::ball::throw::state_at;
-use rally_core::ball::{CrossingPlane, FlightModel};
 use rally_core::estimation::evaluation::{TrackedThrow, simulate_tracked_throw};
 use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
 use rally_core::hitting::{HittingTask, Timing, context};
@@ -186,14 +186,7 @@ fn play(
             return Outcome::default();
         }
         // The crossing's σ in the plane, with its covariance: asked for only when needed.
-        let plane_sigma = || {
-            predictor
-                .predict(&estimate, CrossingPlane::hitting(plane_x))
-                .map_or(f64::INFINITY, |p| {
-                    let c = p.position_covariance();
-                    c[(1, 1)].max(c[(2, 2)]).sqrt()
-                })
-        };
+        let plane_sigma = || predictor.hitting_sigma(&estimate, plane_x);
         let mut asked = None;
         if !timing.commit_now(range, drawn, to_go, || *asked.insert(plane_sigma())) {
             continue;

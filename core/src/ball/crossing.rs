@@ -71,6 +71,12 @@ impl CrossingPrediction {
     pub fn position_covariance(&self) -> Matrix3<f64> {
         self.covariance.fixed_view::<3, 3>(1, 1).into()
     }
+
+    /// The standard deviation of the crossing point in a plane of constant x: the larger
+    /// of y's and z's.
+    pub fn plane_sigma(&self) -> f64 {
+        self.covariance[(2, 2)].max(self.covariance[(3, 3)]).sqrt()
+    }
 }
 
 /// The crossing of `plane` by a ball in state `x` at time `t`, without uncertainty.

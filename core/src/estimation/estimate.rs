@@ -152,6 +152,13 @@ impl CrossingPredictor {
         self.predict(estimate, CrossingPlane::hitting(plane_x))
     }
 
+    /// How uncertain the crossing of x = `plane_x` is in that plane (see
+    /// [`CrossingPrediction::plane_sigma`]); infinite when the ball does not cross it.
+    pub fn hitting_sigma(&self, estimate: &Estimate, plane_x: f64) -> f64 {
+        self.hitting(estimate, plane_x)
+            .map_or(f64::INFINITY, |p| p.plane_sigma())
+    }
+
     /// Where the ball crosses x = `plane_x`, without the covariance: what a loop that
     /// only needs the crossing itself should call, every tick (no transition matrices).
     pub fn hitting_mean(&self, estimate: &Estimate, plane_x: f64) -> Option<Crossing> {

@@ -42,6 +42,20 @@ impl Update {
             eta: None,
         }
     }
+
+    /// Refits `policy` to `batch` by weighted maximum likelihood (A.6–A.10), the step of
+    /// REPS and of reward-weighted regression, and measures it.
+    fn refit(
+        policy: &mut GaussianPolicy,
+        batch: &Batch,
+        weights: &[f64],
+        min_sigma: f64,
+        ridge: f64,
+    ) -> Result<Self, UpdateError> {
+        let old = policy.clone();
+        policy.fit_weighted(&batch.features, &batch.actions, weights, min_sigma, ridge)?;
+        Ok(Self::measured(&old, policy, batch))
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

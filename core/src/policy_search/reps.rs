@@ -146,15 +146,8 @@ impl PolicyUpdate for Reps {
                 solve_dual(&utilities, self.epsilon)?
             }
         };
-        let old = policy.clone();
-        policy.fit_weighted(
-            &batch.features,
-            &batch.actions,
-            &solution.weights,
-            self.min_sigma,
-            self.ridge,
-        )?;
-        let mut update = Update::measured(&old, policy, batch);
+        let mut update =
+            Update::refit(policy, batch, &solution.weights, self.min_sigma, self.ridge)?;
         update.eta = Some(solution.eta);
         Ok(update)
     }

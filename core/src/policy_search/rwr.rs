@@ -68,15 +68,7 @@ impl PolicyUpdate for RewardWeightedRegression {
     ) -> Result<Update, UpdateError> {
         let mut weights = vec![0.0; batch.len()];
         utility_weights(&batch.returns, objective, &mut weights)?;
-        let old = policy.clone();
-        policy.fit_weighted(
-            &batch.features,
-            &batch.actions,
-            &weights,
-            self.min_sigma,
-            self.ridge,
-        )?;
-        Ok(Update::measured(&old, policy, batch))
+        Update::refit(policy, batch, &weights, self.min_sigma, self.ridge)
     }
 }
 
