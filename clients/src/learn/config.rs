@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::anyhow;
 use rally_core::hitting::{HittingWorld, TaskConfig};
-use rally_core::policy_search::{Algorithm, Surrogate};
+use rally_core::policy_search::{Algorithm, Baseline, Surrogate};
 use rally_sim::config::SimConfig;
 use serde::{Deserialize, Serialize};
 
@@ -21,6 +21,8 @@ pub struct LearnConfig {
     pub reps: Algorithm,
     pub npg: Algorithm,
     pub pg: Algorithm,
+    pub creps: Algorithm,
+    pub crkr: Algorithm,
     pub files: Files,
 }
 
@@ -68,6 +70,19 @@ impl Default for LearnConfig {
             },
             pg: Algorithm::Pg {
                 learning_rate: 0.01,
+            },
+            creps: Algorithm::Creps {
+                epsilon: 2.0,
+                baseline: Baseline::Quadratic,
+                memory: 20,
+                min_sigma: 0.2,
+                ridge: 1e-3,
+            },
+            crkr: Algorithm::Crkr {
+                temperature: 5.0,
+                noise_sigma: 0.02,
+                prior_sigma: 1.0,
+                min_sigma: 0.3,
             },
             files: Files::default(),
         }
@@ -128,6 +143,8 @@ impl LearnConfig {
             ("reps", &self.reps),
             ("npg", &self.npg),
             ("pg", &self.pg),
+            ("creps", &self.creps),
+            ("crkr", &self.crkr),
         ] {
             if algorithm.name() != name {
                 return Err(format!(
@@ -135,6 +152,7 @@ impl LearnConfig {
                     algorithm.name()
                 ));
             }
+            algorithm.validate().map_err(|e| format!("[{name}]: {e}"))?;
         }
         Ok(())
     }
@@ -145,6 +163,8 @@ impl LearnConfig {
             AlgorithmName::Reps => self.reps,
             AlgorithmName::Npg => self.npg,
             AlgorithmName::Pg => self.pg,
+            AlgorithmName::Creps => self.creps,
+            AlgorithmName::Crkr => self.crkr,
         }
     }
 
@@ -182,6 +202,8 @@ pub enum AlgorithmName {
     Reps,
     Npg,
     Pg,
+    Creps,
+    Crkr,
 }
 
 #[cfg(test)]
@@ -194,6 +216,21 @@ mod tests {
         let text = std::fs::read_to_string(path).unwrap();
         let config: LearnConfig = toml::from_str(&text).unwrap();
         assert_eq!(config, LearnConfig::default());
+    }
+
+    #[test]
+    fn a_bad_algorithm_setting_is_named() {
+        let text = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/learn.toml"),
+        )
+        .unwrap()
+        .replace("temperature = 5.0", "temperature = -5.0");
+        let config: LearnConfig = toml::from_str(&text).unwrap();
+        let error = config.validate().unwrap_err();
+        assert!(
+            error.contains("[crkr]") && error.contains("temperature = -5"),
+            "{error}"
+        );
     }
 
     #[test]

@@ -8,7 +8,7 @@ use anyhow::{Context, anyhow};
 use nalgebra::DVector;
 use rally_core::hitting::HittingTask;
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures, mean_pairwise_distance};
-use rally_core::policy_search::{Task, Trainer};
+use rally_core::policy_search::{Algorithm, Task, Trainer};
 use rally_core::risk::Objective;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
@@ -226,16 +226,21 @@ pub fn learn(args: &Args, config: &LearnConfig) -> Result<Learned, Failure> {
     let objective = objective(args)?;
     let task = task(config)?;
     let checkpoint_path = beside(&args.out, "checkpoint.json");
+    let algorithm = config.algorithm(args.algo);
     let (policy, mut curve, start) = match resume(args, &checkpoint_path)? {
         Some(checkpoint) => (checkpoint.policy, checkpoint.curve, checkpoint.iteration),
         None => (
-            initial_policy(&task, args.features, config.policy.sigma, args.seed)
-                .with_min_sigma(config.policy.min_sigma),
+            initial_policy(
+                &task,
+                args.features,
+                initial_sigma(config, &algorithm),
+                args.seed,
+            )
+            .with_min_sigma(config.policy.min_sigma),
             Vec::new(),
             0,
         ),
     };
-    let algorithm = config.algorithm(args.algo);
     let mut trainer = Trainer::new(
         &task,
         policy,
@@ -301,6 +306,15 @@ pub fn task(config: &LearnConfig) -> Result<HittingTask, Failure> {
     let promp = crate::promp::files::read_model(&config.files.promp)?;
     HittingTask::new(config.world()?, &urdf, &promp)
         .map_err(|e| Failure::BadInput(anyhow!("the hitting task: {e}")))
+}
+
+/// The first exploration σ: the config's, or the algorithm's floor when that is higher
+/// (a first batch below it would be spent exploring less than the rule ever will).
+pub fn initial_sigma(config: &LearnConfig, algorithm: &Algorithm) -> f64 {
+    config
+        .policy
+        .sigma
+        .max(algorithm.min_sigma().unwrap_or(0.0))
 }
 
 /// θ = 0 (the ProMP's mean at the hit) in every state, exploration `sigma`, on `count`

@@ -5,6 +5,8 @@
 
 mod adam;
 mod algorithm;
+mod contextual_reps;
+mod crkr;
 mod gradient;
 mod natural;
 mod ppo;
@@ -15,6 +17,10 @@ mod trainer;
 
 pub use adam::Adam;
 pub use algorithm::Algorithm;
+pub use contextual_reps::{
+    Baseline, ContextualDual, ContextualReps, baseline_features, solve_contextual_dual,
+};
+pub use crkr::{CostRegularizedKernelRegression, CrkrState};
 pub use gradient::{PolicyGradient, mean_kl, objective_gradient, score_matrix};
 pub use natural::{NaturalPolicyGradient, natural_direction};
 pub use ppo::{Ppo, Surrogate};

@@ -1,0 +1,375 @@
+//! Cost-regularised kernel regression (Kober, Wilhelm, Oztop & Peters 2012; the thesis
+//! ch. 5.5 names it as needing a fraction of PPO's rollouts for meta-parameters).
+//!
+//! CrKR treats every episode played so far as a noisy observation of the best θ for its
+//! context, the noisier the costlier: θᵢ = θ*(sᵢ) + εᵢ, εᵢ ~ N(0, λcᵢ). The policy is the
+//! Gaussian-process posterior of θ*, mean k(s)ᵀ(K + λC)⁻¹Θ and variance
+//! k(s, s) + λ − k(s)ᵀ(K + λC)⁻¹k(s): it exploits where good episodes are dense and
+//! explores where they are not, and, unlike a batch method, it never forgets one.
+//!
+//! The kernel here is the policy's own random Fourier features, k(s, s') = κ φ(s)ᵀφ(s')
+//! (the thesis's RFF kernel, κ scaling the prior to a σ of `prior_sigma`), so the
+//! kernel regression is the ridge regression M = (ΦC⁻¹Φᵀ + (λ/κ)I)⁻¹ΦC⁻¹Θᵀ in feature
+//! space — the same posterior (Woodbury), a features × features solve however many
+//! episodes there are, and a mean Mᵀφ(s) that rallyd plays as any other policy.
+//! The cost of an episode is cᵢ = exp(−Rᵢ/τ) (R = −cost, eq. 5.5, for the hitting
+//! task): a perfect episode is a sample of θ* with noise λ, one τ worse one of e·λ. The
+//! reference is fixed, not the best so far: rescaling every cᵢ when a lucky episode
+//! arrives would rescale λ against the prior and throw the evidence away at once.
+//!
+//! One departure: Kober's σ²(s) is per context, the policy's σ one per θ component
+//! (rallyd samples it), so the refitted σ is the posterior's, averaged over the batch's
+//! contexts — the next batch's are drawn from the same distribution.
+
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
+
+use super::{Batch, PolicyUpdate, Update, UpdateError};
+use crate::policy::GaussianPolicy;
+use crate::risk::Objective;
+
+/// CrKR's settings (config/learn.toml's `[crkr]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CostRegularizedKernelRegression {
+    /// τ: how much worse a return must be to count e times noisier, in return units.
+    pub temperature: f64,
+    /// √λ: the noise σ of an episode of return 0, and so about the least exploration σ.
+    pub noise_sigma: f64,
+    /// √(κ φᵀφ): the prior's σ of θ far from every episode.
+    pub prior_sigma: f64,
+    /// Exploration never falls below this σ (see the module's note).
+    pub min_sigma: f64,
+}
+
+/// What CrKR has accumulated: every episode's evidence, weighted by 1/cᵢ, and the
+/// posterior it gives.
+#[derive(Clone, Debug)]
+pub struct CrkrState {
+    settings: CostRegularizedKernelRegression,
+    /// Σᵢ φᵢφᵢᵀ/cᵢ, features × features.
+    gram: DMatrix<f64>,
+    /// Σᵢ φᵢθᵢᵀ/cᵢ, features × actions.
+    cross: DMatrix<f64>,
+    /// κ of the kernel κφᵀφ', set from the first batch's mean ‖φ‖².
+    kappa: f64,
+    /// The factor of A = Σᵢ φᵢφᵢᵀ/cᵢ + (λ/κ)I and the posterior mean M = A⁻¹Σᵢ φᵢθᵢᵀ/cᵢ,
+    /// after the last update.
+    posterior: Option<(Cholesky<f64, Dyn>, DMatrix<f64>)>,
+    episodes: u64,
+}
+
+impl CostRegularizedKernelRegression {
+    /// A learner with no episodes yet (the state one run accumulates).
+    pub fn start(self) -> CrkrState {
+        CrkrState {
+            settings: self,
+            gram: DMatrix::zeros(0, 0),
+            cross: DMatrix::zeros(0, 0),
+            kappa: 0.0,
+            posterior: None,
+            episodes: 0,
+        }
+    }
+}
+
+impl CrkrState {
+    pub fn episodes(&self) -> u64 {
+        self.episodes
+    }
+
+    /// The posterior at features φ: its mean θ into `mean`, and its variance
+    /// σ²(s) = λ + λφᵀA⁻¹φ (Kober's k(s, s) + λ − k(s)ᵀ(K + λC)⁻¹k(s)); None before
+    /// the first update.
+    pub fn predict(&self, phi: &[f64], mean: &mut [f64]) -> Option<f64> {
+        let (cholesky, weights) = self.posterior.as_ref()?;
+        for (j, m) in mean.iter_mut().enumerate() {
+            *m = weights.column(j).iter().zip(phi).map(|(w, p)| w * p).sum();
+        }
+        let whitened = cholesky
+            .l()
+            .solve_lower_triangular(&DVector::from_column_slice(phi))?;
+        Some(self.lambda() * (1.0 + whitened.norm_squared()))
+    }
+
+    fn lambda(&self) -> f64 {
+        self.settings.noise_sigma.powi(2)
+    }
+
+    /// Adds `batch`'s episodes to the evidence.
+    fn absorb(&mut self, batch: &Batch) -> Result<(), UpdateError> {
+        let (features, actions) = (batch.features.nrows(), batch.actions.nrows());
+        if self.episodes == 0 {
+            self.gram = DMatrix::zeros(features, features);
+            self.cross = DMatrix::zeros(features, actions);
+            // κ puts the prior σ of θ at prior_sigma for the typical ‖φ‖².
+            let norm = batch.features.norm_squared() / batch.len() as f64;
+            self.kappa = self.settings.prior_sigma.powi(2) / norm;
+        } else if self.gram.nrows() != features || self.cross.ncols() != actions {
+            return Err(UpdateError::Numerical(
+                "CrKR: the batch's features or θ changed size mid-run",
+            ));
+        }
+        let tau = self.settings.temperature;
+        let scaled = DMatrix::from_fn(features, batch.len(), |f, i| {
+            batch.features[(f, i)] * (batch.returns[i] / tau).exp()
+        });
+        if scaled.iter().any(|v| !v.is_finite()) {
+            return Err(UpdateError::Numerical(
+                "CrKR: a return over τ overflows exp(R/τ): raise the temperature",
+            ));
+        }
+        self.gram
+            .gemm(1.0, &scaled, &batch.features.transpose(), 1.0);
+        self.cross
+            .gemm(1.0, &scaled, &batch.actions.transpose(), 1.0);
+        self.episodes += batch.len() as u64;
+        Ok(())
+    }
+
+    /// Solves for the posterior given the evidence so far.
+    fn refit(&mut self) -> Result<&DMatrix<f64>, UpdateError> {
+        let mut a = self.gram.clone();
+        let ridge = self.lambda() / self.kappa;
+        for f in 0..a.nrows() {
+            a[(f, f)] += ridge;
+        }
+        let cholesky = a.cholesky().ok_or(UpdateError::Numerical(
+            "CrKR: the regularised Gram matrix is singular",
+        ))?;
+        let mean = cholesky.solve(&self.cross);
+        if mean.iter().any(|v| !v.is_finite()) {
+            return Err(UpdateError::Numerical(
+                "CrKR: the posterior mean is not finite",
+            ));
+        }
+        Ok(&self.posterior.insert((cholesky, mean)).1)
+    }
+}
+
+impl PolicyUpdate for CrkrState {
+    /// Risk-neutral only: CrKR's costs are noise levels, not utilities.
+    fn update(
+        &mut self,
+        policy: &mut GaussianPolicy,
+        batch: &Batch,
+        objective: &Objective,
+    ) -> Result<Update, UpdateError> {
+        let neutral = match *objective {
+            Objective::Neutral => true,
+            Objective::Exponential { gamma } => gamma == 0.0,
+            _ => false,
+        };
+        if !neutral {
+            return Err(UpdateError::Numerical(
+                "CrKR is risk-neutral: use γ = 0 (or REPS / PPO for a risk objective)",
+            ));
+        }
+        if let Some(r) = batch.returns.iter().find(|r| !r.is_finite()) {
+            return Err(UpdateError::NonFiniteReturn(*r));
+        }
+        if batch.is_empty() {
+            return Err(UpdateError::Numerical("CrKR needs at least one episode"));
+        }
+        self.absorb(batch)?;
+        let mean = self.refit()?.clone();
+        // The posterior's σ over the batch's contexts, whose distribution the next
+        // batch's share.
+        let mut theta = vec![0.0; policy.action_dim()];
+        let mut variance = 0.0;
+        for i in 0..batch.len() {
+            variance += self
+                .predict(batch.features_of(i), &mut theta)
+                .ok_or(UpdateError::Numerical("CrKR: triangular solve failed"))?;
+        }
+        let sigma = (variance / batch.len() as f64)
+            .sqrt()
+            .max(self.settings.min_sigma);
+        let old = policy.clone();
+        let omega: Vec<f64> = mean
+            .iter()
+            .copied()
+            .chain(std::iter::repeat_n(sigma.ln(), policy.action_dim()))
+            .collect();
+        policy.set_parameters(&omega)?;
+        Ok(Update::measured(&old, policy, batch))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::{Features, RandomFourierFeatures};
+    use crate::policy_search::{Task, Trainer};
+    use rand::rngs::SmallRng;
+    use rand::{RngExt, SeedableRng};
+
+    const SETTINGS: CostRegularizedKernelRegression = CostRegularizedKernelRegression {
+        temperature: 2.0,
+        noise_sigma: 0.1,
+        prior_sigma: 0.8,
+        min_sigma: 0.01,
+    };
+
+    fn policy(features: usize, seed: u64) -> GaussianPolicy {
+        let mut rng = SmallRng::seed_from_u64(seed);
+        let rff = RandomFourierFeatures::new(features, 2, 0.7, &mut rng);
+        GaussianPolicy::contextual(
+            Features::RandomFourier(rff),
+            &DVector::zeros(2),
+            &DVector::from_element(2, 0.5),
+        )
+    }
+
+    fn random_batch(policy: &GaussianPolicy, n: usize, rng: &mut SmallRng) -> Batch {
+        let contexts = DMatrix::from_fn(2, n, |_, _| rng.random_range(-1.0..1.0));
+        let actions = DMatrix::from_fn(2, n, |_, _| rng.random_range(-1.0..1.0));
+        let returns: Vec<f64> = (0..n).map(|_| rng.random_range(-6.0..0.0)).collect();
+        let episodes: Vec<(Vec<f64>, Vec<f64>, f64)> = (0..n)
+            .map(|i| {
+                let column = |m: &DMatrix<f64>| m.column(i).iter().copied().collect();
+                (column(&contexts), column(&actions), returns[i])
+            })
+            .collect();
+        Batch::from_episodes(
+            policy,
+            episodes
+                .iter()
+                .map(|(s, theta, r)| (s.as_slice(), theta.as_slice(), *r)),
+        )
+    }
+
+    /// The feature-space posterior equals the kernel regression of the paper, mean
+    /// k(s)ᵀ(K + λC)⁻¹Θ and variance k(s, s) + λ − k(s)ᵀ(K + λC)⁻¹k(s) with
+    /// k(s, s') = κφ(s)ᵀφ(s') and C = diag(exp(−Rᵢ/τ)), over two batches' episodes.
+    #[test]
+    fn the_posterior_is_kobers_kernel_regression() {
+        let mut policy = policy(9, 3);
+        let mut rng = SmallRng::seed_from_u64(4);
+        let (first, second) = (
+            random_batch(&policy, 7, &mut rng),
+            random_batch(&policy, 5, &mut rng),
+        );
+        let mut crkr = SETTINGS.start();
+        crkr.update(&mut policy, &first, &Objective::Neutral)
+            .unwrap();
+        crkr.update(&mut policy, &second, &Objective::Neutral)
+            .unwrap();
+        assert_eq!(crkr.episodes(), 12);
+
+        let kappa = SETTINGS.prior_sigma.powi(2) / (first.features.norm_squared() / 7.0);
+        let lambda = SETTINGS.noise_sigma.powi(2);
+        let phi = DMatrix::from_fn(9, 12, |f, i| {
+            if i < 7 {
+                first.features[(f, i)]
+            } else {
+                second.features[(f, i - 7)]
+            }
+        });
+        let theta = DMatrix::from_fn(12, 2, |i, j| {
+            if i < 7 {
+                first.actions[(j, i)]
+            } else {
+                second.actions[(j, i - 7)]
+            }
+        });
+        let returns: Vec<f64> = first
+            .returns
+            .iter()
+            .chain(&second.returns)
+            .copied()
+            .collect();
+        let mut regularised = phi.tr_mul(&phi) * kappa;
+        for (i, r) in returns.iter().enumerate() {
+            regularised[(i, i)] += lambda * (-r / SETTINGS.temperature).exp();
+        }
+        let inverse = regularised.try_inverse().unwrap();
+        let mut phi_new = vec![0.0; 9];
+        policy.features().evaluate(&[0.3, -0.55], &mut phi_new);
+        let phi_new = DVector::from_vec(phi_new);
+        let k = phi.tr_mul(&phi_new) * kappa;
+        let expected_mean = theta.tr_mul(&(&inverse * &k));
+        let expected_variance =
+            kappa * phi_new.norm_squared() + lambda - (k.transpose() * &inverse * &k)[0];
+
+        let mut mean = [0.0; 2];
+        let variance = crkr.predict(phi_new.as_slice(), &mut mean).unwrap();
+        for j in 0..2 {
+            assert!(
+                (mean[j] - expected_mean[j]).abs() < 1e-9,
+                "{mean:?} vs {expected_mean}"
+            );
+        }
+        assert!((variance - expected_variance).abs() < 1e-9 * expected_variance);
+        // The policy plays the posterior mean.
+        let mut played = [0.0; 2];
+        policy.mean(phi_new.as_slice(), &mut played);
+        assert!((played[0] - mean[0]).abs() < 1e-12 && (played[1] - mean[1]).abs() < 1e-12);
+    }
+
+    /// θ*(s) = As + b, R = −10‖θ − θ*(s)‖²: CrKR's mean converges to the optimum.
+    struct Linear;
+
+    impl Linear {
+        fn optimum(s: &[f64]) -> [f64; 2] {
+            [0.8 * s[0] - 0.3 * s[1] + 0.2, 0.5 * s[1] - 0.4]
+        }
+    }
+
+    impl Task for Linear {
+        fn context_dim(&self) -> usize {
+            2
+        }
+
+        fn sample_context(&self, rng: &mut SmallRng, out: &mut [f64]) {
+            out.iter_mut()
+                .for_each(|s| *s = rng.random_range(-1.0..1.0));
+        }
+
+        fn rollout(&self, context: &[f64], theta: &[f64], _rng: &mut SmallRng) -> f64 {
+            let best = Self::optimum(context);
+            -10.0 * ((theta[0] - best[0]).powi(2) + (theta[1] - best[1]).powi(2))
+        }
+    }
+
+    #[test]
+    fn it_learns_a_linear_optimum() {
+        let settings = CostRegularizedKernelRegression {
+            temperature: 0.1,
+            noise_sigma: 0.05,
+            prior_sigma: 1.0,
+            min_sigma: 0.05,
+        };
+        let mut trainer = Trainer::new(
+            &Linear,
+            policy(60, 8),
+            Objective::Neutral,
+            Box::new(settings.start()),
+            50,
+            9,
+        );
+        for _ in 0..40 {
+            trainer.step().unwrap();
+        }
+        let mut rng = SmallRng::seed_from_u64(10);
+        let (mut phi, mut theta) = (vec![0.0; 60], [0.0; 2]);
+        let mut worst: f64 = 0.0;
+        for _ in 0..50 {
+            let s = [rng.random_range(-0.9..0.9), rng.random_range(-0.9..0.9)];
+            trainer.policy.features().evaluate(&s, &mut phi);
+            trainer.policy.mean(&phi, &mut theta);
+            let best = Linear::optimum(&s);
+            worst = worst.max((theta[0] - best[0]).abs().max((theta[1] - best[1]).abs()));
+        }
+        assert!(worst < 0.06, "the mean is {worst} from θ*");
+        // A risk objective is refused by name.
+        let batch = trainer.batch().clone();
+        let mut crkr = settings.start();
+        let error = crkr
+            .update(
+                &mut trainer.policy,
+                &batch,
+                &Objective::Exponential { gamma: 1.0 },
+            )
+            .unwrap_err();
+        assert!(error.to_string().contains("risk-neutral"));
+    }
+}
