@@ -112,3 +112,54 @@ fn contextual_ppo_learns_to_reach_the_target_from_any_start() {
         "error {error}, cost {cost}"
     );
 }
+
+/// Issue 9 item 3: CrKR and contextual REPS learn to hit from a few thousand episodes
+/// — the untrained policy's mean (the ProMP's mean stroke) hits about one ball in
+/// fifteen — and the experiment reports what it measured, run by run.
+#[test]
+fn sample_efficient_learners_learn_to_hit() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let output = Command::new(env!("CARGO_BIN_EXE_rally"))
+        .current_dir(&root)
+        .args([
+            "exp",
+            "meta-learning",
+            "--algos",
+            "crkr,creps",
+            "--episodes",
+            "3000",
+            "--seeds",
+            "1",
+            "--eval-balls",
+            "300",
+            "--json",
+            "--quiet",
+        ])
+        .output()
+        .expect("rally runs");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let runs: Vec<Value> = String::from_utf8_lossy(&output.stdout)
+        .lines()
+        .map(|line| serde_json::from_str(line).expect("a JSON line"))
+        .collect();
+    assert_eq!(runs.len(), 2);
+    for run in &runs {
+        let curve = run["curve"].as_array().expect("a curve");
+        assert_eq!(
+            curve.len(),
+            4,
+            "evaluated at 0, 1000, 2000, 3000 episodes: {run}"
+        );
+        let first = number(&curve[0], "hit_rate");
+        let last = number(run, "hit_rate");
+        assert!(first < 0.15, "untrained: {first}");
+        // 69 % and 51 % when written, from 6 %; still climbing.
+        assert!(last > 0.4, "{} after 3000 episodes: {last}", run["algo"]);
+        assert!(last > number(&curve[1], "hit_rate"), "{run}");
+        assert_eq!(number(run, "episodes"), 3000.0);
+    }
+}

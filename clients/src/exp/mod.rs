@@ -2,6 +2,7 @@
 
 pub mod gradient_field;
 pub mod learning;
+pub mod meta_learning;
 pub mod portfolio;
 pub mod prediction;
 pub mod risk_measures;
@@ -32,6 +33,10 @@ pub enum Command {
     /// When to commit (thesis ch. 5.6): fixed, drawn and covariance-driven horizons T
     /// across tracker noise, on the same tracks.
     Timing(timing::Args),
+    /// Sample efficiency on the hitting task (thesis ch. 5.5): PPO, contextual REPS and
+    /// cost-regularised kernel regression on one budget of episodes, the policy mean's
+    /// hit rate along the way.
+    MetaLearning(meta_learning::Args),
 }
 
 pub fn run(command: &Command) -> Result<(), Failure> {
@@ -43,5 +48,6 @@ pub fn run(command: &Command) -> Result<(), Failure> {
         Command::GradientField(args) => gradient_field::run(args),
         Command::RiskMeasures(args) => risk_measures::run(args),
         Command::Timing(args) => timing::run(args),
+        Command::MetaLearning(args) => meta_learning::run(args),
     }
 }

@@ -9,4 +9,5 @@ mod evaluation;
 mod online;
 mod run;
 
-pub use run::{Args, learn, run, task};
+pub use evaluation::evaluate;
+pub use run::{Args, initial_policy, initial_sigma, learn, run, task};
