@@ -18,7 +18,9 @@ use rally_core::policy_search::{Batch, PolicyUpdate};
 use rally_core::risk::Objective;
 
 use super::config::LearnConfig;
-use super::run::{Args, CurvePoint, initial_policy, objective, task, write_curve, write_json};
+use super::run::{
+    Args, CurvePoint, initial_policy, initial_sigma, objective, task, write_curve, write_json,
+};
 use crate::failure::Failure;
 use crate::live::{IpcNode, ipc_failure, node, poll, subscriber};
 use crate::progress;
@@ -125,10 +127,9 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
 fn starting_policy(args: &Args, config: &LearnConfig) -> Result<GaussianPolicy, Failure> {
     let Some(path) = &args.from else {
         let task = task(config)?;
-        return Ok(
-            initial_policy(&task, args.features, config.policy.sigma, args.seed)
-                .with_min_sigma(config.policy.min_sigma),
-        );
+        let sigma = initial_sigma(config, &config.algorithm(args.algo));
+        return Ok(initial_policy(&task, args.features, sigma, args.seed)
+            .with_min_sigma(config.policy.min_sigma));
     };
     Ok(crate::policy_file::read(path)?.with_min_sigma(config.policy.min_sigma))
 }

@@ -51,6 +51,10 @@ pub struct CrkrState {
     cross: DMatrix<f64>,
     /// κ of the kernel κφᵀφ', set from the first batch's mean ‖φ‖².
     kappa: f64,
+    /// M₀: the prior's mean, the policy's weights at the first update (zero for a fresh
+    /// policy; a policy learnt before, with `rally learn --online --from`, is kept where
+    /// no episode says otherwise).
+    prior_mean: DMatrix<f64>,
     /// The factor of A = Σᵢ φᵢφᵢᵀ/cᵢ + (λ/κ)I and the posterior mean M = A⁻¹Σᵢ φᵢθᵢᵀ/cᵢ,
     /// after the last update.
     posterior: Option<(Cholesky<f64, Dyn>, DMatrix<f64>)>,
@@ -65,6 +69,7 @@ impl CostRegularizedKernelRegression {
             gram: DMatrix::zeros(0, 0),
             cross: DMatrix::zeros(0, 0),
             kappa: 0.0,
+            prior_mean: DMatrix::zeros(0, 0),
             posterior: None,
             episodes: 0,
         }
@@ -76,9 +81,10 @@ impl CrkrState {
         self.episodes
     }
 
-    /// The posterior at features φ: its mean θ into `mean`, and its variance
-    /// σ²(s) = λ + λφᵀA⁻¹φ (Kober's k(s, s) + λ − k(s)ᵀ(K + λC)⁻¹k(s)); None before
-    /// the first update.
+    /// The posterior at features φ: its mean θ into `mean` (Kober's
+    /// m(s) + k(s)ᵀ(K + λC)⁻¹(Θ − m(S)), m the prior's mean), and its variance
+    /// σ²(s) = λ + λφᵀA⁻¹φ (k(s, s) + λ − k(s)ᵀ(K + λC)⁻¹k(s)); None before the first
+    /// update.
     pub fn predict(&self, phi: &[f64], mean: &mut [f64]) -> Option<f64> {
         let (cholesky, weights) = self.posterior.as_ref()?;
         for (j, m) in mean.iter_mut().enumerate() {
@@ -94,10 +100,11 @@ impl CrkrState {
         self.settings.noise_sigma.powi(2)
     }
 
-    /// Adds `batch`'s episodes to the evidence.
-    fn absorb(&mut self, batch: &Batch) -> Result<(), UpdateError> {
+    /// Adds `batch`'s episodes, played by `policy`, to the evidence.
+    fn absorb(&mut self, policy: &GaussianPolicy, batch: &Batch) -> Result<(), UpdateError> {
         let (features, actions) = (batch.features.nrows(), batch.actions.nrows());
         if self.episodes == 0 {
+            self.prior_mean = policy.weights().clone();
             self.gram = DMatrix::zeros(features, features);
             self.cross = DMatrix::zeros(features, actions);
             // κ puts the prior σ of θ at prior_sigma for the typical ‖φ‖².
@@ -125,7 +132,8 @@ impl CrkrState {
         Ok(())
     }
 
-    /// Solves for the posterior given the evidence so far.
+    /// Solves for the posterior given the evidence so far: A M = Σᵢ φᵢθᵢᵀ/cᵢ + (λ/κ)M₀,
+    /// the ridge pulling towards the prior's mean.
     fn refit(&mut self) -> Result<&DMatrix<f64>, UpdateError> {
         let mut a = self.gram.clone();
         let ridge = self.lambda() / self.kappa;
@@ -135,7 +143,7 @@ impl CrkrState {
         let cholesky = a.cholesky().ok_or(UpdateError::Numerical(
             "CrKR: the regularised Gram matrix is singular",
         ))?;
-        let mean = cholesky.solve(&self.cross);
+        let mean = cholesky.solve(&(&self.cross + &self.prior_mean * ridge));
         if mean.iter().any(|v| !v.is_finite()) {
             return Err(UpdateError::Numerical(
                 "CrKR: the posterior mean is not finite",
@@ -169,7 +177,7 @@ impl PolicyUpdate for CrkrState {
         if batch.is_empty() {
             return Err(UpdateError::Numerical("CrKR needs at least one episode"));
         }
-        self.absorb(batch)?;
+        self.absorb(policy, batch)?;
         let mean = self.refit()?.clone();
         // The posterior's σ over the batch's contexts, whose distribution the next
         // batch's share.
@@ -238,11 +246,23 @@ mod tests {
     }
 
     /// The feature-space posterior equals the kernel regression of the paper, mean
-    /// k(s)ᵀ(K + λC)⁻¹Θ and variance k(s, s) + λ − k(s)ᵀ(K + λC)⁻¹k(s) with
-    /// k(s, s') = κφ(s)ᵀφ(s') and C = diag(exp(−Rᵢ/τ)), over two batches' episodes.
+    /// m(s) + k(s)ᵀ(K + λC)⁻¹(Θ − m(S)) and variance k(s, s) + λ − k(s)ᵀ(K + λC)⁻¹k(s)
+    /// with k(s, s') = κφ(s)ᵀφ(s'), C = diag(exp(−Rᵢ/τ)) and the prior's mean m the
+    /// starting policy's, over two batches' episodes.
     #[test]
     fn the_posterior_is_kobers_kernel_regression() {
         let mut policy = policy(9, 3);
+        let start: Vec<f64> = (0..policy.parameter_count())
+            .map(|i| {
+                if i < 18 {
+                    0.3 * (i as f64 * 1.7).sin()
+                } else {
+                    0.5f64.ln()
+                }
+            })
+            .collect();
+        policy.set_parameters(&start).unwrap();
+        let prior = policy.clone();
         let mut rng = SmallRng::seed_from_u64(4);
         let (first, second) = (
             random_batch(&policy, 7, &mut rng),
@@ -286,7 +306,19 @@ mod tests {
         policy.features().evaluate(&[0.3, -0.55], &mut phi_new);
         let phi_new = DVector::from_vec(phi_new);
         let k = phi.tr_mul(&phi_new) * kappa;
-        let expected_mean = theta.tr_mul(&(&inverse * &k));
+        let prior_at = |phi: &[f64]| {
+            let mut m = [0.0; 2];
+            prior.mean(phi, &mut m);
+            DVector::from_row_slice(&m)
+        };
+        let mut residuals = theta.clone();
+        for i in 0..12 {
+            let m = prior_at(phi.column(i).as_slice());
+            for j in 0..2 {
+                residuals[(i, j)] -= m[j];
+            }
+        }
+        let expected_mean = prior_at(phi_new.as_slice()) + residuals.tr_mul(&(&inverse * &k));
         let expected_variance =
             kappa * phi_new.norm_squared() + lambda - (k.transpose() * &inverse * &k)[0];
 
