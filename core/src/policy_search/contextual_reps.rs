@@ -358,12 +358,7 @@ impl PolicyUpdate for ContextualReps {
         batch: &Batch,
         objective: &Objective,
     ) -> Result<Update, UpdateError> {
-        let neutral = match *objective {
-            Objective::Neutral => true,
-            Objective::Exponential { gamma } => gamma == 0.0,
-            _ => false,
-        };
-        if !neutral {
+        if !objective.is_neutral() {
             return Err(UpdateError::Numerical(
                 "contextual REPS is risk-neutral: use γ = 0 (or REPS / PPO for a risk objective)",
             ));

@@ -42,6 +42,15 @@ pub enum Objective {
 const MULTIPLIER_MAX: f64 = 1e6;
 
 impl Objective {
+    /// The mean return: the neutral objective, or the exponential one at γ = 0.
+    pub fn is_neutral(&self) -> bool {
+        match *self {
+            Objective::Neutral => true,
+            Objective::Exponential { gamma } => gamma.abs() < GAMMA_EPSILON,
+            _ => false,
+        }
+    }
+
     /// J estimated from a batch of returns. Stable for any γ and scale of R: the
     /// exponential goes through a shifted log-sum-exp.
     pub fn value(&self, returns: &[f64]) -> f64 {
