@@ -49,7 +49,9 @@ pub fn choose(
     eprintln!(
         "rally demo: no policy given and none cached for this setup: learning one \
          (PPO, {} iterations × {} rollouts, {} features) …",
-        args.iterations, args.rollouts, args.features
+        args.iterations,
+        args.rollouts,
+        args.features()
     );
     let args = learn::Args { quiet, ..args };
     let learned = learn::learn(&args, &config)?;
@@ -129,7 +131,7 @@ mod tests {
         let args = learn_args(PathBuf::from("p.json"));
         assert_eq!(args.algo, learn::config::AlgorithmName::Ppo);
         assert_eq!(
-            (args.iterations, args.rollouts, args.features),
+            (args.iterations, args.rollouts, args.features()),
             (800, 100, 800)
         );
         assert_eq!((args.gamma, args.out), (0.0, PathBuf::from("p.json")));

@@ -18,7 +18,7 @@ use serde::Serialize;
 use super::learning;
 use crate::failure::Failure;
 use crate::learn::config::{AlgorithmName, LearnConfig};
-use crate::learn::{evaluate, initial_policy, initial_sigma};
+use crate::learn::{default_features, evaluate, initial_policy, initial_sigma};
 use crate::plot::{self, Chart, Scale, Series};
 use crate::progress;
 
@@ -33,9 +33,8 @@ pub struct Args {
     /// Episodes per policy update.
     #[arg(long, default_value_t = 100)]
     rollouts: usize,
-    /// RFFs of the state per learner, in `--algos` order [default: 800 (the thesis's)
-    /// each, but 200 for contextual REPS, whose weighted fit of 800 from a few thousand
-    /// reweighted episodes overfits].
+    /// RFFs of the state per learner, in `--algos` order [default: `rally learn`'s, 800
+    /// (the thesis's) but 200 for contextual REPS].
     #[arg(long, value_delimiter = ',')]
     features: Vec<usize>,
     #[arg(long, default_value_t = 5)]
@@ -111,10 +110,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         .iter()
         .enumerate()
         .flat_map(|(k, &algo)| {
-            let features = args.features.get(k).copied().unwrap_or(match algo {
-                AlgorithmName::Creps => 200,
-                _ => 800,
-            });
+            let features = args
+                .features
+                .get(k)
+                .copied()
+                .unwrap_or(default_features(algo));
             (1..=args.seeds).map(move |seed| (algo, features, seed))
         })
         .collect();

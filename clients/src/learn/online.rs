@@ -128,7 +128,7 @@ fn starting_policy(args: &Args, config: &LearnConfig) -> Result<GaussianPolicy, 
     let Some(path) = &args.from else {
         let task = task(config)?;
         let sigma = initial_sigma(config, &config.algorithm(args.algo));
-        return Ok(initial_policy(&task, args.features, sigma, args.seed)
+        return Ok(initial_policy(&task, args.features(), sigma, args.seed)
             .with_min_sigma(config.policy.min_sigma));
     };
     Ok(crate::policy_file::read(path)?.with_min_sigma(config.policy.min_sigma))

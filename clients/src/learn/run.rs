@@ -30,9 +30,10 @@ pub struct Args {
     /// Episodes per iteration.
     #[arg(long, default_value_t = 100)]
     pub rollouts: usize,
-    /// Random Fourier features of the state, the bias among them.
-    #[arg(long, default_value_t = 800)]
-    pub features: usize,
+    /// Random Fourier features of the state, the bias among them [default: 800, the
+    /// thesis's; 200 for contextual REPS, whose weighted fit of 800 overfits].
+    #[arg(long)]
+    pub features: Option<usize>,
     /// Risk factor of the exponential utility (0: risk-neutral; > 0 averse, < 0 seeking).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub gamma: f64,
@@ -73,6 +74,22 @@ pub struct Args {
     /// With `--online`: fail when rallyd reports no episode for this long, s.
     #[arg(long, default_value_t = 60.0, requires = "online")]
     pub episode_timeout: f64,
+}
+
+impl Args {
+    /// `--features`, or the learner's default.
+    pub fn features(&self) -> usize {
+        self.features.unwrap_or(default_features(self.algo))
+    }
+}
+
+/// The RFFs a learner gets unless told: the thesis's 800, but 200 for contextual REPS,
+/// whose weighted fit of 800 from a few thousand reweighted episodes overfits.
+pub fn default_features(algo: AlgorithmName) -> usize {
+    match algo {
+        AlgorithmName::Creps => 200,
+        _ => 800,
+    }
 }
 
 /// One iteration of the learning curve, measured on the batch it sampled.
@@ -174,7 +191,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             "algo": args.algo,
             "iterations": args.iterations,
             "rollouts": args.rollouts,
-            "features": args.features,
+            "features": args.features(),
             "gamma": args.gamma,
             "seed": args.seed,
             "hit_rate": e.hit_rate,
@@ -218,7 +235,7 @@ fn reported(iteration: u64, iterations: u64) -> bool {
 
 /// Learns a policy as `args` say, writing it (and checkpoints) to `args.out`.
 pub fn learn(args: &Args, config: &LearnConfig) -> Result<Learned, Failure> {
-    if args.rollouts < 2 || args.features == 0 || args.iterations == 0 {
+    if args.rollouts < 2 || args.features() == 0 || args.iterations == 0 {
         return Err(Failure::BadInput(anyhow!(
             "--rollouts must be ≥ 2, --features and --iterations ≥ 1"
         )));
@@ -232,7 +249,7 @@ pub fn learn(args: &Args, config: &LearnConfig) -> Result<Learned, Failure> {
         None => (
             initial_policy(
                 &task,
-                args.features,
+                args.features(),
                 initial_sigma(config, &algorithm),
                 args.seed,
             )
@@ -274,7 +291,7 @@ pub fn learn(args: &Args, config: &LearnConfig) -> Result<Learned, Failure> {
                 algo: args.algo,
                 seed: args.seed,
                 rollouts: args.rollouts,
-                features: args.features,
+                features: args.features(),
                 gamma: args.gamma,
                 iteration: done,
                 policy: trainer.policy.clone(),
@@ -366,7 +383,7 @@ fn resume(args: &Args, path: &Path) -> Result<Option<Checkpoint>, Failure> {
     let same = checkpoint.algo == args.algo
         && checkpoint.seed == args.seed
         && checkpoint.rollouts == args.rollouts
-        && checkpoint.features == args.features
+        && checkpoint.features == args.features()
         && checkpoint.gamma == args.gamma;
     if !same {
         return Err(Failure::BadInput(anyhow!(

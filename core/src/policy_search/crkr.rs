@@ -17,9 +17,11 @@
 //! reference is fixed, not the best so far: rescaling every cᵢ when a lucky episode
 //! arrives would rescale λ against the prior and throw the evidence away at once.
 //!
-//! One departure: Kober's σ²(s) is per context, the policy's σ one per θ component
-//! (rallyd samples it), so the refitted σ is the posterior's, averaged over the batch's
-//! contexts — the next batch's are drawn from the same distribution.
+//! Two departures. Kober's σ²(s) is per context, the policy's σ one per θ component
+//! (rallyd samples it), so the refitted σ is the posterior's averaged over the batch's
+//! contexts, whose distribution the next batch's share. And it is kept at `min_sigma` or
+//! above: on the hitting task the posterior's σ shrank to 0.04 long before the mean had
+//! converged, and the mean stopped at 85–88 % hits; kept at 0.3, it reached 96 %.
 
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
