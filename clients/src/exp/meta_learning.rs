@@ -18,7 +18,7 @@ use serde::Serialize;
 use super::learning;
 use crate::failure::Failure;
 use crate::learn::config::{AlgorithmName, LearnConfig};
-use crate::learn::{default_features, evaluate, initial_policy, initial_sigma};
+use crate::learn::{default_features, evaluate, fresh_policy};
 use crate::plot::{self, Chart, Scale, Series};
 use crate::progress;
 
@@ -162,8 +162,7 @@ fn learn(
     bar: &indicatif::ProgressBar,
 ) -> Result<Run, Failure> {
     let algorithm = config.algorithm(algo);
-    let policy = initial_policy(task, features, initial_sigma(config, &algorithm), seed)
-        .with_min_sigma(config.policy.min_sigma);
+    let policy = fresh_policy(task, config, &algorithm, features, seed);
     let mut trainer = Trainer::new(
         task,
         policy,

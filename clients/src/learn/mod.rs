@@ -10,4 +10,4 @@ mod online;
 mod run;
 
 pub use evaluation::evaluate;
-pub use run::{Args, default_features, initial_policy, initial_sigma, learn, run, task};
+pub use run::{Args, default_features, fresh_policy, learn, run, task};

@@ -18,9 +18,7 @@ use rally_core::policy_search::{Batch, PolicyUpdate};
 use rally_core::risk::Objective;
 
 use super::config::LearnConfig;
-use super::run::{
-    Args, CurvePoint, initial_policy, initial_sigma, objective, task, write_curve, write_json,
-};
+use super::run::{Args, CurvePoint, fresh_policy, objective, task, write_curve, write_json};
 use crate::failure::Failure;
 use crate::live::{IpcNode, ipc_failure, node, poll, subscriber};
 use crate::progress;
@@ -127,9 +125,14 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
 fn starting_policy(args: &Args, config: &LearnConfig) -> Result<GaussianPolicy, Failure> {
     let Some(path) = &args.from else {
         let task = task(config)?;
-        let sigma = initial_sigma(config, &config.algorithm(args.algo));
-        return Ok(initial_policy(&task, args.features(), sigma, args.seed)
-            .with_min_sigma(config.policy.min_sigma));
+        let algorithm = config.algorithm(args.algo);
+        return Ok(fresh_policy(
+            &task,
+            config,
+            &algorithm,
+            args.features(),
+            args.seed,
+        ));
     };
     Ok(crate::policy_file::read(path)?.with_min_sigma(config.policy.min_sigma))
 }

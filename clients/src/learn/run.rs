@@ -247,13 +247,7 @@ pub fn learn(args: &Args, config: &LearnConfig) -> Result<Learned, Failure> {
     let (policy, mut curve, start) = match resume(args, &checkpoint_path)? {
         Some(checkpoint) => (checkpoint.policy, checkpoint.curve, checkpoint.iteration),
         None => (
-            initial_policy(
-                &task,
-                args.features(),
-                initial_sigma(config, &algorithm),
-                args.seed,
-            )
-            .with_min_sigma(config.policy.min_sigma),
+            fresh_policy(&task, config, &algorithm, args.features(), args.seed),
             Vec::new(),
             0,
         ),
@@ -325,13 +319,21 @@ pub fn task(config: &LearnConfig) -> Result<HittingTask, Failure> {
         .map_err(|e| Failure::BadInput(anyhow!("the hitting task: {e}")))
 }
 
-/// The first exploration σ: the config's, or the algorithm's floor when that is higher
-/// (a first batch below it would be spent exploring less than the rule ever will).
-pub fn initial_sigma(config: &LearnConfig, algorithm: &Algorithm) -> f64 {
-    config
+/// The policy a run of `algorithm` starts from: θ = the ProMP's mean, `[policy]`'s σ
+/// and floor — or the algorithm's own floor when that is higher (a first batch below it
+/// would be spent exploring less than the rule ever will).
+pub fn fresh_policy(
+    task: &HittingTask,
+    config: &LearnConfig,
+    algorithm: &Algorithm,
+    features: usize,
+    seed: u64,
+) -> GaussianPolicy {
+    let sigma = config
         .policy
         .sigma
-        .max(algorithm.min_sigma().unwrap_or(0.0))
+        .max(algorithm.min_sigma().unwrap_or(0.0));
+    initial_policy(task, features, sigma, seed).with_min_sigma(config.policy.min_sigma)
 }
 
 /// θ = 0 (the ProMP's mean at the hit) in every state, exploration `sigma`, on `count`

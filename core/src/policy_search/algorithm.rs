@@ -125,6 +125,7 @@ impl Algorithm {
                 }
                 positive("learning_rate", learning_rate)
             }
+            Algorithm::Creps { memory: 0, .. } => Err("memory = 0: want at least 1 batch".into()),
             Algorithm::Reps {
                 epsilon, min_sigma, ..
             }
@@ -132,11 +133,7 @@ impl Algorithm {
                 epsilon, min_sigma, ..
             } => {
                 positive("epsilon", epsilon)?;
-                positive("min_sigma", min_sigma)?;
-                if let Algorithm::Creps { memory: 0, .. } = self {
-                    return Err("memory = 0: want at least 1 batch".into());
-                }
-                Ok(())
+                positive("min_sigma", min_sigma)
             }
             Algorithm::Rwr { min_sigma, .. } => positive("min_sigma", min_sigma),
             Algorithm::Crkr {

@@ -101,18 +101,15 @@ pub fn solve_contextual_dual(
     }
     // Returns in units of their spread, so that η and v are O(1); REPS's weights do not
     // change under an affine map of R.
-    let dual = Dual {
+    let mut dual = Dual {
         returns: returns.iter().map(|r| (r - mean) / spread).collect(),
         psi,
         psi_mean: psi.column_mean(),
         epsilon,
-        ridge: 0.0,
+        ridge: VALUE_RIDGES[0],
     };
     for ridge in VALUE_RIDGES {
-        let dual = Dual {
-            ridge,
-            ..dual.clone()
-        };
+        dual.ridge = ridge;
         if let Some((x, g, eval)) = dual.minimise(plain.eta / spread) {
             return Ok(ContextualDual {
                 eta: x[0] * spread,
@@ -128,7 +125,6 @@ pub fn solve_contextual_dual(
 }
 
 /// The dual of one batch, in standardised returns, with one ridge.
-#[derive(Clone)]
 struct Dual<'a> {
     returns: Vec<f64>,
     psi: &'a DMatrix<f64>,

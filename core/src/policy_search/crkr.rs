@@ -135,8 +135,9 @@ impl CrkrState {
     }
 
     /// Solves for the posterior given the evidence so far: A M = Σᵢ φᵢθᵢᵀ/cᵢ + (λ/κ)M₀,
-    /// the ridge pulling towards the prior's mean.
-    fn refit(&mut self) -> Result<&DMatrix<f64>, UpdateError> {
+    /// the ridge pulling towards the prior's mean. Returns M and the posterior's variance
+    /// averaged over the contexts of `features` (λ + λ‖L⁻¹φ‖², one triangular solve).
+    fn refit(&mut self, features: &DMatrix<f64>) -> Result<(&DMatrix<f64>, f64), UpdateError> {
         let mut a = self.gram.clone();
         let ridge = self.lambda() / self.kappa;
         for f in 0..a.nrows() {
@@ -151,7 +152,13 @@ impl CrkrState {
                 "CrKR: the posterior mean is not finite",
             ));
         }
-        Ok(&self.posterior.insert((cholesky, mean)).1)
+        let whitened = cholesky
+            .l()
+            .solve_lower_triangular(features)
+            .ok_or(UpdateError::Numerical("CrKR: triangular solve failed"))?;
+        let variance =
+            self.lambda() * (1.0 + whitened.norm_squared() / features.ncols().max(1) as f64);
+        Ok((&self.posterior.insert((cholesky, mean)).1, variance))
     }
 }
 
@@ -175,19 +182,11 @@ impl PolicyUpdate for CrkrState {
             return Err(UpdateError::Numerical("CrKR needs at least one episode"));
         }
         self.absorb(policy, batch)?;
-        let mean = self.refit()?.clone();
+        let min_sigma = self.settings.min_sigma;
         // The posterior's σ over the batch's contexts, whose distribution the next
         // batch's share.
-        let mut theta = vec![0.0; policy.action_dim()];
-        let mut variance = 0.0;
-        for i in 0..batch.len() {
-            variance += self
-                .predict(batch.features_of(i), &mut theta)
-                .ok_or(UpdateError::Numerical("CrKR: triangular solve failed"))?;
-        }
-        let sigma = (variance / batch.len() as f64)
-            .sqrt()
-            .max(self.settings.min_sigma);
+        let (mean, variance) = self.refit(&batch.features)?;
+        let sigma = variance.sqrt().max(min_sigma);
         let old = policy.clone();
         let omega: Vec<f64> = mean
             .iter()
