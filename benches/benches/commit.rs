@@ -49,7 +49,14 @@ fn commit(c: &mut Criterion) {
             .expect("ahead of the plane");
         let horizon = prediction.crossing.time - estimate.t;
         let weights = committer
-            .commit(&prediction.crossing, horizon, 1.2, true, &mut rng)
+            .commit(
+                &prediction.crossing,
+                horizon,
+                [5.0, 0.0],
+                1.2,
+                true,
+                &mut rng,
+            )
             .expect("commits");
         black_box(weights[0])
     };

@@ -49,13 +49,13 @@ fn a_commit_allocates_nothing() {
         velocity: Vector3::new(-6.0, 0.2, -1.0),
     };
     committer
-        .commit(&crossing, 0.3, 1.5, true, &mut rng)
+        .commit(&crossing, 0.3, [5.0, 0.0], 1.5, true, &mut rng)
         .unwrap();
     let before = ALLOCATIONS.load(Ordering::SeqCst);
     for k in 0..100 {
         let duration = 1.2 + 0.005 * k as f64;
         committer
-            .commit(&crossing, 0.3, duration, true, &mut rng)
+            .commit(&crossing, 0.3, [5.0, 0.0], duration, true, &mut rng)
             .unwrap();
     }
     assert_eq!(

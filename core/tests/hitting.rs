@@ -45,8 +45,13 @@ fn a_zero_policy_commits_to_the_promps_own_mean() {
     let mut rng = SmallRng::seed_from_u64(1);
     let duration = promp.duration;
     committer
-        .commit(&crossing(), 0.3, duration, false, &mut rng)
+        .commit(&crossing(), 0.3, [4.0, -0.5], duration, false, &mut rng)
         .unwrap();
+    assert_eq!(
+        committer.context[6..],
+        [0.3, 4.0, -0.5],
+        "s ends with T and τ_des"
+    );
     let at = promp.distribution(phase, duration);
     let mean: Vec<f64> = at.q.iter().chain(at.qd.iter()).copied().collect();
     let bounds = committer.bounds();
@@ -109,7 +114,7 @@ fn a_sampled_commit_passes_through_its_meta_parameters() {
     let duration = 1.4;
     let weights = DVector::from_column_slice(
         committer
-            .commit(&crossing(), 0.3, duration, true, &mut rng)
+            .commit(&crossing(), 0.3, [5.0, 0.0], duration, true, &mut rng)
             .unwrap(),
     );
     let mut trajectory = promp.trajectory(&weights, duration);

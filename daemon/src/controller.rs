@@ -7,7 +7,7 @@
 use nalgebra::{Isometry3, Vector3};
 use rally_core::ball::Crossing;
 use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
-use rally_core::hitting::{Committer, HitOutcome, cost};
+use rally_core::hitting::{CONTEXT_DIM, Committer, HitOutcome, cost};
 use rally_core::ipc::messages::{
     BallObservation, EpisodeReport, JointCommand, JointState, Phase, faults, status, to_ns,
     to_seconds,
@@ -340,9 +340,10 @@ impl Controller {
         }
         let duration = to_go / self.hit_phase;
         let explore = self.config.hitting.explore;
+        let [x, y, _] = self.config.hitting.target;
         match self
             .committer
-            .commit(&crossing, to_go, duration, explore, &mut self.rng)
+            .commit(&crossing, to_go, [x, y], duration, explore, &mut self.rng)
         {
             Ok(weights) => {
                 self.trajectory.set(weights, duration);
@@ -454,7 +455,7 @@ fn empty_report() -> EpisodeReport {
         committed: 0,
         reason: 0,
         policy_version: 0,
-        context: [0.0; 7],
+        context: [0.0; CONTEXT_DIM],
         theta: [0.0; 14],
         rho: [0.0; 14],
         predicted_time_ns: 0,

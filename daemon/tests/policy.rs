@@ -11,6 +11,7 @@ use std::time::Duration;
 use common::{Domain, sibling, subscriber, within};
 use iceoryx2::prelude::*;
 use nalgebra::DVector;
+use rally_core::hitting::CONTEXT_DIM;
 use rally_core::ipc::messages::Telemetry;
 use rally_core::ipc::policy::{PolicyAnswer, PolicyMessage};
 use rally_core::ipc::{PREFIX_VARIABLE, services};
@@ -28,8 +29,12 @@ fn push_file(domain: &Domain, file: &Path) -> Output {
 }
 
 fn policy(actions: usize) -> GaussianPolicy {
+    policy_over(CONTEXT_DIM, actions)
+}
+
+fn policy_over(state: usize, actions: usize) -> GaussianPolicy {
     let mut rng = SmallRng::seed_from_u64(4);
-    let rff = RandomFourierFeatures::new(100, 7, 1.0, &mut rng);
+    let rff = RandomFourierFeatures::new(100, state, 1.0, &mut rng);
     GaussianPolicy::contextual(
         Features::RandomFourier(rff),
         &DVector::zeros(actions),
@@ -63,6 +68,16 @@ fn good_policies_are_taken_and_bad_ones_refused_with_the_reason() {
         text.contains("rejected")
             && text.contains("14")
             && text.contains("version 2 keeps running"),
+        "{text}"
+    );
+    // A policy of the state before τ_des joined it, [x_b; ẋ_b; T].
+    let old = dir.path().join("old.json");
+    std::fs::write(&old, serde_json::to_string(&policy_over(7, 14)).unwrap()).unwrap();
+    let output = push_file(&domain, &old);
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert_eq!(output.status.code(), Some(3));
+    assert!(
+        text.contains("7-dimensional state") && text.contains("has 9"),
         "{text}"
     );
     // NaN and a negative σ, straight into the message (JSON carries neither).

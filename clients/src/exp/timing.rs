@@ -192,7 +192,8 @@ fn play(
             continue;
         }
         let sigma = asked.unwrap_or_else(plane_sigma);
-        let s = context(&crossing, to_go);
+        let [x, y, _] = world.task.target;
+        let s = context(&crossing, to_go, [x, y]);
         let mut phi = vec![0.0; policy.feature_count()];
         policy.features().evaluate(&s, &mut phi);
         let mut theta = vec![0.0; policy.action_dim()];

@@ -1,6 +1,7 @@
 //! A policy's hit rate and cost on fresh throws, and on the batch it just played.
 
-use rally_core::hitting::HittingTask;
+use nalgebra::Vector3;
+use rally_core::hitting::{CONTEXT_DIM, HittingTask, Stroke, TARGET};
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Batch, Task, column};
 use rand::SeedableRng;
@@ -23,10 +24,10 @@ pub struct Evaluation {
 }
 
 impl Evaluation {
-    fn of(strokes: impl Iterator<Item = rally_core::hitting::Stroke>, target: [f64; 3]) -> Self {
+    /// Over strokes, each with the τ_des it was played for.
+    fn of(strokes: impl Iterator<Item = (Stroke, Vector3<f64>)>) -> Self {
         let (mut balls, mut hits, mut cost, mut landing, mut strained) = (0, 0, 0.0, 0.0, 0);
-        let target = nalgebra::Vector3::from(target);
-        for stroke in strokes {
+        for (stroke, target) in strokes {
             balls += 1;
             cost += stroke.cost;
             strained += usize::from(stroke.demand.torque > 0.0);
@@ -59,26 +60,50 @@ pub fn evaluate(
     balls: usize,
     seed: u64,
 ) -> Evaluation {
-    let strokes: Vec<_> = (0..balls)
+    let strokes = mean_strokes(task, policy, balls, seed, None);
+    Evaluation::of(
+        strokes
+            .into_iter()
+            .map(|(context, stroke)| (stroke, task.target_of(&context))),
+    )
+}
+
+/// The strokes of the policy's mean on `balls` fresh throws drawn from `seed`, each with
+/// its state; `told` puts that τ_des in every state instead of the task's own draw.
+pub fn mean_strokes(
+    task: &HittingTask,
+    policy: &GaussianPolicy,
+    balls: usize,
+    seed: u64,
+    told: Option<[f64; 2]>,
+) -> Vec<([f64; CONTEXT_DIM], Stroke)> {
+    (0..balls)
         .into_par_iter()
         .map(|ball| {
             let mut rng = SmallRng::seed_from_u64(seed ^ (ball as u64).wrapping_mul(0x9E37_79B9));
-            let mut context = [0.0; 7];
+            let mut context = [0.0; CONTEXT_DIM];
             task.sample_context(&mut rng, &mut context);
+            if let Some(target) = told {
+                context[TARGET].copy_from_slice(&target);
+            }
             let mut phi = vec![0.0; policy.feature_count()];
             policy.features().evaluate(&context, &mut phi);
             let mut theta = vec![0.0; policy.action_dim()];
             policy.mean(&phi, &mut theta);
-            task.evaluate(&context, &theta)
+            (context, task.evaluate(&context, &theta))
         })
-        .collect();
-    Evaluation::of(strokes.into_iter(), task.world().task.target)
+        .collect()
 }
 
 /// How the batch's own episodes went (the rollouts are deterministic in (s, θ), so
 /// replaying them gives the strokes the learner saw).
 pub fn of_batch(task: &HittingTask, batch: &Batch) -> Evaluation {
-    let strokes =
-        (0..batch.len()).map(|i| task.evaluate(column(&batch.contexts, i), batch.action_of(i)));
-    Evaluation::of(strokes, task.world().task.target)
+    let strokes = (0..batch.len()).map(|i| {
+        let context = column(&batch.contexts, i);
+        (
+            task.evaluate(context, batch.action_of(i)),
+            task.target_of(context),
+        )
+    });
+    Evaluation::of(strokes)
 }

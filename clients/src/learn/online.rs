@@ -25,7 +25,7 @@ use crate::progress;
 
 /// One committed episode rallyd played with the policy being learnt.
 struct Episode {
-    context: [f64; 7],
+    context: [f64; rally_core::hitting::CONTEXT_DIM],
     theta: [f64; 14],
     cost: f64,
     hit: bool,

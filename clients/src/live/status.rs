@@ -118,7 +118,7 @@ pub struct Episode {
     committed: bool,
     reason: &'static str,
     policy_version: u64,
-    context: [f64; 7],
+    context: [f64; rally_core::hitting::CONTEXT_DIM],
     theta: [f64; 14],
     rho: [f64; 14],
     predicted_t: f64,

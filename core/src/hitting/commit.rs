@@ -38,7 +38,7 @@ pub struct Committer {
 }
 
 impl Committer {
-    /// For `promp` hit at phase `hit_phase`, with `policy` over s = [x_b; ẋ_b; T] and
+    /// For `promp` hit at phase `hit_phase`, with `policy` over s = [x_b; ẋ_b; T; τ_des] and
     /// θ of 2·dof values.
     pub fn new(promp: &ProMp, hit_phase: f64, policy: GaussianPolicy) -> Result<Self, CommitError> {
         let dof = promp.dof();
@@ -83,18 +83,20 @@ impl Committer {
         Ok(std::mem::replace(&mut self.policy, policy))
     }
 
-    /// Commits to hitting the ball predicted at `crossing`, `horizon` s from now: θ drawn
-    /// from the policy (its mean when `explore` is false), ρ(θ), and the ProMP conditioned
-    /// on ρ over a movement of `duration` s, whose weights are then in `self.weights`.
+    /// Commits to hitting the ball predicted at `crossing`, `horizon` s from now, back to
+    /// `target` (τ_des, x and y on the floor): θ drawn from the policy (its mean when
+    /// `explore` is false), ρ(θ), and the ProMP conditioned on ρ over a movement of
+    /// `duration` s, whose weights are then in `self.weights`.
     pub fn commit(
         &mut self,
         crossing: &Crossing,
         horizon: f64,
+        target: [f64; 2],
         duration: f64,
         explore: bool,
         rng: &mut impl Rng,
     ) -> Result<&[f64], CommitError> {
-        self.context = context(crossing, horizon);
+        self.context = context(crossing, horizon, target);
         self.policy
             .features()
             .evaluate(&self.context, &mut self.phi);

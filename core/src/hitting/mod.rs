@@ -20,11 +20,17 @@ pub use timing::Timing;
 
 use crate::ball::Crossing;
 
-/// The state's dimension: ball position and velocity at the plane, and T.
-pub const CONTEXT_DIM: usize = 7;
+/// The state's dimension: ball position and velocity at the plane, T, and τ_des on the
+/// floor.
+pub const CONTEXT_DIM: usize = 9;
 
-/// s = [x_b; ẋ_b; T]: the predicted ball at the plane and the time until it gets there.
-pub fn context(crossing: &Crossing, horizon: f64) -> [f64; CONTEXT_DIM] {
+/// Where τ_des sits in the state (x and y; it lies on the floor).
+pub const TARGET: std::ops::Range<usize> = 7..9;
+
+/// s = [x_b; ẋ_b; T; τ_des]: the predicted ball at the plane, the time until it gets
+/// there, and where the returned ball should land (thesis ch. 5.6: one policy for
+/// several targets).
+pub fn context(crossing: &Crossing, horizon: f64, target: [f64; 2]) -> [f64; CONTEXT_DIM] {
     let (p, v) = (crossing.position, crossing.velocity);
-    [p.x, p.y, p.z, v.x, v.y, v.z, horizon]
+    [p.x, p.y, p.z, v.x, v.y, v.z, horizon, target[0], target[1]]
 }

@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use super::contact::{Strike, strike};
 use super::meta::{MetaParameterBounds, meta_parameters};
-use super::{CONTEXT_DIM, HitOutcome, cost};
+use super::{CONTEXT_DIM, HitOutcome, TARGET, cost};
 use crate::ball::crossing::predict_crossing;
 use crate::ball::throw::Interval;
 use crate::ball::{BallProperties, CrossingPlane, FlightModel, Integration, ThrowDistribution};
@@ -64,8 +64,11 @@ pub struct HittingWorld {
 pub struct TaskConfig {
     /// T, the time from the commit to the crossing, drawn per episode from this range, s.
     pub horizon: Interval,
-    /// τ_des: where a returned ball should land (eq. 5.5), world, m.
+    /// τ_des: where a returned ball should land (eq. 5.5), world, m; the centre of
+    /// the targets when they are spread.
     pub target: [f64; 3],
+    /// τ_des drawn per episode from `target` ± this in x and y, m (0: one target).
+    pub target_spread: [f64; 2],
     /// ρ spans this many σ of the ProMP at the hit (3 in the thesis).
     pub width: f64,
 }
@@ -75,6 +78,7 @@ impl Default for TaskConfig {
         Self {
             horizon: [0.60, 0.70],
             target: [5.0, 0.0, 0.0],
+            target_spread: [0.0, 0.0],
             width: 3.0,
         }
     }
@@ -160,6 +164,8 @@ pub enum TaskError {
     Rest { got: usize, arm: usize },
     #[error("the horizon range [{0}, {1}] s must be positive and ordered")]
     Horizon(f64, f64),
+    #[error("target_spread = {0:?}: want two finite values ≥ 0, m")]
+    TargetSpread([f64; 2]),
 }
 
 impl HittingTask {
@@ -189,6 +195,10 @@ impl HittingTask {
         if !(lo > 0.0 && hi >= lo) {
             return Err(TaskError::Horizon(lo, hi));
         }
+        let spread = world.task.target_spread;
+        if !spread.iter().all(|s| s.is_finite() && *s >= 0.0) {
+            return Err(TaskError::TargetSpread(spread));
+        }
         let [mx, my, mz] = world.mount;
         Ok(Self {
             flight: FlightModel::new(world.gravity),
@@ -214,12 +224,21 @@ impl HittingTask {
         &self.world
     }
 
+    /// τ_des of `context`, on the floor the configured target lies on.
+    pub fn target_of(&self, context: &[f64]) -> Vector3<f64> {
+        Vector3::new(
+            context[TARGET.start],
+            context[TARGET.start + 1],
+            self.world.task.target[2],
+        )
+    }
+
     /// θ's dimension: joint positions and velocities at the hit.
     pub fn action_dim(&self) -> usize {
         2 * self.arm.dof()
     }
 
-    /// The stroke θ plays on the ball of `context` (s = [x_b; ẋ_b; T]), scored.
+    /// The stroke θ plays on the ball of `context` (s = [x_b; ẋ_b; T; τ_des]), scored.
     pub fn evaluate(&self, context: &[f64], theta: &[f64]) -> Stroke {
         let ball: [f64; 6] = std::array::from_fn(|i| context[i]);
         self.evaluate_against(context, theta, &ball)
@@ -273,8 +292,7 @@ impl HittingTask {
             landing: strike.and_then(|s| self.landing(&s)),
         };
         Stroke {
-            cost: cost(&outcome, &Vector3::from(self.world.task.target))
-                + EXCESS_COST * demand.total(),
+            cost: cost(&outcome, &self.target_of(context)) + EXCESS_COST * demand.total(),
             outcome,
             strike,
             demand,
@@ -384,7 +402,7 @@ impl Task for HittingTask {
     }
 
     /// A throw of the launcher's distribution, its true crossing of the hitting plane,
-    /// and T from the configured range.
+    /// T from the configured range and τ_des from the targets.
     fn sample_context(&self, rng: &mut SmallRng, out: &mut [f64]) {
         let throw = self
             .world
@@ -400,6 +418,17 @@ impl Task for HittingTask {
         } else {
             lo
         };
+        let [x, y, _] = self.world.task.target;
+        let [dx, dy] = self.world.task.target_spread;
+        let mut around = |centre: f64, spread: f64| {
+            if spread > 0.0 {
+                rng.random_range(centre - spread..=centre + spread)
+            } else {
+                centre
+            }
+        };
+        out[TARGET.start] = around(x, dx);
+        out[TARGET.start + 1] = around(y, dy);
     }
 
     fn rollout(&self, context: &[f64], theta: &[f64], _rng: &mut SmallRng) -> f64 {
@@ -412,12 +441,20 @@ mod tests {
     use super::*;
 
     fn task() -> HittingTask {
+        task_in(world()).unwrap()
+    }
+
+    fn task_in(world: HittingWorld) -> Result<HittingTask, TaskError> {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
         let urdf = std::fs::read_to_string(root.join("config/wam7.urdf")).unwrap();
         let promp: ProMp =
             serde_json::from_str(&std::fs::read_to_string(root.join("config/promp.json")).unwrap())
                 .unwrap();
-        let world = HittingWorld {
+        HittingTask::new(world, &urdf, &promp)
+    }
+
+    fn world() -> HittingWorld {
+        HittingWorld {
             throws: ThrowDistribution {
                 plane_x: 0.6,
                 area_center: [0.0, 1.1],
@@ -429,16 +466,19 @@ mod tests {
             mount: [0.0, 0.0, 0.5],
             rest: crate::movement::REST.to_vec(),
             task: TaskConfig::default(),
-        };
-        HittingTask::new(world, &urdf, &promp).unwrap()
+        }
     }
 
     /// The ball of a context placed where the head of θ's stroke is at the hit, flying
     /// into its face at 4 m/s.
-    fn ball_on_the_strings(task: &HittingTask, theta: &[f64], offset: Vector3<f64>) -> [f64; 7] {
-        let head = task.evaluate(&[0.6, 0.0, 1.1, -4.0, 0.0, 0.0, 0.6], theta);
+    fn ball_on_the_strings(
+        task: &HittingTask,
+        theta: &[f64],
+        offset: Vector3<f64>,
+    ) -> [f64; CONTEXT_DIM] {
+        let head = task.evaluate(&[0.6, 0.0, 1.1, -4.0, 0.0, 0.0, 0.6, 5.0, 0.0], theta);
         let p = head.outcome.racket_at_hit + offset;
-        [p.x, p.y, p.z, -4.0, 0.0, 0.0, 0.6]
+        [p.x, p.y, p.z, -4.0, 0.0, 0.0, 0.6, 5.0, 0.0]
     }
 
     #[test]
@@ -489,18 +529,66 @@ mod tests {
         assert!(stroke.cost >= 10.0 + EXCESS_COST * stroke.demand.total() - 1e-9);
     }
 
+    /// The cost's τ_des is the context's: one stroke, two targets, the landing term moves
+    /// by the difference of the L1 distances (eq. 5.5) and nothing else.
+    #[test]
+    fn the_cost_is_to_the_target_in_the_state() {
+        let task = task();
+        let theta = [0.0; 14];
+        let mut context = ball_on_the_strings(&task, &theta, Vector3::zeros());
+        let near = task.evaluate(&context, &theta);
+        context[TARGET].copy_from_slice(&[2.0, 0.7]);
+        let far = task.evaluate(&context, &theta);
+        let landing = near.outcome.landing.expect("a landing");
+        assert_eq!(far.outcome.landing, Some(landing));
+        let l1 = |t: Vector3<f64>| (t - landing).abs().sum();
+        let expected = l1(Vector3::new(2.0, 0.7, 0.0)) - l1(Vector3::new(5.0, 0.0, 0.0));
+        assert!((far.cost - near.cost - expected).abs() < 1e-9);
+    }
+
+    #[test]
+    fn targets_are_drawn_within_their_spread() {
+        use rand::SeedableRng;
+        let mut world = world();
+        world.task.target = [1.5, 0.2, 0.0];
+        world.task.target_spread = [0.5, 0.3];
+        let spread = task_in(world.clone()).unwrap();
+        let mut rng = SmallRng::seed_from_u64(5);
+        let mut s = [0.0; CONTEXT_DIM];
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for _ in 0..500 {
+            spread.sample_context(&mut rng, &mut s);
+            for k in 0..2 {
+                lo[k] = lo[k].min(s[TARGET.start + k]);
+                hi[k] = hi[k].max(s[TARGET.start + k]);
+            }
+        }
+        // Within centre ± spread, and spanning nearly all of it.
+        for (k, (c, d)) in [(1.5, 0.5), (0.2, 0.3)].into_iter().enumerate() {
+            assert!(lo[k] >= c - d && hi[k] <= c + d, "{k}: {lo:?} {hi:?}");
+            assert!(
+                lo[k] < c - 0.95 * d && hi[k] > c + 0.95 * d,
+                "{k}: {lo:?} {hi:?}"
+            );
+        }
+        world.task.target_spread = [-0.1, 0.0];
+        let refused = task_in(world).err().map(|e| e.to_string());
+        assert!(refused.is_some_and(|e| e.contains("target_spread")));
+    }
+
     #[test]
     fn contexts_cross_the_plane_inside_the_area_with_t_in_range() {
         use rand::SeedableRng;
         let task = task();
         let mut rng = SmallRng::seed_from_u64(3);
-        let mut s = [0.0; 7];
+        let mut s = [0.0; CONTEXT_DIM];
         for _ in 0..200 {
             task.sample_context(&mut rng, &mut s);
             assert!((s[0] - 0.6).abs() < 1e-6, "on the plane: {s:?}");
             assert!(s[1].abs() <= 0.5 + 1e-6 && (s[2] - 1.1).abs() <= 0.25 + 1e-6);
             assert!(s[3] < 0.0, "towards the robot");
             assert!((0.6..=0.7).contains(&s[6]));
+            assert_eq!(s[TARGET], [5.0, 0.0], "one target when not spread");
         }
     }
 }

@@ -337,8 +337,8 @@ pub struct EpisodeReport {
     /// Why not: 0 committed, 1 out of reach, 2 tracker lost, 3 commit failed.
     pub reason: u32,
     pub policy_version: u64,
-    /// s = [x_b; ẋ_b; T].
-    pub context: [f64; 7],
+    /// s = [x_b; ẋ_b; T; τ_des].
+    pub context: [f64; crate::hitting::CONTEXT_DIM],
     pub theta: [f64; 14],
     pub rho: [f64; 14],
     /// The predicted crossing: time (ns, backend clock) and position.

@@ -9,7 +9,7 @@ use crate::policy::{Features, GaussianPolicy, PolicyError, RandomFourierFeatures
 /// The largest policy a message carries: features (the bias among them), state and
 /// action dimensions.
 pub const MAX_FEATURES: usize = 1024;
-pub const MAX_CONTEXT: usize = 8;
+pub const MAX_CONTEXT: usize = 12;
 pub const MAX_ACTIONS: usize = 14;
 
 /// N(Mᵀφ(s), diag(σ²)) with φ the bias alone (`features` = 1, `context_dim` = 0) or
