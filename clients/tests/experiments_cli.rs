@@ -163,3 +163,66 @@ fn sample_efficient_learners_learn_to_hit() {
         assert_eq!(number(run, "episodes"), 3000.0);
     }
 }
+
+/// Issue 9 item 1: with τ_des in the state, one policy moves its returns with the target
+/// (here in depth, x: the direction both learners found); the policy learnt for the
+/// centre alone, told the centre, lands in one place whatever the target.
+#[test]
+fn a_policy_told_the_target_lands_nearer_it() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let output = Command::new(env!("CARGO_BIN_EXE_rally"))
+        .current_dir(&root)
+        .args([
+            "exp",
+            "targets",
+            "--algo",
+            "crkr",
+            "--episodes",
+            "4000",
+            "--grid",
+            "2",
+            "--eval-balls",
+            "200",
+            "--json",
+            "--quiet",
+        ])
+        .output()
+        .expect("rally runs");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let cells: Vec<Value> = String::from_utf8_lossy(&output.stdout)
+        .lines()
+        .map(|line| serde_json::from_str(line).expect("a JSON line"))
+        .collect();
+    assert_eq!(cells.len(), 8, "2 policies × 4 targets");
+    let of =
+        |policy: &str| -> Vec<&Value> { cells.iter().filter(|c| c["policy"] == policy).collect() };
+    let landing_x = |c: &Value| c["landing"][0].as_f64().expect("x");
+    let target_x = |c: &Value| c["target"][0].as_f64().expect("x");
+    let blind = of("centre");
+    for c in &blind {
+        assert_eq!(
+            c["landing"], blind[0]["landing"],
+            "the same state, the same strokes"
+        );
+    }
+    let told = of("targets");
+    let mean_x = |far: bool| {
+        let near_or_far: Vec<f64> = told
+            .iter()
+            .filter(|c| (target_x(c) > 1.5) == far)
+            .map(|c| landing_x(c))
+            .collect();
+        near_or_far.iter().sum::<f64>() / near_or_far.len() as f64
+    };
+    // 1.47 m for the targets at 1 m, 2.11 m for those at 2 m when written.
+    assert!(
+        mean_x(true) > mean_x(false) + 0.3,
+        "near {} far {}",
+        mean_x(false),
+        mean_x(true)
+    );
+}

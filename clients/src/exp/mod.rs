@@ -6,6 +6,7 @@ pub mod meta_learning;
 pub mod portfolio;
 pub mod prediction;
 pub mod risk_measures;
+pub mod targets;
 pub mod timing;
 pub mod toy;
 pub mod toy_contextual;
@@ -37,6 +38,9 @@ pub enum Command {
     /// cost-regularised kernel regression on one budget of episodes, the policy mean's
     /// hit rate along the way.
     MetaLearning(meta_learning::Args),
+    /// τ_des in the state (thesis ch. 5.6): one policy learnt over a region of targets
+    /// against one learnt for its centre, judged by where the returned balls land.
+    Targets(targets::Args),
 }
 
 pub fn run(command: &Command) -> Result<(), Failure> {
@@ -49,5 +53,6 @@ pub fn run(command: &Command) -> Result<(), Failure> {
         Command::RiskMeasures(args) => risk_measures::run(args),
         Command::Timing(args) => timing::run(args),
         Command::MetaLearning(args) => meta_learning::run(args),
+        Command::Targets(args) => targets::run(args),
     }
 }

@@ -5,7 +5,7 @@
 //! with `--online`, learning from the episodes the running rallyd plays.
 
 pub mod config;
-mod evaluation;
+pub mod evaluation;
 mod online;
 mod run;
 
