@@ -43,6 +43,8 @@ enum Command {
     /// Push a hitting policy to rallyd.
     #[command(subcommand)]
     Policy(live::policy::Command),
+    /// Where rallyd returns the balls from its next commit on (τ_des, x y on the floor).
+    Target(live::target::Args),
     /// rallyd's state, faults, policy version and loop timing.
     Status(live::status::StatusArgs),
     /// rallyd's episode reports, as JSON lines.
@@ -64,6 +66,7 @@ fn main() -> ExitCode {
         Command::Tracker(args) => live::tracker::run(args),
         Command::Status(args) => live::status::status(args),
         Command::Policy(command) => live::policy::run(command),
+        Command::Target(args) => live::target::run(args),
         Command::Episodes(args) => live::status::episodes(args),
     };
     match result {

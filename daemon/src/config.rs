@@ -71,7 +71,8 @@ pub struct HittingConfig {
     pub track_above: f64,
     /// Sample θ from the policy (learning) or take its mean (evaluation).
     pub explore: bool,
-    /// τ_des of the cost, where the ball should land, m.
+    /// τ_des, where the ball should land, m: in the policy's state (x, y) and the cost.
+    /// The start-up value; `rally target` moves it while rallyd runs.
     pub target: [f64; 3],
     pub seed: u64,
 }
@@ -225,6 +226,15 @@ impl RallydConfig {
             ));
         }
         positive("hitting.area_size", h.area_size[0].min(h.area_size[1]))?;
+        if !rally_core::hitting::valid_target([h.target[0], h.target[1]])
+            || !h.target[2].is_finite()
+        {
+            return Err(ConfigError::OutOfRange {
+                key: "hitting.target",
+                value: format!("{:?}", h.target),
+                reason: "must be finite, x and y within 100 m",
+            });
+        }
         h.timing
             .validate(h.horizon)
             .map_err(|reason| ConfigError::Invalid {

@@ -7,7 +7,7 @@
 use nalgebra::{Isometry3, Vector3};
 use rally_core::ball::Crossing;
 use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
-use rally_core::hitting::{CONTEXT_DIM, Committer, HitOutcome, cost};
+use rally_core::hitting::{CONTEXT_DIM, Committer, HitOutcome, TARGET, cost};
 use rally_core::ipc::messages::{
     BallObservation, EpisodeReport, JointCommand, JointState, Phase, faults, status, to_ns,
     to_seconds,
@@ -67,6 +67,8 @@ pub struct Controller {
     retract_from: [f64; DOF],
     retract_start: f64,
     report: EpisodeReport,
+    /// τ_des of the next commit, x and y on the floor (z is the config's).
+    target: [f64; 2],
     /// A finished episode waiting to be published.
     pub finished: Option<EpisodeReport>,
     pub estimate: [f64; 7],
@@ -127,6 +129,7 @@ impl Controller {
             retract_from: [0.0; DOF],
             retract_start: 0.0,
             report: empty_report(),
+            target: [config.hitting.target[0], config.hitting.target[1]],
             finished: None,
             estimate: [0.0; 7],
             command: JointCommand::track(0, 0, [0.0; DOF], [0.0; DOF], [0.0; DOF]),
@@ -148,6 +151,17 @@ impl Controller {
 
     pub fn policy(&self) -> &GaussianPolicy {
         &self.committer.policy
+    }
+
+    /// Returns the balls to `target` (x, y on the floor) from the next commit on; an
+    /// episode under way keeps the target it committed for. The caller checks it
+    /// ([`rally_core::hitting::valid_target`]).
+    pub fn set_target(&mut self, target: [f64; 2]) {
+        self.target = target;
+    }
+
+    pub fn target(&self) -> [f64; 2] {
+        self.target
     }
 
     /// One tick at `now` (backend clock, s): `state` is the newest joint state and
@@ -340,11 +354,14 @@ impl Controller {
         }
         let duration = to_go / self.hit_phase;
         let explore = self.config.hitting.explore;
-        let [x, y, _] = self.config.hitting.target;
-        match self
-            .committer
-            .commit(&crossing, to_go, [x, y], duration, explore, &mut self.rng)
-        {
+        match self.committer.commit(
+            &crossing,
+            to_go,
+            self.target,
+            duration,
+            explore,
+            &mut self.rng,
+        ) {
             Ok(weights) => {
                 self.trajectory.set(weights, duration);
                 let (mut q0, mut qd0, mut qdd0) = ([0.0; DOF], [0.0; DOF], [0.0; DOF]);
@@ -434,7 +451,16 @@ impl Controller {
     }
 
     fn finish_episode(&mut self) {
-        let target = Vector3::from(self.config.hitting.target);
+        // The target this episode committed for (the next one's if it never did).
+        let [x, y] = if self.report.committed == 1 {
+            [
+                self.report.context[TARGET.start],
+                self.report.context[TARGET.start + 1],
+            ]
+        } else {
+            self.target
+        };
+        let target = Vector3::new(x, y, self.config.hitting.target[2]);
         let outcome = HitOutcome {
             ball_at_hit: Vector3::from(self.report.ball_at_hit),
             racket_at_hit: Vector3::from(self.report.racket_at_hit),

@@ -3,6 +3,6 @@
 pub mod clock;
 pub mod config;
 pub mod controller;
-pub mod policy_slot;
 pub mod record;
+pub mod requests;
 pub mod safety;

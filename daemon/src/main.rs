@@ -19,8 +19,8 @@ use rally_core::policy::GaussianPolicy;
 use rallyd::clock::{monotonic_ns, setup_realtime, sleep_until};
 use rallyd::config::RallydConfig;
 use rallyd::controller::Controller;
-use rallyd::policy_slot::{Slot, serve};
 use rallyd::record::{self, OBSERVATION_CAPACITY, Recorder, Setup, TickRecord};
+use rallyd::requests::{Slot, serve};
 
 #[derive(Debug, Parser)]
 #[command(name = "rallyd", version, about = "rally's control daemon")]
@@ -150,7 +150,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
         .context("installing the signal handler")?;
     let node = open_node("rallyd")?;
-    let policy_thread = serve(slot.clone(), promp.dof(), stop.clone())?;
+    let policy_thread = serve(slot.clone(), promp.dof(), controller.target(), stop.clone())?;
     let err = |e: &dyn std::fmt::Debug| anyhow!("{e:?}");
     let states = pub_sub::<JointState>(&node, services::JOINT_STATE, 1)?
         .subscriber_builder()
@@ -299,6 +299,12 @@ fn run(args: &Args) -> anyhow::Result<()> {
         {
             *retired = Some(old);
         }
+        // A new τ_des counts from the next commit, whatever the phase.
+        if let Ok(mut pending) = slot.target.try_lock()
+            && let Some(target) = pending.take()
+        {
+            controller.set_target(target);
+        }
         let (began, commits) = (monotonic_ns(), controller.commits);
         let mut command = *controller.tick(now, &state, stale, &drained[..count]);
         if controller.commits != commits {
@@ -319,6 +325,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 observation_count: count,
                 observations: drained,
                 policy_version: controller.policy_version,
+                target: controller.target(),
                 command,
                 episode: finished,
             });
@@ -347,6 +354,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                     commit_max_us: commit_time.max() as f64 / 1e3,
                     episodes: controller.episodes,
                     ball: controller.estimate,
+                    target: controller.target(),
                 })
                 .map_err(|e| err(&e))?;
         }

@@ -45,6 +45,8 @@ pub struct TickRecord {
     pub observations: [BallObservation; OBSERVATION_CAPACITY],
     /// The policy in use for this tick (after a swap before it).
     pub policy_version: u64,
+    /// τ_des for the next commit (after a change before it).
+    pub target: [f64; 2],
     pub command: JointCommand,
     pub episode: Option<EpisodeReport>,
 }
@@ -84,6 +86,7 @@ struct TickLine {
     state: JointState,
     observations: Vec<BallObservation>,
     policy_version: u64,
+    target: [f64; 2],
     command: JointCommand,
     episode: Option<EpisodeReport>,
 }
@@ -180,6 +183,7 @@ fn write_all(
                 state: record.state,
                 observations: record.observations[..record.observation_count].to_vec(),
                 policy_version: record.policy_version,
+                target: record.target,
                 command: record.command,
                 episode: record.episode,
             })),
@@ -248,6 +252,7 @@ pub fn replay(path: &Path) -> anyhow::Result<Replay> {
                     state,
                     observations,
                     policy_version,
+                    target,
                     command,
                     episode,
                 } = *line;
@@ -258,6 +263,9 @@ pub fn replay(path: &Path) -> anyhow::Result<Replay> {
                     controller
                         .set_policy(policy, policy_version)
                         .map_err(|e| anyhow!("tick {tick}: policy {policy_version}: {e}"))?;
+                }
+                if target != controller.target() {
+                    controller.set_target(target);
                 }
                 let replayed = JointCommand {
                     published_ns: command.published_ns,

@@ -136,6 +136,7 @@ fn episode(timing: Timing) {
             observation_count: seen,
             observations: drained,
             policy_version: controller.policy_version,
+            target: controller.target(),
             command,
             episode: controller.finished.take(),
         });

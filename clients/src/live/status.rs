@@ -37,6 +37,8 @@ struct Status {
     episodes: u64,
     time: f64,
     ball: [f64; 7],
+    /// τ_des of the next commit, m.
+    target: [f64; 2],
 }
 
 pub fn status(args: &StatusArgs) -> Result<(), Failure> {
@@ -69,6 +71,7 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
         episodes: t.episodes,
         time: to_seconds(t.timestamp_ns),
         ball: t.ball,
+        target: t.target,
     };
     let mut out = std::io::stdout().lock();
     if args.json {
@@ -80,7 +83,7 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
     } else {
         writeln!(
             out,
-            "rallyd {} (faults: {}), policy v{}, {} ticks, {} overruns, jitter p50 {:.0} µs p99 {:.0} µs max {:.0} µs, commit p99 {:.0} µs, {} episodes",
+            "rallyd {} (faults: {}), policy v{}, {} ticks, {} overruns, jitter p50 {:.0} µs p99 {:.0} µs max {:.0} µs, commit p99 {:.0} µs, {} episodes, τ_des ({}, {}) m",
             status.state,
             if status.faults.is_empty() {
                 "none".to_owned()
@@ -94,7 +97,9 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
             status.jitter_p99_us,
             status.jitter_max_us,
             status.commit_p99_us,
-            status.episodes
+            status.episodes,
+            status.target[0],
+            status.target[1]
         )?;
     }
     Ok(())

@@ -27,6 +27,17 @@ pub const CONTEXT_DIM: usize = 9;
 /// Where τ_des sits in the state (x and y; it lies on the floor).
 pub const TARGET: std::ops::Range<usize> = 7..9;
 
+/// The furthest τ_des may lie from the world's origin in x or y, m: a target further
+/// than any ball can fly is a typing error.
+pub const MAX_TARGET: f64 = 100.0;
+
+/// Whether τ_des = (x, y) is a target at all: finite, within [`MAX_TARGET`].
+pub fn valid_target(target: [f64; 2]) -> bool {
+    target
+        .iter()
+        .all(|v| v.is_finite() && v.abs() <= MAX_TARGET)
+}
+
 /// s = [x_b; ẋ_b; T; τ_des]: the predicted ball at the plane, the time until it gets
 /// there, and where the returned ball should land (thesis ch. 5.6: one policy for
 /// several targets).

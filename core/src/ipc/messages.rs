@@ -210,6 +210,25 @@ pub struct LaunchResponse {
     pub plane_x: f64,
 }
 
+/// operator / learner → rallyd: return the balls to τ_des = (x, y) on the floor, world,
+/// m, from the next commit on (`rally/daemon/target`, request-response).
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct TargetRequest {
+    pub target: [f64; 2],
+}
+
+/// rallyd → requester.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct TargetAnswer {
+    /// 0 when refused: a target that is not finite or further than
+    /// [`crate::hitting::MAX_TARGET`] from the arm's base.
+    pub accepted: u32,
+    /// The target of the next commit: the new one, or the old one when refused.
+    pub target: [f64; 2],
+}
+
 /// tracker feed → rallyd: one ball observation, 120 Hz.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[repr(C)]
@@ -324,6 +343,8 @@ pub struct Telemetry {
     pub episodes: u64,
     /// The EKF's ball position, velocity and k (zeros when not tracking).
     pub ball: [f64; 7],
+    /// τ_des of the next commit, x and y on the floor, m.
+    pub target: [f64; 2],
 }
 
 /// rallyd → learner: one ball's episode.

@@ -19,6 +19,7 @@ pub mod services {
     pub const TELEMETRY: &str = "rally/daemon/telemetry";
     pub const EPISODES: &str = "rally/daemon/episodes";
     pub const POLICY: &str = "rally/daemon/policy";
+    pub const TARGET: &str = "rally/daemon/target";
 }
 
 /// The environment variable that sets the iceoryx2 file prefix, so that parallel tests

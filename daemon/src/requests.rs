@@ -1,8 +1,10 @@
-//! The policy slot: a thread serves `rally/daemon/policy`, checks every pushed policy
-//! (sizes against the task, finite values, σ > 0, feature parameters) and answers at
-//! once; an accepted policy waits in the slot until the loop is between episodes and
-//! swaps it in without allocating. The policy it replaces goes back for this thread to
-//! drop, off the control path.
+//! What the learner and the operator ask of a running rallyd, served off the control
+//! path by one thread. `rally/daemon/policy`: every pushed policy is checked (sizes
+//! against the task, finite values, σ > 0, feature parameters) and answered at once; an
+//! accepted one waits in the slot until the loop is between episodes and swaps it in
+//! without allocating, and the policy it replaces comes back here to be dropped.
+//! `rally/daemon/target`: a new τ_des, checked and answered the same way, taken by the
+//! loop at its next tick for the next commit.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -10,7 +12,8 @@ use std::time::Duration;
 
 use anyhow::anyhow;
 use iceoryx2::prelude::*;
-use rally_core::hitting::Committer;
+use rally_core::hitting::{Committer, valid_target};
+use rally_core::ipc::messages::{TargetAnswer, TargetRequest};
 use rally_core::ipc::open_node;
 use rally_core::ipc::policy::{PolicyAnswer, PolicyMessage};
 use rally_core::ipc::services;
@@ -31,13 +34,16 @@ pub struct Slot {
     pub version: AtomicU64,
     /// Where accepted policies go when rallyd records (`--record`).
     pub recorded: Mutex<Option<std::sync::mpsc::Sender<(u64, GaussianPolicy)>>>,
+    /// An accepted τ_des (x, y), not yet taken by the loop.
+    pub target: Mutex<Option<[f64; 2]>>,
 }
 
-/// Starts the policy server thread (its node and port are made on it: iceoryx2's ports
-/// stay on their thread); the running policy is version 1.
+/// Starts the request server thread (its node and ports are made on it: iceoryx2's
+/// ports stay on their thread); the running policy is version 1, the target `target`.
 pub fn serve(
     slot: Arc<Slot>,
     dof: usize,
+    target: [f64; 2],
     stop: Arc<AtomicBool>,
 ) -> anyhow::Result<std::thread::JoinHandle<()>> {
     slot.version.store(1, Ordering::SeqCst);
@@ -55,9 +61,20 @@ pub fn serve(
                 .server_builder()
                 .create()
                 .map_err(|e| anyhow!("{e:?}"))?;
-            Ok((node, server))
+            let name: ServiceName = services::TARGET.try_into().map_err(|e| anyhow!("{e:?}"))?;
+            let targets = node
+                .service_builder(&name)
+                .request_response::<TargetRequest, TargetAnswer>()
+                .max_clients(16)
+                .open_or_create()
+                .map_err(|e| anyhow!("{e:?}"))?
+                .server_builder()
+                .create()
+                .map_err(|e| anyhow!("{e:?}"))?;
+            Ok((node, server, targets))
         };
-        let (node, server) = match setup() {
+        let mut target = target;
+        let (node, server, targets) = match setup() {
             Ok(ports) => {
                 let _ = ready.send(Ok(()));
                 ports
@@ -88,12 +105,27 @@ pub fn serve(
                 };
                 let _ = request.send_copy(answer);
             }
+            while let Ok(Some(request)) = targets.receive() {
+                let accepted = valid_target(request.target)
+                    && slot
+                        .target
+                        .lock()
+                        .map(|mut pending| *pending = Some(request.target))
+                        .is_ok();
+                if accepted {
+                    target = request.target;
+                }
+                let _ = request.send_copy(TargetAnswer {
+                    accepted: u32::from(accepted),
+                    target,
+                });
+            }
             if let Ok(mut retired) = slot.retired.lock() {
                 retired.take();
             }
             std::thread::sleep(POLL_PERIOD);
         }
-        drop(server);
+        drop((server, targets));
         drop(node);
     };
     let handle = std::thread::Builder::new()

@@ -1,0 +1,76 @@
+//! τ_des moved while rallyd runs (`rally target`): accepted targets reach the next
+//! commit's state and its cost, refused ones leave the old target in place; all real
+//! processes in this test's own iceoryx2 domain.
+
+mod common;
+
+use std::process::Output;
+use std::time::Duration;
+
+use common::{Domain, launch, next_episode, sibling, subscriber, within};
+use nalgebra::Vector3;
+use rally_core::hitting::TARGET;
+use rally_core::ipc::messages::{EpisodeReport, Telemetry};
+use rally_core::ipc::services;
+
+fn set_target(domain: &Domain, x: &str, y: &str) -> Output {
+    domain
+        .command(&sibling("rally"), &["target", x, y])
+        .output()
+        .expect("rally runs")
+}
+
+#[test]
+fn a_new_target_reaches_the_next_commit_and_a_bad_one_is_refused() {
+    let domain = Domain::new("target");
+    let node = domain.node();
+    let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16);
+    let telemetry = subscriber::<Telemetry>(&node, services::TELEMETRY, 1);
+    let _sim = domain.sim();
+    let _rallyd = domain.rallyd();
+    let _tracker = domain.tracker();
+    std::thread::sleep(Duration::from_millis(500));
+    let told = [1.25, -0.375];
+    let output = set_target(&domain, "1.25", "-0.375");
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert_eq!(output.status.code(), Some(0), "{text}");
+    assert!(text.contains("accepted"), "{text}");
+    let shown = || {
+        within(Duration::from_secs(3), || {
+            telemetry
+                .receive()
+                .unwrap()
+                .map(|t| t.target)
+                .filter(|t| *t == told)
+        })
+    };
+    assert_eq!(shown(), Some(told), "telemetry shows the new target");
+    for (x, y) in [("nan", "0"), ("1.0", "1e9")] {
+        let output = set_target(&domain, x, y);
+        let text = String::from_utf8_lossy(&output.stdout);
+        assert_eq!(output.status.code(), Some(3), "{text}");
+        assert!(
+            text.contains("rejected") && text.contains("keeps (1.25, -0.375)"),
+            "{text}"
+        );
+    }
+    launch(&node, [0.0, 1.1], 5);
+    let report = next_episode(&episodes, Duration::from_secs(20)).expect("an episode report");
+    assert_eq!(report.committed, 1, "reason {}", report.reason);
+    assert_eq!(report.context[TARGET], told, "τ_des in the committed state");
+    // Eq. 5.5 against the new target (on the floor, z = 0 as configured).
+    let miss: f64 = (Vector3::from(report.ball_at_hit) - Vector3::from(report.racket_at_hit))
+        .abs()
+        .sum();
+    let landing_cost = if report.has_landing == 1 {
+        (Vector3::new(told[0], told[1], 0.0) - Vector3::from(report.landing))
+            .abs()
+            .sum()
+    } else {
+        10.0
+    };
+    assert!(
+        (report.cost - (100.0 * miss + landing_cost)).abs() < 1e-9,
+        "{report:?}"
+    );
+}
