@@ -2,7 +2,7 @@
 //! writes everything the controller depends on: a set-up line (config, URDF, ProMP,
 //! estimator, the starting policy — the seed of its sampling is in the config), every
 //! policy it swapped in, and per tick what it read (the time, the joint state, its
-//! staleness, the observations drained) and what it wrote (the command, an episode
+//! staleness, the observations drained, the τ_des in force) and what it wrote (the command, an episode
 //! report). `rallyd --replay FILE` rebuilds the controller from the set-up, feeds it
 //! the ticks, and checks every command and report against the recording: the same
 //! binary reproduces a run bit for bit, and a changed one shows where it departs.

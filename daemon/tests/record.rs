@@ -1,5 +1,5 @@
 //! Record and replay with the real processes: rallyd records two episodes in lockstep,
-//! with a policy pushed between them; `rallyd --replay` reproduces both reports bit for
+//! with a policy pushed and τ_des moved between them; `rallyd --replay` reproduces both reports bit for
 //! bit from the file alone, and a recording with one observation moved by a centimetre
 //! departs from it.
 
@@ -11,6 +11,7 @@ use std::time::Duration;
 
 use common::{Domain, launch, next_episode, sibling, subscriber};
 use nalgebra::DVector;
+use rally_core::hitting::TARGET;
 use rally_core::ipc::messages::EpisodeReport;
 use rally_core::ipc::{PREFIX_VARIABLE, services};
 use rally_core::policy::GaussianPolicy;
@@ -56,10 +57,17 @@ fn a_recorded_run_replays_bit_for_bit_and_a_changed_one_departs() {
         .output()
         .unwrap();
     assert_eq!(pushed.status.code(), Some(0), "{pushed:?}");
+    let moved = Command::new(sibling("rally"))
+        .args(["target", "1.25", "0.5"])
+        .env(PREFIX_VARIABLE, &domain.0)
+        .output()
+        .unwrap();
+    assert_eq!(moved.status.code(), Some(0), "{moved:?}");
     std::thread::sleep(Duration::from_millis(300));
     launch(&node, [0.1, 1.0], 6);
     let second = next_report();
     assert_eq!(second.policy_version, 2);
+    assert_eq!(second.context[TARGET], [1.25, 0.5]);
     let (status, _) = rallyd.terminate();
     assert!(status.success());
 

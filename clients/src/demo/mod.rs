@@ -45,6 +45,11 @@ pub struct Args {
     /// setup, or taken from the cache if it was learned before.
     #[arg(long)]
     policy: Option<PathBuf>,
+    /// τ_des x,y on the floor, m: where rallyd returns the balls [default: rallyd's
+    /// config]. A policy learnt over a region of targets (`[task] target_spread`) aims
+    /// for it; any other plays as it learnt.
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    target: Option<Vec<f64>>,
     /// The sim steps once per rallyd command: deterministic timing, as fast as the
     /// processes go (the default).
     #[arg(long, conflicts_with = "realtime")]
@@ -111,6 +116,11 @@ pub type PredictionTrace = Vec<(f64, f64, f64)>;
 
 pub fn run(args: &Args) -> Result<(), Failure> {
     let started = Instant::now();
+    if let Some(target) = args.target.as_ref().filter(|t| t.len() != 2) {
+        return Err(Failure::BadInput(anyhow!(
+            "--target wants x,y (two numbers), got {target:?}"
+        )));
+    }
     let lockstep = !args.realtime;
     let here = std::env::current_exe().map_err(|e| Failure::Failed(e.into()))?;
     let (sim_binary, daemon_binary) = (
@@ -192,6 +202,15 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             "rallyd rejected the policy: {}",
             answer.reason()
         )));
+    }
+    if let Some(target) = &args.target {
+        let answer = crate::live::target::set_target(&node, [target[0], target[1]], 5.0)?;
+        if answer.accepted != 1 {
+            return Err(Failure::BadInput(anyhow!(
+                "--target {target:?}: rallyd refused it (finite, within {} m)",
+                rally_core::hitting::MAX_TARGET
+            )));
+        }
     }
     if !args.json {
         println!("rally demo — {} balls, {} mode", args.throws, &mode[2..]);
@@ -345,7 +364,9 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     }
     drop(stack);
 
-    let target = Vector3::from(crate::learn::config::LearnConfig::default().task.target);
+    // The τ_des rallyd played for, on the floor.
+    let [x, y] = last_telemetry.target;
+    let target = Vector3::new(x, y, 0.0);
     let hits = balls.iter().filter(|b| b.hit).count();
     let landings: Vec<f64> = balls
         .iter()

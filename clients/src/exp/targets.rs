@@ -39,10 +39,10 @@ pub struct Args {
     rollouts: usize,
     /// The centre of the targets, x and y on the floor, m: within the arm's reach (the
     /// learnt policies return balls 1–2 m; the thesis's 5 m is beyond it).
-    #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [1.5, 0.0], allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', default_values_t = [1.5, 0.0], allow_negative_numbers = true)]
     centre: Vec<f64>,
     /// τ_des spans centre ± this in x and y, m.
-    #[arg(long, value_delimiter = ',', num_args = 2, default_values_t = [0.5, 0.5])]
+    #[arg(long, value_delimiter = ',', default_values_t = [0.5, 0.5])]
     spread: Vec<f64>,
     /// Targets per axis of the evaluation grid.
     #[arg(long, default_value_t = 3)]
@@ -84,6 +84,11 @@ struct Cell {
 }
 
 pub fn run(args: &Args) -> Result<(), Failure> {
+    if args.centre.len() != 2 || args.spread.len() != 2 {
+        return Err(Failure::BadInput(anyhow!(
+            "--centre and --spread want x,y (two numbers each)"
+        )));
+    }
     let spread = [args.spread[0], args.spread[1]];
     let centre = [args.centre[0], args.centre[1]];
     if args.rollouts < 2 || args.episodes < args.rollouts || args.grid < 2 {
