@@ -226,3 +226,48 @@ fn a_policy_told_the_target_lands_nearer_it() {
         mean_x(true)
     );
 }
+
+/// The portfolio's ESS column: the exponential's weights exp(−γR) leave a handful of a
+/// batch's episodes at γ = 10 (N·exp(−γ²Var[R]) for Gaussian R) and nearly all at
+/// γ = 0.1; mean-variance, at the same γ, weighs every episode.
+#[test]
+fn the_exponential_gradient_rests_on_fewer_episodes_as_gamma_grows() {
+    let run = |objective: &str| {
+        json_lines(&[
+            "exp",
+            "portfolio",
+            "--algo",
+            "npg",
+            "--objective",
+            objective,
+            "--gammas",
+            "0.1,10",
+            "--seeds",
+            "1",
+            "--iterations",
+            "100",
+            "--json",
+            "--quiet",
+        ])
+    };
+    let exponential = run("exponential");
+    let ess = |rows: &[Value], gamma: f64| {
+        let row = rows
+            .iter()
+            .find(|r| number(r, "gamma") == gamma)
+            .expect("a run at γ");
+        (number(row, "ess"), number(row, "var_R"))
+    };
+    let (low, _) = ess(&exponential, 0.1);
+    let (high, variance) = ess(&exponential, 10.0);
+    assert!(low > 800.0 && low <= 1000.0, "γ 0.1: {low}");
+    // Var[R] ≈ 0.1 here (12 episodes of 1000 when written): 1000·exp(−100·0.1) is far
+    // below one, and what is left is the worst few episodes.
+    assert!(
+        high < 50.0 && variance > 0.05,
+        "γ 10: {high} (Var {variance})"
+    );
+    for row in run("mean-variance") {
+        assert_eq!(number(&row, "ess"), 1000.0, "{row}");
+    }
+}

@@ -5,7 +5,7 @@
 
 use nalgebra::DVector;
 use rally_core::policy::GaussianPolicy;
-use rally_core::policy_search::{Algorithm, Surrogate};
+use rally_core::policy_search::{Algorithm, Surrogate, Task};
 use rally_core::risk::{Objective, log_mean_exp};
 use rally_core::tasks::{Portfolio, softmax};
 use rand::SeedableRng;
@@ -29,7 +29,12 @@ pub enum Algo {
 pub struct Args {
     #[arg(long, value_enum, default_value_t = Algo::Pg)]
     algo: Algo,
-    /// Risk factors of the exponential utility (PG, NPG, PPO).
+    /// The risk objective of PG, NPG and PPO: the exponential utility (the thesis's), or
+    /// mean-variance at the same γ — the same J for these Gaussian returns, estimated
+    /// from a batch without the exponential's weights.
+    #[arg(long, value_enum, default_value_t = RiskObjective::Exponential)]
+    objective: RiskObjective,
+    /// Risk factors of the objective (PG, NPG, PPO).
     #[arg(long, value_delimiter = ',', default_values_t = [0.1, 1.0, 5.0, 10.0], allow_negative_numbers = true)]
     gammas: Vec<f64>,
     /// KL bounds (REPS).
@@ -51,6 +56,21 @@ pub struct Args {
     samples: usize,
     #[command(flatten)]
     output: learning::OutputArgs,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum RiskObjective {
+    Exponential,
+    MeanVariance,
+}
+
+impl RiskObjective {
+    fn at(self, gamma: f64) -> Objective {
+        match self {
+            RiskObjective::Exponential => Objective::Exponential { gamma },
+            RiskObjective::MeanVariance => Objective::MeanVariance { gamma },
+        }
+    }
 }
 
 impl Algo {
@@ -99,7 +119,8 @@ pub struct RunResult {
     pub mean_r: f64,
     #[serde(rename = "var_R")]
     pub var_r: f64,
-    /// Its objective: the exponential utility (the mean for REPS).
+    /// Its objective: E[R] − γ/2·Var[R], the exponential utility and mean-variance alike
+    /// for Gaussian R (the mean for REPS).
     #[serde(rename = "J_risk")]
     pub j_risk: f64,
     /// The objective of the stochastic final policy, its exploration included.
@@ -110,6 +131,10 @@ pub struct RunResult {
     pub j_optimum: f64,
     /// The final exploration, mean σ over θ's components.
     pub sigma: f64,
+    /// The effective sample size of the objective's gradient weights on one batch of
+    /// the final policy (`--samples` episodes): how many episodes its last steps rested
+    /// on.
+    pub ess: f64,
     /// The learnt allocation softmax(μ).
     pub allocation: Vec<f64>,
 }
@@ -180,7 +205,7 @@ fn run_specs(args: &Args, parameters: &[f64], iterations: usize) -> Vec<RunSpec>
                 objective: if reps {
                     Objective::Neutral
                 } else {
-                    Objective::Exponential { gamma: p }
+                    args.objective.at(p)
                 },
                 seed,
                 iterations,
@@ -208,25 +233,46 @@ pub fn evaluate(portfolio: &Portfolio, outcome: &RunOutcome, reps: bool) -> RunR
     let (mean_r, var_r) = portfolio.moments(&allocation);
     let mut rng = SmallRng::seed_from_u64(0xE7A1 ^ outcome.spec.seed);
     let mut theta = vec![0.0; portfolio.assets()];
-    let exponents: Vec<f64> = (0..20_000)
+    let batch: Vec<f64> = (0..outcome.spec.episodes)
         .map(|_| {
             policy.sample(&[1.0], &mut rng, &mut theta);
-            let (m, v) = portfolio.moments(&softmax(&theta));
-            if reps || gamma == 0.0 {
-                m
-            } else {
-                -gamma * m + 0.5 * gamma * gamma * v
-            }
+            portfolio.rollout(&[], &theta, &mut rng)
         })
         .collect();
+    let ess = outcome.objective.effective_sample_size(&batch);
+    // (E[R | x], Var[R | x]) of allocations the stochastic policy samples.
+    let sampled: Vec<(f64, f64)> = (0..20_000)
+        .map(|_| {
+            policy.sample(&[1.0], &mut rng, &mut theta);
+            portfolio.moments(&softmax(&theta))
+        })
+        .collect();
+    let n = sampled.len() as f64;
     let (j_risk, j_policy, j_optimum) = if reps || gamma == 0.0 {
-        let policy_mean = exponents.iter().sum::<f64>() / exponents.len() as f64;
+        let policy_mean = sampled.iter().map(|(m, _)| m).sum::<f64>() / n;
         (mean_r, policy_mean, portfolio.means.max())
     } else {
         let optimum = portfolio.optimal_allocation(gamma);
+        let j_policy = match outcome.spec.objective {
+            // E[exp(−γR)] = E_θ[exp(−γm(θ) + γ²v(θ)/2)].
+            Objective::Exponential { .. } => {
+                -log_mean_exp(
+                    sampled
+                        .iter()
+                        .map(|(m, v)| -gamma * m + 0.5 * gamma * gamma * v),
+                ) / gamma
+            }
+            // Var[R] = E_θ[v(θ)] + Var_θ[m(θ)].
+            _ => {
+                let mean = sampled.iter().map(|(m, _)| m).sum::<f64>() / n;
+                let spread = sampled.iter().map(|(m, _)| (m - mean).powi(2)).sum::<f64>() / n;
+                let within = sampled.iter().map(|(_, v)| v).sum::<f64>() / n;
+                mean - 0.5 * gamma * (within + spread)
+            }
+        };
         (
             portfolio.utility(&allocation, gamma),
-            -log_mean_exp(exponents.iter().copied()) / gamma,
+            j_policy,
             portfolio.utility(&optimum, gamma),
         )
     };
@@ -241,6 +287,7 @@ pub fn evaluate(portfolio: &Portfolio, outcome: &RunOutcome, reps: bool) -> RunR
         j_policy,
         j_optimum,
         sigma: policy.sigma().mean(),
+        ess,
         allocation: allocation.iter().copied().collect(),
     }
 }
@@ -265,8 +312,8 @@ fn print_summary(
 ) {
     let name = if reps { "ε" } else { "γ" };
     println!(
-        "{:>8} {:>14} {:>14} {:>14} {:>10} {:>10}",
-        name, "E[R]", "Var[R]", "J_risk", "optimum", "gap %"
+        "{:>8} {:>14} {:>14} {:>14} {:>10} {:>10} {:>9}",
+        name, "E[R]", "Var[R]", "J_risk", "optimum", "gap %", "ESS"
     );
     for &p in parameters {
         let runs: Vec<&RunResult> = results.iter().filter(|r| parameter_of(r) == p).collect();
@@ -278,8 +325,9 @@ fn print_summary(
             .iter()
             .map(|r| 100.0 * (r.j_optimum - r.j_risk) / r.j_optimum.abs())
             .fold(f64::NEG_INFINITY, f64::max);
+        let (ess, _) = learning::mean_std(runs.iter().map(|r| r.ess));
         println!(
-            "{p:>8} {mean:>8.4}±{mean_sd:<5.3} {var:>8.4}±{var_sd:<5.3} {j:>8.4}±{j_sd:<5.3} {optimum:>10.4} {:>10}",
+            "{p:>8} {mean:>8.4}±{mean_sd:<5.3} {var:>8.4}±{var_sd:<5.3} {j:>8.4}±{j_sd:<5.3} {optimum:>10.4} {:>10} {ess:>9.1}",
             if reps {
                 "-".to_owned()
             } else {
@@ -294,7 +342,8 @@ fn print_summary(
         if reps {
             ""
         } else {
-            "; gap: the worst seed's distance below the optimum"
+            "; gap: the worst seed's distance below the optimum; ESS: the episodes of a \
+             batch the final gradient rests on, mean over seeds"
         }
     );
 }

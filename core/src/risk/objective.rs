@@ -51,6 +51,30 @@ impl Objective {
         }
     }
 
+    /// How many of the batch's returns the gradient estimate rests on: (Σwᵢ)²/Σwᵢ² of the
+    /// exponential's weights wᵢ ∝ exp(−γRᵢ), which for a Gaussian R falls as
+    /// N·exp(−γ²Var[R]) — a handful of 1000 at γ = 10 on the portfolio, where the
+    /// estimate is then nearly the score of the worst episode —; α·N for CVaR, N for the
+    /// rest.
+    pub fn effective_sample_size(&self, returns: &[f64]) -> f64 {
+        let n = returns.len() as f64;
+        match *self {
+            Objective::Exponential { gamma } if gamma.abs() >= GAMMA_EPSILON => {
+                let shift = returns
+                    .iter()
+                    .map(|r| -gamma * r)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                let (sum, squares) = returns.iter().fold((0.0, 0.0), |(s, q), r| {
+                    let w = (-gamma * r - shift).exp();
+                    (s + w, q + w * w)
+                });
+                sum * sum / squares
+            }
+            Objective::Cvar { alpha } => (alpha * n).ceil().min(n),
+            _ => n,
+        }
+    }
+
     /// J estimated from a batch of returns. Stable for any γ and scale of R: the
     /// exponential goes through a shifted log-sum-exp.
     pub fn value(&self, returns: &[f64]) -> f64 {
@@ -265,6 +289,26 @@ mod tests {
         }
         let n = thetas.len() as f64;
         (d_mu / n, d_log_sigma / n)
+    }
+
+    /// For Gaussian R the weights exp(−γR) are log-normal: E[w]²/E[w²] = exp(−γ²σ²).
+    #[test]
+    fn the_effective_sample_size_of_gaussian_returns_is_the_log_normal_one() {
+        let (mu, sigma) = (3.0, 0.5);
+        let returns = gaussian_returns(2, mu, sigma);
+        let n = returns.len() as f64;
+        for gamma in [-2.0, 1.0, 2.0] {
+            let share = Objective::Exponential { gamma }.effective_sample_size(&returns) / n;
+            let exact = (-(gamma * sigma).powi(2)).exp();
+            assert!(
+                (share / exact - 1.0).abs() < 0.02,
+                "γ {gamma}: {share} vs {exact}"
+            );
+        }
+        assert_eq!(Objective::Neutral.effective_sample_size(&returns), n);
+        let far = [1e6, -1e6, 0.0];
+        let one = Objective::Exponential { gamma: 1.0 }.effective_sample_size(&far);
+        assert!((one - 1.0).abs() < 1e-12, "all weight on the worst: {one}");
     }
 
     #[test]
