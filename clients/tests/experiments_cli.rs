@@ -5,8 +5,11 @@ use std::process::Command;
 
 use serde_json::Value;
 
+/// `rally ARGS` from the repository root (the experiments on the hitting task read
+/// config/), its JSON lines.
 fn json_lines(args: &[&str]) -> Vec<Value> {
     let output = Command::new(env!("CARGO_BIN_EXE_rally"))
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .args(args)
         .output()
         .expect("rally runs");
@@ -118,34 +121,20 @@ fn contextual_ppo_learns_to_reach_the_target_from_any_start() {
 /// fifteen — and the experiment reports what it measured, run by run.
 #[test]
 fn sample_efficient_learners_learn_to_hit() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let output = Command::new(env!("CARGO_BIN_EXE_rally"))
-        .current_dir(&root)
-        .args([
-            "exp",
-            "meta-learning",
-            "--algos",
-            "crkr,creps",
-            "--episodes",
-            "3000",
-            "--seeds",
-            "1",
-            "--eval-balls",
-            "300",
-            "--json",
-            "--quiet",
-        ])
-        .output()
-        .expect("rally runs");
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let runs: Vec<Value> = String::from_utf8_lossy(&output.stdout)
-        .lines()
-        .map(|line| serde_json::from_str(line).expect("a JSON line"))
-        .collect();
+    let runs = json_lines(&[
+        "exp",
+        "meta-learning",
+        "--algos",
+        "crkr,creps",
+        "--episodes",
+        "3000",
+        "--seeds",
+        "1",
+        "--eval-balls",
+        "300",
+        "--json",
+        "--quiet",
+    ]);
     assert_eq!(runs.len(), 2);
     for run in &runs {
         let curve = run["curve"].as_array().expect("a curve");
@@ -169,34 +158,20 @@ fn sample_efficient_learners_learn_to_hit() {
 /// centre alone, told the centre, lands in one place whatever the target.
 #[test]
 fn a_policy_told_the_target_lands_nearer_it() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let output = Command::new(env!("CARGO_BIN_EXE_rally"))
-        .current_dir(&root)
-        .args([
-            "exp",
-            "targets",
-            "--algo",
-            "crkr",
-            "--episodes",
-            "4000",
-            "--grid",
-            "2",
-            "--eval-balls",
-            "200",
-            "--json",
-            "--quiet",
-        ])
-        .output()
-        .expect("rally runs");
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let cells: Vec<Value> = String::from_utf8_lossy(&output.stdout)
-        .lines()
-        .map(|line| serde_json::from_str(line).expect("a JSON line"))
-        .collect();
+    let cells = json_lines(&[
+        "exp",
+        "targets",
+        "--algo",
+        "crkr",
+        "--episodes",
+        "4000",
+        "--grid",
+        "2",
+        "--eval-balls",
+        "200",
+        "--json",
+        "--quiet",
+    ]);
     assert_eq!(cells.len(), 8, "2 policies × 4 targets");
     let of =
         |policy: &str| -> Vec<&Value> { cells.iter().filter(|c| c["policy"] == policy).collect() };

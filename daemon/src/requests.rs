@@ -51,26 +51,8 @@ pub fn serve(
     let worker = move || {
         let setup = || -> anyhow::Result<_> {
             let node = open_node("rallyd-policy")?;
-            let name: ServiceName = services::POLICY.try_into().map_err(|e| anyhow!("{e:?}"))?;
-            let server = node
-                .service_builder(&name)
-                .request_response::<PolicyMessage, PolicyAnswer>()
-                .max_clients(16)
-                .open_or_create()
-                .map_err(|e| anyhow!("{e:?}"))?
-                .server_builder()
-                .create()
-                .map_err(|e| anyhow!("{e:?}"))?;
-            let name: ServiceName = services::TARGET.try_into().map_err(|e| anyhow!("{e:?}"))?;
-            let targets = node
-                .service_builder(&name)
-                .request_response::<TargetRequest, TargetAnswer>()
-                .max_clients(16)
-                .open_or_create()
-                .map_err(|e| anyhow!("{e:?}"))?
-                .server_builder()
-                .create()
-                .map_err(|e| anyhow!("{e:?}"))?;
+            let server = serve_requests::<PolicyMessage, PolicyAnswer>(&node, services::POLICY)?;
+            let targets = serve_requests::<TargetRequest, TargetAnswer>(&node, services::TARGET)?;
             Ok((node, server, targets))
         };
         let mut target = target;
@@ -136,6 +118,26 @@ pub fn serve(
         .map_err(|_| anyhow!("the policy thread died at start"))?
         .map_err(|e| anyhow!("the policy service: {e}"))?;
     Ok(handle)
+}
+
+/// The server of the request-response `service`.
+fn serve_requests<Request, Answer>(
+    node: &Node<ipc::Service>,
+    service: &str,
+) -> anyhow::Result<iceoryx2::port::server::Server<ipc::Service, Request, (), Answer, ()>>
+where
+    Request: core::fmt::Debug + Copy + ZeroCopySend + 'static,
+    Answer: core::fmt::Debug + Copy + ZeroCopySend + 'static,
+{
+    let name: ServiceName = service.try_into().map_err(|e| anyhow!("{e:?}"))?;
+    node.service_builder(&name)
+        .request_response::<Request, Answer>()
+        .max_clients(16)
+        .open_or_create()
+        .map_err(|e| anyhow!("{service}: {e:?}"))?
+        .server_builder()
+        .create()
+        .map_err(|e| anyhow!("{service}: {e:?}"))
 }
 
 fn check(message: &PolicyMessage, dof: usize) -> Result<GaussianPolicy, String> {

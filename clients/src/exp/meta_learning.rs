@@ -11,14 +11,13 @@ use std::time::Instant;
 use anyhow::anyhow;
 use rally_core::hitting::HittingTask;
 use rally_core::policy_search::Trainer;
-use rally_core::risk::Objective;
 use rayon::prelude::*;
 use serde::Serialize;
 
 use super::learning;
 use crate::failure::Failure;
 use crate::learn::config::{AlgorithmName, LearnConfig};
-use crate::learn::{default_features, evaluate, fresh_policy};
+use crate::learn::{default_features, evaluate, fresh_trainer};
 use crate::plot::{self, Chart, Scale, Series};
 use crate::progress;
 
@@ -161,16 +160,7 @@ fn learn(
     seed: u64,
     bar: &indicatif::ProgressBar,
 ) -> Result<Run, Failure> {
-    let algorithm = config.algorithm(algo);
-    let policy = fresh_policy(task, config, &algorithm, features, seed);
-    let mut trainer = Trainer::new(
-        task,
-        policy,
-        Objective::Neutral,
-        algorithm.build(),
-        args.rollouts,
-        seed,
-    );
+    let mut trainer = fresh_trainer(task, config, algo, features, args.rollouts, seed);
     // The same fresh throws for every run and every evaluation.
     let eval_seed = 0xE7A1_5EED;
     let started = Instant::now();

@@ -14,16 +14,13 @@ use anyhow::anyhow;
 use nalgebra::Vector2;
 use rally_core::hitting::HittingTask;
 use rally_core::policy::GaussianPolicy;
-use rally_core::policy_search::Trainer;
-use rally_core::risk::Objective;
 use rayon::prelude::*;
 use serde::Serialize;
 
 use super::learning;
 use crate::failure::Failure;
 use crate::learn::config::{AlgorithmName, LearnConfig};
-use crate::learn::evaluation::mean_strokes;
-use crate::learn::{default_features, fresh_policy};
+use crate::learn::{default_features, fresh_trainer, mean_strokes};
 use crate::plot::{self, Chart, Scale, Series};
 use crate::progress;
 
@@ -165,17 +162,8 @@ fn learn(
     iterations: usize,
     bar: &indicatif::ProgressBar,
 ) -> Result<GaussianPolicy, Failure> {
-    let algorithm = config.algorithm(args.algo);
     let features = default_features(args.algo);
-    let policy = fresh_policy(task, config, &algorithm, features, args.seed);
-    let mut trainer = Trainer::new(
-        task,
-        policy,
-        Objective::Neutral,
-        algorithm.build(),
-        args.rollouts,
-        args.seed,
-    );
+    let mut trainer = fresh_trainer(task, config, args.algo, features, args.rollouts, args.seed);
     for iteration in 1..=iterations {
         trainer
             .step()

@@ -5,9 +5,9 @@
 //! with `--online`, learning from the episodes the running rallyd plays.
 
 pub mod config;
-pub mod evaluation;
+mod evaluation;
 mod online;
 mod run;
 
-pub use evaluation::evaluate;
-pub use run::{Args, default_features, fresh_policy, learn, run, task};
+pub use evaluation::{evaluate, mean_strokes};
+pub use run::{Args, default_features, fresh_trainer, learn, run, task};

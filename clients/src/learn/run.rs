@@ -319,6 +319,29 @@ pub fn task(config: &LearnConfig) -> Result<HittingTask, Failure> {
         .map_err(|e| Failure::BadInput(anyhow!("the hitting task: {e}")))
 }
 
+/// A fresh risk-neutral run of `algo` (its settings from `config`) on `task`, from
+/// [`fresh_policy`] on `features` RFFs, `rollouts` episodes per update: what the
+/// experiments on the hitting task learn with.
+pub fn fresh_trainer<'t>(
+    task: &'t HittingTask,
+    config: &LearnConfig,
+    algo: AlgorithmName,
+    features: usize,
+    rollouts: usize,
+    seed: u64,
+) -> Trainer<'t, HittingTask> {
+    let algorithm = config.algorithm(algo);
+    let policy = fresh_policy(task, config, &algorithm, features, seed);
+    Trainer::new(
+        task,
+        policy,
+        Objective::Neutral,
+        algorithm.build(),
+        rollouts,
+        seed,
+    )
+}
+
 /// The policy a run of `algorithm` starts from: θ = the ProMP's mean, `[policy]`'s σ
 /// and floor — or the algorithm's own floor when that is higher (a first batch below it
 /// would be spent exploring less than the rule ever will).

@@ -41,6 +41,44 @@ pub fn ipc_failure(context: &'static str) -> impl Fn(&dyn core::fmt::Debug) -> F
     move |e| Failure::Failed(anyhow!("{context}: {e:?}"))
 }
 
+/// Sends `request` to rallyd's server of `service` (request-response) from `node` and waits
+/// up to `timeout` s for its answer; `what` names the exchange in errors.
+pub fn ask<Request, Answer>(
+    node: &IpcNode,
+    service: &str,
+    request: Request,
+    timeout: f64,
+    what: &'static str,
+) -> Result<Answer, Failure>
+where
+    Request: core::fmt::Debug + Copy + ZeroCopySend + 'static,
+    Answer: core::fmt::Debug + Copy + ZeroCopySend + 'static,
+{
+    let failed = |e: &dyn core::fmt::Debug| Failure::Failed(anyhow!("{what}: {e:?}"));
+    let name: ServiceName = service.try_into().map_err(|e| failed(&e))?;
+    let client = node
+        .service_builder(&name)
+        .request_response::<Request, Answer>()
+        .max_clients(16)
+        .open_or_create()
+        .map_err(|e| failed(&e))?
+        .client_builder()
+        .create()
+        .map_err(|e| failed(&e))?;
+    let pending = client.send_copy(request).map_err(|e| failed(&e))?;
+    poll(Duration::from_secs_f64(timeout.max(0.0)), || {
+        pending
+            .receive()
+            .map(|a| a.map(|a| *a))
+            .map_err(|e| failed(&e))
+    })?
+    .ok_or_else(|| {
+        Failure::Failed(anyhow!(
+            "{what}: rallyd did not answer within {timeout} s: is it running?"
+        ))
+    })
+}
+
 /// Polls `f` every 100 µs until it yields or `within` passes.
 pub fn poll<T>(
     within: Duration,

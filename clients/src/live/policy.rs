@@ -3,15 +3,13 @@
 
 use std::io::Write;
 use std::path::PathBuf;
-use std::time::Duration;
 
 use anyhow::{Context, anyhow};
-use iceoryx2::prelude::*;
 use rally_core::ipc::policy::{PolicyAnswer, PolicyMessage};
 use rally_core::ipc::services;
 use rally_core::policy::GaussianPolicy;
 
-use super::{ipc_failure, node, poll};
+use super::{ask, node};
 use crate::failure::Failure;
 
 #[derive(Debug, clap::Subcommand)]
@@ -61,30 +59,11 @@ pub fn push_from(
     message: &PolicyMessage,
     timeout: f64,
 ) -> Result<PolicyAnswer, Failure> {
-    let name: ServiceName = services::POLICY
-        .try_into()
-        .map_err(|e| ipc_failure("service name")(&e))?;
-    let client = node
-        .service_builder(&name)
-        .request_response::<PolicyMessage, PolicyAnswer>()
-        .max_clients(16)
-        .open_or_create()
-        .map_err(|e| ipc_failure("opening the policy service")(&e))?
-        .client_builder()
-        .create()
-        .map_err(|e| ipc_failure("policy client")(&e))?;
-    let pending = client
-        .send_copy(*message)
-        .map_err(|e| ipc_failure("pushing the policy")(&e))?;
-    poll(Duration::from_secs_f64(timeout.max(0.0)), || {
-        pending
-            .receive()
-            .map(|a| a.map(|a| *a))
-            .map_err(|e| ipc_failure("the answer")(&e))
-    })?
-    .ok_or_else(|| {
-        Failure::Failed(anyhow!(
-            "rallyd did not answer within {timeout} s: is it running?"
-        ))
-    })
+    ask(
+        node,
+        services::POLICY,
+        *message,
+        timeout,
+        "pushing the policy",
+    )
 }

@@ -4,15 +4,13 @@
 //! (`[task] target_spread`) for a new target to change its strokes.
 
 use std::io::Write;
-use std::time::Duration;
 
 use anyhow::anyhow;
-use iceoryx2::prelude::*;
 use rally_core::hitting::MAX_TARGET;
 use rally_core::ipc::messages::{TargetAnswer, TargetRequest};
 use rally_core::ipc::services;
 
-use super::{IpcNode, ipc_failure, node, poll};
+use super::{IpcNode, ask, node};
 use crate::failure::Failure;
 
 #[derive(Debug, clap::Args)]
@@ -50,30 +48,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
 
 /// Sends τ_des to rallyd from `node` and waits for the answer.
 pub fn set_target(node: &IpcNode, target: [f64; 2], timeout: f64) -> Result<TargetAnswer, Failure> {
-    let name: ServiceName = services::TARGET
-        .try_into()
-        .map_err(|e| ipc_failure("service name")(&e))?;
-    let client = node
-        .service_builder(&name)
-        .request_response::<TargetRequest, TargetAnswer>()
-        .max_clients(16)
-        .open_or_create()
-        .map_err(|e| ipc_failure("opening the target service")(&e))?
-        .client_builder()
-        .create()
-        .map_err(|e| ipc_failure("target client")(&e))?;
-    let pending = client
-        .send_copy(TargetRequest { target })
-        .map_err(|e| ipc_failure("sending the target")(&e))?;
-    poll(Duration::from_secs_f64(timeout.max(0.0)), || {
-        pending
-            .receive()
-            .map(|a| a.map(|a| *a))
-            .map_err(|e| ipc_failure("the answer")(&e))
-    })?
-    .ok_or_else(|| {
-        Failure::Failed(anyhow!(
-            "rallyd did not answer within {timeout} s: is it running?"
-        ))
-    })
+    ask(
+        node,
+        services::TARGET,
+        TargetRequest { target },
+        timeout,
+        "setting τ_des",
+    )
 }
