@@ -1,5 +1,6 @@
 //! `rally`: the operator CLI.
 
+mod cli;
 mod config;
 mod demo;
 mod exp;

@@ -27,6 +27,7 @@ use rally_core::ipc::{open_node_with_prefix, services};
 use rally_core::tracking::Observation;
 use serde::Serialize;
 
+use crate::cli::finite_numbers;
 use crate::config::Ball as BallChoice;
 use crate::failure::Failure;
 use crate::live::{IpcNode, ipc_failure, poll, subscriber};
@@ -48,8 +49,8 @@ pub struct Args {
     /// τ_des x,y on the floor, m: where rallyd returns the balls [default: rallyd's
     /// config]. A policy learnt over a region of targets (`[task] target_spread`) aims
     /// for it; any other plays as it learnt.
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
-    target: Option<Vec<f64>>,
+    #[arg(long, value_parser = finite_numbers::<2>, allow_hyphen_values = true)]
+    target: Option<[f64; 2]>,
     /// The sim steps once per rallyd command: deterministic timing, as fast as the
     /// processes go (the default).
     #[arg(long, conflicts_with = "realtime")]
@@ -116,11 +117,6 @@ pub type PredictionTrace = Vec<(f64, f64, f64)>;
 
 pub fn run(args: &Args) -> Result<(), Failure> {
     let started = Instant::now();
-    if let Some(target) = args.target.as_ref().filter(|t| t.len() != 2) {
-        return Err(Failure::BadInput(anyhow!(
-            "--target wants x,y (two numbers), got {target:?}"
-        )));
-    }
     let lockstep = !args.realtime;
     let here = std::env::current_exe().map_err(|e| Failure::Failed(e.into()))?;
     let (sim_binary, daemon_binary) = (
@@ -203,8 +199,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             answer.reason()
         )));
     }
-    if let Some(target) = &args.target {
-        let answer = crate::live::target::set_target(&node, [target[0], target[1]], 5.0)?;
+    if let Some(target) = args.target {
+        let answer = crate::live::target::set_target(&node, target, 5.0)?;
         if answer.accepted != 1 {
             return Err(Failure::BadInput(anyhow!(
                 "--target {target:?}: rallyd refused it (finite, within {} m)",

@@ -18,6 +18,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::learning;
+use crate::cli::finite_numbers;
 use crate::failure::Failure;
 use crate::learn::config::{AlgorithmName, LearnConfig};
 use crate::learn::{default_features, fresh_trainer, mean_strokes};
@@ -36,11 +37,11 @@ pub struct Args {
     rollouts: usize,
     /// The centre of the targets, x and y on the floor, m: within the arm's reach (the
     /// learnt policies return balls 1–2 m; the thesis's 5 m is beyond it).
-    #[arg(long, value_delimiter = ',', default_values_t = [1.5, 0.0], allow_negative_numbers = true)]
-    centre: Vec<f64>,
+    #[arg(long, value_parser = finite_numbers::<2>, default_value = "1.5,0", allow_hyphen_values = true)]
+    centre: [f64; 2],
     /// τ_des spans centre ± this in x and y, m.
-    #[arg(long, value_delimiter = ',', default_values_t = [0.5, 0.5])]
-    spread: Vec<f64>,
+    #[arg(long, value_parser = finite_numbers::<2>, default_value = "0.5,0.5")]
+    spread: [f64; 2],
     /// Targets per axis of the evaluation grid.
     #[arg(long, default_value_t = 3)]
     grid: usize,
@@ -81,21 +82,15 @@ struct Cell {
 }
 
 pub fn run(args: &Args) -> Result<(), Failure> {
-    if args.centre.len() != 2 || args.spread.len() != 2 {
-        return Err(Failure::BadInput(anyhow!(
-            "--centre and --spread want x,y (two numbers each)"
-        )));
-    }
-    let spread = [args.spread[0], args.spread[1]];
-    let centre = [args.centre[0], args.centre[1]];
+    let (centre, spread) = (args.centre, args.spread);
     if args.rollouts < 2 || args.episodes < args.rollouts || args.grid < 2 {
         return Err(Failure::BadInput(anyhow!(
             "want --rollouts ≥ 2, --episodes ≥ --rollouts and --grid ≥ 2"
         )));
     }
-    if !spread.iter().all(|s| s.is_finite() && *s > 0.0) || !centre.iter().all(|c| c.is_finite()) {
+    if spread.iter().any(|s| *s <= 0.0) {
         return Err(Failure::BadInput(anyhow!(
-            "--spread {spread:?} must be finite and > 0, --centre {centre:?} finite"
+            "--spread {spread:?} must be > 0"
         )));
     }
     let base = LearnConfig::load(args.config.as_deref())?;

@@ -10,6 +10,7 @@ use rally_core::ipc::services;
 use serde::Serialize;
 
 use super::{ipc_failure, node, poll, subscriber};
+use crate::cli::finite_numbers;
 use crate::failure::Failure;
 
 #[derive(Debug, clap::Args)]
@@ -18,8 +19,8 @@ pub struct Args {
     #[arg(long)]
     speed: Option<f64>,
     /// Aim point y,z on the hitting plane, m [default: random in the launcher's area].
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
-    target: Option<Vec<f64>>,
+    #[arg(long, value_parser = finite_numbers::<2>, allow_hyphen_values = true)]
+    target: Option<[f64; 2]>,
     /// Seed of the throw [default: the sim's own random stream].
     #[arg(long)]
     seed: Option<u64>,
@@ -56,23 +57,14 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     if !(speed >= 0.0 && speed.is_finite()) {
         return Err(Failure::BadInput(anyhow!("--speed must be finite and > 0")));
     }
-    let target = args.target.clone().unwrap_or_default();
-    if args.target.is_some() && target.len() != 2 || target.iter().any(|v| !v.is_finite()) {
-        return Err(Failure::BadInput(anyhow!(
-            "--target must be two finite numbers y,z"
-        )));
-    }
     let node = node("rally-launch")?;
     // Listen before asking, so no event is missed.
     let events = subscriber::<SimEvent>(&node, services::SIM_EVENTS, 16)?;
     let client = launch_client(&node)?;
     let request = LaunchRequest {
         speed,
-        target: [
-            target.first().copied().unwrap_or(0.0),
-            target.get(1).copied().unwrap_or(0.0),
-        ],
-        has_target: u32::from(target.len() == 2),
+        target: args.target.unwrap_or_default(),
+        has_target: u32::from(args.target.is_some()),
         has_seed: u32::from(args.seed.is_some()),
         seed: args.seed.unwrap_or(0),
     };

@@ -19,6 +19,7 @@ use rally_core::ipc::services;
 
 use super::tracker::Publish;
 use super::{IpcNode, ipc_failure, subscriber};
+use crate::cli::finite_numbers;
 use crate::failure::Failure;
 
 /// A labeled marker's params bit: not seen in this frame.
@@ -65,8 +66,8 @@ pub struct NatNetArgs {
     #[arg(long, value_enum, default_value_t = Up::Y)]
     natnet_up: Up,
     /// Where Motive's origin is in rally's world frame, m.
-    #[arg(long, value_delimiter = ',', default_values_t = [0.0, 0.0, 0.0], allow_negative_numbers = true)]
-    natnet_origin: Vec<f64>,
+    #[arg(long, value_parser = finite_numbers::<3>, default_value = "0,0,0", allow_hyphen_values = true)]
+    natnet_origin: [f64; 3],
 }
 
 /// Picks the ball among a frame's markers and puts it in rally's world frame.
@@ -212,14 +213,7 @@ pub fn run(
     stop: &AtomicBool,
     publish: &mut Publish,
 ) -> Result<(), Failure> {
-    let origin = match args.natnet_origin[..] {
-        [x, y, z] if [x, y, z].iter().all(|v| v.is_finite()) => Vector3::new(x, y, z),
-        _ => {
-            return Err(Failure::BadInput(anyhow!(
-                "--natnet-origin takes three finite numbers x,y,z"
-            )));
-        }
-    };
+    let origin = Vector3::from(args.natnet_origin);
     let (version, clock_hz, group, port) = connection(args)?;
     let decoder = Decoder::new(version).map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
     let client = if args.natnet_unicast {

@@ -38,6 +38,16 @@ pub enum Objective {
     },
 }
 
+/// exp(−γRᵢ) up to one common factor: shifted by the largest exponent, so the largest
+/// weight is 1 and nothing overflows whatever the scale of R.
+fn exponential_weights(returns: &[f64], gamma: f64) -> impl Iterator<Item = f64> + '_ {
+    let shift = returns
+        .iter()
+        .map(|r| -gamma * r)
+        .fold(f64::NEG_INFINITY, f64::max);
+    returns.iter().map(move |r| (-gamma * r - shift).exp())
+}
+
 /// The multiplier of [`Objective::VarianceBound`] stays below this.
 const MULTIPLIER_MAX: f64 = 1e6;
 
@@ -60,14 +70,8 @@ impl Objective {
         let n = returns.len() as f64;
         match *self {
             Objective::Exponential { gamma } if gamma.abs() >= GAMMA_EPSILON => {
-                let shift = returns
-                    .iter()
-                    .map(|r| -gamma * r)
-                    .fold(f64::NEG_INFINITY, f64::max);
-                let (sum, squares) = returns.iter().fold((0.0, 0.0), |(s, q), r| {
-                    let w = (-gamma * r - shift).exp();
-                    (s + w, q + w * w)
-                });
+                let (sum, squares) = exponential_weights(returns, gamma)
+                    .fold((0.0, 0.0), |(s, q), w| (s + w, q + w * w));
                 sum * sum / squares
             }
             Objective::Cvar { alpha } => (alpha * n).ceil().min(n),
@@ -115,14 +119,10 @@ impl Objective {
                 centred(returns, mean, out)
             }
             Objective::Exponential { gamma } => {
-                let shift = returns
-                    .iter()
-                    .map(|r| -gamma * r)
-                    .fold(f64::NEG_INFINITY, f64::max);
                 let mut sum = 0.0;
-                for (a, r) in out.iter_mut().zip(returns) {
-                    *a = (-gamma * r - shift).exp();
-                    sum += *a;
+                for (a, w) in out.iter_mut().zip(exponential_weights(returns, gamma)) {
+                    *a = w;
+                    sum += w;
                 }
                 let n = returns.len() as f64;
                 for a in out.iter_mut() {
