@@ -154,17 +154,17 @@ fn sample_efficient_learners_learn_to_hit() {
 }
 
 /// Issue 9 item 1: with τ_des in the state, one policy moves its returns with the target
-/// (here in depth, x: the direction both learners found); the policy learnt for the
-/// centre alone, told the centre, lands in one place whatever the target.
+/// (here in depth, x: the direction PPO found); the policy learnt for the centre alone,
+/// told the centre, lands in one place whatever the target.
 #[test]
 fn a_policy_told_the_target_lands_nearer_it() {
     let cells = json_lines(&[
         "exp",
         "targets",
         "--algo",
-        "crkr",
+        "ppo",
         "--episodes",
-        "4000",
+        "20000",
         "--grid",
         "2",
         "--eval-balls",
@@ -193,7 +193,7 @@ fn a_policy_told_the_target_lands_nearer_it() {
             .collect();
         near_or_far.iter().sum::<f64>() / near_or_far.len() as f64
     };
-    // 1.47 m for the targets at 1 m, 2.11 m for those at 2 m when written.
+    // 1.16 m for the targets at 1 m, 1.64 m for those at 2 m when written.
     assert!(
         mean_x(true) > mean_x(false) + 0.3,
         "near {} far {}",

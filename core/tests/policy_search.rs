@@ -201,12 +201,58 @@ fn batches_are_the_same_on_one_thread_or_many() {
     let policy = GaussianPolicy::episodic(&DVector::zeros(30), &DVector::from_element(30, 1.0));
     let mut serial = Batch::new(&portfolio, &policy, 1000);
     let mut parallel = serial.clone();
-    serial.collect(&portfolio, &policy, 3, 17, false);
-    parallel.collect(&portfolio, &policy, 3, 17, true);
+    serial.collect(&portfolio, &policy, 3, 17, false, 1);
+    parallel.collect(&portfolio, &policy, 3, 17, true, 1);
     assert_eq!(serial, parallel);
     let mut other = serial.clone();
-    other.collect(&portfolio, &policy, 3, 18, false);
+    other.collect(&portfolio, &policy, 3, 18, false, 1);
     assert_ne!(serial.returns, other.returns);
+}
+
+/// `Tracking` that admits only θ on the state's side of 0: half of N(0, 1)'s draws.
+struct OnTheStatesSide;
+
+impl Task for OnTheStatesSide {
+    fn context_dim(&self) -> usize {
+        1
+    }
+    fn sample_context(&self, rng: &mut SmallRng, out: &mut [f64]) {
+        Tracking.sample_context(rng, out)
+    }
+    fn rollout(&self, s: &[f64], theta: &[f64], rng: &mut SmallRng) -> f64 {
+        Tracking.rollout(s, theta, rng)
+    }
+    fn admissible(&self, s: &[f64], theta: &[f64]) -> bool {
+        (theta[0] > 0.0) == (s[0] > 0.0)
+    }
+}
+
+/// Each draw is admitted with probability ½, independently, so with k draws per episode
+/// a share 1 − 2⁻ᵏ of the batch is admitted; the redraws are as deterministic, on one
+/// thread or many, as the draws.
+#[test]
+fn exploration_redraws_what_the_task_does_not_admit() {
+    let mut rng = SmallRng::seed_from_u64(2);
+    let features = Features::RandomFourier(RandomFourierFeatures::new(20, 1, 1.0, &mut rng));
+    let policy =
+        GaussianPolicy::contextual(features, &DVector::zeros(1), &DVector::from_element(1, 1.0));
+    let task = OnTheStatesSide;
+    for draws in [1, 3] {
+        let mut batch = Batch::new(&task, &policy, 20_000);
+        batch.collect(&task, &policy, 9, 0, false, draws);
+        let admitted = (0..batch.len())
+            .filter(|&i| task.admissible(&[batch.contexts[(0, i)]], batch.action_of(i)))
+            .count() as f64
+            / batch.len() as f64;
+        let expected = 1.0 - 0.5f64.powi(draws as i32);
+        assert!(
+            (admitted - expected).abs() < 0.015,
+            "{draws} draws: {admitted} admitted, expected {expected}"
+        );
+        let mut parallel = Batch::new(&task, &policy, 20_000);
+        parallel.collect(&task, &policy, 9, 0, true, draws);
+        assert_eq!(batch, parallel);
+    }
 }
 
 /// Episodes played elsewhere (rallyd's reports) make the batch the trainer would have
@@ -221,7 +267,7 @@ fn a_batch_of_episodes_played_elsewhere_is_the_batch_collected_from_them() {
         &DVector::from_element(1, 0.5),
     );
     let mut collected = Batch::new(&Tracking, &policy, 50);
-    collected.collect(&Tracking, &policy, 5, 0, false);
+    collected.collect(&Tracking, &policy, 5, 0, false, 1);
     let episodes = (0..collected.len()).map(|i| {
         (
             rally_core::policy_search::column(&collected.contexts, i),

@@ -249,7 +249,7 @@ fn estimate(
     samples: usize,
 ) -> (DMatrix<f64>, DVector<f64>, f64) {
     let mut batch = Batch::new(task, policy, samples);
-    batch.collect(task, policy, 0x6F1E, 0, false);
+    batch.collect(task, policy, 0x6F1E, 0, false, 1);
     let scores = score_matrix(policy, &batch);
     let gradient = objective_gradient(&scores, &batch, objective);
     (scores, gradient, objective.value(&batch.returns))

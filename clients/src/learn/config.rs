@@ -77,12 +77,14 @@ impl Default for LearnConfig {
                 memory: 20,
                 min_sigma: 0.2,
                 ridge: 1e-3,
+                draws: 10,
             },
             crkr: Algorithm::Crkr {
                 temperature: 5.0,
                 noise_sigma: 0.02,
                 prior_sigma: 1.0,
                 min_sigma: 0.3,
+                draws: 10,
             },
             files: Files::default(),
         }

@@ -434,6 +434,12 @@ impl Task for HittingTask {
     fn rollout(&self, context: &[f64], theta: &[f64], _rng: &mut SmallRng) -> f64 {
         -self.evaluate(context, theta).cost
     }
+
+    /// A stroke the arm plays as planned: no joint too fast, no motor past its torque
+    /// limit, no joint out of its range on the way to the hit.
+    fn admissible(&self, context: &[f64], theta: &[f64]) -> bool {
+        self.evaluate(context, theta).demand.total() == 0.0
+    }
 }
 
 #[cfg(test)]
@@ -492,6 +498,7 @@ mod tests {
             0.0,
             "the ProMP's mean stroke is playable"
         );
+        assert!(task.admissible(&context, &theta));
         let strike = stroke.strike.expect("a hit");
         assert!(strike.delay.abs() < 1e-9);
         let landing = stroke.outcome.landing.expect("a landing");
@@ -525,6 +532,7 @@ mod tests {
         let context = ball_on_the_strings(&task, &theta, Vector3::zeros());
         let stroke = task.evaluate(&context, &theta);
         assert!(stroke.demand.total() > 0.0);
+        assert!(!task.admissible(&context, &theta));
         assert!(!stroke.hit());
         assert!(stroke.cost >= 10.0 + EXCESS_COST * stroke.demand.total() - 1e-9);
     }

@@ -39,6 +39,8 @@ pub enum Algorithm {
         memory: usize,
         min_sigma: f64,
         ridge: f64,
+        /// Draws of θ per episode until the task admits it ([`super::Task::admissible`]).
+        draws: usize,
     },
     /// Cost-regularised kernel regression over every episode so far (Kober et al. 2012).
     Crkr {
@@ -46,6 +48,8 @@ pub enum Algorithm {
         noise_sigma: f64,
         prior_sigma: f64,
         min_sigma: f64,
+        /// Draws of θ per episode until the task admits it ([`super::Task::admissible`]).
+        draws: usize,
     },
 }
 
@@ -80,20 +84,23 @@ impl Algorithm {
                 memory,
                 min_sigma,
                 ridge,
+                draws,
             } => Box::new(ContextualReps::new(
-                epsilon, baseline, memory, min_sigma, ridge,
+                epsilon, baseline, memory, min_sigma, ridge, draws,
             )),
             Algorithm::Crkr {
                 temperature,
                 noise_sigma,
                 prior_sigma,
                 min_sigma,
+                draws,
             } => Box::new(
                 CostRegularizedKernelRegression {
                     temperature,
                     noise_sigma,
                     prior_sigma,
                     min_sigma,
+                    draws,
                 }
                 .start(),
             ),
@@ -126,6 +133,9 @@ impl Algorithm {
                 positive("learning_rate", learning_rate)
             }
             Algorithm::Creps { memory: 0, .. } => Err("memory = 0: want at least 1 batch".into()),
+            Algorithm::Creps { draws: 0, .. } | Algorithm::Crkr { draws: 0, .. } => {
+                Err("draws = 0: want at least 1".into())
+            }
             Algorithm::Reps {
                 epsilon, min_sigma, ..
             }
@@ -141,6 +151,7 @@ impl Algorithm {
                 noise_sigma,
                 prior_sigma,
                 min_sigma,
+                ..
             } => {
                 positive("temperature", temperature)?;
                 positive("noise_sigma", noise_sigma)?;

@@ -299,6 +299,9 @@ pub struct ContextualReps {
     pub memory: usize,
     pub min_sigma: f64,
     pub ridge: f64,
+    /// Draws of θ per episode until the task admits it: the weighted fit takes the
+    /// truncated exploration as it is (the KL bound is then to what was played).
+    pub draws: usize,
     past: VecDeque<Batch>,
 }
 
@@ -309,6 +312,7 @@ impl ContextualReps {
         memory: usize,
         min_sigma: f64,
         ridge: f64,
+        draws: usize,
     ) -> Self {
         Self {
             epsilon,
@@ -316,6 +320,7 @@ impl ContextualReps {
             memory: memory.max(1),
             min_sigma,
             ridge,
+            draws,
             past: VecDeque::new(),
         }
     }
@@ -347,6 +352,10 @@ impl ContextualReps {
 }
 
 impl PolicyUpdate for ContextualReps {
+    fn draws(&self) -> usize {
+        self.draws
+    }
+
     /// Risk-neutral, as the survey's; for a risk objective use REPS on the utility.
     fn update(
         &mut self,

@@ -17,11 +17,15 @@
 //! reference is fixed, not the best so far: rescaling every cᵢ when a lucky episode
 //! arrives would rescale λ against the prior and throw the evidence away at once.
 //!
-//! Two departures. Kober's σ²(s) is per context, the policy's σ one per θ component
+//! Three departures. Kober's σ²(s) is per context, the policy's σ one per θ component
 //! (rallyd samples it), so the refitted σ is the posterior's averaged over the batch's
 //! contexts, whose distribution the next batch's share. And it is kept at `min_sigma` or
 //! above: on the hitting task the posterior's σ shrank to 0.04 long before the mean had
-//! converged, and the mean stopped at 85–88 % hits; kept at 0.3, it reached 96 %.
+//! converged, and the mean stopped at 85–88 % hits; kept at 0.3, it reached 96 %. And
+//! an exploring θ the task does not admit (a stroke beyond the motors) is drawn again,
+//! up to `draws` times: the regression then learns from strokes the arm can play, and
+//! its mean is one (on the hitting task, 48 % of the mean's strokes overdrew a motor
+//! with plain draws, 5–12 % with 10).
 
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
@@ -40,6 +44,8 @@ pub struct CostRegularizedKernelRegression {
     pub prior_sigma: f64,
     /// Exploration never falls below this σ (see the module's note).
     pub min_sigma: f64,
+    /// Draws of θ per episode until the task admits it (see the module's note).
+    pub draws: usize,
 }
 
 /// What CrKR has accumulated: every episode's evidence, weighted by 1/cᵢ, and the
@@ -163,6 +169,10 @@ impl CrkrState {
 }
 
 impl PolicyUpdate for CrkrState {
+    fn draws(&self) -> usize {
+        self.settings.draws
+    }
+
     /// Risk-neutral only: CrKR's costs are noise levels, not utilities.
     fn update(
         &mut self,
@@ -211,6 +221,7 @@ mod tests {
         noise_sigma: 0.1,
         prior_sigma: 0.8,
         min_sigma: 0.01,
+        draws: 1,
     };
 
     fn policy(features: usize, seed: u64) -> GaussianPolicy {
@@ -365,6 +376,7 @@ mod tests {
             noise_sigma: 0.05,
             prior_sigma: 1.0,
             min_sigma: 0.05,
+            draws: 1,
         };
         let mut trainer = Trainer::new(
             &Linear,

@@ -84,4 +84,10 @@ pub trait PolicyUpdate: Send {
         batch: &Batch,
         objective: &Objective,
     ) -> Result<Update, UpdateError>;
+
+    /// How many times exploration may draw an episode's θ until the task admits it
+    /// ([`Batch::collect`]): 1, θ ~ π exactly, for the rules whose update needs it.
+    fn draws(&self) -> usize {
+        1
+    }
 }

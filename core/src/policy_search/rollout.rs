@@ -25,6 +25,13 @@ pub trait Task: Sync {
 
     /// One rollout's return.
     fn rollout(&self, context: &[f64], theta: &[f64], rng: &mut SmallRng) -> f64;
+
+    /// Whether the system plays θ as planned in `context` (within its motors' limits,
+    /// say); every θ unless the task says otherwise. Exploration may draw θ again when
+    /// not ([`Batch::collect`]).
+    fn admissible(&self, _context: &[f64], _theta: &[f64]) -> bool {
+        true
+    }
 }
 
 /// N episodes, one per column: context s, its features φ(s), θ ~ π(·|s), and R.
@@ -91,6 +98,11 @@ impl Batch {
 
     /// Samples every episode afresh: contexts and θ from `policy`, then the rollouts,
     /// in parallel when `parallel`. Deterministic in (`seed`, `iteration`).
+    ///
+    /// θ is drawn up to `draws` times until the task admits it ([`Task::admissible`]);
+    /// the last draw is kept either way. With more than one draw, θ follows π truncated
+    /// to what the task admits, which the regression methods take as it is but a
+    /// likelihood-ratio gradient does not: those keep `draws` = 1.
     pub fn collect(
         &mut self,
         task: &impl Task,
@@ -98,48 +110,89 @@ impl Batch {
         seed: u64,
         iteration: u64,
         parallel: bool,
+        draws: usize,
     ) {
-        let n = self.len();
-        let chunks = n.div_ceil(CHUNK);
-        // Contexts and θ first (cheap), one stream per chunk.
-        for chunk in 0..chunks {
-            let mut rng = SmallRng::seed_from_u64(stream_seed(seed, iteration, 2 * chunk as u64));
-            for i in chunk * CHUNK..((chunk + 1) * CHUNK).min(n) {
-                let context = column_mut(&mut self.contexts, i);
-                task.sample_context(&mut rng, context);
-                let (contexts, features) = (&self.contexts, &mut self.features);
-                policy
-                    .features()
-                    .evaluate(column(contexts, i), column_mut(features, i));
-                policy.sample(
-                    column(&self.features, i),
-                    &mut rng,
-                    column_mut(&mut self.actions, i),
-                );
-            }
-        }
-        // Then the rollouts, the expensive part.
-        let (contexts, actions) = (&self.contexts, &self.actions);
-        let run_chunk = |(chunk, returns): (usize, &mut [f64])| {
-            let mut rng =
-                SmallRng::seed_from_u64(stream_seed(seed, iteration, 2 * chunk as u64 + 1));
-            for (k, r) in returns.iter_mut().enumerate() {
-                let i = chunk * CHUNK + k;
-                *r = task.rollout(column(contexts, i), column(actions, i), &mut rng);
-            }
-        };
+        let chunks = self.len().div_ceil(CHUNK);
+        let work: Vec<Chunk> = chunk_blocks(&mut self.contexts, chunks)
+            .into_iter()
+            .zip(chunk_blocks(&mut self.features, chunks))
+            .zip(chunk_blocks(&mut self.actions, chunks))
+            .zip(self.returns.chunks_mut(CHUNK))
+            .enumerate()
+            .map(
+                |(index, (((contexts, features), actions), returns))| Chunk {
+                    index: index as u64,
+                    contexts,
+                    features,
+                    actions,
+                    returns,
+                },
+            )
+            .collect();
+        let play = |chunk: Chunk| chunk.play(task, policy, seed, iteration, draws);
         if parallel {
-            self.returns
-                .par_chunks_mut(CHUNK)
-                .enumerate()
-                .for_each(run_chunk);
+            work.into_par_iter().for_each(play);
         } else {
-            self.returns
-                .chunks_mut(CHUNK)
-                .enumerate()
-                .for_each(run_chunk);
+            work.into_iter().for_each(play);
         }
     }
+}
+
+/// [`CHUNK`] episodes of a batch: their columns, and their own two random streams.
+struct Chunk<'b> {
+    index: u64,
+    contexts: &'b mut [f64],
+    features: &'b mut [f64],
+    actions: &'b mut [f64],
+    returns: &'b mut [f64],
+}
+
+impl Chunk<'_> {
+    fn play(
+        self,
+        task: &impl Task,
+        policy: &GaussianPolicy,
+        seed: u64,
+        iteration: u64,
+        draws: usize,
+    ) {
+        let (context_dim, feature_count, action_dim) = (
+            task.context_dim(),
+            policy.feature_count(),
+            policy.action_dim(),
+        );
+        // Contexts and θ from one stream, the rollouts from another.
+        let mut rng = SmallRng::seed_from_u64(stream_seed(seed, iteration, 2 * self.index));
+        for k in 0..self.returns.len() {
+            let context = &mut self.contexts[k * context_dim..(k + 1) * context_dim];
+            task.sample_context(&mut rng, context);
+            let phi = &mut self.features[k * feature_count..(k + 1) * feature_count];
+            policy.features().evaluate(context, phi);
+            let theta = &mut self.actions[k * action_dim..(k + 1) * action_dim];
+            for _ in 0..draws.max(1) {
+                policy.sample(phi, &mut rng, theta);
+                if draws <= 1 || task.admissible(context, theta) {
+                    break;
+                }
+            }
+        }
+        let mut rng = SmallRng::seed_from_u64(stream_seed(seed, iteration, 2 * self.index + 1));
+        for (k, r) in self.returns.iter_mut().enumerate() {
+            let context = &self.contexts[k * context_dim..(k + 1) * context_dim];
+            let theta = &self.actions[k * action_dim..(k + 1) * action_dim];
+            *r = task.rollout(context, theta, &mut rng);
+        }
+    }
+}
+
+/// The columns of `m` in blocks of [`CHUNK`], one per chunk of the batch (empty blocks
+/// for a matrix of no rows, such as the contexts of a task with one situation).
+fn chunk_blocks(m: &mut DMatrix<f64>, chunks: usize) -> Vec<&mut [f64]> {
+    let rows = m.nrows();
+    if rows == 0 {
+        return (0..chunks).map(|_| <&mut [f64]>::default()).collect();
+    }
+    m.as_mut_slice().chunks_mut(rows * CHUNK).collect()
 }
 
 /// Column `i` of a column-major matrix as a slice.

@@ -72,6 +72,7 @@ impl<'t, T: Task> Trainer<'t, T> {
             self.seed,
             self.iteration,
             self.parallel,
+            self.update.draws(),
         );
         if let Some(r) = self.batch.returns.iter().find(|r| !r.is_finite()) {
             return Err(UpdateError::NonFiniteReturn(*r));
