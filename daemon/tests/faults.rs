@@ -57,12 +57,9 @@ fn a_sim_killed_mid_swing_is_a_fault_rallyd_recovers_from() {
     let _serial = timing();
     let domain = Domain::new("kill_sim");
     let watcher = Watcher::new(&domain);
-    let mut sim = domain.sim();
-    let _rallyd = domain.rallyd();
-    let _tracker = domain.tracker();
-    std::thread::sleep(Duration::from_millis(500));
+    let mut stack = domain.stack();
     watcher.launch_and_wait_for_the_swing();
-    sim.signal("-KILL");
+    stack.sim.signal("-KILL");
     let (fault, took) = watcher
         .until(Duration::from_secs(2), |t| t.phase == Phase::Fault as u32)
         .expect("rallyd faults");
@@ -90,12 +87,9 @@ fn sigterm_mid_swing_ends_at_rest_with_exit_zero() {
     let _serial = timing();
     let domain = Domain::new("sigterm");
     let watcher = Watcher::new(&domain);
-    let _sim = domain.sim();
-    let mut daemon = domain.rallyd();
-    let _tracker = domain.tracker();
-    std::thread::sleep(Duration::from_millis(500));
+    let mut stack = domain.stack();
     watcher.launch_and_wait_for_the_swing();
-    let (status, took) = daemon.terminate();
+    let (status, took) = stack.rallyd.terminate();
     assert!(status.success(), "{status}");
     assert!(took < Duration::from_secs(5), "took {took:?}");
     // It left only once back at rest: its last word was idle.

@@ -17,10 +17,7 @@ fn a_thrown_ball_is_tracked_committed_swung_at_and_reported() {
     let node = domain.node();
     let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16);
     let telemetry = subscriber::<Telemetry>(&node, services::TELEMETRY, 1);
-    let _sim = domain.sim();
-    let mut rallyd = domain.rallyd();
-    let _tracker = domain.tracker();
-    std::thread::sleep(Duration::from_millis(500));
+    let mut stack = domain.stack();
     let launched = launch(&node, [0.0, 1.1], 5);
     let report = next_episode(&episodes, Duration::from_secs(20)).expect("an episode report");
     assert_eq!(report.committed, 1, "reason {}", report.reason);
@@ -47,7 +44,7 @@ fn a_thrown_ball_is_tracked_committed_swung_at_and_reported() {
     })
     .expect("telemetry counting the episode");
     assert!(seen.ticks > 100 && seen.faults == 0, "{seen:?}");
-    let (status, took) = rallyd.terminate();
+    let (status, took) = stack.rallyd.terminate();
     assert!(status.success(), "rallyd exits 0 on SIGTERM");
     assert!(took < Duration::from_secs(1), "it took {took:?}");
 }
@@ -60,10 +57,7 @@ fn the_ball_after_one_let_go_is_swung_at() {
     let node = domain.node();
     let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16);
     let events = subscriber::<SimEvent>(&node, services::SIM_EVENTS, 64);
-    let _sim = domain.sim();
-    let _rallyd = domain.rallyd();
-    let _tracker = domain.tracker();
-    std::thread::sleep(Duration::from_millis(500));
+    let _stack = domain.stack();
     let next_report =
         || next_episode(&episodes, Duration::from_secs(20)).expect("an episode report");
     // Aimed 0.3 m to the side of the area (1.2 m wide around y = 0).

@@ -26,10 +26,7 @@ fn a_new_target_reaches_the_next_commit_and_a_bad_one_is_refused() {
     let node = domain.node();
     let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16);
     let telemetry = subscriber::<Telemetry>(&node, services::TELEMETRY, 1);
-    let _sim = domain.sim();
-    let _rallyd = domain.rallyd();
-    let _tracker = domain.tracker();
-    std::thread::sleep(Duration::from_millis(500));
+    let _stack = domain.stack();
     let told = [1.25, -0.375];
     let output = set_target(&domain, "1.25", "-0.375");
     let text = String::from_utf8_lossy(&output.stdout);

@@ -75,6 +75,25 @@ impl Domain {
             &["tracker", "--source", "sim", "--dropout", "0"],
         )
     }
+
+    /// The sim, rallyd and the tracker, given half a second to open their ports.
+    pub fn stack(&self) -> Stack {
+        let stack = Stack {
+            sim: self.sim(),
+            rallyd: self.rallyd(),
+            tracker: self.tracker(),
+        };
+        std::thread::sleep(Duration::from_millis(500));
+        stack
+    }
+}
+
+/// The three processes of a simulated stack; each stops when dropped, in the reverse of
+/// the order they started (fields drop in declaration order).
+pub struct Stack {
+    pub tracker: Process,
+    pub rallyd: Process,
+    pub sim: Process,
 }
 
 impl Drop for Domain {
