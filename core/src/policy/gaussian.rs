@@ -40,15 +40,29 @@ pub struct GaussianPolicy {
     /// JSON has no −∞: it is written as null, and null (or nothing) reads back as −∞.
     #[serde(default = "no_floor", deserialize_with = "floor_or_none")]
     min_log_sigma: f64,
+    /// The exploration ceiling: no σ goes above exp(this). Through a softmax, a σ that
+    /// grows reaches allocations the mean cannot, and the mean stops learning (see
+    /// `rally exp portfolio`); +∞ (null in JSON) means no ceiling.
+    #[serde(default = "no_ceiling", deserialize_with = "ceiling_or_none")]
+    max_log_sigma: f64,
 }
 
 fn no_floor() -> f64 {
     f64::NEG_INFINITY
 }
 
+fn no_ceiling() -> f64 {
+    f64::INFINITY
+}
+
 fn floor_or_none<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
     let floor: Option<f64> = serde::Deserialize::deserialize(deserializer)?;
     Ok(floor.unwrap_or(f64::NEG_INFINITY))
+}
+
+fn ceiling_or_none<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
+    let ceiling: Option<f64> = serde::Deserialize::deserialize(deserializer)?;
+    Ok(ceiling.unwrap_or(f64::INFINITY))
 }
 
 impl GaussianPolicy {
@@ -60,6 +74,7 @@ impl GaussianPolicy {
             weights: DMatrix::from_row_slice(1, mean.len(), mean.as_slice()),
             log_sigma: sigma.map(f64::ln),
             min_log_sigma: f64::NEG_INFINITY,
+            max_log_sigma: f64::INFINITY,
         }
     }
 
@@ -74,6 +89,7 @@ impl GaussianPolicy {
             weights,
             log_sigma: sigma.map(f64::ln),
             min_log_sigma: f64::NEG_INFINITY,
+            max_log_sigma: f64::INFINITY,
         }
     }
 
@@ -95,6 +111,7 @@ impl GaussianPolicy {
             weights,
             log_sigma: sigma.map(f64::ln),
             min_log_sigma: f64::NEG_INFINITY,
+            max_log_sigma: f64::INFINITY,
         };
         if let Some((index, &value)) = sigma
             .iter()
@@ -143,8 +160,21 @@ impl GaussianPolicy {
     /// Keeps every σ at or above `min_sigma` from now on (0 for no floor).
     pub fn with_min_sigma(mut self, min_sigma: f64) -> Self {
         self.min_log_sigma = min_sigma.ln();
-        self.log_sigma.apply(|l| *l = l.max(self.min_log_sigma));
+        self.bound_sigma();
         self
+    }
+
+    /// Keeps every σ at or below `max_sigma` from now on (∞ for no ceiling).
+    pub fn with_max_sigma(mut self, max_sigma: f64) -> Self {
+        self.max_log_sigma = max_sigma.ln();
+        self.bound_sigma();
+        self
+    }
+
+    /// Clamps every log σ into [floor, ceiling] (the floor wins should they cross).
+    fn bound_sigma(&mut self) {
+        let (floor, ceiling) = (self.min_log_sigma, self.max_log_sigma);
+        self.log_sigma.apply(|l| *l = l.min(ceiling).max(floor));
     }
 
     pub fn features(&self) -> &Features {
@@ -194,8 +224,7 @@ impl GaussianPolicy {
         let (m, s) = omega.split_at(self.weights.len());
         self.weights.as_mut_slice().copy_from_slice(m);
         self.log_sigma.as_mut_slice().copy_from_slice(s);
-        let floor = self.min_log_sigma;
-        self.log_sigma.apply(|l| *l = l.max(floor));
+        self.bound_sigma();
         Ok(())
     }
 
@@ -370,8 +399,9 @@ impl GaussianPolicy {
             }
         }
         for (j, v) in variance.iter().enumerate() {
-            self.log_sigma[j] = (v / z).sqrt().max(min_sigma).ln().max(self.min_log_sigma);
+            self.log_sigma[j] = (v / z).sqrt().max(min_sigma).ln();
         }
+        self.bound_sigma();
         Ok(())
     }
 
@@ -544,6 +574,41 @@ mod tests {
         assert!((policy.weights()[(0, 0)] - 3.5).abs() < 1e-12);
         // Unbiased sample variance of [1, 2, 4, 7]: 7.
         assert!((policy.sigma()[0] - 7f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn exploration_stays_between_its_floor_and_ceiling() {
+        let mut policy = GaussianPolicy::episodic(
+            &DVector::from_element(2, 0.0),
+            &DVector::from_row_slice(&[0.01, 5.0]),
+        )
+        .with_min_sigma(0.1)
+        .with_max_sigma(2.0);
+        let bounded = |p: &GaussianPolicy| {
+            (p.sigma()[0] - 0.1).abs() < 1e-12 && (p.sigma()[1] - 2.0).abs() < 1e-12
+        };
+        assert!(bounded(&policy));
+        // A step far past either bound lands on it.
+        let mut omega = policy.parameters();
+        omega[2] = -30.0;
+        omega[3] = 30.0;
+        policy.set_parameters(omega.as_slice()).unwrap();
+        assert!(bounded(&policy));
+        // So does a fit to samples spread wider than the ceiling.
+        let actions = DMatrix::from_row_slice(2, 4, &[0.0, 0.0, 0.0, 0.0, -9.0, 9.0, -9.0, 9.0]);
+        let features = DMatrix::from_element(1, 4, 1.0);
+        policy
+            .fit_weighted(&features, &actions, &[1.0; 4], 1e-9, 0.0)
+            .unwrap();
+        assert!(bounded(&policy));
+        // The bounds are part of the policy file; an unbounded policy reads back as one.
+        let unbounded =
+            GaussianPolicy::episodic(&DVector::zeros(1), &DVector::from_element(1, 1.0));
+        for p in [&policy, &unbounded] {
+            let read: GaussianPolicy =
+                serde_json::from_str(&serde_json::to_string(p).unwrap()).unwrap();
+            assert_eq!(&read, p);
+        }
     }
 
     #[test]
