@@ -3,7 +3,9 @@
 
 use nalgebra::DVector;
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
-use rally_core::policy_search::{Algorithm, Batch, Surrogate, Task, Trainer};
+use rally_core::policy_search::{
+    Algorithm, Batch, Pairing, Surrogate, Task, Trainer, objective_gradient, score_matrix,
+};
 use rally_core::risk::Objective;
 use rally_core::tasks::{LinearSystem, Portfolio, softmax};
 use rand::SeedableRng;
@@ -201,12 +203,65 @@ fn batches_are_the_same_on_one_thread_or_many() {
     let policy = GaussianPolicy::episodic(&DVector::zeros(30), &DVector::from_element(30, 1.0));
     let mut serial = Batch::new(&portfolio, &policy, 1000);
     let mut parallel = serial.clone();
-    serial.collect(&portfolio, &policy, 3, 17, false, 1);
-    parallel.collect(&portfolio, &policy, 3, 17, true, 1);
+    serial.collect(&portfolio, &policy, 3, 17, false, 1, Pairing::Independent);
+    parallel.collect(&portfolio, &policy, 3, 17, true, 1, Pairing::Independent);
     assert_eq!(serial, parallel);
     let mut other = serial.clone();
-    other.collect(&portfolio, &policy, 3, 18, false, 1);
+    other.collect(&portfolio, &policy, 3, 18, false, 1, Pairing::Independent);
     assert_ne!(serial.returns, other.returns);
+}
+
+/// R = θ + z, z ~ N(0, 1) the task's own noise: dE[R]/dμ = 1 whatever σ.
+struct NoisyLine;
+
+impl Task for NoisyLine {
+    fn rollout(&self, _: &[f64], theta: &[f64], rng: &mut SmallRng) -> f64 {
+        let z: f64 = StandardNormal.sample(rng);
+        theta[0] + z
+    }
+}
+
+/// A mirrored pair is θ and 2μ − θ on one random stream: its returns differ by θ's
+/// change alone, and the likelihood-ratio gradient loses the task's noise. Per pair the
+/// estimate of dE[R]/dμ is then ε² (mean 1, variance 2, whatever σ), where independent
+/// episodes have a variance of about 1/σ² per episode.
+#[test]
+fn mirrored_pairs_cancel_the_tasks_noise_in_the_gradient() {
+    let sigma = 0.01;
+    let policy = GaussianPolicy::episodic(
+        &DVector::from_element(1, 0.5),
+        &DVector::from_element(1, sigma),
+    );
+    let (n, iterations) = (1000, 20);
+    let error = |pairing: Pairing| {
+        let mut squares = 0.0;
+        let mut batch = Batch::new(&NoisyLine, &policy, n);
+        for iteration in 0..iterations {
+            batch.collect(&NoisyLine, &policy, 5, iteration, false, 1, pairing);
+            if pairing == Pairing::Mirrored {
+                for pair in 0..n / 2 {
+                    let (a, b) = (
+                        batch.action_of(2 * pair)[0],
+                        batch.action_of(2 * pair + 1)[0],
+                    );
+                    assert!(
+                        (a + b - 1.0).abs() < 1e-12,
+                        "θ {a} and {b} are not mirrored"
+                    );
+                    let dr = batch.returns[2 * pair] - batch.returns[2 * pair + 1];
+                    assert!((dr - (a - b)).abs() < 1e-12, "the pair's noise differs");
+                }
+            }
+            let gradient =
+                objective_gradient(&score_matrix(&policy, &batch), &batch, &Objective::Neutral);
+            squares += (gradient[0] - 1.0).powi(2);
+        }
+        (squares / iterations as f64).sqrt()
+    };
+    // RMS error: √(2/500) ≈ 0.063 mirrored, √(1/(1000σ²)) ≈ 3.2 independent.
+    let (mirrored, independent) = (error(Pairing::Mirrored), error(Pairing::Independent));
+    assert!(mirrored < 0.1, "mirrored RMS error {mirrored}");
+    assert!(independent > 2.0, "independent RMS error {independent}");
 }
 
 /// `Tracking` that admits only θ on the state's side of 0: half of N(0, 1)'s draws.
@@ -239,7 +294,7 @@ fn exploration_redraws_what_the_task_does_not_admit() {
     let task = OnTheStatesSide;
     for draws in [1, 3] {
         let mut batch = Batch::new(&task, &policy, 20_000);
-        batch.collect(&task, &policy, 9, 0, false, draws);
+        batch.collect(&task, &policy, 9, 0, false, draws, Pairing::Independent);
         let admitted = (0..batch.len())
             .filter(|&i| task.admissible(&[batch.contexts[(0, i)]], batch.action_of(i)))
             .count() as f64
@@ -250,7 +305,7 @@ fn exploration_redraws_what_the_task_does_not_admit() {
             "{draws} draws: {admitted} admitted, expected {expected}"
         );
         let mut parallel = Batch::new(&task, &policy, 20_000);
-        parallel.collect(&task, &policy, 9, 0, true, draws);
+        parallel.collect(&task, &policy, 9, 0, true, draws, Pairing::Independent);
         assert_eq!(batch, parallel);
     }
 }
@@ -267,7 +322,7 @@ fn a_batch_of_episodes_played_elsewhere_is_the_batch_collected_from_them() {
         &DVector::from_element(1, 0.5),
     );
     let mut collected = Batch::new(&Tracking, &policy, 50);
-    collected.collect(&Tracking, &policy, 5, 0, false, 1);
+    collected.collect(&Tracking, &policy, 5, 0, false, 1, Pairing::Independent);
     let episodes = (0..collected.len()).map(|i| {
         (
             rally_core::policy_search::column(&collected.contexts, i),

@@ -10,7 +10,9 @@
 
 use nalgebra::{DMatrix, DVector};
 use rally_core::policy::GaussianPolicy;
-use rally_core::policy_search::{Batch, Task, natural_direction, objective_gradient, score_matrix};
+use rally_core::policy_search::{
+    Batch, Pairing, Task, natural_direction, objective_gradient, score_matrix,
+};
 use rally_core::risk::Objective;
 use rally_core::tasks::{LinearSystem, ToyThrow};
 use rayon::prelude::*;
@@ -249,7 +251,7 @@ fn estimate(
     samples: usize,
 ) -> (DMatrix<f64>, DVector<f64>, f64) {
     let mut batch = Batch::new(task, policy, samples);
-    batch.collect(task, policy, 0x6F1E, 0, false, 1);
+    batch.collect(task, policy, 0x6F1E, 0, false, 1, Pairing::Independent);
     let scores = score_matrix(policy, &batch);
     let gradient = objective_gradient(&scores, &batch, objective);
     (scores, gradient, objective.value(&batch.returns))

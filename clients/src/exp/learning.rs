@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use indicatif::ProgressBar;
 use rally_core::policy::GaussianPolicy;
-use rally_core::policy_search::{Algorithm, Iteration, Task, Trainer};
+use rally_core::policy_search::{Algorithm, Iteration, Pairing, Task, Trainer};
 use rally_core::risk::Objective;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -37,6 +37,7 @@ pub struct RunSpec {
     pub seed: u64,
     pub iterations: usize,
     pub episodes: usize,
+    pub pairing: Pairing,
 }
 
 /// A finished run: its final policy and its learning curve.
@@ -68,6 +69,7 @@ pub fn run_all<T: Task>(
                 spec.episodes,
                 spec.seed,
             );
+            trainer.pairing = spec.pairing;
             let mut curve = Vec::with_capacity(spec.iterations);
             for _ in 0..spec.iterations {
                 let iteration = trainer.step().map_err(|e| {

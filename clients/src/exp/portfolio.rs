@@ -5,7 +5,7 @@
 
 use nalgebra::DVector;
 use rally_core::policy::GaussianPolicy;
-use rally_core::policy_search::{Algorithm, Surrogate, Task};
+use rally_core::policy_search::{Algorithm, Pairing, Surrogate, Task};
 use rally_core::risk::{Objective, log_mean_exp};
 use rally_core::tasks::{Portfolio, softmax};
 use rand::SeedableRng;
@@ -210,6 +210,7 @@ fn run_specs(args: &Args, parameters: &[f64], iterations: usize) -> Vec<RunSpec>
                 seed,
                 iterations,
                 episodes: args.samples,
+                pairing: Pairing::Independent,
             })
         })
         .collect()

@@ -4,7 +4,7 @@
 
 use nalgebra::DVector;
 use rally_core::policy::GaussianPolicy;
-use rally_core::policy_search::Algorithm;
+use rally_core::policy_search::{Algorithm, Pairing};
 use rally_core::risk::Objective;
 use rally_core::tasks::ToyThrow;
 use rand::SeedableRng;
@@ -103,6 +103,7 @@ pub fn gamma_sweep(
                 seed,
                 iterations,
                 episodes,
+                pairing: Pairing::Independent,
             })
         })
         .collect()

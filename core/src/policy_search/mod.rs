@@ -25,7 +25,7 @@ pub use gradient::{PolicyGradient, mean_kl, objective_gradient, score_matrix};
 pub use natural::{NaturalPolicyGradient, natural_direction};
 pub use ppo::{Ppo, Surrogate};
 pub use reps::{DualSolution, Reps, solve_dual};
-pub use rollout::{Batch, Task, column};
+pub use rollout::{Batch, Pairing, Task, column};
 pub use rwr::{RewardWeightedRegression, utility_weights};
 pub use trainer::{Iteration, Trainer};
 

@@ -34,6 +34,21 @@ pub trait Task: Sync {
     }
 }
 
+/// How a batch draws its episodes' θ.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Pairing {
+    /// Every θ on its own from π.
+    #[default]
+    Independent,
+    /// Antithetic pairs (PGPE's symmetric sampling, Sehnke et al. 2010): θ and its
+    /// mirror 2μ(s) − θ in the same context, both rolled out on the same random stream
+    /// (common random numbers). Each θ still follows π, so every estimator stays what it
+    /// was; but in a pair's likelihood-ratio terms the task's own noise cancels, as the
+    /// pair's returns differ only by what θ changed. The mean's gradient then no longer
+    /// grows noisier as σ shrinks.
+    Mirrored,
+}
+
 /// N episodes, one per column: context s, its features φ(s), θ ~ π(·|s), and R.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Batch {
@@ -102,7 +117,10 @@ impl Batch {
     /// θ is drawn up to `draws` times until the task admits it ([`Task::admissible`]);
     /// the last draw is kept either way. With more than one draw, θ follows π truncated
     /// to what the task admits, which the regression methods take as it is but a
-    /// likelihood-ratio gradient does not: those keep `draws` = 1.
+    /// likelihood-ratio gradient does not: those keep `draws` = 1. With
+    /// [`Pairing::Mirrored`] the first of a pair is redrawn so, and its mirror kept as
+    /// it comes.
+    #[allow(clippy::too_many_arguments)]
     pub fn collect(
         &mut self,
         task: &impl Task,
@@ -111,6 +129,7 @@ impl Batch {
         iteration: u64,
         parallel: bool,
         draws: usize,
+        pairing: Pairing,
     ) {
         let chunks = self.len().div_ceil(CHUNK);
         let work: Vec<Chunk> = chunk_blocks(&mut self.contexts, chunks)
@@ -129,7 +148,7 @@ impl Batch {
                 },
             )
             .collect();
-        let play = |chunk: Chunk| chunk.play(task, policy, seed, iteration, draws);
+        let play = |chunk: Chunk| chunk.play(task, policy, seed, iteration, draws, pairing);
         if parallel {
             work.into_par_iter().for_each(play);
         } else {
@@ -139,6 +158,7 @@ impl Batch {
 }
 
 /// [`CHUNK`] episodes of a batch: their columns, and their own two random streams.
+/// [`CHUNK`] is even, so mirrored pairs never straddle two chunks.
 struct Chunk<'b> {
     index: u64,
     contexts: &'b mut [f64],
@@ -155,15 +175,32 @@ impl Chunk<'_> {
         seed: u64,
         iteration: u64,
         draws: usize,
+        pairing: Pairing,
     ) {
         let (context_dim, feature_count, action_dim) = (
             task.context_dim(),
             policy.feature_count(),
             policy.action_dim(),
         );
+        let mirrored = |k: usize| pairing == Pairing::Mirrored && k % 2 == 1;
         // Contexts and θ from one stream, the rollouts from another.
         let mut rng = SmallRng::seed_from_u64(stream_seed(seed, iteration, 2 * self.index));
         for k in 0..self.returns.len() {
+            if mirrored(k) {
+                copy_partner_column(self.contexts, context_dim, k);
+                copy_partner_column(self.features, feature_count, k);
+                let (before, this) = self.actions.split_at_mut(k * action_dim);
+                let partner = &before[(k - 1) * action_dim..];
+                let theta = &mut this[..action_dim];
+                policy.mean(
+                    &self.features[k * feature_count..(k + 1) * feature_count],
+                    theta,
+                );
+                for (t, p) in theta.iter_mut().zip(partner) {
+                    *t = 2.0 * *t - p;
+                }
+                continue;
+            }
             let context = &mut self.contexts[k * context_dim..(k + 1) * context_dim];
             task.sample_context(&mut rng, context);
             let phi = &mut self.features[k * feature_count..(k + 1) * feature_count];
@@ -177,12 +214,25 @@ impl Chunk<'_> {
             }
         }
         let mut rng = SmallRng::seed_from_u64(stream_seed(seed, iteration, 2 * self.index + 1));
+        let mut partner_stream = rng.clone();
         for (k, r) in self.returns.iter_mut().enumerate() {
+            if mirrored(k) {
+                // The mirror replays its partner's stream.
+                rng = partner_stream.clone();
+            } else if pairing == Pairing::Mirrored {
+                partner_stream = rng.clone();
+            }
             let context = &self.contexts[k * context_dim..(k + 1) * context_dim];
             let theta = &self.actions[k * action_dim..(k + 1) * action_dim];
             *r = task.rollout(context, theta, &mut rng);
         }
     }
+}
+
+/// Copies column k − 1 of a chunk's column-major block (`rows` high) into column k:
+/// the context of a mirrored pair and its features.
+fn copy_partner_column(block: &mut [f64], rows: usize, k: usize) {
+    block.copy_within((k - 1) * rows..k * rows, k * rows);
 }
 
 /// The columns of `m` in blocks of [`CHUNK`], one per chunk of the batch (empty blocks

@@ -1,6 +1,6 @@
 //! The learning loop: sample a batch from the policy, update, repeat.
 
-use super::{Batch, PolicyUpdate, Task, Update, UpdateError};
+use super::{Batch, Pairing, PolicyUpdate, Task, Update, UpdateError};
 use crate::policy::GaussianPolicy;
 use crate::risk::Objective;
 
@@ -29,6 +29,8 @@ pub struct Trainer<'t, T: Task> {
     iteration: u64,
     /// Run each batch's rollouts on rayon's pool.
     pub parallel: bool,
+    /// How each batch pairs its episodes ([`Pairing::Independent`] unless set).
+    pub pairing: Pairing,
 }
 
 impl<'t, T: Task> Trainer<'t, T> {
@@ -50,6 +52,7 @@ impl<'t, T: Task> Trainer<'t, T> {
             seed,
             iteration: 0,
             parallel: false,
+            pairing: Pairing::Independent,
         }
     }
 
@@ -73,6 +76,7 @@ impl<'t, T: Task> Trainer<'t, T> {
             self.iteration,
             self.parallel,
             self.update.draws(),
+            self.pairing,
         );
         if let Some(r) = self.batch.returns.iter().find(|r| !r.is_finite()) {
             return Err(UpdateError::NonFiniteReturn(*r));

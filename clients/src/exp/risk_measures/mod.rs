@@ -14,7 +14,7 @@ mod rwr;
 mod toy;
 
 use rally_core::policy::GaussianPolicy;
-use rally_core::policy_search::{Algorithm, Task};
+use rally_core::policy_search::{Algorithm, Pairing, Task};
 use rally_core::risk::Objective;
 
 use crate::exp::learning::{self, RunOutcome, RunSpec};
@@ -134,6 +134,7 @@ fn learn_all<T: Task>(
                 seed,
                 iterations,
                 episodes: args.samples,
+                pairing: Pairing::Independent,
             })
         })
         .collect();
