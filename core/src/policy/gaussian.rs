@@ -235,17 +235,38 @@ impl GaussianPolicy {
 
     /// The mean Mᵀφ into `out`.
     pub fn mean(&self, phi: &[f64], out: &mut [f64]) {
-        for (j, value) in out.iter_mut().enumerate() {
-            *value = self.mean_at(phi, j);
+        // M is column-major: column j, action j's weights, is one contiguous chunk.
+        let columns = self.weights.as_slice().chunks_exact(self.weights.nrows());
+        for (value, column) in out.iter_mut().zip(columns) {
+            *value = column.iter().zip(phi).map(|(m, p)| m * p).sum();
         }
     }
 
     /// θ ~ π(·|φ) into `out`.
     pub fn sample(&self, phi: &[f64], rng: &mut impl Rng, out: &mut [f64]) {
+        self.sample_scaled(phi, self.log_sigma.iter().map(|l| l.exp()), rng, out);
+    }
+
+    /// A sampler for many draws (a batch's): it takes σ = exp(log σ) once. Its draws
+    /// are [`Self::sample`]'s, from the same random stream.
+    pub fn sampler(&self) -> Sampler<'_> {
+        Sampler {
+            policy: self,
+            sigma: self.sigma(),
+        }
+    }
+
+    fn sample_scaled(
+        &self,
+        phi: &[f64],
+        sigma: impl Iterator<Item = f64>,
+        rng: &mut impl Rng,
+        out: &mut [f64],
+    ) {
         self.mean(phi, out);
-        for (value, log_sigma) in out.iter_mut().zip(self.log_sigma.iter()) {
+        for (value, sigma) in out.iter_mut().zip(sigma) {
             let z: f64 = StandardNormal.sample(rng);
-            *value += log_sigma.exp() * z;
+            *value += sigma * z;
         }
     }
 
@@ -314,7 +335,13 @@ impl GaussianPolicy {
                 c[(j, i)] = w * residual * inv_var[j];
             }
         }
-        let m_part = features * c.transpose();
+        // Φ·Cᵀ, transposing the smaller of the two (both are N columns wide): C for
+        // hundreds of features, Φ for the episodic policy's one.
+        let m_part = if features.nrows() < self.action_dim() {
+            (c * features.transpose()).transpose()
+        } else {
+            features * c.transpose()
+        };
         DVector::from_iterator(
             self.parameter_count(),
             m_part.iter().chain(log_sigma_part.iter()).copied(),
@@ -406,12 +433,27 @@ impl GaussianPolicy {
     }
 
     fn mean_at(&self, phi: &[f64], j: usize) -> f64 {
-        self.weights
-            .column(j)
+        // Column j of the column-major M as a slice: a plain dot product.
+        let features = self.weights.nrows();
+        self.weights.as_slice()[j * features..(j + 1) * features]
             .iter()
             .zip(phi)
             .map(|(m, p)| m * p)
             .sum()
+    }
+}
+
+/// [`GaussianPolicy::sampler`].
+pub struct Sampler<'p> {
+    policy: &'p GaussianPolicy,
+    sigma: DVector<f64>,
+}
+
+impl Sampler<'_> {
+    /// θ ~ π(·|φ) into `out`.
+    pub fn sample(&self, phi: &[f64], rng: &mut impl Rng, out: &mut [f64]) {
+        self.policy
+            .sample_scaled(phi, self.sigma.iter().copied(), rng, out);
     }
 }
 

@@ -5,4 +5,4 @@ mod features;
 mod gaussian;
 
 pub use features::{Features, RandomFourierFeatures, mean_pairwise_distance};
-pub use gaussian::{GaussianPolicy, PolicyError};
+pub use gaussian::{GaussianPolicy, PolicyError, Sampler};

@@ -50,8 +50,13 @@ impl PolicyUpdate for PolicyGradient {
         batch: &Batch,
         objective: &Objective,
     ) -> Result<Update, UpdateError> {
-        let scores = score_matrix(policy, batch);
-        let gradient = objective_gradient(&scores, batch, objective);
+        // (1/N) Σᵢ aᵢ ∇ω log π(θᵢ|sᵢ) batched, without forming the score matrix: the
+        // portfolio sweep takes 80 000 of these steps.
+        let n = batch.len() as f64;
+        let mut a = vec![0.0; batch.len()];
+        objective.advantages(&batch.returns, &mut a);
+        let means = policy.means(&batch.features);
+        let gradient = policy.weighted_score(&batch.features, &batch.actions, &means, &a) / n;
         let step = self.adam.step(&gradient);
         let old = policy.clone();
         policy.step_parameters(&step)?;

@@ -183,6 +183,7 @@ impl Chunk<'_> {
             policy.action_dim(),
         );
         let mirrored = |k: usize| pairing == Pairing::Mirrored && k % 2 == 1;
+        let sampler = policy.sampler();
         // Contexts and θ from one stream, the rollouts from another.
         let mut rng = SmallRng::seed_from_u64(stream_seed(seed, iteration, 2 * self.index));
         for k in 0..self.returns.len() {
@@ -207,7 +208,7 @@ impl Chunk<'_> {
             policy.features().evaluate(context, phi);
             let theta = &mut self.actions[k * action_dim..(k + 1) * action_dim];
             for _ in 0..draws.max(1) {
-                policy.sample(phi, &mut rng, theta);
+                sampler.sample(phi, &mut rng, theta);
                 if draws <= 1 || task.admissible(context, theta) {
                     break;
                 }

@@ -174,15 +174,18 @@ pub fn cvar_tail_factor(alpha: f64) -> f64 {
 }
 
 impl Task for Portfolio {
+    /// R = Σ xᵢrᵢ with x = softmax(θ), in one pass and without allocating: the sweeps
+    /// play 80 million of these.
     fn rollout(&self, _context: &[f64], theta: &[f64], rng: &mut SmallRng) -> f64 {
-        let x = softmax(theta);
-        x.iter()
-            .zip(self.means.iter().zip(self.sigmas.iter()))
-            .map(|(x, (m, s))| {
-                let z: f64 = StandardNormal.sample(rng);
-                x * (m + s * z)
-            })
-            .sum()
+        let top = theta.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let (mut weighted, mut total) = (0.0, 0.0);
+        for (t, (m, s)) in theta.iter().zip(self.means.iter().zip(self.sigmas.iter())) {
+            let z: f64 = StandardNormal.sample(rng);
+            let e = (t - top).exp();
+            weighted += e * (m + s * z);
+            total += e;
+        }
+        weighted / total
     }
 }
 
@@ -201,6 +204,29 @@ fn linspace(from: f64, to: f64, n: usize) -> DVector<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::SeedableRng;
+
+    /// R = rᵀx sampled against eq. 4.2's E[R] and Var[R].
+    #[test]
+    fn rollouts_have_the_closed_form_moments_of_their_allocation() {
+        let portfolio = Portfolio::thesis();
+        let theta: Vec<f64> = (0..30).map(|i| (i as f64 * 0.7).sin() * 3.0).collect();
+        let (mean, variance) = portfolio.moments(&softmax(&theta));
+        let mut rng = SmallRng::seed_from_u64(4);
+        let n = 200_000;
+        let returns: Vec<f64> = (0..n)
+            .map(|_| portfolio.rollout(&[], &theta, &mut rng))
+            .collect();
+        let sample_mean = returns.iter().sum::<f64>() / n as f64;
+        let sample_variance = returns
+            .iter()
+            .map(|r| (r - sample_mean).powi(2))
+            .sum::<f64>()
+            / (n - 1) as f64;
+        // Standard errors: √(Var/n) for the mean, Var·√(2/n) for the variance.
+        assert!((sample_mean - mean).abs() < 4.0 * (variance / n as f64).sqrt());
+        assert!((sample_variance - variance).abs() < 4.0 * variance * (2.0 / n as f64).sqrt());
+    }
 
     /// Water-filling against the KKT conditions checked directly: on the support
     /// μᵢ − γσᵢ²xᵢ is one λ, off it μᵢ ≤ λ.
@@ -226,7 +252,7 @@ mod tests {
 
     /// Random allocations, spread and sparse, as an independent check of the optima.
     fn random_allocations(count: usize) -> Vec<DVector<f64>> {
-        use rand::{RngExt, SeedableRng};
+        use rand::RngExt;
         let mut rng = SmallRng::seed_from_u64(11);
         (0..count)
             .map(|k| {
