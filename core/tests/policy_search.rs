@@ -356,8 +356,8 @@ fn portfolio_npg_trades_return_for_variance_as_gamma_grows() {
         let x = softmax(&mean);
         let optimum = portfolio.utility(&portfolio.optimal_allocation(gamma), gamma);
         let learnt = portfolio.utility(&x, gamma);
-        // The bar is 1 %; NPG reaches 0.3–4 % here in 500 iterations (see the
-        // note in docs/policy-search.md). This checks the part that holds.
+        // With independent episodes, σ unbounded and 500 iterations NPG reaches 0.3–4 %
+        // (docs/policy-search.md); the 1 % bar is checked on mirrored pairs below.
         assert!(learnt <= optimum + 1e-9, "γ {gamma}: above the optimum?");
         assert!(
             (optimum - learnt) / optimum < 0.05,
@@ -368,6 +368,37 @@ fn portfolio_npg_trades_return_for_variance_as_gamma_grows() {
     for pair in moments.windows(2) {
         assert!(pair[1].0 < pair[0].0, "E[R] must fall: {moments:?}");
         assert!(pair[1].1 < pair[0].1, "Var[R] must fall: {moments:?}");
+    }
+}
+
+/// The bar on ch. 4.1: PG on mean-variance (the same J as the exponential
+/// utility for these Gaussian returns), with mirrored pairs and σ kept at most its
+/// initial 1, ends within 1 % of the water-filling optimum — interior (γ = 10, 19 assets)
+/// and near a vertex (γ = 0.1, 3 assets) alike.
+#[test]
+fn portfolio_pg_on_mirrored_pairs_ends_within_one_percent_of_the_optimum() {
+    let portfolio = Portfolio::thesis();
+    for gamma in [0.1, 10.0] {
+        let policy = GaussianPolicy::episodic(&DVector::zeros(30), &DVector::from_element(30, 1.0))
+            .with_max_sigma(1.0);
+        let algorithm = Algorithm::Pg {
+            learning_rate: 0.01,
+        };
+        let objective = Objective::MeanVariance { gamma };
+        let mut trainer = Trainer::new(&portfolio, policy, objective, algorithm.build(), 1000, 3);
+        trainer.pairing = Pairing::Mirrored;
+        trainer.parallel = true;
+        for _ in 0..2000 {
+            trainer.step().expect("an update");
+        }
+        let mean: Vec<f64> = trainer.policy.weights().row(0).iter().copied().collect();
+        let learnt = portfolio.utility(&softmax(&mean), gamma);
+        let optimum = portfolio.utility(&portfolio.optimal_allocation(gamma), gamma);
+        let gap = (optimum - learnt) / optimum;
+        assert!(
+            (0.0..0.01).contains(&gap),
+            "γ {gamma}: {learnt} against {optimum}"
+        );
     }
 }
 

@@ -42,15 +42,30 @@ pub struct Args {
     epsilons: Vec<f64>,
     #[arg(long, default_value_t = 10)]
     seeds: u64,
-    /// Iterations per run [default: pg 2000, npg 300, ppo 300, reps 800].
+    /// Iterations per run [default: pg 2000, npg 3000, ppo 2000, reps 800].
     #[arg(long)]
     iterations: Option<usize>,
     /// Adam's step for PG and PPO [default: 0.01].
     #[arg(long)]
     learning_rate: Option<f64>,
-    /// Exploration floor on every σ of the policy.
-    #[arg(long, default_value_t = 0.0)]
-    min_sigma: f64,
+    /// NPG's KL bound per step [default: 0.1].
+    #[arg(long)]
+    kl_bound: Option<f64>,
+    /// Exploration floor on every σ of the policy [default: npg 0.1, others 0]: the
+    /// natural gradient moves a mean by σ² times its gradient, so a σ that collapses
+    /// early freezes its asset's share.
+    #[arg(long)]
+    min_sigma: Option<f64>,
+    /// Exploration ceiling on every σ (PG, NPG, PPO), 1 the initial σ: through the
+    /// softmax, a σ that grows reaches the best asset by chance instead of through the
+    /// mean, and the mean stops learning (at γ = 0.1 σ went to 100). Give `inf` for
+    /// none.
+    #[arg(long, default_value_t = 1.0)]
+    max_sigma: f64,
+    /// Episodes in independent draws or in mirrored pairs on common random numbers,
+    /// which take the assets' noise out of the mean's gradient.
+    #[arg(long, value_enum, default_value_t = PairingArg::Mirrored)]
+    pairing: PairingArg,
     /// Episodes per iteration.
     #[arg(long, default_value_t = 1000)]
     samples: usize,
@@ -64,6 +79,21 @@ pub enum RiskObjective {
     MeanVariance,
 }
 
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PairingArg {
+    Independent,
+    Mirrored,
+}
+
+impl From<PairingArg> for Pairing {
+    fn from(arg: PairingArg) -> Self {
+        match arg {
+            PairingArg::Independent => Pairing::Independent,
+            PairingArg::Mirrored => Pairing::Mirrored,
+        }
+    }
+}
+
 impl RiskObjective {
     fn at(self, gamma: f64) -> Objective {
         match self {
@@ -74,19 +104,18 @@ impl RiskObjective {
 }
 
 impl Algo {
-    fn algorithm(self, epsilon: f64, learning_rate: Option<f64>) -> Algorithm {
+    fn algorithm(self, epsilon: f64, args: &Args) -> Algorithm {
+        let learning_rate = args.learning_rate.unwrap_or(0.01);
         match self {
-            Algo::Pg => Algorithm::Pg {
-                learning_rate: learning_rate.unwrap_or(0.01),
-            },
+            Algo::Pg => Algorithm::Pg { learning_rate },
             Algo::Npg => Algorithm::Npg {
-                kl_bound: 0.05,
+                kl_bound: args.kl_bound.unwrap_or(0.1),
                 damping: 1e-4,
             },
             Algo::Ppo => Algorithm::Ppo {
                 surrogate: Surrogate::Clipped { epsilon: 0.2 },
                 epochs: 10,
-                learning_rate: learning_rate.unwrap_or(0.01),
+                learning_rate,
             },
             Algo::Reps => Algorithm::Reps {
                 epsilon,
@@ -96,10 +125,17 @@ impl Algo {
         }
     }
 
+    fn min_sigma(self) -> f64 {
+        match self {
+            Algo::Npg => 0.1,
+            _ => 0.0,
+        }
+    }
+
     fn iterations(self) -> usize {
         match self {
-            Algo::Pg => 2000,
-            Algo::Npg | Algo::Ppo => 300,
+            Algo::Pg | Algo::Ppo => 2000,
+            Algo::Npg => 3000,
             Algo::Reps => 800,
         }
     }
@@ -157,6 +193,21 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             if reps { " and > 0" } else { "" }
         )));
     }
+    let floor = args.min_sigma.unwrap_or(0.0);
+    if !(floor >= 0.0 && floor.is_finite() && args.max_sigma > floor) {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "--min-sigma must be finite and ≥ 0, and --max-sigma above it: got {floor} and {}",
+            args.max_sigma
+        )));
+    }
+    if args
+        .kl_bound
+        .is_some_and(|kl| !(kl > 0.0 && kl.is_finite()))
+    {
+        return Err(Failure::BadInput(anyhow::anyhow!(
+            "--kl-bound must be finite and > 0"
+        )));
+    }
     if args.samples < 2 {
         return Err(Failure::BadInput(anyhow::anyhow!(
             "--samples must be at least 2"
@@ -171,11 +222,16 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         "portfolio",
     );
     let start = std::time::Instant::now();
-    let floor = args.min_sigma;
+    let floor = args.min_sigma.unwrap_or(args.algo.min_sigma());
+    let ceiling = if reps { f64::INFINITY } else { args.max_sigma };
     let outcomes = learning::run_all(
         &portfolio,
         &specs,
-        |_| initial_policy(&portfolio).with_min_sigma(floor),
+        |_| {
+            initial_policy(&portfolio)
+                .with_min_sigma(floor)
+                .with_max_sigma(ceiling)
+        },
         &bar,
     )?;
     bar.finish_and_clear();
@@ -201,7 +257,7 @@ fn run_specs(args: &Args, parameters: &[f64], iterations: usize) -> Vec<RunSpec>
         .iter()
         .flat_map(|&p| {
             (0..args.seeds).map(move |seed| RunSpec {
-                algorithm: args.algo.algorithm(p, args.learning_rate),
+                algorithm: args.algo.algorithm(p, args),
                 objective: if reps {
                     Objective::Neutral
                 } else {
@@ -210,7 +266,7 @@ fn run_specs(args: &Args, parameters: &[f64], iterations: usize) -> Vec<RunSpec>
                 seed,
                 iterations,
                 episodes: args.samples,
-                pairing: Pairing::Independent,
+                pairing: args.pairing.into(),
             })
         })
         .collect()
