@@ -235,10 +235,8 @@ impl GaussianPolicy {
 
     /// The mean Mᵀφ into `out`.
     pub fn mean(&self, phi: &[f64], out: &mut [f64]) {
-        // M is column-major: column j, action j's weights, is one contiguous chunk.
-        let columns = self.weights.as_slice().chunks_exact(self.weights.nrows());
-        for (value, column) in out.iter_mut().zip(columns) {
-            *value = column.iter().zip(phi).map(|(m, p)| m * p).sum();
+        for (j, value) in out.iter_mut().enumerate() {
+            *value = self.mean_at(phi, j);
         }
     }
 
@@ -433,7 +431,8 @@ impl GaussianPolicy {
     }
 
     fn mean_at(&self, phi: &[f64], j: usize) -> f64 {
-        // Column j of the column-major M as a slice: a plain dot product.
+        // Column j of the column-major M as a slice, a plain dot product: the batch
+        // sampler takes one per action and episode.
         let features = self.weights.nrows();
         self.weights.as_slice()[j * features..(j + 1) * features]
             .iter()
