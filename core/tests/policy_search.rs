@@ -4,7 +4,7 @@
 use nalgebra::DVector;
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
 use rally_core::policy_search::{
-    Algorithm, Batch, Pairing, Surrogate, Task, Trainer, objective_gradient, score_matrix,
+    Algorithm, Batch, Pairing, Surrogate, Task, Trainer, objective_gradient,
 };
 use rally_core::risk::Objective;
 use rally_core::tasks::{LinearSystem, Portfolio, softmax};
@@ -252,8 +252,7 @@ fn mirrored_pairs_cancel_the_tasks_noise_in_the_gradient() {
                     assert!((dr - (a - b)).abs() < 1e-12, "the pair's noise differs");
                 }
             }
-            let gradient =
-                objective_gradient(&score_matrix(&policy, &batch), &batch, &Objective::Neutral);
+            let gradient = objective_gradient(&policy, &batch, &Objective::Neutral);
             squares += (gradient[0] - 1.0).powi(2);
         }
         (squares / iterations as f64).sqrt()

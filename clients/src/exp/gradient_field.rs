@@ -253,7 +253,7 @@ fn estimate(
     let mut batch = Batch::new(task, policy, samples);
     batch.collect(task, policy, 0x6F1E, 0, false, 1, Pairing::Independent);
     let scores = score_matrix(policy, &batch);
-    let gradient = objective_gradient(&scores, &batch, objective);
+    let gradient = objective_gradient(policy, &batch, objective);
     (scores, gradient, objective.value(&batch.returns))
 }
 

@@ -193,7 +193,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             if reps { " and > 0" } else { "" }
         )));
     }
-    let floor = args.min_sigma.unwrap_or(0.0);
+    let floor = args.min_sigma.unwrap_or(args.algo.min_sigma());
     if !(floor >= 0.0 && floor.is_finite() && args.max_sigma > floor) {
         return Err(Failure::BadInput(anyhow::anyhow!(
             "--min-sigma must be finite and ≥ 0, and --max-sigma above it: got {floor} and {}",
@@ -222,7 +222,6 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         "portfolio",
     );
     let start = std::time::Instant::now();
-    let floor = args.min_sigma.unwrap_or(args.algo.min_sigma());
     let ceiling = if reps { f64::INFINITY } else { args.max_sigma };
     let outcomes = learning::run_all(
         &portfolio,

@@ -18,15 +18,17 @@ pub fn score_matrix(policy: &GaussianPolicy, batch: &Batch) -> DMatrix<f64> {
     scores
 }
 
-/// ∇ω J ≈ (1/N) G a, with a the objective's gradient coefficients.
+/// ∇ω J ≈ (1/N) G a, with a the objective's gradient coefficients, summed batched
+/// without forming G (the portfolio sweep takes 80 000 of these).
 pub fn objective_gradient(
-    scores: &DMatrix<f64>,
+    policy: &GaussianPolicy,
     batch: &Batch,
     objective: &Objective,
 ) -> DVector<f64> {
-    let mut a = DVector::zeros(batch.len());
-    objective.advantages(&batch.returns, a.as_mut_slice());
-    scores * a / batch.len() as f64
+    let mut a = vec![0.0; batch.len()];
+    objective.advantages(&batch.returns, &mut a);
+    let means = policy.means(&batch.features);
+    policy.weighted_score(&batch.features, &batch.actions, &means, &a) / batch.len() as f64
 }
 
 /// Vanilla policy gradient with Adam.
@@ -50,13 +52,7 @@ impl PolicyUpdate for PolicyGradient {
         batch: &Batch,
         objective: &Objective,
     ) -> Result<Update, UpdateError> {
-        // (1/N) Σᵢ aᵢ ∇ω log π(θᵢ|sᵢ) batched, without forming the score matrix: the
-        // portfolio sweep takes 80 000 of these steps.
-        let n = batch.len() as f64;
-        let mut a = vec![0.0; batch.len()];
-        objective.advantages(&batch.returns, &mut a);
-        let means = policy.means(&batch.features);
-        let gradient = policy.weighted_score(&batch.features, &batch.actions, &means, &a) / n;
+        let gradient = objective_gradient(policy, batch, objective);
         let step = self.adam.step(&gradient);
         let old = policy.clone();
         policy.step_parameters(&step)?;

@@ -26,7 +26,7 @@ impl PolicyUpdate for NaturalPolicyGradient {
         objective: &Objective,
     ) -> Result<Update, UpdateError> {
         let scores = score_matrix(policy, batch);
-        let gradient = objective_gradient(&scores, batch, objective);
+        let gradient = objective_gradient(policy, batch, objective);
         let direction = natural_direction(&scores, &gradient, self.damping)?;
         let curvature = gradient.dot(&direction);
         if !(curvature > 0.0 && curvature.is_finite()) {
