@@ -1,10 +1,9 @@
 //! What rally's benchmarks share: realistic inputs built once, outside the timing (here),
-//! the processes the end-to-end benchmarks start, a mirroring backend, latency
-//! summaries and the CPU time a VM's host steals meanwhile.
+//! a mirroring backend, latency summaries and the CPU time a VM's host steals meanwhile.
+//! The processes the end-to-end benchmarks start come from rally-testkit.
 
 pub mod latencies;
 pub mod mirror;
-pub mod processes;
 pub mod steal;
 
 use rally_core::ball::{FlightModel, ThrowDistribution};

@@ -6,8 +6,8 @@
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use rally_core::ipc::messages::{DOF, JointCommand, JointState};
-use rally_core::ipc::{open_node_with_prefix, pub_sub, services};
+use rally_ipc::messages::{DOF, JointCommand, JointState};
+use rally_ipc::{open_node_with_prefix, services};
 use rallyd::clock::{monotonic_ns, setup_realtime, sleep_until};
 
 /// The mirrored arm: the last command's setpoint is the next state.
@@ -38,15 +38,15 @@ pub fn publish_states(prefix: &str, period_ns: u64, stop: &AtomicBool, mirror: &
     // 1 ns timer slack only: a late wake delays a state but not its stamp.
     let _ = setup_realtime(0, false, None);
     let node = open_node_with_prefix("bench_backend", Some(prefix)).expect("a node");
-    let states = pub_sub::<JointState>(&node, services::JOINT_STATE, 1)
-        .expect("the state service")
-        .publisher_builder()
-        .create()
+    let states = services::JOINT_STATE
+        .publisher(&node)
         .expect("a state publisher");
     let mut deadline = monotonic_ns() + period_ns;
     let mut sequence = 0;
     while !stop.load(Ordering::SeqCst) {
-        sleep_until(deadline, 50_000);
+        if sleep_until(deadline, 50_000, stop).is_none() {
+            return;
+        }
         deadline += period_ns;
         let Ok(m) = mirror.lock() else { return };
         sequence += 1;

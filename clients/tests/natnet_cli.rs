@@ -4,12 +4,11 @@
 //! own domain, on the clock of joint states this test publishes as the backend.
 
 use std::net::UdpSocket;
-use std::path::Path;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use rally_core::ipc::messages::{BallObservation, DOF, JointState};
-use rally_core::ipc::{PREFIX_VARIABLE, open_node_with_prefix, pub_sub, remove_domain, services};
+use rally_ipc::messages::{DOF, JointState};
+use rally_ipc::services;
+use rally_testkit::Domain;
 
 /// Motive's clock in these frames, Hz, and the frames' exposure → transmit ticks: 40 ms,
 /// long beside the loopback's delivery so a missing correction cannot pass.
@@ -62,17 +61,13 @@ fn frame_datagram(number: i32, marker: (i32, [f32; 3]), mid_exposure: u64) -> Ve
 
 #[test]
 fn natnet_frames_become_observations_on_the_backends_clock() {
-    let prefix = format!("rally_c_{}_natnet_", std::process::id());
-    let node = open_node_with_prefix("natnet-test", Some(&prefix)).expect("a node");
-    let states = pub_sub::<JointState>(&node, services::JOINT_STATE, 1)
-        .expect("the state service")
-        .publisher_builder()
-        .create()
-        .expect("a publisher");
-    let observations = pub_sub::<BallObservation>(&node, services::OBSERVATIONS, 0)
-        .expect("the observation service")
-        .subscriber_builder()
-        .create()
+    let domain = Domain::new("natnet");
+    let node = domain.node();
+    let states = services::JOINT_STATE
+        .publisher(&node)
+        .expect("a state publisher");
+    let observations = services::OBSERVATIONS
+        .subscriber(&node)
         .expect("a subscriber");
     // The backend's clock: 7 s at the test's start.
     let start = Instant::now();
@@ -97,8 +92,11 @@ fn natnet_frames_become_observations_on_the_backends_clock() {
         let probe = UdpSocket::bind("127.0.0.1:0").expect("a port");
         probe.local_addr().expect("an address").port()
     };
-    let mut tracker = Command::new(Path::new(env!("CARGO_BIN_EXE_rally")))
-        .args([
+    let port = port.to_string();
+    let clock_hz = CLOCK_HZ.to_string();
+    let mut tracker = domain.start(
+        "rally",
+        &[
             "tracker",
             "--source",
             "natnet",
@@ -106,20 +104,17 @@ fn natnet_frames_become_observations_on_the_backends_clock() {
             "--natnet-interface",
             "127.0.0.1",
             "--natnet-port",
-            &port.to_string(),
+            &port,
             "--natnet-version",
             "4.1",
             "--natnet-clock-hz",
-            &CLOCK_HZ.to_string(),
+            &clock_hz,
             "--natnet-origin",
             "0.5,0,0",
             "--duration",
             "20",
-        ])
-        .env(PREFIX_VARIABLE, &prefix)
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("rally tracker starts");
+        ],
+    );
     let sender = UdpSocket::bind("127.0.0.1:0").expect("a sender");
     let target = format!("127.0.0.1:{port}");
 
@@ -129,7 +124,7 @@ fn natnet_frames_become_observations_on_the_backends_clock() {
     let until = Instant::now() + Duration::from_secs(15);
     let mut number = 0;
     while received.len() < 3 && Instant::now() < until {
-        if let Ok(Some(status)) = tracker.try_wait() {
+        if let Ok(Some(status)) = tracker.0.try_wait() {
             panic!("rally tracker exited: {status}");
         }
         publish_state(number as u64 + 1);
@@ -145,12 +140,7 @@ fn natnet_frames_become_observations_on_the_backends_clock() {
             received.push((*o, sent));
         }
     }
-    let _ = tracker.kill();
-    let _ = tracker.wait();
-    drop(observations);
-    drop(states);
-    drop(node);
-    let _ = remove_domain(&prefix);
+    tracker.kill();
 
     assert!(
         received.len() >= 3,

@@ -1,69 +1,17 @@
 //! `rally launch` and `rally tracker` against a running `rally-sim`: real processes over
 //! real shared memory, each test in its own iceoryx2 domain.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::Output;
 use std::time::Duration;
 
+use rally_testkit::{Domain, Process};
 use serde_json::Value;
 
-/// A test's own iceoryx2 domain; its last file is removed when the test ends.
-struct Domain(String);
-
-impl Domain {
-    fn new(test: &str) -> Self {
-        Self(format!("rally_c_{}_{test}_", std::process::id()))
-    }
-
-    fn command(&self, program: &Path) -> Command {
-        let mut command = Command::new(program);
-        command
-            .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-            .env(rally_core::ipc::PREFIX_VARIABLE, &self.0);
-        command
-    }
-
-    fn rally(&self, args: &[&str]) -> Output {
-        self.command(Path::new(env!("CARGO_BIN_EXE_rally")))
-            .args(args)
-            .output()
-            .expect("rally runs")
-    }
-
-    /// `rally-sim --realtime`, built beside `rally` by `cargo test --workspace`.
-    fn sim(&self) -> Sim {
-        let path = Path::new(env!("CARGO_BIN_EXE_rally")).with_file_name("rally-sim");
-        assert!(
-            path.exists(),
-            "{} is missing: build the workspace (cargo test --workspace)",
-            path.display()
-        );
-        let child = self
-            .command(&path)
-            .arg("--realtime")
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("rally-sim starts");
-        std::thread::sleep(Duration::from_millis(300));
-        Sim(child)
-    }
-}
-
-impl Drop for Domain {
-    fn drop(&mut self) {
-        let _ = rally_core::ipc::remove_domain(&self.0);
-    }
-}
-
-struct Sim(Child);
-
-impl Drop for Sim {
-    fn drop(&mut self) {
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.0.id().to_string()])
-            .status();
-        let _ = self.0.wait();
-    }
+/// `rally-sim --realtime` in `domain`, given 300 ms to open its ports.
+fn sim(domain: &Domain) -> Process {
+    let sim = domain.start("rally-sim", &["--realtime"]);
+    std::thread::sleep(Duration::from_millis(300));
+    sim
 }
 
 fn json(output: &Output) -> Value {
@@ -82,7 +30,7 @@ fn number(v: &Value) -> f64 {
 #[test]
 fn rally_launch_reports_the_throws_events() {
     let domain = Domain::new("launch");
-    let _sim = domain.sim();
+    let _sim = sim(&domain);
     let report = json(&domain.rally(&["launch", "--target=-0.4,0.9", "--seed", "4", "--json"]));
     assert_eq!(number(&report["k"]), 0.11);
     let radius = number(&report["radius"]);
@@ -121,11 +69,11 @@ fn rally_launch_reports_the_throws_events() {
 #[test]
 fn the_tracker_feed_has_its_noise_model_and_replays_exactly() {
     let domain = Domain::new("tracker");
-    let _sim = domain.sim();
+    let _sim = sim(&domain);
     let dir = tempfile::tempdir().unwrap();
     let recording = dir.path().join("feed.csv");
     let mut tracker = domain
-        .command(Path::new(env!("CARGO_BIN_EXE_rally")))
+        .command("rally", &[])
         .args([
             "tracker",
             "--source",
@@ -223,7 +171,7 @@ fn the_tracker_feed_has_its_noise_model_and_replays_exactly() {
     );
 }
 
-fn read(path: &PathBuf) -> Vec<(f64, [f64; 3])> {
+fn read(path: &std::path::Path) -> Vec<(f64, [f64; 3])> {
     std::fs::read_to_string(path)
         .unwrap()
         .lines()

@@ -4,9 +4,9 @@
 //! a batch's rollouts, off the control path and optional.
 
 pub mod ball;
+pub mod check;
 pub mod estimation;
 pub mod hitting;
-pub mod ipc;
 pub mod movement;
 pub mod policy;
 pub mod policy_search;

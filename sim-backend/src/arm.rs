@@ -62,7 +62,7 @@ impl SimArm {
         head: HeadMaterial,
         group: InteractionGroups,
     ) -> Result<Self, ArmError> {
-        let model = Arm::from_urdf(urdf, "racket_head")?;
+        let model = Arm::from_urdf(urdf, rally_core::robot::RACKET_HEAD)?;
         if model.dof() != 7 {
             return Err(ArmError::Dof(model.dof()));
         }
@@ -105,7 +105,7 @@ impl SimArm {
                 for collision in &link.collision {
                     let local = frame.offset * pose(&collision.origin);
                     if let Some(shape) = collider(&collision.geometry, &local) {
-                        let is_head = frame.name == "racket_head";
+                        let is_head = frame.name == rally_core::robot::RACKET_HEAD;
                         if is_head {
                             head_in_link = frame.offset;
                         }
@@ -171,7 +171,7 @@ impl SimArm {
             bodies,
             joints,
             head_collider: head_collider
-                .ok_or_else(|| ArmError::MissingLink("racket_head".into()))?,
+                .ok_or_else(|| ArmError::MissingLink(rally_core::robot::RACKET_HEAD.into()))?,
             head_in_link,
             stiffness: config.stiffness.clone(),
             damping: config.damping.clone(),

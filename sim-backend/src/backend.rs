@@ -3,10 +3,11 @@
 
 use nalgebra::Vector3;
 use rally_core::ball::{BallState, FlightModel, Throw, ThrowDistribution, throw::aim};
-use rally_core::ipc::messages::{
+use rally_ipc::messages::{
     BallTruth, CommandMode, CommandRejection, EventKind, JointCommand, JointState, LaunchRequest,
-    LaunchResponse, SimEvent, status, to_ns,
+    LaunchResponse, SimEvent, status,
 };
+use rally_ipc::to_ns;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 

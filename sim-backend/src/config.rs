@@ -91,7 +91,7 @@ impl Default for ArmConfig {
     fn default() -> Self {
         Self {
             mount: [0.0, 0.0, 0.5],
-            rest: rally_core::movement::REST.to_vec(),
+            rest: rally_core::robot::REST.to_vec(),
             stiffness: vec![40_000.0; 7],
             damping: vec![400.0; 7],
             command_timeout: 0.05,

@@ -8,14 +8,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, anyhow};
+use anyhow::Context;
 use clap::Parser;
-use iceoryx2::port::update_connections::UpdateConnections;
-use iceoryx2::prelude::*;
-use rally_core::ipc::messages::{
-    BallTruth, JointCommand, JointState, LaunchRequest, LaunchResponse, SimClock, SimEvent,
-};
-use rally_core::ipc::{IpcError, open_node, pub_sub, services};
+use rally_ipc::iceoryx2::port::update_connections::UpdateConnections;
+use rally_ipc::messages::{SimClock, SimEvent};
+use rally_ipc::{open_node, services};
 use rally_sim::backend::Backend;
 use rally_sim::config::SimConfig;
 use rally_sim::world::World;
@@ -62,7 +59,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let urdf = std::fs::read_to_string(&args.urdf)
         .with_context(|| format!("reading {}", args.urdf.display()))?;
     let period = Duration::from_secs_f64(config.physics.control_period);
-    let world = World::new(&urdf, config, args.seed).map_err(|e| anyhow!("{e}"))?;
+    let world = World::new(&urdf, config, args.seed).context("building the world")?;
     let mut backend = Backend::new(world);
 
     let stop = Arc::new(AtomicBool::new(false));
@@ -71,61 +68,32 @@ fn run(args: &Args) -> anyhow::Result<()> {
         .context("installing the signal handler")?;
 
     let node = open_node("rally-sim")?;
-    let ipc = |e: IpcError| anyhow!(e);
-    let commands = pub_sub::<JointCommand>(&node, services::JOINT_COMMAND, 0).map_err(ipc)?;
-    let commands = commands
-        .subscriber_builder()
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let states = pub_sub::<JointState>(&node, services::JOINT_STATE, 1).map_err(ipc)?;
-    let states = states
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let balls = pub_sub::<BallTruth>(&node, services::BALL_TRUTH, 1).map_err(ipc)?;
-    let balls = balls
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let clock = pub_sub::<SimClock>(&node, services::SIM_CLOCK, 1).map_err(ipc)?;
-    let clock = clock
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let events = pub_sub::<SimEvent>(&node, services::SIM_EVENTS, 16).map_err(ipc)?;
-    let events = events
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let launch_name: ServiceName = services::LAUNCH.try_into().map_err(|e| anyhow!("{e:?}"))?;
-    let launches = node
-        .service_builder(&launch_name)
-        .request_response::<LaunchRequest, LaunchResponse>()
-        .max_clients(16)
-        .open_or_create()
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let launches = launches
-        .server_builder()
-        .create()
-        .map_err(|e| anyhow!("{e:?}"))?;
+    let commands = services::JOINT_COMMAND.subscriber(&node)?;
+    let states = services::JOINT_STATE.publisher(&node)?;
+    let balls = services::BALL_TRUTH.publisher(&node)?;
+    let clock = services::SIM_CLOCK.publisher(&node)?;
+    let events = services::SIM_EVENTS.publisher(&node)?;
+    let launches = services::LAUNCH.server(&node)?;
 
     let mut pending_events = Vec::with_capacity(16);
     let publish = |backend: &mut Backend, pending: &mut Vec<SimEvent>| -> anyhow::Result<()> {
         let state = backend.joint_state();
-        states.send_copy(state).map_err(|e| anyhow!("{e:?}"))?;
+        states
+            .send_copy(state)
+            .context("publishing a joint state")?;
         balls
             .send_copy(backend.ball_truth())
-            .map_err(|e| anyhow!("{e:?}"))?;
+            .context("publishing the ball truth")?;
         clock
             .send_copy(SimClock {
                 sequence: state.sequence,
                 timestamp_ns: state.timestamp_ns,
             })
-            .map_err(|e| anyhow!("{e:?}"))?;
+            .context("publishing the sim clock")?;
         pending.clear();
         backend.events(pending);
         for event in pending.iter() {
-            events.send_copy(*event).map_err(|e| anyhow!("{e:?}"))?;
+            events.send_copy(*event).context("publishing an event")?;
         }
         Ok(())
     };
@@ -142,13 +110,13 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let mut deadline = Instant::now() + period;
     let mut last_connect = Instant::now();
     while !stop.load(Ordering::SeqCst) {
-        while let Some(request) = launches.receive().map_err(|e| anyhow!("{e:?}"))? {
+        while let Some(request) = launches.receive().context("receiving a launch request")? {
             let response = backend.launch(&request);
-            request.send_copy(response).map_err(|e| anyhow!("{e:?}"))?;
+            request.send_copy(response).context("answering a launch")?;
         }
         if args.lockstep {
             // Each command, accepted or rejected (and counted), is one period.
-            let Some(command) = commands.receive().map_err(|e| anyhow!("{e:?}"))? else {
+            let Some(command) = commands.receive().context("receiving a command")? else {
                 // Waiting for a command: hand the last state (history) to processes that
                 // subscribed since, or they would wait for it forever.
                 if last_connect.elapsed() > Duration::from_millis(5) {
@@ -173,7 +141,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 deadline = now + period;
             }
             // The freshest command wins.
-            while let Some(command) = commands.receive().map_err(|e| anyhow!("{e:?}"))? {
+            while let Some(command) = commands.receive().context("receiving a command")? {
                 let _ = backend.accept(&command);
             }
         }

@@ -1,47 +1,36 @@
 //! `rally-sim` as a process: real iceoryx2 shared memory between it and this test, each
 //! test under its own file prefix so they run in parallel and leave nothing behind.
 
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
-use rally_core::ipc::messages::{
+use rally_ipc::messages::{
     CommandMode, CommandRejection, EventKind, JointCommand, JointState, LaunchRequest,
     LaunchResponse, SimEvent, status,
 };
-use rally_core::ipc::{PREFIX_VARIABLE, open_node_with_prefix, pub_sub, services};
+use rally_ipc::{Node, Publisher, Subscriber, services};
+use rally_testkit::{Domain, Process, within};
 
-const REST: [f64; 7] = rally_core::movement::REST;
+const REST: [f64; 7] = rally_core::robot::REST;
 
+/// rally-sim, driven by this test as its controller.
 struct Sim {
-    child: Child,
-    node: Node<ipc::Service>,
-    commands: Publisher<ipc::Service, JointCommand, ()>,
-    states: Subscriber<ipc::Service, JointState, ()>,
-    events: Subscriber<ipc::Service, SimEvent, ()>,
+    process: Process,
+    node: Node,
+    commands: Publisher<JointCommand>,
+    states: Subscriber<JointState>,
+    events: Subscriber<SimEvent>,
     sequence: u64,
     last: Option<JointState>,
 }
 
 impl Sim {
-    fn start(prefix: &str, mode: &str) -> Self {
-        let node = open_node_with_prefix("test", Some(prefix)).unwrap();
-        let commands = pub_sub::<JointCommand>(&node, services::JOINT_COMMAND, 0).unwrap();
-        let states = pub_sub::<JointState>(&node, services::JOINT_STATE, 1).unwrap();
-        let events = pub_sub::<SimEvent>(&node, services::SIM_EVENTS, 16).unwrap();
+    fn start(domain: &Domain, mode: &str) -> Self {
+        let node = domain.node();
         let mut sim = Self {
-            child: Command::new(env!("CARGO_BIN_EXE_rally-sim"))
-                .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-                .arg(mode)
-                .env(PREFIX_VARIABLE, prefix)
-                .stderr(Stdio::null())
-                .spawn()
-                .expect("rally-sim starts"),
-            commands: commands.publisher_builder().create().unwrap(),
-            states: states.subscriber_builder().create().unwrap(),
-            events: events.subscriber_builder().create().unwrap(),
+            commands: services::JOINT_COMMAND.publisher(&node).unwrap(),
+            states: services::JOINT_STATE.subscriber(&node).unwrap(),
+            events: services::SIM_EVENTS.subscriber(&node).unwrap(),
+            process: domain.start("rally-sim", &[mode]),
             node,
             sequence: 0,
             last: None,
@@ -98,53 +87,16 @@ impl Sim {
     }
 
     fn launch(&self, request: LaunchRequest) -> LaunchResponse {
-        let name: ServiceName = services::LAUNCH.try_into().unwrap();
-        let service = self
-            .node
-            .service_builder(&name)
-            .request_response::<LaunchRequest, LaunchResponse>()
-            .max_clients(16)
-            .open_or_create()
-            .unwrap();
-        let client = service.client_builder().create().unwrap();
+        let client = services::LAUNCH.client(&self.node).unwrap();
         let pending = client.send_copy(request).unwrap();
-        let until = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < until {
-            if let Some(response) = pending.receive().unwrap() {
-                return *response;
-            }
-            std::thread::sleep(Duration::from_micros(100));
-        }
-        panic!("no launch response");
+        within(Duration::from_secs(5), || {
+            pending.receive().unwrap().map(|r| *r)
+        })
+        .expect("a launch response")
     }
 
     fn stop(mut self) -> std::process::ExitStatus {
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
-            .status();
-        self.child.wait().unwrap()
-    }
-}
-
-impl Drop for Sim {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-/// A test's own iceoryx2 domain, removed when the test ends (after its processes).
-struct Domain(String);
-
-impl Domain {
-    fn new(test: &str) -> Self {
-        Self(format!("rally_t_{}_{test}_", std::process::id()))
-    }
-}
-
-impl Drop for Domain {
-    fn drop(&mut self) {
-        let _ = rally_core::ipc::remove_domain(&self.0);
+        self.process.terminate().0
     }
 }
 
@@ -153,7 +105,7 @@ impl Drop for Domain {
 #[test]
 fn lockstep_advances_one_period_per_command_and_rejects_bad_ones() {
     let domain = Domain::new("lockstep");
-    let mut sim = Sim::start(&domain.0, "--lockstep");
+    let mut sim = Sim::start(&domain, "--lockstep");
     let start = sim.now();
     for k in 1..=50u64 {
         let state = sim.track(REST);
@@ -197,7 +149,7 @@ fn lockstep_advances_one_period_per_command_and_rejects_bad_ones() {
 #[test]
 fn a_launched_ball_crosses_and_lands() {
     let domain = Domain::new("launch");
-    let mut sim = Sim::start(&domain.0, "--lockstep");
+    let mut sim = Sim::start(&domain, "--lockstep");
     let response = sim.launch(LaunchRequest {
         speed: 0.0,
         target: [-0.4, 0.9],
@@ -243,7 +195,7 @@ fn a_launched_ball_crosses_and_lands() {
 #[test]
 fn when_commands_stop_the_arm_holds_and_resumes() {
     let domain = Domain::new("timeout");
-    let mut sim = Sim::start(&domain.0, "--realtime");
+    let mut sim = Sim::start(&domain, "--realtime");
     for _ in 0..20 {
         let state = sim.track(REST);
         assert_eq!(state.status & status::COMMAND_TIMEOUT, 0);

@@ -15,14 +15,15 @@ use hdrhistogram::Histogram;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use rally_benches::latencies::{Latencies, histogram};
-use rally_benches::processes::Domain;
 use rally_benches::steal::CpuTimes;
-use rally_core::ipc::{PREFIX_VARIABLE, open_node, open_node_with_prefix, pub_sub};
+use rally_ipc::{PREFIX_VARIABLE, PubSub, open_node, open_node_with_prefix};
+use rally_testkit::Domain;
 use serde::Serialize;
 
 const SIZE: usize = 200;
-const PING: &str = "rally/bench/ping";
-const PONG: &str = "rally/bench/pong";
+/// The benchmark's own two services: one publisher and one subscriber each.
+const PING: PubSub<Message> = PubSub::new("rally/bench/ping", 0, 64, 1, 1);
+const PONG: PubSub<Message> = PubSub::new("rally/bench/pong", 0, 64, 1, 1);
 /// Round trips before the measured ones: caches, page faults, connections.
 const WARM_UP: u64 = 2000;
 /// The sequence that ends a pong process.
@@ -167,16 +168,8 @@ fn measure(n: u64, mut round_trip: impl FnMut(u64)) -> Histogram<u64> {
 fn ping_iceoryx2(n: u64) -> Histogram<u64> {
     let domain = Domain::new("ipc");
     let node = open_node_with_prefix("ipc_ping", Some(&domain.prefix)).expect("a node");
-    let ping = pub_sub::<Message>(&node, PING, 0)
-        .expect("the ping service")
-        .publisher_builder()
-        .create()
-        .expect("a publisher");
-    let pong = pub_sub::<Message>(&node, PONG, 0)
-        .expect("the pong service")
-        .subscriber_builder()
-        .create()
-        .expect("a subscriber");
+    let ping = PING.publisher(&node).expect("a publisher");
+    let pong = PONG.subscriber(&node).expect("a subscriber");
     let mut child = start_pong(Transport::Iceoryx2, |c| {
         c.env(PREFIX_VARIABLE, &domain.prefix);
     });
@@ -256,16 +249,8 @@ fn pong(transport: Transport, socket: Option<&PathBuf>) {
     match transport {
         Transport::Iceoryx2 => {
             let node = open_node("ipc_pong").expect("a node");
-            let ping = pub_sub::<Message>(&node, PING, 0)
-                .expect("the ping service")
-                .subscriber_builder()
-                .create()
-                .expect("a subscriber");
-            let pong = pub_sub::<Message>(&node, PONG, 0)
-                .expect("the pong service")
-                .publisher_builder()
-                .create()
-                .expect("a publisher");
+            let ping = PING.subscriber(&node).expect("a subscriber");
+            let pong = PONG.publisher(&node).expect("a publisher");
             let parent = std::os::unix::process::parent_id();
             for polls in 0u64.. {
                 match ping.receive() {

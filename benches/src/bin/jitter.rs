@@ -19,12 +19,13 @@ use std::time::Duration;
 use clap::Parser;
 use rally_benches::latencies::{Latencies, histogram};
 use rally_benches::mirror::{Mirror, publish_states};
-use rally_benches::processes::{Domain, Process};
 use rally_benches::steal::CpuTimes;
-use rally_core::ipc::messages::{DOF, JointCommand, Telemetry};
-use rally_core::ipc::{open_node_with_prefix, pub_sub, services};
-use rallyd::clock::{monotonic_ns, setup_realtime, sleep_until};
+use rally_ipc::messages::DOF;
+use rally_ipc::{open_node_with_prefix, services};
+use rally_testkit::{Domain, Process};
+use rallyd::clock::{monotonic_ns, setup_realtime};
 use rallyd::config::RallydConfig;
+use rallyd::pacer::{OwnTimer, Pacer};
 use serde::Serialize;
 
 #[derive(Debug, Parser)]
@@ -200,12 +201,12 @@ fn measure(
         let thread = std::thread::spawn(move || publish_states(&prefix, period, &stop, &mirror));
         (None, Some(thread))
     } else {
-        (Some(domain.spawn("rally-sim", &["--realtime"])), None)
+        (Some(domain.start("rally-sim", &["--realtime"])), None)
     };
     let learner_out =
         std::env::temp_dir().join(format!("rally-jitter-{}.json", std::process::id()));
     let _learner = (load == Load::SimAndLearner).then(|| {
-        domain.spawn(
+        domain.start(
             "rally",
             &[
                 "learn",
@@ -241,28 +242,22 @@ fn measure(
     }
 }
 
-/// A loop that sleeps to absolute deadlines exactly as rallyd's does, in a thread with
-/// rallyd's real-time set-up, and does nothing else.
+/// rallyd's own pacer in a thread with rallyd's real-time set-up, doing nothing else.
 fn bare_loop(config: &RallydConfig, seconds: f64, warnings: &mut Vec<String>) -> Timing {
     let realtime = config.realtime.clone();
     let period = (config.control.period * 1e9) as u64;
     let cpu = CpuTimes::now();
     let thread = std::thread::spawn(move || {
         let report = setup_realtime(realtime.fifo_priority, realtime.lock_memory, realtime.cpu);
-        let spin = realtime.spin_us * 1000;
-        let mut h = histogram();
-        let (mut deadline, mut overruns) = (monotonic_ns() + period, 0u64);
+        let mut pacer = OwnTimer::new(period, realtime.spin_us * 1000);
+        let (mut h, mut overruns, never) = (histogram(), 0u64, AtomicBool::new(false));
         let end = monotonic_ns() + (seconds * 1e9) as u64;
-        while deadline < end {
-            let late = sleep_until(deadline, spin);
-            let _ = h.record(late.max(1));
-            deadline += period;
-            let now = monotonic_ns();
-            if now > deadline {
-                let missed = (now - deadline) / period + 1;
-                overruns += missed;
-                deadline += missed * period;
-            }
+        while monotonic_ns() < end {
+            let Some(wake) = pacer.wait(&mut || false, &never) else {
+                break;
+            };
+            let _ = h.record(wake.late_ns.unwrap_or(0).max(1));
+            overruns += wake.missed;
         }
         (h, overruns, report.warnings)
     });
@@ -280,18 +275,14 @@ fn bare_loop(config: &RallydConfig, seconds: f64, warnings: &mut Vec<String>) ->
 /// Commands feed the mirror (ignored when the sim is the backend).
 fn run_rallyd(domain: &Domain, seconds: f64, mirror: &Mutex<Mirror>) -> Timing {
     let node = open_node_with_prefix("jitter", Some(&domain.prefix)).expect("a node");
-    let telemetry = pub_sub::<Telemetry>(&node, services::TELEMETRY, 1)
-        .expect("telemetry")
-        .subscriber_builder()
-        .create()
-        .expect("a subscriber");
-    let commands = pub_sub::<JointCommand>(&node, services::JOINT_COMMAND, 0)
-        .expect("commands")
-        .subscriber_builder()
-        .create()
-        .expect("a subscriber");
+    let telemetry = services::TELEMETRY
+        .subscriber(&node)
+        .expect("a telemetry subscriber");
+    let commands = services::JOINT_COMMAND
+        .subscriber(&node)
+        .expect("a command subscriber");
     let cpu = CpuTimes::now();
-    let rallyd: Process = domain.spawn("rallyd", &[]);
+    let rallyd: Process = domain.start("rallyd", &[]);
     let end = monotonic_ns() + (seconds * 1e9) as u64;
     let mut last = None;
     while monotonic_ns() < end {

@@ -24,11 +24,11 @@ use std::time::Duration;
 use clap::Parser;
 use rally_benches::latencies::{Latencies, histogram};
 use rally_benches::mirror::{Mirror, publish_states};
-use rally_benches::processes::Domain;
 use rally_benches::steal::CpuTimes;
 use rally_core::ball::{FlightModel, ThrowDistribution};
-use rally_core::ipc::messages::{BallObservation, DOF, JointCommand, Telemetry};
-use rally_core::ipc::{open_node_with_prefix, pub_sub, services};
+use rally_ipc::messages::{BallObservation, DOF};
+use rally_ipc::{open_node_with_prefix, services};
+use rally_testkit::Domain;
 use rallyd::clock::{monotonic_ns, setup_realtime, sleep_until};
 use rallyd::config::RallydConfig;
 use rand::rngs::SmallRng;
@@ -133,17 +133,13 @@ fn run(args: &Args, rallyd_args: &[&str]) -> Run {
     let period = (config.control.period * 1e9) as u64;
     let prefix = domain.prefix.clone();
     let node = open_node_with_prefix("latency", Some(&prefix)).expect("a node");
-    let commands = pub_sub::<JointCommand>(&node, services::JOINT_COMMAND, 0)
-        .expect("the command service")
-        .subscriber_builder()
-        .create()
+    let commands = services::JOINT_COMMAND
+        .subscriber(&node)
         .expect("a command subscriber");
-    let telemetry = pub_sub::<Telemetry>(&node, services::TELEMETRY, 1)
-        .expect("the telemetry service")
-        .subscriber_builder()
-        .create()
+    let telemetry = services::TELEMETRY
+        .subscriber(&node)
         .expect("a telemetry subscriber");
-    let rallyd = domain.spawn("rallyd", rallyd_args);
+    let rallyd = domain.start("rallyd", rallyd_args);
 
     let stop = Arc::new(AtomicBool::new(false));
     let captured: Arc<Vec<AtomicU64>> = Arc::new((0..RING).map(|_| AtomicU64::new(0)).collect());
@@ -216,10 +212,8 @@ fn run(args: &Args, rallyd_args: &[&str]) -> Run {
 fn tracker(prefix: &str, hz: f64, plane_x: f64, stop: &AtomicBool, captured: &[AtomicU64]) {
     let _ = setup_realtime(0, false, None);
     let node = open_node_with_prefix("latency_tracker", Some(prefix)).expect("a node");
-    let observations = pub_sub::<BallObservation>(&node, services::OBSERVATIONS, 0)
-        .expect("the observation service")
-        .publisher_builder()
-        .create()
+    let observations = services::OBSERVATIONS
+        .publisher(&node)
         .expect("an observation publisher");
     let model = FlightModel::new(9.81);
     let throws = ThrowDistribution {
@@ -233,7 +227,9 @@ fn tracker(prefix: &str, hz: f64, plane_x: f64, stop: &AtomicBool, captured: &[A
     while !stop.load(Ordering::SeqCst) {
         let interval = rng.random_range(0.5..1.5) / hz;
         deadline += (interval * 1e9) as u64;
-        sleep_until(deadline, 20_000);
+        if sleep_until(deadline, 20_000, stop).is_none() {
+            return;
+        }
         let now = monotonic_ns();
         let dt = (now - last) as f64 * 1e-9;
         last = now;

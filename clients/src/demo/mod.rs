@@ -15,16 +15,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
-use iceoryx2::prelude::*;
 use nalgebra::Vector3;
 use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
-use rally_core::ipc::messages::{
-    BallObservation, EpisodeReport, EventKind, LaunchRequest, LaunchResponse, Phase, SimEvent,
-    Telemetry, to_seconds,
-};
-use rally_core::ipc::policy::PolicyMessage;
-use rally_core::ipc::{open_node_with_prefix, services};
 use rally_core::tracking::Observation;
+use rally_ipc::messages::{
+    BallObservation, EpisodeReason, EpisodeReport, EventKind, LaunchRequest, LaunchResponse, Phase,
+    PolicyMessage, SimEvent, Telemetry,
+};
+use rally_ipc::{Client, Subscriber, open_node_with_prefix, services, to_seconds};
 use serde::Serialize;
 
 use crate::cli::finite_numbers;
@@ -69,6 +67,9 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Have rallyd record every tick to this file, for `rallyd --replay`.
+    #[arg(long)]
+    record: Option<PathBuf>,
 }
 
 /// One ball, as the sim saw it and rallyd reported it.
@@ -166,9 +167,16 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         &[mode, "--config", &sim_config],
         &out.join("rally-sim.log"),
     )?;
+    let record = args
+        .record
+        .as_ref()
+        .map(|path| path.to_string_lossy().into_owned());
     let mut daemon_args = vec!["--config", &daemon_config];
     if lockstep {
         daemon_args.push("--lockstep");
+    }
+    if let Some(path) = &record {
+        daemon_args.extend(["--record", path]);
     }
     stack.spawn(
         "rallyd",
@@ -249,12 +257,12 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         let pending = ports
             .launcher
             .send_copy(request)
-            .map_err(|e| ipc_failure("launching")(&e))?;
+            .map_err(ipc_failure("launching"))?;
         let launch = wait_for(&mut stack, &stop, Duration::from_secs(5), || {
             pending
                 .receive()
                 .map(|r| r.map(|r| *r))
-                .map_err(|e| ipc_failure("launch response")(&e))
+                .map_err(ipc_failure("launch response"))
         })?
         .ok_or_else(|| Failure::Failed(anyhow!("the sim did not answer the launch")))?;
         let launched_at = to_seconds(launch.timestamp_ns);
@@ -276,11 +284,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                     "interrupted: every process stopped"
                 )));
             }
-            while let Some(e) = ports
-                .events
-                .receive()
-                .map_err(|e| ipc_failure("events")(&e))?
-            {
+            while let Some(e) = ports.events.receive().map_err(ipc_failure("events"))? {
                 if e.launch_id != launch.launch_id {
                     continue;
                 }
@@ -302,7 +306,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             while let Some(o) = ports
                 .observations
                 .receive()
-                .map_err(|e| ipc_failure("observations")(&e))?
+                .map_err(ipc_failure("observations"))?
             {
                 let t = to_seconds(o.timestamp_ns);
                 if trace.is_empty() && t >= launched_at && ball.crossing.is_none() {
@@ -314,11 +318,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                     }
                 }
             }
-            while let Some(report) = ports
-                .episodes
-                .receive()
-                .map_err(|e| ipc_failure("episodes")(&e))?
-            {
+            while let Some(report) = ports.episodes.receive().map_err(ipc_failure("episodes"))? {
                 let report: EpisodeReport = *report;
                 let line = serde_json::to_string(&crate::live::status::Episode::from(&report))
                     .map_err(|e| Failure::Failed(e.into()))?;
@@ -330,7 +330,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 }
                 ball.committed = report.committed == 1;
                 ball.let_go = (report.committed == 0)
-                    .then(|| crate::live::status::reason_name(report.reason));
+                    .then(|| report.reason().map_or("unknown", EpisodeReason::name));
                 ball.predicted = Some([report.predicted_position[1], report.predicted_position[2]]);
                 ball.cost = Some(report.cost);
             }
@@ -370,7 +370,12 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         .filter_map(|b| b.landing)
         .map(|l| (Vector3::from(l) - target).xy().norm())
         .collect();
-    let costs: Vec<f64> = balls.iter().filter_map(|b| b.cost).collect();
+    // Swings only: a ball let go has no cost (NaN: nothing was measured).
+    let costs: Vec<f64> = balls
+        .iter()
+        .filter_map(|b| b.cost)
+        .filter(|c| c.is_finite())
+        .collect();
     let mean = |v: &[f64]| {
         if v.is_empty() {
             f64::NAN
@@ -390,7 +395,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         jitter_p99_us: last_telemetry.jitter_p99_us,
         overruns: last_telemetry.overruns,
         faults,
-        fault_names: rally_core::ipc::messages::faults::names(fault_flags).collect(),
+        fault_names: rally_ipc::messages::faults::names(fault_flags).collect(),
         policy: chosen.source,
         out: out.clone(),
         seconds: started.elapsed().as_secs_f64(),
@@ -471,21 +476,21 @@ fn wait_for<T>(
 
 /// The demo's iceoryx2 ports.
 struct Ports {
-    events: iceoryx2::port::subscriber::Subscriber<ipc::Service, SimEvent, ()>,
-    observations: iceoryx2::port::subscriber::Subscriber<ipc::Service, BallObservation, ()>,
-    episodes: iceoryx2::port::subscriber::Subscriber<ipc::Service, EpisodeReport, ()>,
-    telemetry: iceoryx2::port::subscriber::Subscriber<ipc::Service, Telemetry, ()>,
-    launcher: iceoryx2::port::client::Client<ipc::Service, LaunchRequest, (), LaunchResponse, ()>,
+    events: Subscriber<SimEvent>,
+    observations: Subscriber<BallObservation>,
+    episodes: Subscriber<EpisodeReport>,
+    telemetry: Subscriber<Telemetry>,
+    launcher: Client<LaunchRequest, LaunchResponse>,
 }
 
 impl Ports {
     fn open(node: &IpcNode) -> Result<Self, Failure> {
         let launcher = crate::live::launch::launch_client(node)?;
         Ok(Self {
-            events: subscriber(node, services::SIM_EVENTS, 16)?,
-            observations: subscriber(node, services::OBSERVATIONS, 0)?,
-            episodes: subscriber(node, services::EPISODES, 16)?,
-            telemetry: subscriber(node, services::TELEMETRY, 1)?,
+            events: subscriber(node, &services::SIM_EVENTS)?,
+            observations: subscriber(node, &services::OBSERVATIONS)?,
+            episodes: subscriber(node, &services::EPISODES)?,
+            telemetry: subscriber(node, &services::TELEMETRY)?,
             launcher,
         })
     }
@@ -494,6 +499,6 @@ impl Ports {
         self.telemetry
             .receive()
             .map(|s| s.map(|s| *s))
-            .map_err(|e| ipc_failure("telemetry")(&e))
+            .map_err(ipc_failure("telemetry"))
     }
 }

@@ -6,7 +6,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
-use rally_core::ipc::{PREFIX_VARIABLE, remove_domain};
+use rally_ipc::{PREFIX_VARIABLE, remove_domain};
 
 use crate::failure::Failure;
 

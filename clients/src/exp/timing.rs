@@ -95,8 +95,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     timings.extend(args.sigmas.iter().map(|&sigma| Timing::Confident { sigma }));
     for timing in &timings {
         timing
-            .validate(range)
-            .map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
+            .validate("--sigmas", range)
+            .map_err(Failure::bad_input)?;
     }
     let world = task.world().clone();
     let model = FlightModel::new(world.gravity);

@@ -9,13 +9,11 @@ use std::io::Write;
 use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
-use iceoryx2::prelude::*;
-use rally_core::ipc::messages::EpisodeReport;
-use rally_core::ipc::policy::PolicyMessage;
-use rally_core::ipc::services;
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Batch, PolicyUpdate};
 use rally_core::risk::Objective;
+use rally_ipc::messages::{EpisodeReason, EpisodeReport, PolicyMessage};
+use rally_ipc::{Subscriber, services};
 
 use super::config::LearnConfig;
 use super::run::{Args, CurvePoint, fresh_policy, objective, task, write_curve, write_json};
@@ -46,7 +44,7 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
     let mut policy = starting_policy(args, config)?;
     let mut algorithm = config.algorithm(args.algo).build();
     let node = node("rally-learn")?;
-    let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16)?;
+    let episodes = subscriber(&node, &services::EPISODES)?;
     let bar = progress::bar(args.iterations, args.quiet, "learning online");
     let started = Instant::now();
     let mut curve = Vec::new();
@@ -163,10 +161,11 @@ fn push(node: &IpcNode, policy: &GaussianPolicy, within: f64) -> Result<u64, Fai
     Ok(answer.version)
 }
 
-/// The next `--rollouts` committed episodes played with policy `version`; reports of
-/// earlier versions (a swing under way when the push came) and balls let go are skipped.
+/// The next `--rollouts` swings played with policy `version`; reports of earlier versions
+/// (a swing under way when the push came), balls let go and swings a fault cut short
+/// are skipped.
 fn collect(
-    subscriber: &iceoryx2::port::subscriber::Subscriber<ipc::Service, EpisodeReport, ()>,
+    subscriber: &Subscriber<EpisodeReport>,
     version: u64,
     args: &Args,
     bar: &indicatif::ProgressBar,
@@ -177,7 +176,7 @@ fn collect(
         let report = poll(timeout, || {
             subscriber
                 .receive()
-                .map_err(|e| ipc_failure("receiving an episode report")(&e))
+                .map_err(ipc_failure("receiving an episode report"))
                 .map(|sample| sample.map(|s| *s))
         })?
         .ok_or_else(|| {
@@ -187,7 +186,7 @@ fn collect(
                 args.episode_timeout
             ))
         })?;
-        let usable = report.committed == 1
+        let usable = report.reason() == Some(EpisodeReason::Committed)
             && report.policy_version == version
             && report.cost.is_finite()
             && report

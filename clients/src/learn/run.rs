@@ -168,7 +168,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         )?;
     }
     let answer = if args.push {
-        let message = rally_core::ipc::policy::PolicyMessage::from_policy(&learned.policy)
+        let message = rally_ipc::messages::PolicyMessage::from_policy(&learned.policy)
             .map_err(|e| Failure::Failed(anyhow!("the learned policy does not fit a push: {e}")))?;
         let answer = crate::live::policy::push(&message, 2.0)?;
         if !args.json {

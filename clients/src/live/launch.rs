@@ -4,9 +4,8 @@ use std::io::Write;
 use std::time::Duration;
 
 use anyhow::anyhow;
-use iceoryx2::prelude::*;
-use rally_core::ipc::messages::{EventKind, LaunchRequest, LaunchResponse, SimEvent, to_seconds};
-use rally_core::ipc::services;
+use rally_ipc::messages::{EventKind, LaunchRequest, LaunchResponse};
+use rally_ipc::{Client, services, to_seconds};
 use serde::Serialize;
 
 use super::{ipc_failure, node, poll, subscriber};
@@ -59,7 +58,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     }
     let node = node("rally-launch")?;
     // Listen before asking, so no event is missed.
-    let events = subscriber::<SimEvent>(&node, services::SIM_EVENTS, 16)?;
+    let events = subscriber(&node, &services::SIM_EVENTS)?;
     let client = launch_client(&node)?;
     let request = LaunchRequest {
         speed,
@@ -70,12 +69,12 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     };
     let pending = client
         .send_copy(request)
-        .map_err(|e| ipc_failure("sending the launch request")(&e))?;
+        .map_err(ipc_failure("sending the launch request"))?;
     let response = poll(Duration::from_secs(2), || {
         pending
             .receive()
             .map(|r| r.map(|r| *r))
-            .map_err(|e| ipc_failure("receiving the launch response")(&e))
+            .map_err(ipc_failure("receiving the launch response"))
     })?
     .ok_or_else(|| Failure::Failed(anyhow!("no sim answered within 2 s: is rally-sim running?")))?;
     let mut report = Report {
@@ -92,10 +91,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         landing: None,
     };
     let _ = poll(Duration::from_secs_f64(args.timeout.max(0.0)), || {
-        while let Some(event) = events
-            .receive()
-            .map_err(|e| ipc_failure("receiving events")(&e))?
-        {
+        while let Some(event) = events.receive().map_err(ipc_failure("receiving events"))? {
             if event.launch_id != response.launch_id {
                 continue;
             }
@@ -149,19 +145,6 @@ pub fn run(args: &Args) -> Result<(), Failure> {
 /// A client of the sim's launch service on `node`.
 pub fn launch_client(
     node: &super::IpcNode,
-) -> Result<
-    iceoryx2::port::client::Client<ipc::Service, LaunchRequest, (), LaunchResponse, ()>,
-    Failure,
-> {
-    let name: ServiceName = services::LAUNCH
-        .try_into()
-        .map_err(|e| ipc_failure("service name")(&e))?;
-    node.service_builder(&name)
-        .request_response::<LaunchRequest, LaunchResponse>()
-        .max_clients(16)
-        .open_or_create()
-        .map_err(|e| ipc_failure("opening the launch service")(&e))?
-        .client_builder()
-        .create()
-        .map_err(|e| ipc_failure("launch client")(&e))
+) -> Result<Client<LaunchRequest, LaunchResponse>, Failure> {
+    Ok(services::LAUNCH.client(node)?)
 }

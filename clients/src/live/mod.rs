@@ -11,41 +11,36 @@ pub mod tracker;
 use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
-use rally_core::ipc::{IpcError, open_node, pub_sub};
+use rally_ipc::iceoryx2::prelude::ZeroCopySend;
+use rally_ipc::{IpcError, Node, PubSub, RequestResponse, Subscriber, open_node};
 
 use crate::failure::Failure;
 
-pub type IpcNode = Node<ipc::Service>;
+pub type IpcNode = Node;
+
+impl From<IpcError> for Failure {
+    fn from(error: IpcError) -> Self {
+        Self::Failed(error.into())
+    }
+}
 
 pub fn node(name: &str) -> Result<IpcNode, Failure> {
-    open_node(name).map_err(|e: IpcError| Failure::Failed(anyhow!(e)))
+    Ok(open_node(name)?)
 }
 
-/// A subscriber to `service` with `history` samples of the past; errors name the service.
+/// A subscriber to `service`; errors name the service.
 pub fn subscriber<T: core::fmt::Debug + ZeroCopySend + 'static>(
     node: &IpcNode,
-    service: &str,
-    history: usize,
-) -> Result<Subscriber<ipc::Service, T, ()>, Failure> {
-    pub_sub::<T>(node, service, history)
-        .map_err(|e| Failure::Failed(anyhow!(e)))?
-        .subscriber_builder()
-        .create()
-        .map_err(|e| Failure::Failed(anyhow!("subscribing to {service}: {e:?}")))
+    service: &PubSub<T>,
+) -> Result<Subscriber<T>, Failure> {
+    Ok(service.subscriber(node)?)
 }
 
-/// An iceoryx2 error as a failure, with what was being done.
-pub fn ipc_failure(context: &'static str) -> impl Fn(&dyn core::fmt::Debug) -> Failure {
-    move |e| Failure::Failed(anyhow!("{context}: {e:?}"))
-}
-
-/// Sends `request` to rallyd's server of `service` (request-response) from `node` and waits
-/// up to `timeout` s for its answer; `what` names the exchange in errors.
+/// Sends `request` to rallyd's server of `service` from `node` and waits up to `timeout`
+/// s for its answer; `what` names the exchange in errors.
 pub fn ask<Request, Answer>(
     node: &IpcNode,
-    service: &str,
+    service: &RequestResponse<Request, Answer>,
     request: Request,
     timeout: f64,
     what: &'static str,
@@ -54,23 +49,15 @@ where
     Request: core::fmt::Debug + Copy + ZeroCopySend + 'static,
     Answer: core::fmt::Debug + Copy + ZeroCopySend + 'static,
 {
-    let failed = |e: &dyn core::fmt::Debug| Failure::Failed(anyhow!("{what}: {e:?}"));
-    let name: ServiceName = service.try_into().map_err(|e| failed(&e))?;
-    let client = node
-        .service_builder(&name)
-        .request_response::<Request, Answer>()
-        .max_clients(16)
-        .open_or_create()
-        .map_err(|e| failed(&e))?
-        .client_builder()
-        .create()
-        .map_err(|e| failed(&e))?;
-    let pending = client.send_copy(request).map_err(|e| failed(&e))?;
+    let client = service.client(node)?;
+    let pending = client
+        .send_copy(request)
+        .map_err(|e| Failure::Failed(anyhow::Error::new(e).context(what)))?;
     poll(Duration::from_secs_f64(timeout.max(0.0)), || {
         pending
             .receive()
             .map(|a| a.map(|a| *a))
-            .map_err(|e| failed(&e))
+            .map_err(|e| Failure::Failed(anyhow::Error::new(e).context(what)))
     })?
     .ok_or_else(|| {
         Failure::Failed(anyhow!(
@@ -94,4 +81,11 @@ pub fn poll<T>(
         }
         std::thread::sleep(Duration::from_micros(100));
     }
+}
+
+/// An iceoryx2 error as a failure, with what was being done.
+pub fn ipc_failure<E: std::error::Error + Send + Sync + 'static>(
+    context: &'static str,
+) -> impl Fn(E) -> Failure {
+    move |e| Failure::Failed(anyhow::Error::new(e).context(context))
 }

@@ -14,8 +14,7 @@ use anyhow::anyhow;
 use nalgebra::{Matrix3, Vector3};
 use natnet::net::{CommandClient, DataClient, MIN_DATA_BUFFER};
 use natnet::{Decoder, FrameOfData, FrameTiming, Message, Version};
-use rally_core::ipc::messages::JointState;
-use rally_core::ipc::services;
+use rally_ipc::services;
 
 use super::tracker::Publish;
 use super::{IpcNode, ipc_failure, subscriber};
@@ -225,7 +224,7 @@ pub fn run(
     client
         .set_read_timeout(Some(Duration::from_millis(50)))
         .map_err(|e| Failure::Failed(anyhow!("the NatNet data socket: {e}")))?;
-    let states = subscriber::<JointState>(node, services::JOINT_STATE, 1)?;
+    let states = subscriber(node, &services::JOINT_STATE)?;
     let mut picker = BallPicker::new(args.natnet_marker, args.natnet_up, origin);
     let mut clock = BackendClock {
         started: Instant::now(),
@@ -237,7 +236,7 @@ pub fn run(
     while !stop.load(Ordering::SeqCst) && end.is_none_or(|end| Instant::now() < end) {
         while let Some(state) = states
             .receive()
-            .map_err(|e| ipc_failure("receiving the joint state")(&e))?
+            .map_err(ipc_failure("receiving the joint state"))?
         {
             clock.anchor = Some((state.timestamp_ns, clock.started.elapsed()));
         }

@@ -5,9 +5,9 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{Context, anyhow};
-use rally_core::ipc::policy::{PolicyAnswer, PolicyMessage};
-use rally_core::ipc::services;
 use rally_core::policy::GaussianPolicy;
+use rally_ipc::messages::{PolicyAnswer, PolicyMessage};
+use rally_ipc::services;
 
 use super::{ask, node};
 use crate::failure::Failure;
@@ -61,7 +61,7 @@ pub fn push_from(
 ) -> Result<PolicyAnswer, Failure> {
     ask(
         node,
-        services::POLICY,
+        &services::POLICY,
         *message,
         timeout,
         "pushing the policy",

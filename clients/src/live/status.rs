@@ -1,11 +1,14 @@
 //! `rally status` (rallyd's telemetry) and `rally episodes` (its episode reports).
 
+use std::collections::BTreeMap;
 use std::io::Write;
 use std::time::Duration;
 
 use anyhow::anyhow;
-use rally_core::ipc::messages::{EpisodeReport, Phase, Telemetry, faults, to_seconds};
-use rally_core::ipc::services;
+use rally_ipc::messages::{
+    CommandRejection, DROP_REASONS, DropReason, EpisodeReason, EpisodeReport, Phase, faults, status,
+};
+use rally_ipc::{services, to_seconds};
 use serde::Serialize;
 
 use super::{ipc_failure, node, poll, subscriber};
@@ -21,6 +24,18 @@ pub struct StatusArgs {
     timeout: f64,
 }
 
+/// What the backend says of rallyd's commands.
+#[derive(Serialize)]
+struct Backend {
+    status: Vec<&'static str>,
+    /// Its last rejection's reason ("none" once a command is accepted again).
+    rejection: &'static str,
+    rejections: u64,
+    /// The last command sequence rallyd sent and the last the backend accepted.
+    command_sequence: u64,
+    accepted_sequence: u64,
+}
+
 #[derive(Serialize)]
 struct Status {
     state: &'static str,
@@ -28,27 +43,71 @@ struct Status {
     policy_version: u64,
     ticks: u64,
     overruns: u64,
+    /// Lateness against the own timer's deadlines, µs; null when not measured (lockstep,
+    /// clocked by the backend).
     jitter_p50_us: f64,
     jitter_p99_us: f64,
     jitter_p999_us: f64,
     jitter_max_us: f64,
+    /// null before the first commit.
     commit_p99_us: f64,
     commit_max_us: f64,
     episodes: u64,
     time: f64,
+    /// null when not tracking.
     ball: [f64; 7],
     /// τ_des of the next commit, m.
     target: [f64; 2],
+    backend: Backend,
+    /// What rallyd dropped, by reason (only the reasons with a count).
+    dropped_states: BTreeMap<&'static str, u64>,
+    dropped_observations: BTreeMap<&'static str, u64>,
+    ipc_errors: u64,
+    /// System allocations and frees on the loop thread since it started: 0 when healthy.
+    loop_allocations: u64,
+}
+
+/// The reasons with a count.
+fn by_reason(counts: &[u64; DROP_REASONS]) -> BTreeMap<&'static str, u64> {
+    DropReason::ALL
+        .iter()
+        .filter(|r| counts[**r as usize] > 0)
+        .map(|r| (r.name(), counts[*r as usize]))
+        .collect()
+}
+
+/// The names of a joint state's status bits.
+fn backend_status(bits: u32) -> Vec<&'static str> {
+    [
+        (status::TRACKING, "tracking"),
+        (status::HOLDING, "holding"),
+        (status::COMMAND_TIMEOUT, "command_timeout"),
+        (status::REJECTED, "rejected"),
+        (status::FAULT, "fault"),
+    ]
+    .into_iter()
+    .filter(|(bit, _)| bits & bit != 0)
+    .map(|(_, name)| name)
+    .collect()
+}
+
+/// A number as text, "–" when not measured.
+fn shown(value: f64) -> String {
+    if value.is_finite() {
+        format!("{value:.0}")
+    } else {
+        "–".to_owned()
+    }
 }
 
 pub fn status(args: &StatusArgs) -> Result<(), Failure> {
     let node = node("rally-status")?;
-    let subscriber = subscriber::<Telemetry>(&node, services::TELEMETRY, 1)?;
+    let subscriber = subscriber(&node, &services::TELEMETRY)?;
     let t = poll(Duration::from_secs_f64(args.timeout.max(0.0)), || {
         subscriber
             .receive()
             .map(|s| s.map(|s| *s))
-            .map_err(|e| ipc_failure("telemetry")(&e))
+            .map_err(ipc_failure("telemetry"))
     })?
     .ok_or_else(|| {
         Failure::Failed(anyhow!(
@@ -57,7 +116,7 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
         ))
     })?;
     let status = Status {
-        state: Phase::from_u32(t.phase).map_or("unknown", Phase::name),
+        state: t.phase().map_or("unknown", Phase::name),
         faults: faults::names(t.faults).collect(),
         policy_version: t.policy_version,
         ticks: t.ticks,
@@ -72,6 +131,18 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
         time: to_seconds(t.timestamp_ns),
         ball: t.ball,
         target: t.target,
+        backend: Backend {
+            status: backend_status(t.backend_status),
+            rejection: CommandRejection::from_u32(t.backend_rejection)
+                .map_or("unknown", CommandRejection::name),
+            rejections: t.backend_rejections,
+            command_sequence: t.command_sequence,
+            accepted_sequence: t.accepted_sequence,
+        },
+        dropped_states: by_reason(&t.dropped_states),
+        dropped_observations: by_reason(&t.dropped_observations),
+        ipc_errors: t.ipc_errors,
+        loop_allocations: t.loop_allocations,
     };
     let mut out = std::io::stdout().lock();
     if args.json {
@@ -80,28 +151,58 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
             "{}",
             serde_json::to_string(&status).map_err(|e| Failure::Failed(e.into()))?
         )?;
-    } else {
-        writeln!(
-            out,
-            "rallyd {} (faults: {}), policy v{}, {} ticks, {} overruns, jitter p50 {:.0} µs p99 {:.0} µs max {:.0} µs, commit p99 {:.0} µs, {} episodes, τ_des ({}, {}) m",
-            status.state,
-            if status.faults.is_empty() {
-                "none".to_owned()
-            } else {
-                status.faults.join(", ")
-            },
-            status.policy_version,
-            status.ticks,
-            status.overruns,
-            status.jitter_p50_us,
-            status.jitter_p99_us,
-            status.jitter_max_us,
-            status.commit_p99_us,
-            status.episodes,
-            status.target[0],
-            status.target[1]
-        )?;
+        return Ok(());
     }
+    let list = |items: &[&str]| {
+        if items.is_empty() {
+            "none".to_owned()
+        } else {
+            items.join(", ")
+        }
+    };
+    let counts = |map: &BTreeMap<&str, u64>| {
+        if map.is_empty() {
+            "none".to_owned()
+        } else {
+            map.iter()
+                .map(|(k, v)| format!("{v} {k}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    };
+    writeln!(
+        out,
+        "rallyd {} (faults: {}), policy v{}, {} ticks, {} overruns, jitter p50 {} µs p99 {} µs max {} µs, commit p99 {} µs, {} episodes, τ_des ({}, {}) m",
+        status.state,
+        list(&status.faults),
+        status.policy_version,
+        status.ticks,
+        status.overruns,
+        shown(status.jitter_p50_us),
+        shown(status.jitter_p99_us),
+        shown(status.jitter_max_us),
+        shown(status.commit_p99_us),
+        status.episodes,
+        status.target[0],
+        status.target[1]
+    )?;
+    writeln!(
+        out,
+        "backend: {}, last rejection {}, {} rejected; commands sent up to {}, accepted up to {}",
+        list(&status.backend.status),
+        status.backend.rejection,
+        status.backend.rejections,
+        status.backend.command_sequence,
+        status.backend.accepted_sequence
+    )?;
+    writeln!(
+        out,
+        "dropped: states {}; observations {}; {} IPC errors; {} loop allocations",
+        counts(&status.dropped_states),
+        counts(&status.dropped_observations),
+        status.ipc_errors,
+        status.loop_allocations
+    )?;
     Ok(())
 }
 
@@ -135,21 +236,13 @@ pub struct Episode {
     cost: f64,
 }
 
-/// Why rallyd let a ball go (`EpisodeReport::reason`), by name.
-pub fn reason_name(reason: u32) -> &'static str {
-    ["committed", "out of reach", "tracker lost", "commit failed"]
-        .get(reason as usize)
-        .copied()
-        .unwrap_or("unknown")
-}
-
 impl From<&EpisodeReport> for Episode {
     fn from(r: &EpisodeReport) -> Self {
         Self {
             sequence: r.sequence,
             t: to_seconds(r.timestamp_ns),
             committed: r.committed == 1,
-            reason: reason_name(r.reason),
+            reason: r.reason().map_or("unknown", EpisodeReason::name),
             policy_version: r.policy_version,
             context: r.context,
             theta: r.theta,
@@ -168,14 +261,11 @@ impl From<&EpisodeReport> for Episode {
 /// Prints rallyd's episode reports as JSON lines as they come.
 pub fn episodes(args: &EpisodesArgs) -> Result<(), Failure> {
     let node = node("rally-episodes")?;
-    let subscriber = subscriber::<EpisodeReport>(&node, services::EPISODES, 16)?;
+    let subscriber = subscriber(&node, &services::EPISODES)?;
     let mut out = std::io::stdout().lock();
     let mut seen = 0;
     let _ = poll(Duration::from_secs_f64(args.timeout.max(0.0)), || {
-        while let Some(r) = subscriber
-            .receive()
-            .map_err(|e| ipc_failure("episodes")(&e))?
-        {
+        while let Some(r) = subscriber.receive().map_err(ipc_failure("episodes"))? {
             let episode = Episode::from(&*r);
             writeln!(
                 out,

@@ -7,8 +7,8 @@ use std::io::Write;
 
 use anyhow::anyhow;
 use rally_core::hitting::MAX_TARGET;
-use rally_core::ipc::messages::{TargetAnswer, TargetRequest};
-use rally_core::ipc::services;
+use rally_ipc::messages::{TargetAnswer, TargetRequest};
+use rally_ipc::services;
 
 use super::{IpcNode, ask, node};
 use crate::failure::Failure;
@@ -50,7 +50,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
 pub fn set_target(node: &IpcNode, target: [f64; 2], timeout: f64) -> Result<TargetAnswer, Failure> {
     ask(
         node,
-        services::TARGET,
+        &services::TARGET,
         TargetRequest { target },
         timeout,
         "setting τ_des",

@@ -13,9 +13,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
 use nalgebra::Vector3;
-use rally_core::ipc::messages::{BallObservation, BallTruth, to_ns, to_seconds};
-use rally_core::ipc::{pub_sub, services};
 use rally_core::tracking::TrackerNoise;
+use rally_ipc::messages::{BallObservation, BallTruth};
+use rally_ipc::{services, to_ns, to_seconds};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
@@ -100,11 +100,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
         .map_err(|e| Failure::Failed(anyhow!("installing the signal handler: {e}")))?;
     let node = node("rally-tracker")?;
-    let publisher = pub_sub::<BallObservation>(&node, services::OBSERVATIONS, 0)
-        .map_err(|e| Failure::Failed(anyhow!(e)))?
-        .publisher_builder()
-        .create()
-        .map_err(|e| ipc_failure("creating the observation publisher")(&e))?;
+    let publisher = services::OBSERVATIONS.publisher(&node)?;
     let mut recorder = match &args.record {
         Some(path) => {
             let mut file = std::io::BufWriter::new(
@@ -125,7 +121,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 timestamp_ns,
                 position: [p.x, p.y, p.z],
             })
-            .map_err(|e| ipc_failure("publishing an observation")(&e))?;
+            .map_err(ipc_failure("publishing an observation"))?;
         if let Some(file) = recorder.as_mut() {
             // Nanosecond times and shortest round-trip positions: a replay reads back
             // exactly what was published.
@@ -186,7 +182,7 @@ fn from_sim(
     stop: &AtomicBool,
     publish: &mut Publish,
 ) -> Result<(), Failure> {
-    let truths = subscriber::<BallTruth>(node, services::BALL_TRUTH, 1)?;
+    let truths = subscriber(node, &services::BALL_TRUTH)?;
     let mut rng = SmallRng::seed_from_u64(args.seed);
     let period = 1.0 / noise.rate;
     let mut previous: Option<BallTruth> = None;
@@ -196,7 +192,7 @@ fn from_sim(
     while !stop.load(Ordering::SeqCst) {
         let Some(truth) = truths
             .receive()
-            .map_err(|e| ipc_failure("receiving the ball truth")(&e))?
+            .map_err(ipc_failure("receiving the ball truth"))?
         else {
             std::thread::sleep(Duration::from_micros(200));
             continue;

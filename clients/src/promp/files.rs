@@ -12,7 +12,7 @@ use crate::failure::Failure;
 /// The URDF in the repository, as run from its root.
 pub const DEFAULT_ROBOT: &str = "config/wam7.urdf";
 /// The link whose frame is the racket head's.
-pub const HEAD_LINK: &str = "racket_head";
+pub const HEAD_LINK: &str = rally_core::robot::RACKET_HEAD;
 
 /// The arm from `path` and its racket-head frame.
 pub fn robot(path: &Path) -> Result<(Arm, Frame), Failure> {

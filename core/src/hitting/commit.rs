@@ -44,8 +44,7 @@ impl Committer {
         let dof = promp.dof();
         Self::check(&policy, dof)?;
         // Room for the largest policy a push can bring, so a swap never allocates.
-        let mut phi =
-            Vec::with_capacity(policy.feature_count().max(crate::ipc::policy::MAX_FEATURES));
+        let mut phi = Vec::with_capacity(policy.feature_count().max(super::MAX_FEATURES));
         phi.resize(policy.feature_count(), 0.0);
         Ok(Self {
             phi,

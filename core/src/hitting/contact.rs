@@ -70,7 +70,7 @@ mod tests {
 
     fn racket() -> Racket {
         Racket {
-            head_link: "racket_head".into(),
+            head_link: crate::robot::RACKET_HEAD.into(),
             semi_axes: (0.14, 0.11),
         }
     }

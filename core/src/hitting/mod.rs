@@ -24,6 +24,13 @@ use crate::ball::Crossing;
 /// floor.
 pub const CONTEXT_DIM: usize = 9;
 
+/// θ's (and ρ's) dimension: a joint angle and velocity at the hit per joint.
+pub const ACTION_DIM: usize = 2 * crate::robot::DOF;
+
+/// The most features a hitting policy may have: rallyd sets aside room for this many at
+/// start, so that swapping in any policy a push can bring never allocates.
+pub const MAX_FEATURES: usize = 1024;
+
 /// Where τ_des sits in the state (x and y; it lies on the floor).
 pub const TARGET: std::ops::Range<usize> = 7..9;
 

@@ -172,12 +172,12 @@ impl HittingTask {
     /// The task for the arm and racket of `urdf` (head link `racket_head`) playing
     /// `promp`.
     pub fn new(world: HittingWorld, urdf: &str, promp: &ProMp) -> Result<Self, TaskError> {
-        let arm = Arm::from_urdf(urdf, "racket_head")?;
+        let arm = Arm::from_urdf(urdf, crate::robot::RACKET_HEAD)?;
         let head = arm
-            .frame("racket_head")
+            .frame(crate::robot::RACKET_HEAD)
             .cloned()
-            .ok_or_else(|| ModelError::NoSuchLink("racket_head".into()))?;
-        let racket = Racket::from_urdf(urdf, "racket_head")?;
+            .ok_or_else(|| ModelError::NoSuchLink(crate::robot::RACKET_HEAD.into()))?;
+        let racket = Racket::from_urdf(urdf, crate::robot::RACKET_HEAD)?;
         if promp.dof() != arm.dof() {
             return Err(TaskError::Joints {
                 promp: promp.dof(),
@@ -470,7 +470,7 @@ mod tests {
             gravity: 9.81,
             restitution: 0.8,
             mount: [0.0, 0.0, 0.5],
-            rest: crate::movement::REST.to_vec(),
+            rest: crate::robot::REST.to_vec(),
             task: TaskConfig::default(),
         }
     }

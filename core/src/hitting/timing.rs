@@ -1,4 +1,4 @@
-//! When to commit to a stroke (thesis ch. 5.6, issue 9 item 1). T, the time from the
+//! When to commit to a stroke (thesis ch. 5.6). T, the time from the
 //! commit to the crossing, is the riskiness of a hit: a longer T gives the arm an easier
 //! stroke but asks the EKF for a longer open-loop prediction, with a larger covariance.
 //! The policy has T in its state, so any T in the range it learnt on serves; this
@@ -42,18 +42,18 @@ impl Timing {
     }
 
     /// Refuses a fixed T outside `range` (the policy never learnt it) and a σ that is not
-    /// positive.
-    pub fn validate(&self, range: Interval) -> Result<(), String> {
+    /// positive; `key` names the setting.
+    pub fn validate(&self, key: &str, range: Interval) -> crate::check::Checked {
         match *self {
             Timing::Drawn => Ok(()),
-            Timing::Fixed { horizon } if horizon >= range[0] && horizon <= range[1] => Ok(()),
-            Timing::Fixed { horizon } => Err(format!(
-                "timing: a fixed horizon of {horizon} s is outside the range [{}, {}] s the policy learnt",
-                range[0], range[1]
-            )),
-            Timing::Confident { sigma } if sigma > 0.0 && sigma.is_finite() => Ok(()),
+            Timing::Fixed { horizon } => crate::check::within(
+                &format!("{key}.horizon"),
+                horizon,
+                range[0]..=range[1],
+                "s (the range of T the policy learnt)",
+            ),
             Timing::Confident { sigma } => {
-                Err(format!("timing: sigma must be > 0 and finite, got {sigma}"))
+                crate::check::positive(&format!("{key}.sigma"), sigma, 1.0, "m")
             }
         }
     }
@@ -89,8 +89,20 @@ mod tests {
     #[test]
     fn timings_outside_what_the_policy_learnt_are_refused() {
         let range = [0.6, 0.7];
-        assert!(Timing::Fixed { horizon: 0.5 }.validate(range).is_err());
-        assert!(Timing::Fixed { horizon: 0.65 }.validate(range).is_ok());
-        assert!(Timing::Confident { sigma: 0.0 }.validate(range).is_err());
+        assert!(
+            Timing::Fixed { horizon: 0.5 }
+                .validate("timing", range)
+                .is_err()
+        );
+        assert!(
+            Timing::Fixed { horizon: 0.65 }
+                .validate("timing", range)
+                .is_ok()
+        );
+        assert!(
+            Timing::Confident { sigma: 0.0 }
+                .validate("timing", range)
+                .is_err()
+        );
     }
 }

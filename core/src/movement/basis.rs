@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct GaussianBasis {
     centres: Vec<f64>,
     /// h: the variance of each Gaussian, in phase².
@@ -56,6 +57,24 @@ impl GaussianBasis {
 
     pub fn len(&self) -> usize {
         self.centres.len()
+    }
+
+    /// Checks what deserialisation does not: at least two finite, increasing centres and
+    /// a width above zero.
+    pub fn validate(&self) -> crate::check::Checked {
+        use crate::check::{self, Invalid};
+        if self.centres.len() < 2 {
+            return Err(Invalid::new(
+                "centres",
+                self.centres.len(),
+                "must hold at least 2 centres",
+            ));
+        }
+        check::all_within("centres", &self.centres, -10.0..=11.0, "")?;
+        if self.centres.windows(2).any(|w| w[1] <= w[0]) {
+            return Err(Invalid::new("centres", "not increasing", "must increase"));
+        }
+        check::positive("h", self.h, 10.0, "")
     }
 
     pub fn is_empty(&self) -> bool {

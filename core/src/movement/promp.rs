@@ -12,6 +12,7 @@ use super::demonstration::{Demonstration, DemonstrationError, check_consistent};
 
 /// A joint's name and range, carried by the model so that via points can be checked.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct JointRange {
     pub name: String,
     pub lower: f64,
@@ -19,6 +20,7 @@ pub struct JointRange {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ProMp {
     pub basis: GaussianBasis,
     pub joints: Vec<JointRange>,
@@ -74,6 +76,50 @@ pub enum ProMpError {
     WrongLength { got: usize, expected: usize },
     #[error("{0}")]
     Numerical(&'static str),
+}
+
+impl crate::check::Validate for ProMp {
+    fn validate(&self) -> crate::check::Checked {
+        use crate::check::{self, Invalid};
+        self.basis.validate().map_err(|e| e.within("basis"))?;
+        let (dof, n) = (self.joints.len(), self.basis.len());
+        if dof == 0 {
+            return Err(Invalid::new("joints", "[]", "must name at least one joint"));
+        }
+        for (j, joint) in self.joints.iter().enumerate() {
+            check::ordered(
+                &format!("joints[{j}] range"),
+                [joint.lower, joint.upper],
+                -100.0..=100.0,
+                "rad",
+            )?;
+        }
+        check::count("mean", self.mean.len(), dof * n, "weights (joints × bases)")?;
+        check::all_finite("mean", self.mean.as_slice())?;
+        let (rows, cols) = self.covariance.shape();
+        if rows != dof * n || cols != dof * n {
+            return Err(Invalid::new(
+                "covariance",
+                format!("{rows} × {cols}"),
+                format!("must be {0} × {0} (joints × bases)", dof * n),
+            ));
+        }
+        check::all_finite("covariance", self.covariance.as_slice())?;
+        if (0..dof * n).any(|i| self.covariance[(i, i)] < 0.0) {
+            return Err(Invalid::new(
+                "covariance",
+                "a negative variance",
+                "must be positive semi-definite",
+            ));
+        }
+        check::positive("duration", self.duration, 100.0, "s")?;
+        if let Some(z) = self.hit_phase
+            && !(z > 0.0 && z < 1.0)
+        {
+            return Err(Invalid::new("hit_phase", z, "must be inside (0, 1)"));
+        }
+        Ok(())
+    }
 }
 
 /// The distribution of the joint state at one time (eq. 2.32), Σ_y = 0.
@@ -163,6 +209,18 @@ impl ProMp {
             duration,
             hit_phase: None,
         })
+    }
+
+    /// A model from its JSON (as `rally promp fit` writes it), checked: unknown fields
+    /// refused, sizes that fit together, finite values.
+    pub fn from_json(text: &str) -> Result<Self, crate::check::ConfigError> {
+        let model: Self =
+            serde_json::from_str(text).map_err(|e| crate::check::ConfigError::Syntax {
+                line: e.line(),
+                message: e.to_string(),
+            })?;
+        crate::check::Validate::validate(&model)?;
+        Ok(model)
     }
 
     /// The demonstrations' hit phase, or `default` when it is not known.

@@ -61,11 +61,6 @@ pub struct Unreachable {
 /// IK finds the one configuration every stroke then shares.
 const IK_SEED: [f64; 7] = [0.0, 0.8, 0.0, 1.6, 0.0, 0.0, 0.0];
 
-/// The ready posture every stroke starts and ends in: near the posture that hits the
-/// area's centre, racket drawn back a little, so a stroke's joints travel little and a
-/// stroke fits the 0.6–0.7 s between rallyd's commit and the hit.
-pub const REST: [f64; 7] = [-1.0, 1.2, 1.3, 1.7, -1.8, -1.4, -0.5];
-
 pub fn synthetic_strokes(
     arm: &Arm,
     head: &Frame,
@@ -185,7 +180,7 @@ fn stroke(
     // The posture at rest varies by about 1° per joint.
     let posture: Vec<f64> = (0..dof).map(|_| 0.02 * normal(rng)).collect();
     let rest = within(DVector::from_fn(dof, |i, _| {
-        REST.get(i).copied().unwrap_or(0.0) + posture[i]
+        crate::robot::REST.get(i).copied().unwrap_or(0.0) + posture[i]
     }));
     let (hold, up, swing, follow, down) = (
         0.05 * vary(rng, spread),

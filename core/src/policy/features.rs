@@ -48,6 +48,7 @@ impl Features {
 /// Random Fourier features φᵢ(s) = cos(Σⱼ Wᵢⱼ sⱼ / ν + φᵢ) (eq. 2.5) with W ~ N(0, 1),
 /// phases uniform in [0, 2π), and the bias φ₀ = 1 (W₀ = 0, φ₀ = 0).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RandomFourierFeatures {
     /// W, features × context dimensions; row 0 is zero.
     weights: DMatrix<f64>,

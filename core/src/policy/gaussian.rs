@@ -29,6 +29,7 @@ pub enum PolicyError {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct GaussianPolicy {
     features: Features,
     /// M: features × action dimensions.
@@ -121,6 +122,20 @@ impl GaussianPolicy {
             return Err(PolicyError::NonPositiveSigma { index, value });
         }
         policy.validate()?;
+        Ok(policy)
+    }
+
+    /// A policy from its JSON (as `rally learn` writes it), checked: unknown fields
+    /// refused, sizes that fit together, finite values.
+    pub fn from_json(text: &str) -> Result<Self, crate::check::ConfigError> {
+        let policy: Self =
+            serde_json::from_str(text).map_err(|e| crate::check::ConfigError::Syntax {
+                line: e.line(),
+                message: e.to_string(),
+            })?;
+        policy
+            .validate()
+            .map_err(|e| crate::check::ConfigError::Refused(e.to_string()))?;
         Ok(policy)
     }
 

@@ -1,20 +1,17 @@
 //! A hitting policy as one fixed-size message, so the learner can push it to rallyd
-//! through shared memory (`rally/daemon/policy`, request-response), and back.
+//! through shared memory (`rally/daemon/policy`, request-response), and back. Its room
+//! is what the hitting task needs (`rally_core::hitting`); a policy that does not fit is
+//! refused, never cut to size.
 
 use iceoryx2::prelude::ZeroCopySend;
 use nalgebra::{DMatrix, DVector};
-
-use crate::policy::{Features, GaussianPolicy, PolicyError, RandomFourierFeatures};
-
-/// The largest policy a message carries: features (the bias among them), state and
-/// action dimensions.
-pub const MAX_FEATURES: usize = 1024;
-pub const MAX_CONTEXT: usize = 12;
-pub const MAX_ACTIONS: usize = 14;
+use rally_core::hitting::{ACTION_DIM, CONTEXT_DIM, MAX_FEATURES};
+use rally_core::policy::{Features, GaussianPolicy, PolicyError, RandomFourierFeatures};
 
 /// N(Mᵀφ(s), diag(σ²)) with φ the bias alone (`features` = 1, `context_dim` = 0) or
-/// random Fourier features.
+/// random Fourier features of the state.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("rally::v1::PolicyMessage")]
 #[repr(C)]
 pub struct PolicyMessage {
     pub features: u32,
@@ -23,16 +20,17 @@ pub struct PolicyMessage {
     /// 1 for random Fourier features, 0 for the bias alone.
     pub fourier: u32,
     pub bandwidth: f64,
-    /// W, row-major: feature f, context dimension c at f·MAX_CONTEXT + c.
-    pub projection: [f64; MAX_FEATURES * MAX_CONTEXT],
+    /// W, row-major: feature f, state dimension c at f·CONTEXT_DIM + c.
+    pub projection: [f64; MAX_FEATURES * CONTEXT_DIM],
     pub phases: [f64; MAX_FEATURES],
-    /// M: feature f, action a at f·MAX_ACTIONS + a.
-    pub weights: [f64; MAX_FEATURES * MAX_ACTIONS],
-    pub sigma: [f64; MAX_ACTIONS],
+    /// M: feature f, action a at f·ACTION_DIM + a.
+    pub weights: [f64; MAX_FEATURES * ACTION_DIM],
+    pub sigma: [f64; ACTION_DIM],
 }
 
 /// rallyd's answer to a push.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("rally::v1::PolicyAnswer")]
 #[repr(C)]
 pub struct PolicyAnswer {
     pub accepted: u32,
@@ -51,6 +49,7 @@ impl PolicyAnswer {
         }
     }
 
+    /// Rejected for `reason` (cut at 255 bytes, on a character boundary).
     pub fn rejected(version: u64, reason: &str) -> Self {
         let mut bytes = [0u8; 256];
         let mut end = reason.len().min(255);
@@ -77,40 +76,60 @@ impl PolicyAnswer {
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PolicyMessageError {
-    #[error("the policy has {got} {what}; a message carries at most {max}")]
-    TooLarge {
+    #[error("the policy has {got} {what}; a policy message carries {allowed}")]
+    Size {
         what: &'static str,
         got: usize,
-        max: usize,
+        allowed: &'static str,
     },
     #[error(transparent)]
     Policy(#[from] PolicyError),
 }
 
+/// `got` against what a message carries: 1..=max, or 0..=max where 0 is allowed.
+fn check_size(
+    what: &'static str,
+    got: usize,
+    max: usize,
+    zero: bool,
+    allowed: &'static str,
+) -> Result<(), PolicyMessageError> {
+    if got > max || (got == 0 && !zero) {
+        return Err(PolicyMessageError::Size { what, got, allowed });
+    }
+    Ok(())
+}
+
+const FEATURES_ALLOWED: &str = "1 to 1024 features";
+const STATE_ALLOWED: &str = "a state of 0 to 9 dimensions";
+const ACTIONS_ALLOWED: &str = "1 to 14 actions";
+
+const _: () = assert!(MAX_FEATURES == 1024 && CONTEXT_DIM == 9 && ACTION_DIM == 14);
+
 impl PolicyMessage {
-    /// The message of `policy` (boxed: it is 188 kB).
+    /// The message of `policy` (boxed: it is 190 kB), refused when it does not fit.
     pub fn from_policy(policy: &GaussianPolicy) -> Result<Box<Self>, PolicyMessageError> {
         let (features, actions) = (policy.feature_count(), policy.action_dim());
         let context = policy.features().context_dim();
-        for (what, got, max) in [
-            ("features", features, MAX_FEATURES),
-            ("actions", actions, MAX_ACTIONS),
-            ("state dimensions", context, MAX_CONTEXT),
-        ] {
-            if got > max {
-                return Err(PolicyMessageError::TooLarge { what, got, max });
-            }
-        }
+        check_size("features", features, MAX_FEATURES, false, FEATURES_ALLOWED)?;
+        check_size("actions", actions, ACTION_DIM, false, ACTIONS_ALLOWED)?;
+        check_size(
+            "state dimensions",
+            context,
+            CONTEXT_DIM,
+            true,
+            STATE_ALLOWED,
+        )?;
         let mut message = Box::new(Self {
             features: features as u32,
             context_dim: context as u32,
             action_dim: actions as u32,
             fourier: 0,
             bandwidth: 1.0,
-            projection: [0.0; MAX_FEATURES * MAX_CONTEXT],
+            projection: [0.0; MAX_FEATURES * CONTEXT_DIM],
             phases: [0.0; MAX_FEATURES],
-            weights: [0.0; MAX_FEATURES * MAX_ACTIONS],
-            sigma: [0.0; MAX_ACTIONS],
+            weights: [0.0; MAX_FEATURES * ACTION_DIM],
+            sigma: [0.0; ACTION_DIM],
         });
         if let Features::RandomFourier(rff) = policy.features() {
             message.fourier = 1;
@@ -118,13 +137,13 @@ impl PolicyMessage {
             for f in 0..features {
                 message.phases[f] = rff.phases()[f];
                 for c in 0..context {
-                    message.projection[f * MAX_CONTEXT + c] = rff.projection()[(f, c)];
+                    message.projection[f * CONTEXT_DIM + c] = rff.projection()[(f, c)];
                 }
             }
         }
         for f in 0..features {
             for a in 0..actions {
-                message.weights[f * MAX_ACTIONS + a] = policy.weights()[(f, a)];
+                message.weights[f * ACTION_DIM + a] = policy.weights()[(f, a)];
             }
         }
         for (a, s) in policy.sigma().iter().enumerate() {
@@ -140,31 +159,30 @@ impl PolicyMessage {
             self.context_dim as usize,
             self.action_dim as usize,
         );
-        for (what, got, max) in [
-            ("features", features, MAX_FEATURES),
-            ("actions", actions, MAX_ACTIONS),
-            ("state dimensions", context, MAX_CONTEXT),
-        ] {
-            if got > max || (got == 0 && what != "state dimensions") {
-                return Err(PolicyMessageError::TooLarge { what, got, max });
+        check_size("features", features, MAX_FEATURES, false, FEATURES_ALLOWED)?;
+        check_size("actions", actions, ACTION_DIM, false, ACTIONS_ALLOWED)?;
+        check_size(
+            "state dimensions",
+            context,
+            CONTEXT_DIM,
+            true,
+            STATE_ALLOWED,
+        )?;
+        let map = match self.fourier {
+            1 => {
+                let projection = DMatrix::from_fn(features, context, |f, c| {
+                    self.projection[f * CONTEXT_DIM + c]
+                });
+                let phases = DVector::from_fn(features, |f, _| self.phases[f]);
+                Features::RandomFourier(
+                    RandomFourierFeatures::from_parts(projection, phases, self.bandwidth)
+                        .ok_or(PolicyError::BadFeatures)?,
+                )
             }
-        }
-        let map = if self.fourier == 1 {
-            let projection = DMatrix::from_fn(features, context, |f, c| {
-                self.projection[f * MAX_CONTEXT + c]
-            });
-            let phases = DVector::from_fn(features, |f, _| self.phases[f]);
-            Features::RandomFourier(
-                RandomFourierFeatures::from_parts(projection, phases, self.bandwidth)
-                    .ok_or(PolicyError::BadFeatures)?,
-            )
-        } else {
-            if features != 1 {
-                return Err(PolicyError::BadFeatures.into());
-            }
-            Features::Bias
+            0 if features == 1 => Features::Bias,
+            _ => return Err(PolicyError::BadFeatures.into()),
         };
-        let weights = DMatrix::from_fn(features, actions, |f, a| self.weights[f * MAX_ACTIONS + a]);
+        let weights = DMatrix::from_fn(features, actions, |f, a| self.weights[f * ACTION_DIM + a]);
         let sigma = DVector::from_fn(actions, |a, _| self.sigma[a]);
         Ok(GaussianPolicy::from_parts(map, weights, &sigma)?)
     }
@@ -179,11 +197,11 @@ mod tests {
     #[test]
     fn a_policy_survives_the_message_and_bad_ones_are_named() {
         let mut rng = SmallRng::seed_from_u64(1);
-        let rff = RandomFourierFeatures::new(50, 7, 0.8, &mut rng);
+        let rff = RandomFourierFeatures::new(50, CONTEXT_DIM, 0.8, &mut rng);
         let policy = GaussianPolicy::contextual(
             Features::RandomFourier(rff),
-            &DVector::from_element(14, 0.3),
-            &DVector::from_element(14, 0.2),
+            &DVector::from_element(ACTION_DIM, 0.3),
+            &DVector::from_element(ACTION_DIM, 0.2),
         );
         let message = PolicyMessage::from_policy(&policy).unwrap();
         let back = message.to_policy().unwrap();
@@ -207,11 +225,10 @@ mod tests {
         );
         let mut bad = message;
         bad.features = 5000;
+        let error = bad.to_policy().unwrap_err().to_string();
         assert!(
-            bad.to_policy()
-                .unwrap_err()
-                .to_string()
-                .contains("features")
+            error.contains("5000 features") && error.contains("1 to 1024"),
+            "{error}"
         );
         let answer = PolicyAnswer::rejected(2, "the policy expects 3 actions");
         assert_eq!(answer.reason(), "the policy expects 3 actions");

@@ -1,0 +1,221 @@
+//! One way to check what a user or another process hands rally — configuration files,
+//! policies, models, demonstrations: every number finite and in its physical range,
+//! every range ordered, every dimension the one that uses it expects. A refusal names
+//! the key (or field), the value, and what would be accepted:
+//! `control.period = 1e-12: must be in [0.0005, 0.1] s`.
+//!
+//! Types that can be checked implement [`Validate`]; [`from_toml`] parses a TOML text
+//! and checks it in one go, with the line of a syntax error.
+
+use std::fmt::Display;
+use std::ops::RangeInclusive;
+
+use serde::de::DeserializeOwned;
+
+/// A value refused: which, what it was, what would be accepted.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{key} = {value}: {expected}")]
+pub struct Invalid {
+    pub key: String,
+    pub value: String,
+    pub expected: String,
+}
+
+impl Invalid {
+    pub fn new(key: impl Into<String>, value: impl Display, expected: impl Into<String>) -> Self {
+        Self {
+            key: key.into(),
+            value: value.to_string(),
+            expected: expected.into(),
+        }
+    }
+
+    /// The same refusal with its key inside `section` (`section.key`).
+    pub fn within(mut self, section: &str) -> Self {
+        self.key = format!("{section}.{}", self.key);
+        self
+    }
+}
+
+pub type Checked = Result<(), Invalid>;
+
+/// A type whose values can be wrong in ways its type does not say.
+pub trait Validate {
+    fn validate(&self) -> Checked;
+}
+
+/// A configuration text that did not make a valid value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("line {line}: {message}")]
+    Syntax { line: usize, message: String },
+    #[error(transparent)]
+    Invalid(#[from] Invalid),
+    /// Refused by the type's own check, which says why.
+    #[error("{0}")]
+    Refused(String),
+}
+
+/// Parses `text` as TOML into `T` (unknown keys refused where `T` says
+/// `deny_unknown_fields`) and checks it.
+pub fn from_toml<T: DeserializeOwned + Validate>(text: &str) -> Result<T, ConfigError> {
+    let value: T = toml::from_str(text).map_err(|e| ConfigError::Syntax {
+        line: e.span().map_or(0, |span| {
+            text[..span.start.min(text.len())].lines().count().max(1)
+        }),
+        message: e.message().to_owned(),
+    })?;
+    value.validate()?;
+    Ok(value)
+}
+
+/// `value` is a number (not NaN, not infinite).
+pub fn finite(key: &str, value: f64) -> Checked {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(Invalid::new(key, value, "must be a finite number"))
+    }
+}
+
+/// Every value of `values` is finite.
+pub fn all_finite(key: &str, values: &[f64]) -> Checked {
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(Invalid::new(
+            format!("{key}[{i}]"),
+            values[i],
+            "must be a finite number",
+        )),
+    }
+}
+
+/// `value` lies in `range` (`unit` names its unit in the message).
+pub fn within(key: &str, value: f64, range: RangeInclusive<f64>, unit: &str) -> Checked {
+    if value.is_finite() && range.contains(&value) {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            key,
+            value,
+            format!(
+                "must be in [{}, {}]{}",
+                range.start(),
+                range.end(),
+                with_space(unit)
+            ),
+        ))
+    }
+}
+
+/// Every value of `values` lies in `range`.
+pub fn all_within(key: &str, values: &[f64], range: RangeInclusive<f64>, unit: &str) -> Checked {
+    for (i, v) in values.iter().enumerate() {
+        within(&format!("{key}[{i}]"), *v, range.clone(), unit)?;
+    }
+    Ok(())
+}
+
+/// `value` is finite and above zero, at most `max`.
+pub fn positive(key: &str, value: f64, max: f64, unit: &str) -> Checked {
+    if value.is_finite() && value > 0.0 && value <= max {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            key,
+            value,
+            format!("must be above 0 and at most {max}{}", with_space(unit)),
+        ))
+    }
+}
+
+/// `range` is [min, max] with both finite, min ≤ max, both inside `bounds`.
+pub fn ordered(key: &str, range: [f64; 2], bounds: RangeInclusive<f64>, unit: &str) -> Checked {
+    let [lo, hi] = range;
+    if lo.is_finite() && hi.is_finite() && lo <= hi && bounds.contains(&lo) && bounds.contains(&hi)
+    {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            key,
+            format!("[{lo}, {hi}]"),
+            format!(
+                "must be [min, max] with min ≤ max, both in [{}, {}]{}",
+                bounds.start(),
+                bounds.end(),
+                with_space(unit)
+            ),
+        ))
+    }
+}
+
+/// `got` items where `want` are needed.
+pub fn count(key: &str, got: usize, want: usize, what: &str) -> Checked {
+    if got == want {
+        Ok(())
+    } else {
+        Err(Invalid::new(
+            key,
+            format!("{got} {what}"),
+            format!("must have {want} {what}"),
+        ))
+    }
+}
+
+fn with_space(unit: &str) -> String {
+    if unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {unit}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refusals_name_the_key_the_value_and_what_would_do() {
+        let e = within("control.period", 1e-12, 0.0005..=0.1, "s").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "control.period = 0.000000000001: must be in [0.0005, 0.1] s"
+        );
+        let e = ordered("hitting.horizon", [0.6, f64::INFINITY], 0.05..=5.0, "s").unwrap_err();
+        assert!(
+            e.to_string().starts_with("hitting.horizon = [0.6, inf]"),
+            "{e}"
+        );
+        let e = all_finite("mount", &[0.0, f64::NAN, 1.0]).unwrap_err();
+        assert_eq!(e.key, "mount[1]");
+        assert!(ordered("r", [0.7, 0.6], 0.0..=1.0, "").is_err());
+        assert!(positive("p", 0.0, 1.0, "").is_err() && positive("p", 1.0, 1.0, "").is_ok());
+        assert_eq!(
+            count("rest", 6, 7, "angles").unwrap_err().to_string(),
+            "rest = 6 angles: must have 7 angles"
+        );
+    }
+
+    #[derive(Debug, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Tiny {
+        period: f64,
+    }
+
+    impl Validate for Tiny {
+        fn validate(&self) -> Checked {
+            within("period", self.period, 0.0005..=0.1, "s")
+        }
+    }
+
+    #[test]
+    fn toml_syntax_errors_give_the_line_and_values_are_checked() {
+        let e = from_toml::<Tiny>("\n\nperiod = = 2\n").unwrap_err();
+        assert!(matches!(e, ConfigError::Syntax { line: 3, .. }), "{e}");
+        let e = from_toml::<Tiny>("periodd = 0.002\n").unwrap_err();
+        assert!(e.to_string().contains("periodd"), "{e}");
+        let e = from_toml::<Tiny>("period = 5.0\n").unwrap_err();
+        assert!(matches!(e, ConfigError::Invalid(_)), "{e}");
+        assert_eq!(from_toml::<Tiny>("period = 0.002\n").unwrap().period, 0.002);
+    }
+}

@@ -1,0 +1,24 @@
+//! rally's wire: what its processes say to each other over iceoryx2.
+//!
+//! - [`messages`]: every payload, `#[repr(C)]`, fixed-size and `Copy`, with a stable
+//!   type name (`rally::v1::JointCommand`, …) that any language can declare: iceoryx2
+//!   matches payloads by that name, their size and their alignment.
+//! - [`services`]: one descriptor per service — name, payload, pattern, history, buffer,
+//!   publishers, subscribers — the only place they are stated. Every process opens its
+//!   ports through them, so no two can disagree.
+//! - [`open_node`]: the one way a process joins a domain (the iceoryx2 prefix of
+//!   `RALLY_IOX2_PREFIX`), after removing what dead processes left behind.
+//!
+//! The sizes the wire carries (policy features, the hitting state, θ) are defined by the
+//! algorithms in `rally-core` and only checked here.
+
+pub mod messages;
+mod node;
+mod service;
+pub mod services;
+mod time;
+
+pub use iceoryx2;
+pub use node::{IpcError, Node, PREFIX_VARIABLE, open_node, open_node_with_prefix, remove_domain};
+pub use service::{Client, PubSub, Publisher, RequestResponse, Server, Subscriber};
+pub use time::{to_ns, to_seconds};

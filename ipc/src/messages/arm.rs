@@ -1,0 +1,183 @@
+//! The backend contract: joint commands in, joint states out (docs/backend-contract.md).
+
+use iceoryx2::prelude::ZeroCopySend;
+use serde::{Deserialize, Serialize};
+
+use super::DOF;
+
+/// What a joint command asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum CommandMode {
+    /// Track the setpoints (q, q̇, q̈, plus the feed-forward torque if flagged).
+    Track = 1,
+    /// Hold the current position; the setpoints are ignored.
+    Hold = 2,
+}
+
+/// rallyd → backend, 500 Hz.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("rally::v1::JointCommand")]
+#[repr(C)]
+pub struct JointCommand {
+    /// Strictly increasing; a command that does not increase it is rejected.
+    pub sequence: u64,
+    /// When rallyd computed it, on the backend's clock (the stamp of the state it used).
+    pub timestamp_ns: u64,
+    /// A [`CommandMode`] as u32; anything else is rejected.
+    pub mode: u32,
+    /// 1 when `torque` is to be added as feed-forward.
+    pub has_torque: u32,
+    pub q: [f64; DOF],
+    pub qd: [f64; DOF],
+    pub qdd: [f64; DOF],
+    pub torque: [f64; DOF],
+    /// For tracing latency (backends ignore both): the sequence of the newest tracker
+    /// observation rallyd had taken in when it computed this command (0: none yet), and
+    /// when it published it on CLOCK_MONOTONIC, ns.
+    pub observation_sequence: u64,
+    pub published_ns: u64,
+}
+
+impl JointCommand {
+    pub fn track(
+        sequence: u64,
+        timestamp_ns: u64,
+        q: [f64; DOF],
+        qd: [f64; DOF],
+        qdd: [f64; DOF],
+    ) -> Self {
+        Self {
+            sequence,
+            timestamp_ns,
+            mode: CommandMode::Track as u32,
+            has_torque: 0,
+            q,
+            qd,
+            qdd,
+            torque: [0.0; DOF],
+            observation_sequence: 0,
+            published_ns: 0,
+        }
+    }
+
+    /// Hold where the arm is: `q` is the measured posture (backends ignore the setpoints).
+    pub fn hold(sequence: u64, timestamp_ns: u64, q: [f64; DOF]) -> Self {
+        Self {
+            mode: CommandMode::Hold as u32,
+            ..Self::track(sequence, timestamp_ns, q, [0.0; DOF], [0.0; DOF])
+        }
+    }
+
+    pub fn mode(&self) -> Option<CommandMode> {
+        match self.mode {
+            1 => Some(CommandMode::Track),
+            2 => Some(CommandMode::Hold),
+            _ => None,
+        }
+    }
+}
+
+/// Why the backend rejected the last rejected command.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum CommandRejection {
+    None = 0,
+    NonFinite = 1,
+    UnknownMode = 2,
+    /// Older than the command timeout, or not newer than the last accepted one.
+    Stale = 3,
+    OutOfRange = 4,
+}
+
+impl CommandRejection {
+    pub const ALL: [Self; 5] = [
+        Self::None,
+        Self::NonFinite,
+        Self::UnknownMode,
+        Self::Stale,
+        Self::OutOfRange,
+    ];
+
+    pub fn from_u32(value: u32) -> Option<Self> {
+        Self::ALL.into_iter().find(|r| *r as u32 == value)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::NonFinite => "non_finite",
+            Self::UnknownMode => "unknown_mode",
+            Self::Stale => "stale",
+            Self::OutOfRange => "out_of_range",
+        }
+    }
+}
+
+/// Status bits of a joint state.
+pub mod status {
+    /// Tracking the last command.
+    pub const TRACKING: u32 = 1;
+    /// Holding position: no command yet, a Hold command, or commands timed out.
+    pub const HOLDING: u32 = 1 << 1;
+    /// Commands stopped for longer than the timeout (cleared when they return).
+    pub const COMMAND_TIMEOUT: u32 = 1 << 2;
+    /// The last command was rejected (see `last_rejection`).
+    pub const REJECTED: u32 = 1 << 3;
+    /// The backend is in a fault it does not recover from by itself.
+    pub const FAULT: u32 = 1 << 4;
+}
+
+/// backend → rallyd, 500 Hz: the arm as measured.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("rally::v1::JointState")]
+#[repr(C)]
+pub struct JointState {
+    pub sequence: u64,
+    /// When q and q̇ were measured, on the backend's clock.
+    pub timestamp_ns: u64,
+    #[serde(with = "super::nan::array")]
+    pub q: [f64; DOF],
+    #[serde(with = "super::nan::array")]
+    pub qd: [f64; DOF],
+    /// The torque the joint controller applied, N·m.
+    #[serde(with = "super::nan::array")]
+    pub torque: [f64; DOF],
+    /// `status` bits.
+    pub status: u32,
+    /// A [`CommandRejection`] as u32: the reason of the last rejection (None once a
+    /// command is accepted again).
+    pub last_rejection: u32,
+    /// Commands rejected since the backend started.
+    pub rejected_commands: u64,
+    /// The sequence of the last command accepted (0 before the first).
+    pub command_sequence: u64,
+}
+
+impl JointState {
+    /// An arm tracking its command at (q, q̇), no torque reported, nothing rejected: what
+    /// a mirroring backend (benchmarks, tests, examples) publishes.
+    pub fn tracking(
+        sequence: u64,
+        timestamp_ns: u64,
+        q: [f64; DOF],
+        qd: [f64; DOF],
+        command_sequence: u64,
+    ) -> Self {
+        Self {
+            sequence,
+            timestamp_ns,
+            q,
+            qd,
+            torque: [0.0; DOF],
+            status: status::TRACKING,
+            last_rejection: 0,
+            rejected_commands: 0,
+            command_sequence,
+        }
+    }
+
+    pub fn last_rejection(&self) -> Option<CommandRejection> {
+        CommandRejection::from_u32(self.last_rejection)
+    }
+}

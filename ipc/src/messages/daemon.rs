@@ -1,0 +1,315 @@
+//! What rallyd publishes and serves besides joint commands: telemetry, episode reports,
+//! and the target it returns balls to.
+
+use iceoryx2::prelude::ZeroCopySend;
+use rally_core::hitting::{ACTION_DIM, CONTEXT_DIM};
+use serde::{Deserialize, Serialize};
+
+/// rallyd's episode phase, as in telemetry.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Phase {
+    Idle = 0,
+    Tracking = 1,
+    /// The tick that committed to a swing (its first setpoint).
+    Committed = 2,
+    Swing = 3,
+    Retract = 4,
+    Fault = 5,
+}
+
+impl Phase {
+    pub const ALL: [Self; 6] = [
+        Self::Idle,
+        Self::Tracking,
+        Self::Committed,
+        Self::Swing,
+        Self::Retract,
+        Self::Fault,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Idle => "idle",
+            Self::Tracking => "tracking",
+            Self::Committed => "committed",
+            Self::Swing => "swing",
+            Self::Retract => "retract",
+            Self::Fault => "fault",
+        }
+    }
+
+    pub fn from_u32(value: u32) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| *p as u32 == value)
+    }
+}
+
+/// Fault bits of rallyd's telemetry: while any is set, rallyd tells the arm to hold.
+pub mod faults {
+    /// Joint states stopped or went stale.
+    pub const BACKEND_STALE: u32 = 1;
+    /// A setpoint was not finite: the swing is abandoned.
+    pub const NON_FINITE_SETPOINT: u32 = 1 << 1;
+    /// The backend reports FAULT.
+    pub const BACKEND_FAULT: u32 = 1 << 2;
+    /// The backend rejects rallyd's commands (its reason: `Telemetry::backend_rejection`).
+    pub const COMMANDS_REJECTED: u32 = 1 << 3;
+    /// The backend accepted a command sequence rallyd never sent: another controller
+    /// commands the arm (or left its sequence where rallyd cannot follow, u64::MAX).
+    pub const FOREIGN_COMMANDS: u32 = 1 << 4;
+    /// Joint states come from two backends at once.
+    pub const SECOND_BACKEND: u32 = 1 << 5;
+    /// Sending or receiving on a service failed.
+    pub const IPC: u32 = 1 << 6;
+
+    pub const NAMES: [(u32, &str); 7] = [
+        (BACKEND_STALE, "backend_stale"),
+        (NON_FINITE_SETPOINT, "non_finite_setpoint"),
+        (BACKEND_FAULT, "backend_fault"),
+        (COMMANDS_REJECTED, "commands_rejected"),
+        (FOREIGN_COMMANDS, "foreign_commands"),
+        (SECOND_BACKEND, "second_backend"),
+        (IPC, "ipc"),
+    ];
+
+    /// The names of the bits set in `flags`.
+    pub fn names(flags: u32) -> impl Iterator<Item = &'static str> {
+        NAMES
+            .into_iter()
+            .filter(move |(bit, _)| flags & bit != 0)
+            .map(|(_, name)| name)
+    }
+}
+
+/// Why rallyd dropped a joint state or an observation before it reached the filter or
+/// the safety layer; telemetry counts each.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum DropReason {
+    /// A NaN or an infinity.
+    NonFinite = 0,
+    /// Outside what the arm or the room allows (joint ranges, speeds, the tracked volume).
+    OutOfBounds = 1,
+    /// Not newer than the last one taken (sequence or timestamp).
+    OutOfOrder = 2,
+    /// Stamped further ahead than the clocks allow.
+    FromTheFuture = 3,
+    /// From a second publisher while the first is alive.
+    SecondPublisher = 4,
+    /// Beyond the observations one tick takes in (a flood).
+    OverBudget = 5,
+}
+
+pub const DROP_REASONS: usize = 6;
+
+impl DropReason {
+    pub const ALL: [Self; DROP_REASONS] = [
+        Self::NonFinite,
+        Self::OutOfBounds,
+        Self::OutOfOrder,
+        Self::FromTheFuture,
+        Self::SecondPublisher,
+        Self::OverBudget,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::NonFinite => "non_finite",
+            Self::OutOfBounds => "out_of_bounds",
+            Self::OutOfOrder => "out_of_order",
+            Self::FromTheFuture => "from_the_future",
+            Self::SecondPublisher => "second_publisher",
+            Self::OverBudget => "over_budget",
+        }
+    }
+}
+
+/// rallyd → operator, 10 Hz and at once when the phase or the faults change.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("rally::v1::Telemetry")]
+#[repr(C)]
+pub struct Telemetry {
+    pub sequence: u64,
+    /// The backend's clock at the tick, ns.
+    pub timestamp_ns: u64,
+    /// A [`Phase`] as u32.
+    pub phase: u32,
+    /// [`faults`] bits.
+    pub faults: u32,
+    pub policy_version: u64,
+    pub ticks: u64,
+    pub overruns: u64,
+    /// Tick-start lateness against the deadline, µs (NaN: not measured — no own timer).
+    pub jitter_p50_us: f64,
+    pub jitter_p99_us: f64,
+    pub jitter_p999_us: f64,
+    pub jitter_max_us: f64,
+    /// How long the ticks that committed took (prediction, policy, ρ, conditioning), µs
+    /// (NaN before the first commit).
+    pub commit_p99_us: f64,
+    pub commit_max_us: f64,
+    pub episodes: u64,
+    /// The EKF's ball position, velocity and k (NaN when not tracking).
+    pub ball: [f64; 7],
+    /// τ_des of the next commit, x and y on the floor, m.
+    pub target: [f64; 2],
+    /// The newest joint state's status bits and last rejection, as the backend sent them.
+    pub backend_status: u32,
+    pub backend_rejection: u32,
+    /// Commands the backend has rejected since it started.
+    pub backend_rejections: u64,
+    /// The last command sequence rallyd sent, and the last the backend accepted.
+    pub command_sequence: u64,
+    pub accepted_sequence: u64,
+    /// Joint states and observations dropped, by [`DropReason`].
+    pub dropped_states: [u64; DROP_REASONS],
+    pub dropped_observations: [u64; DROP_REASONS],
+    /// Failed sends and receives.
+    pub ipc_errors: u64,
+    /// Allocations and frees the loop thread made in the system allocator since it
+    /// started ticking: 0 in a healthy run.
+    pub loop_allocations: u64,
+}
+
+impl Telemetry {
+    pub fn phase(&self) -> Option<Phase> {
+        Phase::from_u32(self.phase)
+    }
+}
+
+/// Why an episode ended the way it did (`EpisodeReport::reason`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum EpisodeReason {
+    /// rallyd swung at the ball.
+    Committed = 0,
+    /// The predicted crossing lies outside the area the arm swings at, or the ball was
+    /// tracked too late to swing in time.
+    OutOfReach = 1,
+    /// The tracker went silent before the commit.
+    TrackerLost = 2,
+    /// The policy or the ProMP could not make a stroke.
+    CommitFailed = 3,
+    /// A fault ended the episode (the backend stalled, rejected, faulted…).
+    Fault = 4,
+}
+
+impl EpisodeReason {
+    pub const ALL: [Self; 5] = [
+        Self::Committed,
+        Self::OutOfReach,
+        Self::TrackerLost,
+        Self::CommitFailed,
+        Self::Fault,
+    ];
+
+    pub fn from_u32(value: u32) -> Option<Self> {
+        Self::ALL.into_iter().find(|r| *r as u32 == value)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Committed => "committed",
+            Self::OutOfReach => "out of reach",
+            Self::TrackerLost => "tracker lost",
+            Self::CommitFailed => "commit failed",
+            Self::Fault => "fault",
+        }
+    }
+}
+
+/// rallyd → learner: one ball's episode.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("rally::v1::EpisodeReport")]
+#[repr(C)]
+pub struct EpisodeReport {
+    pub sequence: u64,
+    pub timestamp_ns: u64,
+    /// 1 when rallyd committed to a swing, 0 when it did not (see `reason`).
+    pub committed: u32,
+    /// An [`EpisodeReason`] as u32.
+    pub reason: u32,
+    pub policy_version: u64,
+    /// s = [x_b; ẋ_b; T; τ_des] for this ball's predicted crossing.
+    #[serde(with = "super::nan::array")]
+    pub context: [f64; CONTEXT_DIM],
+    /// θ and ρ of the swing (NaN without one).
+    #[serde(with = "super::nan::array")]
+    pub theta: [f64; ACTION_DIM],
+    #[serde(with = "super::nan::array")]
+    pub rho: [f64; ACTION_DIM],
+    /// The predicted crossing: time (ns, backend clock) and position.
+    pub predicted_time_ns: u64,
+    #[serde(with = "super::nan::array")]
+    pub predicted_position: [f64; 3],
+    /// The EKF's ball and the racket head (forward kinematics of the measured joints),
+    /// world frame, at the planned hitting time (NaN: not measured).
+    #[serde(with = "super::nan::array")]
+    pub ball_at_hit: [f64; 3],
+    #[serde(with = "super::nan::array")]
+    pub racket_at_hit: [f64; 3],
+    /// 1 when the tracker saw the ball turn back after the hitting time.
+    pub hit: u32,
+    pub has_landing: u32,
+    #[serde(with = "super::nan::array")]
+    pub landing: [f64; 3],
+    /// The thesis's cost (eq. 5.5).
+    #[serde(with = "super::nan::scalar")]
+    pub cost: f64,
+}
+
+impl EpisodeReport {
+    pub fn reason(&self) -> Option<EpisodeReason> {
+        EpisodeReason::from_u32(self.reason)
+    }
+
+    /// Whether `other` is the same report, bit for bit (NaN, "not measured", equals
+    /// itself here, unlike under `==`).
+    pub fn same_as(&self, other: &Self) -> bool {
+        let bits = |r: &Self| {
+            let floats = r
+                .context
+                .iter()
+                .chain(&r.theta)
+                .chain(&r.rho)
+                .chain(&r.predicted_position)
+                .chain(&r.ball_at_hit)
+                .chain(&r.racket_at_hit)
+                .chain(&r.landing)
+                .chain(std::iter::once(&r.cost))
+                .map(|v| v.to_bits());
+            (
+                [
+                    r.sequence,
+                    r.timestamp_ns,
+                    r.policy_version,
+                    r.predicted_time_ns,
+                ],
+                [r.committed, r.reason, r.hit, r.has_landing],
+                floats.collect::<Vec<u64>>(),
+            )
+        };
+        bits(self) == bits(other)
+    }
+}
+
+/// operator / learner → rallyd: return the balls to τ_des = (x, y) on the floor, world,
+/// m, from the next commit on (`rally/daemon/target`, request-response).
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("rally::v1::TargetRequest")]
+#[repr(C)]
+pub struct TargetRequest {
+    pub target: [f64; 2],
+}
+
+/// rallyd → requester.
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("rally::v1::TargetAnswer")]
+#[repr(C)]
+pub struct TargetAnswer {
+    /// 0 when refused: a target that is not finite or further than
+    /// `rally_core::hitting::MAX_TARGET` from the world's origin.
+    pub accepted: u32,
+    /// The target of the next commit: the new one, or the old one when refused.
+    pub target: [f64; 2],
+}

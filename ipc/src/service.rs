@@ -1,0 +1,155 @@
+//! Service descriptors: everything about a service stated once, and the ports made from
+//! it. Every rally process opens its services through these, so the settings can never
+//! differ between the creator and the others (iceoryx2 refuses to open a service whose
+//! settings fall short of what the opener asks for).
+
+use core::fmt::Debug;
+use core::marker::PhantomData;
+
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+
+use crate::node::{IpcError, Node};
+
+pub type Publisher<T> = iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>;
+pub type Subscriber<T> = iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>;
+pub type Server<Req, Res> = iceoryx2::port::server::Server<ipc::Service, Req, (), Res, ()>;
+pub type Client<Req, Res> = iceoryx2::port::client::Client<ipc::Service, Req, (), Res, ()>;
+
+type PubSubFactory<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type RequestResponseFactory<Req, Res> =
+    iceoryx2::service::port_factory::request_response::PortFactory<ipc::Service, Req, (), Res, ()>;
+
+/// A publish-subscribe service of `T`. Safe overflow is always on: a slow subscriber
+/// loses its oldest samples and never blocks a publisher (rallyd's loop publishes).
+#[derive(Debug)]
+pub struct PubSub<T> {
+    pub name: &'static str,
+    /// Samples a subscriber that joins late receives at once.
+    pub history: usize,
+    /// Samples a subscriber holds before its oldest is overwritten.
+    pub buffer: usize,
+    pub publishers: usize,
+    pub subscribers: usize,
+    payload: PhantomData<fn() -> T>,
+}
+
+impl<T> PubSub<T> {
+    pub const fn new(
+        name: &'static str,
+        history: usize,
+        buffer: usize,
+        publishers: usize,
+        subscribers: usize,
+    ) -> Self {
+        Self {
+            name,
+            history,
+            buffer,
+            publishers,
+            subscribers,
+            payload: PhantomData,
+        }
+    }
+}
+
+impl<T: Debug + ZeroCopySend + 'static> PubSub<T> {
+    /// Opens the service, creating it with these settings if it does not exist yet.
+    pub fn open(&self, node: &Node) -> Result<PubSubFactory<T>, IpcError> {
+        let name: ServiceName = self
+            .name
+            .try_into()
+            .map_err(|e| IpcError::new(format!("the service name {:?}", self.name), e))?;
+        node.service_builder(&name)
+            .publish_subscribe::<T>()
+            .max_publishers(self.publishers)
+            .max_subscribers(self.subscribers)
+            .history_size(self.history)
+            .subscriber_max_buffer_size(self.buffer)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| IpcError::new(format!("opening {}", self.name), e))
+    }
+
+    /// A publisher, connected to the subscribers there are.
+    pub fn publisher(&self, node: &Node) -> Result<Publisher<T>, IpcError> {
+        let publisher = self
+            .open(node)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| IpcError::new(format!("publishing on {}", self.name), e))?;
+        let _ = publisher.update_connections();
+        Ok(publisher)
+    }
+
+    /// A subscriber, connected to the publishers there are (and so given their history).
+    pub fn subscriber(&self, node: &Node) -> Result<Subscriber<T>, IpcError> {
+        let subscriber = self
+            .open(node)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| IpcError::new(format!("subscribing to {}", self.name), e))?;
+        let _ = subscriber.update_connections();
+        Ok(subscriber)
+    }
+
+    /// How many publishers the service has now (0 when it does not exist).
+    pub fn publisher_count(&self, node: &Node) -> Result<usize, IpcError> {
+        Ok(self.open(node)?.dynamic_config().number_of_publishers())
+    }
+}
+
+/// A request-response service: requests `Req`, answers `Res`.
+#[derive(Debug)]
+pub struct RequestResponse<Req, Res> {
+    pub name: &'static str,
+    pub servers: usize,
+    pub clients: usize,
+    payload: PhantomData<fn() -> (Req, Res)>,
+}
+
+impl<Req, Res> RequestResponse<Req, Res> {
+    pub const fn new(name: &'static str, servers: usize, clients: usize) -> Self {
+        Self {
+            name,
+            servers,
+            clients,
+            payload: PhantomData,
+        }
+    }
+}
+
+impl<Req, Res> RequestResponse<Req, Res>
+where
+    Req: Debug + ZeroCopySend + 'static,
+    Res: Debug + ZeroCopySend + 'static,
+{
+    /// Opens the service, creating it with these settings if it does not exist yet.
+    pub fn open(&self, node: &Node) -> Result<RequestResponseFactory<Req, Res>, IpcError> {
+        let name: ServiceName = self
+            .name
+            .try_into()
+            .map_err(|e| IpcError::new(format!("the service name {:?}", self.name), e))?;
+        node.service_builder(&name)
+            .request_response::<Req, Res>()
+            .max_servers(self.servers)
+            .max_clients(self.clients)
+            .open_or_create()
+            .map_err(|e| IpcError::new(format!("opening {}", self.name), e))
+    }
+
+    pub fn server(&self, node: &Node) -> Result<Server<Req, Res>, IpcError> {
+        self.open(node)?
+            .server_builder()
+            .create()
+            .map_err(|e| IpcError::new(format!("serving {}", self.name), e))
+    }
+
+    pub fn client(&self, node: &Node) -> Result<Client<Req, Res>, IpcError> {
+        self.open(node)?
+            .client_builder()
+            .create()
+            .map_err(|e| IpcError::new(format!("a client of {}", self.name), e))
+    }
+}

@@ -1,0 +1,40 @@
+//! The shipped robot, ProMP and the zero policy, as every test and benchmark uses them.
+
+use nalgebra::DVector;
+use rally_core::hitting::ACTION_DIM;
+use rally_core::movement::ProMp;
+use rally_core::policy::GaussianPolicy;
+use rally_core::robot::{Arm, Frame, RACKET_HEAD};
+
+use crate::domain::workspace_root;
+
+/// config/wam7.urdf.
+pub fn urdf() -> String {
+    read("config/wam7.urdf")
+}
+
+/// The WAM and its racket head.
+pub fn arm() -> (Arm, Frame) {
+    let arm = Arm::from_urdf(&urdf(), RACKET_HEAD).expect("config/wam7.urdf parses");
+    let head = arm.frame(RACKET_HEAD).expect("a racket head").clone();
+    (arm, head)
+}
+
+/// config/promp.json.
+pub fn promp() -> ProMp {
+    serde_json::from_str(&read("config/promp.json")).expect("config/promp.json parses")
+}
+
+/// θ = 0 with σ = 0.5: the ProMP's own mean at the hit.
+pub fn zero_policy() -> GaussianPolicy {
+    GaussianPolicy::episodic(
+        &DVector::zeros(ACTION_DIM),
+        &DVector::from_element(ACTION_DIM, 0.5),
+    )
+}
+
+/// A file of the repository, by its path from the root.
+pub fn read(path: &str) -> String {
+    let path = workspace_root().join(path);
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
+}

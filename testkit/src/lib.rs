@@ -1,0 +1,17 @@
+//! What rally's tests and benchmarks share, so none writes it again:
+//!
+//! - [`Domain`]: a test's own iceoryx2 domain and the real processes it starts in it
+//!   (rally's binaries, found beside the running test), stopped however the test ends,
+//!   the domain's shared memory removed after them;
+//! - [`within`] and [`next`]: waiting on the wall clock for something to arrive;
+//! - [`CountingAllocator`]: allocations and frees counted on the threads that ask;
+//! - [`fixtures`]: the WAM, its ProMP and the zero policy, read from config/.
+
+mod alloc;
+mod domain;
+pub mod fixtures;
+mod wait;
+
+pub use alloc::{Allocations, CountingAllocator};
+pub use domain::{Domain, Process, Stack, binary, launch, workspace_root};
+pub use wait::{next, within};
