@@ -1,6 +1,8 @@
 //! Time for the loop: the wall clock with absolute-deadline sleeps (clock_nanosleep with
 //! TIMER_ABSTIME, woken early and spun to the deadline), and the real-time set-up.
-//! Written on libc: std has no absolute sleep, and these are four system calls.
+//! Written on libc: std has no absolute sleep, and these are a few system calls.
+
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// CLOCK_MONOTONIC now, ns.
 pub fn monotonic_ns() -> u64 {
@@ -8,22 +10,36 @@ pub fn monotonic_ns() -> u64 {
         tv_sec: 0,
         tv_nsec: 0,
     };
-    // Safety: a valid out-pointer; CLOCK_MONOTONIC always exists on Linux.
+    // SAFETY: a valid out-pointer; CLOCK_MONOTONIC always exists on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// The longest single sleep: a stop request is seen within this, whatever the signal
+/// interrupted (it may be delivered to another thread and interrupt nothing).
+const LONGEST_SLEEP_NS: u64 = 10_000_000;
+
 /// Sleeps until `deadline_ns` on CLOCK_MONOTONIC: the kernel wakes the thread `spin_ns`
 /// early, and it spins the rest, since the kernel's wake-up is late by tens to hundreds
-/// of µs on a loaded machine. Returns how late it woke, ns.
-pub fn sleep_until(deadline_ns: u64, spin_ns: u64) -> u64 {
+/// of µs on a loaded machine. Returns how late it woke, ns, or None when `stop` was set
+/// while it slept: a signal ends the sleep, never turns it into a spin.
+pub fn sleep_until(deadline_ns: u64, spin_ns: u64, stop: &AtomicBool) -> Option<u64> {
     let early = deadline_ns.saturating_sub(spin_ns);
-    if monotonic_ns() < early {
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            return None;
+        }
+        let now = monotonic_ns();
+        if now >= early {
+            break;
+        }
+        let until = early.min(now + LONGEST_SLEEP_NS);
         let ts = libc::timespec {
-            tv_sec: (early / 1_000_000_000) as libc::time_t,
-            tv_nsec: (early % 1_000_000_000) as libc::c_long,
+            tv_sec: (until / 1_000_000_000) as libc::time_t,
+            tv_nsec: (until % 1_000_000_000) as libc::c_long,
         };
-        // Safety: a valid timespec; an interrupted sleep simply ends early and spins.
+        // SAFETY: a valid timespec; an interrupted sleep returns EINTR and the loop
+        // looks at `stop` before sleeping again.
         unsafe {
             libc::clock_nanosleep(
                 libc::CLOCK_MONOTONIC,
@@ -36,7 +52,7 @@ pub fn sleep_until(deadline_ns: u64, spin_ns: u64) -> u64 {
     loop {
         let now = monotonic_ns();
         if now >= deadline_ns {
-            return now - deadline_ns;
+            return Some(now - deadline_ns);
         }
         std::hint::spin_loop();
     }
@@ -51,8 +67,9 @@ pub struct RealtimeReport {
 /// SCHED_FIFO at `priority` (0: skip), mlockall, CPU pinning, 1 ns timer slack.
 pub fn setup_realtime(priority: i32, lock_memory: bool, cpu: Option<usize>) -> RealtimeReport {
     let mut report = RealtimeReport::default();
-    let errno = || std::io::Error::last_os_error();
-    // Safety: plain system calls on the calling thread / process with valid arguments.
+    let errno = std::io::Error::last_os_error;
+    // SAFETY: plain system calls on the calling thread / process with valid arguments;
+    // `cpu` is below CPU_SETSIZE (the config checks it).
     unsafe {
         libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0);
         if lock_memory && libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) != 0 {
@@ -72,7 +89,7 @@ pub fn setup_realtime(priority: i32, lock_memory: bool, cpu: Option<usize>) -> R
                 ));
             }
         }
-        if let Some(cpu) = cpu {
+        if let Some(cpu) = cpu.filter(|cpu| *cpu < libc::CPU_SETSIZE as usize) {
             let mut set: libc::cpu_set_t = std::mem::zeroed();
             libc::CPU_SET(cpu, &mut set);
             if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {

@@ -1,9 +1,15 @@
 //! rallyd's configuration (config/rallyd.toml): every key documented there, unknown keys
-//! and out-of-range values refused with the key named.
+//! and out-of-range values refused with the key, the value and what would do. Paths in
+//! `[files]` are relative to the config file's folder ([`DEFAULT_FOLDER`] without one).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
+use rally_core::check::{self, Checked, Invalid, Validate};
+use rally_core::robot::DOF;
 use serde::{Deserialize, Serialize};
+
+/// Where the files of the built-in defaults are, relative to the working folder.
+pub const DEFAULT_FOLDER: &str = "config";
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -11,6 +17,8 @@ pub struct RallydConfig {
     pub control: ControlConfig,
     pub realtime: RealtimeConfig,
     pub hitting: HittingConfig,
+    pub episode: EpisodeConfig,
+    pub inputs: InputConfig,
     pub files: FilesConfig,
 }
 
@@ -24,17 +32,26 @@ pub struct ControlConfig {
     /// The same in lockstep, where the sim's time stops while it is descheduled: only a
     /// sim that stays silent this long is dead, s.
     pub lockstep_state_timeout: f64,
+    /// A backend that accepts none of rallyd's commands for this long is a fault, s.
+    pub rejection_timeout: f64,
+    /// That fault holds the arm at least this long after the last rejection (a backend
+    /// that rejects strokes takes holds: the fault would flicker with every retry), s.
+    pub rejection_hold: f64,
     /// No observation for this long before the commit abandons the ball, s.
     pub tracker_timeout: f64,
-    /// Time from the end of a swing back to rest, s.
+    /// Time from the end of a swing back to rest (longer when a joint would go faster
+    /// than half its limit), s.
     pub retract_time: f64,
     /// The posture to rest and retract to, rad.
     pub rest: Vec<f64>,
     /// Setpoints keep this far inside the joint ranges, rad.
     pub limit_margin: f64,
-    /// |q̈| limit of the setpoints per joint, rad/s² (URDF has none): a backstop against
-    /// a setpoint that jumps, above what learnt strokes use (40–80 rad/s² at their peaks).
-    pub acceleration_limits: [f64; 7],
+    /// |q̈| limit of the setpoints per joint, rad/s² (the URDF has none): a backstop above
+    /// what strokes use (40–80 rad/s² at their peaks).
+    pub acceleration_limits: [f64; DOF],
+    /// |d³q/dt³| limit of the setpoints per joint, rad/s³: keeps each tick's q, q̇ and q̈
+    /// consistent with the next (Δq̈ ≤ jerk·period), far above a stroke's own.
+    pub jerk_limits: [f64; DOF],
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -77,6 +94,50 @@ pub struct HittingConfig {
     pub seed: u64,
 }
 
+/// The thresholds of the episode state machine.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EpisodeConfig {
+    /// A ball tracked with less than this share of its T left is let go (too late to
+    /// swing in time).
+    pub late_share: f64,
+    /// After a swing's predicted crossing, observations belong to the hit ball (hit and
+    /// landing) for this long, s.
+    pub hit_window: f64,
+    /// A ball seen moving back towards the launcher by this much after the hitting time
+    /// was hit, m.
+    pub turnback: f64,
+    /// The first observation of a hit ball below this height is its landing, m.
+    pub landing_height: f64,
+    /// After letting a ball go, its observations are ignored until this long past its
+    /// predicted crossing, s.
+    pub let_go_pause: f64,
+    /// After a lost track, observations are ignored this long, s.
+    pub lost_pause: f64,
+    /// Recovering from a fault this close to rest (every joint), rallyd goes idle at once
+    /// instead of retracting, rad.
+    pub rest_tolerance: f64,
+}
+
+/// What rallyd takes in, and what it drops (counted by reason in telemetry).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InputConfig {
+    /// A joint state or observation stamped further ahead than the clocks allow by more
+    /// than this is dropped, s.
+    pub future_tolerance: f64,
+    /// Joint angles further than this outside their URDF range are dropped, rad.
+    pub joint_tolerance: f64,
+    /// Joint speeds beyond this multiple of their URDF limit are dropped.
+    pub speed_tolerance: f64,
+    /// Observations outside this box of the world are dropped, [[x, y, z] min, max], m.
+    pub room: [[f64; 3]; 2],
+    /// At most this many observations reach the filter per tick (the newest); more is a
+    /// flood and the rest are dropped.
+    pub observations_per_tick: usize,
+}
+
+/// The files rallyd reads, relative to the config file's folder.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FilesConfig {
@@ -96,11 +157,14 @@ impl Default for ControlConfig {
             period: 0.002,
             state_timeout: 0.02,
             lockstep_state_timeout: 0.25,
+            rejection_timeout: 0.01,
+            rejection_hold: 1.0,
             tracker_timeout: 0.1,
             retract_time: 1.0,
-            rest: rally_core::movement::REST.to_vec(),
+            rest: rally_core::robot::REST.to_vec(),
             limit_margin: 0.02,
-            acceleration_limits: [100.0; 7],
+            acceleration_limits: [100.0; DOF],
+            jerk_limits: [8000.0; DOF],
         }
     }
 }
@@ -133,114 +197,231 @@ impl Default for HittingConfig {
     }
 }
 
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        Self {
+            late_share: 0.5,
+            hit_window: 0.6,
+            turnback: 0.05,
+            landing_height: 0.05,
+            let_go_pause: 0.2,
+            lost_pause: 0.1,
+            rest_tolerance: 0.02,
+        }
+    }
+}
+
+impl Default for InputConfig {
+    fn default() -> Self {
+        Self {
+            future_tolerance: 0.02,
+            joint_tolerance: 0.1,
+            speed_tolerance: 2.0,
+            room: [[-30.0, -30.0, -1.0], [30.0, 30.0, 20.0]],
+            observations_per_tick: 4,
+        }
+    }
+}
+
 impl Default for FilesConfig {
     fn default() -> Self {
         Self {
-            urdf: "config/wam7.urdf".into(),
-            promp: "config/promp.json".into(),
+            urdf: "wam7.urdf".into(),
+            promp: "promp.json".into(),
             policy: None,
             estimator: None,
         }
     }
 }
 
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ConfigError {
-    #[error("the rallyd config does not parse: {0}")]
-    Parse(String),
-    #[error("{key} = {value}: {reason}")]
-    OutOfRange {
-        key: &'static str,
-        value: String,
-        reason: &'static str,
+/// A config file that could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadError {
+    #[error("{}: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
     },
-    #[error("{key}: {reason}")]
-    Invalid { key: &'static str, reason: String },
+    #[error("{}: {source}", path.display())]
+    Config {
+        path: PathBuf,
+        source: check::ConfigError,
+    },
 }
 
 impl RallydConfig {
-    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        let config: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        config.validate()?;
-        Ok(config)
+    pub fn from_toml(text: &str) -> Result<Self, check::ConfigError> {
+        check::from_toml(text)
     }
 
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        let bad = |key, value: f64, reason| ConfigError::OutOfRange {
-            key,
-            value: value.to_string(),
-            reason,
-        };
-        let positive = |key, value: f64| {
-            if value > 0.0 && value.is_finite() {
-                Ok(())
-            } else {
-                Err(bad(key, value, "must be finite and > 0"))
+    /// Reads, parses and checks `path`; the paths of `[files]` are then relative to the
+    /// file's folder.
+    pub fn load(path: &Path) -> Result<Self, LoadError> {
+        let text = std::fs::read_to_string(path).map_err(|source| LoadError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        let mut config = Self::from_toml(&text).map_err(|source| LoadError::Config {
+            path: path.to_owned(),
+            source,
+        })?;
+        let folder = path.parent().unwrap_or(Path::new(""));
+        config.files.resolve(folder);
+        Ok(config)
+    }
+}
+
+impl FilesConfig {
+    /// Makes every relative path relative to `folder` instead of the working folder.
+    pub fn resolve(&mut self, folder: &Path) {
+        let resolve = |path: &mut PathBuf| {
+            if path.is_relative() {
+                *path = folder.join(&*path);
             }
         };
-        let c = &self.control;
-        positive("control.period", c.period)?;
-        positive("control.state_timeout", c.state_timeout)?;
-        positive("control.lockstep_state_timeout", c.lockstep_state_timeout)?;
-        positive("control.tracker_timeout", c.tracker_timeout)?;
-        positive("control.retract_time", c.retract_time)?;
-        if c.rest.len() != 7 || c.rest.iter().any(|v| !v.is_finite()) {
-            return Err(ConfigError::OutOfRange {
-                key: "control.rest",
-                value: format!("{:?}", c.rest),
-                reason: "needs 7 finite angles",
-            });
+        resolve(&mut self.urdf);
+        resolve(&mut self.promp);
+        if let Some(policy) = self.policy.as_mut() {
+            resolve(policy);
         }
-        if !(0.0..0.5).contains(&c.limit_margin) {
-            return Err(bad(
-                "control.limit_margin",
-                c.limit_margin,
-                "must be in [0, 0.5)",
+        if let Some(estimator) = self.estimator.as_mut() {
+            resolve(estimator);
+        }
+    }
+}
+
+impl Validate for RallydConfig {
+    fn validate(&self) -> Checked {
+        self.control.validate().map_err(|e| e.within("control"))?;
+        self.realtime.validate().map_err(|e| e.within("realtime"))?;
+        self.hitting.validate().map_err(|e| e.within("hitting"))?;
+        self.episode.validate().map_err(|e| e.within("episode"))?;
+        self.inputs.validate().map_err(|e| e.within("inputs"))?;
+        // A state older than a period is stale at once; a timeout shorter than two would
+        // fault on every late tick.
+        if self.control.state_timeout < 2.0 * self.control.period {
+            return Err(Invalid::new(
+                "control.state_timeout",
+                self.control.state_timeout,
+                format!(
+                    "must be at least two periods ({} s)",
+                    2.0 * self.control.period
+                ),
             ));
         }
-        if let Some(a) = c
-            .acceleration_limits
-            .iter()
-            .find(|a| !(a.is_finite() && **a > 0.0))
-        {
-            return Err(bad(
-                "control.acceleration_limits",
-                *a,
-                "every limit must be finite and > 0",
-            ));
-        }
-        if !(1..=99).contains(&self.realtime.fifo_priority) && self.realtime.fifo_priority != 0 {
-            return Err(bad(
-                "realtime.fifo_priority",
-                self.realtime.fifo_priority as f64,
+        Ok(())
+    }
+}
+
+impl Validate for ControlConfig {
+    fn validate(&self) -> Checked {
+        check::within("period", self.period, 0.0005..=0.1, "s")?;
+        check::within("state_timeout", self.state_timeout, 0.001..=10.0, "s")?;
+        check::within(
+            "lockstep_state_timeout",
+            self.lockstep_state_timeout,
+            0.001..=60.0,
+            "s",
+        )?;
+        check::within(
+            "rejection_timeout",
+            self.rejection_timeout,
+            0.001..=10.0,
+            "s",
+        )?;
+        check::within("rejection_hold", self.rejection_hold, 0.0..=60.0, "s")?;
+        check::within("tracker_timeout", self.tracker_timeout, 0.001..=10.0, "s")?;
+        check::within("retract_time", self.retract_time, 0.05..=60.0, "s")?;
+        check::count("rest", self.rest.len(), DOF, "angles")?;
+        check::all_within("rest", &self.rest, -10.0..=10.0, "rad")?;
+        check::within("limit_margin", self.limit_margin, 0.0..=0.5, "rad")?;
+        check::all_within(
+            "acceleration_limits",
+            &self.acceleration_limits,
+            1.0..=10_000.0,
+            "rad/s²",
+        )?;
+        check::all_within("jerk_limits", &self.jerk_limits, 100.0..=1e7, "rad/s³")
+    }
+}
+
+impl Validate for RealtimeConfig {
+    fn validate(&self) -> Checked {
+        if self.fifo_priority != 0 && !(1..=99).contains(&self.fifo_priority) {
+            return Err(Invalid::new(
+                "fifo_priority",
+                self.fifo_priority,
                 "must be 0 or 1..=99",
             ));
         }
-        let h = &self.hitting;
-        positive("hitting.horizon", h.horizon[0])?;
-        if h.horizon[1] < h.horizon[0] {
-            return Err(bad(
-                "hitting.horizon",
-                h.horizon[1],
-                "the range's max is below its min",
+        if self.spin_us > 100_000 {
+            return Err(Invalid::new(
+                "spin_us",
+                self.spin_us,
+                "must be at most 100000 µs",
             ));
         }
-        positive("hitting.area_size", h.area_size[0].min(h.area_size[1]))?;
-        if !rally_core::hitting::valid_target([h.target[0], h.target[1]])
-            || !h.target[2].is_finite()
+        if self
+            .cpu
+            .is_some_and(|cpu| cpu >= libc::CPU_SETSIZE as usize)
         {
-            return Err(ConfigError::OutOfRange {
-                key: "hitting.target",
-                value: format!("{:?}", h.target),
-                reason: "must be finite, x and y within 100 m",
-            });
+            return Err(Invalid::new(
+                "cpu",
+                self.cpu.unwrap_or(0),
+                format!("must be below {}", libc::CPU_SETSIZE),
+            ));
         }
-        h.timing
-            .validate(h.horizon)
-            .map_err(|reason| ConfigError::Invalid {
-                key: "hitting.timing",
-                reason,
-            })?;
+        Ok(())
+    }
+}
+
+impl Validate for HittingConfig {
+    fn validate(&self) -> Checked {
+        check::within("plane_x", self.plane_x, -10.0..=10.0, "m")?;
+        check::all_within("mount", &self.mount, -10.0..=10.0, "m")?;
+        check::ordered("horizon", self.horizon, 0.05..=5.0, "s")?;
+        self.timing.validate("timing", self.horizon)?;
+        check::all_within("area_center", &self.area_center, -10.0..=10.0, "m")?;
+        check::positive("area_size[0]", self.area_size[0], 10.0, "m")?;
+        check::positive("area_size[1]", self.area_size[1], 10.0, "m")?;
+        check::within("track_above", self.track_above, -1.0..=10.0, "m")?;
+        let max = rally_core::hitting::MAX_TARGET;
+        check::all_within("target", &self.target, -max..=max, "m")
+    }
+}
+
+impl Validate for EpisodeConfig {
+    fn validate(&self) -> Checked {
+        check::within("late_share", self.late_share, 0.0..=1.0, "")?;
+        check::within("hit_window", self.hit_window, 0.0..=10.0, "s")?;
+        check::within("turnback", self.turnback, 0.0..=1.0, "m")?;
+        check::within("landing_height", self.landing_height, 0.0..=1.0, "m")?;
+        check::within("let_go_pause", self.let_go_pause, 0.0..=10.0, "s")?;
+        check::within("lost_pause", self.lost_pause, 0.0..=10.0, "s")?;
+        check::within("rest_tolerance", self.rest_tolerance, 0.0..=0.5, "rad")
+    }
+}
+
+impl Validate for InputConfig {
+    fn validate(&self) -> Checked {
+        check::within("future_tolerance", self.future_tolerance, 0.0..=10.0, "s")?;
+        check::within("joint_tolerance", self.joint_tolerance, 0.0..=1.0, "rad")?;
+        check::within("speed_tolerance", self.speed_tolerance, 1.0..=10.0, "")?;
+        for axis in 0..3 {
+            check::ordered(
+                &format!("room[·][{axis}]"),
+                [self.room[0][axis], self.room[1][axis]],
+                -1000.0..=1000.0,
+                "m",
+            )?;
+        }
+        if !(1..=crate::step::OBSERVATION_CAPACITY).contains(&self.observations_per_tick) {
+            return Err(Invalid::new(
+                "observations_per_tick",
+                self.observations_per_tick,
+                format!("must be in 1..={}", crate::step::OBSERVATION_CAPACITY),
+            ));
+        }
         Ok(())
     }
 }
@@ -251,20 +432,35 @@ mod tests {
 
     #[test]
     fn bad_keys_and_values_are_named() {
-        assert!(
-            RallydConfig::from_toml("[control]\nperiodd = 0.002\n")
-                .unwrap_err()
-                .to_string()
-                .contains("periodd")
+        let refused = |text: &str, key: &str| {
+            let error = RallydConfig::from_toml(text).unwrap_err().to_string();
+            assert!(error.contains(key), "{text:?}: {error}");
+        };
+        refused("[control]\nperiodd = 0.002\n", "periodd");
+        refused("[hitting]\nhorizon = [-1.0, 0.5]\n", "hitting.horizon");
+        refused("[hitting]\nhorizon = [0.6, inf]\n", "hitting.horizon");
+        refused("[hitting]\nhorizon = [0.6, nan]\n", "hitting.horizon");
+        refused(
+            "[realtime]\nfifo_priority = 120\n",
+            "realtime.fifo_priority",
         );
-        let err = RallydConfig::from_toml("[hitting]\nhorizon = [-1.0, 0.5]\n").unwrap_err();
-        assert!(err.to_string().contains("hitting.horizon"), "{err}");
-        let err = RallydConfig::from_toml("[realtime]\nfifo_priority = 120\n").unwrap_err();
-        assert!(err.to_string().contains("realtime.fifo_priority"), "{err}");
-        let err =
-            RallydConfig::from_toml("[hitting]\ntiming = { kind = \"fixed\", horizon = 0.5 }\n")
-                .unwrap_err();
-        assert!(err.to_string().contains("hitting.timing"), "{err}");
+        refused(
+            "[hitting]\ntiming = { kind = \"fixed\", horizon = 0.5 }\n",
+            "hitting.timing.horizon",
+        );
+        refused("[control]\nperiod = 1e-12\n", "control.period");
+        refused("[control]\nperiod = 3600.0\n", "control.period");
+        refused("[hitting]\nplane_x = nan\n", "hitting.plane_x");
+        refused(
+            "[hitting]\narea_center = [nan, nan]\n",
+            "hitting.area_center[0]",
+        );
+        refused("[hitting]\nmount = [0.0, nan, 0.5]\n", "hitting.mount[1]");
+        refused(
+            "[realtime]\nspin_us = 18446744073709551615\n",
+            "realtime.spin_us",
+        );
+        refused("[control]\nrest = [0.0, 0.0]\n", "control.rest");
         let confident =
             RallydConfig::from_toml("[hitting]\ntiming = { kind = \"confident\", sigma = 0.04 }\n")
                 .unwrap();
@@ -278,5 +474,23 @@ mod tests {
     fn the_shipped_config_is_the_defaults() {
         let config = RallydConfig::from_toml(include_str!("../../config/rallyd.toml")).unwrap();
         assert_eq!(config, RallydConfig::default());
+    }
+
+    #[test]
+    fn file_paths_are_relative_to_the_config_files_folder() {
+        let folder = tempfile::tempdir().unwrap();
+        let path = folder.path().join("rallyd.toml");
+        std::fs::write(
+            &path,
+            "[files]\nurdf = \"robot/wam.urdf\"\npolicy = \"/abs/policy.json\"\n",
+        )
+        .unwrap();
+        let config = RallydConfig::load(&path).unwrap();
+        assert_eq!(config.files.urdf, folder.path().join("robot/wam.urdf"));
+        assert_eq!(config.files.promp, folder.path().join("promp.json"));
+        assert_eq!(
+            config.files.policy.as_deref(),
+            Some(Path::new("/abs/policy.json"))
+        );
     }
 }

@@ -1,11 +1,12 @@
-//! Record and replay, for debugging a miss (issue 9, item 6). `rallyd --record FILE`
-//! writes everything the controller depends on: a set-up line (config, URDF, ProMP,
-//! estimator, the starting policy — the seed of its sampling is in the config), every
-//! policy it swapped in, and per tick what it read (the time, the joint state, its
-//! staleness, the observations drained, the τ_des in force) and what it wrote (the command, an episode
-//! report). `rallyd --replay FILE` rebuilds the controller from the set-up, feeds it
-//! the ticks, and checks every command and report against the recording: the same
-//! binary reproduces a run bit for bit, and a changed one shows where it departs.
+//! Record and replay, for debugging a miss. `rallyd --record FILE` writes everything the
+//! step depends on: a set-up line (config — with the seed of θ's sampling —, URDF,
+//! ProMP, estimator, the starting policy, the pacing mode), every policy pushed, and per
+//! tick what came in (the wall time, the joint states and observations as received
+//! with their publishers, a policy or target handed over, failed sends) and what went
+//! out (the command, the episode reports). `rallyd --replay FILE` rebuilds the step from
+//! the set-up, feeds it the ticks, and checks every command and report against the
+//! recording: the same binary reproduces a run bit for bit, and a changed one shows
+//! where it departs.
 //!
 //! The control thread never writes: it pushes a fixed-size [`TickRecord`] into a
 //! wait-free ring (rtrb, allocated at start), and a writer thread turns the ring into
@@ -21,44 +22,49 @@ use std::time::Duration;
 
 use anyhow::{Context, anyhow, bail};
 use rally_core::estimation::EstimatorConfig;
-use rally_core::ipc::messages::{BallObservation, EpisodeReport, JointCommand, JointState};
 use rally_core::movement::ProMp;
 use rally_core::policy::GaussianPolicy;
+use rally_ipc::messages::{BallObservation, EpisodeReport, JointCommand, JointState};
 use serde::{Deserialize, Serialize};
 
 use crate::config::RallydConfig;
-use crate::controller::Controller;
+use crate::inputs::Received;
+use crate::motion::{self, Motion};
+use crate::safety::Limits;
+use crate::step::{Input, Mode, OBSERVATION_CAPACITY, STATE_CAPACITY, Step};
 
-/// Observations drained per tick at most (120 Hz: one or two per 2 ms).
-pub const OBSERVATION_CAPACITY: usize = 64;
 /// Ticks the ring holds: 8 s at 500 Hz.
 const RING_TICKS: usize = 4096;
+/// Episode reports a tick publishes at most (the loop takes the rest the next tick).
+pub const EPISODES_PER_TICK: usize = 2;
 
 /// One tick, as the control thread hands it over: fixed size, no heap.
 #[derive(Clone, Copy, Debug)]
 pub struct TickRecord {
     pub tick: u64,
-    pub now: f64,
-    pub stale: bool,
-    pub state: JointState,
+    pub wall_ns: u64,
+    pub state_count: usize,
+    pub states: [Received<JointState>; STATE_CAPACITY],
     pub observation_count: usize,
-    pub observations: [BallObservation; OBSERVATION_CAPACITY],
-    /// The policy in use for this tick (after a swap before it).
-    pub policy_version: u64,
-    /// τ_des for the next commit (after a change before it).
-    pub target: [f64; 2],
-    pub command: JointCommand,
-    pub episode: Option<EpisodeReport>,
+    pub observations: [Received<BallObservation>; OBSERVATION_CAPACITY],
+    /// The version of a policy handed to the step this tick.
+    pub policy: Option<u64>,
+    pub target: Option<[f64; 2]>,
+    pub ipc_errors: u32,
+    pub command: Option<JointCommand>,
+    pub episodes: [Option<EpisodeReport>; EPISODES_PER_TICK],
 }
 
-/// What a replay needs to rebuild the controller.
+/// What a replay needs to rebuild the step.
 #[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Setup {
     pub config: RallydConfig,
     pub urdf: String,
     pub promp: ProMp,
     pub estimator: EstimatorConfig,
     pub policy: GaussianPolicy,
+    pub mode: Mode,
 }
 
 /// One line of a recording.
@@ -77,18 +83,18 @@ enum Line {
     },
 }
 
-/// One tick as written: what the controller read and what it wrote.
+/// One tick as written: what the step read and what it wrote.
 #[derive(Debug, Serialize, Deserialize)]
 struct TickLine {
     tick: u64,
-    now: f64,
-    stale: bool,
-    state: JointState,
-    observations: Vec<BallObservation>,
-    policy_version: u64,
-    target: [f64; 2],
-    command: JointCommand,
-    episode: Option<EpisodeReport>,
+    wall_ns: u64,
+    states: Vec<Received<JointState>>,
+    observations: Vec<Received<BallObservation>>,
+    policy: Option<u64>,
+    target: Option<[f64; 2]>,
+    ipc_errors: u32,
+    command: Option<JointCommand>,
+    episodes: Vec<EpisodeReport>,
 }
 
 /// The control thread's end: push a tick, never block.
@@ -99,7 +105,7 @@ pub struct Recorder {
 
 impl Recorder {
     /// Starts the writer on `path`. Accepted policies arrive on `policies` (from the
-    /// policy thread, which may allocate) before any tick uses them.
+    /// request thread, which may allocate) before any tick uses them.
     pub fn start(
         path: &Path,
         setup: &Setup,
@@ -135,7 +141,8 @@ fn write_line(out: &mut impl Write, line: &Line) -> anyhow::Result<()> {
 }
 
 /// The writer thread: drains the ring into lines until the control thread's end is
-/// dropped and the ring is empty. A tick whose policy is not written yet waits for it.
+/// dropped and the ring is empty. A tick that hands over a policy not written yet waits
+/// for it.
 fn write_all(
     mut out: std::io::BufWriter<std::fs::File>,
     mut ring: rtrb::Consumer<TickRecord>,
@@ -144,24 +151,25 @@ fn write_all(
     let (mut written_version, mut last_tick) = (1u64, None::<u64>);
     loop {
         let Ok(record) = ring.pop() else {
+            out.flush()?;
             if ring.is_abandoned() {
-                out.flush()?;
                 return Ok(());
             }
-            out.flush()?;
             std::thread::sleep(Duration::from_millis(5));
             continue;
         };
-        while record.policy_version > written_version {
-            let (version, policy) =
-                policies.recv_timeout(Duration::from_secs(5)).map_err(|_| {
-                    anyhow!(
-                        "policy {} never reached the recorder",
-                        record.policy_version
-                    )
-                })?;
-            write_line(&mut out, &Line::Policy { version, policy })?;
-            written_version = written_version.max(version);
+        while let Some(version) = record.policy.filter(|v| *v > written_version) {
+            let (got, policy) = policies
+                .recv_timeout(Duration::from_secs(5))
+                .map_err(|_| anyhow!("policy {version} never reached the recorder"))?;
+            write_line(
+                &mut out,
+                &Line::Policy {
+                    version: got,
+                    policy,
+                },
+            )?;
+            written_version = written_version.max(got);
         }
         if let Some(last) = last_tick
             && record.tick > last + 1
@@ -178,14 +186,14 @@ fn write_all(
             &mut out,
             &Line::Tick(Box::new(TickLine {
                 tick: record.tick,
-                now: record.now,
-                stale: record.stale,
-                state: record.state,
+                wall_ns: record.wall_ns,
+                states: record.states[..record.state_count].to_vec(),
                 observations: record.observations[..record.observation_count].to_vec(),
-                policy_version: record.policy_version,
+                policy: record.policy,
                 target: record.target,
+                ipc_errors: record.ipc_errors,
                 command: record.command,
-                episode: record.episode,
+                episodes: record.episodes.iter().flatten().copied().collect(),
             })),
         )?;
     }
@@ -195,16 +203,26 @@ fn write_all(
 #[derive(Debug, Default, Serialize)]
 pub struct Replay {
     pub ticks: u64,
-    /// The episode reports the replayed controller produced, in order.
+    /// The episode reports the replayed step produced, in order.
     pub episodes: Vec<EpisodeReport>,
-    /// The first tick whose command or report differs from the recording, and how.
+    /// The first tick whose command or reports differ from the recording, and how.
     pub divergence: Option<String>,
     /// Set when the recording has a gap: the replay stops there.
     pub gap_at: Option<u64>,
+    /// The recorded command stream, as a backend sees it.
+    pub motion: Motion,
 }
 
-/// Rebuilds the controller from `path`'s set-up and replays its ticks, comparing each
-/// command (its publication time aside) and episode report with the recorded ones.
+/// A command as compared: its publication time is the wall clock's, not the step's.
+fn comparable(command: Option<JointCommand>) -> Option<JointCommand> {
+    command.map(|c| JointCommand {
+        published_ns: 0,
+        ..c
+    })
+}
+
+/// Rebuilds the step from `path`'s set-up and replays its ticks through it, comparing
+/// each command and episode report with the recorded ones.
 pub fn replay(path: &Path) -> anyhow::Result<Replay> {
     let file = std::fs::File::open(path)
         .with_context(|| format!("opening the recording {}", path.display()))?;
@@ -225,15 +243,17 @@ pub fn replay(path: &Path) -> anyhow::Result<Replay> {
     let Line::Setup(setup) = parse(first)? else {
         bail!("{}: the first line is not the set-up", path.display());
     };
-    let mut controller = Controller::new(
+    let mut step = Step::new(
         setup.config.clone(),
         &setup.urdf,
         &setup.promp,
         setup.policy.clone(),
         &setup.estimator,
+        setup.mode,
     )?;
     let mut policies: HashMap<u64, GaussianPolicy> = HashMap::new();
     let mut result = Replay::default();
+    let mut commands = Vec::new();
     for line in lines {
         match parse(line)? {
             Line::Setup(_) => bail!("{}: a second set-up line", path.display()),
@@ -245,50 +265,60 @@ pub fn replay(path: &Path) -> anyhow::Result<Replay> {
                 break;
             }
             Line::Tick(line) => {
-                let TickLine {
-                    tick,
-                    now,
-                    stale,
-                    state,
-                    observations,
-                    policy_version,
-                    target,
-                    command,
-                    episode,
-                } = *line;
-                if policy_version != controller.policy_version {
-                    let policy = policies.remove(&policy_version).ok_or_else(|| {
-                        anyhow!("tick {tick}: policy {policy_version} is not in the recording")
-                    })?;
-                    controller
-                        .set_policy(policy, policy_version)
-                        .map_err(|e| anyhow!("tick {tick}: policy {policy_version}: {e}"))?;
-                }
-                if target != controller.target() {
-                    controller.set_target(target);
-                }
-                let replayed = JointCommand {
-                    published_ns: command.published_ns,
-                    ..*controller.tick(now, &state, stale, &observations)
+                let policy = match line.policy {
+                    Some(version) => Some((
+                        version,
+                        policies.remove(&version).ok_or_else(|| {
+                            anyhow!(
+                                "tick {}: policy {version} is not in the recording",
+                                line.tick
+                            )
+                        })?,
+                    )),
+                    None => None,
                 };
-                let report = controller.finished.take();
+                let output = step.step(Input {
+                    wall_ns: line.wall_ns,
+                    states: &line.states,
+                    observations: &line.observations,
+                    policy,
+                    target: line.target,
+                    ipc_errors: line.ipc_errors,
+                });
+                let reports: Vec<EpisodeReport> = (0..EPISODES_PER_TICK)
+                    .map_while(|_| step.take_episode())
+                    .collect();
                 result.ticks += 1;
-                if let Some(report) = report {
-                    result.episodes.push(report);
+                result.episodes.extend(&reports);
+                if let Some(command) = line.command {
+                    commands.push((command, line.states.last().map(|s| s.message)));
                 }
                 if result.divergence.is_none() {
-                    if replayed != command {
+                    let (recorded, replayed) =
+                        (comparable(line.command), comparable(output.command));
+                    if recorded != replayed {
                         result.divergence = Some(format!(
-                            "tick {tick}: the command differs: recorded {command:?}, replayed {replayed:?}"
+                            "tick {}: the command differs: recorded {recorded:?}, replayed {replayed:?}",
+                            line.tick
                         ));
-                    } else if report != episode {
+                    } else if reports.len() != line.episodes.len()
+                        || reports
+                            .iter()
+                            .zip(&line.episodes)
+                            .any(|(a, b)| !a.same_as(b))
+                    {
                         result.divergence = Some(format!(
-                            "tick {tick}: the episode report differs: recorded {episode:?}, replayed {report:?}"
+                            "tick {}: the episode reports differ: recorded {:?}, replayed {reports:?}",
+                            line.tick, line.episodes
                         ));
                     }
                 }
             }
         }
     }
+    let arm = rally_core::robot::Arm::from_urdf(&setup.urdf, rally_core::robot::RACKET_HEAD)?;
+    let c = &setup.config.control;
+    let limits = Limits::of(&arm, c.limit_margin, &c.acceleration_limits, &c.jerk_limits);
+    result.motion = motion::check(&commands, &limits, c.period);
     Ok(result)
 }

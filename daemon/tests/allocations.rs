@@ -1,91 +1,79 @@
-//! A tick allocates nothing once rallyd is set up: a whole episode — tracking, commit,
-//! swing, retract — run through the controller, and handed to the recorder, under a
-//! counting global allocator (counting this thread: the recorder's writer allocates as
-//! it likes). Each of its commands names the newest observation taken in (what latency
-//! tracing matches on), and the recording replays to the same commands.
+//! The live loop allocates and frees nothing once rallyd is set up: a whole episode —
+//! tracking, commit, swing, retract — through [`Daemon::tick`] on real iceoryx2 ports,
+//! with two policy pushes and a target change through the real request thread and the
+//! recorder running. rally's own code is counted under the testkit's counting allocator
+//! on top of rallyd's own (this thread, the loop's: the request and recorder threads
+//! allocate as they like): nothing at all but iceoryx2's per-sample cell, which rallyd's
+//! pool takes, so the system allocator sees nothing from the loop either. Each command
+//! names the newest observation taken in (what latency tracing matches on), and the
+//! recording replays through the same step to the same commands and report.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
 
 use nalgebra::{DVector, Vector3};
 use rally_core::ball::{BallState, FlightModel, Throw, throw::aim};
-use rally_core::estimation::EstimatorConfig;
-use rally_core::hitting::Timing;
-use rally_core::ipc::messages::{BallObservation, JointState, Phase, to_ns};
-use rally_core::movement::ProMp;
+use rally_core::hitting::{ACTION_DIM, Timing};
 use rally_core::policy::GaussianPolicy;
+use rally_ipc::messages::{
+    BallObservation, JointState, Phase, PolicyAnswer, PolicyMessage, TargetRequest,
+};
+use rally_ipc::{Client, services, to_ns};
+use rally_testkit::{Domain, within, workspace_root};
+use rallyd::allocator::{LoopAllocator, loop_allocations, mark_loop_thread, pool_allocations};
+use rallyd::clock::monotonic_ns;
 use rallyd::config::RallydConfig;
-use rallyd::controller::Controller;
-use rallyd::record::{OBSERVATION_CAPACITY, Recorder, Setup, TickRecord, replay};
-
-struct Counting;
-
-thread_local! {
-    /// Set on a test's thread: only its allocations count, in its own counter.
-    static COUNTED: Cell<bool> = const { Cell::new(false) };
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-fn allocations() -> usize {
-    ALLOCATIONS.with(Cell::get)
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTED.with(Cell::get) {
-            ALLOCATIONS.with(|a| a.set(a.get() + 1));
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
+use rallyd::pacer::Wake;
+use rallyd::record::replay;
+use rallyd::run::{Daemon, Options};
+use rallyd::step::Mode;
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: LoopAllocator = LoopAllocator;
 
+/// Both timings, one after the other: the confident one asks for the crossing's
+/// covariance every tracking tick. (Not as two tests: two daemons in one process would
+/// share iceoryx2's process-wide state, which one's shutdown disturbs in the other.)
 #[test]
-fn a_whole_episode_of_ticks_allocates_nothing_and_traces_its_observations() {
-    episode(Timing::Drawn);
+fn a_whole_episode_with_two_pushes_and_a_target_change_allocates_and_frees_nothing() {
+    episode("drawn", Timing::Drawn);
+    episode("confident", Timing::Confident { sigma: 0.04 });
 }
 
-/// The confident timing asks for the crossing's covariance every tracking tick.
-#[test]
-fn confident_timing_allocates_nothing_either() {
-    episode(Timing::Confident { sigma: 0.04 });
+/// Pushes `policy` and waits for rallyd's answer.
+fn push(client: &Client<PolicyMessage, PolicyAnswer>, policy: &GaussianPolicy) -> PolicyAnswer {
+    let message = PolicyMessage::from_policy(policy).unwrap();
+    let pending = client.send_copy(*message).unwrap();
+    within(Duration::from_secs(5), || {
+        pending.receive().unwrap().map(|a| *a)
+    })
+    .expect("an answer")
 }
 
-fn episode(timing: Timing) {
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../");
-    let urdf = std::fs::read_to_string(format!("{root}config/wam7.urdf")).unwrap();
-    let promp: ProMp =
-        serde_json::from_str(&std::fs::read_to_string(format!("{root}config/promp.json")).unwrap())
-            .unwrap();
-    let policy = GaussianPolicy::episodic(&DVector::zeros(14), &DVector::from_element(14, 0.5));
-    let mut config = RallydConfig::default();
-    config.hitting.timing = timing;
-    let rest: [f64; 7] = std::array::from_fn(|j| config.control.rest[j]);
+fn episode(name: &str, timing: Timing) {
+    let domain = Domain::new(&format!("allocations_{name}"));
+    let node = domain.node();
+    let states = services::JOINT_STATE.publisher(&node).unwrap();
+    let observations = services::OBSERVATIONS.publisher(&node).unwrap();
+    let commands = services::JOINT_COMMAND.subscriber(&node).unwrap();
+    let policies = services::POLICY.client(&node).unwrap();
+    let targets = services::TARGET.client(&node).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let recording = dir.path().join("ticks.jsonl");
-    let setup = Setup {
-        config: config.clone(),
-        urdf: urdf.clone(),
-        promp: promp.clone(),
-        estimator: EstimatorConfig::rally(),
-        policy: policy.clone(),
+    let mut config = RallydConfig::default();
+    config.files.resolve(&workspace_root().join("config"));
+    config.hitting.timing = timing;
+    let rest: [f64; 7] = std::array::from_fn(|j| config.control.rest[j]);
+    let options = Options {
+        config,
+        mode: Mode::Lockstep,
+        record: Some(recording.clone()),
+        prefix: Some(domain.prefix.clone()),
     };
-    let (_no_pushes, policies) = std::sync::mpsc::channel();
-    let (mut recorder, writer) = Recorder::start(&recording, &setup, policies).unwrap();
-    let mut controller =
-        Controller::new(config, &urdf, &promp, policy, &EstimatorConfig::rally()).unwrap();
-    let mut drained = [BallObservation {
-        sequence: 0,
-        timestamp_ns: 0,
-        position: [0.0; 3],
-    }; OBSERVATION_CAPACITY];
-    COUNTED.with(|c| c.set(true));
-    // A ball aimed at (0.6, 0, 1.1), 0.8 s away, seen every 1/120 s.
+    let mut daemon = Daemon::start(&options, Arc::new(AtomicBool::new(false))).unwrap();
+    // A ball aimed at (0.6, 0, 1.1), launched at 1 s and 0.8 s from the plane, seen
+    // every 1/120 s.
     let model = FlightModel::new(9.80665);
     let start = Vector3::new(3.6, 0.0, 1.2);
     let target = Vector3::new(0.6, 0.0, 1.1);
@@ -94,70 +82,107 @@ fn episode(timing: Timing) {
         target,
         flight_time: 0.8,
     };
-    let mut state = JointState::tracking(0, 0, rest, [0.0; 7], 0);
-    let mut observation = [BallObservation {
-        sequence: 0,
-        timestamp_ns: 0,
-        position: [0.0; 3],
-    }];
-    let mut next_frame = 0.0;
-    let (mut phases, mut counted_from) = ([false; 6], None);
-    let (mut newest, mut traced) = (0, true);
-    for tick in 0..2000u64 {
+    let launched = 1.0;
+    let (mut q, mut qd, mut accepted) = (rest, [0.0; 7], 0u64);
+    let (mut next_frame, mut sequence, mut newest) = (launched, 0u64, 0u64);
+    let (mut phases, mut traced) = ([false; 6], true);
+    let (mut first_answer, mut second_answer, mut target_answer) = (None, None, None);
+    mark_loop_thread();
+    let (mut pool, mut system, mut sends) = (0, 0, 0);
+    for tick in 0..2500u64 {
         let now = tick as f64 * 0.002;
-        state.sequence = tick + 1;
-        state.timestamp_ns = to_ns(now);
-        let seen = if now >= next_frame && now < 1.0 {
-            let x = model.propagate(&throw.launch.to_vector(), next_frame, 0.001);
-            observation[0] = BallObservation {
-                sequence: tick,
+        let _ = states.send_copy(JointState::tracking(tick + 1, to_ns(now), q, qd, accepted));
+        if now >= next_frame && now < launched + 1.0 {
+            let x = model.propagate(&throw.launch.to_vector(), next_frame - launched, 0.001);
+            sequence += 1;
+            newest = sequence;
+            let _ = observations.send_copy(BallObservation {
+                sequence,
                 timestamp_ns: to_ns(next_frame),
                 position: [x[0], x[1], x[2]],
-            };
+            });
             next_frame += 1.0 / 120.0;
-            newest = tick;
-            1
-        } else {
-            0
-        };
-        // From the tenth tick on, every allocation counts.
-        if tick == 10 {
-            counted_from = Some(allocations());
         }
-        let command = *controller.tick(now, &state, false, &observation[..seen]);
-        traced &= command.observation_sequence == newest;
-        phases[controller.phase as usize] = true;
-        drained[..seen].copy_from_slice(&observation[..seen]);
-        recorder.push(&TickRecord {
-            tick,
-            now,
-            stale: false,
-            state,
-            observation_count: seen,
-            observations: drained,
-            policy_version: controller.policy_version,
-            target: controller.target(),
-            command,
-            episode: controller.finished.take(),
-        });
-        state.q = command.q;
-        state.qd = command.qd;
+        // Idle: the first push is swapped in at once. In the swing: the second waits for
+        // the episode to end. While tracking: a new τ_des for the next commit.
+        if tick == 100 {
+            let policy = GaussianPolicy::episodic(
+                &DVector::from_element(ACTION_DIM, 0.01),
+                &DVector::from_element(ACTION_DIM, 0.2),
+            );
+            first_answer = Some(push(&policies, &policy));
+        }
+        if tick == 600 {
+            let pending = targets
+                .send_copy(TargetRequest { target: [1.5, 0.2] })
+                .unwrap();
+            target_answer = within(Duration::from_secs(5), || {
+                pending.receive().unwrap().map(|a| *a)
+            });
+        }
+        if phases[Phase::Swing as usize] && second_answer.is_none() {
+            let policy = GaussianPolicy::episodic(
+                &DVector::from_element(ACTION_DIM, -0.01),
+                &DVector::from_element(ACTION_DIM, 0.2),
+            );
+            second_answer = Some(push(&policies, &policy));
+        }
+        // The mailboxes are wait-free: give the request thread its 10 ms to answer.
+        std::thread::sleep(Duration::from_micros(20));
+        let wake = Wake {
+            wall_ns: monotonic_ns(),
+            late_ns: None,
+            missed: 0,
+        };
+        // From the tenth tick on, every allocation and every free of a tick counts.
+        let before = (
+            pool_allocations(),
+            loop_allocations(),
+            daemon.samples_sent(),
+        );
+        daemon.tick(wake).unwrap();
+        if tick >= 10 {
+            pool += pool_allocations() - before.0;
+            system += loop_allocations() - before.1;
+            sends += daemon.samples_sent() - before.2;
+        }
+        while let Ok(Some(command)) = commands.receive() {
+            traced &= command.observation_sequence == newest;
+            (q, qd, accepted) = (command.q, command.qd, command.sequence);
+        }
+        phases[daemon.step().controller().phase() as usize] = true;
     }
-    let allocations = allocations() - counted_from.unwrap();
-    COUNTED.with(|c| c.set(false));
-    assert_eq!(recorder.dropped(), 0);
-    drop(recorder);
-    writer.join().unwrap().unwrap();
-    let replayed = replay(&recording).unwrap();
-    assert_eq!(replayed.ticks, 2000);
-    assert_eq!(replayed.divergence, None);
-    assert_eq!(replayed.episodes.len(), 1);
+    assert_eq!(first_answer.map(|a| (a.accepted, a.version)), Some((1, 2)));
+    assert_eq!(second_answer.map(|a| (a.accepted, a.version)), Some((1, 3)));
+    assert_eq!(target_answer.map(|a| a.accepted), Some(1));
     assert!(
         phases[Phase::Tracking as usize]
+            && phases[Phase::Committed as usize]
             && phases[Phase::Swing as usize]
             && phases[Phase::Retract as usize],
         "{phases:?}"
     );
-    assert_eq!(allocations, 0, "allocations in 1990 ticks");
+    let status = daemon.step().status();
+    assert_eq!(
+        status.policy_version, 3,
+        "the second push taken once the episode ended"
+    );
+    assert_eq!(status.episodes, 1);
+    assert_eq!(status.faults, 0, "{status:?}");
+    assert_eq!(
+        system, 0,
+        "system allocations and frees on the loop thread in 2490 ticks"
+    );
+    assert_eq!(
+        pool, sends,
+        "the loop's only allocations are iceoryx2's, one per sample sent, from the pool"
+    );
     assert!(traced, "every command names the newest observation drained");
+    let summary = daemon.finish();
+    assert!(summary.contains("recorded every tick"), "{summary}");
+    let replayed = replay(&recording).unwrap();
+    assert_eq!(replayed.ticks, 2500);
+    assert_eq!(replayed.divergence, None);
+    assert_eq!(replayed.episodes.len(), 1);
+    assert_eq!(replayed.episodes[0].policy_version, 2);
 }

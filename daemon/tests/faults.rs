@@ -1,25 +1,21 @@
 //! rallyd when things go wrong, with real processes: the sim killed mid-swing, SIGTERM
 //! mid-swing, rallyd itself killed and restarted.
 
-mod common;
-
 use std::time::{Duration, Instant};
 
-use common::{Domain, launch, subscriber, timing};
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
-use rally_core::ipc::messages::{Phase, Telemetry, faults};
-use rally_core::ipc::services;
+use rally_ipc::messages::{Phase, Telemetry, faults};
+use rally_ipc::{Node, Subscriber, services};
+use rally_testkit::{Domain, launch};
 
 struct Watcher {
-    node: Node<ipc::Service>,
-    telemetry: Subscriber<ipc::Service, Telemetry, ()>,
+    node: Node,
+    telemetry: Subscriber<Telemetry>,
 }
 
 impl Watcher {
     fn new(domain: &Domain) -> Self {
         let node = domain.node();
-        let telemetry = subscriber::<Telemetry>(&node, services::TELEMETRY, 1);
+        let telemetry = services::TELEMETRY.subscriber(&node).unwrap();
         Self { node, telemetry }
     }
 
@@ -32,8 +28,9 @@ impl Watcher {
         let start = Instant::now();
         while start.elapsed() < within {
             while let Some(t) = self.telemetry.receive().unwrap() {
+                let t = *t;
                 if done(&t) {
-                    return Some((*t, start.elapsed()));
+                    return Some((t, start.elapsed()));
                 }
             }
             std::thread::sleep(Duration::from_micros(200));
@@ -54,12 +51,12 @@ impl Watcher {
 /// when a new sim starts.
 #[test]
 fn a_sim_killed_mid_swing_is_a_fault_rallyd_recovers_from() {
-    let _serial = timing();
+    let _serial = Domain::timing();
     let domain = Domain::new("kill_sim");
     let watcher = Watcher::new(&domain);
     let mut stack = domain.stack();
     watcher.launch_and_wait_for_the_swing();
-    stack.sim.signal("-KILL");
+    stack.sim.kill();
     let (fault, took) = watcher
         .until(Duration::from_secs(2), |t| t.phase == Phase::Fault as u32)
         .expect("rallyd faults");
@@ -84,7 +81,7 @@ fn a_sim_killed_mid_swing_is_a_fault_rallyd_recovers_from() {
 /// bound only catches a daemon that hangs (a VM whose host steals CPU slows lockstep).
 #[test]
 fn sigterm_mid_swing_ends_at_rest_with_exit_zero() {
-    let _serial = timing();
+    let _serial = Domain::timing();
     let domain = Domain::new("sigterm");
     let watcher = Watcher::new(&domain);
     let mut stack = domain.stack();
@@ -103,19 +100,19 @@ fn sigterm_mid_swing_ends_at_rest_with_exit_zero() {
 /// rallyd killed with SIGKILL and started again: no manual clean-up, it runs.
 #[test]
 fn a_restart_after_kill_nine_just_works() {
-    let _serial = timing();
+    let _serial = Domain::timing();
     let domain = Domain::new("restart");
     let watcher = Watcher::new(&domain);
     let _sim = domain.sim();
-    let mut first = domain.rallyd();
+    let mut first = domain.rallyd(&[]);
     watcher
         .until(Duration::from_secs(10), |t| t.ticks > 100)
         .expect("rallyd runs");
-    first.signal("-KILL");
+    first.kill();
     let _ = first.0.wait();
     // Whatever the first one published is old news.
     while watcher.telemetry.receive().unwrap().is_some() {}
-    let _second = domain.rallyd();
+    let _second = domain.rallyd(&[]);
     watcher
         .until(Duration::from_secs(10), |t| t.ticks > 100)
         .expect("the restarted rallyd runs");

@@ -1,13 +1,11 @@
 //! rallyd with the real processes around it, in lockstep: rally-sim, rally tracker and
 //! rallyd over shared memory under this test's own iceoryx2 prefix.
 
-mod common;
-
 use std::time::Duration;
 
-use common::{Domain, launch, next_episode, subscriber, within};
-use rally_core::ipc::messages::{EpisodeReport, EventKind, SimEvent, Telemetry};
-use rally_core::ipc::services;
+use rally_ipc::messages::EventKind;
+use rally_ipc::services;
+use rally_testkit::{Domain, launch, next, within};
 
 /// A thrown ball is tracked, committed to and swung at, its episode reported; telemetry
 /// flows; SIGTERM ends rallyd with exit 0.
@@ -15,11 +13,11 @@ use rally_core::ipc::services;
 fn a_thrown_ball_is_tracked_committed_swung_at_and_reported() {
     let domain = Domain::new("lockstep");
     let node = domain.node();
-    let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16);
-    let telemetry = subscriber::<Telemetry>(&node, services::TELEMETRY, 1);
+    let episodes = services::EPISODES.subscriber(&node).unwrap();
+    let telemetry = services::TELEMETRY.subscriber(&node).unwrap();
     let mut stack = domain.stack();
     let launched = launch(&node, [0.0, 1.1], 5);
-    let report = next_episode(&episodes, Duration::from_secs(20)).expect("an episode report");
+    let report = next(&episodes, Duration::from_secs(20)).expect("an episode report");
     assert_eq!(report.committed, 1, "reason {}", report.reason);
     // The commit came at this ball's horizon T, drawn from [0.6, 0.7] s before the
     // predicted crossing, which is the aim point (0, 1.1) on the plane x = 0.6.
@@ -55,11 +53,10 @@ fn a_thrown_ball_is_tracked_committed_swung_at_and_reported() {
 fn the_ball_after_one_let_go_is_swung_at() {
     let domain = Domain::new("let_go");
     let node = domain.node();
-    let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16);
-    let events = subscriber::<SimEvent>(&node, services::SIM_EVENTS, 64);
+    let episodes = services::EPISODES.subscriber(&node).unwrap();
+    let events = services::SIM_EVENTS.subscriber(&node).unwrap();
     let _stack = domain.stack();
-    let next_report =
-        || next_episode(&episodes, Duration::from_secs(20)).expect("an episode report");
+    let next_report = || next(&episodes, Duration::from_secs(20)).expect("an episode report");
     // Aimed 0.3 m to the side of the area (1.2 m wide around y = 0).
     let wide = launch(&node, [0.9, 1.1], 11);
     let first = next_report();

@@ -3,15 +3,12 @@
 //! for the episodes rallyd plays with that version, updates and pushes again. The learner
 //! starts first and waits for rallyd.
 
-mod common;
-
 use std::process::{Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{Domain, Process, launch, next_episode, sibling, subscriber};
-use rally_core::ipc::messages::EpisodeReport;
-use rally_core::ipc::services;
 use rally_core::policy::GaussianPolicy;
+use rally_ipc::services;
+use rally_testkit::{Domain, Process, binary, launch, next};
 
 /// What one online run gave: the learner's output and the (policy version, committed) of
 /// every episode report rallyd published meanwhile.
@@ -38,14 +35,8 @@ fn online(test: &str, explore: bool) -> Run {
         .into_owned();
     let domain = Domain::new(test);
     let node = domain.node();
-    let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16);
-    let config_file = tempfile::NamedTempFile::new().unwrap();
-    std::fs::write(
-        config_file.path(),
-        format!("[hitting]\nexplore = {explore}\n"),
-    )
-    .unwrap();
-    let config = config_file.path().to_string_lossy().into_owned();
+    let episodes = services::EPISODES.subscriber(&node).unwrap();
+    let config = domain.rallyd_config(&format!("[hitting]\nexplore = {explore}\n"));
     let _sim = domain.sim();
     let _tracker = domain.tracker();
     let args = [
@@ -66,7 +57,7 @@ fn online(test: &str, explore: bool) -> Run {
     ];
     let mut learner = Process(
         domain
-            .command(&sibling("rally"), &args)
+            .command("rally", &args)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -74,10 +65,7 @@ fn online(test: &str, explore: bool) -> Run {
     );
     // rallyd comes up after the learner, which waits for it.
     std::thread::sleep(Duration::from_millis(1000));
-    let _rallyd = domain.start(
-        std::path::Path::new(env!("CARGO_BIN_EXE_rallyd")),
-        &["--lockstep", "--config", &config],
-    );
+    let _rallyd = domain.start("rallyd", &["--lockstep", "--config", &config]);
     std::thread::sleep(Duration::from_millis(500));
     let mut reports = Vec::new();
     let started = Instant::now();
@@ -95,7 +83,7 @@ fn online(test: &str, explore: bool) -> Run {
             1.0 + 0.05 * (seed % 4) as f64,
         ];
         launch(&node, target, seed);
-        if let Some(report) = next_episode(&episodes, Duration::from_secs(10)) {
+        if let Some(report) = next(&episodes, Duration::from_secs(10)) {
             reports.push((report.policy_version, report.committed == 1));
         }
     }
@@ -124,7 +112,7 @@ fn online(test: &str, explore: bool) -> Run {
 
 fn offline_policy(dir: &std::path::Path) -> String {
     let path = dir.join("start.json").to_string_lossy().into_owned();
-    let learned = std::process::Command::new(sibling("rally"))
+    let learned = std::process::Command::new(binary("rally"))
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .args([
             "learn",

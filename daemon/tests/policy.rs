@@ -2,28 +2,24 @@
 //! episodes; malformed ones (wrong dimensions, NaN, negative σ) are rejected with the
 //! reason while the old one keeps running.
 
-mod common;
-
 use std::path::Path;
 use std::process::{Command, Output};
 use std::time::Duration;
 
-use common::{Domain, sibling, subscriber, within};
-use iceoryx2::prelude::*;
 use nalgebra::DVector;
 use rally_core::hitting::CONTEXT_DIM;
-use rally_core::ipc::messages::Telemetry;
-use rally_core::ipc::policy::{PolicyAnswer, PolicyMessage};
-use rally_core::ipc::{PREFIX_VARIABLE, services};
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
+use rally_ipc::messages::PolicyMessage;
+use rally_ipc::{PREFIX_VARIABLE, services};
+use rally_testkit::{Domain, binary, within};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
 fn push_file(domain: &Domain, file: &Path) -> Output {
-    Command::new(sibling("rally"))
+    Command::new(binary("rally"))
         .args(["policy", "push"])
         .arg(file)
-        .env(PREFIX_VARIABLE, &domain.0)
+        .env(PREFIX_VARIABLE, &domain.prefix)
         .output()
         .unwrap()
 }
@@ -46,7 +42,7 @@ fn policy_over(state: usize, actions: usize) -> GaussianPolicy {
 fn good_policies_are_taken_and_bad_ones_refused_with_the_reason() {
     let domain = Domain::new("policy");
     let _sim = domain.sim();
-    let _rallyd = domain.rallyd();
+    let _rallyd = domain.rallyd(&[]);
     std::thread::sleep(Duration::from_millis(500));
     let dir = tempfile::tempdir().unwrap();
     let good = dir.path().join("good.json");
@@ -82,16 +78,7 @@ fn good_policies_are_taken_and_bad_ones_refused_with_the_reason() {
     );
     // NaN and a negative σ, straight into the message (JSON carries neither).
     let node = domain.node();
-    let name: ServiceName = services::POLICY.try_into().unwrap();
-    let client = node
-        .service_builder(&name)
-        .request_response::<PolicyMessage, PolicyAnswer>()
-        .max_clients(16)
-        .open_or_create()
-        .unwrap()
-        .client_builder()
-        .create()
-        .unwrap();
+    let client = services::POLICY.client(&node).unwrap();
     let message = PolicyMessage::from_policy(&policy(14)).unwrap();
     let ask = |m: &PolicyMessage| {
         let pending = client.send_copy(*m).unwrap();
@@ -119,7 +106,7 @@ fn good_policies_are_taken_and_bad_ones_refused_with_the_reason() {
     );
     assert_eq!(answer.version, 2);
     // The accepted one is running (rallyd is idle, so it took it at once).
-    let telemetry = subscriber::<Telemetry>(&node, services::TELEMETRY, 1);
+    let telemetry = services::TELEMETRY.subscriber(&node).unwrap();
     let running = within(Duration::from_secs(3), || {
         telemetry
             .receive()

@@ -3,18 +3,16 @@
 //! bit from the file alone, and a recording with one observation moved by a centimetre
 //! departs from it.
 
-mod common;
-
 use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-use common::{Domain, launch, next_episode, sibling, subscriber};
 use nalgebra::DVector;
 use rally_core::hitting::TARGET;
-use rally_core::ipc::messages::EpisodeReport;
-use rally_core::ipc::{PREFIX_VARIABLE, services};
 use rally_core::policy::GaussianPolicy;
+use rally_ipc::messages::EpisodeReport;
+use rally_ipc::{PREFIX_VARIABLE, services};
+use rally_testkit::{Domain, binary, launch, next};
 use serde_json::Value;
 
 fn replay(file: &Path) -> std::process::Output {
@@ -31,16 +29,15 @@ fn a_recorded_run_replays_bit_for_bit_and_a_changed_one_departs() {
     let dir = tempfile::tempdir().unwrap();
     let recording = dir.path().join("run.jsonl");
     let node = domain.node();
-    let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16);
+    let episodes = services::EPISODES.subscriber(&node).unwrap();
     let _sim = domain.sim();
     let mut rallyd = domain.start(
-        Path::new(env!("CARGO_BIN_EXE_rallyd")),
+        "rallyd",
         &["--lockstep", "--record", &recording.to_string_lossy()],
     );
     let _tracker = domain.tracker();
     std::thread::sleep(Duration::from_millis(500));
-    let next_report =
-        || next_episode(&episodes, Duration::from_secs(20)).expect("an episode report");
+    let next_report = || next(&episodes, Duration::from_secs(20)).expect("an episode report");
     launch(&node, [0.0, 1.1], 5);
     let first = next_report();
     // A second policy, pushed between the episodes: its mean moves θ off the ProMP's.
@@ -50,16 +47,16 @@ fn a_recorded_run_replays_bit_for_bit_and_a_changed_one_departs() {
     );
     let file = dir.path().join("policy.json");
     std::fs::write(&file, serde_json::to_string(&policy).unwrap()).unwrap();
-    let pushed = Command::new(sibling("rally"))
+    let pushed = Command::new(binary("rally"))
         .args(["policy", "push"])
         .arg(&file)
-        .env(PREFIX_VARIABLE, &domain.0)
+        .env(PREFIX_VARIABLE, &domain.prefix)
         .output()
         .unwrap();
     assert_eq!(pushed.status.code(), Some(0), "{pushed:?}");
-    let moved = Command::new(sibling("rally"))
+    let moved = Command::new(binary("rally"))
         .args(["target", "1.25", "0.5"])
-        .env(PREFIX_VARIABLE, &domain.0)
+        .env(PREFIX_VARIABLE, &domain.prefix)
         .output()
         .unwrap();
     assert_eq!(moved.status.code(), Some(0), "{moved:?}");
@@ -94,8 +91,9 @@ fn a_recorded_run_replays_bit_for_bit_and_a_changed_one_departs() {
                     .as_array()
                     .is_some_and(|o| !o.is_empty())
             {
-                let x = value["observations"][0]["position"][0].as_f64().unwrap();
-                value["observations"][0]["position"][0] = Value::from(x + 0.01);
+                let position = &mut value["observations"][0]["message"]["position"][0];
+                let x = position.as_f64().unwrap();
+                *position = Value::from(x + 0.01);
                 moved = true;
             }
             value.to_string()

@@ -2,30 +2,25 @@
 //! commit's state and its cost, refused ones leave the old target in place; all real
 //! processes in this test's own iceoryx2 domain.
 
-mod common;
-
 use std::process::Output;
 use std::time::Duration;
 
-use common::{Domain, launch, next_episode, sibling, subscriber, within};
 use nalgebra::Vector3;
 use rally_core::hitting::TARGET;
-use rally_core::ipc::messages::{EpisodeReport, Telemetry};
-use rally_core::ipc::services;
+use rally_testkit::{Domain, launch, next, within};
+
+use rally_ipc::services;
 
 fn set_target(domain: &Domain, x: &str, y: &str) -> Output {
-    domain
-        .command(&sibling("rally"), &["target", x, y])
-        .output()
-        .expect("rally runs")
+    domain.rally(&["target", x, y])
 }
 
 #[test]
 fn a_new_target_reaches_the_next_commit_and_a_bad_one_is_refused() {
     let domain = Domain::new("target");
     let node = domain.node();
-    let episodes = subscriber::<EpisodeReport>(&node, services::EPISODES, 16);
-    let telemetry = subscriber::<Telemetry>(&node, services::TELEMETRY, 1);
+    let episodes = services::EPISODES.subscriber(&node).unwrap();
+    let telemetry = services::TELEMETRY.subscriber(&node).unwrap();
     let _stack = domain.stack();
     let told = [1.25, -0.375];
     let output = set_target(&domain, "1.25", "-0.375");
@@ -52,7 +47,7 @@ fn a_new_target_reaches_the_next_commit_and_a_bad_one_is_refused() {
         );
     }
     launch(&node, [0.0, 1.1], 5);
-    let report = next_episode(&episodes, Duration::from_secs(20)).expect("an episode report");
+    let report = next(&episodes, Duration::from_secs(20)).expect("an episode report");
     assert_eq!(report.committed, 1, "reason {}", report.reason);
     assert_eq!(report.context[TARGET], told, "τ_des in the committed state");
     // Eq. 5.5 against the new target (on the floor, z = 0 as configured).

@@ -1,0 +1,571 @@
+//! One tick of rallyd's control, with no I/O: a checked joint state and the new checked
+//! observations in, a setpoint out. The EKF tracks the ball; the crossing is predicted
+//! every tick; the episode runs idle → tracking → swing → retract → idle (or held);
+//! every setpoint passes the safety layer. Everything is allocated in `new`; a tick
+//! allocates nothing (tests/allocations.rs counts).
+
+mod episode;
+mod report;
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use rally_core::ball::Crossing;
+use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
+use rally_core::hitting::{CONTEXT_DIM, Committer, context};
+use rally_core::movement::{ProMp, StartBlend, Trajectory, dsmoothstep, smoothstep};
+use rally_core::policy::GaussianPolicy;
+use rally_core::robot::{Arm, DOF, Frame, RACKET_HEAD};
+use rally_core::tracking::Observation;
+use rally_ipc::messages::{BallObservation, EpisodeReason, EpisodeReport, JointState, Phase};
+use rally_ipc::{to_ns, to_seconds};
+use rand::rngs::SmallRng;
+use rand::{RngExt, SeedableRng};
+
+use self::episode::{Episode, Pending, Retract, Swing};
+use self::report::Finished;
+use crate::config::RallydConfig;
+use crate::safety::{Limits, NonFinite, Safety};
+
+/// q, q̇, q̈ of one tick.
+pub type Setpoint = ([f64; DOF], [f64; DOF], [f64; DOF]);
+
+/// Why rallyd cannot start with what it was given.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    #[error("the robot: {0}")]
+    Robot(#[from] rally_core::robot::ModelError),
+    #[error("the robot has {0} joints; rallyd drives {DOF}")]
+    Joints(usize),
+    #[error("the URDF has no {RACKET_HEAD} frame")]
+    NoRacketHead,
+    #[error("the ProMP has {0} joints; the robot has {DOF}")]
+    ProMpJoints(usize),
+    #[error("the ProMP has no hit phase (fit it with `rally promp fit`)")]
+    NoHitPhase,
+    #[error("the policy: {0}")]
+    Policy(#[from] rally_core::hitting::CommitError),
+    #[error(
+        "control.rest[{joint}] = {value} rad is outside joint {joint}'s range less the margin, [{lower}, {upper}]"
+    )]
+    Rest {
+        joint: usize,
+        value: f64,
+        lower: f64,
+        upper: f64,
+    },
+}
+
+pub struct Controller {
+    config: RallydConfig,
+    arm: Arm,
+    head: Frame,
+    mount: Isometry3<f64>,
+    rest: [f64; DOF],
+    filter: BallFilter,
+    predictor: CrossingPredictor,
+    committer: Committer,
+    hit_phase: f64,
+    trajectory: Trajectory,
+    safety: Safety,
+    rng: SmallRng,
+    episode: Episode,
+    /// A played swing whose ball is still watched (hit, landing).
+    pending: Option<Pending>,
+    /// Observations before this belong to a ball let go or hit, not to a new one.
+    ignore_until: f64,
+    policy_version: u64,
+    episodes: u64,
+    commits: u64,
+    /// The newest observation taken in, whatever became of it (for latency tracing).
+    observation_sequence: u64,
+    /// τ_des of the next commit, x and y on the floor (z is the config's).
+    target: [f64; 2],
+    /// Finished episodes waiting to be published.
+    finished: Finished,
+    /// The EKF's ball, position, velocity and k (NaN when not tracking).
+    estimate: [f64; 7],
+}
+
+impl Controller {
+    /// Checks that arm, ProMP, policy and config fit together, and sets everything up.
+    pub fn new(
+        config: RallydConfig,
+        urdf: &str,
+        promp: &ProMp,
+        policy: GaussianPolicy,
+        estimator: &EstimatorConfig,
+    ) -> Result<Self, StartError> {
+        let arm = Arm::from_urdf(urdf, RACKET_HEAD)?;
+        if arm.dof() != DOF {
+            return Err(StartError::Joints(arm.dof()));
+        }
+        let head = arm
+            .frame(RACKET_HEAD)
+            .cloned()
+            .ok_or(StartError::NoRacketHead)?;
+        if promp.dof() != DOF {
+            return Err(StartError::ProMpJoints(promp.dof()));
+        }
+        let hit_phase = promp.hit_phase.ok_or(StartError::NoHitPhase)?;
+        let committer = Committer::new(promp, hit_phase, policy)?;
+        let c = &config.control;
+        let limits = Limits::of(&arm, c.limit_margin, &c.acceleration_limits, &c.jerk_limits);
+        let rest: [f64; DOF] = std::array::from_fn(|j| c.rest[j]);
+        for (joint, value) in rest.iter().enumerate() {
+            let (lower, upper) = (limits.lower[joint], limits.upper[joint]);
+            if !(lower..=upper).contains(value) {
+                return Err(StartError::Rest {
+                    joint,
+                    value: *value,
+                    lower,
+                    upper,
+                });
+            }
+        }
+        let [mx, my, mz] = config.hitting.mount;
+        Ok(Self {
+            trajectory: promp.trajectory(&promp.mean, promp.duration),
+            mount: Isometry3::translation(mx, my, mz),
+            safety: Safety::new(limits, c.period, &rest),
+            rest,
+            filter: BallFilter::new(estimator),
+            predictor: CrossingPredictor::new(estimator),
+            rng: SmallRng::seed_from_u64(config.hitting.seed),
+            committer,
+            hit_phase,
+            arm,
+            head,
+            episode: Episode::Held,
+            pending: None,
+            ignore_until: f64::NEG_INFINITY,
+            policy_version: 1,
+            episodes: 0,
+            commits: 0,
+            observation_sequence: 0,
+            target: [config.hitting.target[0], config.hitting.target[1]],
+            finished: Finished::new(),
+            estimate: [f64::NAN; 7],
+            config,
+        })
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.episode.phase()
+    }
+
+    /// Whether the controller is held (at start, or in a fault) and must [`Self::resume`].
+    pub fn is_held(&self) -> bool {
+        matches!(self.episode, Episode::Held)
+    }
+
+    /// Whether rallyd may stop now: no swing under way, the arm at rest or held.
+    pub fn is_idle_or_tracking(&self) -> bool {
+        matches!(
+            self.episode,
+            Episode::Idle | Episode::Tracking { .. } | Episode::Held
+        )
+    }
+
+    /// Whether a policy can be swapped in now (between episodes).
+    pub fn is_idle(&self) -> bool {
+        matches!(self.episode, Episode::Idle | Episode::Held)
+    }
+
+    /// Swaps in `policy` as `version` and hands back the old one; only between episodes
+    /// (the caller checks [`Self::is_idle`]).
+    pub fn set_policy(
+        &mut self,
+        policy: GaussianPolicy,
+        version: u64,
+    ) -> Result<GaussianPolicy, rally_core::hitting::CommitError> {
+        let old = self.committer.set_policy(policy)?;
+        self.policy_version = version;
+        Ok(old)
+    }
+
+    pub fn policy(&self) -> &GaussianPolicy {
+        &self.committer.policy
+    }
+
+    pub fn policy_version(&self) -> u64 {
+        self.policy_version
+    }
+
+    /// Returns the balls to `target` (x, y on the floor) from the next commit on; an
+    /// episode under way keeps the target it committed for. The caller checks it
+    /// ([`rally_core::hitting::valid_target`]).
+    pub fn set_target(&mut self, target: [f64; 2]) {
+        self.target = target;
+    }
+
+    pub fn target(&self) -> [f64; 2] {
+        self.target
+    }
+
+    pub fn episodes(&self) -> u64 {
+        self.episodes
+    }
+
+    pub fn commits(&self) -> u64 {
+        self.commits
+    }
+
+    pub fn estimate(&self) -> [f64; 7] {
+        self.estimate
+    }
+
+    pub fn observation_sequence(&self) -> u64 {
+        self.observation_sequence
+    }
+
+    /// The oldest finished episode report not yet taken.
+    pub fn take_finished(&mut self) -> Option<EpisodeReport> {
+        self.finished.pop()
+    }
+
+    /// The arm must hold (a fault): the episode under way ends, reported with the
+    /// `fault` reason if a ball was in play; a swing's open report goes out as it is.
+    pub fn hold(&mut self, now: f64) {
+        self.finish_pending();
+        match self.episode {
+            Episode::Tracking { horizon } => {
+                if let Some(crossing) = self.predicted_crossing() {
+                    self.report_let_go(EpisodeReason::Fault, now, &crossing, horizon);
+                }
+            }
+            Episode::Swing(swing) => {
+                let mut report = swing.report;
+                report.reason = EpisodeReason::Fault as u32;
+                self.finish(report);
+            }
+            _ => {}
+        }
+        self.filter.reset();
+        self.estimate = [f64::NAN; 7];
+        self.episode = Episode::Held;
+    }
+
+    /// Starts again from the arm as measured (the first state, or the first after a
+    /// fault): the safety layer is seeded with it, and the arm goes back to rest from
+    /// there — at once when it is already there.
+    pub fn resume(&mut self, now: f64, state: &JointState) {
+        self.safety.reset(&state.q, &state.qd);
+        let tolerance = self.config.episode.rest_tolerance;
+        let at_rest = state
+            .q
+            .iter()
+            .zip(&self.rest)
+            .all(|(q, rest)| (q - rest).abs() <= tolerance);
+        self.episode = if at_rest {
+            Episode::Idle
+        } else {
+            self.retract_from(now, &state.q)
+        };
+    }
+
+    /// One tick at `now` (backend clock, s) with the arm at `state` and the observations
+    /// taken in since the last tick; never while held (see [`Self::resume`]).
+    pub fn tick(
+        &mut self,
+        now: f64,
+        state: &JointState,
+        observations: &[BallObservation],
+    ) -> Result<Setpoint, NonFinite> {
+        if let Episode::Swing(swing) = &mut self.episode {
+            swing.first_tick = false;
+        }
+        self.observe(observations);
+        if let Some(pending) = &self.pending
+            && (now >= pending.until || pending.report.has_landing == 1)
+        {
+            self.finish_pending();
+        }
+        if matches!(self.episode, Episode::Idle | Episode::Tracking { .. }) {
+            self.track_and_maybe_commit(now, state);
+        }
+        let (mut q, mut qd, mut qdd) = (self.rest, [0.0; DOF], [0.0; DOF]);
+        match self.episode {
+            Episode::Swing(swing) if now - swing.start >= swing.duration => {
+                self.pending = Some(Pending {
+                    report: swing.report,
+                    least_x: swing.least_x,
+                    until: self.ignore_until,
+                });
+                self.episode = self.retract_from(now, &self.safety.last_position());
+            }
+            Episode::Swing(swing) => {
+                let t = now - swing.start;
+                self.trajectory.setpoint(t, &mut q, &mut qd, &mut qdd);
+                // The setpoint starts where the arm is.
+                StartBlend::RALLYD.apply(
+                    t,
+                    swing.duration,
+                    &swing.offset,
+                    &mut q,
+                    &mut qd,
+                    &mut qdd,
+                );
+                if !swing.hit_recorded && now >= swing.hit_time {
+                    self.record_hit(state, swing.hit_time);
+                }
+            }
+            _ => {}
+        }
+        if let Episode::Retract(retract) = self.episode {
+            let s = (now - retract.start) / retract.duration;
+            for j in 0..DOF {
+                let span = self.rest[j] - retract.from[j];
+                q[j] = retract.from[j] + span * smoothstep(s);
+                qd[j] = span * dsmoothstep(s) / retract.duration;
+                qdd[j] = if (0.0..=1.0).contains(&s) {
+                    span * (6.0 - 12.0 * s) / (retract.duration * retract.duration)
+                } else {
+                    0.0
+                };
+            }
+            if s >= 1.0 {
+                self.episode = Episode::Idle;
+            }
+        }
+        self.safety.filter(&mut q, &mut qd, &mut qdd)?;
+        Ok((q, qd, qdd))
+    }
+
+    /// A retract from `from` to rest, long enough that no joint needs more than half its
+    /// speed limit (the smoothstep peaks at 1.5 times its mean speed).
+    fn retract_from(&self, now: f64, from: &[f64; DOF]) -> Episode {
+        let limits = self.safety.limits();
+        let needed = (0..DOF)
+            .map(|j| 1.5 * (self.rest[j] - from[j]).abs() / (0.5 * limits.velocity[j]))
+            .fold(self.config.control.retract_time, f64::max);
+        Episode::Retract(Retract {
+            from: *from,
+            start: now,
+            duration: needed,
+        })
+    }
+
+    fn observe(&mut self, observations: &[BallObservation]) {
+        for o in observations {
+            self.observation_sequence = self.observation_sequence.max(o.sequence);
+            let t = to_seconds(o.timestamp_ns);
+            let p = Vector3::from(o.position);
+            if t < self.ignore_until {
+                self.watch_committed_ball(t, &p);
+                continue;
+            }
+            // A ball on or near the floor (the last one rolling) is no incoming ball and
+            // would only hold the filter while the next one flies.
+            if p.z < self.config.hitting.track_above {
+                continue;
+            }
+            if matches!(
+                self.episode,
+                Episode::Idle | Episode::Tracking { .. } | Episode::Retract(_)
+            ) {
+                let _ = self.filter.observe(&Observation::new(t, p));
+            }
+        }
+        self.estimate = match self.filter.estimate() {
+            Some(estimate) if !matches!(self.episode, Episode::Held) => estimate.x.into(),
+            _ => [f64::NAN; 7],
+        };
+    }
+
+    /// An observation of the ball swung at: before the hitting time the filter keeps
+    /// tracking it (the ball at the hit is the filter's); after it, it tells whether the
+    /// ball was hit and where it landed.
+    fn watch_committed_ball(&mut self, t: f64, p: &Vector3<f64>) {
+        if let Episode::Swing(swing) = &self.episode
+            && !swing.hit_recorded
+        {
+            let _ = self.filter.observe(&Observation::new(t, *p));
+            return;
+        }
+        let (turnback, landing_height) = (
+            self.config.episode.turnback,
+            self.config.episode.landing_height,
+        );
+        let watched = match (&mut self.episode, &mut self.pending) {
+            (Episode::Swing(swing), _) => Some((&mut swing.report, &mut swing.least_x)),
+            (_, Some(pending)) => Some((&mut pending.report, &mut pending.least_x)),
+            _ => None,
+        };
+        let Some((report, least_x)) = watched else {
+            return;
+        };
+        *least_x = least_x.min(p.x);
+        if p.x > *least_x + turnback {
+            report.hit = 1;
+        }
+        if report.hit == 1 && report.has_landing == 0 && p.z < landing_height {
+            report.has_landing = 1;
+            report.landing = (*p).into();
+        }
+    }
+
+    /// The crossing of the ball the filter tracks, if it heads for the plane.
+    fn predicted_crossing(&mut self) -> Option<Crossing> {
+        let estimate = self.filter.estimate()?;
+        self.predictor
+            .hitting_mean(&estimate, self.config.hitting.plane_x)
+    }
+
+    fn track_and_maybe_commit(&mut self, now: f64, state: &JointState) {
+        let Some(estimate) = self.filter.estimate() else {
+            self.episode = Episode::Idle;
+            return;
+        };
+        let horizon = match self.episode {
+            Episode::Tracking { horizon } => horizon,
+            // A new ball: its T.
+            _ => {
+                let [lo, hi] = self.config.hitting.horizon;
+                if hi > lo {
+                    self.rng.random_range(lo..=hi)
+                } else {
+                    lo
+                }
+            }
+        };
+        self.episode = Episode::Tracking { horizon };
+        let last_seen = estimate.t;
+        if now - last_seen > self.config.control.tracker_timeout {
+            self.lose_track(now);
+            return;
+        }
+        // The crossing alone, no covariance: this runs every tracking tick.
+        let Some(crossing) = self
+            .predictor
+            .hitting_mean(&estimate, self.config.hitting.plane_x)
+        else {
+            // On or past the plane already.
+            self.lose_track(now);
+            return;
+        };
+        let to_go = crossing.time - now;
+        let (hitting, predictor) = (&self.config.hitting, &self.predictor);
+        // The crossing's σ in the plane (with its covariance), for a timing that asks.
+        let plane_sigma = || predictor.hitting_sigma(&estimate, hitting.plane_x);
+        if !hitting
+            .timing
+            .commit_now(hitting.horizon, horizon, to_go, plane_sigma)
+        {
+            return;
+        }
+        if to_go < self.config.episode.late_share * horizon || !self.reachable(&crossing) {
+            self.let_go(EpisodeReason::OutOfReach, now, &crossing, to_go);
+            return;
+        }
+        let duration = to_go / self.hit_phase;
+        let explore = self.config.hitting.explore;
+        let committed = self.committer.commit(
+            &crossing,
+            to_go,
+            self.target,
+            duration,
+            explore,
+            &mut self.rng,
+        );
+        match committed {
+            Ok(weights) if weights.iter().all(|w| w.is_finite()) => {
+                self.trajectory.set(weights, duration);
+                let (mut q0, mut qd0, mut qdd0) = ([0.0; DOF], [0.0; DOF], [0.0; DOF]);
+                self.trajectory.setpoint(0.0, &mut q0, &mut qd0, &mut qdd0);
+                let offset = std::array::from_fn(|j| state.q[j] - q0[j]);
+                // The swing's report replaces a previous one still watching its ball.
+                self.finish_pending();
+                let mut report = self.report(EpisodeReason::Committed, now, &crossing);
+                report.committed = 1;
+                report.theta.copy_from_slice(&self.committer.theta);
+                report.rho.copy_from_slice(&self.committer.rho);
+                self.commits += 1;
+                self.episode = Episode::Swing(Swing {
+                    start: now,
+                    duration,
+                    hit_time: now + to_go,
+                    offset,
+                    first_tick: true,
+                    hit_recorded: false,
+                    least_x: f64::INFINITY,
+                    report,
+                });
+                self.ignore_until = crossing.time + self.config.episode.hit_window;
+            }
+            _ => self.let_go(EpisodeReason::CommitFailed, now, &crossing, to_go),
+        }
+    }
+
+    fn reachable(&self, crossing: &Crossing) -> bool {
+        let h = &self.config.hitting;
+        let c = crossing.position;
+        (c.y - h.area_center[0]).abs() <= 0.5 * h.area_size[0]
+            && (c.z - h.area_center[1]).abs() <= 0.5 * h.area_size[1]
+    }
+
+    /// Lets this ball go with a report (it was coming), and ignores it until it must be
+    /// past the plane — not longer: the next ball may be on its way.
+    fn let_go(&mut self, why: EpisodeReason, now: f64, crossing: &Crossing, horizon: f64) {
+        self.report_let_go(why, now, crossing, horizon);
+        self.ignore_until = crossing.time + self.config.episode.let_go_pause;
+        self.filter.reset();
+        self.episode = Episode::Idle;
+    }
+
+    /// A track lost or a ball that never heads for the plane: no episode, a moment's
+    /// pause, not longer (the next ball may be in the air already).
+    fn lose_track(&mut self, now: f64) {
+        self.ignore_until = now + self.config.episode.lost_pause;
+        self.filter.reset();
+        self.episode = Episode::Idle;
+    }
+
+    fn report_let_go(&mut self, why: EpisodeReason, now: f64, crossing: &Crossing, horizon: f64) {
+        let mut report = self.report(why, now, crossing);
+        // The state of this ball, not of the last commit.
+        report.context = context(crossing, horizon, self.target);
+        self.finish(report);
+    }
+
+    fn report(&self, why: EpisodeReason, now: f64, crossing: &Crossing) -> EpisodeReport {
+        let mut report = report::empty();
+        report.timestamp_ns = to_ns(now);
+        report.reason = why as u32;
+        report.policy_version = self.policy_version;
+        report.predicted_time_ns = to_ns(crossing.time);
+        report.predicted_position = crossing.position.into();
+        report.context = self.committer.context;
+        debug_assert_eq!(report.context.len(), CONTEXT_DIM);
+        report
+    }
+
+    /// At the hitting time: the racket head (forward kinematics of the measured joints)
+    /// and the filter's ball, predicted to that instant. The filter then lets this ball
+    /// go: what it does next is the hit.
+    fn record_hit(&mut self, state: &JointState, hit_time: f64) {
+        let head = self.arm.pose(&state.q, &self.head).translation.vector;
+        let racket = self.mount * Point3::from(head);
+        let ball = self
+            .filter
+            .estimate_at(hit_time)
+            .map_or([f64::NAN; 3], |e| [e.x[0], e.x[1], e.x[2]]);
+        if let Episode::Swing(swing) = &mut self.episode {
+            swing.hit_recorded = true;
+            swing.report.racket_at_hit = racket.coords.into();
+            swing.report.ball_at_hit = ball;
+        }
+        self.filter.reset();
+    }
+
+    fn finish_pending(&mut self) {
+        if let Some(pending) = self.pending.take() {
+            self.finish(pending.report);
+        }
+    }
+
+    fn finish(&mut self, mut report: EpisodeReport) {
+        report.cost = report::cost(&report, self.config.hitting.target[2]);
+        self.episodes += 1;
+        report.sequence = self.episodes;
+        self.finished.push(report);
+    }
+}

@@ -1,0 +1,433 @@
+//! The live loop: the pacer wakes it, [`Daemon::tick`] reads the ports into the step's
+//! input, runs the step, sends the command, the episode reports and telemetry, and hands
+//! the tick to the recorder. Everything is allocated in [`Daemon::start`]; a tick
+//! allocates and frees nothing (tests/allocations.rs counts, on real ports).
+//!
+//! An IPC failure inside a tick is counted and is a fault (the arm holds), never a
+//! return from the middle of a swing; only commands that cannot be sent for a whole
+//! second end the loop — the backend's own timeout then holds the arm.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+
+use anyhow::Context;
+use rally_core::estimation::EstimatorConfig;
+use rally_core::movement::ProMp;
+use rally_core::policy::GaussianPolicy;
+use rally_ipc::iceoryx2::port::update_connections::UpdateConnections;
+use rally_ipc::messages::{BallObservation, EpisodeReport, JointCommand, JointState, Telemetry};
+use rally_ipc::{Publisher, Subscriber, open_node_with_prefix, services};
+
+use crate::clock::{monotonic_ns, setup_realtime};
+use crate::config::RallydConfig;
+use crate::inputs::{Received, publisher_id};
+use crate::lock::ArmLock;
+use crate::mailbox::{LoopSide, mailboxes};
+use crate::pacer::{BackendClocked, Lockstep, OwnTimer, Pacer, Wake};
+use crate::record::{EPISODES_PER_TICK, Recorder, Setup, TickRecord};
+use crate::requests;
+use crate::step::{Input, Mode, OBSERVATION_CAPACITY, STATE_CAPACITY, Step};
+use crate::telemetry::LoopTiming;
+
+/// Commands that fail to send this many ticks in a row end the loop (a second at 500 Hz).
+const UNSENDABLE_TICKS: u32 = 500;
+
+/// What rallyd runs with.
+pub struct Options {
+    pub config: RallydConfig,
+    pub mode: Mode,
+    /// Record every tick to this file (JSON lines), for `--replay`.
+    pub record: Option<PathBuf>,
+    /// The iceoryx2 domain (its file prefix; iceoryx2's default when None).
+    pub prefix: Option<String>,
+}
+
+/// The files the config names, read and checked.
+pub struct Files {
+    pub urdf: String,
+    pub promp: ProMp,
+    pub policy: GaussianPolicy,
+    pub estimator: EstimatorConfig,
+}
+
+impl Files {
+    pub fn read(config: &RallydConfig) -> anyhow::Result<Self> {
+        let read = |path: &Path| {
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
+        };
+        let f = &config.files;
+        let urdf = read(&f.urdf)?;
+        let promp = rally_core::movement::ProMp::from_json(&read(&f.promp)?)
+            .with_context(|| f.promp.display().to_string())?;
+        let policy = match &f.policy {
+            Some(path) => GaussianPolicy::from_json(&read(path)?)
+                .with_context(|| path.display().to_string())?,
+            // The zero policy: θ = 0, the ProMP's own mean at the hit.
+            None => GaussianPolicy::episodic(
+                &nalgebra::DVector::zeros(rally_core::hitting::ACTION_DIM),
+                &nalgebra::DVector::from_element(rally_core::hitting::ACTION_DIM, 0.5),
+            ),
+        };
+        let estimator = match &f.estimator {
+            Some(path) => EstimatorConfig::from_toml_str(&read(path)?)
+                .with_context(|| path.display().to_string())?,
+            None => EstimatorConfig::rally(),
+        };
+        Ok(Self {
+            urdf,
+            promp,
+            policy,
+            estimator,
+        })
+    }
+}
+
+/// The loop's ports, and their node (dropped after them).
+struct Ports {
+    states: Subscriber<JointState>,
+    observations: Subscriber<BallObservation>,
+    commands: Publisher<JointCommand>,
+    telemetry: Publisher<Telemetry>,
+    episodes: Publisher<EpisodeReport>,
+    _node: rally_ipc::Node,
+}
+
+impl Ports {
+    fn connect(&self) {
+        let _ = self.commands.update_connections();
+        let _ = self.telemetry.update_connections();
+        let _ = self.episodes.update_connections();
+    }
+}
+
+/// rallyd running: its step, ports, mailboxes, timing and recorder.
+pub struct Daemon {
+    step: Step,
+    ports: Ports,
+    mail: LoopSide,
+    timing: LoopTiming,
+    recorder: Option<(Recorder, JoinHandle<anyhow::Result<()>>)>,
+    requests: Option<JoinHandle<()>>,
+    pub stop: Arc<AtomicBool>,
+    states: [Received<JointState>; STATE_CAPACITY],
+    observations: [Received<BallObservation>; OBSERVATION_CAPACITY],
+    /// IPC failures of this tick, reported to the step at the next.
+    ipc_errors: u32,
+    unsendable: u32,
+    /// Samples sent (commands, reports, telemetry): each loans one from iceoryx2.
+    sent: u64,
+    mode: Mode,
+    period_ns: u64,
+    spin_ns: u64,
+    _lock: ArmLock,
+}
+
+impl Daemon {
+    /// Takes the arm's lock, reads and checks the files, opens the ports and starts the
+    /// request thread (and the recorder). `stop` ends the loop, safely.
+    pub fn start(options: &Options, stop: Arc<AtomicBool>) -> anyhow::Result<Self> {
+        let prefix = options.prefix.as_deref();
+        let lock = ArmLock::acquire(prefix)?;
+        let config = &options.config;
+        let files = Files::read(config)?;
+        let step = Step::new(
+            config.clone(),
+            &files.urdf,
+            &files.promp,
+            files.policy.clone(),
+            &files.estimator,
+            options.mode,
+        )?;
+        let (request_side, mail) = mailboxes();
+        let (log, recorder) = match &options.record {
+            Some(path) => {
+                let (log, policies) = std::sync::mpsc::channel();
+                let setup = Setup {
+                    config: config.clone(),
+                    urdf: files.urdf.clone(),
+                    promp: files.promp.clone(),
+                    estimator: files.estimator.clone(),
+                    policy: files.policy.clone(),
+                    mode: options.mode,
+                };
+                (Some(log), Some(Recorder::start(path, &setup, policies)?))
+            }
+            None => (None, None),
+        };
+        let node = open_node_with_prefix("rallyd", prefix)?;
+        // Commands first: iceoryx2 refuses a second publisher (another controller).
+        let commands = services::JOINT_COMMAND
+            .publisher(&node)
+            .context("another process publishes joint commands already")?;
+        let ports = Ports {
+            states: services::JOINT_STATE.subscriber(&node)?,
+            observations: services::OBSERVATIONS.subscriber(&node)?,
+            commands,
+            telemetry: services::TELEMETRY.publisher(&node)?,
+            episodes: services::EPISODES.publisher(&node)?,
+            _node: node,
+        };
+        let requests = requests::serve(
+            prefix,
+            request_side,
+            files.promp.dof(),
+            step.controller().target(),
+            log,
+            stop.clone(),
+        )?;
+        let empty_state = Received {
+            message: JointState::tracking(0, 0, [0.0; 7], [0.0; 7], 0),
+            publisher: 0,
+        };
+        let empty_observation = Received {
+            message: BallObservation {
+                sequence: 0,
+                timestamp_ns: 0,
+                position: [0.0; 3],
+            },
+            publisher: 0,
+        };
+        Ok(Self {
+            step,
+            ports,
+            mail,
+            timing: LoopTiming::new(options.mode == Mode::RealTime),
+            recorder,
+            requests: Some(requests),
+            stop,
+            states: [empty_state; STATE_CAPACITY],
+            observations: [empty_observation; OBSERVATION_CAPACITY],
+            ipc_errors: 0,
+            unsendable: 0,
+            sent: 0,
+            mode: options.mode,
+            period_ns: rally_ipc::to_ns(config.control.period),
+            spin_ns: config.realtime.spin_us * 1000,
+            _lock: lock,
+        })
+    }
+
+    /// The pacer of this daemon's mode.
+    pub fn pacer(&self, config: &RallydConfig) -> Box<dyn Pacer> {
+        let timeout = |t: f64| rally_ipc::to_ns(t);
+        match self.mode {
+            Mode::RealTime => Box::new(OwnTimer::new(self.period_ns, self.spin_ns)),
+            Mode::Lockstep => Box::new(Lockstep::new(
+                self.period_ns,
+                timeout(config.control.lockstep_state_timeout),
+            )),
+            Mode::ClockedByBackend => Box::new(BackendClocked::new(
+                self.period_ns,
+                timeout(config.control.state_timeout),
+                self.spin_ns,
+            )),
+        }
+    }
+
+    /// Runs the loop until `stop` is set and the arm is at rest (a swing under way is
+    /// finished and retracted first), or commands cannot be sent.
+    pub fn run(&mut self, pacer: &mut dyn Pacer) -> anyhow::Result<()> {
+        crate::allocator::mark_loop_thread();
+        let never = AtomicBool::new(false);
+        loop {
+            let stopping = self.stop.load(Ordering::SeqCst);
+            if stopping && self.step.controller().is_idle_or_tracking() {
+                return Ok(());
+            }
+            let states = &self.ports.states;
+            let mut state_waiting = || states.has_samples().unwrap_or(true);
+            let wake_on = if stopping { &never } else { &*self.stop };
+            let Some(wake) = pacer.wait(&mut state_waiting, wake_on) else {
+                continue;
+            };
+            self.tick(wake)?;
+        }
+    }
+
+    /// One tick, from the pacer's wake.
+    pub fn tick(&mut self, wake: Wake) -> anyhow::Result<()> {
+        if let Some(late) = wake.late_ns {
+            self.timing.lateness(late);
+        }
+        self.timing.overruns += wake.missed;
+        let mut state_count = 0;
+        while state_count < STATE_CAPACITY {
+            match self.ports.states.receive() {
+                Ok(Some(sample)) => {
+                    self.states[state_count] = Received {
+                        message: *sample,
+                        publisher: publisher_id(sample.header().publisher_id().value()),
+                    };
+                    state_count += 1;
+                }
+                Ok(None) => break,
+                Err(_) => {
+                    self.ipc_errors += 1;
+                    break;
+                }
+            }
+        }
+        let mut observation_count = 0;
+        while observation_count < OBSERVATION_CAPACITY {
+            match self.ports.observations.receive() {
+                Ok(Some(sample)) => {
+                    self.observations[observation_count] = Received {
+                        message: *sample,
+                        publisher: publisher_id(sample.header().publisher_id().value()),
+                    };
+                    observation_count += 1;
+                }
+                Ok(None) => break,
+                Err(_) => {
+                    self.ipc_errors += 1;
+                    break;
+                }
+            }
+        }
+        let policy = self.mail.policies.pop().ok();
+        let offered = policy.as_ref().map(|(version, _)| *version);
+        let target = self.mail.targets.pop().ok();
+        let ipc_errors = std::mem::take(&mut self.ipc_errors);
+        let began = monotonic_ns();
+        let output = self.step.step(Input {
+            wall_ns: wake.wall_ns,
+            states: &self.states[..state_count],
+            observations: &self.observations[..observation_count],
+            policy,
+            target,
+            ipc_errors,
+        });
+        if output.committed {
+            self.timing.commit(monotonic_ns() - began);
+        }
+        let command = output.command.map(|mut command| {
+            command.published_ns = monotonic_ns();
+            self.sent += 1;
+            if self.ports.commands.send_copy(command).is_err() {
+                self.ipc_errors += 1;
+                self.unsendable += 1;
+            } else {
+                self.unsendable = 0;
+            }
+            command
+        });
+        let mut episodes = [None; EPISODES_PER_TICK];
+        for slot in &mut episodes {
+            let Some(report) = self.step.take_episode() else {
+                break;
+            };
+            self.sent += 1;
+            if self.ports.episodes.send_copy(report).is_err() {
+                self.ipc_errors += 1;
+            }
+            *slot = Some(report);
+        }
+        while let Some(old) = self.step.take_retired() {
+            if let Err(rtrb::PushError::Full(old)) = self.mail.retired.push(old) {
+                self.step.keep_retired(old);
+                break;
+            }
+        }
+        if let Some((recorder, _)) = self.recorder.as_mut() {
+            recorder.push(&TickRecord {
+                tick: self.timing.ticks,
+                wall_ns: wake.wall_ns,
+                state_count,
+                states: self.states,
+                observation_count,
+                observations: self.observations,
+                policy: offered,
+                target,
+                ipc_errors,
+                command,
+                episodes,
+            });
+        }
+        self.timing.ticks += 1;
+        if let Some(telemetry) = self.timing.due(&self.step.status()) {
+            self.sent += 1;
+            if self.ports.telemetry.send_copy(telemetry).is_err() {
+                self.ipc_errors += 1;
+            }
+        }
+        // A subscriber that joined or left since (`rally status`, a learner, a view): its
+        // connection is set up here, after the command is out, rather than inside the
+        // next send (iceoryx2 maps the subscriber's buffer and names it, allocating).
+        self.ports.connect();
+        if self.unsendable >= UNSENDABLE_TICKS {
+            anyhow::bail!("joint commands could not be sent for {UNSENDABLE_TICKS} ticks in a row");
+        }
+        Ok(())
+    }
+
+    pub fn step(&self) -> &Step {
+        &self.step
+    }
+
+    pub fn ticks(&self) -> u64 {
+        self.timing.ticks
+    }
+
+    /// Samples sent so far: commands, episode reports, telemetry.
+    pub fn samples_sent(&self) -> u64 {
+        self.sent
+    }
+
+    pub fn overruns(&self) -> u64 {
+        self.timing.overruns
+    }
+
+    /// Stops the request thread and the recorder; says what was recorded.
+    pub fn finish(mut self) -> String {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(requests) = self.requests.take() {
+            let _ = requests.join();
+        }
+        let (ticks, overruns) = (self.timing.ticks, self.timing.overruns);
+        let mut summary = format!(
+            "stopped after {ticks} ticks, {overruns} overruns, {} episodes",
+            self.step.status().episodes
+        );
+        if let Some((recorder, writer)) = self.recorder.take() {
+            let dropped = recorder.dropped();
+            // Dropping the control thread's end lets the writer finish the file.
+            drop(recorder);
+            summary += &match writer.join() {
+                Ok(Ok(())) if dropped > 0 => {
+                    format!("; recorded, {dropped} ticks dropped (the disk fell behind)")
+                }
+                Ok(Ok(())) => "; recorded every tick".to_owned(),
+                Ok(Err(e)) => format!("; the recording failed: {e:#}"),
+                Err(_) => "; the recorder thread panicked".to_owned(),
+            };
+        }
+        summary
+    }
+}
+
+/// Runs rallyd until SIGINT or SIGTERM (then a safe stop: a swing is finished and the
+/// arm retracted), and returns what it did.
+pub fn run(options: &Options) -> anyhow::Result<String> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
+        .context("installing the signal handler")?;
+    let mut daemon = Daemon::start(options, stop)?;
+    if options.mode != Mode::Lockstep {
+        let r = &options.config.realtime;
+        for warning in setup_realtime(r.fifo_priority, r.lock_memory, r.cpu).warnings {
+            eprintln!("rallyd: warning: {warning}");
+        }
+    }
+    let mut pacer = daemon.pacer(&options.config);
+    eprintln!(
+        "rallyd: {} mode, period {} µs",
+        pacer.name(),
+        daemon.period_ns / 1000
+    );
+    let ran = daemon.run(pacer.as_mut());
+    let summary = daemon.finish();
+    ran.map(|()| summary)
+}

@@ -1,0 +1,311 @@
+//! One tick of rallyd, whole: what arrived in, what to send out. The live loop, the
+//! replay of a recording and the allocation test all drive this same `step`, so a
+//! replay reproduces the loop and not just the controller.
+//!
+//! In: the joint states and observations received since the last tick (checked here,
+//! dropped by reason), a policy or a target handed over by the request thread. Then
+//! the faults — states stale, the backend's FAULT, rejections, a foreign command
+//! sequence, a second backend, a failed send — and while any holds the arm is told to
+//! hold; once they clear it starts again from the arm as measured. Out: the command
+//! and the episode reports finished.
+
+use rally_core::estimation::EstimatorConfig;
+use rally_core::movement::ProMp;
+use rally_core::policy::GaussianPolicy;
+use rally_ipc::messages::{
+    BallObservation, EpisodeReport, JointCommand, JointState, Phase, faults,
+};
+use rally_ipc::{to_ns, to_seconds};
+
+use crate::backend::BackendMonitor;
+use crate::config::RallydConfig;
+use crate::controller::{Controller, StartError};
+use crate::inputs::{Dropped, InputGuard, Received, TakenState};
+use crate::safety::NonFinite;
+
+/// Joint states taken per tick at most (one is usual; more is a backend running ahead).
+pub const STATE_CAPACITY: usize = 8;
+/// Observations taken per tick at most (120 Hz: one in four ticks).
+pub const OBSERVATION_CAPACITY: usize = 64;
+
+/// What a tick takes in.
+pub struct Input<'a> {
+    /// CLOCK_MONOTONIC at the tick, ns.
+    pub wall_ns: u64,
+    /// Joint states received since the last tick, oldest first.
+    pub states: &'a [Received<JointState>],
+    /// Observations received since the last tick, oldest first.
+    pub observations: &'a [Received<BallObservation>],
+    /// A policy accepted by the request thread, and its version: swapped in between
+    /// episodes.
+    pub policy: Option<(u64, GaussianPolicy)>,
+    /// A new τ_des, from the next commit on.
+    pub target: Option<[f64; 2]>,
+    /// Sends and receives that failed since the last tick.
+    pub ipc_errors: u32,
+}
+
+/// What a tick sends out.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Output {
+    /// None until the first joint state.
+    pub command: Option<JointCommand>,
+    /// Whether this tick committed to a swing (its duration is the commit latency).
+    pub committed: bool,
+}
+
+/// What telemetry shows of the step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Status {
+    pub timestamp_ns: u64,
+    pub phase: Phase,
+    pub faults: u32,
+    pub policy_version: u64,
+    pub episodes: u64,
+    pub ball: [f64; 7],
+    pub target: [f64; 2],
+    pub backend_status: u32,
+    pub backend_rejection: u32,
+    pub backend_rejections: u64,
+    pub command_sequence: u64,
+    pub accepted_sequence: u64,
+    pub dropped_states: Dropped,
+    pub dropped_observations: Dropped,
+    pub ipc_errors: u64,
+}
+
+pub struct Step {
+    guard: InputGuard,
+    monitor: BackendMonitor,
+    controller: Controller,
+    follows_states: bool,
+    state_timeout_ns: u64,
+    /// The newest joint state taken and when it arrived.
+    newest: Option<TakenState>,
+    started_ns: Option<u64>,
+    faults: u32,
+    ipc_errors: u64,
+    /// A policy waiting for the episode to end, and the one it replaced (dropped off
+    /// the loop thread by whoever takes it).
+    pending_policy: Option<(u64, GaussianPolicy)>,
+    retired: [Option<GaussianPolicy>; 2],
+    taken: [BallObservation; OBSERVATION_CAPACITY],
+    committed: bool,
+}
+
+/// How the loop is paced, as far as a tick cares: whether the backend's clock stands
+/// still between its states, and which timeout makes states stale.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// rallyd's own timer; the backend's clock runs on with the wall clock.
+    RealTime,
+    /// One tick per state of the sim, whose clock is the time; a sim paused by a busy
+    /// machine is slow, not dead (`control.lockstep_state_timeout`).
+    Lockstep,
+    /// One tick per state of a real-time backend.
+    ClockedByBackend,
+}
+
+impl Step {
+    pub fn new(
+        config: RallydConfig,
+        urdf: &str,
+        promp: &ProMp,
+        policy: GaussianPolicy,
+        estimator: &EstimatorConfig,
+        mode: Mode,
+    ) -> Result<Self, StartError> {
+        let c = &config.control;
+        let state_timeout = match mode {
+            Mode::Lockstep => c.lockstep_state_timeout,
+            Mode::RealTime | Mode::ClockedByBackend => c.state_timeout,
+        };
+        let arm = rally_core::robot::Arm::from_urdf(urdf, rally_core::robot::RACKET_HEAD)?;
+        let guard = InputGuard::new(&arm, &config.inputs, c.period);
+        let monitor = BackendMonitor::new(c.rejection_timeout, c.rejection_hold);
+        let controller = Controller::new(config, urdf, promp, policy, estimator)?;
+        Ok(Self {
+            guard,
+            monitor,
+            controller,
+            follows_states: mode != Mode::RealTime,
+            state_timeout_ns: to_ns(state_timeout),
+            newest: None,
+            started_ns: None,
+            faults: 0,
+            ipc_errors: 0,
+            pending_policy: None,
+            retired: [None, None],
+            taken: [BallObservation {
+                sequence: 0,
+                timestamp_ns: 0,
+                position: [0.0; 3],
+            }; OBSERVATION_CAPACITY],
+            committed: false,
+        })
+    }
+
+    pub fn step(&mut self, input: Input) -> Output {
+        let wall = input.wall_ns;
+        self.started_ns.get_or_insert(wall);
+        self.ipc_errors += u64::from(input.ipc_errors);
+        if let Some(offered) = input.policy {
+            // A newer push replaces one still waiting; the older is retired unused.
+            if let Some((_, older)) = self.pending_policy.replace(offered) {
+                self.retire(older);
+            }
+        }
+        if let Some(target) = input.target {
+            self.controller.set_target(target);
+        }
+        for received in input.states {
+            if let Some(taken) = self.guard.take_state(received, wall, self.state_timeout_ns) {
+                self.monitor.observe(&taken.state, wall, taken.new_backend);
+                self.newest = Some(taken);
+            }
+        }
+        let Some(newest) = self.newest else {
+            // No backend yet: nothing to command; silent past the timeout is a fault.
+            let silent = self
+                .started_ns
+                .is_some_and(|start| wall.saturating_sub(start) > self.state_timeout_ns);
+            self.faults = if silent { faults::BACKEND_STALE } else { 0 };
+            return Output {
+                command: None,
+                committed: false,
+            };
+        };
+        let state = newest.state;
+        let since = wall.saturating_sub(newest.received_ns);
+        let now_ns = state.timestamp_ns + if self.follows_states { 0 } else { since };
+        let now = to_seconds(now_ns);
+        let count = self
+            .guard
+            .take_observations(input.observations, now_ns, wall, &mut self.taken);
+        let mut faults = self.monitor.faults();
+        if since > self.state_timeout_ns {
+            faults |= faults::BACKEND_STALE;
+            // Stale states say nothing about rejections.
+            faults &= !faults::COMMANDS_REJECTED;
+        }
+        if self.guard.second_backend(wall, self.state_timeout_ns) {
+            faults |= faults::SECOND_BACKEND;
+        }
+        if input.ipc_errors > 0 {
+            faults |= faults::IPC;
+        }
+        let commits = self.controller.commits();
+        let command = if faults != 0 {
+            self.controller.hold(now);
+            self.hold(&state)
+        } else {
+            if self.controller.is_held() {
+                self.controller.resume(now, &state);
+            }
+            self.swap_policy_if_idle();
+            match self.controller.tick(now, &state, &self.taken[..count]) {
+                Ok((q, qd, qdd)) => {
+                    let mut command = JointCommand::track(
+                        self.monitor.next_sequence(),
+                        state.timestamp_ns,
+                        q,
+                        qd,
+                        qdd,
+                    );
+                    command.observation_sequence = self.controller.observation_sequence();
+                    command
+                }
+                Err(NonFinite) => {
+                    faults |= faults::NON_FINITE_SETPOINT;
+                    self.controller.hold(now);
+                    self.hold(&state)
+                }
+            }
+        };
+        self.faults = faults;
+        self.committed = self.controller.commits() != commits;
+        Output {
+            command: Some(command),
+            committed: self.committed,
+        }
+    }
+
+    fn hold(&mut self, state: &JointState) -> JointCommand {
+        let mut command =
+            JointCommand::hold(self.monitor.next_sequence(), state.timestamp_ns, state.q);
+        command.observation_sequence = self.controller.observation_sequence();
+        command
+    }
+
+    /// A pushed policy takes effect between episodes, never in a swing.
+    fn swap_policy_if_idle(&mut self) {
+        if !self.controller.is_idle() {
+            return;
+        }
+        // The request thread checked it against the same task: it fits.
+        if let Some((version, policy)) = self.pending_policy.take()
+            && let Ok(old) = self.controller.set_policy(policy, version)
+        {
+            self.retire(old);
+        }
+    }
+
+    /// Keeps a replaced policy until the loop hands it to the request thread, which
+    /// drops it: nothing is freed on the loop thread. A tick retires at most two (a
+    /// waiting push replaced, and the running policy swapped).
+    fn retire(&mut self, policy: GaussianPolicy) {
+        if let Some(slot) = self.retired.iter_mut().find(|slot| slot.is_none()) {
+            *slot = Some(policy);
+        } else {
+            // Both slots taken: the request thread has not taken a retired policy for
+            // ticks on end; the oldest goes, here.
+            self.retired.rotate_left(1);
+            self.retired[1] = Some(policy);
+        }
+    }
+
+    /// A replaced policy, to be dropped off the loop thread.
+    pub fn take_retired(&mut self) -> Option<GaussianPolicy> {
+        self.retired.iter_mut().find_map(Option::take)
+    }
+
+    /// Gives back a retired policy the request thread had no room for yet.
+    pub fn keep_retired(&mut self, policy: GaussianPolicy) {
+        self.retire(policy);
+    }
+
+    /// The oldest episode report finished and not yet taken.
+    pub fn take_episode(&mut self) -> Option<EpisodeReport> {
+        self.controller.take_finished()
+    }
+
+    pub fn status(&self) -> Status {
+        Status {
+            timestamp_ns: self.newest.map_or(0, |n| n.state.timestamp_ns),
+            phase: self.controller.phase(),
+            faults: self.faults,
+            policy_version: self.controller.policy_version(),
+            episodes: self.controller.episodes(),
+            ball: self.controller.estimate(),
+            target: self.controller.target(),
+            backend_status: self.monitor.status,
+            backend_rejection: self.monitor.rejection,
+            backend_rejections: self.monitor.rejections,
+            command_sequence: self.monitor.sent(),
+            accepted_sequence: self.monitor.accepted(),
+            dropped_states: self.guard.dropped_states,
+            dropped_observations: self.guard.dropped_observations,
+            ipc_errors: self.ipc_errors,
+        }
+    }
+
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+
+    /// The policy in use.
+    pub fn policy(&self) -> &GaussianPolicy {
+        self.controller.policy()
+    }
+}

@@ -1,0 +1,260 @@
+//! The episode state machine through the step, on a synthetic backend and tracker (the
+//! arm follows each command exactly; balls fly the drag model, seen at 120 Hz): what is
+//! reported and when — a fault while idle reports nothing and does not hold up the next
+//! ball, a ball lost to a fault is reported with the `fault` reason, a ball let go is
+//! reported with its own state, the ball at the hit is the filter's at the hit, and the
+//! first command starts from the arm as measured, within the limits.
+
+use nalgebra::Vector3;
+use rally_core::ball::{BallState, FlightModel, Throw, throw::aim};
+use rally_core::estimation::EstimatorConfig;
+use rally_ipc::messages::{
+    BallObservation, EpisodeReason, EpisodeReport, JointCommand, JointState, Phase, faults,
+};
+use rally_ipc::{to_ns, to_seconds};
+use rally_testkit::fixtures;
+use rallyd::config::RallydConfig;
+use rallyd::inputs::Received;
+use rallyd::step::{Input, Mode, Step};
+
+const PERIOD: f64 = 0.002;
+
+/// A step in lockstep with a perfect arm and a ball or two.
+struct Bench {
+    step: Step,
+    q: [f64; 7],
+    qd: [f64; 7],
+    accepted: u64,
+    tick: u64,
+    /// Balls in the air: launch time, throw.
+    balls: Vec<(f64, Throw)>,
+    next_frame: f64,
+    observation_sequence: u64,
+    reports: Vec<EpisodeReport>,
+    commands: Vec<JointCommand>,
+    phases: Vec<Phase>,
+}
+
+impl Bench {
+    fn new(start: [f64; 7], start_speed: [f64; 7]) -> Self {
+        let config = RallydConfig::default();
+        let step = Step::new(
+            config,
+            &fixtures::urdf(),
+            &fixtures::promp(),
+            fixtures::zero_policy(),
+            &EstimatorConfig::rally(),
+            Mode::Lockstep,
+        )
+        .unwrap();
+        Self {
+            step,
+            q: start,
+            qd: start_speed,
+            accepted: 0,
+            tick: 0,
+            balls: Vec::new(),
+            next_frame: 0.0,
+            observation_sequence: 0,
+            reports: Vec::new(),
+            commands: Vec::new(),
+            phases: Vec::new(),
+        }
+    }
+
+    fn now(&self) -> f64 {
+        self.tick as f64 * PERIOD
+    }
+
+    /// A ball aimed at (0.6, y, z), launched now from 3 m, 0.85 s from the plane.
+    fn throw(&mut self, y: f64, z: f64) {
+        let model = FlightModel::new(9.80665);
+        let start = Vector3::new(3.6, 0.0, 1.2);
+        let target = Vector3::new(0.6, y, z);
+        let throw = Throw {
+            launch: BallState::new(start, aim(&model, &start, 0.11, &target, 0.85), 0.11),
+            target,
+            flight_time: 0.85,
+        };
+        self.balls.push((self.now(), throw));
+        self.next_frame = self.now();
+    }
+
+    /// `ticks` ticks; with `silent` the backend publishes nothing (states stop).
+    fn run(&mut self, ticks: u64, silent: bool) {
+        let model = FlightModel::new(9.80665);
+        for _ in 0..ticks {
+            let now = self.now();
+            let mut observations = Vec::new();
+            while self.next_frame <= now {
+                for (launched, throw) in &self.balls {
+                    let x = model.propagate(
+                        &throw.launch.to_vector(),
+                        self.next_frame - launched,
+                        0.001,
+                    );
+                    if self.next_frame >= *launched && x[2] > 0.05 && x[0] > -1.0 {
+                        self.observation_sequence += 1;
+                        observations.push(Received {
+                            message: BallObservation {
+                                sequence: self.observation_sequence,
+                                timestamp_ns: to_ns(self.next_frame),
+                                position: [x[0], x[1], x[2]],
+                            },
+                            publisher: 2,
+                        });
+                    }
+                }
+                self.next_frame += 1.0 / 120.0;
+            }
+            let state = Received {
+                message: JointState::tracking(
+                    self.tick + 1,
+                    to_ns(now),
+                    self.q,
+                    self.qd,
+                    self.accepted,
+                ),
+                publisher: 1,
+            };
+            let states = if silent {
+                &[][..]
+            } else {
+                std::slice::from_ref(&state)
+            };
+            // Lockstep: the wall clock runs on a period per tick, as a quiet machine's.
+            let output = self.step.step(Input {
+                wall_ns: 1_000_000_000 + to_ns(now),
+                states,
+                observations: &observations,
+                policy: None,
+                target: None,
+                ipc_errors: 0,
+            });
+            if let Some(command) = output.command {
+                if !silent && command.mode == rally_ipc::messages::CommandMode::Track as u32 {
+                    (self.q, self.qd) = (command.q, command.qd);
+                }
+                self.accepted = command.sequence;
+                self.commands.push(command);
+            }
+            while let Some(report) = self.step.take_episode() {
+                self.reports.push(report);
+            }
+            self.phases.push(self.step.status().phase);
+            self.tick += 1;
+        }
+    }
+}
+
+const REST: [f64; 7] = rally_core::robot::REST;
+
+#[test]
+fn a_fault_while_idle_reports_nothing_and_the_next_ball_is_swung_at() {
+    let mut bench = Bench::new(REST, [0.0; 7]);
+    bench.run(200, false);
+    // The backend stalls for 0.4 s (past the 0.25 s lockstep timeout), at rest.
+    bench.run(200, true);
+    assert!(bench.step.status().faults & faults::BACKEND_STALE != 0);
+    bench.run(1, false);
+    assert!(
+        bench.reports.is_empty(),
+        "no report without an episode: {:?}",
+        bench.reports
+    );
+    assert_eq!(
+        bench.step.status().phase,
+        Phase::Idle,
+        "at rest: idle at once, no retract"
+    );
+    bench.throw(0.0, 1.1);
+    bench.run(1200, false);
+    assert_eq!(bench.reports.len(), 1, "{:?}", bench.reports);
+    let report = bench.reports[0];
+    assert_eq!(report.reason(), Some(EpisodeReason::Committed));
+    // The ball at the hit is the filter's, tracked through the swing: close to where the
+    // ball truly was then, and not the commit's prediction bit for bit.
+    let (launched, throw) = bench.balls[0];
+    let model = FlightModel::new(9.80665);
+    let hit_time = to_seconds(report.predicted_time_ns);
+    let truth = model.propagate(&throw.launch.to_vector(), hit_time - launched, 0.001);
+    let filtered = Vector3::from(report.ball_at_hit);
+    assert!(
+        (filtered - Vector3::new(truth[0], truth[1], truth[2])).norm() < 0.01,
+        "{filtered:?} against {truth:?}"
+    );
+    assert_ne!(report.ball_at_hit, report.predicted_position);
+}
+
+#[test]
+fn a_ball_lost_to_a_fault_is_reported_with_the_fault_reason() {
+    let mut bench = Bench::new(REST, [0.0; 7]);
+    bench.run(50, false);
+    bench.throw(0.0, 1.1);
+    // Tracked for 0.2 s, then the backend goes silent.
+    bench.run(100, false);
+    assert_eq!(bench.step.status().phase, Phase::Tracking);
+    bench.run(200, true);
+    assert_eq!(bench.reports.len(), 1, "{:?}", bench.reports);
+    let report = bench.reports[0];
+    assert_eq!(report.reason(), Some(EpisodeReason::Fault));
+    assert_eq!(report.committed, 0);
+    // Its state is this ball's: the crossing it predicted, with T and τ_des.
+    assert_eq!(report.context[..3], report.predicted_position);
+    assert!(report.cost.is_nan(), "nothing was measured: no cost");
+}
+
+#[test]
+fn a_ball_let_go_is_reported_with_its_own_state() {
+    let mut bench = Bench::new(REST, [0.0; 7]);
+    bench.run(50, false);
+    // 0.35 m beside the 1.2 m wide area.
+    bench.throw(0.95, 1.1);
+    bench.run(600, false);
+    assert_eq!(bench.reports.len(), 1, "{:?}", bench.reports);
+    let report = bench.reports[0];
+    assert_eq!(report.reason(), Some(EpisodeReason::OutOfReach));
+    assert_eq!(report.context[..3], report.predicted_position);
+    assert!((report.predicted_position[1] - 0.95).abs() < 0.05);
+    assert!(report.theta.iter().all(|v| v.is_nan()), "no swing, no θ");
+}
+
+#[test]
+fn the_first_command_starts_from_the_arm_as_measured_within_the_limits() {
+    // 0.5 rad from rest on every joint and moving at 1 rad/s.
+    let start: [f64; 7] = std::array::from_fn(|j| {
+        let (arm, _) = fixtures::arm();
+        let joint = &arm.joints[j];
+        (REST[j] + 0.5).clamp(joint.lower + 0.05, joint.upper - 0.05)
+    });
+    let mut bench = Bench::new(start, [1.0; 7]);
+    bench.run(1500, false);
+    let config = RallydConfig::default();
+    let first = bench.commands[0];
+    for j in 0..7 {
+        let change = (first.qd[j] - 1.0) / PERIOD;
+        assert!(
+            change.abs() <= config.control.acceleration_limits[j] + 1e-9,
+            "joint {j}: the first command changes q̇ at {change} rad/s²"
+        );
+    }
+    for pair in bench.commands.windows(2) {
+        for j in 0..7 {
+            let change = (pair[1].qd[j] - pair[0].qd[j]) / PERIOD;
+            assert!(change.abs() <= config.control.acceleration_limits[j] + 1e-9);
+        }
+    }
+    assert_eq!(
+        bench.phases.first(),
+        Some(&Phase::Retract),
+        "it goes home from where it is"
+    );
+    assert_eq!(bench.phases.last(), Some(&Phase::Idle));
+    let last = bench.commands.last().unwrap();
+    assert!(
+        last.q.iter().zip(REST).all(|(q, r)| (q - r).abs() < 1e-9),
+        "{:?}",
+        last.q
+    );
+    assert!(bench.reports.is_empty());
+}
