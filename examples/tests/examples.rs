@@ -1,0 +1,106 @@
+//! Each example, run against the real rallyd in a domain of its own: the Rust mirror
+//! backend with the custom tracker, and the Python backend (with the `iceoryx2` package
+//! from PyPI, set up in target/python-venv on first use) with the same tracker. Both
+//! must serve every ball: rallyd swings at each, reports each, and faults never.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use rally_ipc::messages::{EpisodeReason, EpisodeReport, Telemetry};
+use rally_ipc::services;
+use rally_testkit::{Domain, Process, workspace_root};
+
+/// rallyd on its own timer, its watchdog at 100 ms: an example backend is not a
+/// real-time process, and a loaded machine stalls it for tens of ms.
+fn rallyd(domain: &Domain) -> Process {
+    let config = domain.rallyd_config("[control]\nstate_timeout = 0.1\n");
+    domain.start("rallyd", &["--config", &config])
+}
+
+/// Balls until `balls` episode reports have come (or `within`); the reports, and the
+/// faults telemetry showed meanwhile.
+fn serve(domain: &Domain, balls: usize, within: Duration) -> (Vec<EpisodeReport>, u32) {
+    let node = domain.node();
+    let episodes = services::EPISODES.subscriber(&node).unwrap();
+    let telemetry = services::TELEMETRY.subscriber(&node).unwrap();
+    let (mut reports, mut faults) = (Vec::new(), 0);
+    let start = Instant::now();
+    while reports.len() < balls && start.elapsed() < within {
+        while let Ok(Some(r)) = episodes.receive() {
+            reports.push(*r);
+        }
+        while let Ok(Some(t)) = telemetry.receive() {
+            let t: Telemetry = *t;
+            faults |= t.faults;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    (reports, faults)
+}
+
+fn assert_served(reports: &[EpisodeReport], balls: usize, faults: u32) {
+    assert_eq!(
+        faults,
+        0,
+        "faults seen: {:?}",
+        rally_ipc::messages::faults::names(faults).collect::<Vec<_>>()
+    );
+    assert_eq!(reports.len(), balls, "{reports:?}");
+    for r in reports {
+        assert_eq!(r.reason(), Some(EpisodeReason::Committed), "{r:?}");
+        assert!(r.racket_at_hit.iter().all(|v| v.is_finite()), "{r:?}");
+    }
+}
+
+#[test]
+fn the_rust_mirror_backend_and_custom_tracker_serve_rallyd() {
+    let _serial = Domain::timing();
+    let domain = Domain::new("rust_examples");
+    let _backend = domain.example("mirror_backend", &[]);
+    let _tracker = domain.example("custom_tracker", &["2.5", "4"]);
+    let _rallyd = rallyd(&domain);
+    let (reports, faults) = serve(&domain, 4, Duration::from_secs(30));
+    assert_served(&reports, 4, faults);
+}
+
+/// Python with the `iceoryx2` package of the crate's version, in target/python-venv.
+fn python() -> PathBuf {
+    let venv = workspace_root().join("target/python-venv");
+    let python = venv.join("bin/python3");
+    let has_package = |python: &Path| {
+        Command::new(python)
+            .args(["-c", "import iceoryx2"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if !has_package(&python) {
+        let made = Command::new("python3")
+            .args(["-m", "venv"])
+            .arg(&venv)
+            .status()
+            .expect("python3 (3.8 or newer) is needed for the Python example");
+        assert!(made.success(), "python3 -m venv {} failed", venv.display());
+        let installed = Command::new(venv.join("bin/pip"))
+            .args(["install", "--quiet", "iceoryx2==0.10.0"])
+            .status()
+            .expect("pip runs");
+        assert!(installed.success(), "pip install iceoryx2==0.10.0 failed");
+    }
+    assert!(has_package(&python), "the iceoryx2 package does not import");
+    python
+}
+
+#[test]
+fn the_python_backend_serves_twenty_balls_through_rallyd() {
+    let python = python();
+    let _serial = Domain::timing();
+    let domain = Domain::new("python_backend");
+    let script = workspace_root().join("examples/python/backend/backend.py");
+    let _backend = domain.program(&python, "python-backend", &[&script.to_string_lossy()]);
+    std::thread::sleep(Duration::from_millis(500));
+    let _tracker = domain.example("custom_tracker", &["2.5", "20"]);
+    let _rallyd = rallyd(&domain);
+    let (reports, faults) = serve(&domain, 20, Duration::from_secs(80));
+    assert_served(&reports, 20, faults);
+}
