@@ -181,3 +181,61 @@ impl JointState {
         CommandRejection::from_u32(self.last_rejection)
     }
 }
+
+#[cfg(test)]
+mod layout {
+    //! The layouts docs/backend-contract.md gives another language, held to the code.
+    use core::mem::{align_of, offset_of, size_of};
+
+    use super::*;
+    use crate::messages::BallObservation;
+
+    #[test]
+    fn the_documented_layouts_are_the_code_s() {
+        assert_eq!(
+            (size_of::<JointCommand>(), align_of::<JointCommand>()),
+            (264, 8)
+        );
+        let command = [
+            offset_of!(JointCommand, sequence),
+            offset_of!(JointCommand, timestamp_ns),
+            offset_of!(JointCommand, mode),
+            offset_of!(JointCommand, has_torque),
+            offset_of!(JointCommand, q),
+            offset_of!(JointCommand, qd),
+            offset_of!(JointCommand, qdd),
+            offset_of!(JointCommand, torque),
+            offset_of!(JointCommand, observation_sequence),
+            offset_of!(JointCommand, published_ns),
+        ];
+        assert_eq!(command, [0, 8, 16, 20, 24, 80, 136, 192, 248, 256]);
+        assert_eq!(
+            (size_of::<JointState>(), align_of::<JointState>()),
+            (208, 8)
+        );
+        let state = [
+            offset_of!(JointState, sequence),
+            offset_of!(JointState, timestamp_ns),
+            offset_of!(JointState, q),
+            offset_of!(JointState, qd),
+            offset_of!(JointState, torque),
+            offset_of!(JointState, status),
+            offset_of!(JointState, last_rejection),
+            offset_of!(JointState, rejected_commands),
+            offset_of!(JointState, command_sequence),
+        ];
+        assert_eq!(state, [0, 8, 16, 72, 128, 184, 188, 192, 200]);
+        assert_eq!(
+            (size_of::<BallObservation>(), align_of::<BallObservation>()),
+            (40, 8)
+        );
+        assert_eq!(
+            [
+                offset_of!(BallObservation, sequence),
+                offset_of!(BallObservation, timestamp_ns),
+                offset_of!(BallObservation, position)
+            ],
+            [0, 8, 16]
+        );
+    }
+}
