@@ -69,12 +69,62 @@ pub fn from_toml<T: DeserializeOwned + Validate>(text: &str) -> Result<T, Config
     Ok(value)
 }
 
+/// Parses `text` as TOML laid over `defaults`, key by key (a file names only what it
+/// changes, a section only some of its keys), refuses unknown keys where `T` says
+/// `deny_unknown_fields`, and checks the result.
+pub fn from_toml_over<T>(text: &str, defaults: &T) -> Result<T, ConfigError>
+where
+    T: DeserializeOwned + serde::Serialize + Validate,
+{
+    let syntax = |e: toml::de::Error| ConfigError::Syntax {
+        line: e.span().map_or(0, |span| {
+            text[..span.start.min(text.len())].lines().count().max(1)
+        }),
+        message: e.message().to_owned(),
+    };
+    let top: toml::Table = toml::from_str(text).map_err(syntax)?;
+    let mut base = toml::Table::try_from(defaults)
+        .map_err(|e| ConfigError::Refused(format!("the defaults do not serialise: {e}")))?;
+    overlay(&mut base, top);
+    // A key the type does not know (the text's: the defaults know theirs).
+    let value: T = base
+        .try_into()
+        .map_err(|e: toml::de::Error| ConfigError::Refused(e.message().to_owned()))?;
+    value.validate()?;
+    Ok(value)
+}
+
+/// Lays `top` over `base`, key by key, recursing into tables.
+pub fn overlay(base: &mut toml::Table, top: toml::Table) {
+    for (key, value) in top {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(inner)), toml::Value::Table(top_inner)) => {
+                overlay(inner, top_inner)
+            }
+            (_, value) => {
+                base.insert(key, value);
+            }
+        }
+    }
+}
+
+/// A number as a message shows it: plainly, or with an exponent when it is very large or
+/// very small (1e308, not three hundred digits).
+pub fn number(value: f64) -> String {
+    let magnitude = value.abs();
+    if value != 0.0 && value.is_finite() && !(1e-4..1e6).contains(&magnitude) {
+        format!("{value:e}")
+    } else {
+        format!("{value}")
+    }
+}
+
 /// `value` is a number (not NaN, not infinite).
 pub fn finite(key: &str, value: f64) -> Checked {
     if value.is_finite() {
         Ok(())
     } else {
-        Err(Invalid::new(key, value, "must be a finite number"))
+        Err(Invalid::new(key, number(value), "must be a finite number"))
     }
 }
 
@@ -84,7 +134,7 @@ pub fn all_finite(key: &str, values: &[f64]) -> Checked {
         None => Ok(()),
         Some(i) => Err(Invalid::new(
             format!("{key}[{i}]"),
-            values[i],
+            number(values[i]),
             "must be a finite number",
         )),
     }
@@ -97,11 +147,11 @@ pub fn within(key: &str, value: f64, range: RangeInclusive<f64>, unit: &str) -> 
     } else {
         Err(Invalid::new(
             key,
-            value,
+            number(value),
             format!(
                 "must be in [{}, {}]{}",
-                range.start(),
-                range.end(),
+                number(*range.start()),
+                number(*range.end()),
                 with_space(unit)
             ),
         ))
@@ -123,8 +173,12 @@ pub fn positive(key: &str, value: f64, max: f64, unit: &str) -> Checked {
     } else {
         Err(Invalid::new(
             key,
-            value,
-            format!("must be above 0 and at most {max}{}", with_space(unit)),
+            number(value),
+            format!(
+                "must be above 0 and at most {}{}",
+                number(max),
+                with_space(unit)
+            ),
         ))
     }
 }
@@ -138,11 +192,11 @@ pub fn ordered(key: &str, range: [f64; 2], bounds: RangeInclusive<f64>, unit: &s
     } else {
         Err(Invalid::new(
             key,
-            format!("[{lo}, {hi}]"),
+            format!("[{}, {}]", number(lo), number(hi)),
             format!(
                 "must be [min, max] with min ≤ max, both in [{}, {}]{}",
-                bounds.start(),
-                bounds.end(),
+                number(*bounds.start()),
+                number(*bounds.end()),
                 with_space(unit)
             ),
         ))
@@ -179,8 +233,10 @@ mod tests {
         let e = within("control.period", 1e-12, 0.0005..=0.1, "s").unwrap_err();
         assert_eq!(
             e.to_string(),
-            "control.period = 0.000000000001: must be in [0.0005, 0.1] s"
+            "control.period = 1e-12: must be in [0.0005, 0.1] s"
         );
+        assert_eq!(number(1e308), "1e308");
+        assert_eq!(number(0.002), "0.002");
         let e = ordered("hitting.horizon", [0.6, f64::INFINITY], 0.05..=5.0, "s").unwrap_err();
         assert!(
             e.to_string().starts_with("hitting.horizon = [0.6, inf]"),

@@ -43,6 +43,15 @@ pub enum ArmError {
     Dof(usize),
     #[error("link `{0}` is in the chain but not in the URDF")]
     MissingLink(String),
+    #[error("arm.rest[{joint}] = {value} rad is outside joint {joint}'s range [{lower}, {upper}]")]
+    RestOutOfRange {
+        joint: usize,
+        value: f64,
+        lower: f64,
+        upper: f64,
+    },
+    #[error(transparent)]
+    Config(#[from] rally_core::check::Invalid),
 }
 
 /// What the racket's head is made of.
@@ -65,6 +74,16 @@ impl SimArm {
         let model = Arm::from_urdf(urdf, rally_core::robot::RACKET_HEAD)?;
         if model.dof() != 7 {
             return Err(ArmError::Dof(model.dof()));
+        }
+        for (joint, (value, range)) in config.rest.iter().zip(&model.joints).enumerate() {
+            if !(range.lower..=range.upper).contains(value) {
+                return Err(ArmError::RestOutOfRange {
+                    joint,
+                    value: *value,
+                    lower: range.lower,
+                    upper: range.upper,
+                });
+            }
         }
         let robot =
             urdf_rs::read_from_string(urdf).map_err(|e| ModelError::Parse(e.to_string()))?;

@@ -2,7 +2,11 @@
 //! when unknown or out of range.
 
 use rally_core::ball::{BallKind, ThrowDistribution};
+use rally_core::check::{self, Checked, Invalid, Validate};
+use rally_core::robot::DOF;
 use serde::{Deserialize, Serialize};
+
+pub use rally_core::check::ConfigError;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -129,84 +133,63 @@ impl BallConfig {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ConfigError {
-    #[error("the sim config does not parse: {0}")]
-    Parse(String),
-    #[error("{key} = {value}: {reason}")]
-    OutOfRange {
-        key: &'static str,
-        value: String,
-        reason: &'static str,
-    },
-}
-
 impl SimConfig {
+    /// Reads a config: every key not in `text` keeps its default (a section may name only
+    /// some of its keys); unknown keys and out-of-range values are refused by name.
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
-        let config: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        config.validate()?;
-        Ok(config)
-    }
-
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        let bad = |key, value: f64, reason| ConfigError::OutOfRange {
-            key,
-            value: value.to_string(),
-            reason,
-        };
-        let p = &self.physics;
-        if !(p.step > 0.0 && p.step <= 0.005) {
-            return Err(bad("physics.step", p.step, "must be in (0, 0.005] s"));
-        }
-        let ratio = p.control_period / p.step;
-        if !(ratio >= 1.0 && (ratio - ratio.round()).abs() < 1e-9) {
-            return Err(bad(
-                "physics.control_period",
-                p.control_period,
-                "must be a whole number of physics steps",
-            ));
-        }
-        if p.substeps == 0 || p.substeps > 64 {
-            return Err(bad(
-                "physics.substeps",
-                p.substeps as f64,
-                "must be in 1..=64",
-            ));
-        }
-        let a = &self.arm;
-        for (key, values) in [
-            ("arm.rest", &a.rest),
-            ("arm.stiffness", &a.stiffness),
-            ("arm.damping", &a.damping),
-        ] {
-            if values.len() != 7 || values.iter().any(|v| !v.is_finite()) {
-                return Err(ConfigError::OutOfRange {
-                    key,
-                    value: format!("{values:?}"),
-                    reason: "needs 7 finite values",
-                });
-            }
-        }
-        if !(a.command_timeout > 0.0 && a.command_timeout.is_finite()) {
-            return Err(bad("arm.command_timeout", a.command_timeout, "must be > 0"));
-        }
-        let r = &self.racket;
-        if !(0.0..=1.0).contains(&r.restitution) {
-            return Err(bad(
-                "racket.restitution",
-                r.restitution,
-                "must be in [0, 1]",
-            ));
-        }
-        if !(r.friction >= 0.0 && r.friction.is_finite()) {
-            return Err(bad("racket.friction", r.friction, "must be ≥ 0"));
-        }
-        Ok(())
+        check::from_toml_over(text, &Self::default())
     }
 
     /// Physics steps per control period.
     pub fn steps_per_period(&self) -> usize {
         (self.physics.control_period / self.physics.step).round() as usize
+    }
+}
+
+impl Validate for SimConfig {
+    fn validate(&self) -> Checked {
+        let p = &self.physics;
+        check::positive("physics.step", p.step, 0.005, "s")?;
+        check::within(
+            "physics.control_period",
+            p.control_period,
+            0.0005..=0.1,
+            "s",
+        )?;
+        let ratio = p.control_period / p.step;
+        if !(ratio >= 1.0 && (ratio - ratio.round()).abs() < 1e-9) {
+            return Err(Invalid::new(
+                "physics.control_period",
+                p.control_period,
+                format!("must be a whole number of physics steps ({} s)", p.step),
+            ));
+        }
+        if !(1..=64).contains(&p.substeps) {
+            return Err(Invalid::new(
+                "physics.substeps",
+                p.substeps,
+                "must be in 1..=64",
+            ));
+        }
+        check::within("physics.gravity", p.gravity, 0.0..=100.0, "m/s²")?;
+        let a = &self.arm;
+        check::all_within("arm.mount", &a.mount, -10.0..=10.0, "m")?;
+        check::count("arm.rest", a.rest.len(), DOF, "angles")?;
+        check::all_within("arm.rest", &a.rest, -10.0..=10.0, "rad")?;
+        check::count("arm.stiffness", a.stiffness.len(), DOF, "values")?;
+        check::all_within("arm.stiffness", &a.stiffness, 0.0..=1e9, "1/s²")?;
+        check::count("arm.damping", a.damping.len(), DOF, "values")?;
+        check::all_within("arm.damping", &a.damping, 0.0..=1e7, "1/s")?;
+        check::positive("arm.command_timeout", a.command_timeout, 10.0, "s")?;
+        let r = &self.racket;
+        check::within("racket.restitution", r.restitution, 0.0..=1.0, "")?;
+        check::within("racket.friction", r.friction, 0.0..=10.0, "")?;
+        let b = &self.ball;
+        if let Some(drag) = b.drag {
+            check::within("ball.drag", drag, 0.0..=10.0, "1/m")?;
+        }
+        check::within("ball.floor_restitution", b.floor_restitution, 0.0..=1.0, "")?;
+        self.launcher.validate().map_err(|e| e.within("launcher"))
     }
 }
 
@@ -222,6 +205,37 @@ mod tests {
         assert!(err.to_string().contains("physics.control_period"), "{err}");
         let err = SimConfig::from_toml("[racket]\nrestitution = 1.5\n").unwrap_err();
         assert!(err.to_string().contains("racket.restitution"), "{err}");
+        for (text, key) in [
+            ("[physics]\ngravity = nan\n", "physics.gravity"),
+            (
+                "[arm]\nstiffness = [-1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]\n",
+                "arm.stiffness[0]",
+            ),
+            (
+                "[ball]\nfloor_restitution = 5.0\n",
+                "ball.floor_restitution",
+            ),
+            ("[ball]\ndrag = -0.1\n", "ball.drag"),
+            ("[ball]\ndrag = 1e300\n", "ball.drag"),
+            ("[arm]\nmount = [0.0, nan, 0.5]\n", "arm.mount[1]"),
+            ("[arm]\ncommand_timeout = 1e300\n", "arm.command_timeout"),
+            ("[launcher]\nplane_x = nan\n", "launcher.plane_x"),
+            (
+                "[launcher]\nflight_time = [0.0, 0.0]\n",
+                "launcher.flight_time",
+            ),
+            ("[launcher]\ndistance = [3.6, 3.0]\n", "launcher.distance"),
+        ] {
+            let err = SimConfig::from_toml(text).unwrap_err().to_string();
+            assert!(err.contains(key), "{text:?}: {err}");
+        }
+        // A partial [launcher] keeps the other keys' defaults (the sim's, not the core's).
+        let partial = SimConfig::from_toml("[launcher]\nflight_time = [0.9, 1.0]\n").unwrap();
+        assert_eq!(partial.launcher.flight_time, [0.9, 1.0]);
+        assert_eq!(
+            partial.launcher.plane_x,
+            SimConfig::default().launcher.plane_x
+        );
         let ok = SimConfig::from_toml("[ball]\nkind = \"shuttlecock\"\n").unwrap();
         assert_eq!(
             ok.ball.properties().drag,

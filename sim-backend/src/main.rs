@@ -37,29 +37,51 @@ struct Args {
     seed: u64,
 }
 
+/// A line on stderr that never panics (a closed stderr makes `eprintln!` panic).
+macro_rules! note {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 fn main() -> std::process::ExitCode {
     match run(&Args::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("rally-sim: {e:#}");
-            std::process::ExitCode::from(1)
+            note!("rally-sim: {e:#}");
+            // A config or robot it cannot use is bad input (2), as for every rally command.
+            let refused = e.downcast_ref::<Refused>().is_some();
+            std::process::ExitCode::from(if refused { 2 } else { 1 })
         }
     }
 }
 
+/// A start refused for what it was given.
+#[derive(Debug, thiserror::Error)]
+#[error("{0:#}")]
+struct Refused(anyhow::Error);
+
 fn run(args: &Args) -> anyhow::Result<()> {
+    let refused = |e: anyhow::Error| Refused(e);
     let config = match &args.config {
         Some(path) => {
             let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            SimConfig::from_toml(&text).with_context(|| path.display().to_string())?
+                .with_context(|| format!("reading {}", path.display()))
+                .map_err(refused)?;
+            SimConfig::from_toml(&text)
+                .with_context(|| path.display().to_string())
+                .map_err(refused)?
         }
         None => SimConfig::default(),
     };
     let urdf = std::fs::read_to_string(&args.urdf)
-        .with_context(|| format!("reading {}", args.urdf.display()))?;
+        .with_context(|| format!("reading {}", args.urdf.display()))
+        .map_err(refused)?;
     let period = Duration::from_secs_f64(config.physics.control_period);
-    let world = World::new(&urdf, config, args.seed).context("building the world")?;
+    let world = World::new(&urdf, config, args.seed)
+        .context("building the world")
+        .map_err(refused)?;
     let mut backend = Backend::new(world);
 
     let stop = Arc::new(AtomicBool::new(false));
@@ -98,7 +120,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
         Ok(())
     };
     publish(&mut backend, &mut pending_events)?;
-    eprintln!(
+    note!(
         "rally-sim: {} mode, control period {:?}",
         if args.lockstep {
             "lockstep"
@@ -148,6 +170,6 @@ fn run(args: &Args) -> anyhow::Result<()> {
         backend.step();
         publish(&mut backend, &mut pending_events)?;
     }
-    eprintln!("rally-sim: stopped at t = {:.3} s", backend.world.time());
+    note!("rally-sim: stopped at t = {:.3} s", backend.world.time());
     Ok(())
 }

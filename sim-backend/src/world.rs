@@ -75,7 +75,10 @@ const BALL_GROUP: Group = Group::GROUP_2;
 const FLOOR_GROUP: Group = Group::GROUP_3;
 
 impl World {
+    /// The world of `config` (checked: a value rapier cannot take is refused here, not
+    /// met inside a step) with the arm of `urdf` at rest.
     pub fn new(urdf: &str, config: SimConfig, seed: u64) -> Result<Self, ArmError> {
+        rally_core::check::Validate::validate(&config)?;
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vector::new(0.0, 0.0, -config.physics.gravity);
         physics.integration_parameters.dt = config.physics.step;

@@ -104,8 +104,8 @@ impl Domain {
             .expect("rally runs")
     }
 
-    /// A rallyd config of `keys` (TOML) with the shipped files named by absolute path,
-    /// written for this domain; returns its path.
+    /// A rallyd config of `keys` (TOML) with the shipped URDF and ProMP named by absolute
+    /// path unless `keys` names them, written for this domain; returns its path.
     pub fn rallyd_config(&self, keys: &str) -> String {
         let shipped = workspace_root().join("config");
         let folder = workspace_root().join("target/test-logs");
@@ -115,11 +115,18 @@ impl Domain {
             self.prefix,
             self.started.fetch_add(1, Ordering::Relaxed)
         ));
-        let text = format!(
-            "{keys}\n[files]\nurdf = {:?}\npromp = {:?}\n",
-            shipped.join("wam7.urdf"),
-            shipped.join("promp.json")
-        );
+        let mut table: toml::Table = toml::from_str(keys).expect("the test's keys are TOML");
+        let files = table
+            .entry("files")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let toml::Value::Table(files) = files {
+            for (key, file) in [("urdf", "wam7.urdf"), ("promp", "promp.json")] {
+                files
+                    .entry(key)
+                    .or_insert_with(|| shipped.join(file).to_string_lossy().into_owned().into());
+            }
+        }
+        let text = toml::to_string(&table).expect("a config serialises");
         std::fs::write(&path, text).expect("the test's rallyd config is written");
         path.to_string_lossy().into_owned()
     }

@@ -63,6 +63,23 @@ pub struct Throw {
     pub flight_time: f64,
 }
 
+impl crate::check::Validate for ThrowDistribution {
+    /// Every range finite and ordered, the launch in front of the plane, the area and the
+    /// flight time above zero: a throw drawn from it is a real throw.
+    fn validate(&self) -> crate::check::Checked {
+        use crate::check::{ordered, positive, within};
+        within("plane_x", self.plane_x, -100.0..=100.0, "m")?;
+        ordered("distance", self.distance, 0.1..=100.0, "m")?;
+        ordered("launch_y", self.launch_y, -100.0..=100.0, "m")?;
+        ordered("launch_z", self.launch_z, 0.0..=100.0, "m")?;
+        within("area_center[0]", self.area_center[0], -100.0..=100.0, "m")?;
+        within("area_center[1]", self.area_center[1], -100.0..=100.0, "m")?;
+        positive("area_size[0]", self.area_size[0], 100.0, "m")?;
+        positive("area_size[1]", self.area_size[1], 100.0, "m")?;
+        ordered("flight_time", self.flight_time, 0.05..=10.0, "s")
+    }
+}
+
 impl ThrowDistribution {
     /// Draws one throw of a ball with drag coefficient `drag`.
     pub fn sample(&self, model: &FlightModel, drag: f64, rng: &mut impl Rng) -> Throw {

@@ -3,9 +3,9 @@
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
-use thiserror::Error;
 
 use crate::ball::{BallKind, BallProperties, FlightModel, Integration, Matrix7, STANDARD_GRAVITY};
+use crate::check::{Checked, Invalid, Validate, positive, within};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -98,14 +98,66 @@ pub struct Batch {
     pub max_iterations: usize,
 }
 
-#[derive(Debug, Error)]
-pub enum ConfigError {
-    #[error("invalid TOML: {0}")]
-    Toml(#[from] toml::de::Error),
-    #[error("unknown preset `{0}` (known: rally, thesis)")]
-    UnknownPreset(String),
-    #[error("`{key}` {reason}")]
-    Invalid { key: &'static str, reason: String },
+pub use crate::check::ConfigError;
+
+impl Validate for EstimatorConfig {
+    /// Every value in its range; the first one that is off is named.
+    fn validate(&self) -> Checked {
+        within("gravity", self.gravity, 0.0..=100.0, "m/s²")?;
+        positive("measurement_sigma", self.measurement_sigma, 1.0, "m")?;
+        let n = &self.process_noise;
+        within("process_noise.position", n.position, 0.0..=100.0, "m/√s")?;
+        within(
+            "process_noise.velocity",
+            n.velocity,
+            0.0..=1000.0,
+            "(m/s)/√s",
+        )?;
+        within("process_noise.drag", n.drag, 0.0..=100.0, "(1/m)/√s")?;
+        within("drag_prior.mean", self.drag_prior.mean, 0.0..=10.0, "1/m")?;
+        positive("drag_prior.sigma", self.drag_prior.sigma, 10.0, "1/m")?;
+        let min_start = match self.start.method {
+            StartMethod::LeastSquares => 4,
+            StartMethod::TwoPoint => 2,
+        };
+        let capacity = super::window::START_CAPACITY;
+        if !(min_start..=capacity).contains(&self.start.observations) {
+            return Err(Invalid::new(
+                "start.observations",
+                self.start.observations,
+                format!("must be from {min_start} to {capacity} for this start method"),
+            ));
+        }
+        for (i, sigma) in self.start.initial_sigma.iter().enumerate() {
+            positive(&format!("start.initial_sigma[{i}]"), *sigma, 1e3, "")?;
+        }
+        if self.gating.chi2.is_nan() || self.gating.chi2 <= 0.0 {
+            return Err(Invalid::new(
+                "gating.chi2",
+                self.gating.chi2,
+                "must be above 0 (inf: no gating)",
+            ));
+        }
+        if !(2..=capacity).contains(&self.gating.max_consecutive_outliers) {
+            return Err(Invalid::new(
+                "gating.max_consecutive_outliers",
+                self.gating.max_consecutive_outliers,
+                format!("must be from 2 to {capacity}"),
+            ));
+        }
+        positive("gating.max_gap", self.gating.max_gap, 10.0, "s")?;
+        positive("prediction.step", self.prediction.step, 0.05, "s")?;
+        positive("prediction.horizon", self.prediction.horizon, 100.0, "s")?;
+        positive("batch.window", self.batch.window, 100.0, "s")?;
+        if !(1..=10_000).contains(&self.batch.max_iterations) {
+            return Err(Invalid::new(
+                "batch.max_iterations",
+                self.batch.max_iterations,
+                "must be from 1 to 10000",
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for EstimatorConfig {
@@ -194,91 +246,26 @@ impl EstimatorConfig {
         match name {
             "rally" => Ok(Self::rally()),
             "thesis" => Ok(Self::thesis()),
-            other => Err(ConfigError::UnknownPreset(other.to_owned())),
+            other => Err(Invalid::new("preset", other, "must be \"rally\" or \"thesis\"").into()),
         }
     }
 
     /// Reads a config: the optional top-level key `preset` ("rally" by default) chooses
     /// the base, every other key overrides it.
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let mut table: toml::Table = toml::from_str(text)?;
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Syntax {
+            line: e.span().map_or(0, |span| {
+                text[..span.start.min(text.len())].lines().count().max(1)
+            }),
+            message: e.message().to_owned(),
+        })?;
         let preset = match table.remove("preset") {
             None => Self::rally(),
             Some(toml::Value::String(name)) => Self::preset(&name)?,
-            Some(other) => {
-                return Err(ConfigError::Invalid {
-                    key: "preset",
-                    reason: format!("must be a string, got {other}"),
-                });
-            }
+            Some(other) => return Err(Invalid::new("preset", other, "must be a string").into()),
         };
-        let mut merged = toml::Table::try_from(&preset).expect("a config serialises to TOML");
-        overlay(&mut merged, table);
-        let config: Self = toml::Value::Table(merged).try_into()?;
-        config.validate()?;
-        Ok(config)
-    }
-
-    /// Checks every value's range, naming the key of the first one that is off.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        positive("gravity", self.gravity)?;
-        positive("measurement_sigma", self.measurement_sigma)?;
-        non_negative("process_noise.position", self.process_noise.position)?;
-        non_negative("process_noise.velocity", self.process_noise.velocity)?;
-        non_negative("process_noise.drag", self.process_noise.drag)?;
-        non_negative("drag_prior.mean", self.drag_prior.mean)?;
-        positive("drag_prior.sigma", self.drag_prior.sigma)?;
-        let min_start = match self.start.method {
-            StartMethod::LeastSquares => 4,
-            StartMethod::TwoPoint => 2,
-        };
-        if !(min_start..=super::window::START_CAPACITY).contains(&self.start.observations) {
-            return Err(ConfigError::Invalid {
-                key: "start.observations",
-                reason: format!(
-                    "must be from {min_start} to {} for this start method, got {}",
-                    super::window::START_CAPACITY,
-                    self.start.observations
-                ),
-            });
-        }
-        for sigma in self.start.initial_sigma {
-            positive("start.initial_sigma", sigma)?;
-        }
-        if self.gating.chi2.is_nan() || self.gating.chi2 <= 0.0 {
-            return Err(invalid(
-                "gating.chi2",
-                "must be positive (or inf)",
-                self.gating.chi2,
-            ));
-        }
-        if self.gating.max_consecutive_outliers < 2 {
-            return Err(ConfigError::Invalid {
-                key: "gating.max_consecutive_outliers",
-                reason: format!(
-                    "must be at least 2, got {}",
-                    self.gating.max_consecutive_outliers
-                ),
-            });
-        }
-        positive("gating.max_gap", self.gating.max_gap)?;
-        positive("prediction.step", self.prediction.step)?;
-        if self.prediction.step > 0.05 {
-            return Err(invalid(
-                "prediction.step",
-                "must be at most 0.05 s",
-                self.prediction.step,
-            ));
-        }
-        positive("prediction.horizon", self.prediction.horizon)?;
-        positive("batch.window", self.batch.window)?;
-        if self.batch.max_iterations == 0 {
-            return Err(ConfigError::Invalid {
-                key: "batch.max_iterations",
-                reason: "must be at least 1, got 0".into(),
-            });
-        }
-        Ok(())
+        let rest = toml::to_string(&table).map_err(|e| ConfigError::Refused(e.to_string()))?;
+        crate::check::from_toml_over(&rest, &preset)
     }
 
     pub fn flight_model(&self) -> FlightModel {
@@ -301,43 +288,6 @@ impl EstimatorConfig {
 
     pub fn measurement_variance(&self) -> Vector3<f64> {
         Vector3::repeat(self.measurement_sigma.powi(2))
-    }
-}
-
-/// Lays `top` over `base`, key by key, recursing into tables.
-fn overlay(base: &mut toml::Table, top: toml::Table) {
-    for (key, value) in top {
-        match (base.get_mut(&key), value) {
-            (Some(toml::Value::Table(inner)), toml::Value::Table(top_inner)) => {
-                overlay(inner, top_inner)
-            }
-            (_, value) => {
-                base.insert(key, value);
-            }
-        }
-    }
-}
-
-fn invalid(key: &'static str, rule: &str, value: f64) -> ConfigError {
-    ConfigError::Invalid {
-        key,
-        reason: format!("{rule}, got {value}"),
-    }
-}
-
-fn positive(key: &'static str, value: f64) -> Result<(), ConfigError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(key, "must be positive and finite", value))
-    }
-}
-
-fn non_negative(key: &'static str, value: f64) -> Result<(), ConfigError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(key, "must be non-negative and finite", value))
     }
 }
 

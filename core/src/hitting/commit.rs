@@ -12,16 +12,20 @@ use crate::policy::GaussianPolicy;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CommitError {
+    #[error("the policy has {0} features; rallyd takes at most {max}", max = super::MAX_FEATURES)]
+    TooManyFeatures(usize),
     #[error(
-        "the policy expects a {expected}-dimensional state and {actions} actions; the hit has {CONTEXT_DIM} and {rho}"
+        "the policy expects a {0}-dimensional state; the hit's has {CONTEXT_DIM} (s = [x_b; ẋ_b; T; τ_des]; 0 for an episodic policy)"
     )]
-    Dimensions {
-        expected: usize,
-        actions: usize,
-        rho: usize,
-    },
+    StateDimensions(usize),
+    #[error(
+        "the policy has {actions} actions; the hit's θ has {rho} (q and q̇ at the hit per joint)"
+    )]
+    ActionDimensions { actions: usize, rho: usize },
     #[error(transparent)]
     ProMp(#[from] ProMpError),
+    #[error(transparent)]
+    Policy(#[from] crate::policy::PolicyError),
 }
 
 pub struct Committer {
@@ -59,17 +63,24 @@ impl Committer {
         })
     }
 
-    /// Refuses a policy whose state or action sizes do not fit the task.
+    /// Refuses a policy whose state or action sizes do not fit the task, whose values are
+    /// not finite, or whose θ could be NaN for a state the task can have.
     pub fn check(policy: &GaussianPolicy, dof: usize) -> Result<(), CommitError> {
-        let features = policy.features().context_dim();
-        let fits_state = features == CONTEXT_DIM || features == 0;
-        if !fits_state || policy.action_dim() != 2 * dof {
-            return Err(CommitError::Dimensions {
-                expected: features,
+        let state = policy.features().context_dim();
+        if state != CONTEXT_DIM && state != 0 {
+            return Err(CommitError::StateDimensions(state));
+        }
+        if policy.action_dim() != 2 * dof {
+            return Err(CommitError::ActionDimensions {
                 actions: policy.action_dim(),
                 rho: 2 * dof,
             });
         }
+        if policy.feature_count() > super::MAX_FEATURES {
+            return Err(CommitError::TooManyFeatures(policy.feature_count()));
+        }
+        policy.validate()?;
+        policy.check_bounded(&super::STATE_BOUND)?;
         Ok(())
     }
 

@@ -31,6 +31,13 @@ pub const ACTION_DIM: usize = 2 * crate::robot::DOF;
 /// start, so that swapping in any policy a push can bring never allocates.
 pub const MAX_FEATURES: usize = 1024;
 
+/// The largest |sⱼ| of a hitting state: positions in the room (30 m, 20 m up), speeds a
+/// thrown ball has (50 m/s), T (5 s) and τ_des within [`MAX_TARGET`]. A policy must be
+/// finite for every state within it ([`crate::policy::GaussianPolicy::check_bounded`]).
+pub const STATE_BOUND: [f64; CONTEXT_DIM] = [
+    30.0, 30.0, 20.0, 50.0, 50.0, 50.0, 5.0, MAX_TARGET, MAX_TARGET,
+];
+
 /// Where τ_des sits in the state (x and y; it lies on the floor).
 pub const TARGET: std::ops::Range<usize> = 7..9;
 

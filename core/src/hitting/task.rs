@@ -84,6 +84,17 @@ impl Default for TaskConfig {
     }
 }
 
+impl crate::check::Validate for TaskConfig {
+    fn validate(&self) -> crate::check::Checked {
+        use crate::check::{all_within, ordered, positive};
+        let max = super::MAX_TARGET;
+        ordered("horizon", self.horizon, 0.05..=2.0, "s")?;
+        all_within("target", &self.target, -max..=max, "m")?;
+        all_within("target_spread", &self.target_spread, 0.0..=max, "m")?;
+        positive("width", self.width, 10.0, "σ")
+    }
+}
+
 /// What a stroke asks of the arm beyond its limits on the way to the hit (the
 /// follow-through may lag harmlessly); all zero is a stroke the arm plays as planned.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

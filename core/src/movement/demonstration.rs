@@ -34,6 +34,14 @@ pub enum DemonstrationError {
     Empty,
 }
 
+/// What a demonstration may hold: joint angles (a few turns at most), times (a clock's
+/// seconds) at least a µs apart, and a duration from a millisecond to a minute.
+const MAX_ANGLE: f64 = 20.0;
+const MAX_TIME: f64 = 1e6;
+const MIN_STEP: f64 = 1e-6;
+const MIN_DURATION: f64 = 1e-3;
+const MAX_DURATION: f64 = 60.0;
+
 impl Demonstration {
     /// Parses CSV text with a header `t,q1,...,qn` and one sample per line.
     pub fn parse_csv(text: &str, source: &str) -> Result<Self, DemonstrationError> {
@@ -80,6 +88,20 @@ impl Demonstration {
                         format!("{name} = {value} is not finite"),
                     ));
                 }
+                let (limit, unit) = if *name == "t" {
+                    (MAX_TIME, "s")
+                } else {
+                    (MAX_ANGLE, "rad")
+                };
+                if value.abs() > limit {
+                    return Err(line_error(
+                        number,
+                        format!(
+                            "{name} = {} is beyond ±{limit} {unit}",
+                            crate::check::number(value)
+                        ),
+                    ));
+                }
                 row.push(value);
             }
             if let Some(&last) = times.last()
@@ -90,6 +112,18 @@ impl Demonstration {
                     format!("time {} does not increase (previous {last})", row[0]),
                 ));
             }
+            if let Some(&last) = times.last()
+                && row[0] - last < MIN_STEP
+            {
+                return Err(line_error(
+                    number,
+                    format!(
+                        "time {} is less than {} s after the previous {last}",
+                        crate::check::number(row[0]),
+                        crate::check::number(MIN_STEP)
+                    ),
+                ));
+            }
             times.push(row[0]);
             values.extend_from_slice(&row[1..]);
         }
@@ -97,6 +131,15 @@ impl Demonstration {
             return Err(DemonstrationError::File {
                 file: source.to_owned(),
                 reason: "has fewer than two samples".into(),
+            });
+        }
+        let duration = times[times.len() - 1] - times[0];
+        if !(MIN_DURATION..=MAX_DURATION).contains(&duration) {
+            return Err(DemonstrationError::File {
+                file: source.to_owned(),
+                reason: format!(
+                    "lasts {duration} s; a demonstration lasts {MIN_DURATION} to {MAX_DURATION} s"
+                ),
             });
         }
         let positions = DMatrix::from_column_slice(dof, times.len(), &values);

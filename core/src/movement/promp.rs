@@ -76,7 +76,23 @@ pub enum ProMpError {
     WrongLength { got: usize, expected: usize },
     #[error("{0}")]
     Numerical(&'static str),
+    #[error(
+        "{file}: joint {joint} reaches {value:.3} rad at t = {t} s, outside its range [{lower}, {upper}] by more than {DEMO_TOLERANCE} rad"
+    )]
+    DemonstrationOutOfRange {
+        file: String,
+        joint: String,
+        t: f64,
+        value: f64,
+        lower: f64,
+        upper: f64,
+    },
+    #[error("the fitted model is not usable: {0}")]
+    Invalid(#[from] crate::check::Invalid),
 }
+
+/// How far a demonstration may leave a joint's range (a measured one overshoots a hair).
+pub const DEMO_TOLERANCE: f64 = 0.05;
 
 impl crate::check::Validate for ProMp {
     fn validate(&self) -> crate::check::Checked {
@@ -149,6 +165,24 @@ impl ProMp {
                 ranges: joints.len(),
             });
         }
+        for demo in demos {
+            for (j, range) in joints.iter().enumerate() {
+                for (k, value) in demo.positions.row(j).iter().enumerate() {
+                    if *value < range.lower - DEMO_TOLERANCE
+                        || *value > range.upper + DEMO_TOLERANCE
+                    {
+                        return Err(ProMpError::DemonstrationOutOfRange {
+                            file: demo.source.clone(),
+                            joint: range.name.clone(),
+                            t: demo.times[k],
+                            value: *value,
+                            lower: range.lower,
+                            upper: range.upper,
+                        });
+                    }
+                }
+            }
+        }
         let basis = GaussianBasis::new(options.basis_count);
         let n = basis.len();
         let mut values = BasisValues::new(n);
@@ -201,14 +235,16 @@ impl ProMp {
             covariance[(i, i)] += jitter;
         }
         let duration = demos.iter().map(Demonstration::duration).sum::<f64>() / count;
-        Ok(Self {
+        let model = Self {
             basis,
             joints,
             mean,
             covariance,
             duration,
             hit_phase: None,
-        })
+        };
+        crate::check::Validate::validate(&model)?;
+        Ok(model)
     }
 
     /// A model from its JSON (as `rally promp fit` writes it), checked: unknown fields

@@ -25,7 +25,7 @@ impl Features {
     }
 
     pub fn is_empty(&self) -> bool {
-        false
+        self.len() == 0
     }
 
     /// The dimension of the context s the map expects (0 for [`Features::Bias`]).

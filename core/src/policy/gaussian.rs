@@ -26,6 +26,14 @@ pub enum PolicyError {
     NonPositiveSigma { index: usize, value: f64 },
     #[error("the random Fourier features do not fit together (projection rows, phases, bandwidth)")]
     BadFeatures,
+    #[error("the policy has no features or no actions (an episodic policy has the bias)")]
+    Empty,
+    #[error(
+        "feature {feature} overflows for states within the task's bounds (|W·s|/ν up to {value:e}): its mean would be NaN"
+    )]
+    FeatureOverflow { feature: usize, value: f64 },
+    #[error("the mean of action {action} can reach {value:e} (Σ|M| over the features): not finite")]
+    MeanOverflow { action: usize, value: f64 },
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -141,6 +149,9 @@ impl GaussianPolicy {
 
     /// Checks what deserialisation does not: sizes that fit and finite values.
     pub fn validate(&self) -> Result<(), PolicyError> {
+        if self.features.is_empty() || self.log_sigma.is_empty() {
+            return Err(PolicyError::Empty);
+        }
         if self.weights.nrows() != self.features.len()
             || self.weights.ncols() != self.log_sigma.len()
         {
@@ -168,6 +179,43 @@ impl GaussianPolicy {
             if !(inner && fits && rff.bandwidth() > 0.0 && rff.bandwidth().is_finite()) {
                 return Err(PolicyError::BadFeatures);
             }
+        }
+        Ok(())
+    }
+
+    /// Checks that the mean and σ are finite for every state s with |sⱼ| ≤ `bound[j]`:
+    /// each feature's argument |W·s|/ν stays well inside f64 (cos of an overflow is NaN),
+    /// the mean Mᵀφ cannot overflow (|φ| ≤ 1), and σ = exp(log σ) is finite. A policy
+    /// that passes [`Self::validate`] can still fail this: huge but finite numbers.
+    pub fn check_bounded(&self, bound: &[f64]) -> Result<(), PolicyError> {
+        // Beyond 1e12 the cosine's argument has lost its fractional part to rounding.
+        const MAX_ARGUMENT: f64 = 1e12;
+        if let Features::RandomFourier(rff) = &self.features {
+            for (feature, row) in rff.projection().row_iter().enumerate() {
+                let reach: f64 = row.iter().zip(bound).map(|(w, b)| w.abs() * b).sum();
+                let value = reach / rff.bandwidth();
+                // NaN is refused too: it compares false.
+                if value.is_nan() || value > MAX_ARGUMENT {
+                    return Err(PolicyError::FeatureOverflow { feature, value });
+                }
+            }
+        }
+        for (action, column) in self.weights.column_iter().enumerate() {
+            let value: f64 = column.iter().map(|m| m.abs()).sum();
+            if !value.is_finite() {
+                return Err(PolicyError::MeanOverflow { action, value });
+            }
+        }
+        if let Some((index, &value)) = self
+            .log_sigma
+            .iter()
+            .enumerate()
+            .find(|(_, l)| !l.exp().is_finite())
+        {
+            return Err(PolicyError::NonPositiveSigma {
+                index,
+                value: value.exp(),
+            });
         }
         Ok(())
     }

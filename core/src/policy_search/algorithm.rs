@@ -107,56 +107,63 @@ impl Algorithm {
         }
     }
 
-    /// Refuses settings no run can use, naming the one at fault.
-    pub fn validate(&self) -> Result<(), String> {
-        let positive = |name: &str, v: f64| {
-            if v > 0.0 && v.is_finite() {
-                Ok(())
+    /// Refuses settings no run can use, naming the one at fault (its key as in
+    /// config/learn.toml, within the algorithm's section).
+    pub fn validate(&self) -> crate::check::Checked {
+        use crate::check::{Invalid, positive};
+        let big = f64::MAX;
+        let at_least_one = |key: &str, n: usize| {
+            if n == 0 {
+                Err(Invalid::new(key, n, "must be at least 1"))
             } else {
-                Err(format!("{name} = {v}: want a finite value > 0"))
+                Ok(())
             }
         };
         match *self {
-            Algorithm::Pg { learning_rate } => positive("learning_rate", learning_rate),
+            Algorithm::Pg { learning_rate } => positive("learning_rate", learning_rate, big, ""),
             Algorithm::Npg { kl_bound, damping } => {
-                positive("kl_bound", kl_bound)?;
-                positive("damping", damping)
+                positive("kl_bound", kl_bound, big, "")?;
+                positive("damping", damping, big, "")
             }
             Algorithm::Ppo {
                 epochs,
                 learning_rate,
                 ..
             } => {
-                if epochs == 0 {
-                    return Err("epochs = 0: want at least 1".into());
-                }
-                positive("learning_rate", learning_rate)
-            }
-            Algorithm::Creps { memory: 0, .. } => Err("memory = 0: want at least 1 batch".into()),
-            Algorithm::Creps { draws: 0, .. } | Algorithm::Crkr { draws: 0, .. } => {
-                Err("draws = 0: want at least 1".into())
+                at_least_one("epochs", epochs)?;
+                positive("learning_rate", learning_rate, big, "")
             }
             Algorithm::Reps {
                 epsilon, min_sigma, ..
-            }
-            | Algorithm::Creps {
-                epsilon, min_sigma, ..
             } => {
-                positive("epsilon", epsilon)?;
-                positive("min_sigma", min_sigma)
+                positive("epsilon", epsilon, big, "")?;
+                positive("min_sigma", min_sigma, big, "")
             }
-            Algorithm::Rwr { min_sigma, .. } => positive("min_sigma", min_sigma),
+            Algorithm::Creps {
+                epsilon,
+                min_sigma,
+                memory,
+                draws,
+                ..
+            } => {
+                at_least_one("memory", memory)?;
+                at_least_one("draws", draws)?;
+                positive("epsilon", epsilon, big, "")?;
+                positive("min_sigma", min_sigma, big, "")
+            }
+            Algorithm::Rwr { min_sigma, .. } => positive("min_sigma", min_sigma, big, ""),
             Algorithm::Crkr {
                 temperature,
                 noise_sigma,
                 prior_sigma,
                 min_sigma,
-                ..
+                draws,
             } => {
-                positive("temperature", temperature)?;
-                positive("noise_sigma", noise_sigma)?;
-                positive("prior_sigma", prior_sigma)?;
-                positive("min_sigma", min_sigma)
+                at_least_one("draws", draws)?;
+                positive("temperature", temperature, big, "")?;
+                positive("noise_sigma", noise_sigma, big, "")?;
+                positive("prior_sigma", prior_sigma, big, "")?;
+                positive("min_sigma", min_sigma, big, "")
             }
         }
     }

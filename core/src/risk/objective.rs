@@ -169,44 +169,23 @@ impl Objective {
 
     /// Refuses a non-finite γ, α outside (0, 1], a variance bound or rate that is not
     /// positive and finite, and a negative multiplier.
-    pub fn validate(&self) -> Result<(), String> {
-        let positive = |name: &str, v: f64| {
-            if v > 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err(format!("objective: {name} must be > 0 and finite, got {v}"))
-            }
-        };
+    pub fn validate(&self) -> crate::check::Checked {
+        use crate::check::{Invalid, finite, positive, within};
         match *self {
             Objective::Neutral => Ok(()),
             Objective::Exponential { gamma } | Objective::MeanVariance { gamma } => {
-                if gamma.is_finite() {
-                    Ok(())
-                } else {
-                    Err(format!("objective: gamma must be finite, got {gamma}"))
-                }
+                finite("gamma", gamma)
             }
-            Objective::Cvar { alpha } => {
-                if alpha > 0.0 && alpha <= 1.0 {
-                    Ok(())
-                } else {
-                    Err(format!("objective: alpha must be in (0, 1], got {alpha}"))
-                }
-            }
+            Objective::Cvar { alpha } if alpha > 0.0 && alpha <= 1.0 => Ok(()),
+            Objective::Cvar { alpha } => Err(Invalid::new("alpha", alpha, "must be in (0, 1]")),
             Objective::VarianceBound {
                 bound,
                 multiplier,
                 rate,
             } => {
-                positive("bound", bound)?;
-                positive("rate", rate)?;
-                if multiplier >= 0.0 && multiplier.is_finite() {
-                    Ok(())
-                } else {
-                    Err(format!(
-                        "objective: multiplier must be ≥ 0 and finite, got {multiplier}"
-                    ))
-                }
+                positive("bound", bound, f64::MAX, "")?;
+                positive("rate", rate, f64::MAX, "")?;
+                within("multiplier", multiplier, 0.0..=f64::MAX, "")
             }
         }
     }
@@ -448,7 +427,7 @@ mod tests {
             }
             .validate()
             .unwrap_err()
-            .contains("bound")
+            .key == "bound"
         );
         assert!(Objective::Cvar { alpha: 1.5 }.validate().is_err());
     }
