@@ -7,6 +7,7 @@ mod exp;
 mod failure;
 mod learn;
 mod live;
+mod output;
 mod plot;
 mod policy_file;
 mod predict;
@@ -16,7 +17,7 @@ mod track_csv;
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 /// rally — real-time robot badminton on a simulated Barrett WAM.
 #[derive(Debug, Parser)]
@@ -56,7 +57,14 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    // A reader that goes away (`rally episodes | head`) ends the command, as it ends any
+    // Unix filter, instead of failing every later write.
+    // SAFETY: restoring the default disposition of one signal, before any thread starts.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
+    let cli = match Cli::from_arg_matches(&lenient(Cli::command()).get_matches()) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
     let result = match &cli.command {
         Command::Demo(args) => demo::run(args),
         Command::Predict(args) => predict::run(args),
@@ -73,8 +81,22 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(failure) => {
-            eprintln!("rally: {:#}", failure.error());
+            crate::errln!("rally: {:#}", failure.error());
             failure.exit_code()
         }
     }
+}
+
+/// Every option that takes a value takes one that starts with a minus — joint angles and
+/// coordinates are negative half the time: `--q -1.0,0.5` as well as `--q=-1.0,0.5`.
+fn lenient(command: clap::Command) -> clap::Command {
+    command
+        .mut_args(|arg| {
+            if arg.get_action().takes_values() && !arg.is_positional() {
+                arg.allow_hyphen_values(true)
+            } else {
+                arg
+            }
+        })
+        .mut_subcommands(lenient)
 }

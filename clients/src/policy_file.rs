@@ -11,10 +11,6 @@ use crate::failure::Failure;
 pub fn read(path: &Path) -> Result<GaussianPolicy, Failure> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| Failure::BadInput(anyhow!("reading {}: {e}", path.display())))?;
-    let policy: GaussianPolicy = serde_json::from_str(&text)
-        .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))?;
-    policy
-        .validate()
-        .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))?;
-    Ok(policy)
+    GaussianPolicy::from_json(&text)
+        .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))
 }

@@ -147,12 +147,12 @@ fn report(
 
 fn print(report: &Report, json: bool) {
     if json {
-        println!(
+        crate::outln!(
             "{}",
             serde_json::to_string(report).expect("a report serialises")
         );
     } else {
-        println!(
+        crate::outln!(
             "at t = {:.4} s ({:?}): crossing x = {:.3} m at t = {:.4} ± {:.4} s, \
              y = {:.4} ± {:.4} m, z = {:.4} ± {:.4} m, v = ({:.3}, {:.3}, {:.3}) m/s, k = {:.4} 1/m",
             report.t_pred,

@@ -457,7 +457,7 @@ mod tests {
         );
         refused("[hitting]\nmount = [0.0, nan, 0.5]\n", "hitting.mount[1]");
         refused(
-            "[realtime]\nspin_us = 18446744073709551615\n",
+            "[realtime]\nspin_us = 9223372036854775807\n",
             "realtime.spin_us",
         );
         refused("[control]\nrest = [0.0, 0.0]\n", "control.rest");

@@ -12,6 +12,16 @@
 //! - [`allocator`], the global allocator whose pool takes the loop thread's few small
 //!   allocations (iceoryx2's, per sample sent), so a tick never calls into the system's.
 
+/// A line on stderr that never panics: rallyd keeps the arm safe whether or not anyone
+/// reads its log (a closed stderr makes `eprintln!` panic).
+#[macro_export]
+macro_rules! note {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 pub mod allocator;
 pub mod backend;
 pub mod clock;

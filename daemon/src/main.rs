@@ -52,7 +52,7 @@ fn main() -> ExitCode {
     let config = match config {
         Ok(config) => config,
         Err(e) => {
-            eprintln!("rallyd: {e}");
+            rallyd::note!("rallyd: {e}");
             return ExitCode::from(2);
         }
     };
@@ -71,12 +71,13 @@ fn main() -> ExitCode {
     };
     match run(&options) {
         Ok(summary) => {
-            eprintln!("rallyd: {summary}");
+            rallyd::note!("rallyd: {summary}");
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("rallyd: {e:#}");
-            ExitCode::from(1)
+            rallyd::note!("rallyd: {e:#}");
+            let refused = e.downcast_ref::<rallyd::run::Refused>().is_some();
+            ExitCode::from(if refused { 2 } else { 1 })
         }
     }
 }
@@ -85,13 +86,16 @@ fn replay(path: &Path) -> ExitCode {
     let result = match rallyd::record::replay(path) {
         Ok(result) => result,
         Err(e) => {
-            eprintln!("rallyd: {e:#}");
+            rallyd::note!("rallyd: {e:#}");
             return ExitCode::from(1);
         }
     };
     for episode in &result.episodes {
         if let Ok(line) = serde_json::to_string(episode) {
-            println!("{line}");
+            {
+                use std::io::Write as _;
+                let _ = writeln!(std::io::stdout(), "{line}");
+            }
         }
     }
     let gap = result.gap_at.map_or(String::new(), |t| {
@@ -99,16 +103,16 @@ fn replay(path: &Path) -> ExitCode {
     });
     match &result.divergence {
         None => {
-            eprintln!(
+            rallyd::note!(
                 "rallyd: replayed {} ticks and {} episodes{gap}: every command and report as recorded",
                 result.ticks,
                 result.episodes.len()
             );
-            eprintln!("rallyd: the commands: {}", result.motion);
+            rallyd::note!("rallyd: the commands: {}", result.motion);
             ExitCode::SUCCESS
         }
         Some(divergence) => {
-            eprintln!("rallyd: the replay departs from the recording at {divergence}{gap}");
+            rallyd::note!("rallyd: the replay departs from the recording at {divergence}{gap}");
             ExitCode::from(3)
         }
     }

@@ -44,6 +44,12 @@ pub struct Options {
     pub prefix: Option<String>,
 }
 
+/// A start refused for what rallyd was given (a file or the config), not for the machine:
+/// the binary exits 2 for it, as for a bad config.
+#[derive(Debug, thiserror::Error)]
+#[error("{0:#}")]
+pub struct Refused(pub anyhow::Error);
+
 /// The files the config names, read and checked.
 pub struct Files {
     pub urdf: String,
@@ -131,7 +137,7 @@ impl Daemon {
         let prefix = options.prefix.as_deref();
         let lock = ArmLock::acquire(prefix)?;
         let config = &options.config;
-        let files = Files::read(config)?;
+        let files = Files::read(config).map_err(Refused)?;
         let step = Step::new(
             config.clone(),
             &files.urdf,
@@ -139,7 +145,8 @@ impl Daemon {
             files.policy.clone(),
             &files.estimator,
             options.mode,
-        )?;
+        )
+        .map_err(|e| Refused(e.into()))?;
         let (request_side, mail) = mailboxes();
         let (log, recorder) = match &options.record {
             Some(path) => {
@@ -418,11 +425,11 @@ pub fn run(options: &Options) -> anyhow::Result<String> {
     if options.mode != Mode::Lockstep {
         let r = &options.config.realtime;
         for warning in setup_realtime(r.fifo_priority, r.lock_memory, r.cpu).warnings {
-            eprintln!("rallyd: warning: {warning}");
+            crate::note!("rallyd: warning: {warning}");
         }
     }
     let mut pacer = daemon.pacer(&options.config);
-    eprintln!(
+    crate::note!(
         "rallyd: {} mode, period {} µs",
         pacer.name(),
         daemon.period_ns / 1000

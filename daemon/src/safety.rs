@@ -186,6 +186,7 @@ impl Joint {
         let stepped = self.step(last, plan.a);
         (plan.q - stepped.q).abs() <= PASS_POSITION
             && (plan.v - stepped.v).abs() <= PASS_VELOCITY
+            && (plan.v - last.v).abs() <= self.acceleration * self.dt
             && (plan.a - last.a).abs() <= self.jerk * self.dt * (1.0 + 1e-12)
             && self.admissible(plan)
     }

@@ -76,6 +76,15 @@ fn good_policies_are_taken_and_bad_ones_refused_with_the_reason() {
         text.contains("7-dimensional state") && text.contains("has 9"),
         "{text}"
     );
+    // Finite, well-formed, and NaN for states the task has: refused at the push.
+    let huge = rally_testkit::workspace_root().join("testkit/corpus/policy-projection-1e308.json");
+    let output = push_file(&domain, &huge);
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert_eq!(output.status.code(), Some(3), "{text}");
+    assert!(
+        text.contains("feature 3 overflows") && text.contains("version 2 keeps running"),
+        "{text}"
+    );
     // NaN and a negative σ, straight into the message (JSON carries neither).
     let node = domain.node();
     let client = services::POLICY.client(&node).unwrap();

@@ -217,12 +217,13 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         }
     }
     if !args.json {
-        println!("rally demo — {} balls, {} mode", args.throws, &mode[2..]);
-        println!(
+        crate::outln!("rally demo — {} balls, {} mode", args.throws, &mode[2..]);
+        crate::outln!(
             "policy: {} → rallyd policy version {}",
-            chosen.source, answer.version
+            chosen.source,
+            answer.version
         );
-        println!("output: {}\n", out.display());
+        crate::outln!("output: {}\n", out.display());
     }
     let mut last_telemetry = first;
     // Let the tracker connect before the first ball.

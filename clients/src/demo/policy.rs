@@ -27,26 +27,18 @@ pub fn choose(
             source: format!("given: {}", path.display()),
         });
     }
-    let config_path = root.join(ball.config_file("learn.toml"));
-    let mut config = LearnConfig::load(Some(&config_path))?;
-    for file in [
-        &mut config.files.urdf,
-        &mut config.files.promp,
-        &mut config.files.sim,
-    ] {
-        *file = root.join(&*file);
-    }
+    // Its files are relative to its folder, so they resolve from wherever we run.
+    let config = LearnConfig::load(Some(&root.join(ball.config_file("learn.toml"))))?;
     let args = learn_args(cache_path(&config)?);
     if let Ok(text) = std::fs::read_to_string(&args.out)
-        && let Ok(policy) = serde_json::from_str::<GaussianPolicy>(&text)
-        && policy.validate().is_ok()
+        && let Ok(policy) = GaussianPolicy::from_json(&text)
     {
         return Ok(Chosen {
             policy,
             source: format!("cached: {} (delete it to learn afresh)", args.out.display()),
         });
     }
-    eprintln!(
+    crate::errln!(
         "rally demo: no policy given and none cached for this setup: learning one \
          (PPO, {} iterations × {} rollouts, {} features) …",
         args.iterations,

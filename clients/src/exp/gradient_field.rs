@@ -291,9 +291,12 @@ fn toy_direction(panel: Panel, vx: f64, vy: f64, samples: usize) -> ((f64, f64),
 
 /// Per panel: the best cell, and what the arrows do there and overall.
 fn print_summary(fields: &[(Panel, Vec<Cell>)]) {
-    println!(
+    crate::outln!(
         "{:<34} {:>16} {:>10} {:>22}",
-        "panel", "best cell", "J", "arrows"
+        "panel",
+        "best cell",
+        "J",
+        "arrows"
     );
     for (panel, cells) in fields {
         let Some(best) = cells
@@ -312,7 +315,7 @@ fn print_summary(fields: &[(Panel, Vec<Cell>)]) {
             }
             Figure::Toy => format!("|v| at best {:.2} m/s", best.x.hypot(best.y)),
         };
-        println!(
+        crate::outln!(
             "{:<34} {:>16} {:>10.4} {:>22}",
             panel_name(panel),
             format!("({:.2}, {:.2})", best.x, best.y),

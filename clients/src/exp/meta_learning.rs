@@ -205,7 +205,7 @@ fn learn(
 }
 
 fn print_table(args: &Args, runs: &[Run]) {
-    println!(
+    crate::outln!(
         "{:>6} {:>9} {:>16} {:>11} {:>14} {:>22} {:>9}",
         "algo",
         "features",
@@ -229,7 +229,7 @@ fn print_table(args: &Args, runs: &[Run]) {
                 reached.iter().max().unwrap_or(&0)
             )
         };
-        println!(
+        crate::outln!(
             "{:>6} {:>9} {:>10.1} ± {:>3.1}% {:>10.1}% {:>11}/{:<2} {:>22} {:>9.1}",
             format!("{algo:?}").to_lowercase(),
             of.first().map_or(0, |r| r.features),
@@ -242,7 +242,7 @@ fn print_table(args: &Args, runs: &[Run]) {
             of.iter().map(|r| r.seconds).sum::<f64>() / of.len().max(1) as f64
         );
     }
-    println!(
+    crate::outln!(
         "\nhit rate of the policy's mean on {} fresh throws after {} episodes; goal {:.0} % \
          (the thesis's PPO: 95 % after 80 000)",
         args.eval_balls,

@@ -367,9 +367,15 @@ fn print_summary(
     elapsed: std::time::Duration,
 ) {
     let name = if reps { "ε" } else { "γ" };
-    println!(
+    crate::outln!(
         "{:>8} {:>14} {:>14} {:>14} {:>10} {:>10} {:>9}",
-        name, "E[R]", "Var[R]", "J_risk", "optimum", "gap %", "ESS"
+        name,
+        "E[R]",
+        "Var[R]",
+        "J_risk",
+        "optimum",
+        "gap %",
+        "ESS"
     );
     for &p in parameters {
         let runs: Vec<&RunResult> = results.iter().filter(|r| parameter_of(r) == p).collect();
@@ -382,7 +388,7 @@ fn print_summary(
             .map(|r| 100.0 * (r.j_optimum - r.j_risk) / r.j_optimum.abs())
             .fold(f64::NEG_INFINITY, f64::max);
         let (ess, _) = learning::mean_std(runs.iter().map(|r| r.ess));
-        println!(
+        crate::outln!(
             "{p:>8} {mean:>8.4}±{mean_sd:<5.3} {var:>8.4}±{var_sd:<5.3} {j:>8.4}±{j_sd:<5.3} {optimum:>10.4} {:>10} {ess:>9.1}",
             if reps {
                 "-".to_owned()
@@ -391,7 +397,7 @@ fn print_summary(
             }
         );
     }
-    println!(
+    crate::outln!(
         "{} runs in {:.1} s{}",
         results.len(),
         elapsed.as_secs_f64(),

@@ -224,9 +224,13 @@ fn slope(cells: &[&Cell], axis: usize) -> f64 {
 }
 
 fn print_table(args: &Args, cells: &[Cell], seconds: f64) {
-    println!(
+    crate::outln!(
         "{:>28} {:>10} {:>15} {:>11} {:>11}",
-        "policy", "hit rate", "landing error", "slope in x", "slope in y"
+        "policy",
+        "hit rate",
+        "landing error",
+        "slope in x",
+        "slope in y"
     );
     for (which, name) in [
         (Learnt::Targets, "τ_des in the state"),
@@ -234,7 +238,7 @@ fn print_table(args: &Args, cells: &[Cell], seconds: f64) {
     ] {
         let of: Vec<&Cell> = cells.iter().filter(|c| c.policy == which).collect();
         let n = of.len().max(1) as f64;
-        println!(
+        crate::outln!(
             "{name:>28} {:>9.1}% {:>13.2} m {:>11.2} {:>11.2}",
             100.0 * of.iter().map(|c| c.hit_rate).sum::<f64>() / n,
             of.iter().map(|c| c.landing_error).sum::<f64>() / n,
@@ -242,7 +246,7 @@ fn print_table(args: &Args, cells: &[Cell], seconds: f64) {
             slope(&of, 1),
         );
     }
-    println!(
+    crate::outln!(
         "\n{:?}, {} episodes each ({seconds:.0} s); targets: a {}×{} grid over ({}, {}) ± ({}, {}) m, \
          {} fresh throws each; slope: of the mean landing against the target (1: follows it)",
         args.algo,

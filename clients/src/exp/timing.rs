@@ -244,12 +244,19 @@ fn name(timing: &Timing) -> String {
 }
 
 fn print_table(rows: &[Row]) {
-    println!(
+    crate::outln!(
         "{:>24} {:>8} {:>9} {:>8} {:>8} {:>7} {:>10} {:>9}",
-        "timing", "noise mm", "committed", "hits %", "cost", "T s", "error mm", "σ mm"
+        "timing",
+        "noise mm",
+        "committed",
+        "hits %",
+        "cost",
+        "T s",
+        "error mm",
+        "σ mm"
     );
     for r in rows {
-        println!(
+        crate::outln!(
             "{:>24} {:>8.1} {:>9} {:>8.1} {:>8.2} {:>7.3} {:>10.1} {:>9.1}",
             r.timing,
             r.noise * 1e3,

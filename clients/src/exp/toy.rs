@@ -133,14 +133,23 @@ pub fn report(
     if output.json {
         return learning::print_json_lines(results);
     }
-    println!(
+    crate::outln!(
         "{:>8} {:>8} {:>9} {:>8} {:>8} {:>8}",
-        "γ", "v0", "error", "E[C]", "Var[C]", "Var[x1]"
+        "γ",
+        "v0",
+        "error",
+        "E[C]",
+        "Var[C]",
+        "Var[x1]"
     );
     for (gamma, row) in summary(gammas, results) {
-        println!(
+        crate::outln!(
             "{gamma:>8} {:>8.3} {:>9.3} {:>8.3} {:>8.3} {:>8.3}",
-            row.v0, row.error, row.cost, row.var_cost, row.var_x1
+            row.v0,
+            row.error,
+            row.cost,
+            row.var_cost,
+            row.var_x1
         );
     }
     Ok(())

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::anyhow;
+use rally_core::check::{self, Checked, Invalid, Validate};
 use rally_core::hitting::{HittingWorld, TaskConfig};
 use rally_core::policy_search::{Algorithm, Baseline, Surrogate};
 use rally_sim::config::SimConfig;
@@ -101,45 +102,38 @@ impl Default for PolicyConfig {
 }
 
 impl Default for Files {
+    /// The shipped files, relative to config/ (where config/learn.toml is).
     fn default() -> Self {
         Self {
-            urdf: "config/wam7.urdf".into(),
-            promp: "config/promp.json".into(),
-            sim: "config/sim.toml".into(),
+            urdf: "wam7.urdf".into(),
+            promp: "promp.json".into(),
+            sim: "sim.toml".into(),
         }
     }
 }
 
-impl LearnConfig {
-    /// The config in `path`, or every default when there is none.
-    pub fn load(path: Option<&Path>) -> Result<Self, Failure> {
-        let Some(path) = path else {
-            return Ok(Self::default());
-        };
-        let config: Self = toml::from_str(&crate::config::read(path)?)
-            .map_err(|e| Failure::BadInput(anyhow!("config {}: {e}", path.display())))?;
-        config
-            .validate()
-            .map_err(|e| Failure::BadInput(anyhow!("config {}: {e}", path.display())))?;
-        Ok(config)
+impl Files {
+    /// Relative paths made relative to `folder` (the config file's).
+    fn resolve(&mut self, folder: &Path) {
+        for path in [&mut self.urdf, &mut self.promp, &mut self.sim] {
+            if path.is_relative() {
+                *path = folder.join(&*path);
+            }
+        }
     }
+}
 
-    fn validate(&self) -> Result<(), String> {
-        let [lo, hi] = self.task.horizon;
-        if !(lo > 0.0 && hi >= lo && hi < 2.0) {
-            return Err(format!(
-                "task.horizon = [{lo}, {hi}]: want 0 < min ≤ max < 2 s"
-            ));
-        }
-        if !(self.task.width > 0.0 && self.task.width.is_finite()) {
-            return Err(format!("task.width = {}: want > 0", self.task.width));
-        }
+impl Validate for LearnConfig {
+    fn validate(&self) -> Checked {
+        self.task.validate().map_err(|e| e.within("task"))?;
         let PolicyConfig { sigma, min_sigma } = self.policy;
-        if !(sigma > 0.0 && sigma.is_finite() && min_sigma > 0.0 && min_sigma <= sigma) {
-            return Err(format!(
-                "policy.sigma = {sigma}, policy.min_sigma = {min_sigma}: want 0 < min_sigma ≤ sigma"
-            ));
-        }
+        check::positive("policy.sigma", sigma, 100.0, "")?;
+        check::within(
+            "policy.min_sigma",
+            min_sigma,
+            f64::MIN_POSITIVE..=sigma,
+            "(up to policy.sigma)",
+        )?;
         for (name, algorithm) in [
             ("ppo", &self.ppo),
             ("reps", &self.reps),
@@ -149,14 +143,31 @@ impl LearnConfig {
             ("crkr", &self.crkr),
         ] {
             if algorithm.name() != name {
-                return Err(format!(
-                    "[{name}] must be kind = \"{name}\", not \"{}\"",
-                    algorithm.name()
+                return Err(Invalid::new(
+                    format!("{name}.kind"),
+                    algorithm.name(),
+                    format!("must be \"{name}\""),
                 ));
             }
-            algorithm.validate().map_err(|e| format!("[{name}]: {e}"))?;
+            algorithm.validate().map_err(|e| e.within(name))?;
         }
         Ok(())
+    }
+}
+
+impl LearnConfig {
+    /// The config in `path` (every key not in it keeps its default; its [files] relative
+    /// to its folder), or every default when there is none.
+    pub fn load(path: Option<&Path>) -> Result<Self, Failure> {
+        let Some(path) = path else {
+            let mut config = Self::default();
+            config.files.resolve(Path::new("config"));
+            return Ok(config);
+        };
+        let mut config: Self = check::from_toml_over(&crate::config::read(path)?, &Self::default())
+            .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))?;
+        config.files.resolve(path.parent().unwrap_or(Path::new("")));
+        Ok(config)
     }
 
     pub fn algorithm(&self, name: AlgorithmName) -> Algorithm {
@@ -216,7 +227,7 @@ mod tests {
     fn the_shipped_config_is_the_defaults() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/learn.toml");
         let text = std::fs::read_to_string(path).unwrap();
-        let config: LearnConfig = toml::from_str(&text).unwrap();
+        let config: LearnConfig = check::from_toml_over(&text, &LearnConfig::default()).unwrap();
         assert_eq!(config, LearnConfig::default());
     }
 
@@ -227,18 +238,22 @@ mod tests {
         )
         .unwrap()
         .replace("temperature = 5.0", "temperature = -5.0");
-        let config: LearnConfig = toml::from_str(&text).unwrap();
-        let error = config.validate().unwrap_err();
-        assert!(
-            error.contains("[crkr]") && error.contains("temperature = -5"),
-            "{error}"
-        );
+        let error = check::from_toml_over(&text, &LearnConfig::default())
+            .unwrap_err()
+            .to_string();
+        assert!(error.contains("crkr.temperature = -5"), "{error}");
     }
 
     #[test]
     fn a_bad_horizon_is_named() {
         let mut config = LearnConfig::default();
         config.task.horizon = [0.5, 0.4];
-        assert!(config.validate().unwrap_err().contains("task.horizon"));
+        assert!(
+            config
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("task.horizon")
+        );
     }
 }

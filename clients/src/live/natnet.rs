@@ -171,7 +171,7 @@ fn connection(args: &NatNetArgs) -> Result<(Version, u64, Ipv4Addr, u16), Failur
     let info = client
         .connect_handshake(Duration::from_secs(2))
         .map_err(|e| Failure::Failed(anyhow!("the NatNet handshake with {server}: {e}")))?;
-    eprintln!(
+    crate::errln!(
         "rally tracker: {} {:?}, NatNet {:?}, clock {} Hz",
         info.application_name,
         info.server_version,
@@ -258,7 +258,7 @@ pub fn run(
             Err(e) => {
                 undecodable += 1;
                 if undecodable.is_power_of_two() {
-                    eprintln!(
+                    crate::errln!(
                         "rally tracker: a NatNet datagram did not decode ({undecodable} so far): {e}"
                     );
                 }
@@ -274,7 +274,7 @@ pub fn run(
         let Some(now) = clock.at(received) else {
             unclocked += 1;
             if unclocked.is_power_of_two() {
-                eprintln!(
+                crate::errln!(
                     "rally tracker: no joint state from the backend yet, so no clock to stamp frames on ({unclocked} dropped)"
                 );
             }

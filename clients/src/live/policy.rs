@@ -4,8 +4,7 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use anyhow::{Context, anyhow};
-use rally_core::policy::GaussianPolicy;
+use anyhow::anyhow;
 use rally_ipc::messages::{PolicyAnswer, PolicyMessage};
 use rally_ipc::services;
 
@@ -25,11 +24,7 @@ pub enum Command {
 
 pub fn run(command: &Command) -> Result<(), Failure> {
     let Command::Push { file, timeout } = command;
-    let text = std::fs::read_to_string(file)
-        .with_context(|| format!("reading {}", file.display()))
-        .map_err(Failure::BadInput)?;
-    let policy: GaussianPolicy = serde_json::from_str(&text)
-        .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", file.display())))?;
+    let policy = crate::policy_file::read(file)?;
     let message = PolicyMessage::from_policy(&policy)
         .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", file.display())))?;
     let answer = push(&message, *timeout)?;

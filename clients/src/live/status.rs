@@ -258,13 +258,15 @@ impl From<&EpisodeReport> for Episode {
     }
 }
 
-/// Prints rallyd's episode reports as JSON lines as they come.
+/// Prints rallyd's episode reports as JSON lines: the last ones rallyd kept for late
+/// subscribers (up to 64), then the new ones as they come, until `--count` of them;
+/// fewer within `--timeout` is a failure that says how many came.
 pub fn episodes(args: &EpisodesArgs) -> Result<(), Failure> {
     let node = node("rally-episodes")?;
     let subscriber = subscriber(&node, &services::EPISODES)?;
     let mut out = std::io::stdout().lock();
     let mut seen = 0;
-    let _ = poll(Duration::from_secs_f64(args.timeout.max(0.0)), || {
+    let done = poll(Duration::from_secs_f64(args.timeout.max(0.0)), || {
         while let Some(r) = subscriber.receive().map_err(ipc_failure("episodes"))? {
             let episode = Episode::from(&*r);
             writeln!(
@@ -279,5 +281,12 @@ pub fn episodes(args: &EpisodesArgs) -> Result<(), Failure> {
         }
         Ok(None)
     })?;
-    Ok(())
+    match done {
+        Some(()) => Ok(()),
+        None => Err(Failure::Failed(anyhow!(
+            "{seen} of {} episode reports within {} s: is rallyd running, and are balls thrown?",
+            args.count,
+            args.timeout
+        ))),
+    }
 }

@@ -51,7 +51,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             .with_context(|| format!("writing {}", path.display()))
             .map_err(Failure::Failed)?;
     }
-    println!(
+    crate::outln!(
         "{} strokes into {} (hits at y {:.2}…{:.2} m, z {:.2}…{:.2} m on x = {} m)",
         strokes.len(),
         args.out.display(),

@@ -64,21 +64,17 @@ pub fn read_model(path: &Path) -> Result<ProMp, Failure> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("reading the model {}", path.display()))
         .map_err(Failure::BadInput)?;
-    let model: ProMp = serde_json::from_str(&text)
-        .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))?;
-    let size = model.dof() * model.basis_count();
-    if model.mean.len() != size || model.covariance.shape() != (size, size) {
-        return Err(Failure::BadInput(anyhow!(
-            "{}: {} joints × {} bases need {size} weights and a {size} × {size} covariance",
-            path.display(),
-            model.dof(),
-            model.basis_count()
-        )));
-    }
-    Ok(model)
+    ProMp::from_json(&text).map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))
 }
 
+/// Writes `model`, checked first: a model that would not read back is not written.
 pub fn write_model(path: &Path, model: &ProMp) -> Result<(), Failure> {
+    rally_core::check::Validate::validate(model).map_err(|e| {
+        Failure::Failed(anyhow!(
+            "the model for {} is not usable: {e}",
+            path.display()
+        ))
+    })?;
     let text = serde_json::to_string(model).map_err(|e| Failure::Failed(e.into()))?;
     std::fs::write(path, text)
         .with_context(|| format!("writing {}", path.display()))

@@ -50,7 +50,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         model.hit_phase = Some(phases.iter().sum::<f64>() / phases.len() as f64);
     }
     files::write_model(&args.out, &model)?;
-    println!(
+    crate::outln!(
         "{} demonstrations, {} joints × {} bases, mean duration {:.3} s, hit phase {} → {}",
         demos.len(),
         model.dof(),

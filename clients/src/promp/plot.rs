@@ -96,6 +96,6 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         &hits,
     )
     .map_err(Failure::Failed)?;
-    println!("{} and {}", joints.display(), hits_path.display());
+    crate::outln!("{} and {}", joints.display(), hits_path.display());
     Ok(())
 }

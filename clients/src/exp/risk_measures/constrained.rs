@@ -125,10 +125,17 @@ fn evaluate(portfolio: &Portfolio, outcome: &RunOutcome) -> Row {
 }
 
 fn summary(rows: &[Row], elapsed: std::time::Duration) {
-    println!("constrained portfolio (PG), the learnt allocation against the closed form:");
-    println!(
+    crate::outln!("constrained portfolio (PG), the learnt allocation against the closed form:");
+    crate::outln!(
         "{:>15} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10}",
-        "objective", "b | α", "E[R]", "Var[R]", "J", "optimum", "Var opt", "worst gap %"
+        "objective",
+        "b | α",
+        "E[R]",
+        "Var[R]",
+        "J",
+        "optimum",
+        "Var opt",
+        "worst gap %"
     );
     let mut keys: Vec<(&str, f64)> = rows.iter().map(|r| (r.objective, r.parameter)).collect();
     keys.dedup();
@@ -142,7 +149,7 @@ fn summary(rows: &[Row], elapsed: std::time::Duration) {
             .iter()
             .map(|r| r.gap_percent)
             .fold(f64::NEG_INFINITY, f64::max);
-        println!(
+        crate::outln!(
             "{objective:>15} {parameter:>7} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {worst:>10.2}",
             mean(|r| r.mean_r),
             mean(|r| r.var_r),
@@ -151,7 +158,7 @@ fn summary(rows: &[Row], elapsed: std::time::Duration) {
             mean(|r| r.var_optimum),
         );
     }
-    println!("{} runs in {:.1} s", rows.len(), elapsed.as_secs_f64());
+    crate::outln!("{} runs in {:.1} s", rows.len(), elapsed.as_secs_f64());
 }
 
 /// Standard deviation against mean: the frontier, the closed-form optima and every

@@ -152,13 +152,19 @@ fn summary(rows: &[Row], elapsed: std::time::Duration) {
     let Some(first) = rows.first() else {
         return;
     };
-    println!(
+    crate::outln!(
         "equal means: Var[R] of the learnt allocation (start {:.4}, least possible {:.6}):",
-        first.var_start, first.var_minimum
+        first.var_start,
+        first.var_minimum
     );
-    println!(
+    crate::outln!(
         "{:>13} {:>8} {:>10} {:>12} {:>12} {:>12}",
-        "algo", "γ", "E[R]", "Var[R]", "min Var", "max Var"
+        "algo",
+        "γ",
+        "E[R]",
+        "Var[R]",
+        "min Var",
+        "max Var"
     );
     let mut keys: Vec<(&str, f64)> = rows.iter().map(|r| (r.algo, r.parameter)).collect();
     keys.dedup();
@@ -174,7 +180,7 @@ fn summary(rows: &[Row], elapsed: std::time::Duration) {
             .iter()
             .map(|r| r.var_r)
             .fold(f64::NEG_INFINITY, f64::max);
-        println!("{algo:>13} {parameter:>8} {mean:>10.4} {var:>12.6} {lo:>12.6} {hi:>12.6}");
+        crate::outln!("{algo:>13} {parameter:>8} {mean:>10.4} {var:>12.6} {lo:>12.6} {hi:>12.6}");
     }
-    println!("in {:.1} s", elapsed.as_secs_f64());
+    crate::outln!("in {:.1} s", elapsed.as_secs_f64());
 }

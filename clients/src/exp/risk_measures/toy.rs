@@ -131,13 +131,20 @@ pub fn least_variance_unbiased_throw(toy: &ToyThrow) -> ([f64; 2], f64) {
 
 fn summary(toy: &ToyThrow, rows: &[Row], gammas: &[f64], elapsed: std::time::Duration) {
     let (u, var) = least_variance_unbiased_throw(toy);
-    println!(
+    crate::outln!(
         "toy throw (NPG), means over seeds; the unbiased throw of least variance: v0 {:.3} m/s, Var[x1] {var:.3} m²",
         (2.0 * u[0] * u[0]).sqrt()
     );
-    println!(
+    crate::outln!(
         "{:>15} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
-        "objective", "γ", "b", "v0", "error", "E[C]", "Var[C]", "Var[x1]"
+        "objective",
+        "γ",
+        "b",
+        "v0",
+        "error",
+        "E[C]",
+        "Var[C]",
+        "Var[x1]"
     );
     let print = |objective: &str, gamma: f64| {
         let runs: Vec<&Row> = rows
@@ -149,7 +156,7 @@ fn summary(toy: &ToyThrow, rows: &[Row], gammas: &[f64], elapsed: std::time::Dur
             .first()
             .and_then(|r| r.bound)
             .map_or("-".to_owned(), |b| format!("{b:.3}"));
-        println!(
+        crate::outln!(
             "{objective:>15} {gamma:>7} {bound:>8} {:>8.3} {:>8.3} {:>8.3} {:>8.3} {:>8.3}",
             mean(|r| r.v0),
             mean(|r| r.error),
@@ -163,7 +170,7 @@ fn summary(toy: &ToyThrow, rows: &[Row], gammas: &[f64], elapsed: std::time::Dur
         print("exponential", gamma);
         print("variance-bound", gamma);
     }
-    println!("in {:.1} s", elapsed.as_secs_f64());
+    crate::outln!("in {:.1} s", elapsed.as_secs_f64());
 }
 
 /// Error against Var[C], one dot per run: the exponential left of zero, the bound on it.
