@@ -16,6 +16,36 @@ pub struct Received<T> {
     pub publisher: u64,
 }
 
+impl Received<JointState> {
+    /// A slot of the loop's buffer before anything arrived.
+    pub const EMPTY: Self = Self {
+        message: JointState {
+            sequence: 0,
+            timestamp_ns: 0,
+            q: [0.0; DOF],
+            qd: [0.0; DOF],
+            torque: [0.0; DOF],
+            status: 0,
+            last_rejection: 0,
+            rejected_commands: 0,
+            command_sequence: 0,
+        },
+        publisher: 0,
+    };
+}
+
+impl Received<BallObservation> {
+    /// A slot of the loop's buffer before anything arrived.
+    pub const EMPTY: Self = Self {
+        message: BallObservation {
+            sequence: 0,
+            timestamp_ns: 0,
+            position: [0.0; 3],
+        },
+        publisher: 0,
+    };
+}
+
 /// iceoryx2's 128-bit publisher id folded to 64 bits: enough to tell two publishers
 /// apart, and a number JSON recordings carry.
 pub fn publisher_id(id: u128) -> u64 {

@@ -213,6 +213,49 @@ pub struct Replay {
     pub motion: Motion,
 }
 
+/// One recorded tick through `step`; the first command or episode report that differs
+/// from the recorded one is `result`'s divergence.
+fn replay_tick(
+    step: &mut Step,
+    line: &TickLine,
+    policy: Option<(u64, GaussianPolicy)>,
+    result: &mut Replay,
+) {
+    let output = step.step(Input {
+        wall_ns: line.wall_ns,
+        states: &line.states,
+        observations: &line.observations,
+        policy,
+        target: line.target,
+        ipc_errors: line.ipc_errors,
+    });
+    let reports: Vec<EpisodeReport> = (0..EPISODES_PER_TICK)
+        .map_while(|_| step.take_episode())
+        .collect();
+    result.ticks += 1;
+    result.episodes.extend(&reports);
+    if result.divergence.is_some() {
+        return;
+    }
+    let (recorded, replayed) = (comparable(line.command), comparable(output.command));
+    if recorded != replayed {
+        result.divergence = Some(format!(
+            "tick {}: the command differs: recorded {recorded:?}, replayed {replayed:?}",
+            line.tick
+        ));
+    } else if reports.len() != line.episodes.len()
+        || reports
+            .iter()
+            .zip(&line.episodes)
+            .any(|(a, b)| !a.same_as(b))
+    {
+        result.divergence = Some(format!(
+            "tick {}: the episode reports differ: recorded {:?}, replayed {reports:?}",
+            line.tick, line.episodes
+        ));
+    }
+}
+
 /// A command as compared: its publication time is the wall clock's, not the step's.
 fn comparable(command: Option<JointCommand>) -> Option<JointCommand> {
     command.map(|c| JointCommand {
@@ -277,41 +320,9 @@ pub fn replay(path: &Path) -> anyhow::Result<Replay> {
                     )),
                     None => None,
                 };
-                let output = step.step(Input {
-                    wall_ns: line.wall_ns,
-                    states: &line.states,
-                    observations: &line.observations,
-                    policy,
-                    target: line.target,
-                    ipc_errors: line.ipc_errors,
-                });
-                let reports: Vec<EpisodeReport> = (0..EPISODES_PER_TICK)
-                    .map_while(|_| step.take_episode())
-                    .collect();
-                result.ticks += 1;
-                result.episodes.extend(&reports);
+                replay_tick(&mut step, &line, policy, &mut result);
                 if let Some(command) = line.command {
                     commands.push((command, line.states.last().map(|s| s.message)));
-                }
-                if result.divergence.is_none() {
-                    let (recorded, replayed) =
-                        (comparable(line.command), comparable(output.command));
-                    if recorded != replayed {
-                        result.divergence = Some(format!(
-                            "tick {}: the command differs: recorded {recorded:?}, replayed {replayed:?}",
-                            line.tick
-                        ));
-                    } else if reports.len() != line.episodes.len()
-                        || reports
-                            .iter()
-                            .zip(&line.episodes)
-                            .any(|(a, b)| !a.same_as(b))
-                    {
-                        result.divergence = Some(format!(
-                            "tick {}: the episode reports differ: recorded {:?}, replayed {reports:?}",
-                            line.tick, line.episodes
-                        ));
-                    }
                 }
             }
         }

@@ -17,6 +17,7 @@ use rally_core::estimation::EstimatorConfig;
 use rally_core::movement::ProMp;
 use rally_core::policy::GaussianPolicy;
 use rally_ipc::iceoryx2::port::update_connections::UpdateConnections;
+use rally_ipc::iceoryx2::prelude::ZeroCopySend;
 use rally_ipc::messages::{BallObservation, EpisodeReport, JointCommand, JointState, Telemetry};
 use rally_ipc::{Publisher, Subscriber, open_node_with_prefix, services};
 
@@ -101,6 +102,23 @@ struct Ports {
 }
 
 impl Ports {
+    /// rallyd's ports in `prefix`'s domain. Commands first: iceoryx2 refuses a second
+    /// publisher (another controller).
+    fn open(prefix: Option<&str>) -> anyhow::Result<Self> {
+        let node = open_node_with_prefix("rallyd", prefix)?;
+        let commands = services::JOINT_COMMAND
+            .publisher(&node)
+            .context("another process publishes joint commands already")?;
+        Ok(Self {
+            states: services::JOINT_STATE.subscriber(&node)?,
+            observations: services::OBSERVATIONS.subscriber(&node)?,
+            commands,
+            telemetry: services::TELEMETRY.publisher(&node)?,
+            episodes: services::EPISODES.publisher(&node)?,
+            _node: node,
+        })
+    }
+
     fn connect(&self) {
         let _ = self.commands.update_connections();
         let _ = self.telemetry.update_connections();
@@ -163,19 +181,7 @@ impl Daemon {
             }
             None => (None, None),
         };
-        let node = open_node_with_prefix("rallyd", prefix)?;
-        // Commands first: iceoryx2 refuses a second publisher (another controller).
-        let commands = services::JOINT_COMMAND
-            .publisher(&node)
-            .context("another process publishes joint commands already")?;
-        let ports = Ports {
-            states: services::JOINT_STATE.subscriber(&node)?,
-            observations: services::OBSERVATIONS.subscriber(&node)?,
-            commands,
-            telemetry: services::TELEMETRY.publisher(&node)?,
-            episodes: services::EPISODES.publisher(&node)?,
-            _node: node,
-        };
+        let ports = Ports::open(prefix)?;
         let requests = requests::serve(
             prefix,
             request_side,
@@ -184,18 +190,6 @@ impl Daemon {
             log,
             stop.clone(),
         )?;
-        let empty_state = Received {
-            message: JointState::tracking(0, 0, [0.0; 7], [0.0; 7], 0),
-            publisher: 0,
-        };
-        let empty_observation = Received {
-            message: BallObservation {
-                sequence: 0,
-                timestamp_ns: 0,
-                position: [0.0; 3],
-            },
-            publisher: 0,
-        };
         Ok(Self {
             step,
             ports,
@@ -204,8 +198,8 @@ impl Daemon {
             recorder,
             requests: Some(requests),
             stop,
-            states: [empty_state; STATE_CAPACITY],
-            observations: [empty_observation; OBSERVATION_CAPACITY],
+            states: [Received::<JointState>::EMPTY; STATE_CAPACITY],
+            observations: [Received::<BallObservation>::EMPTY; OBSERVATION_CAPACITY],
             ipc_errors: 0,
             unsendable: 0,
             sent: 0,
@@ -253,46 +247,19 @@ impl Daemon {
         }
     }
 
-    /// One tick, from the pacer's wake.
+    /// One tick, from the pacer's wake: drain the inputs, step, send what the step
+    /// produced, record the tick.
     pub fn tick(&mut self, wake: Wake) -> anyhow::Result<()> {
         if let Some(late) = wake.late_ns {
             self.timing.lateness(late);
         }
         self.timing.overruns += wake.missed;
-        let mut state_count = 0;
-        while state_count < STATE_CAPACITY {
-            match self.ports.states.receive() {
-                Ok(Some(sample)) => {
-                    self.states[state_count] = Received {
-                        message: *sample,
-                        publisher: publisher_id(sample.header().publisher_id().value()),
-                    };
-                    state_count += 1;
-                }
-                Ok(None) => break,
-                Err(_) => {
-                    self.ipc_errors += 1;
-                    break;
-                }
-            }
-        }
-        let mut observation_count = 0;
-        while observation_count < OBSERVATION_CAPACITY {
-            match self.ports.observations.receive() {
-                Ok(Some(sample)) => {
-                    self.observations[observation_count] = Received {
-                        message: *sample,
-                        publisher: publisher_id(sample.header().publisher_id().value()),
-                    };
-                    observation_count += 1;
-                }
-                Ok(None) => break,
-                Err(_) => {
-                    self.ipc_errors += 1;
-                    break;
-                }
-            }
-        }
+        let state_count = drain(&self.ports.states, &mut self.states, &mut self.ipc_errors);
+        let observation_count = drain(
+            &self.ports.observations,
+            &mut self.observations,
+            &mut self.ipc_errors,
+        );
         let policy = self.mail.policies.pop().ok();
         let offered = policy.as_ref().map(|(version, _)| *version);
         let target = self.mail.targets.pop().ok();
@@ -309,34 +276,9 @@ impl Daemon {
         if output.committed {
             self.timing.commit(monotonic_ns() - began);
         }
-        let command = output.command.map(|mut command| {
-            command.published_ns = monotonic_ns();
-            self.sent += 1;
-            if self.ports.commands.send_copy(command).is_err() {
-                self.ipc_errors += 1;
-                self.unsendable += 1;
-            } else {
-                self.unsendable = 0;
-            }
-            command
-        });
-        let mut episodes = [None; EPISODES_PER_TICK];
-        for slot in &mut episodes {
-            let Some(report) = self.step.take_episode() else {
-                break;
-            };
-            self.sent += 1;
-            if self.ports.episodes.send_copy(report).is_err() {
-                self.ipc_errors += 1;
-            }
-            *slot = Some(report);
-        }
-        while let Some(old) = self.step.take_retired() {
-            if let Err(rtrb::PushError::Full(old)) = self.mail.retired.push(old) {
-                self.step.keep_retired(old);
-                break;
-            }
-        }
+        let command = output.command.map(|command| self.send_command(command));
+        let episodes = self.send_episodes();
+        self.retire_policies();
         if let Some((recorder, _)) = self.recorder.as_mut() {
             recorder.push(&TickRecord {
                 tick: self.timing.ticks,
@@ -367,6 +309,47 @@ impl Daemon {
             anyhow::bail!("joint commands could not be sent for {UNSENDABLE_TICKS} ticks in a row");
         }
         Ok(())
+    }
+
+    /// `command`, stamped and sent; a send that fails is counted (and, in a row, ends
+    /// the loop).
+    fn send_command(&mut self, mut command: JointCommand) -> JointCommand {
+        command.published_ns = monotonic_ns();
+        self.sent += 1;
+        if self.ports.commands.send_copy(command).is_err() {
+            self.ipc_errors += 1;
+            self.unsendable += 1;
+        } else {
+            self.unsendable = 0;
+        }
+        command
+    }
+
+    /// The episode reports the step finished, sent (at most a tick's worth).
+    fn send_episodes(&mut self) -> [Option<EpisodeReport>; EPISODES_PER_TICK] {
+        let mut episodes = [None; EPISODES_PER_TICK];
+        for slot in &mut episodes {
+            let Some(report) = self.step.take_episode() else {
+                break;
+            };
+            self.sent += 1;
+            if self.ports.episodes.send_copy(report).is_err() {
+                self.ipc_errors += 1;
+            }
+            *slot = Some(report);
+        }
+        episodes
+    }
+
+    /// Policies the step replaced go back to the request thread, which frees them: the
+    /// loop thread never does.
+    fn retire_policies(&mut self) {
+        while let Some(old) = self.step.take_retired() {
+            if let Err(rtrb::PushError::Full(old)) = self.mail.retired.push(old) {
+                self.step.keep_retired(old);
+                break;
+            }
+        }
     }
 
     pub fn step(&self) -> &Step {
@@ -412,6 +395,33 @@ impl Daemon {
         }
         summary
     }
+}
+
+/// Up to `buffer.len()` new samples of `subscriber` into `buffer`, with who sent each;
+/// how many. A receive that fails is counted and ends the drain for this tick.
+fn drain<T: core::fmt::Debug + Copy + ZeroCopySend + 'static>(
+    subscriber: &Subscriber<T>,
+    buffer: &mut [Received<T>],
+    ipc_errors: &mut u32,
+) -> usize {
+    let mut count = 0;
+    while count < buffer.len() {
+        match subscriber.receive() {
+            Ok(Some(sample)) => {
+                buffer[count] = Received {
+                    message: *sample,
+                    publisher: publisher_id(sample.header().publisher_id().value()),
+                };
+                count += 1;
+            }
+            Ok(None) => break,
+            Err(_) => {
+                *ipc_errors += 1;
+                break;
+            }
+        }
+    }
+    count
 }
 
 /// Runs rallyd until SIGINT or SIGTERM (then a safe stop: a swing is finished and the

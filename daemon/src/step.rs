@@ -150,15 +150,7 @@ impl Step {
         let wall = input.wall_ns;
         self.started_ns.get_or_insert(wall);
         self.ipc_errors += u64::from(input.ipc_errors);
-        if let Some(offered) = input.policy {
-            // A newer push replaces one still waiting; the older is retired unused.
-            if let Some((_, older)) = self.pending_policy.replace(offered) {
-                self.retire(older);
-            }
-        }
-        if let Some(target) = input.target {
-            self.controller.set_target(target);
-        }
+        self.take_requests(input.policy, input.target);
         for received in input.states {
             if let Some(taken) = self.guard.take_state(received, wall, self.state_timeout_ns) {
                 self.monitor.observe(&taken.state, wall, taken.new_backend);
@@ -183,45 +175,17 @@ impl Step {
         let count = self
             .guard
             .take_observations(input.observations, now_ns, wall, &mut self.taken);
-        let mut faults = self.monitor.faults();
-        if since > self.state_timeout_ns {
-            faults |= faults::BACKEND_STALE;
-            // Stale states say nothing about rejections.
-            faults &= !faults::COMMANDS_REJECTED;
-        }
-        if self.guard.second_backend(wall, self.state_timeout_ns) {
-            faults |= faults::SECOND_BACKEND;
-        }
-        if input.ipc_errors > 0 {
-            faults |= faults::IPC;
-        }
+        let mut faults = self.input_faults(since, wall, input.ipc_errors);
         let commits = self.controller.commits();
         let command = if faults != 0 {
             self.controller.hold(now);
             self.hold(&state)
         } else {
-            if self.controller.is_held() {
-                self.controller.resume(now, &state);
-            }
-            self.swap_policy_if_idle();
-            match self.controller.tick(now, &state, &self.taken[..count]) {
-                Ok((q, qd, qdd)) => {
-                    let mut command = JointCommand::track(
-                        self.monitor.next_sequence(),
-                        state.timestamp_ns,
-                        q,
-                        qd,
-                        qdd,
-                    );
-                    command.observation_sequence = self.controller.observation_sequence();
-                    command
-                }
-                Err(NonFinite) => {
-                    faults |= faults::NON_FINITE_SETPOINT;
-                    self.controller.hold(now);
-                    self.hold(&state)
-                }
-            }
+            self.track(now, &state, count).unwrap_or_else(|NonFinite| {
+                faults |= faults::NON_FINITE_SETPOINT;
+                self.controller.hold(now);
+                self.hold(&state)
+            })
         };
         self.faults = faults;
         self.committed = self.controller.commits() != commits;
@@ -229,6 +193,58 @@ impl Step {
             command: Some(command),
             committed: self.committed,
         }
+    }
+
+    /// A pushed policy waits for the arm to be idle; a target applies from the next
+    /// commit on.
+    fn take_requests(&mut self, policy: Option<(u64, GaussianPolicy)>, target: Option<[f64; 2]>) {
+        if let Some(offered) = policy {
+            // A newer push replaces one still waiting; the older is retired unused.
+            if let Some((_, older)) = self.pending_policy.replace(offered) {
+                self.retire(older);
+            }
+        }
+        if let Some(target) = target {
+            self.controller.set_target(target);
+        }
+    }
+
+    /// The faults the inputs show this tick: the backend's own (rejections, a foreign
+    /// command), states older than the timeout, a second backend, IPC failures.
+    fn input_faults(&self, since_state_ns: u64, wall: u64, ipc_errors: u32) -> u32 {
+        let mut faults = self.monitor.faults();
+        if since_state_ns > self.state_timeout_ns {
+            faults |= faults::BACKEND_STALE;
+            // Stale states say nothing about rejections.
+            faults &= !faults::COMMANDS_REJECTED;
+        }
+        if self.guard.second_backend(wall, self.state_timeout_ns) {
+            faults |= faults::SECOND_BACKEND;
+        }
+        if ipc_errors > 0 {
+            faults |= faults::IPC;
+        }
+        faults
+    }
+
+    /// Without a fault: the controller's setpoint for this tick as a tracking command.
+    fn track(
+        &mut self,
+        now: f64,
+        state: &JointState,
+        observations: usize,
+    ) -> Result<JointCommand, NonFinite> {
+        if self.controller.is_held() {
+            self.controller.resume(now, state);
+        }
+        self.swap_policy_if_idle();
+        let (q, qd, qdd) = self
+            .controller
+            .tick(now, state, &self.taken[..observations])?;
+        let mut command =
+            JointCommand::track(self.monitor.next_sequence(), state.timestamp_ns, q, qd, qdd);
+        command.observation_sequence = self.controller.observation_sequence();
+        Ok(command)
     }
 
     fn hold(&mut self, state: &JointState) -> JointCommand {

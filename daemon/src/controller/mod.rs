@@ -456,43 +456,52 @@ impl Controller {
             self.let_go(EpisodeReason::OutOfReach, now, &crossing, to_go);
             return;
         }
+        self.commit(now, state, &crossing, to_go);
+    }
+
+    /// The commit: the policy's stroke for this crossing, conditioned and time-scaled,
+    /// started from where the arm stands; or the ball let go if it cannot be had.
+    fn commit(&mut self, now: f64, state: &JointState, crossing: &Crossing, to_go: f64) {
         let duration = to_go / self.hit_phase;
         let explore = self.config.hitting.explore;
         let committed = self.committer.commit(
-            &crossing,
+            crossing,
             to_go,
             self.target,
             duration,
             explore,
             &mut self.rng,
         );
-        match committed {
-            Ok(weights) if weights.iter().all(|w| w.is_finite()) => {
-                self.trajectory.set(weights, duration);
-                let (mut q0, mut qd0, mut qdd0) = ([0.0; DOF], [0.0; DOF], [0.0; DOF]);
-                self.trajectory.setpoint(0.0, &mut q0, &mut qd0, &mut qdd0);
-                let offset = std::array::from_fn(|j| state.q[j] - q0[j]);
-                // The swing's report replaces a previous one still watching its ball.
-                self.finish_pending();
-                let mut report = self.report(EpisodeReason::Committed, now, &crossing);
-                report.committed = 1;
-                report.theta.copy_from_slice(&self.committer.theta);
-                report.rho.copy_from_slice(&self.committer.rho);
-                self.commits += 1;
-                self.episode = Episode::Swing(Swing {
-                    start: now,
-                    duration,
-                    hit_time: now + to_go,
-                    offset,
-                    first_tick: true,
-                    hit_recorded: false,
-                    least_x: f64::INFINITY,
-                    report,
-                });
-                self.ignore_until = crossing.time + self.config.episode.hit_window;
-            }
-            _ => self.let_go(EpisodeReason::CommitFailed, now, &crossing, to_go),
+        let Ok(weights) = committed else {
+            self.let_go(EpisodeReason::CommitFailed, now, crossing, to_go);
+            return;
+        };
+        if !weights.iter().all(|w| w.is_finite()) {
+            self.let_go(EpisodeReason::CommitFailed, now, crossing, to_go);
+            return;
         }
+        self.trajectory.set(weights, duration);
+        let (mut q0, mut qd0, mut qdd0) = ([0.0; DOF], [0.0; DOF], [0.0; DOF]);
+        self.trajectory.setpoint(0.0, &mut q0, &mut qd0, &mut qdd0);
+        let offset = std::array::from_fn(|j| state.q[j] - q0[j]);
+        // The swing's report replaces a previous one still watching its ball.
+        self.finish_pending();
+        let mut report = self.report(EpisodeReason::Committed, now, crossing);
+        report.committed = 1;
+        report.theta.copy_from_slice(&self.committer.theta);
+        report.rho.copy_from_slice(&self.committer.rho);
+        self.commits += 1;
+        self.episode = Episode::Swing(Swing {
+            start: now,
+            duration,
+            hit_time: now + to_go,
+            offset,
+            first_tick: true,
+            hit_recorded: false,
+            least_x: f64::INFINITY,
+            report,
+        });
+        self.ignore_until = crossing.time + self.config.episode.hit_window;
     }
 
     fn reachable(&self, crossing: &Crossing) -> bool {

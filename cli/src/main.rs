@@ -1,0 +1,74 @@
+//! `rally`: the operator CLI. Its own commands talk to the running stack; the heavier
+//! ones are programs of their own, found beside it and run in its place (`rally demo` is
+//! `rally-demo`, as `git foo` is `git-foo`), so a user who wants the daemon and the CLI
+//! builds no plotting, learning or experiments.
+
+use std::ffi::OsString;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use rally_cli::{live, predict, program};
+
+/// rally — real-time robot badminton on a simulated Barrett WAM.
+#[derive(Debug, Parser)]
+#[command(name = "rally", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// The main job: the whole simulated stack, end to end (runs rally-demo).
+    Demo(Forwarded),
+    /// Learn the hitting policy on the fast kinematic task, or online from rallyd's
+    /// episodes (runs rally-learn).
+    Learn(Forwarded),
+    /// The experiments (runs rally-exp).
+    Exp(Forwarded),
+    /// Movement primitives: demonstrations, fitting, conditioning, figures (runs
+    /// rally-promp).
+    Promp(Forwarded),
+    /// The tracker feed: the sim's ball through a noise model, a recording replayed, or
+    /// OptiTrack (runs rally-tracker).
+    Tracker(Forwarded),
+    /// Predict a recorded track's hitting-plane crossing.
+    Predict(predict::Args),
+    /// Ask the running sim to throw a ball and report its events.
+    Launch(live::launch::Args),
+    /// Push a hitting policy to rallyd.
+    #[command(subcommand)]
+    Policy(live::policy::Command),
+    /// Where rallyd returns the balls from its next commit on (τ_des, x y on the floor).
+    Target(live::target::Args),
+    /// rallyd's state, faults, policy version and loop timing.
+    Status(live::status::StatusArgs),
+    /// rallyd's episode reports, as JSON lines.
+    Episodes(live::status::EpisodesArgs),
+}
+
+/// The arguments of a command that is a program of its own, passed on untouched (its
+/// own `--help` describes them).
+#[derive(Debug, clap::Args)]
+#[command(disable_help_flag = true)]
+struct Forwarded {
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    args: Vec<OsString>,
+}
+
+fn main() -> ExitCode {
+    program::main(|cli: Cli| match cli.command {
+        Command::Demo(f) => program::exec("rally-demo", &f.args),
+        Command::Learn(f) => program::exec("rally-learn", &f.args),
+        Command::Exp(f) => program::exec("rally-exp", &f.args),
+        Command::Promp(f) => program::exec("rally-promp", &f.args),
+        Command::Tracker(f) => program::exec("rally-tracker", &f.args),
+        Command::Predict(args) => predict::run(&args),
+        Command::Launch(args) => live::launch::run(&args),
+        Command::Status(args) => live::status::status(&args),
+        Command::Policy(command) => live::policy::run(&command),
+        Command::Target(args) => live::target::run(&args),
+        Command::Episodes(args) => live::status::episodes(&args),
+    })
+}
+
