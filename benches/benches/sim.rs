@@ -5,7 +5,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rally_sim::config::SimConfig;
+use rally_core::scene::SimConfig;
 use rally_sim::world::World;
 
 fn control_period(c: &mut Criterion) {

@@ -11,7 +11,7 @@ use rally_cli::{live, predict, program};
 
 /// rally — real-time robot badminton on a simulated Barrett WAM.
 #[derive(Debug, Parser)]
-#[command(name = "rally", version, about)]
+#[command(name = "rally", version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -20,17 +20,22 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// The main job: the whole simulated stack, end to end (runs rally-demo).
+    #[command(disable_help_flag = true, disable_version_flag = true)]
     Demo(Forwarded),
     /// Learn the hitting policy on the fast kinematic task, or online from rallyd's
     /// episodes (runs rally-learn).
+    #[command(disable_help_flag = true, disable_version_flag = true)]
     Learn(Forwarded),
     /// The experiments (runs rally-exp).
+    #[command(disable_help_flag = true, disable_version_flag = true)]
     Exp(Forwarded),
     /// Movement primitives: demonstrations, fitting, conditioning, figures (runs
     /// rally-promp).
+    #[command(disable_help_flag = true, disable_version_flag = true)]
     Promp(Forwarded),
     /// The tracker feed: the sim's ball through a noise model, a recording replayed, or
     /// OptiTrack (runs rally-tracker).
+    #[command(disable_help_flag = true, disable_version_flag = true)]
     Tracker(Forwarded),
     /// Predict a recorded track's hitting-plane crossing.
     Predict(predict::Args),
@@ -50,7 +55,6 @@ enum Command {
 /// The arguments of a command that is a program of its own, passed on untouched (its
 /// own `--help` describes them).
 #[derive(Debug, clap::Args)]
-#[command(disable_help_flag = true)]
 struct Forwarded {
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
     args: Vec<OsString>,
@@ -71,4 +75,3 @@ fn main() -> ExitCode {
         Command::Episodes(args) => live::status::episodes(&args),
     })
 }
-

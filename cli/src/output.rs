@@ -19,3 +19,23 @@ macro_rules! errln {
         let _ = writeln!(std::io::stderr(), $($arg)*);
     }};
 }
+
+/// `rows` as a CSV file at `path` (a header from the row type's fields).
+pub fn write_csv<R: serde::Serialize>(
+    path: &std::path::Path,
+    rows: impl IntoIterator<Item = R>,
+) -> Result<(), crate::failure::Failure> {
+    use crate::failure::Failure;
+    use anyhow::Context as _;
+    let mut writer = csv::Writer::from_path(path)
+        .with_context(|| format!("creating {}", path.display()))
+        .map_err(Failure::Failed)?;
+    for row in rows {
+        writer
+            .serialize(row)
+            .with_context(|| format!("writing {}", path.display()))
+            .map_err(Failure::Failed)?;
+    }
+    writer.flush().map_err(|e| Failure::Failed(e.into()))?;
+    Ok(())
+}

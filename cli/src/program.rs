@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::anyhow;
-use clap::{CommandFactory, FromArgMatches, Parser};
+use clap::Parser;
 
 use crate::failure::Failure;
 
@@ -82,6 +82,8 @@ fn package_of(name: &str) -> &'static str {
         "rally-learn" | "rally-promp" => "rally-learner",
         "rally-exp" => "rally-experiments",
         "rally-tracker" => "rally-tracker",
+        "rally-sim" => "rally-sim",
+        "rallyd" => "rallyd",
         _ => "rally-cli",
     }
 }

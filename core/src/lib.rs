@@ -1,7 +1,9 @@
-//! rally-core: the pure algorithms of rally — ball flight, tracking and estimation,
-//! policies, risk objectives and policy search, and the thesis's learning tasks. No I/O;
-//! what runs in the control loop allocates nothing. The one use of threads is rayon for
-//! a batch's rollouts, off the control path and optional.
+//! rally-core: the pure algorithms of rally — ball flight, tracking and estimation, the
+//! robot's kinematics, movement primitives, policies, risk objectives and policy search,
+//! the thesis's learning tasks, the hitting task and the scene the simulator builds. No
+//! I/O and no IPC (the wire is rally-ipc); what runs in the control loop allocates
+//! nothing. The one use of threads is rayon for a batch's rollouts, off the control path
+//! and optional.
 
 pub mod ball;
 pub mod check;
@@ -12,5 +14,6 @@ pub mod policy;
 pub mod policy_search;
 pub mod risk;
 pub mod robot;
+pub mod scene;
 pub mod tasks;
 pub mod tracking;

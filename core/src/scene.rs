@@ -1,12 +1,14 @@
-//! The simulation's parameters (config/sim.toml), every one with a default and refused
-//! when unknown or out of range.
+//! The scene (config/sim.toml): physics, the arm's mount and motors, the racket, the
+//! ball and the launcher's throws — read by the simulator and by the learner, which trains
+//! on the same throws with the same ball. Every key has a default; one that is unknown or
+//! out of range is refused.
 
-use rally_core::ball::{BallKind, ThrowDistribution};
-use rally_core::check::{self, Checked, Invalid, Validate};
-use rally_core::robot::DOF;
+use crate::ball::{BallKind, ThrowDistribution};
+use crate::check::{self, Checked, Invalid, Validate};
+use crate::robot::DOF;
 use serde::{Deserialize, Serialize};
 
-pub use rally_core::check::ConfigError;
+pub use crate::check::ConfigError;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -86,7 +88,7 @@ impl Default for PhysicsConfig {
             step: 0.001,
             substeps: 8,
             control_period: 0.002,
-            gravity: rally_core::ball::STANDARD_GRAVITY,
+            gravity: crate::ball::STANDARD_GRAVITY,
         }
     }
 }
@@ -95,7 +97,7 @@ impl Default for ArmConfig {
     fn default() -> Self {
         Self {
             mount: [0.0, 0.0, 0.5],
-            rest: rally_core::robot::REST.to_vec(),
+            rest: crate::robot::REST.to_vec(),
             stiffness: vec![40_000.0; 7],
             damping: vec![400.0; 7],
             command_timeout: 0.05,
@@ -124,9 +126,9 @@ impl Default for BallConfig {
 
 impl BallConfig {
     /// The preset, its drag overridden if asked.
-    pub fn properties(&self) -> rally_core::ball::BallProperties {
-        let preset = rally_core::ball::BallProperties::of(self.kind);
-        rally_core::ball::BallProperties {
+    pub fn properties(&self) -> crate::ball::BallProperties {
+        let preset = crate::ball::BallProperties::of(self.kind);
+        crate::ball::BallProperties {
             drag: self.drag.unwrap_or(preset.drag),
             ..preset
         }
@@ -239,7 +241,7 @@ mod tests {
         let ok = SimConfig::from_toml("[ball]\nkind = \"shuttlecock\"\n").unwrap();
         assert_eq!(
             ok.ball.properties().drag,
-            rally_core::ball::BallProperties::SHUTTLECOCK.drag
+            crate::ball::BallProperties::SHUTTLECOCK.drag
         );
         assert_eq!(ok.steps_per_period(), 2);
     }

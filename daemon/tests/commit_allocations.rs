@@ -1,8 +1,5 @@
-//! The commit allocates nothing once set up: counted with a global allocator (its own
-//! test binary, so no other test's allocations are counted).
-
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+//! The commit allocates nothing once set up: counted on this thread by the test kit's
+//! global allocator.
 
 use nalgebra::{DVector, Vector3};
 use rally_core::ball::Crossing;
@@ -10,25 +7,12 @@ use rally_core::hitting::{CONTEXT_DIM, Committer};
 use rally_core::movement::synthetic_promp;
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
 use rally_core::robot::Arm;
+use rally_testkit::{Allocations, CountingAllocator};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn a_commit_allocates_nothing() {
@@ -51,16 +35,20 @@ fn a_commit_allocates_nothing() {
     committer
         .commit(&crossing, 0.3, [5.0, 0.0], 1.5, true, &mut rng)
         .unwrap();
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    Allocations::start();
     for k in 0..100 {
         let duration = 1.2 + 0.005 * k as f64;
         committer
             .commit(&crossing, 0.3, [5.0, 0.0], duration, true, &mut rng)
             .unwrap();
     }
+    let counted = Allocations::stop();
     assert_eq!(
-        ALLOCATIONS.load(Ordering::SeqCst) - before,
-        0,
-        "allocations in 100 commits"
+        counted,
+        Allocations {
+            allocations: 0,
+            frees: 0
+        },
+        "allocations and frees in 100 commits"
     );
 }

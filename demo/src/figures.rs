@@ -6,9 +6,9 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 
-use super::{Ball, PredictionTrace};
-use crate::failure::Failure;
-use crate::plot::{self, Chart, Scale, Series};
+use crate::{Ball, PredictionTrace};
+use rally_cli::failure::Failure;
+use rally_figures::{self as plot, Chart, Scale, Series};
 
 pub fn write(
     out: &Path,
@@ -16,7 +16,7 @@ pub fn write(
     trace: &PredictionTrace,
     target: Vector3<f64>,
 ) -> Result<(), Failure> {
-    crate::exp::learning::write_csv(&out.join("balls.csv"), balls.iter().map(Row::of))?;
+    rally_cli::write_csv(&out.join("balls.csv"), balls.iter().map(Row::of))?;
     // Where each ball crossed the plane (or, met before it, where rallyd predicted it).
     let at_plane = |b: &Ball| b.crossing.or(b.predicted).map(|[y, z]| (y, z));
     let group = |name: &str, hit: bool| Series {

@@ -1,8 +1,9 @@
-//! `rally demo`: the main job, the whole simulated stack end to end as separate
-//! processes over iceoryx2 — `rally-sim` (the rapier3d WAM and launcher), `rally tracker`
-//! (the sim's ball through the 120 Hz noise model) and `rallyd` (EKF, commit, policy,
-//! ProMP, 500 Hz playback) — with a learned hitting policy pushed to rallyd. It throws
-//! balls, counts the hits from the sim's own contact events, and summarises.
+//! `rally-demo` (run as `rally demo`): the main job, the whole simulated stack end to end
+//! as separate processes over iceoryx2 — `rally-sim` (the rapier3d WAM and launcher),
+//! `rally-tracker` (the sim's ball through the 120 Hz noise model) and `rallyd` (EKF,
+//! commit, policy, ProMP, 500 Hz playback) — with a learned hitting policy pushed to
+//! rallyd. It throws balls, counts the hits from the sim's own contact events, and
+//! summarises.
 
 mod figures;
 mod policy;
@@ -25,13 +26,24 @@ use rally_ipc::messages::{
 use rally_ipc::{Client, Subscriber, open_node_with_prefix, services, to_seconds};
 use serde::Serialize;
 
-use crate::cli::finite_numbers;
-use crate::config::Ball as BallChoice;
-use crate::failure::Failure;
-use crate::live::{IpcNode, ipc_failure, poll, subscriber};
+use rally_cli::args::finite_numbers;
+use rally_cli::config::Ball as BallChoice;
+use rally_cli::failure::Failure;
+use rally_cli::live::{IpcNode, ipc_failure, poll, subscriber};
 use stack::Stack;
+use std::process::ExitCode;
 
-#[derive(Debug, clap::Args)]
+use clap::Parser;
+use rally_cli::program;
+
+fn main() -> ExitCode {
+    program::main(|args: Args| run(&args))
+}
+
+/// The whole simulated stack, end to end: rally-sim, rally-tracker and rallyd as their
+/// own processes, a learnt policy pushed to rallyd, balls thrown, a summary and figures.
+#[derive(Debug, Parser)]
+#[command(name = "rally-demo", bin_name = "rally demo", version)]
 pub struct Args {
     /// The ball: table-tennis balls, or shuttlecocks (the sim, rallyd and the learner
     /// then read config/shuttlecock/).
@@ -120,19 +132,10 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let started = Instant::now();
     let lockstep = !args.realtime;
     let here = std::env::current_exe().map_err(|e| Failure::Failed(e.into()))?;
-    let (sim_binary, daemon_binary) = (
-        here.with_file_name("rally-sim"),
-        here.with_file_name("rallyd"),
-    );
-    for binary in [&sim_binary, &daemon_binary] {
-        if !binary.exists() {
-            return Err(Failure::Failed(anyhow!(
-                "{} is not built: run `cargo build --release --workspace` first (the README's demo command does)",
-                binary.display()
-            )));
-        }
-    }
-    // The repository (target/release/rally → ../../): the processes read config/ from it.
+    let sim_binary = program::sibling("rally-sim")?;
+    let daemon_binary = program::sibling("rallyd")?;
+    let tracker_binary = program::sibling("rally-tracker")?;
+    // The repository (target/release/rally-demo → ../../): the processes read config/ from it.
     let root = here
         .ancestors()
         .nth(3)
@@ -186,9 +189,9 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     )?;
     let seed = args.seed.to_string();
     stack.spawn(
-        "rally tracker",
-        &here,
-        &["tracker", "--source", "sim", "--seed", &seed],
+        "rally-tracker",
+        &tracker_binary,
+        &["--source", "sim", "--seed", &seed],
         &out.join("tracker.log"),
     )?;
 
@@ -200,7 +203,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         ports.telemetry()
     })?
     .ok_or_else(|| Failure::Failed(anyhow!("rallyd sent no telemetry within 20 s")))?;
-    let answer = crate::live::policy::push_from(&node, &message, 5.0)?;
+    let answer = rally_cli::live::policy::push_from(&node, &message, 5.0)?;
     if answer.accepted != 1 {
         return Err(Failure::Rejected(anyhow!(
             "rallyd rejected the policy: {}",
@@ -208,7 +211,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         )));
     }
     if let Some(target) = args.target {
-        let answer = crate::live::target::set_target(&node, target, 5.0)?;
+        let answer = rally_cli::live::target::set_target(&node, target, 5.0)?;
         if answer.accepted != 1 {
             return Err(Failure::BadInput(anyhow!(
                 "--target {target:?}: rallyd refused it (finite, within {} m)",
@@ -217,13 +220,13 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         }
     }
     if !args.json {
-        crate::outln!("rally demo — {} balls, {} mode", args.throws, &mode[2..]);
-        crate::outln!(
+        rally_cli::outln!("rally demo — {} balls, {} mode", args.throws, &mode[2..]);
+        rally_cli::outln!(
             "policy: {} → rallyd policy version {}",
             chosen.source,
             answer.version
         );
-        crate::outln!("output: {}\n", out.display());
+        rally_cli::outln!("output: {}\n", out.display());
     }
     let mut last_telemetry = first;
     // Let the tracker connect before the first ball.
@@ -241,7 +244,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         std::fs::File::create(&episodes_path)
             .map_err(|e| Failure::Failed(anyhow!("creating {}: {e}", episodes_path.display())))?,
     );
-    let bar = crate::progress::bar(args.throws as u64, args.quiet || args.json, "balls");
+    let bar = rally_cli::progress::bar(args.throws as u64, args.quiet || args.json, "balls");
     for index in 1..=args.throws {
         // The next ball waits for the arm to be back at rest.
         wait_for(&mut stack, &stop, Duration::from_secs(30), || {
@@ -321,7 +324,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             }
             while let Some(report) = ports.episodes.receive().map_err(ipc_failure("episodes"))? {
                 let report: EpisodeReport = *report;
-                let line = serde_json::to_string(&crate::live::status::Episode::from(&report))
+                let line = serde_json::to_string(&rally_cli::live::status::Episode::from(&report))
                     .map_err(|e| Failure::Failed(e.into()))?;
                 writeln!(episode_log, "{line}")?;
                 // This ball's swing; a ball let go (say, the previous one bouncing back)
@@ -486,7 +489,7 @@ struct Ports {
 
 impl Ports {
     fn open(node: &IpcNode) -> Result<Self, Failure> {
-        let launcher = crate::live::launch::launch_client(node)?;
+        let launcher = rally_cli::live::launch::launch_client(node)?;
         Ok(Self {
             events: subscriber(node, &services::SIM_EVENTS)?,
             observations: subscriber(node, &services::OBSERVATIONS)?,

@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 
 use rally_core::policy::GaussianPolicy;
 
-use crate::config::Ball;
-use crate::failure::Failure;
-use crate::learn::{self, config::LearnConfig};
+use rally_cli::config::Ball;
+use rally_cli::failure::Failure;
+use rally_learner::{self as learn, config::LearnConfig};
 
 /// The policy and where it came from, for the demo to say.
 pub struct Chosen {
@@ -23,7 +23,7 @@ pub fn choose(
 ) -> Result<Chosen, Failure> {
     if let Some(path) = given {
         return Ok(Chosen {
-            policy: crate::policy_file::read(path)?,
+            policy: rally_cli::policy_file::read(path)?,
             source: format!("given: {}", path.display()),
         });
     }
@@ -38,7 +38,7 @@ pub fn choose(
             source: format!("cached: {} (delete it to learn afresh)", args.out.display()),
         });
     }
-    crate::errln!(
+    rally_cli::errln!(
         "rally demo: no policy given and none cached for this setup: learning one \
          (PPO, {} iterations × {} rollouts, {} features) …",
         args.iterations,
@@ -61,12 +61,7 @@ pub fn choose(
 /// `rally learn`'s own defaults — the thesis's settings: PPO, 800 iterations of 100
 /// rollouts on 800 features — writing to `out`.
 fn learn_args(out: PathBuf) -> learn::Args {
-    #[derive(clap::Parser)]
-    struct Learn {
-        #[command(flatten)]
-        args: learn::Args,
-    }
-    let mut args = <Learn as clap::Parser>::parse_from(["learn", "--out", "-"]).args;
+    let mut args = <learn::Args as clap::Parser>::parse_from(["rally-learn", "--out", "-"]);
     args.out = out;
     args
 }

@@ -1,4 +1,4 @@
-//! The demo's child processes — rally-sim, rally tracker, rallyd — under one iceoryx2
+//! The demo's child processes — rally-sim, rally-tracker, rallyd — under one iceoryx2
 //! prefix of their own: started, watched, and stopped however the demo ends.
 
 use std::path::{Path, PathBuf};
@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::anyhow;
 use rally_ipc::{PREFIX_VARIABLE, remove_domain};
 
-use crate::failure::Failure;
+use rally_cli::failure::Failure;
 
 pub struct Stack {
     pub prefix: String,

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 fn rally(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rally"))
+    Command::new(rally_testkit::binary("rally"))
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .args(args)
         .output()
@@ -119,7 +119,7 @@ fn children(parent: u32, name: &str) -> Vec<i32> {
 fn a_child_that_dies_mid_demo_ends_it_with_an_error_and_nothing_left_behind() {
     let dir = tempfile::tempdir().unwrap();
     let policy = learn(dir.path(), "policy.json", "1");
-    let mut demo = Command::new(env!("CARGO_BIN_EXE_rally"))
+    let mut demo = Command::new(rally_testkit::binary("rally"))
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .args([
             "demo",
@@ -140,6 +140,7 @@ fn a_child_that_dies_mid_demo_ends_it_with_an_error_and_nothing_left_behind() {
     std::thread::sleep(Duration::from_secs(4));
     let rallyd = children(demo.id(), "rallyd");
     assert_eq!(rallyd.len(), 1, "the demo runs one rallyd");
+    // SAFETY: kill(2) on a pid the demo started and still runs; no memory is touched.
     unsafe { libc::kill(rallyd[0], libc::SIGKILL) };
     let killed = Instant::now();
     let status = loop {

@@ -18,10 +18,10 @@ use rally_core::tasks::{LinearSystem, ToyThrow};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::learning;
-use crate::failure::Failure;
-use crate::plot::{self, Arrow, Chart, Scale};
-use crate::progress;
+use crate::learning;
+use rally_cli::failure::Failure;
+use rally_cli::progress;
+use rally_figures::{self as plot, Arrow, Chart, Scale};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -291,7 +291,7 @@ fn toy_direction(panel: Panel, vx: f64, vy: f64, samples: usize) -> ((f64, f64),
 
 /// Per panel: the best cell, and what the arrows do there and overall.
 fn print_summary(fields: &[(Panel, Vec<Cell>)]) {
-    crate::outln!(
+    rally_cli::outln!(
         "{:<34} {:>16} {:>10} {:>22}",
         "panel",
         "best cell",
@@ -315,7 +315,7 @@ fn print_summary(fields: &[(Panel, Vec<Cell>)]) {
             }
             Figure::Toy => format!("|v| at best {:.2} m/s", best.x.hypot(best.y)),
         };
-        crate::outln!(
+        rally_cli::outln!(
             "{:<34} {:>16} {:>10.4} {:>22}",
             panel_name(panel),
             format!("({:.2}, {:.2})", best.x, best.y),

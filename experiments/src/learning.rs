@@ -12,8 +12,8 @@ use rally_core::risk::Objective;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::failure::Failure;
-use crate::plot::Series;
+use rally_cli::failure::Failure;
+use rally_figures::Series;
 
 /// Where an experiment's results go.
 #[derive(Debug, clap::Args)]
@@ -112,23 +112,7 @@ pub fn print_json_lines<R: Serialize>(rows: &[R]) -> Result<(), Failure> {
     Ok(())
 }
 
-/// Writes `rows` as CSV to `path`.
-pub fn write_csv<R: Serialize>(
-    path: &Path,
-    rows: impl IntoIterator<Item = R>,
-) -> Result<(), Failure> {
-    let mut writer = csv::Writer::from_path(path)
-        .with_context(|| format!("creating {}", path.display()))
-        .map_err(Failure::Failed)?;
-    for row in rows {
-        writer
-            .serialize(row)
-            .with_context(|| format!("writing {}", path.display()))
-            .map_err(Failure::Failed)?;
-    }
-    writer.flush().map_err(|e| Failure::Failed(e.into()))?;
-    Ok(())
-}
+pub use rally_cli::write_csv;
 
 /// Mean and (population) variance.
 pub fn mean_variance(values: &[f64]) -> (f64, f64) {

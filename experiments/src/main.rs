@@ -1,20 +1,30 @@
-//! `rally exp`: the experiments, one subcommand each.
+//! `rally-exp` (run as `rally exp`): the experiments, one subcommand each.
 
-pub mod gradient_field;
-pub mod learning;
-pub mod meta_learning;
-pub mod portfolio;
-pub mod prediction;
-pub mod risk_measures;
-pub mod targets;
-pub mod timing;
-pub mod toy;
-pub mod toy_contextual;
+mod gradient_field;
+mod learning;
+mod meta_learning;
+mod portfolio;
+mod prediction;
+mod risk_measures;
+mod targets;
+mod timing;
+mod toy;
+mod toy_contextual;
 
-use crate::failure::Failure;
+use std::process::ExitCode;
 
-#[derive(Debug, clap::Subcommand)]
-pub enum Command {
+use clap::Parser;
+use rally_cli::failure::Failure;
+use rally_cli::program;
+
+fn main() -> ExitCode {
+    program::main(|command: Command| run(&command))
+}
+
+/// The experiments.
+#[derive(Debug, Parser)]
+#[command(name = "rally-exp", bin_name = "rally exp", version)]
+enum Command {
     /// Ball prediction accuracy and robustness of the EKF, the batch fit and the
     /// thesis-tuned filter on simulated throws.
     Prediction(prediction::Args),
@@ -43,7 +53,7 @@ pub enum Command {
     Targets(targets::Args),
 }
 
-pub fn run(command: &Command) -> Result<(), Failure> {
+fn run(command: &Command) -> Result<(), Failure> {
     match command {
         Command::Prediction(args) => prediction::run(args),
         Command::Portfolio(args) => portfolio::run(args),

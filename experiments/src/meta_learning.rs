@@ -1,4 +1,4 @@
-//! `rally exp meta-learning` (issue 9 item 3, thesis ch. 5.5): how many episodes each
+//! `rally exp meta-learning` (thesis ch. 5.5): how many episodes each
 //! learner needs to hit. PPO with the thesis's settings, contextual REPS and
 //! cost-regularised kernel regression learn the hitting policy on the same kinematic task
 //! for the same budget of episodes; every `--eval-every` episodes the policy's mean is
@@ -14,12 +14,12 @@ use rally_core::policy_search::Trainer;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::learning;
-use crate::failure::Failure;
-use crate::learn::config::{AlgorithmName, LearnConfig};
-use crate::learn::{default_features, evaluate, fresh_trainer};
-use crate::plot::{self, Chart, Scale, Series};
-use crate::progress;
+use crate::learning;
+use rally_cli::failure::Failure;
+use rally_cli::progress;
+use rally_figures::{self as plot, Chart, Scale, Series};
+use rally_learner::config::{AlgorithmName, LearnConfig};
+use rally_learner::{default_features, evaluate, fresh_trainer};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -102,7 +102,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         )));
     }
     let config = LearnConfig::load(args.config.as_deref())?;
-    let task = crate::learn::task(&config)?;
+    let task = rally_learner::task(&config)?;
     let iterations = args.episodes / args.rollouts;
     let specs: Vec<(AlgorithmName, usize, u64)> = args
         .algos
@@ -205,7 +205,7 @@ fn learn(
 }
 
 fn print_table(args: &Args, runs: &[Run]) {
-    crate::outln!(
+    rally_cli::outln!(
         "{:>6} {:>9} {:>16} {:>11} {:>14} {:>22} {:>9}",
         "algo",
         "features",
@@ -229,7 +229,7 @@ fn print_table(args: &Args, runs: &[Run]) {
                 reached.iter().max().unwrap_or(&0)
             )
         };
-        crate::outln!(
+        rally_cli::outln!(
             "{:>6} {:>9} {:>10.1} ± {:>3.1}% {:>10.1}% {:>11}/{:<2} {:>22} {:>9.1}",
             format!("{algo:?}").to_lowercase(),
             of.first().map_or(0, |r| r.features),
@@ -242,7 +242,7 @@ fn print_table(args: &Args, runs: &[Run]) {
             of.iter().map(|r| r.seconds).sum::<f64>() / of.len().max(1) as f64
         );
     }
-    crate::outln!(
+    rally_cli::outln!(
         "\nhit rate of the policy's mean on {} fresh throws after {} episodes; goal {:.0} % \
          (the thesis's PPO: 95 % after 80 000)",
         args.eval_balls,

@@ -12,10 +12,10 @@ use rand::SeedableRng;
 use rand::rngs::SmallRng;
 use serde::Serialize;
 
-use super::learning::{self, RunOutcome, RunSpec};
-use crate::failure::Failure;
-use crate::plot::{self, Chart, Scale, Series};
-use crate::progress;
+use crate::learning::{self, RunOutcome, RunSpec};
+use rally_cli::failure::Failure;
+use rally_cli::progress;
+use rally_figures::{self as plot, Chart, Scale, Series};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Algo {
@@ -150,12 +150,12 @@ pub struct RunResult {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub epsilon: Option<f64>,
     pub seed: u64,
-    /// E[R] and Var[R] of the learnt allocation softmax(μ).
+    /// `E[R]` and `Var[R]` of the learnt allocation softmax(μ).
     #[serde(rename = "mean_R")]
     pub mean_r: f64,
     #[serde(rename = "var_R")]
     pub var_r: f64,
-    /// Its objective: E[R] − γ/2·Var[R], the exponential utility and mean-variance alike
+    /// Its objective: `E[R]` − γ/2·`Var[R]`, the exponential utility and mean-variance alike
     /// for Gaussian R (the mean for REPS).
     #[serde(rename = "J_risk")]
     pub j_risk: f64,
@@ -278,7 +278,7 @@ pub fn initial_policy(portfolio: &Portfolio) -> GaussianPolicy {
 }
 
 /// The learnt allocation x = softmax(μ) of the final policy, judged exactly: R is
-/// Gaussian given x, so E[R], Var[R] and the exponential utility are closed forms. Also
+/// Gaussian given x, so `E[R]`, `Var[R]` and the exponential utility are closed forms. Also
 /// the stochastic policy's own utility (exploration included), from 20 000 allocations
 /// it samples: E[exp(−γR)] = E_θ[exp(−γm(θ) + γ²v(θ)/2)].
 pub fn evaluate(portfolio: &Portfolio, outcome: &RunOutcome, reps: bool) -> RunResult {
@@ -367,7 +367,7 @@ fn print_summary(
     elapsed: std::time::Duration,
 ) {
     let name = if reps { "ε" } else { "γ" };
-    crate::outln!(
+    rally_cli::outln!(
         "{:>8} {:>14} {:>14} {:>14} {:>10} {:>10} {:>9}",
         name,
         "E[R]",
@@ -388,7 +388,7 @@ fn print_summary(
             .map(|r| 100.0 * (r.j_optimum - r.j_risk) / r.j_optimum.abs())
             .fold(f64::NEG_INFINITY, f64::max);
         let (ess, _) = learning::mean_std(runs.iter().map(|r| r.ess));
-        crate::outln!(
+        rally_cli::outln!(
             "{p:>8} {mean:>8.4}±{mean_sd:<5.3} {var:>8.4}±{var_sd:<5.3} {j:>8.4}±{j_sd:<5.3} {optimum:>10.4} {:>10} {ess:>9.1}",
             if reps {
                 "-".to_owned()
@@ -397,7 +397,7 @@ fn print_summary(
             }
         );
     }
-    crate::outln!(
+    rally_cli::outln!(
         "{} runs in {:.1} s{}",
         results.len(),
         elapsed.as_secs_f64(),

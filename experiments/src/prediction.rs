@@ -21,9 +21,9 @@ use rand::{RngExt, SeedableRng, rngs::StdRng};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::config::{self, Ball};
-use crate::failure::Failure;
-use crate::progress;
+use rally_cli::config::{self, Ball};
+use rally_cli::failure::Failure;
+use rally_cli::progress;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -159,7 +159,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     for (estimator, scores) in &table {
         let summary = summarise(args, *estimator, scores);
         if args.json {
-            crate::outln!(
+            rally_cli::outln!(
                 "{}",
                 serde_json::to_string(&summary).expect("a summary serialises")
             );
@@ -272,7 +272,7 @@ fn summarise(args: &Args, estimator: Estimator, scores: &[ThrowScore]) -> Summar
 }
 
 fn print_row(s: &Summary) {
-    crate::outln!(
+    rally_cli::outln!(
         "{:>7}: {} of {} throws scored {:.2} s ahead; MAE t {:.2} ms, y {:.2} mm, z {:.2} mm; \
          RMSE y {:.2} mm, z {:.2} mm (predicted σ {:.2}, {:.2} mm)",
         format!("{:?}", s.estimator).to_lowercase(),
@@ -290,7 +290,7 @@ fn print_row(s: &Summary) {
     if let (Some(worst), Some(diverged), Some(missing)) =
         (s.worst_error, s.diverged, s.missing_predictions)
     {
-        crate::outln!(
+        rally_cli::outln!(
             "         after {DIVERGENCE_AFTER} s of track: worst error {:.1} mm, {diverged} throws over \
              {:.0} cm, {missing} moments without a prediction",
             worst * 1e3,
@@ -319,6 +319,6 @@ fn write_csv(dir: &std::path::Path, table: &[(Estimator, Vec<ThrowScore>)]) -> a
         }
     }
     file.flush()?;
-    crate::errln!("wrote {}", path.display());
+    rally_cli::errln!("wrote {}", path.display());
     Ok(())
 }

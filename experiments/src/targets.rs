@@ -1,4 +1,4 @@
-//! `rally exp targets` (issue 9 item 1, thesis ch. 5.6): τ_des in the state, so one
+//! `rally exp targets` (thesis ch. 5.6): τ_des in the state, so one
 //! hitting policy serves several targets. Two policies learn on the same throws: one
 //! with τ_des drawn per episode from a region (and so in its state), one for the
 //! region's centre alone. Both then play the same fresh throws for every target of a
@@ -17,13 +17,13 @@ use rally_core::policy::GaussianPolicy;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::learning;
-use crate::cli::finite_numbers;
-use crate::failure::Failure;
-use crate::learn::config::{AlgorithmName, LearnConfig};
-use crate::learn::{default_features, fresh_trainer, mean_strokes};
-use crate::plot::{self, Chart, Scale, Series};
-use crate::progress;
+use crate::learning;
+use rally_cli::args::finite_numbers;
+use rally_cli::failure::Failure;
+use rally_cli::progress;
+use rally_figures::{self as plot, Chart, Scale, Series};
+use rally_learner::config::{AlgorithmName, LearnConfig};
+use rally_learner::{default_features, fresh_trainer, mean_strokes};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -110,7 +110,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let learnt: Vec<(Learnt, HittingTask, GaussianPolicy)> = configs
         .par_iter()
         .map(|(which, config)| {
-            let task = crate::learn::task(config)?;
+            let task = rally_learner::task(config)?;
             let policy = learn(args, config, &task, iterations, &bar)?;
             Ok((*which, task, policy))
         })
@@ -224,7 +224,7 @@ fn slope(cells: &[&Cell], axis: usize) -> f64 {
 }
 
 fn print_table(args: &Args, cells: &[Cell], seconds: f64) {
-    crate::outln!(
+    rally_cli::outln!(
         "{:>28} {:>10} {:>15} {:>11} {:>11}",
         "policy",
         "hit rate",
@@ -238,7 +238,7 @@ fn print_table(args: &Args, cells: &[Cell], seconds: f64) {
     ] {
         let of: Vec<&Cell> = cells.iter().filter(|c| c.policy == which).collect();
         let n = of.len().max(1) as f64;
-        crate::outln!(
+        rally_cli::outln!(
             "{name:>28} {:>9.1}% {:>13.2} m {:>11.2} {:>11.2}",
             100.0 * of.iter().map(|c| c.hit_rate).sum::<f64>() / n,
             of.iter().map(|c| c.landing_error).sum::<f64>() / n,
@@ -246,7 +246,7 @@ fn print_table(args: &Args, cells: &[Cell], seconds: f64) {
             slope(&of, 1),
         );
     }
-    crate::outln!(
+    rally_cli::outln!(
         "\n{:?}, {} episodes each ({seconds:.0} s); targets: a {}×{} grid over ({}, {}) ± ({}, {}) m, \
          {} fresh throws each; slope: of the mean landing against the target (1: follows it)",
         args.algo,

@@ -1,4 +1,4 @@
-//! `rally exp timing` (issue 9 item 1, thesis ch. 5.6): when to commit, per ball. Throws
+//! `rally exp timing` (thesis ch. 5.6): when to commit, per ball. Throws
 //! from the launcher's distribution are tracked at 120 Hz with a noisy tracker and
 //! filtered by the EKF; each timing rule commits at its moment with T = the predicted
 //! time to go, the policy's mean stroke for that predicted state is played, and the true
@@ -20,11 +20,11 @@ use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::learning;
-use crate::failure::Failure;
-use crate::learn::config::LearnConfig;
-use crate::plot::{self, Chart, Scale, Series};
-use crate::progress;
+use crate::learning;
+use rally_cli::failure::Failure;
+use rally_cli::progress;
+use rally_figures::{self as plot, Chart, Scale, Series};
+use rally_learner::config::LearnConfig;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -84,8 +84,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         )));
     }
     let config = LearnConfig::load(args.config.as_deref())?;
-    let task = crate::learn::task(&config)?;
-    let policy: GaussianPolicy = crate::policy_file::read(&args.policy)?;
+    let task = rally_learner::task(&config)?;
+    let policy: GaussianPolicy = rally_cli::policy_file::read(&args.policy)?;
     let range = config.task.horizon;
     let mut timings = vec![
         Timing::Fixed { horizon: range[0] },
@@ -244,7 +244,7 @@ fn name(timing: &Timing) -> String {
 }
 
 fn print_table(rows: &[Row]) {
-    crate::outln!(
+    rally_cli::outln!(
         "{:>24} {:>8} {:>9} {:>8} {:>8} {:>7} {:>10} {:>9}",
         "timing",
         "noise mm",
@@ -256,7 +256,7 @@ fn print_table(rows: &[Row]) {
         "σ mm"
     );
     for r in rows {
-        crate::outln!(
+        rally_cli::outln!(
             "{:>24} {:>8.1} {:>9} {:>8.1} {:>8.2} {:>7.3} {:>10.1} {:>9.1}",
             r.timing,
             r.noise * 1e3,

@@ -1,6 +1,6 @@
 //! `rally exp toy` (thesis ch. 4.2.1–4.2.2): the 2-D badminton throw with velocity
 //! noise σ_κ = 0.6 m/s and the absolute-error cost, learnt with risk-sensitive NPG over
-//! γ; the figure is Fig. 4.8 (v₀, e, C, Var[C], Var[x₁] against γ).
+//! γ; the figure is Fig. 4.8 (v₀, e, C, `Var[C]`, `Var[x₁]` against γ).
 
 use nalgebra::DVector;
 use rally_core::policy::GaussianPolicy;
@@ -11,10 +11,10 @@ use rand::SeedableRng;
 use rand::rngs::SmallRng;
 use serde::Serialize;
 
-use super::learning::{self, RunOutcome, RunSpec};
-use crate::failure::Failure;
-use crate::plot::{self, Chart, Scale, Series};
-use crate::progress;
+use crate::learning::{self, RunOutcome, RunSpec};
+use rally_cli::failure::Failure;
+use rally_cli::progress;
+use rally_figures::{self as plot, Chart, Scale, Series};
 
 const THESIS_GAMMAS: [f64; 14] = [
     -1000.0, -100.0, -10.0, -5.0, -1.0, -0.1, -0.01, 0.01, 0.1, 1.0, 5.0, 10.0, 100.0, 1000.0,
@@ -48,7 +48,7 @@ pub struct RunResult {
     pub v0: f64,
     /// E[τ − x₁], m: positive undershoots.
     pub error: f64,
-    /// E[C] = E|τ − x₁|.
+    /// `E[C]` = E|τ − x₁|.
     pub cost: f64,
     pub var_cost: f64,
     /// The system's variance of x₁ at the mean action (eq. 4.12), exploration aside.
@@ -133,7 +133,7 @@ pub fn report(
     if output.json {
         return learning::print_json_lines(results);
     }
-    crate::outln!(
+    rally_cli::outln!(
         "{:>8} {:>8} {:>9} {:>8} {:>8} {:>8}",
         "γ",
         "v0",
@@ -143,7 +143,7 @@ pub fn report(
         "Var[x1]"
     );
     for (gamma, row) in summary(gammas, results) {
-        crate::outln!(
+        rally_cli::outln!(
             "{gamma:>8} {:>8.3} {:>9.3} {:>8.3} {:>8.3} {:>8.3}",
             row.v0,
             row.error,

@@ -9,10 +9,10 @@ use rally_core::tasks::ToyThrow;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
-use super::learning::{self, RunOutcome};
-use super::toy::{self, RunResult};
-use crate::failure::Failure;
-use crate::progress;
+use crate::learning::{self, RunOutcome};
+use crate::toy::{self, RunResult};
+use rally_cli::failure::Failure;
+use rally_cli::progress;
 
 const THESIS_GAMMAS: [f64; 12] = [
     -1000.0, -100.0, -10.0, -1.0, -0.1, -0.01, 0.01, 0.1, 1.0, 10.0, 100.0, 1000.0,

@@ -8,7 +8,7 @@ use serde_json::Value;
 /// `rally ARGS` from the repository root (the experiments on the hitting task read
 /// config/), its JSON lines.
 fn json_lines(args: &[&str]) -> Vec<Value> {
-    let output = Command::new(env!("CARGO_BIN_EXE_rally"))
+    let output = Command::new(rally_testkit::binary("rally"))
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .args(args)
         .output()
@@ -116,7 +116,7 @@ fn contextual_ppo_learns_to_reach_the_target_from_any_start() {
     );
 }
 
-/// Issue 9 item 3: CrKR and contextual REPS learn to hit from a few thousand episodes
+/// CrKR and contextual REPS learn to hit from a few thousand episodes
 /// — the untrained policy's mean (the ProMP's mean stroke) hits about one ball in
 /// fifteen — and the experiment reports what it measured, run by run.
 #[test]
@@ -153,7 +153,7 @@ fn sample_efficient_learners_learn_to_hit() {
     }
 }
 
-/// Issue 9 item 1: with τ_des in the state, one policy moves its returns with the target
+/// With τ_des in the state, one policy moves its returns with the target
 /// (here in depth, x: the direction PPO found); the policy learnt for the centre alone,
 /// told the centre, lands in one place whatever the target.
 #[test]

@@ -23,7 +23,7 @@ fuzz_target!(|data: &[u8]| {
     if let Ok(config) = EstimatorConfig::from_toml_str(text) {
         assert!(config.validate().is_ok());
     }
-    if let Ok(config) = rally_sim::config::SimConfig::from_toml(text) {
+    if let Ok(config) = rally_core::scene::SimConfig::from_toml(text) {
         assert!(config.validate().is_ok());
     }
     if let Ok(config) = rallyd::config::RallydConfig::from_toml(text) {

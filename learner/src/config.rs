@@ -8,10 +8,10 @@ use anyhow::anyhow;
 use rally_core::check::{self, Checked, Invalid, Validate};
 use rally_core::hitting::{HittingWorld, TaskConfig};
 use rally_core::policy_search::{Algorithm, Baseline, Surrogate};
-use rally_sim::config::SimConfig;
+use rally_core::scene::SimConfig;
 use serde::{Deserialize, Serialize};
 
-use crate::failure::Failure;
+use rally_cli::failure::Failure;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -156,7 +156,7 @@ impl Validate for LearnConfig {
 }
 
 impl LearnConfig {
-    /// The config in `path` (every key not in it keeps its default; its [files] relative
+    /// The config in `path` (every key not in it keeps its default; its `[files]` relative
     /// to its folder), or every default when there is none.
     pub fn load(path: Option<&Path>) -> Result<Self, Failure> {
         let Some(path) = path else {
@@ -164,8 +164,9 @@ impl LearnConfig {
             config.files.resolve(Path::new("config"));
             return Ok(config);
         };
-        let mut config: Self = check::from_toml_over(&crate::config::read(path)?, &Self::default())
-            .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))?;
+        let mut config: Self =
+            check::from_toml_over(&rally_cli::config::read(path)?, &Self::default())
+                .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))?;
         config.files.resolve(path.parent().unwrap_or(Path::new("")));
         Ok(config)
     }

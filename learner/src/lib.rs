@@ -1,12 +1,18 @@
-//! `rally learn`: learns the hitting policy — the meta-parameters of the hitting ProMP for
-//! every incoming ball (thesis ch. 5.3) — on the fast kinematic task, with the
-//! policy-search library; checkpoints, a learning curve (Fig. 5.6), a final evaluation of
-//! the policy's mean on fresh throws, and optionally a push to the running rallyd; or,
-//! with `--online`, learning from the episodes the running rallyd plays.
+//! rally's learner, behind two programs:
+//!
+//! - `rally-learn` (run as `rally learn`) learns the hitting policy — the
+//!   meta-parameters of the hitting ProMP for every incoming ball (thesis ch. 5.3) — on
+//!   the fast kinematic task, with the policy-search library: checkpoints, a learning
+//!   curve (Fig. 5.6), a final evaluation of the policy's mean on fresh throws, and
+//!   optionally a push to the running rallyd; or, with `--online`, learns from the
+//!   episodes the running rallyd plays;
+//! - `rally-promp` (run as `rally promp`): synthetic demonstrations, fitting the ProMP
+//!   the strokes come from, conditioning it, and its figures ([`promp`]).
 
 pub mod config;
 mod evaluation;
 mod online;
+pub mod promp;
 mod run;
 
 pub use evaluation::{evaluate, mean_strokes};

@@ -15,11 +15,11 @@ use rally_core::risk::Objective;
 use rally_ipc::messages::{EpisodeReason, EpisodeReport, PolicyMessage};
 use rally_ipc::{Subscriber, services};
 
-use super::config::LearnConfig;
-use super::run::{Args, CurvePoint, fresh_policy, objective, task, write_curve, write_json};
-use crate::failure::Failure;
-use crate::live::{IpcNode, ipc_failure, node, poll, subscriber};
-use crate::progress;
+use crate::config::LearnConfig;
+use crate::run::{Args, CurvePoint, fresh_policy, objective, task, write_curve, write_json};
+use rally_cli::failure::Failure;
+use rally_cli::live::{IpcNode, ipc_failure, node, poll, subscriber};
+use rally_cli::progress;
 
 /// One committed episode rallyd played with the policy being learnt.
 struct Episode {
@@ -132,7 +132,7 @@ fn starting_policy(args: &Args, config: &LearnConfig) -> Result<GaussianPolicy, 
             args.seed,
         ));
     };
-    Ok(crate::policy_file::read(path)?.with_min_sigma(config.policy.min_sigma))
+    Ok(rally_cli::policy_file::read(path)?.with_min_sigma(config.policy.min_sigma))
 }
 
 /// How long rallyd has to answer a push, s.
@@ -145,7 +145,7 @@ fn push(node: &IpcNode, policy: &GaussianPolicy, within: f64) -> Result<u64, Fai
         .map_err(|e| Failure::BadInput(anyhow!("the policy does not fit a push: {e}")))?;
     let until = Instant::now() + Duration::from_secs_f64(within);
     let answer = loop {
-        match crate::live::policy::push_from(node, &message, PUSH_TIMEOUT.min(within)) {
+        match rally_cli::live::policy::push_from(node, &message, PUSH_TIMEOUT.min(within)) {
             Err(Failure::Failed(_)) if Instant::now() < until => {
                 std::thread::sleep(Duration::from_millis(100))
             }

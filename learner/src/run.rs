@@ -14,13 +14,16 @@ use rand::SeedableRng;
 use rand::rngs::SmallRng;
 use serde::{Deserialize, Serialize};
 
-use super::config::{AlgorithmName, LearnConfig};
-use super::evaluation::{self, Evaluation, evaluate};
-use crate::failure::Failure;
-use crate::plot::{self, Chart, Scale, Series};
-use crate::progress;
+use crate::config::{AlgorithmName, LearnConfig};
+use crate::evaluation::{self, Evaluation, evaluate};
+use rally_cli::failure::Failure;
+use rally_cli::progress;
+use rally_figures::{self as plot, Chart, Scale, Series};
 
-#[derive(Debug, Clone, clap::Args)]
+/// Learn the hitting policy on the fast kinematic task (thesis ch. 5.3), or with
+/// `--online` from rallyd's episodes.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(name = "rally-learn", bin_name = "rally learn", version)]
 pub struct Args {
     #[arg(long, value_enum, default_value_t = AlgorithmName::Ppo)]
     pub algo: AlgorithmName,
@@ -127,7 +130,7 @@ pub struct Learned {
 pub fn run(args: &Args) -> Result<(), Failure> {
     let config = LearnConfig::load(args.config.as_deref())?;
     if args.online {
-        return super::online::run(args, &config);
+        return crate::online::run(args, &config);
     }
     let learned = learn(args, &config)?;
     let figure = write_curve(&args.out, &learned.curve)?;
@@ -170,7 +173,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let answer = if args.push {
         let message = rally_ipc::messages::PolicyMessage::from_policy(&learned.policy)
             .map_err(|e| Failure::Failed(anyhow!("the learned policy does not fit a push: {e}")))?;
-        let answer = crate::live::policy::push(&message, 2.0)?;
+        let answer = rally_cli::live::policy::push(&message, 2.0)?;
         if !args.json {
             if answer.accepted == 1 {
                 writeln!(
@@ -320,7 +323,7 @@ pub fn task(config: &LearnConfig) -> Result<HittingTask, Failure> {
 }
 
 /// A fresh risk-neutral run of `algo` (its settings from `config`) on `task`, from
-/// [`fresh_policy`] on `features` RFFs, `rollouts` episodes per update: what the
+/// `fresh_policy` on `features` RFFs, `rollouts` episodes per update: what the
 /// experiments on the hitting task learn with.
 pub fn fresh_trainer<'t>(
     task: &'t HittingTask,
@@ -451,7 +454,7 @@ pub(super) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), Fai
 
 /// The learning curve as CSV and PNG beside the policy; returns the PNG's path.
 pub(super) fn write_curve(out: &Path, curve: &[CurvePoint]) -> Result<PathBuf, Failure> {
-    crate::exp::learning::write_csv(&beside(out, "curve.csv"), curve)?;
+    rally_cli::write_csv(&beside(out, "curve.csv"), curve)?;
     let png = beside(out, "curve.png");
     let series = [
         Series {

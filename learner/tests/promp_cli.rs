@@ -7,7 +7,7 @@ use std::process::{Command, Output};
 use serde_json::Value;
 
 fn rally(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rally"))
+    Command::new(rally_testkit::binary("rally"))
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .args(args)
         .output()

@@ -13,7 +13,7 @@ use rally_core::robot::{Arm, ModelError};
 use rapier3d_f64::glamx::{DMat3, DQuat, DVec3};
 use rapier3d_f64::prelude::*;
 
-use crate::config::ArmConfig;
+use rally_core::scene::ArmConfig;
 
 /// The joint-space state of the arm.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

@@ -3,5 +3,4 @@
 
 pub mod arm;
 pub mod backend;
-pub mod config;
 pub mod world;

@@ -10,11 +10,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Parser;
+use rally_core::scene::SimConfig;
 use rally_ipc::iceoryx2::port::update_connections::UpdateConnections;
 use rally_ipc::messages::{SimClock, SimEvent};
 use rally_ipc::{open_node, services};
 use rally_sim::backend::Backend;
-use rally_sim::config::SimConfig;
 use rally_sim::world::World;
 
 #[derive(Debug, Parser)]

@@ -8,7 +8,7 @@ use rand::rngs::SmallRng;
 use rapier3d_f64::prelude::*;
 
 use crate::arm::{ArmError, HeadMaterial, JointState, SimArm, vector};
-use crate::config::SimConfig;
+use rally_core::scene::SimConfig;
 
 /// What happened to the ball, on the sim clock.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 use rally_core::ball::{BallState, FlightModel, Throw};
 use rally_core::movement::Demonstration;
-use rally_sim::config::SimConfig;
+use rally_core::scene::SimConfig;
 use rally_sim::world::{BallEvent, World};
 
 const URDF: &str = include_str!("../../config/wam7.urdf");

@@ -45,7 +45,7 @@ impl Domain {
     }
 
     /// rally binary `name` with `args` in this domain, run from the workspace root (it
-    /// reads config/ there); its stderr goes to target/test-logs/<prefix><n>-<name>.log.
+    /// reads config/ there); its stderr goes to `target/test-logs/<prefix><n>-<name>.log`.
     pub fn command(&self, name: &str, args: &[&str]) -> Command {
         let mut command = Command::new(binary(name));
         command
@@ -144,7 +144,7 @@ impl Domain {
 
     /// The sim's tracker feed without dropouts.
     pub fn tracker(&self) -> Process {
-        self.start("rally", &["tracker", "--source", "sim", "--dropout", "0"])
+        self.start("rally-tracker", &["--source", "sim", "--dropout", "0"])
     }
 
     /// The simulated stack in lockstep — rally-sim, rallyd, the sim tracker without

@@ -1,8 +1,10 @@
-//! `rally tracker`: the tracker feed. From the sim it samples the ball's true state at
-//! the camera rate on the sim clock and publishes it through the noise model; from a
-//! recorded CSV it replays the rows on their own timestamps. `--record` writes what it
-//! publishes, in the form replay reads. From OptiTrack Motive it takes NatNet frames
-//! (`live/natnet.rs`).
+//! `rally-tracker` (run as `rally tracker`): the tracker feed. From the sim it samples
+//! the ball's true state at the camera rate on the sim clock and publishes it through the
+//! noise model; from a recorded CSV it replays the rows on their own timestamps.
+//! `--record` writes what it publishes, in the form replay reads. From OptiTrack Motive
+//! it takes NatNet frames (natnet.rs).
+
+mod natnet;
 
 use std::collections::VecDeque;
 use std::io::Write;
@@ -18,10 +20,14 @@ use rally_ipc::messages::{BallObservation, BallTruth};
 use rally_ipc::{services, to_ns, to_seconds};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
+use std::process::ExitCode;
 
-use super::{IpcNode, ipc_failure, node, subscriber};
-use crate::failure::Failure;
-use crate::track_csv::read_track;
+use clap::Parser;
+use rally_cli::program;
+
+use rally_cli::failure::Failure;
+use rally_cli::live::{IpcNode, ipc_failure, node, subscriber};
+use rally_cli::track_csv::read_track;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Source {
@@ -33,7 +39,14 @@ pub enum Source {
     Natnet,
 }
 
-#[derive(Debug, clap::Args)]
+fn main() -> ExitCode {
+    program::main(|args: Args| run(&args))
+}
+
+/// The tracker feed: the sim's ball through a noise model, a recording replayed, or
+/// OptiTrack.
+#[derive(Debug, Parser)]
+#[command(name = "rally-tracker", bin_name = "rally tracker", version)]
 pub struct Args {
     #[arg(long, value_enum)]
     source: Source,
@@ -66,7 +79,7 @@ pub struct Args {
     #[arg(long)]
     duration: Option<f64>,
     #[command(flatten)]
-    natnet: super::natnet::NatNetArgs,
+    natnet: crate::natnet::NatNetArgs,
 }
 
 pub fn run(args: &Args) -> Result<(), Failure> {
@@ -139,7 +152,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     match args.source {
         Source::Sim => from_sim(&node, &noise, args, &stop, &mut publish)?,
         Source::Natnet => {
-            super::natnet::run(&node, &args.natnet, args.duration, &stop, &mut publish)?
+            crate::natnet::run(&node, &args.natnet, args.duration, &stop, &mut publish)?
         }
         Source::Replay => {
             let path = args.file.as_ref().ok_or_else(|| {

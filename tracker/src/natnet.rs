@@ -16,10 +16,10 @@ use natnet::net::{CommandClient, DataClient, MIN_DATA_BUFFER};
 use natnet::{Decoder, FrameOfData, FrameTiming, Message, Version};
 use rally_ipc::services;
 
-use super::tracker::Publish;
-use super::{IpcNode, ipc_failure, subscriber};
-use crate::cli::finite_numbers;
-use crate::failure::Failure;
+use crate::Publish;
+use rally_cli::args::finite_numbers;
+use rally_cli::failure::Failure;
+use rally_cli::live::{IpcNode, ipc_failure, subscriber};
 
 /// A labeled marker's params bit: not seen in this frame.
 const OCCLUDED: u16 = 0x01;
@@ -171,7 +171,7 @@ fn connection(args: &NatNetArgs) -> Result<(Version, u64, Ipv4Addr, u16), Failur
     let info = client
         .connect_handshake(Duration::from_secs(2))
         .map_err(|e| Failure::Failed(anyhow!("the NatNet handshake with {server}: {e}")))?;
-    crate::errln!(
+    rally_cli::errln!(
         "rally tracker: {} {:?}, NatNet {:?}, clock {} Hz",
         info.application_name,
         info.server_version,
@@ -258,7 +258,7 @@ pub fn run(
             Err(e) => {
                 undecodable += 1;
                 if undecodable.is_power_of_two() {
-                    crate::errln!(
+                    rally_cli::errln!(
                         "rally tracker: a NatNet datagram did not decode ({undecodable} so far): {e}"
                     );
                 }
@@ -274,7 +274,7 @@ pub fn run(
         let Some(now) = clock.at(received) else {
             unclocked += 1;
             if unclocked.is_power_of_two() {
-                crate::errln!(
+                rally_cli::errln!(
                     "rally tracker: no joint state from the backend yet, so no clock to stamp frames on ({unclocked} dropped)"
                 );
             }

@@ -9,7 +9,7 @@ use rally_ipc::{Client, services, to_seconds};
 use serde::Serialize;
 
 use super::{ipc_failure, node, poll, subscriber};
-use crate::cli::finite_numbers;
+use crate::args::finite_numbers;
 use crate::failure::Failure;
 
 #[derive(Debug, clap::Args)]

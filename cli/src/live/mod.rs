@@ -1,12 +1,10 @@
-//! Commands that talk to running processes over iceoryx2: `rally launch`, `rally tracker`
-//! (with its NatNet source), `rally status`, `rally policy push`, `rally target`.
+//! Commands that talk to running processes over iceoryx2: `rally launch`,
+//! `rally status`, `rally episodes`, `rally policy push`, `rally target`.
 
 pub mod launch;
-pub mod natnet;
 pub mod policy;
 pub mod status;
 pub mod target;
-pub mod tracker;
 
 use std::time::{Duration, Instant};
 

@@ -67,6 +67,47 @@ impl MeasurementModel<7, 3> for PositionMeasurement {
 }
 
 /// The EKF ball filter.
+///
+/// Observations in, the ball's state and drag out; a [`CrossingPredictor`](super::CrossingPredictor) turns the
+/// estimate into where and when the ball crosses the hitting plane, with covariance.
+/// A third of a second of a noiseless throw predicts its crossing to the millimetre:
+///
+/// ```
+/// use nalgebra::Vector3;
+/// use rally_core::ball::BallState;
+/// use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
+/// use rally_core::tracking::Observation;
+///
+/// let config = EstimatorConfig::rally();
+/// let model = config.flight_model();
+/// // Thrown from 4 m towards the hitting plane x = 0, with a table-tennis ball's drag.
+/// let start = Vector3::new(4.0, 0.2, 1.0);
+/// let launch = BallState::new(start, Vector3::new(-6.0, 0.0, 3.0), 0.11).to_vector();
+/// let at = |t: f64| model.propagate(&launch, t, 1e-3);
+///
+/// let mut filter = BallFilter::new(&config);
+/// for frame in 0..40 {
+///     let t = frame as f64 / 120.0;
+///     let x = at(t);
+///     let seen = Observation::new(t, Vector3::new(x[0], x[1], x[2]));
+///     filter.observe(&seen).expect("a clean observation is accepted");
+/// }
+/// let estimate = filter.estimate().expect("an estimate after 40 frames");
+/// let predicted = CrossingPredictor::new(&config)
+///     .hitting(&estimate, 0.0)
+///     .expect("the ball crosses the plane");
+///
+/// // The truth: where the ball itself reaches x = 0 (bisection on its flight).
+/// let (mut early, mut late) = (0.0, 2.0);
+/// for _ in 0..60 {
+///     let mid = 0.5 * (early + late);
+///     if at(mid)[0] > 0.0 { early = mid } else { late = mid }
+/// }
+/// let truth = at(early);
+/// let miss = (predicted.crossing.position - Vector3::new(truth[0], truth[1], truth[2])).norm();
+/// assert!(miss < 1e-3, "predicted {:.4} m from the true crossing", miss);
+/// assert!((predicted.crossing.time - early).abs() < 1e-3);
+/// ```
 #[derive(Clone, Debug)]
 pub struct BallFilter {
     config: EstimatorConfig,

@@ -11,6 +11,37 @@ use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 use super::basis::BasisValues;
 use super::promp::{JointRange, ProMp, ProMpError};
 
+/// A ProMP's conditioning on a via point at one phase, precomputed (module docs).
+///
+/// Conditioned without noise, the mean trajectory passes exactly through the via point
+/// — here the shipped ProMP, moved one standard deviation off its mean at the hit:
+///
+/// ```
+/// use nalgebra::DVector;
+/// use rally_core::movement::{ProMp, ViaPointConditioner};
+///
+/// let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/promp.json");
+/// let promp = ProMp::from_json(&std::fs::read_to_string(file).unwrap()).unwrap();
+/// let (dof, duration) = (promp.dof(), 0.9);
+/// let phase = promp.hit_phase_or(0.5);
+/// let mut conditioner = ViaPointConditioner::new(&promp, phase);
+///
+/// let (mut q, mut sd_q, mut qd, mut sd_qd) =
+///     (vec![0.0; dof], vec![0.0; dof], vec![0.0; dof], vec![0.0; dof]);
+/// conditioner.prior(duration, &mut q, &mut sd_q, &mut qd, &mut sd_qd);
+/// q[1] += sd_q[1];
+/// qd[3] -= sd_qd[3];
+///
+/// let mut weights = vec![0.0; promp.mean.len()];
+/// conditioner.condition_mean(&q, &qd, duration, 0.0, &mut weights).unwrap();
+/// let mut stroke = promp.trajectory(&DVector::from_vec(weights), duration);
+/// let (mut at_q, mut at_qd, mut at_qdd) = (vec![0.0; dof], vec![0.0; dof], vec![0.0; dof]);
+/// stroke.setpoint(phase * duration, &mut at_q, &mut at_qd, &mut at_qdd);
+/// for j in 0..dof {
+///     assert!((at_q[j] - q[j]).abs() < 1e-8, "q{j}: {} against {}", at_q[j], q[j]);
+///     assert!((at_qd[j] - qd[j]).abs() < 1e-6, "q̇{j}: {} against {}", at_qd[j], qd[j]);
+/// }
+/// ```
 #[derive(Clone, Debug)]
 pub struct ViaPointConditioner {
     phase: f64,

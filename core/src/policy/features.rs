@@ -7,10 +7,10 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 /// The features of a policy's mean. Both maps start with the bias φ₀ = 1, so the
-/// episodic policy N(μ, Σ) is the contextual one with φ(s) = [1] and M = μᵀ.
+/// episodic policy N(μ, Σ) is the contextual one with φ(s) = `[1]` and M = μᵀ.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Features {
-    /// φ(s) = [1]: the episodic upper-level policy (eq. 2.3), blind to the context.
+    /// φ(s) = `[1]`: the episodic upper-level policy (eq. 2.3), blind to the context.
     Bias,
     RandomFourier(RandomFourierFeatures),
 }

@@ -19,6 +19,36 @@ pub struct Iteration {
 
 /// One learning run of `policy` on `task`. Deterministic in `seed`, on any number of
 /// threads.
+///
+/// On R = −(θ − 2)², every algorithm's mean goes to the optimum θ = 2 — here REPS, from
+/// θ = −1:
+///
+/// ```
+/// use nalgebra::DVector;
+/// use rally_core::policy::GaussianPolicy;
+/// use rally_core::policy_search::{Algorithm, Task, Trainer};
+/// use rally_core::risk::Objective;
+/// use rand::rngs::SmallRng;
+///
+/// struct Quadratic;
+/// impl Task for Quadratic {
+///     fn rollout(&self, _context: &[f64], theta: &[f64], _: &mut SmallRng) -> f64 {
+///         -(theta[0] - 2.0).powi(2)
+///     }
+/// }
+///
+/// let start = GaussianPolicy::episodic(
+///     &DVector::from_element(1, -1.0),
+///     &DVector::from_element(1, 1.0),
+/// );
+/// let reps = Algorithm::Reps { epsilon: 0.5, min_sigma: 1e-3, ridge: 0.0 };
+/// let mut trainer = Trainer::new(&Quadratic, start, Objective::Neutral, reps.build(), 100, 7);
+/// for _ in 0..60 {
+///     trainer.step().expect("an update");
+/// }
+/// let mean = trainer.policy.weights()[(0, 0)];
+/// assert!((mean - 2.0).abs() < 0.05, "mean {mean}");
+/// ```
 pub struct Trainer<'t, T: Task> {
     pub task: &'t T,
     pub policy: GaussianPolicy,

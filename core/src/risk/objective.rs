@@ -15,17 +15,17 @@ const GAMMA_EPSILON: f64 = 1e-12;
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Objective {
-    /// E[R].
+    /// `E[R]`.
     Neutral,
     /// −1/γ · log E[exp(−γR)] (eq. 3.4 / 3.7).
     Exponential { gamma: f64 },
-    /// E[R] − γ/2 · Var[R] (eq. 3.6).
+    /// `E[R]` − γ/2 · `Var[R]` (eq. 3.6).
     MeanVariance { gamma: f64 },
     /// CVaR_α(R) = E[R | R ≤ VaR_α], the mean of the worst α-fraction of returns, as
     /// sup_v {v − E[(v − R)⁺]/α} (Rockafellar and Uryasev); 0 < α ≤ 1, α = 1 is the mean.
     Cvar { alpha: f64 },
-    /// max E[R] subject to Var[R] ≤ `bound` (Tamar et al.'s variance-constrained policy
-    /// gradient), through the Lagrangian E[R] − λ(Var[R] − b): the policy ascends it for
+    /// max `E[R]` subject to `Var[R]` ≤ `bound` (Tamar et al.'s variance-constrained policy
+    /// gradient), through the Lagrangian `E[R]` − λ(`Var[R]` − b): the policy ascends it for
     /// the current λ = `multiplier` (start at 0: the plain mean), and
     /// [`Objective::adapt`] moves λ after each batch by projected dual ascent,
     /// λ ← max(0, λ + rate·(Var/b − 1)/√b): up while the batch's variance exceeds b,
@@ -63,7 +63,7 @@ impl Objective {
 
     /// How many of the batch's returns the gradient estimate rests on: (Σwᵢ)²/Σwᵢ² of the
     /// exponential's weights wᵢ ∝ exp(−γRᵢ), which for a Gaussian R falls as
-    /// N·exp(−γ²Var[R]) — a handful of 1000 at γ = 10 on the portfolio, where the
+    /// N·exp(−`γ²Var[R]`) — a handful of 1000 at γ = 10 on the portfolio, where the
     /// estimate is then nearly the score of the worst episode —; α·N for CVaR, N for the
     /// rest.
     pub fn effective_sample_size(&self, returns: &[f64]) -> f64 {

@@ -64,7 +64,7 @@ impl HittingArea {
 
 impl HittingArea {
     /// A racket pose facing the ball at `point` that the arm reaches, and its joint
-    /// angles. The roll about the normal is free: of the [`ROLLS`] IK solves, from
+    /// angles. The roll about the normal is free: of the `ROLLS` IK solves, from
     /// `near` and from `near` with the base turned towards the point, the solution
     /// closest to `near` wins, so neighbouring points get neighbouring postures. None if
     /// none is reached.

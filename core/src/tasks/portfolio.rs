@@ -34,7 +34,7 @@ impl Portfolio {
         self.means.len()
     }
 
-    /// (E[R], Var[R]) of allocation x (eq. 4.2).
+    /// (`E[R]`, `Var[R]`) of allocation x (eq. 4.2).
     pub fn moments(&self, x: &DVector<f64>) -> (f64, f64) {
         let variance = x
             .iter()
@@ -45,13 +45,13 @@ impl Portfolio {
     }
 
     /// The exponential utility of allocation x: R is Gaussian, so it is exactly
-    /// E[R] − γ/2·Var[R].
+    /// `E[R]` − γ/2·`Var[R]`.
     pub fn utility(&self, x: &DVector<f64>, gamma: f64) -> f64 {
         let (mean, variance) = self.moments(x);
         mean - 0.5 * gamma * variance
     }
 
-    /// The allocation maximising E[R] − γ/2·Var[R] on the simplex. For γ > 0 the KKT
+    /// The allocation maximising `E[R]` − γ/2·`Var[R]` on the simplex. For γ > 0 the KKT
     /// conditions give water-filling, xᵢ = max(0, (μᵢ − λ)/(γσᵢ²)) with λ set by Σx = 1
     /// (found by bisection); for γ ≤ 0 the objective is convex and the best vertex wins.
     pub fn optimal_allocation(&self, gamma: f64) -> DVector<f64> {

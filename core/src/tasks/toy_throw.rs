@@ -77,7 +77,7 @@ impl ToyThrow {
         self.landing(x0, y0, u[0] + self.noise[0] * kx, u[1] + self.noise[1] * ky)
     }
 
-    /// Var[x₁] for the action u from the origin (eq. 4.12).
+    /// `Var[x₁]` for the action u from the origin (eq. 4.12).
     pub fn landing_variance(&self, u: [f64; 2]) -> f64 {
         let [sx, sy] = self.noise;
         4.0 / self.gravity.powi(2)

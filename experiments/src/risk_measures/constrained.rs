@@ -1,4 +1,4 @@
-//! The constrained portfolio: max E[R] s.t. Var[R] ≤ b and max CVaR_α(R), learnt by PG
+//! The constrained portfolio: max `E[R]` s.t. `Var[R]` ≤ b and max CVaR_α(R), learnt by PG
 //! from the equal allocation and judged exactly (R is Gaussian given the allocation)
 //! against the closed-form optima of `Portfolio`, which lie on the efficient frontier.
 
@@ -10,10 +10,10 @@ use rally_core::tasks::{Portfolio, softmax};
 use serde::Serialize;
 
 use super::{Args, learn_all, variance_bound};
-use crate::exp::learning::{self, RunOutcome};
-use crate::exp::portfolio::initial_policy;
-use crate::failure::Failure;
-use crate::plot::{self, Chart, Scale, Series};
+use crate::learning::{self, RunOutcome};
+use crate::portfolio::initial_policy;
+use rally_cli::failure::Failure;
+use rally_figures::{self as plot, Chart, Scale, Series};
 
 /// One run, a JSON line.
 #[derive(Clone, Debug, Serialize)]
@@ -24,15 +24,15 @@ struct Row {
     /// b or α.
     parameter: f64,
     seed: u64,
-    /// E[R] and Var[R] of the learnt allocation softmax(μ).
+    /// `E[R]` and `Var[R]` of the learnt allocation softmax(μ).
     #[serde(rename = "mean_R")]
     mean_r: f64,
     #[serde(rename = "var_R")]
     var_r: f64,
-    /// Its objective: E[R] under the bound, or CVaR_α.
+    /// Its objective: `E[R]` under the bound, or CVaR_α.
     #[serde(rename = "J")]
     j: f64,
-    /// The closed-form optimum of that objective, and its E[R] and Var[R].
+    /// The closed-form optimum of that objective, and its `E[R]` and `Var[R]`.
     #[serde(rename = "J_optimum")]
     j_optimum: f64,
     #[serde(rename = "mean_R_optimum")]
@@ -125,8 +125,8 @@ fn evaluate(portfolio: &Portfolio, outcome: &RunOutcome) -> Row {
 }
 
 fn summary(rows: &[Row], elapsed: std::time::Duration) {
-    crate::outln!("constrained portfolio (PG), the learnt allocation against the closed form:");
-    crate::outln!(
+    rally_cli::outln!("constrained portfolio (PG), the learnt allocation against the closed form:");
+    rally_cli::outln!(
         "{:>15} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10}",
         "objective",
         "b | α",
@@ -149,7 +149,7 @@ fn summary(rows: &[Row], elapsed: std::time::Duration) {
             .iter()
             .map(|r| r.gap_percent)
             .fold(f64::NEG_INFINITY, f64::max);
-        crate::outln!(
+        rally_cli::outln!(
             "{objective:>15} {parameter:>7} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {:>9.4} {worst:>10.2}",
             mean(|r| r.mean_r),
             mean(|r| r.var_r),
@@ -158,7 +158,7 @@ fn summary(rows: &[Row], elapsed: std::time::Duration) {
             mean(|r| r.var_optimum),
         );
     }
-    crate::outln!("{} runs in {:.1} s", rows.len(), elapsed.as_secs_f64());
+    rally_cli::outln!("{} runs in {:.1} s", rows.len(), elapsed.as_secs_f64());
 }
 
 /// Standard deviation against mean: the frontier, the closed-form optima and every

@@ -1,6 +1,6 @@
 //! `rally exp risk-measures`: the objectives the thesis asks for in ch. 3.2.2 and 6.2.1
 //! but did not build, each against an independent truth.
-//! - `constrained`: on the portfolio, max E[R] s.t. Var[R] ≤ b by its Lagrangian, and
+//! - `constrained`: on the portfolio, max `E[R]` s.t. `Var[R]` ≤ b by its Lagrangian, and
 //!   CVaR_α, both by PG, against their closed-form optima on the efficient frontier.
 //! - `toy`: on the toy throw, the exponential utility (which undershoots the target when
 //!   averse, Fig. 4.8) against the variance bound set to the variance the exponential
@@ -17,9 +17,9 @@ use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Algorithm, Pairing, Task};
 use rally_core::risk::Objective;
 
-use crate::exp::learning::{self, RunOutcome, RunSpec};
-use crate::failure::Failure;
-use crate::progress;
+use crate::learning::{self, RunOutcome, RunSpec};
+use rally_cli::failure::Failure;
+use rally_cli::progress;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Part {

@@ -14,10 +14,10 @@ use rally_core::tasks::{Portfolio, softmax};
 use serde::Serialize;
 
 use super::{Args, learn_all};
-use crate::exp::learning::{self, RunOutcome, RunSpec};
-use crate::exp::portfolio::initial_policy;
-use crate::failure::Failure;
-use crate::plot::{self, Chart, Scale};
+use crate::learning::{self, RunOutcome, RunSpec};
+use crate::portfolio::initial_policy;
+use rally_cli::failure::Failure;
+use rally_figures::{self as plot, Chart, Scale};
 
 /// REPS's KL bound in the contrast runs.
 const REPS_EPSILON: f64 = 0.1;
@@ -34,7 +34,7 @@ struct Row {
     seed: u64,
     #[serde(rename = "mean_R")]
     mean_r: f64,
-    /// Var[R] of the learnt allocation softmax(μ).
+    /// `Var[R]` of the learnt allocation softmax(μ).
     #[serde(rename = "var_R")]
     var_r: f64,
     /// The least variance on the simplex, and the equal allocation's (the start).
@@ -152,12 +152,12 @@ fn summary(rows: &[Row], elapsed: std::time::Duration) {
     let Some(first) = rows.first() else {
         return;
     };
-    crate::outln!(
+    rally_cli::outln!(
         "equal means: Var[R] of the learnt allocation (start {:.4}, least possible {:.6}):",
         first.var_start,
         first.var_minimum
     );
-    crate::outln!(
+    rally_cli::outln!(
         "{:>13} {:>8} {:>10} {:>12} {:>12} {:>12}",
         "algo",
         "γ",
@@ -180,7 +180,9 @@ fn summary(rows: &[Row], elapsed: std::time::Duration) {
             .iter()
             .map(|r| r.var_r)
             .fold(f64::NEG_INFINITY, f64::max);
-        crate::outln!("{algo:>13} {parameter:>8} {mean:>10.4} {var:>12.6} {lo:>12.6} {hi:>12.6}");
+        rally_cli::outln!(
+            "{algo:>13} {parameter:>8} {mean:>10.4} {var:>12.6} {lo:>12.6} {hi:>12.6}"
+        );
     }
-    crate::outln!("in {:.1} s", elapsed.as_secs_f64());
+    rally_cli::outln!("in {:.1} s", elapsed.as_secs_f64());
 }

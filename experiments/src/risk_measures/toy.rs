@@ -1,8 +1,8 @@
 //! The toy throw under a variance budget: the exponential utility buys a lower variance
-//! by undershooting the target (Fig. 4.8); max E[R] s.t. Var[R] ≤ b, with b the
+//! by undershooting the target (Fig. 4.8); max `E[R]` s.t. `Var[R]` ≤ b, with b the
 //! variance the exponential reached, spends the same budget on hitting it. The truth
-//! both are held to: the unbiased throw of least Var[x₁], u_x = u_y = √(τg/2) (x₁ =
-//! 2 u_x u_y/g from the ground, and Var[x₁] ∝ u_x² + u_y² + const at a fixed product).
+//! both are held to: the unbiased throw of least `Var[x₁]`, u_x = u_y = √(τg/2) (x₁ =
+//! 2 u_x u_y/g from the ground, and `Var[x₁]` ∝ u_x² + u_y² + const at a fixed product).
 
 use std::path::Path;
 
@@ -12,10 +12,10 @@ use rally_core::tasks::ToyThrow;
 use serde::Serialize;
 
 use super::{Args, learn_all, variance_bound};
-use crate::exp::learning;
-use crate::exp::toy::{self as thesis_toy, RunResult};
-use crate::failure::Failure;
-use crate::plot::{self, Chart, Scale, Series};
+use crate::learning;
+use crate::toy::{self as thesis_toy, RunResult};
+use rally_cli::failure::Failure;
+use rally_figures::{self as plot, Chart, Scale, Series};
 
 #[derive(Clone, Debug, Serialize)]
 struct Row {
@@ -131,11 +131,11 @@ pub fn least_variance_unbiased_throw(toy: &ToyThrow) -> ([f64; 2], f64) {
 
 fn summary(toy: &ToyThrow, rows: &[Row], gammas: &[f64], elapsed: std::time::Duration) {
     let (u, var) = least_variance_unbiased_throw(toy);
-    crate::outln!(
+    rally_cli::outln!(
         "toy throw (NPG), means over seeds; the unbiased throw of least variance: v0 {:.3} m/s, Var[x1] {var:.3} m²",
         (2.0 * u[0] * u[0]).sqrt()
     );
-    crate::outln!(
+    rally_cli::outln!(
         "{:>15} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
         "objective",
         "γ",
@@ -156,7 +156,7 @@ fn summary(toy: &ToyThrow, rows: &[Row], gammas: &[f64], elapsed: std::time::Dur
             .first()
             .and_then(|r| r.bound)
             .map_or("-".to_owned(), |b| format!("{b:.3}"));
-        crate::outln!(
+        rally_cli::outln!(
             "{objective:>15} {gamma:>7} {bound:>8} {:>8.3} {:>8.3} {:>8.3} {:>8.3} {:>8.3}",
             mean(|r| r.v0),
             mean(|r| r.error),
@@ -170,10 +170,10 @@ fn summary(toy: &ToyThrow, rows: &[Row], gammas: &[f64], elapsed: std::time::Dur
         print("exponential", gamma);
         print("variance-bound", gamma);
     }
-    crate::outln!("in {:.1} s", elapsed.as_secs_f64());
+    rally_cli::outln!("in {:.1} s", elapsed.as_secs_f64());
 }
 
-/// Error against Var[C], one dot per run: the exponential left of zero, the bound on it.
+/// Error against `Var[C]`, one dot per run: the exponential left of zero, the bound on it.
 fn figure(path: &Path, rows: &[Row]) -> Result<(), Failure> {
     let group = |name: &str, objective: &str| Series {
         name: name.into(),

@@ -3,17 +3,8 @@
 
 use std::process::ExitCode;
 
-use clap::Parser;
-use rally_cli::program;
-
-/// Movement primitives: demonstrations, fitting, conditioning, figures.
-#[derive(Debug, Parser)]
-#[command(name = "rally-promp", bin_name = "rally promp", version)]
-struct Cli {
-    #[command(subcommand)]
-    command: rally_learner::promp::Command,
-}
-
 fn main() -> ExitCode {
-    program::main(|cli: Cli| rally_learner::promp::run(&cli.command))
+    rally_cli::program::main(|command: rally_learner::promp::Command| {
+        rally_learner::promp::run(&command)
+    })
 }

@@ -9,7 +9,7 @@ use rally_core::movement::ViaPointConditioner;
 use serde::Serialize;
 
 use super::files;
-use crate::failure::Failure;
+use rally_cli::failure::Failure;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {

@@ -8,7 +8,7 @@ use rally_core::movement::{StrokeOptions, synthetic_strokes};
 use rally_core::robot::HittingArea;
 
 use super::files;
-use crate::failure::Failure;
+use rally_cli::failure::Failure;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -51,7 +51,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             .with_context(|| format!("writing {}", path.display()))
             .map_err(Failure::Failed)?;
     }
-    crate::outln!(
+    rally_cli::outln!(
         "{} strokes into {} (hits at y {:.2}…{:.2} m, z {:.2}…{:.2} m on x = {} m)",
         strokes.len(),
         args.out.display(),

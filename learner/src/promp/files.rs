@@ -7,7 +7,7 @@ use anyhow::{Context, anyhow};
 use rally_core::movement::{Demonstration, ProMp, check_consistent};
 use rally_core::robot::{Arm, Frame};
 
-use crate::failure::Failure;
+use rally_cli::failure::Failure;
 
 /// The URDF in the repository, as run from its root.
 pub const DEFAULT_ROBOT: &str = "config/wam7.urdf";

@@ -7,7 +7,7 @@ use rally_core::movement::{FitOptions, ProMp};
 use rally_core::robot::HittingArea;
 
 use super::files;
-use crate::failure::Failure;
+use rally_cli::failure::Failure;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -50,7 +50,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         model.hit_phase = Some(phases.iter().sum::<f64>() / phases.len() as f64);
     }
     files::write_model(&args.out, &model)?;
-    crate::outln!(
+    rally_cli::outln!(
         "{} demonstrations, {} joints × {} bases, mean duration {:.3} s, hit phase {} → {}",
         demos.len(),
         model.dof(),

@@ -7,9 +7,11 @@ pub mod files;
 mod fit;
 mod plot;
 
-use crate::failure::Failure;
+use rally_cli::failure::Failure;
 
-#[derive(Debug, clap::Subcommand)]
+/// Movement primitives: demonstrations, fitting, conditioning, figures.
+#[derive(Debug, clap::Parser)]
+#[command(name = "rally-promp", bin_name = "rally promp", version)]
 pub enum Command {
     /// Write synthetic forehand demonstrations (CSV `t,q1..q7` at 500 Hz).
     Demos(demos::Args),

@@ -8,8 +8,8 @@ use anyhow::Context;
 use rally_core::robot::HittingArea;
 
 use super::files;
-use crate::failure::Failure;
-use crate::plot::{self, BandPanel, Chart, Scale};
+use rally_cli::failure::Failure;
+use rally_figures::{self as plot, BandPanel, Chart, Scale};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -96,6 +96,6 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         &hits,
     )
     .map_err(Failure::Failed)?;
-    crate::outln!("{} and {}", joints.display(), hits_path.display());
+    rally_cli::outln!("{} and {}", joints.display(), hits_path.display());
     Ok(())
 }
