@@ -11,6 +11,12 @@ use serde::{Deserialize, Serialize};
 /// Where the files of the built-in defaults are, relative to the working folder.
 pub const DEFAULT_FOLDER: &str = "config";
 
+/// The loop's input buffers, sized at start-up: what `[inputs]` may ask of them.
+/// Joint states taken per tick at most (one is usual; more is a backend running ahead).
+pub const STATE_CAPACITY: usize = 8;
+/// Observations taken per tick at most (120 Hz: one in four ticks).
+pub const OBSERVATION_CAPACITY: usize = 64;
+
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RallydConfig {
@@ -415,11 +421,11 @@ impl Validate for InputConfig {
                 "m",
             )?;
         }
-        if !(1..=crate::step::OBSERVATION_CAPACITY).contains(&self.observations_per_tick) {
+        if !(1..=OBSERVATION_CAPACITY).contains(&self.observations_per_tick) {
             return Err(Invalid::new(
                 "observations_per_tick",
                 self.observations_per_tick,
-                format!("must be in 1..={}", crate::step::OBSERVATION_CAPACITY),
+                format!("must be in 1..={}", OBSERVATION_CAPACITY),
             ));
         }
         Ok(())

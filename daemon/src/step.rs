@@ -23,10 +23,7 @@ use crate::controller::{Controller, StartError};
 use crate::inputs::{Dropped, InputGuard, Received, TakenState};
 use crate::safety::NonFinite;
 
-/// Joint states taken per tick at most (one is usual; more is a backend running ahead).
-pub const STATE_CAPACITY: usize = 8;
-/// Observations taken per tick at most (120 Hz: one in four ticks).
-pub const OBSERVATION_CAPACITY: usize = 64;
+pub use crate::config::{OBSERVATION_CAPACITY, STATE_CAPACITY};
 
 /// What a tick takes in.
 pub struct Input<'a> {

@@ -16,4 +16,17 @@ pub mod promp;
 mod run;
 
 pub use evaluation::{evaluate, mean_strokes};
-pub use run::{Args, default_features, fresh_trainer, learn, run, task};
+pub use run::{Args, default_features, fresh_trainer, learn, task};
+
+use rally_cli::failure::Failure;
+
+/// `rally learn`: on the fast kinematic task, or with `--online` from the episodes of the
+/// running rallyd.
+pub fn run(args: &Args) -> Result<(), Failure> {
+    let config = config::LearnConfig::load(args.config.as_deref())?;
+    if args.online {
+        online::run(args, &config)
+    } else {
+        run::offline(args, &config)
+    }
+}

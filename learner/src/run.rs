@@ -127,12 +127,10 @@ pub struct Learned {
     pub episodes: u64,
 }
 
-pub fn run(args: &Args) -> Result<(), Failure> {
-    let config = LearnConfig::load(args.config.as_deref())?;
-    if args.online {
-        return crate::online::run(args, &config);
-    }
-    let learned = learn(args, &config)?;
+/// `rally learn` on the fast task: learn, write the curve and the policy, evaluate, and
+/// push if asked.
+pub fn offline(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
+    let learned = learn(args, config)?;
     let figure = write_curve(&args.out, &learned.curve)?;
     let mut out = std::io::stdout().lock();
     let e = &learned.evaluation;
