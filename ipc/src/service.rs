@@ -93,11 +93,6 @@ impl<T: Debug + ZeroCopySend + 'static> PubSub<T> {
         let _ = subscriber.update_connections();
         Ok(subscriber)
     }
-
-    /// How many publishers the service has now (0 when it does not exist).
-    pub fn publisher_count(&self, node: &Node) -> Result<usize, IpcError> {
-        Ok(self.open(node)?.dynamic_config().number_of_publishers())
-    }
 }
 
 /// A request-response service: requests `Req`, answers `Res`.

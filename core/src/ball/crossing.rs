@@ -2,7 +2,7 @@
 //! −x, or the floor, falling in −z — with the covariance of that prediction propagated
 //! through the flight.
 
-use nalgebra::{Matrix3, SMatrix, Vector3};
+use nalgebra::{SMatrix, Vector3};
 
 use super::flight::{FlightModel, Matrix7, Vector7};
 
@@ -63,15 +63,6 @@ pub struct CrossingPrediction {
 }
 
 impl CrossingPrediction {
-    pub fn time_sigma(&self) -> f64 {
-        self.covariance[(0, 0)].sqrt()
-    }
-
-    /// The covariance of the crossing position, 3×3.
-    pub fn position_covariance(&self) -> Matrix3<f64> {
-        self.covariance.fixed_view::<3, 3>(1, 1).into()
-    }
-
     /// The standard deviation of the crossing point in a plane of constant x: the larger
     /// of y's and z's.
     pub fn plane_sigma(&self) -> f64 {

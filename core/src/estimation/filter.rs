@@ -147,11 +147,6 @@ impl BallFilter {
         &self.config
     }
 
-    /// Whether the filter has an estimate.
-    pub fn is_tracking(&self) -> bool {
-        self.tracking.is_some()
-    }
-
     /// The estimate predicted forward (or back) to `t`, without changing the filter.
     pub fn estimate_at(&self, t: f64) -> Option<Estimate> {
         let (mut ekf, t0) = self.tracking?;

@@ -316,33 +316,6 @@ impl ProMp {
     pub fn trajectory(&self, weights: &DVector<f64>, duration: f64) -> Trajectory {
         Trajectory::new(self.basis.clone(), self.dof(), weights.as_slice(), duration)
     }
-
-    /// Refuses a via point of the wrong size or outside the joint ranges.
-    pub fn check_via_point(&self, q: &[f64], qd: &[f64]) -> Result<(), ProMpError> {
-        if q.len() != self.dof() || qd.len() != self.dof() {
-            return Err(ProMpError::WrongLength {
-                got: q.len().max(qd.len()),
-                expected: self.dof(),
-            });
-        }
-        for (value, joint) in q.iter().zip(&self.joints) {
-            if !(*value >= joint.lower && *value <= joint.upper) {
-                return Err(ProMpError::OutOfRange {
-                    joint: joint.name.clone(),
-                    value: *value,
-                    lower: joint.lower,
-                    upper: joint.upper,
-                });
-            }
-        }
-        if let Some(v) = qd.iter().find(|v| !v.is_finite()) {
-            return Err(ProMpError::NotPositive {
-                what: "every q̇ (finite)",
-                value: *v,
-            });
-        }
-        Ok(())
-    }
 }
 
 /// One weight vector played over a duration: setpoints at any time, no allocation.
