@@ -7,8 +7,9 @@ use std::process::{Output, Stdio};
 use std::time::{Duration, Instant};
 
 use rally_core::policy::GaussianPolicy;
+use rally_ipc::messages::Phase;
 use rally_ipc::services;
-use rally_testkit::{Domain, Process, binary, launch, next};
+use rally_testkit::{Domain, Process, binary, launch, next, within};
 
 /// What one online run gave: the learner's output and the (policy version, committed) of
 /// every episode report rallyd published meanwhile.
@@ -36,6 +37,7 @@ fn online(test: &str, explore: bool) -> Run {
     let domain = Domain::new(test);
     let node = domain.node();
     let episodes = services::EPISODES.subscriber(&node).unwrap();
+    let telemetry = services::TELEMETRY.subscriber(&node).unwrap();
     let config = domain.rallyd_config(&format!("[hitting]\nexplore = {explore}\n"));
     let _sim = domain.sim();
     let _tracker = domain.tracker();
@@ -85,6 +87,13 @@ fn online(test: &str, explore: bool) -> Run {
         launch(&node, target, seed);
         if let Some(report) = next(&episodes, Duration::from_secs(10)) {
             reports.push((report.policy_version, report.committed == 1));
+            // The next ball once the arm is back at rest: one thrown during the retract
+            // is not played, and gets no report.
+            while telemetry.receive().ok().flatten().is_some() {}
+            within(Duration::from_secs(10), || {
+                next(&telemetry, Duration::from_millis(100))
+                    .filter(|t| t.phase == Phase::Idle as u32)
+            });
         }
     }
     let status = learner.0.wait().unwrap();
