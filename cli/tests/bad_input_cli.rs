@@ -5,15 +5,8 @@
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
+use rally_testkit::corpus::{malformed_policies, path as corpus};
 use rally_testkit::{Domain, workspace_root};
-
-fn corpus(name: &str) -> String {
-    workspace_root()
-        .join("testkit/corpus")
-        .join(name)
-        .to_string_lossy()
-        .into_owned()
-}
 
 /// `rally args`, and what it said on stderr.
 fn rally(domain: &Domain, args: &[&str]) -> (Option<i32>, String) {
@@ -38,33 +31,10 @@ fn assert_refused(domain: &Domain, args: &[&str], code: i32, said: &str) {
 #[test]
 fn malformed_policy_files_are_refused_before_any_push() {
     let domain = Domain::new("bad_policies");
-    for (file, said) in [
-        (
-            "policy-13-weight-columns-for-14-sigma.json",
-            "expected 140 numbers, got 130",
-        ),
-        (
-            "policy-15-weight-columns-for-14-sigma.json",
-            "expected 140 numbers, got 150",
-        ),
-        (
-            "policy-5-weight-rows-for-10-features.json",
-            "expected 140 numbers, got 70",
-        ),
-        (
-            "policy-projection-5-rows-for-10-phases.json",
-            "do not fit together",
-        ),
-        (
-            "policy-weights-shorter-than-their-shape.json",
-            "Expected 140 components, found 10",
-        ),
-        ("policy-unknown-field.json", "unknown field `temperature`"),
-        ("policy-0-features.json", "no features"),
-    ] {
-        let path = corpus(file);
-        assert_refused(&domain, &["policy", "push", &path], 2, said);
-        assert_refused(&domain, &["policy", "push", &path], 2, file);
+    for (file, said) in malformed_policies() {
+        let path = corpus(&file);
+        assert_refused(&domain, &["policy", "push", &path], 2, &said);
+        assert_refused(&domain, &["policy", "push", &path], 2, &file);
     }
 }
 

@@ -19,6 +19,16 @@ fn corpus(name: &str) -> String {
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
+/// The malformed policies of the corpus and what each refusal must say.
+/// (core does not use the test kit, whose own reader of this table the CLI tests use.)
+fn malformed_policies() -> Vec<(String, String)> {
+    let table = corpus("malformed-policies.tsv");
+    let rows = table.lines().filter(|line| !line.starts_with('#'));
+    rows.filter_map(|line| line.split_once('\t'))
+        .map(|(file, said)| (file.to_owned(), said.to_owned()))
+        .collect()
+}
+
 fn shipped_promp() -> String {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/promp.json");
     std::fs::read_to_string(path).unwrap()
@@ -28,35 +38,12 @@ fn shipped_promp() -> String {
 fn malformed_policies_are_refused_with_what_is_wrong() {
     let good = GaussianPolicy::from_json(&corpus("policy-good.json")).unwrap();
     assert!(good.check_bounded(&STATE_BOUND).is_ok());
-    for (file, said) in [
-        (
-            "policy-13-weight-columns-for-14-sigma.json",
-            "expected 140 numbers, got 130",
-        ),
-        (
-            "policy-15-weight-columns-for-14-sigma.json",
-            "expected 140 numbers, got 150",
-        ),
-        (
-            "policy-5-weight-rows-for-10-features.json",
-            "expected 140 numbers, got 70",
-        ),
-        (
-            "policy-projection-5-rows-for-10-phases.json",
-            "random Fourier features do not fit",
-        ),
-        (
-            "policy-weights-shorter-than-their-shape.json",
-            "Expected 140 components, found 10",
-        ),
-        ("policy-unknown-field.json", "unknown field `temperature`"),
-        ("policy-0-features.json", "no features"),
-    ] {
-        let refused = GaussianPolicy::from_json(&corpus(file))
+    for (file, said) in malformed_policies() {
+        let refused = GaussianPolicy::from_json(&corpus(&file))
             .map(|_| ())
             .unwrap_err()
             .to_string();
-        assert!(refused.contains(said), "{file}: {refused}");
+        assert!(refused.contains(&said), "{file}: {refused}");
     }
     // Finite, well-formed — and NaN for states the task has: refused where it is pushed.
     let huge = GaussianPolicy::from_json(&corpus("policy-projection-1e308.json")).unwrap();

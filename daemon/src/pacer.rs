@@ -1,13 +1,15 @@
-//! When the loop ticks. Three pacers behind one interface:
+//! When the loop ticks. Three ways behind one interface:
 //!
 //! - [`OwnTimer`]: rallyd's own 500 Hz on absolute CLOCK_MONOTONIC deadlines; missed
 //!   ticks are counted and skipped, never run back to back. What a robot runs.
-//! - [`Lockstep`]: one tick per new joint state, on the sim's clock (the sim advances one
-//!   period per command); tests and demos, deterministic on a loaded machine.
-//! - [`BackendClocked`]: one tick per new joint state in real time, as a robot's bus
-//!   clocks libfranka's loop: it spins from `spin_us` before the next state is due.
+//! - [`StateClocked::lockstep`]: one tick per new joint state, on the sim's clock (the
+//!   sim advances one period per command); tests and demos, deterministic on a loaded
+//!   machine.
+//! - [`StateClocked::by_backend`]: one tick per new joint state in real time, as a
+//!   robot's bus clocks libfranka's loop: it spins from `spin_us` before the next state
+//!   is due.
 //!
-//! The per-state pacers still tick once a period when states stop, on the wall clock,
+//! The per-state pacer still ticks once a period when states stop, on the wall clock,
 //! so that the watchdog runs with the backend dead.
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -128,61 +130,37 @@ impl Watchdog {
     }
 }
 
-/// One tick per joint state, on the sim's clock.
-pub struct Lockstep {
-    watchdog: Watchdog,
-}
-
-impl Lockstep {
-    pub fn new(period_ns: u64, timeout_ns: u64) -> Self {
-        Self {
-            watchdog: Watchdog::new(period_ns, timeout_ns),
-        }
-    }
-}
-
-impl Pacer for Lockstep {
-    fn wait(&mut self, state_waiting: &mut dyn FnMut() -> bool, stop: &AtomicBool) -> Option<Wake> {
-        while !stop.load(Ordering::Relaxed) {
-            let wall = monotonic_ns();
-            if state_waiting() {
-                return Some(self.watchdog.state(wall));
-            }
-            if let Some(wake) = self.watchdog.overdue(wall) {
-                return Some(wake);
-            }
-            std::thread::sleep(POLL);
-        }
-        None
-    }
-
-    fn follows_states(&self) -> bool {
-        true
-    }
-
-    fn name(&self) -> &'static str {
-        "lockstep"
-    }
-}
-
-/// One tick per joint state, in real time: it sleeps until `spin_ns` before the next
-/// state is due (a period after the last) and spins for it, so a state's command
-/// follows within the tick's own time.
-pub struct BackendClocked {
+/// One tick per new joint state: in lockstep on the sim's clock (the sim waits for each
+/// command, so nothing is gained by spinning), or in real time as a robot's bus clocks
+/// it, sleeping until `spin_ns` before the next state is due (a period after the last)
+/// and spinning for it, so a state's command follows within the tick's own time.
+pub struct StateClocked {
     watchdog: Watchdog,
     spin_ns: u64,
+    name: &'static str,
 }
 
-impl BackendClocked {
-    pub fn new(period_ns: u64, timeout_ns: u64, spin_ns: u64) -> Self {
+impl StateClocked {
+    /// Lockstep with the sim: `timeout_ns` without a state is a stale backend.
+    pub fn lockstep(period_ns: u64, timeout_ns: u64) -> Self {
+        Self {
+            watchdog: Watchdog::new(period_ns, timeout_ns),
+            spin_ns: 0,
+            name: "lockstep",
+        }
+    }
+
+    /// Clocked by a real-time backend's states.
+    pub fn by_backend(period_ns: u64, timeout_ns: u64, spin_ns: u64) -> Self {
         Self {
             watchdog: Watchdog::new(period_ns, timeout_ns),
             spin_ns,
+            name: "real-time, clocked by the backend,",
         }
     }
 }
 
-impl Pacer for BackendClocked {
+impl Pacer for StateClocked {
     fn wait(&mut self, state_waiting: &mut dyn FnMut() -> bool, stop: &AtomicBool) -> Option<Wake> {
         while !stop.load(Ordering::Relaxed) {
             let wall = monotonic_ns();
@@ -207,6 +185,6 @@ impl Pacer for BackendClocked {
     }
 
     fn name(&self) -> &'static str {
-        "real-time, clocked by the backend,"
+        self.name
     }
 }

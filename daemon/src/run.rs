@@ -26,7 +26,7 @@ use crate::config::RallydConfig;
 use crate::inputs::{Received, publisher_id};
 use crate::lock::ArmLock;
 use crate::mailbox::{LoopSide, mailboxes};
-use crate::pacer::{BackendClocked, Lockstep, OwnTimer, Pacer, Wake};
+use crate::pacer::{OwnTimer, Pacer, StateClocked, Wake};
 use crate::record::{EPISODES_PER_TICK, Recorder, Setup, TickRecord};
 use crate::requests;
 use crate::step::{Input, Mode, OBSERVATION_CAPACITY, STATE_CAPACITY, Step};
@@ -215,11 +215,11 @@ impl Daemon {
         let timeout = |t: f64| rally_ipc::to_ns(t);
         match self.mode {
             Mode::RealTime => Box::new(OwnTimer::new(self.period_ns, self.spin_ns)),
-            Mode::Lockstep => Box::new(Lockstep::new(
+            Mode::Lockstep => Box::new(StateClocked::lockstep(
                 self.period_ns,
                 timeout(config.control.lockstep_state_timeout),
             )),
-            Mode::ClockedByBackend => Box::new(BackendClocked::new(
+            Mode::ClockedByBackend => Box::new(StateClocked::by_backend(
                 self.period_ns,
                 timeout(config.control.state_timeout),
                 self.spin_ns,
@@ -295,7 +295,8 @@ impl Daemon {
             });
         }
         self.timing.ticks += 1;
-        if let Some(telemetry) = self.timing.due(&self.step.status()) {
+        if self.timing.due(self.step.phase(), self.step.faults()) {
+            let telemetry = self.timing.stamp(self.step.telemetry());
             self.sent += 1;
             if self.ports.telemetry.send_copy(telemetry).is_err() {
                 self.ipc_errors += 1;
@@ -378,7 +379,7 @@ impl Daemon {
         let (ticks, overruns) = (self.timing.ticks, self.timing.overruns);
         let mut summary = format!(
             "stopped after {ticks} ticks, {overruns} overruns, {} episodes",
-            self.step.status().episodes
+            self.step.controller().episodes()
         );
         if let Some((recorder, writer)) = self.recorder.take() {
             let dropped = recorder.dropped();

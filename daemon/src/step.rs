@@ -13,14 +13,14 @@ use rally_core::estimation::EstimatorConfig;
 use rally_core::movement::ProMp;
 use rally_core::policy::GaussianPolicy;
 use rally_ipc::messages::{
-    BallObservation, EpisodeReport, JointCommand, JointState, Phase, faults,
+    BallObservation, EpisodeReport, JointCommand, JointState, Phase, Telemetry, faults,
 };
 use rally_ipc::{to_ns, to_seconds};
 
 use crate::backend::BackendMonitor;
 use crate::config::RallydConfig;
 use crate::controller::{Controller, StartError};
-use crate::inputs::{Dropped, InputGuard, Received, TakenState};
+use crate::inputs::{InputGuard, Received, TakenState};
 use crate::safety::NonFinite;
 
 pub use crate::config::{OBSERVATION_CAPACITY, STATE_CAPACITY};
@@ -49,26 +49,6 @@ pub struct Output {
     pub command: Option<JointCommand>,
     /// Whether this tick committed to a swing (its duration is the commit latency).
     pub committed: bool,
-}
-
-/// What telemetry shows of the step.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Status {
-    pub timestamp_ns: u64,
-    pub phase: Phase,
-    pub faults: u32,
-    pub policy_version: u64,
-    pub episodes: u64,
-    pub ball: [f64; 7],
-    pub target: [f64; 2],
-    pub backend_status: u32,
-    pub backend_rejection: u32,
-    pub backend_rejections: u64,
-    pub command_sequence: u64,
-    pub accepted_sequence: u64,
-    pub dropped_states: Dropped,
-    pub dropped_observations: Dropped,
-    pub ipc_errors: u64,
 }
 
 pub struct Step {
@@ -293,12 +273,33 @@ impl Step {
         self.controller.take_finished()
     }
 
-    pub fn status(&self) -> Status {
-        Status {
+    /// The episode's phase.
+    pub fn phase(&self) -> Phase {
+        self.controller.phase()
+    }
+
+    /// The faults of the last tick ([`faults`] bits).
+    pub fn faults(&self) -> u32 {
+        self.faults
+    }
+
+    /// Telemetry of the step: everything but the loop's timing, which
+    /// [`LoopTiming`](crate::telemetry::LoopTiming) adds (0, or NaN where not measured).
+    pub fn telemetry(&self) -> Telemetry {
+        Telemetry {
+            sequence: 0,
             timestamp_ns: self.newest.map_or(0, |n| n.state.timestamp_ns),
-            phase: self.controller.phase(),
+            phase: self.controller.phase() as u32,
             faults: self.faults,
             policy_version: self.controller.policy_version(),
+            ticks: 0,
+            overruns: 0,
+            jitter_p50_us: f64::NAN,
+            jitter_p99_us: f64::NAN,
+            jitter_p999_us: f64::NAN,
+            jitter_max_us: f64::NAN,
+            commit_p99_us: f64::NAN,
+            commit_max_us: f64::NAN,
             episodes: self.controller.episodes(),
             ball: self.controller.estimate(),
             target: self.controller.target(),
@@ -310,6 +311,7 @@ impl Step {
             dropped_states: self.guard.dropped_states,
             dropped_observations: self.guard.dropped_observations,
             ipc_errors: self.ipc_errors,
+            loop_allocations: 0,
         }
     }
 

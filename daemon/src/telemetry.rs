@@ -3,9 +3,7 @@
 //! phase or the faults change.
 
 use hdrhistogram::Histogram;
-use rally_ipc::messages::Telemetry;
-
-use crate::step::Status;
+use rally_ipc::messages::{Phase, Telemetry};
 
 /// Ticks between two telemetry messages: 10 Hz at 500 Hz.
 const EVERY: u64 = 50;
@@ -49,13 +47,20 @@ impl LoopTiming {
         let _ = self.commits.record(took_ns.max(1));
     }
 
-    /// Telemetry for this tick, if it is due.
-    pub fn due(&mut self, status: &Status) -> Option<Telemetry> {
-        let now = (status.phase as u32, status.faults);
+    /// Whether telemetry is due this tick: every [`EVERY`] ticks, and at once when the
+    /// phase or the faults change. Asked before the step's telemetry is assembled, so
+    /// the ticks that send none build none.
+    pub fn due(&mut self, phase: Phase, faults: u32) -> bool {
+        let now = (phase as u32, faults);
         if !self.ticks.is_multiple_of(EVERY) && self.last_reported == Some(now) {
-            return None;
+            return false;
         }
         self.last_reported = Some(now);
+        true
+    }
+
+    /// The step's `telemetry` with the loop's timing added, numbered.
+    pub fn stamp(&mut self, mut telemetry: Telemetry) -> Telemetry {
         self.sequence += 1;
         let (lateness, measured) = (&self.lateness, self.measures_lateness);
         let late = |q: f64| {
@@ -73,32 +78,16 @@ impl LoopTiming {
                 f64::NAN
             }
         };
-        Some(Telemetry {
-            sequence: self.sequence,
-            timestamp_ns: status.timestamp_ns,
-            phase: status.phase as u32,
-            faults: status.faults,
-            policy_version: status.policy_version,
-            ticks: self.ticks,
-            overruns: self.overruns,
-            jitter_p50_us: late(0.5),
-            jitter_p99_us: late(0.99),
-            jitter_p999_us: late(0.999),
-            jitter_max_us: late(1.0),
-            commit_p99_us: commit(0.99),
-            commit_max_us: commit(1.0),
-            episodes: status.episodes,
-            ball: status.ball,
-            target: status.target,
-            backend_status: status.backend_status,
-            backend_rejection: status.backend_rejection,
-            backend_rejections: status.backend_rejections,
-            command_sequence: status.command_sequence,
-            accepted_sequence: status.accepted_sequence,
-            dropped_states: status.dropped_states,
-            dropped_observations: status.dropped_observations,
-            ipc_errors: status.ipc_errors,
-            loop_allocations: crate::allocator::loop_allocations(),
-        })
+        telemetry.sequence = self.sequence;
+        telemetry.ticks = self.ticks;
+        telemetry.overruns = self.overruns;
+        telemetry.jitter_p50_us = late(0.5);
+        telemetry.jitter_p99_us = late(0.99);
+        telemetry.jitter_p999_us = late(0.999);
+        telemetry.jitter_max_us = late(1.0);
+        telemetry.commit_p99_us = commit(0.99);
+        telemetry.commit_max_us = commit(1.0);
+        telemetry.loop_allocations = crate::allocator::loop_allocations();
+        telemetry
     }
 }

@@ -162,7 +162,7 @@ fn episode(name: &str, timing: Timing) {
             && phases[Phase::Retract as usize],
         "{phases:?}"
     );
-    let status = daemon.step().status();
+    let status = daemon.step().telemetry();
     assert_eq!(
         status.policy_version, 3,
         "the second push taken once the episode ended"

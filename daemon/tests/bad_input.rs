@@ -2,15 +2,8 @@
 //! passed the old start-up checks and panicked at the first commit or inside rapier.
 //! Each exits 2 naming what is wrong; none panics.
 
+use rally_testkit::corpus::path as corpus;
 use rally_testkit::{Domain, workspace_root};
-
-fn corpus(name: &str) -> String {
-    workspace_root()
-        .join("testkit/corpus")
-        .join(name)
-        .to_string_lossy()
-        .into_owned()
-}
 
 /// `program --config CONFIG` (a config of `keys`), run until it exits.
 fn start(domain: &Domain, program: &str, config: &str) -> (Option<i32>, String) {

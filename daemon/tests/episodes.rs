@@ -141,7 +141,7 @@ impl Bench {
             while let Some(report) = self.step.take_episode() {
                 self.reports.push(report);
             }
-            self.phases.push(self.step.status().phase);
+            self.phases.push(self.step.phase());
             self.tick += 1;
         }
     }
@@ -155,7 +155,7 @@ fn a_fault_while_idle_reports_nothing_and_the_next_ball_is_swung_at() {
     bench.run(200, false);
     // The backend stalls for 0.4 s (past the 0.25 s lockstep timeout), at rest.
     bench.run(200, true);
-    assert!(bench.step.status().faults & faults::BACKEND_STALE != 0);
+    assert!(bench.step.faults() & faults::BACKEND_STALE != 0);
     bench.run(1, false);
     assert!(
         bench.reports.is_empty(),
@@ -163,7 +163,7 @@ fn a_fault_while_idle_reports_nothing_and_the_next_ball_is_swung_at() {
         bench.reports
     );
     assert_eq!(
-        bench.step.status().phase,
+        bench.step.phase(),
         Phase::Idle,
         "at rest: idle at once, no retract"
     );
@@ -193,7 +193,7 @@ fn a_ball_lost_to_a_fault_is_reported_with_the_fault_reason() {
     bench.throw(0.0, 1.1);
     // Tracked for 0.2 s, then the backend goes silent.
     bench.run(100, false);
-    assert_eq!(bench.step.status().phase, Phase::Tracking);
+    assert_eq!(bench.step.phase(), Phase::Tracking);
     bench.run(200, true);
     assert_eq!(bench.reports.len(), 1, "{:?}", bench.reports);
     let report = bench.reports[0];

@@ -21,6 +21,14 @@ struct Watch {
 }
 
 impl Watch {
+    /// The reports of balls rallyd swung at.
+    fn swings(&self) -> usize {
+        self.reports
+            .iter()
+            .filter(|r| r.reason() == Some(EpisodeReason::Committed))
+            .count()
+    }
+
     fn new(domain: &Domain) -> Self {
         let node = domain.node();
         let watch = Self {
@@ -175,11 +183,7 @@ fn states_from_the_future_the_past_and_zero_are_dropped_and_the_backend_keeps_ac
             t.backend_rejections, 0,
             "{fault}: the backend never refused a command"
         );
-        let swings = watch
-            .reports
-            .iter()
-            .filter(|r| r.reason() == Some(EpisodeReason::Committed))
-            .count();
+        let swings = watch.swings();
         assert!(
             swings >= 1,
             "{fault}: rallyd still swings: {:?}",
@@ -207,11 +211,7 @@ fn an_observation_from_the_future_does_not_blind_rallyd() {
         1,
         "{t:?}"
     );
-    let swings = watch
-        .reports
-        .iter()
-        .filter(|r| r.reason() == Some(EpisodeReason::Committed))
-        .count();
+    let swings = watch.swings();
     assert!(
         swings >= 2,
         "the ball after the future observation swung at too: {:?}",

@@ -5,9 +5,11 @@
 //!   the domain's shared memory removed after them;
 //! - [`within`] and [`next`]: waiting on the wall clock for something to arrive;
 //! - [`CountingAllocator`]: allocations and frees counted on the threads that ask;
-//! - [`fixtures`]: the WAM, its ProMP and the zero policy, read from config/.
+//! - [`fixtures`]: the WAM, its ProMP and the zero policy, read from config/;
+//! - [`corpus`]: the malformed files the bad-input tests refuse.
 
 mod alloc;
+pub mod corpus;
 mod domain;
 pub mod fixtures;
 mod wait;

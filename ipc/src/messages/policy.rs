@@ -106,20 +106,25 @@ const ACTIONS_ALLOWED: &str = "1 to 14 actions";
 
 const _: () = assert!(MAX_FEATURES == 1024 && CONTEXT_DIM == 9 && ACTION_DIM == 14);
 
+/// A policy's sizes against what the message carries: pushed or received, the same check.
+fn check_sizes(features: usize, context: usize, actions: usize) -> Result<(), PolicyMessageError> {
+    check_size("features", features, MAX_FEATURES, false, FEATURES_ALLOWED)?;
+    check_size("actions", actions, ACTION_DIM, false, ACTIONS_ALLOWED)?;
+    check_size(
+        "state dimensions",
+        context,
+        CONTEXT_DIM,
+        true,
+        STATE_ALLOWED,
+    )
+}
+
 impl PolicyMessage {
     /// The message of `policy` (boxed: it is 190 kB), refused when it does not fit.
     pub fn from_policy(policy: &GaussianPolicy) -> Result<Box<Self>, PolicyMessageError> {
         let (features, actions) = (policy.feature_count(), policy.action_dim());
         let context = policy.features().context_dim();
-        check_size("features", features, MAX_FEATURES, false, FEATURES_ALLOWED)?;
-        check_size("actions", actions, ACTION_DIM, false, ACTIONS_ALLOWED)?;
-        check_size(
-            "state dimensions",
-            context,
-            CONTEXT_DIM,
-            true,
-            STATE_ALLOWED,
-        )?;
+        check_sizes(features, context, actions)?;
         let mut message = Box::new(Self {
             features: features as u32,
             context_dim: context as u32,
@@ -159,15 +164,7 @@ impl PolicyMessage {
             self.context_dim as usize,
             self.action_dim as usize,
         );
-        check_size("features", features, MAX_FEATURES, false, FEATURES_ALLOWED)?;
-        check_size("actions", actions, ACTION_DIM, false, ACTIONS_ALLOWED)?;
-        check_size(
-            "state dimensions",
-            context,
-            CONTEXT_DIM,
-            true,
-            STATE_ALLOWED,
-        )?;
+        check_sizes(features, context, actions)?;
         let map = match self.fourier {
             1 => {
                 let projection = DMatrix::from_fn(features, context, |f, c| {
