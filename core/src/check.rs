@@ -160,10 +160,14 @@ pub fn within(key: &str, value: f64, range: RangeInclusive<f64>, unit: &str) -> 
 
 /// Every value of `values` lies in `range`.
 pub fn all_within(key: &str, values: &[f64], range: RangeInclusive<f64>, unit: &str) -> Checked {
-    for (i, v) in values.iter().enumerate() {
-        within(&format!("{key}[{i}]"), *v, range.clone(), unit)?;
+    match values
+        .iter()
+        .position(|v| !(v.is_finite() && range.contains(v)))
+    {
+        None => Ok(()),
+        // The key names the element only when it is refused.
+        Some(i) => within(&format!("{key}[{i}]"), values[i], range, unit),
     }
-    Ok(())
 }
 
 /// `value` is finite and above zero, at most `max`.

@@ -47,7 +47,7 @@ impl LoopTiming {
         let _ = self.commits.record(took_ns.max(1));
     }
 
-    /// Whether telemetry is due this tick: every [`EVERY`] ticks, and at once when the
+    /// Whether telemetry is due this tick: every `EVERY` ticks (10 Hz), and at once when the
     /// phase or the faults change. Asked before the step's telemetry is assembled, so
     /// the ticks that send none build none.
     pub fn due(&mut self, phase: Phase, faults: u32) -> bool {
