@@ -1,12 +1,14 @@
 //! rally-core: the pure algorithms of rally — ball flight, tracking and estimation, the
 //! robot's kinematics, movement primitives, policies, risk objectives and policy search,
-//! the thesis's learning tasks, the hitting task and the scene the simulator builds. No
+//! the thesis's learning tasks, the hitting task, the court and the scene the simulator
+//! builds. No
 //! I/O and no IPC (the wire is rally-ipc); what runs in the control loop allocates
 //! nothing. The one use of threads is rayon for a batch's rollouts, off the control path
 //! and optional.
 
 pub mod ball;
 pub mod check;
+pub mod court;
 pub mod estimation;
 pub mod hitting;
 pub mod movement;

@@ -1,10 +1,11 @@
 //! The scene (config/sim.toml): physics, the arm's mount and motors, the racket, the
-//! ball and the launcher's throws — read by the simulator and by the learner, which trains
+//! ball, the launcher's throws and the court — read by the simulator and by the learner, which trains
 //! on the same throws with the same ball. Every key has a default; one that is unknown or
 //! out of range is refused.
 
 use crate::ball::{BallKind, ThrowDistribution};
 use crate::check::{self, Checked, Invalid, Validate};
+use crate::court::Court;
 use crate::robot::DOF;
 use serde::{Deserialize, Serialize};
 
@@ -18,6 +19,7 @@ pub struct SimConfig {
     pub racket: RacketConfig,
     pub ball: BallConfig,
     pub launcher: ThrowDistribution,
+    pub court: Court,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -78,6 +80,7 @@ impl Default for SimConfig {
                 area_center: [0.0, 1.1],
                 ..ThrowDistribution::default()
             },
+            court: Court::default(),
         }
     }
 }
@@ -96,7 +99,7 @@ impl Default for PhysicsConfig {
 impl Default for ArmConfig {
     fn default() -> Self {
         Self {
-            mount: [0.0, 0.0, 0.5],
+            mount: [0.0, 0.0, 1.3],
             rest: crate::robot::REST.to_vec(),
             stiffness: vec![40_000.0; 7],
             damping: vec![400.0; 7],
@@ -123,6 +126,19 @@ impl Default for BallConfig {
         }
     }
 }
+
+impl RacketConfig {
+    /// The restitution the fast contact model uses for these strings: rapier's contact
+    /// against the motor-driven arm returns [`MULTIBODY_RESTITUTION`] of the material's
+    /// normal speed (measured; tests/world.rs in rally-sim checks it), so the learner and
+    /// the contact-aware prior use the calibrated value.
+    pub fn effective_restitution(&self) -> f64 {
+        self.restitution * MULTIBODY_RESTITUTION
+    }
+}
+
+/// The share of the strings' restitution rapier's multibody racket returns.
+pub const MULTIBODY_RESTITUTION: f64 = 0.90;
 
 impl BallConfig {
     /// The preset, its drag overridden if asked.
@@ -191,7 +207,8 @@ impl Validate for SimConfig {
             check::within("ball.drag", drag, 0.0..=10.0, "1/m")?;
         }
         check::within("ball.floor_restitution", b.floor_restitution, 0.0..=1.0, "")?;
-        self.launcher.validate().map_err(|e| e.within("launcher"))
+        self.launcher.validate().map_err(|e| e.within("launcher"))?;
+        self.court.validate().map_err(|e| e.within("court"))
     }
 }
 
@@ -249,6 +266,49 @@ mod tests {
 
 #[cfg(test)]
 mod shipped {
+    use crate::ball::FlightModel;
+    use rand::SeedableRng;
+
+    /// The lowest a throw's underside passes over the net's top, m, over `count` throws.
+    fn lowest_over_the_net(config: &super::SimConfig, count: usize) -> f64 {
+        let flight = FlightModel::new(config.physics.gravity);
+        let ball = config.ball.properties();
+        let court = &config.court;
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(11);
+        let mut lowest = f64::INFINITY;
+        for _ in 0..count {
+            let throw = config.launcher.sample(&flight, ball.drag, &mut rng);
+            assert!(
+                throw.launch.position.x > court.net_x,
+                "launched beyond the net"
+            );
+            let mut x = throw.launch.to_vector();
+            while x[0] > court.net_x {
+                x = flight.step(&x, 0.001);
+            }
+            lowest = lowest.min(x[2] - ball.radius - court.net_height);
+        }
+        lowest
+    }
+
+    /// The launcher stands on the opponent's side and every throw clears the net, for
+    /// each ball the repository configures.
+    #[test]
+    fn the_shipped_throws_clear_the_net() {
+        for text in [
+            include_str!("../../config/sim.toml"),
+            include_str!("../../config/shuttlecock/sim.toml"),
+        ] {
+            let config = super::SimConfig::from_toml(text).expect("parses");
+            let lowest = lowest_over_the_net(&config, 500);
+            assert!(
+                lowest > 0.05,
+                "{:?}: {lowest} m over the net",
+                config.ball.kind
+            );
+        }
+    }
+
     /// config/sim.toml parses and says what the defaults are.
     #[test]
     fn the_shipped_config_is_the_defaults() {

@@ -130,22 +130,34 @@ impl Backend {
     pub fn events(&mut self, out: &mut Vec<SimEvent>) {
         let id = self.launch_id;
         let mut sequence = self.event_sequence;
+        let court = self.world.config.court.clone();
         for event in self.world.drain_events() {
             let (kind, t, p, v) = match event {
                 BallEvent::Launch { t, p, v } => (EventKind::Launch, t, p, v),
                 BallEvent::Crossing { t, p } => (EventKind::Crossing, t, p, Vector3::zeros()),
                 BallEvent::Contact { t, p, v_out, .. } => (EventKind::Contact, t, p, v_out),
-                BallEvent::Landing { t, p } => (EventKind::Landing, t, p, Vector3::zeros()),
+                BallEvent::Net { t, p } => (EventKind::Net, t, p, Vector3::zeros()),
+                BallEvent::Landing { t, p, .. } => (EventKind::Landing, t, p, Vector3::zeros()),
             };
-            sequence += 1;
-            out.push(SimEvent {
-                sequence,
-                timestamp_ns: to_ns(t),
-                launch_id: id,
-                kind: kind as u32,
-                position: p.into(),
-                velocity: v.into(),
-            });
+            // A struck ball's landing is followed by its verdict, at the same place.
+            let verdict = match event {
+                BallEvent::Landing {
+                    struck: true, p, ..
+                } if court.is_in(p.x, p.y) => Some(EventKind::In),
+                BallEvent::Landing { struck: true, .. } => Some(EventKind::Out),
+                _ => None,
+            };
+            for kind in std::iter::once(kind).chain(verdict) {
+                sequence += 1;
+                out.push(SimEvent {
+                    sequence,
+                    timestamp_ns: to_ns(t),
+                    launch_id: id,
+                    kind: kind as u32,
+                    position: p.into(),
+                    velocity: v.into(),
+                });
+            }
         }
         self.event_sequence = sequence;
     }

@@ -30,8 +30,14 @@ pub enum BallEvent {
         racket_in: Vector3<f64>,
         racket_out: Vector3<f64>,
     },
-    /// The first floor contact.
-    Landing { t: f64, p: Vector3<f64> },
+    /// The first touch of the net.
+    Net { t: f64, p: Vector3<f64> },
+    /// The first floor contact; `struck` when the racket hit the ball before it.
+    Landing {
+        t: f64,
+        p: Vector3<f64>,
+        struck: bool,
+    },
 }
 
 /// Why a joint command was refused (the arm then holds).
@@ -52,6 +58,9 @@ struct Ball {
     crossed: bool,
     /// Whether this contact's bounce has been reported.
     bounced: bool,
+    /// Whether the racket has hit the ball.
+    struck: bool,
+    netted: bool,
     landed: bool,
 }
 
@@ -60,6 +69,7 @@ pub struct World {
     pub config: SimConfig,
     pub arm: SimArm,
     floor: ColliderHandle,
+    net: ColliderHandle,
     ball: Option<Ball>,
     time: f64,
     /// When the command being held arrived.
@@ -73,6 +83,11 @@ pub struct World {
 const ARM_GROUP: Group = Group::GROUP_1;
 const BALL_GROUP: Group = Group::GROUP_2;
 const FLOOR_GROUP: Group = Group::GROUP_3;
+const NET_GROUP: Group = Group::GROUP_4;
+
+/// A net absorbs most of a ball's speed: its restitution and friction.
+const NET_RESTITUTION: f64 = 0.1;
+const NET_FRICTION: f64 = 0.8;
 
 impl World {
     /// The world of `config` (checked: a value rapier cannot take is refused here, not
@@ -107,11 +122,26 @@ impl World {
                 )),
             Some(ground),
         );
+        let court = &config.court;
+        // A 2 cm thick sheet from the floor to the net's top.
+        let net = physics.insert_collider(
+            ColliderBuilder::cuboid(0.01, 0.5 * court.net_width, 0.5 * court.net_height)
+                .translation(Vector::new(court.net_x, 0.0, 0.5 * court.net_height))
+                .restitution(NET_RESTITUTION)
+                .friction(NET_FRICTION)
+                .collision_groups(InteractionGroups::new(
+                    NET_GROUP,
+                    BALL_GROUP,
+                    InteractionTestMode::And,
+                )),
+            Some(ground),
+        );
         let rest: [f64; 7] = std::array::from_fn(|i| config.arm.rest[i]);
         let mut world = Self {
             physics,
             arm,
             floor,
+            net,
             ball: None,
             time: 0.0,
             commanded_at: 0.0,
@@ -195,7 +225,7 @@ impl World {
                 .friction(self.config.racket.friction)
                 .collision_groups(InteractionGroups::new(
                     BALL_GROUP,
-                    ARM_GROUP | FLOOR_GROUP,
+                    ARM_GROUP | FLOOR_GROUP | NET_GROUP,
                     InteractionTestMode::And,
                 )),
             Some(body),
@@ -209,6 +239,8 @@ impl World {
             previous_strings: Vector3::zeros(),
             crossed: false,
             bounced: false,
+            struck: false,
+            netted: false,
             landed: false,
         });
         self.events.push(BallEvent::Launch { t: self.time, p, v });
@@ -318,12 +350,17 @@ impl World {
                     racket_out: u,
                 });
                 ball.bounced = true;
+                ball.struck = true;
             }
         } else {
             ball.bounced = false;
         }
         ball.previous_velocity = v;
         ball.previous_strings = strings(&p);
+        if !ball.netted && touching(self.net) {
+            ball.netted = true;
+            self.events.push(BallEvent::Net { t, p });
+        }
         if !ball.landed && touching(self.floor) {
             // Rapier reports the contact a little ahead (its prediction distance): carry
             // the ball on to where its centre is one radius above the floor.
@@ -339,6 +376,7 @@ impl World {
             self.events.push(BallEvent::Landing {
                 t: t + ahead,
                 p: landing,
+                struck: ball.struck,
             });
         }
         ball.previous = p;

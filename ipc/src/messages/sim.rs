@@ -24,10 +24,24 @@ pub enum EventKind {
     Crossing = 2,
     Contact = 3,
     Landing = 4,
+    /// The ball touched the net (the first touch of each launch).
+    Net = 5,
+    /// A struck ball's first landing was inside the opponent's half (follows its Landing).
+    In = 6,
+    /// A struck ball's first landing was anywhere else (follows its Landing).
+    Out = 7,
 }
 
 impl EventKind {
-    pub const ALL: [Self; 4] = [Self::Launch, Self::Crossing, Self::Contact, Self::Landing];
+    pub const ALL: [Self; 7] = [
+        Self::Launch,
+        Self::Crossing,
+        Self::Contact,
+        Self::Landing,
+        Self::Net,
+        Self::In,
+        Self::Out,
+    ];
 
     pub fn from_u32(value: u32) -> Option<Self> {
         Self::ALL.into_iter().find(|k| *k as u32 == value)
