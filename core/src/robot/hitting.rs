@@ -23,11 +23,13 @@ pub struct HittingArea {
 
 impl HittingArea {
     /// 1 m × 0.5 m, 0.6 m in front of the WAM's shoulder (the root of config/wam7.urdf),
-    /// from 0.35 to 0.85 m above it: all of it within reach with the racket facing +x.
+    /// from 0.45 m below it to 0.05 m above: the launcher's area when the shoulder is mounted
+    /// 1.3 m above the floor, where the arm can tilt the face up by the 40–50° a return
+    /// over the net needs (above the shoulder it cannot tilt it past about 25°).
     pub fn wam() -> Self {
         Self {
             plane_x: 0.6,
-            centre: (0.0, 0.6),
+            centre: (0.0, -0.2),
             size: (1.0, 0.5),
             shoulder: Point3::origin(),
         }
@@ -60,6 +62,23 @@ impl HittingArea {
             UnitQuaternion::from_rotation_matrix(&rotation),
         )
     }
+
+    /// The same with the face's normal along `normal` (a unit vector): the pose facing
+    /// +x tilted by the least rotation that takes +x onto `normal`, so that a stroke
+    /// sending the ball up or sideways holds the racket as the one sending it back does.
+    pub fn racket_pose_facing(
+        &self,
+        point: &Point3<f64>,
+        normal: &Vector3<f64>,
+        roll: f64,
+    ) -> Isometry3<f64> {
+        let mut pose = self.racket_pose(point, roll);
+        let tilt = UnitQuaternion::rotation_between(&Vector3::x(), normal).unwrap_or_else(|| {
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+        });
+        pose.rotation = tilt * pose.rotation;
+        pose
+    }
 }
 
 impl HittingArea {
@@ -76,28 +95,56 @@ impl HittingArea {
         near: &[f64],
         options: &IkOptions,
     ) -> Option<(Isometry3<f64>, IkSolution)> {
+        self.reach_facing(arm, head, point, &Vector3::x(), near, options)
+    }
+
+    /// The same with the face's normal along `normal`.
+    pub fn reach_facing(
+        &self,
+        arm: &Arm,
+        head: &Frame,
+        point: &Point3<f64>,
+        normal: &Vector3<f64>,
+        near: &[f64],
+        options: &IkOptions,
+    ) -> Option<(Isometry3<f64>, IkSolution)> {
         let mut facing = near.to_vec();
         if let Some(base) = facing.first_mut() {
             *base = (point.y - self.shoulder.y).atan2(point.x - self.shoulder.x);
         }
-        let distance = |q: &nalgebra::DVector<f64>| {
-            q.iter()
-                .zip(near)
-                .map(|(a, b)| (a - b).powi(2))
-                .sum::<f64>()
-        };
-        [near, facing.as_slice()]
-            .iter()
-            .flat_map(|seed| {
-                ROLLS.iter().filter_map(move |&roll| {
-                    let pose = self.racket_pose(point, roll);
-                    arm.inverse_kinematics(head, &pose, seed, options)
-                        .ok()
-                        .map(|solution| (pose, solution))
-                })
-            })
-            .min_by(|a, b| distance(&a.1.q).total_cmp(&distance(&b.1.q)))
+        let mut solutions = self.solutions(arm, head, point, normal, near, options);
+        solutions.extend(self.solutions(arm, head, point, normal, &facing, options));
+        solutions
+            .into_iter()
+            .min_by(|a, b| distance(&a.1.q, near).total_cmp(&distance(&b.1.q, near)))
     }
+
+    /// The `ROLLS` IK solves from `seed` for the face along `normal` at `point`: each
+    /// pose reached and its joint angles.
+    pub fn solutions(
+        &self,
+        arm: &Arm,
+        head: &Frame,
+        point: &Point3<f64>,
+        normal: &Vector3<f64>,
+        seed: &[f64],
+        options: &IkOptions,
+    ) -> Vec<(Isometry3<f64>, IkSolution)> {
+        ROLLS
+            .iter()
+            .filter_map(|&roll| {
+                let pose = self.racket_pose_facing(point, normal, roll);
+                arm.inverse_kinematics(head, &pose, seed, options)
+                    .ok()
+                    .map(|solution| (pose, solution))
+            })
+            .collect()
+    }
+}
+
+/// The squared distance between two postures.
+fn distance(q: &nalgebra::DVector<f64>, near: &[f64]) -> f64 {
+    q.iter().zip(near).map(|(a, b)| (a - b).powi(2)).sum()
 }
 
 impl HittingArea {

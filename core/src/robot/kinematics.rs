@@ -44,6 +44,20 @@ impl Arm {
         jacobian
     }
 
+    /// The least-norm joint velocities that move `frame`'s origin at `velocity` (world
+    /// axes), its turning left free: q̇ = J_vᵀ (J_v J_vᵀ)⁻¹ v. None at a singularity.
+    pub fn joint_velocities(
+        &self,
+        q: &[f64],
+        frame: &Frame,
+        velocity: &nalgebra::Vector3<f64>,
+    ) -> Option<nalgebra::DVector<f64>> {
+        let jacobian = self.jacobian(q, frame);
+        let linear = jacobian.fixed_rows::<3>(0);
+        let gram = linear * linear.transpose() + nalgebra::Matrix3::identity() * 1e-9;
+        Some(linear.transpose() * gram.cholesky()?.solve(velocity))
+    }
+
     /// The twist [v; ω] of `frame` at joint state (q, q̇).
     pub fn twist(&self, q: &[f64], qd: &[f64], frame: &Frame) -> Vector6<f64> {
         self.jacobian(q, frame) * nalgebra::DVector::from_column_slice(qd)
