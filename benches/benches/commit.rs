@@ -13,18 +13,20 @@ use nalgebra::DVector;
 use rally_benches::latencies::{Latencies, histogram};
 use rally_benches::{estimate_ahead, tracked_throw};
 use rally_core::estimation::{CrossingPredictor, EstimatorConfig};
-use rally_core::hitting::{CONTEXT_DIM, Committer};
-use rally_core::movement::synthetic_promp;
+use rally_core::hitting::{CONTEXT_DIM, Committer, ContactPrior, aimed_promp};
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
-use rally_core::robot::Arm;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
 fn committer() -> Committer {
-    let arm =
-        Arm::from_urdf(include_str!("../../config/wam7.urdf"), "racket_head").expect("the URDF");
-    let head = arm.frame("racket_head").expect("a racket head").clone();
-    let promp = synthetic_promp(&arm, &head).expect("the synthetic strokes' ProMP");
+    let scene = rally_core::scene::SimConfig::default();
+    let prior = ContactPrior::of_scene(
+        &scene,
+        include_str!("../../config/wam7.urdf"),
+        rally_core::hitting::CLEARANCE,
+    )
+    .expect("the URDF");
+    let promp = aimed_promp(&prior, &scene.launcher).expect("the aimed strokes' ProMP");
     let mut rng = SmallRng::seed_from_u64(1);
     let rff = RandomFourierFeatures::new(800, CONTEXT_DIM, 1.0, &mut rng);
     let policy = GaussianPolicy::contextual(

@@ -1,24 +1,29 @@
-//! Movement hot paths on the ProMP learnt from the 25 synthetic WAM strokes (7 joints ×
+//! Movement hot paths on the ProMP learnt from the 49 aimed synthetic WAM strokes (7 joints ×
 //! 20 bases): conditioning on the hit for the commit (mean only, and with the
 //! covariance), and one 500 Hz setpoint. `cargo bench -p rally-benches --bench movement`.
 
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rally_core::movement::{
-    FitOptions, ProMp, StrokeOptions, ViaPointConditioner, synthetic_strokes,
-};
-use rally_core::robot::{Arm, HittingArea};
+use rally_core::hitting::{AIMED_COUNT, ContactPrior, aimed_strokes, aimed_targets};
+use rally_core::movement::{FitOptions, ProMp, StrokeOptions, ViaPointConditioner};
 
 /// A stroke's hit: q and q̇.
 type Hit = (Vec<f64>, Vec<f64>);
 
 fn model() -> (ProMp, Vec<Hit>) {
-    let arm = Arm::from_urdf(include_str!("../../config/wam7.urdf"), "racket_head")
-        .expect("the WAM URDF loads");
-    let head = arm.frame("racket_head").expect("a racket head").clone();
-    let strokes = synthetic_strokes(&arm, &head, &HittingArea::wam(), &StrokeOptions::default())
-        .expect("the hitting area is reachable");
+    let scene = rally_core::scene::SimConfig::default();
+    let prior = ContactPrior::of_scene(
+        &scene,
+        include_str!("../../config/wam7.urdf"),
+        rally_core::hitting::CLEARANCE,
+    )
+    .expect("the WAM URDF loads");
+    let targets = aimed_targets(&prior);
+    let options = StrokeOptions::default();
+    let (strokes, _) = aimed_strokes(&prior, &scene.launcher, targets, AIMED_COUNT, &options)
+        .expect("the aimed strokes are reachable");
+    let arm = prior.arm;
     let demos: Vec<_> = strokes.iter().map(|s| s.demonstration.clone()).collect();
     let promp = ProMp::fit(&demos, arm.joint_ranges(), &FitOptions::default()).expect("a ProMP");
     let hits = strokes

@@ -4,16 +4,21 @@
 use nalgebra::{DVector, Vector3};
 use rally_core::ball::Crossing;
 use rally_core::hitting::{CONTEXT_DIM, Committer, MetaParameterBounds, meta_parameters};
-use rally_core::movement::{ProMp, ViaPointConditioner, synthetic_promp};
+use rally_core::hitting::{ContactPrior, aimed_promp};
+use rally_core::movement::{ProMp, ViaPointConditioner};
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
-use rally_core::robot::Arm;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
 fn promp() -> ProMp {
-    let arm = Arm::from_urdf(include_str!("../../config/wam7.urdf"), "racket_head").unwrap();
-    let head = arm.frame("racket_head").unwrap().clone();
-    synthetic_promp(&arm, &head).unwrap()
+    let scene = rally_core::scene::SimConfig::default();
+    let prior = ContactPrior::of_scene(
+        &scene,
+        include_str!("../../config/wam7.urdf"),
+        rally_core::hitting::CLEARANCE,
+    )
+    .unwrap();
+    aimed_promp(&prior, &scene.launcher).unwrap()
 }
 
 fn policy(features: usize, sigma: f64) -> GaussianPolicy {

@@ -2,22 +2,27 @@
 //! synthetic WAM demonstrations.
 
 use nalgebra::{DMatrix, DVector};
+use rally_core::hitting::{AIMED_COUNT, ContactPrior, aimed_strokes, aimed_targets};
 use rally_core::movement::{
     BasisValues, FitOptions, GaussianBasis, HittingDmp, JointRange, ProMp, ProMpError,
-    StrokeOptions, SyntheticStroke, ViaPointConditioner, synthetic_strokes,
+    StrokeOptions, SyntheticStroke, ViaPointConditioner,
 };
-use rally_core::robot::{Arm, HittingArea};
+use rally_core::robot::Arm;
+use rally_core::scene::SimConfig;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
 const URDF: &str = include_str!("../../config/wam7.urdf");
 
+/// The aimed demonstrations config/promp.json is fitted to.
 fn strokes() -> (Arm, Vec<SyntheticStroke>) {
-    let arm = Arm::from_urdf(URDF, "racket_head").unwrap();
-    let head = arm.frame("racket_head").unwrap().clone();
-    let strokes =
-        synthetic_strokes(&arm, &head, &HittingArea::wam(), &StrokeOptions::default()).unwrap();
-    (arm, strokes)
+    let scene = SimConfig::default();
+    let prior = ContactPrior::of_scene(&scene, URDF, rally_core::hitting::CLEARANCE).unwrap();
+    let targets = aimed_targets(&prior);
+    let options = StrokeOptions::default();
+    let (strokes, _) =
+        aimed_strokes(&prior, &scene.launcher, targets, AIMED_COUNT, &options).unwrap();
+    (prior.arm, strokes)
 }
 
 fn learnt() -> (Arm, Vec<SyntheticStroke>, ProMp) {

@@ -190,14 +190,14 @@ impl Default for HittingConfig {
     fn default() -> Self {
         Self {
             plane_x: 0.6,
-            mount: [0.0, 0.0, 0.5],
+            mount: [0.0, 0.0, 1.3],
             horizon: [0.60, 0.70],
             timing: rally_core::hitting::Timing::Confident { sigma: 0.04 },
             area_center: [0.0, 1.1],
             area_size: [1.2, 0.7],
             track_above: 0.3,
             explore: false,
-            target: [5.0, 0.0, 0.0],
+            target: [5.35, 0.0, 0.0],
             seed: 1,
         }
     }

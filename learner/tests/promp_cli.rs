@@ -54,7 +54,8 @@ fn a_fitted_promp_conditioned_from_the_cli_passes_through_the_via_point() {
         path(&model),
     ]);
     assert!(fitted.contains("9 demonstrations"), "{fitted}");
-    let q = [-1.0, 1.37, 1.21, 1.56, -1.88, -1.5, -0.59];
+    // Near the demonstrations' mean hit posture.
+    let q = [0.97, 0.87, -0.17, 2.06, -1.27, 0.99, -0.76];
     let qd = [0.5, -0.5, 0.2, 0.3, 0.1, 0.0, -0.2];
     let list = |v: &[f64]| {
         v.iter()
@@ -153,7 +154,7 @@ fn the_shipped_demonstrations_fit() {
         path(&model),
     ]);
     assert!(
-        text.contains("25 demonstrations") && text.contains("25 of 25 strokes"),
+        text.contains("49 demonstrations") && text.contains("49 of 49 strokes"),
         "{text}"
     );
     // The written model reads back and conditions.

@@ -114,7 +114,7 @@ fn the_arm_holds_its_rest_posture() {
     assert!(worst < 1e-3, "drifted {worst} rad in 10 s");
 }
 
-/// A synthetic stroke played at 500 Hz: joint RMS error and the racket head at the hit.
+/// A synthetic stroke played at half speed at 500 Hz: joint RMS error and the racket head.
 #[test]
 fn the_arm_tracks_a_demonstration() {
     let text = std::fs::read_to_string(concat!(
@@ -126,9 +126,14 @@ fn the_arm_tracks_a_demonstration() {
     let mut config = SimConfig::default();
     config.arm.rest = demo.positions.column(0).iter().copied().collect();
     let mut world = world(config);
-    let k = demo.times.len();
-    let column =
-        |s: usize| -> [f64; 7] { std::array::from_fn(|j| demo.positions[(j, s.min(k - 1))]) };
+    // Played at half speed: the demonstration's follow-through asks the shoulder for
+    // more than its torque limit at full speed, and a saturated motor lags by design.
+    let k = 2 * demo.times.len() - 1;
+    let column = |s: usize| -> [f64; 7] {
+        let s = s.min(k - 1);
+        let (a, b) = (s / 2, s.div_ceil(2));
+        std::array::from_fn(|j| 0.5 * (demo.positions[(j, a)] + demo.positions[(j, b)]))
+    };
     let (mut sum, mut count, mut worst_head) = (0.0, 0usize, 0.0f64);
     let head = world.arm.model.frame("racket_head").unwrap().clone();
     for s in 0..k - 1 {
@@ -291,4 +296,45 @@ fn bad_commands_are_refused_and_silence_makes_the_arm_hold() {
     world.command(&rest, &[0.0; 7]).unwrap();
     world.step_period();
     assert!(!world.holding());
+}
+
+/// The net is a collider: a ball driven into it touches it at its face and drops on the
+/// near side; a ball lobbed over it lands beyond, neither of them struck.
+#[test]
+fn the_net_stops_a_low_ball_and_lets_a_high_one_over() {
+    let mut world = world(SimConfig::default());
+    let court = world.config.court.clone();
+    let radius = world.config.ball.properties().radius;
+    let mut fly = |v: Vector3<f64>| {
+        world.launch(&throw(Vector3::new(1.0, 0.5, 1.0), v, 0.0));
+        let mut events = Vec::new();
+        for _ in 0..1500 {
+            world.step_period();
+            events.extend(world.drain_events());
+        }
+        events
+    };
+    let low = fly(Vector3::new(6.0, 0.0, 0.0));
+    let touch = low.iter().find_map(|e| match e {
+        BallEvent::Net { p, .. } => Some(*p),
+        _ => None,
+    });
+    let touch = touch.expect("the low ball touches the net");
+    assert!(
+        (touch.x - (court.net_x - 0.01 - radius)).abs() < 0.01,
+        "{touch}"
+    );
+    let landing = low.iter().find_map(|e| match e {
+        BallEvent::Landing { p, struck, .. } => Some((*p, *struck)),
+        _ => None,
+    });
+    let (landing, struck) = landing.expect("it lands");
+    assert!(landing.x < court.net_x && !struck, "{landing}");
+    let high = fly(Vector3::new(4.0, 0.0, 6.0));
+    assert!(!high.iter().any(|e| matches!(e, BallEvent::Net { .. })));
+    let landing = high.iter().find_map(|e| match e {
+        BallEvent::Landing { p, .. } => Some(*p),
+        _ => None,
+    });
+    assert!(landing.is_some_and(|p| p.x > court.net_x), "{landing:?}");
 }

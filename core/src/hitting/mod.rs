@@ -7,15 +7,19 @@
 mod commit;
 mod contact;
 mod cost;
+mod demonstrations;
 mod meta;
+mod prior;
 mod task;
 mod timing;
 
 pub use commit::{CommitError, Committer};
 pub use contact::{Strike, strike};
-pub use cost::{HitOutcome, cost};
-pub use meta::{MetaParameterBounds, meta_parameters};
-pub use task::{HittingTask, HittingWorld, Stroke, TaskConfig, TaskError};
+pub use cost::{HitOutcome, cost, return_cost};
+pub use demonstrations::{AIMED_COUNT, aimed_promp, aimed_strokes, aimed_targets};
+pub use meta::{MetaParameterBounds, meta_parameters, meta_parameters_inverse};
+pub use prior::{ContactPrior, NoPlan, RacketState, ReturnPlan};
+pub use task::{CostKind, HittingTask, HittingWorld, Stroke, TaskConfig, TaskError};
 pub use timing::Timing;
 
 use crate::ball::Crossing;
@@ -37,6 +41,10 @@ pub const MAX_FEATURES: usize = 1024;
 pub const STATE_BOUND: [f64; CONTEXT_DIM] = [
     30.0, 30.0, 20.0, 50.0, 50.0, 50.0, 5.0, MAX_TARGET, MAX_TARGET,
 ];
+
+/// How far a return clears the net by, at least, unless told otherwise, m: 0.2 m left
+/// balls slower than planned in the net (the simulated arm lags the harder strokes).
+pub const CLEARANCE: f64 = 0.4;
 
 /// Where τ_des sits in the state (x and y; it lies on the floor).
 pub const TARGET: std::ops::Range<usize> = 7..9;

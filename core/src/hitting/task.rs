@@ -19,11 +19,12 @@ use rand::rngs::SmallRng;
 use serde::{Deserialize, Serialize};
 
 use super::contact::{Strike, strike};
-use super::meta::{MetaParameterBounds, meta_parameters};
-use super::{CONTEXT_DIM, HitOutcome, TARGET, cost};
-use crate::ball::crossing::predict_crossing;
+use super::meta::{MetaParameterBounds, meta_parameters, meta_parameters_inverse};
+use super::prior::{ContactPrior, NoPlan, ReturnPlan};
+use super::{CONTEXT_DIM, HitOutcome, TARGET, cost, return_cost};
 use crate::ball::throw::Interval;
-use crate::ball::{BallProperties, CrossingPlane, FlightModel, Integration, ThrowDistribution};
+use crate::ball::{BallProperties, BallState, FlightModel, ThrowDistribution};
+use crate::court::{Court, Judged};
 use crate::movement::{ProMp, StartBlend, Trajectory, ViaPointConditioner};
 use crate::policy_search::Task;
 use crate::robot::{Arm, DynamicsScratch, Frame, ModelError, Racket};
@@ -55,6 +56,8 @@ pub struct HittingWorld {
     pub mount: [f64; 3],
     /// Where the arm waits for a ball and starts each stroke from, rad.
     pub rest: Vec<f64>,
+    /// The net a return must clear and the half it must land in.
+    pub court: Court,
     pub task: TaskConfig,
 }
 
@@ -71,15 +74,32 @@ pub struct TaskConfig {
     pub target_spread: [f64; 2],
     /// ρ spans this many σ of the ProMP at the hit (3 in the thesis).
     pub width: f64,
+    /// What an episode's landing term scores.
+    pub cost: CostKind,
+    /// The contact-aware prior's returns clear the net by at least this, m.
+    pub clearance: f64,
+}
+
+/// The landing term c_t of eq. 5.5.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CostKind {
+    /// A return (over the net and in) costs its L1 distance to τ_des; a hit that is not
+    /// returned costs as a miss does.
+    Return,
+    /// The thesis's: any hit costs its landing's L1 distance to τ_des, net or no net.
+    Landing,
 }
 
 impl Default for TaskConfig {
     fn default() -> Self {
         Self {
             horizon: [0.60, 0.70],
-            target: [5.0, 0.0, 0.0],
-            target_spread: [0.0, 0.0],
+            target: [5.35, 0.0, 0.0],
+            target_spread: [1.0, 1.0],
             width: 3.0,
+            cost: CostKind::Return,
+            clearance: super::CLEARANCE,
         }
     }
 }
@@ -91,7 +111,8 @@ impl crate::check::Validate for TaskConfig {
         ordered("horizon", self.horizon, 0.05..=2.0, "s")?;
         all_within("target", &self.target, -max..=max, "m")?;
         all_within("target_spread", &self.target_spread, 0.0..=max, "m")?;
-        positive("width", self.width, 10.0, "σ")
+        positive("width", self.width, 10.0, "σ")?;
+        crate::check::within("clearance", self.clearance, 0.0..=5.0, "m")
     }
 }
 
@@ -119,6 +140,8 @@ impl Demand {
 pub struct Stroke {
     pub outcome: HitOutcome,
     pub strike: Option<Strike>,
+    /// How the struck ball's flight ended (None: not hit).
+    pub judged: Option<Judged>,
     /// What the conditioned stroke asks of the arm beyond its limits.
     pub demand: Demand,
     pub cost: f64,
@@ -127,6 +150,11 @@ pub struct Stroke {
 impl Stroke {
     pub fn hit(&self) -> bool {
         self.strike.is_some()
+    }
+
+    /// Over the net and in.
+    pub fn returned(&self) -> bool {
+        self.judged.is_some_and(|j| j.returned())
     }
 }
 
@@ -144,6 +172,7 @@ pub struct HittingTask {
     /// The joint ranges a stroke must stay in, [`RANGE_MARGIN`] inside the URDF's.
     ranges: Vec<(f64, f64)>,
     hit_phase: f64,
+    prior: ContactPrior,
     /// Conditioning and playback buffers, one set per thread at work (rollouts run on
     /// rayon); a set is taken for one evaluation and put back.
     scratch: Mutex<Vec<Scratch>>,
@@ -211,7 +240,19 @@ impl HittingTask {
             return Err(TaskError::TargetSpread(spread));
         }
         let [mx, my, mz] = world.mount;
+        let prior = ContactPrior {
+            flight: FlightModel::new(world.gravity),
+            court: world.court.clone(),
+            radius: world.ball.radius,
+            drag: world.ball.drag,
+            restitution: world.restitution,
+            clearance: world.task.clearance,
+            arm: arm.clone(),
+            head: head.clone(),
+            mount: Vector3::new(mx, my, mz),
+        };
         Ok(Self {
+            prior,
             flight: FlightModel::new(world.gravity),
             mount: Isometry3::from_parts(Translation3::new(mx, my, mz), Default::default()),
             conditioner: ViaPointConditioner::new(promp, hit_phase),
@@ -233,6 +274,22 @@ impl HittingTask {
 
     pub fn world(&self) -> &HittingWorld {
         &self.world
+    }
+
+    /// The contact-aware prior's stroke for the ball of `context` (its plan), and its θ
+    /// into `theta`: ρ mapped back through eq. 5.7, a ρ beyond the ProMP's ±width σ
+    /// taken at the edge.
+    pub fn model(&self, context: &[f64], theta: &mut [f64]) -> Result<ReturnPlan, NoPlan> {
+        let duration = context[6] / self.hit_phase;
+        let mut bounds = MetaParameterBounds::new(self.arm.dof());
+        bounds.update(&self.conditioner, duration, self.world.task.width);
+        let ball = Vector3::new(context[0], context[1], context[2]);
+        let velocity = Vector3::new(context[3], context[4], context[5]);
+        let target = [context[TARGET.start], context[TARGET.start + 1]];
+        let plan = self.prior.plan(&ball, &velocity, target, bounds.mean_q())?;
+        let rho: Vec<f64> = plan.q.iter().chain(plan.qd.iter()).copied().collect();
+        meta_parameters_inverse(&rho, &bounds, theta);
+        Ok(plan)
     }
 
     /// τ_des of `context`, on the floor the configured target lies on.
@@ -297,15 +354,28 @@ impl HittingTask {
             CONTACT_WINDOW,
         )
         .filter(|_| demand.speed == 0.0);
+        let judged = strike.map(|s| {
+            let state = BallState::new(s.point, s.velocity, self.world.ball.drag);
+            self.world
+                .court
+                .judge(&self.flight, &state, self.world.ball.radius)
+        });
         let outcome = HitOutcome {
             ball_at_hit: ball,
             racket_at_hit: pose.translation.vector,
-            landing: strike.and_then(|s| self.landing(&s)),
+            landing: judged.and_then(|j| j.landing),
+            returned: judged.is_some_and(|j| j.returned()),
+        };
+        let target = self.target_of(context);
+        let landing_cost = match self.world.task.cost {
+            CostKind::Return => return_cost(&outcome, &target),
+            CostKind::Landing => cost(&outcome, &target),
         };
         Stroke {
-            cost: cost(&outcome, &self.target_of(context)) + EXCESS_COST * demand.total(),
+            cost: landing_cost + EXCESS_COST * demand.total(),
             outcome,
             strike,
+            judged,
             demand,
         }
     }
@@ -392,19 +462,6 @@ impl HittingTask {
             }
         })
     }
-
-    /// Where a struck ball first reaches the floor (its centre one radius above it).
-    fn landing(&self, strike: &Strike) -> Option<Vector3<f64>> {
-        let state =
-            crate::ball::BallState::new(strike.point, strike.velocity, self.world.ball.drag);
-        let integration = Integration {
-            step: 0.01,
-            horizon: 10.0,
-        };
-        let plane = CrossingPlane::floor(self.world.ball.radius);
-        predict_crossing(&self.flight, 0.0, &state.to_vector(), plane, integration)
-            .map(|c| c.position)
-    }
 }
 
 impl Task for HittingTask {
@@ -480,54 +537,70 @@ mod tests {
             ball: BallProperties::TABLE_TENNIS,
             gravity: 9.81,
             restitution: 0.8,
-            mount: [0.0, 0.0, 0.5],
+            mount: [0.0, 0.0, 1.3],
             rest: crate::robot::REST.to_vec(),
+            court: Court::default(),
             task: TaskConfig::default(),
         }
     }
 
-    /// The ball of a context placed where the head of θ's stroke is at the hit, flying
-    /// into its face at 4 m/s.
-    fn ball_on_the_strings(
-        task: &HittingTask,
-        theta: &[f64],
-        offset: Vector3<f64>,
-    ) -> [f64; CONTEXT_DIM] {
-        let head = task.evaluate(&[0.6, 0.0, 1.1, -4.0, 0.0, 0.0, 0.6, 5.0, 0.0], theta);
-        let p = head.outcome.racket_at_hit + offset;
-        [p.x, p.y, p.z, -4.0, 0.0, 0.0, 0.6, 5.0, 0.0]
+    /// A launcher's ball and the contact-aware prior's θ for it.
+    fn modelled(task: &HittingTask, seed: u64) -> ([f64; CONTEXT_DIM], [f64; 14]) {
+        use rand::SeedableRng;
+        let mut rng = SmallRng::seed_from_u64(seed);
+        let mut context = [0.0; CONTEXT_DIM];
+        task.sample_context(&mut rng, &mut context);
+        context[TARGET].copy_from_slice(&[5.35, 0.3]);
+        let mut theta = [0.0; 14];
+        task.model(&context, &mut theta).expect("a plan");
+        (context, theta)
     }
 
+    /// The prior's stroke, played through the fast task, returns the ball onto τ_des
+    /// whenever the arm can play it as planned (within the ProMP's ±3σ, no limit
+    /// passed): its landing cost is the L1 distance there and nothing else.
     #[test]
-    fn a_ball_on_the_strings_is_hit_and_costs_only_its_landing() {
+    fn the_priors_stroke_returns_the_ball_to_its_target() {
         let task = task();
-        let theta = [0.0; 14];
-        let context = ball_on_the_strings(&task, &theta, Vector3::zeros());
-        let stroke = task.evaluate(&context, &theta);
-        assert_eq!(
-            stroke.demand.total(),
-            0.0,
-            "the ProMP's mean stroke is playable"
-        );
-        assert!(task.admissible(&context, &theta));
-        let strike = stroke.strike.expect("a hit");
-        assert!(strike.delay.abs() < 1e-9);
-        let landing = stroke.outcome.landing.expect("a landing");
-        assert!((landing.z - BallProperties::TABLE_TENNIS.radius).abs() < 1e-6);
-        let target = Vector3::from(task.world().task.target);
-        assert!((stroke.cost - (target - landing).abs().sum()).abs() < 1e-9);
+        let mut played = 0;
+        for seed in 0..40 {
+            let (context, theta) = modelled(&task, seed);
+            let stroke = task.evaluate(&context, &theta);
+            let clamped = theta.iter().any(|t| t.abs() > 6.0);
+            if clamped || stroke.demand.total() > 0.0 {
+                continue;
+            }
+            played += 1;
+            assert!(task.admissible(&context, &theta));
+            assert!(stroke.returned(), "{seed}: {:?}", stroke.judged);
+            let landing = stroke.outcome.landing.expect("a landing");
+            let target = task.target_of(&context);
+            assert!(
+                (landing - target).xy().norm() < 0.05,
+                "{seed}: {landing} vs {target}"
+            );
+            let miss = (stroke.outcome.ball_at_hit - stroke.outcome.racket_at_hit)
+                .abs()
+                .sum();
+            let expected = 100.0 * miss + (target - landing).abs().sum();
+            assert!((stroke.cost - expected).abs() < 1e-9);
+        }
+        assert!(played >= 10, "{played} of 40 strokes playable");
     }
 
     #[test]
     fn a_ball_beside_the_racket_is_missed_and_costs_its_distance() {
         let task = task();
-        let theta = [0.0; 14];
-        let beside = Vector3::new(0.0, 0.3, 0.0);
-        let context = ball_on_the_strings(&task, &theta, beside);
+        let (mut context, theta) = modelled(&task, 1);
+        context[1] += 0.3;
         let stroke = task.evaluate(&context, &theta);
-        assert!(!stroke.hit());
+        assert!(!stroke.hit() && !stroke.returned());
+        let miss = (stroke.outcome.ball_at_hit - stroke.outcome.racket_at_hit)
+            .abs()
+            .sum();
+        assert!(miss > 0.3);
         assert!(
-            (stroke.cost - (100.0 * 0.3 + 10.0)).abs() < 1e-9,
+            (stroke.cost - (100.0 * miss + 10.0)).abs() < 1e-9,
             "{:?}",
             stroke.demand
         );
@@ -536,13 +609,11 @@ mod tests {
     #[test]
     fn a_stroke_too_fast_for_the_joints_is_a_miss_with_a_penalty() {
         let task = task();
-        // θ at the sigmoid's edges asks for the largest joint velocities at the hit.
-        let theta = [
-            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 6.0, 6.0, 6.0, 6.0, 6.0, 6.0, 6.0,
-        ];
-        let context = ball_on_the_strings(&task, &theta, Vector3::zeros());
+        let (mut context, theta) = modelled(&task, 2);
+        // The same stroke in a third of the time asks three times the joint speeds.
+        context[6] /= 3.0;
         let stroke = task.evaluate(&context, &theta);
-        assert!(stroke.demand.total() > 0.0);
+        assert!(stroke.demand.speed > 0.0, "{:?}", stroke.demand);
         assert!(!task.admissible(&context, &theta));
         assert!(!stroke.hit());
         assert!(stroke.cost >= 10.0 + EXCESS_COST * stroke.demand.total() - 1e-9);
@@ -553,15 +624,18 @@ mod tests {
     #[test]
     fn the_cost_is_to_the_target_in_the_state() {
         let task = task();
-        let theta = [0.0; 14];
-        let mut context = ball_on_the_strings(&task, &theta, Vector3::zeros());
+        let (mut context, theta) = (0..40)
+            .map(|seed| modelled(&task, seed))
+            .find(|(c, t)| task.evaluate(c, t).returned())
+            .expect("a returned ball");
         let near = task.evaluate(&context, &theta);
-        context[TARGET].copy_from_slice(&[2.0, 0.7]);
-        let far = task.evaluate(&context, &theta);
         let landing = near.outcome.landing.expect("a landing");
+        let before = task.target_of(&context);
+        context[TARGET].copy_from_slice(&[6.0, -0.7]);
+        let far = task.evaluate(&context, &theta);
         assert_eq!(far.outcome.landing, Some(landing));
         let l1 = |t: Vector3<f64>| (t - landing).abs().sum();
-        let expected = l1(Vector3::new(2.0, 0.7, 0.0)) - l1(Vector3::new(5.0, 0.0, 0.0));
+        let expected = l1(task.target_of(&context)) - l1(before);
         assert!((far.cost - near.cost - expected).abs() < 1e-9);
     }
 
@@ -607,7 +681,8 @@ mod tests {
             assert!(s[1].abs() <= 0.5 + 1e-6 && (s[2] - 1.1).abs() <= 0.25 + 1e-6);
             assert!(s[3] < 0.0, "towards the robot");
             assert!((0.6..=0.7).contains(&s[6]));
-            assert_eq!(s[TARGET], [5.0, 0.0], "one target when not spread");
+            let [x, y] = [s[TARGET.start], s[TARGET.start + 1]];
+            assert!((x - 5.35).abs() <= 1.0 && y.abs() <= 1.0, "{x}, {y}");
         }
     }
 }

@@ -16,5 +16,5 @@ pub use demonstration::{Demonstration, DemonstrationError, check_consistent};
 pub use dmp::{HittingDmp, Rollout};
 pub use promp::{FitOptions, JointRange, ProMp, ProMpError, StateDistribution, Trajectory};
 pub use synthetic::{
-    StrokeOptions, SyntheticError, SyntheticStroke, Unreachable, synthetic_promp, synthetic_strokes,
+    HitState, StrokeOptions, SyntheticError, SyntheticStroke, Unreachable, strokes_through,
 };

@@ -1,14 +1,15 @@
-//! Synthetic forehand demonstrations for the WAM: no kinesthetic recordings exist here,
-//! so strokes are made the way a teacher would move the arm. For hitting points spread
-//! over the hitting area, IK gives the joint angles with the racket facing the ball and
-//! the Jacobian's pseudo-inverse the joint velocities of a forward racket speed; each
-//! stroke then runs rest → backswing → hit → follow-through → rest as quintic segments
-//! (continuous in position, velocity and acceleration), with the small variations in
-//! timing, amplitude and posture a human adds.
+//! Synthetic demonstrations for the WAM: no kinesthetic recordings exist here, so
+//! strokes are made the way a teacher would move the arm. For each hit state — where
+//! the strings meet the ball, their normal and their velocity (the hitting task's
+//! contact-aware prior supplies them, `hitting::aimed_strokes`) — IK gives the joint
+//! angles and the Jacobian's pseudo-inverse the joint velocities; each stroke then runs
+//! rest → hit → follow-through → rest as quintic segments (continuous in
+//! position, velocity and acceleration), with the small variations in timing, amplitude
+//! and posture a human adds.
 
-use nalgebra::{DMatrix, DVector, Matrix6, Point3, Vector6};
+use nalgebra::{DMatrix, DVector, Point3, Vector3, Vector6};
+use rand::SeedableRng;
 use rand::rngs::SmallRng;
-use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 
 use super::demonstration::Demonstration;
@@ -16,13 +17,9 @@ use crate::robot::{Arm, Frame, HittingArea, IkOptions};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StrokeOptions {
-    /// Demonstrations, on a √count × √count grid over the area (rounded up).
-    pub count: usize,
     /// Samples per second.
     pub rate: f64,
-    /// Forward (+x) racket-head speed at the hit, m/s.
-    pub hit_speed: f64,
-    /// Relative spread (1σ) of durations and speeds; amplitudes get twice it.
+    /// Relative spread (1σ) of durations; amplitudes get twice it.
     pub variation: f64,
     pub seed: u64,
 }
@@ -30,9 +27,7 @@ pub struct StrokeOptions {
 impl Default for StrokeOptions {
     fn default() -> Self {
         Self {
-            count: 25,
             rate: 500.0,
-            hit_speed: 3.0,
             variation: 0.05,
             seed: 1,
         }
@@ -57,111 +52,121 @@ pub struct Unreachable {
     pub z: f64,
 }
 
-/// Where IK starts for the area's centre: the arm reaching forward, elbow bent. From it
-/// IK finds the one configuration every stroke then shares.
-const IK_SEED: [f64; 7] = [0.0, 0.8, 0.0, 1.6, 0.0, 0.0, 0.0];
+/// Where a stroke meets the ball: the strings' centre (the arm's root frame), the face
+/// normal and the strings' velocity.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HitState {
+    pub point: Point3<f64>,
+    pub normal: Vector3<f64>,
+    pub velocity: Vector3<f64>,
+}
 
-pub fn synthetic_strokes(
+/// Strokes through the given hit states (e.g. the contact-aware prior's, so that the
+/// demonstrations span the faces and speeds that aim a return).
+pub fn strokes_through(
     arm: &Arm,
     head: &Frame,
     area: &HittingArea,
+    hits: &[HitState],
     options: &StrokeOptions,
 ) -> Result<Vec<SyntheticStroke>, Unreachable> {
-    let mut rng = SmallRng::seed_from_u64(options.seed);
-    let side = (options.count as f64).sqrt().ceil() as usize;
-    let points: Vec<Point3<f64>> = (0..options.count)
-        .map(|k| {
-            let (row, column) = (k / side, k % side);
-            let mut jitter = || rng.random_range(-0.1..0.1) / side as f64;
-            let u = (column as f64 + 0.5) / side as f64 + jitter();
-            let v = (row as f64 + 0.5) / side as f64 + jitter();
-            area.point(u.clamp(0.0, 1.0), v.clamp(0.0, 1.0))
-        })
-        .collect();
-    // One arm configuration for every stroke (a redundant arm has many): solve from the
-    // area's centre outwards, each point seeded by its nearest solved neighbour and
-    // taking the solution nearest that seed.
-    let centre = area.point(0.5, 0.5);
+    let mut rng = SmallRng::seed_from_u64(options.seed ^ 0x5eed);
     let unreachable = |p: &Point3<f64>| Unreachable {
         x: p.x,
         y: p.y,
         z: p.z,
     };
-    let rest = &IK_SEED[..arm.dof().min(7)];
+    let Some(first) = hits.first() else {
+        return Ok(Vec::new());
+    };
+    // The hit nearest the others' mean anchors the one arm configuration every stroke
+    // shares (a redundant arm has many): solve outwards from it, each hit seeded by its
+    // nearest solved neighbour and taking the solution nearest that seed.
+    let mean = hits.iter().fold(Vector6::zeros(), |acc, h| acc + key(h)) / hits.len() as f64;
+    let gap = |h: &HitState, k: &Vector6<f64>| (key(h) - k).norm();
+    let centre = hits
+        .iter()
+        .min_by(|a, b| gap(a, &mean).total_cmp(&gap(b, &mean)))
+        .unwrap_or(first);
+    // IK starts for the anchor from the rest posture, which every stroke shares.
+    let rest = &crate::robot::REST[..arm.dof().min(7)];
     // A hit posture 0.1 rad inside every range leaves the swing through it room.
     let ik = IkOptions {
         limit_margin: 0.1,
         ..IkOptions::default()
     };
     let (_, reference) = area
-        .reach(arm, head, &centre, rest, &ik)
-        .ok_or_else(|| unreachable(&centre))?;
-    let mut order: Vec<usize> = (0..points.len()).collect();
-    order.sort_by(|&a, &b| {
-        (points[a] - centre)
-            .norm()
-            .total_cmp(&(points[b] - centre).norm())
-    });
-    let mut solved: Vec<(Point3<f64>, DVector<f64>)> = vec![(centre, reference.q)];
-    let mut postures = vec![DVector::zeros(0); points.len()];
+        .reach_facing(arm, head, &centre.point, &centre.normal, rest, &ik)
+        .ok_or_else(|| unreachable(&centre.point))?;
+    let anchor = key(centre);
+    let mut order: Vec<usize> = (0..hits.len()).collect();
+    order.sort_by(|&a, &b| gap(&hits[a], &anchor).total_cmp(&gap(&hits[b], &anchor)));
+    let mut solved: Vec<(Vector6<f64>, DVector<f64>)> = vec![(anchor, reference.q)];
+    let mut postures = vec![DVector::zeros(0); hits.len()];
     // A solution more than this far (rad, any joint) from its neighbour's is another
-    // configuration: the point moves a tenth of the way to the centre and tries again.
+    // configuration: the hit moves a tenth of the way to the anchor and tries again.
     const SAME_CONFIGURATION: f64 = 1.0;
-    let mut points = points;
+    let mut hits = hits.to_vec();
     for k in order {
-        let mut point = points[k];
+        let mut hit = hits[k];
         let mut found = None;
         for _ in 0..8 {
             let seed = solved
                 .iter()
-                .min_by(|a, b| (a.0 - point).norm().total_cmp(&(b.0 - point).norm()))
+                .min_by(|a, b| gap(&hit, &a.0).total_cmp(&gap(&hit, &b.0)))
                 .map(|(_, q)| q.clone())
-                .expect("the centre is solved");
+                .unwrap_or_else(|| DVector::from_column_slice(rest));
             let near = |q: &DVector<f64>| (q - &seed).amax() < SAME_CONFIGURATION;
             let solution = area
-                .reach(arm, head, &point, seed.as_slice(), &ik)
-                .or_else(|| area.reach(arm, head, &point, solved[0].1.as_slice(), &ik))
+                .reach_facing(arm, head, &hit.point, &hit.normal, seed.as_slice(), &ik)
+                .or_else(|| {
+                    let anchor = solved[0].1.as_slice();
+                    area.reach_facing(arm, head, &hit.point, &hit.normal, anchor, &ik)
+                })
                 .map(|(_, s)| s)
                 .filter(|s| near(&s.q));
             if let Some(solution) = solution {
                 found = Some(solution);
                 break;
             }
-            point = centre + (point - centre) * 0.9;
+            hit.point = centre.point + (hit.point - centre.point) * 0.9;
+            hit.normal = (centre.normal + (hit.normal - centre.normal) * 0.9).normalize();
         }
-        let solution = found.ok_or_else(|| unreachable(&points[k]))?;
-        points[k] = point;
-        solved.push((point, solution.q.clone()));
+        let solution = found.ok_or_else(|| unreachable(&hits[k].point))?;
+        hits[k] = hit;
+        solved.push((key(&hit), solution.q.clone()));
         postures[k] = solution.q;
     }
-    let strokes = points
+    let strokes = hits
         .into_iter()
         .zip(postures)
-        .map(|(point, q)| stroke(arm, head, point, q, options, &mut rng))
+        .map(|(hit, q)| stroke(arm, head, &hit, q, options, &mut rng))
         .collect();
     Ok(strokes)
+}
+
+/// A hit as a point in (position, face normal) space, for nearest neighbours.
+fn key(hit: &HitState) -> Vector6<f64> {
+    let (p, n) = (hit.point.coords, hit.normal);
+    Vector6::new(p.x, p.y, p.z, n.x, n.y, n.z)
 }
 
 fn stroke(
     arm: &Arm,
     head: &Frame,
-    point: Point3<f64>,
+    hit: &HitState,
     hit_q: DVector<f64>,
     options: &StrokeOptions,
     rng: &mut SmallRng,
 ) -> SyntheticStroke {
     let dof = arm.dof();
     let spread = options.variation;
-    // Joint velocities of the racket moving forward without turning, slowed if a joint
-    // would pass its limit.
-    let speed = options.hit_speed * vary(rng, spread);
-    let jacobian = arm.jacobian(hit_q.as_slice(), head);
-    let twist = Vector6::new(speed, 0.0, 0.0, 0.0, 0.0, 0.0);
-    let gram: Matrix6<f64> = &jacobian * jacobian.transpose() + Matrix6::identity() * 1e-6;
-    let mut hit_qd = match gram.cholesky() {
-        Some(c) => jacobian.transpose() * c.solve(&twist),
-        None => DVector::zeros(dof),
-    };
+    let point = hit.point;
+    // The least joint velocities that move the strings at the hit's velocity, slowed if
+    // a joint would pass its limit.
+    let mut hit_qd = arm
+        .joint_velocities(hit_q.as_slice(), head, &hit.velocity)
+        .unwrap_or_else(|| DVector::zeros(dof));
     let worst = arm
         .joints
         .iter()
@@ -189,18 +194,19 @@ fn stroke(
         0.20 * vary(rng, spread),
         0.45 * vary(rng, spread),
     );
-    let back = within(&hit_q - &hit_qd * (0.5 * swing * vary(rng, spread * 2.0)));
     let through = within(&hit_q + &hit_qd * (0.5 * follow * vary(rng, spread * 2.0)));
     let zero = DVector::zeros(dof);
+    // One quintic from rest to the hit: it draws the racket back by itself where the hit
+    // is fast and near, and never stops at a backswing (stopping there asked the
+    // shoulder for twice its torque limit).
     let knots = [
         (0.0, &rest, &zero),
         (hold, &rest, &zero),
-        (hold + up, &back, &zero),
         (hold + up + swing, &hit_q, &hit_qd),
         (hold + up + swing + follow, &through, &zero),
         (hold + up + swing + follow + down, &rest, &zero),
     ];
-    let end = knots[5].0 + hold;
+    let end = knots[4].0 + hold;
     let samples = (end * options.rate).floor() as usize + 1;
     let mut positions = DMatrix::zeros(dof, samples);
     let mut times = Vec::with_capacity(samples);
@@ -208,8 +214,11 @@ fn stroke(
         let t = s as f64 / options.rate;
         times.push(t);
         let segment = knots.windows(2).find(|w| t < w[1].0);
+        // A quintic between knots inside the ranges can still overshoot one near its
+        // limit (the follow-through past a hit at J6's edge): held inside, as the
+        // safety layer would hold it.
         let q = match segment {
-            Some(w) => quintic(w[0], w[1], t),
+            Some(w) => within(quintic(w[0], w[1], t)),
             None => rest.clone(),
         };
         positions.set_column(s, &q);
@@ -220,7 +229,7 @@ fn stroke(
             times,
             positions,
         },
-        hit_time: knots[3].0,
+        hit_time: knots[2].0,
         hit_point: point,
         hit_q,
         hit_qd,
@@ -260,16 +269,4 @@ pub enum SyntheticError {
     Unreachable(#[from] Unreachable),
     #[error(transparent)]
     ProMp(#[from] super::promp::ProMpError),
-}
-
-/// The ProMP of the default synthetic strokes on `arm` over the WAM's hitting area (what
-/// `rally promp fit --demos config/demos` writes to config/promp.json, hit phase aside).
-pub fn synthetic_promp(arm: &Arm, head: &Frame) -> Result<super::promp::ProMp, SyntheticError> {
-    let strokes = synthetic_strokes(arm, head, &HittingArea::wam(), &StrokeOptions::default())?;
-    let demos: Vec<Demonstration> = strokes.into_iter().map(|s| s.demonstration).collect();
-    Ok(super::promp::ProMp::fit(
-        &demos,
-        arm.joint_ranges(),
-        &super::promp::FitOptions::default(),
-    )?)
 }

@@ -17,10 +17,11 @@ pub use racket::Racket;
 /// The WAM's joint count.
 pub const DOF: usize = 7;
 
-/// The ready posture every stroke starts and ends in: near the posture that hits the
-/// hitting area's centre, racket drawn back a little, so a stroke's joints travel little
-/// and a stroke fits the 0.6–0.7 s between rallyd's commit and the hit.
-pub const REST: [f64; DOF] = [-1.0, 1.2, 1.3, 1.7, -1.8, -1.4, -0.5];
+/// The ready posture every stroke starts and ends in: the mean posture of the aimed
+/// demonstrations at the hit, drawn back along their mean joint velocity for 0.15 s, so
+/// a stroke's joints travel little and a stroke fits the 0.6–0.7 s between rallyd's
+/// commit and the hit.
+pub const REST: [f64; DOF] = [1.28, 0.95, -0.03, 2.51, -1.2, 0.98, -0.16];
 
 /// The frame of the racket's head (the strings' centre) in config/wam7.urdf.
 pub const RACKET_HEAD: &str = "racket_head";

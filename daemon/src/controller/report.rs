@@ -39,6 +39,8 @@ pub fn cost(report: &EpisodeReport, target_z: f64) -> f64 {
         ball_at_hit: Vector3::from(report.ball_at_hit),
         racket_at_hit: Vector3::from(report.racket_at_hit),
         landing: (report.has_landing == 1).then(|| Vector3::from(report.landing)),
+        // Eq. 5.5 as the thesis has it scores any landing, returned or not.
+        returned: false,
     };
     thesis_cost(&outcome, &target)
 }

@@ -26,7 +26,7 @@ F64x7 = ctypes.c_double * DOF
 LOWER = [-2.6, -2.0, -2.8, -0.9, -4.76, -1.6, -3.0]
 UPPER = [2.6, 2.0, 2.8, 3.1, 1.24, 1.6, 3.0]
 # rallyd's rest posture (config/rallyd.toml): where the arm starts.
-REST = [-1.0, 1.2, 1.3, 1.7, -1.8, -1.4, -0.5]
+REST = [1.28, 0.95, -0.03, 2.51, -1.2, 0.98, -0.16]
 COMMAND_TIMEOUT_NS = 50_000_000
 PERIOD_NS = 2_000_000
 
