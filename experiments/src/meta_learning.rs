@@ -101,7 +101,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             args.algos.len()
         )));
     }
-    let config = LearnConfig::load(args.config.as_deref())?;
+    // The learners are compared from nothing, on the thesis's task.
+    let config = LearnConfig::load(args.config.as_deref())?.thesis();
     let task = rally_learner::task(&config)?;
     let iterations = args.episodes / args.rollouts;
     let specs: Vec<(AlgorithmName, usize, u64)> = args

@@ -93,7 +93,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             "--spread {spread:?} must be > 0"
         )));
     }
-    let base = LearnConfig::load(args.config.as_deref())?;
+    // Learnt from nothing, on the thesis's task.
+    let base = LearnConfig::load(args.config.as_deref())?.thesis();
     let with_targets = |spread: [f64; 2]| {
         let mut config = base.clone();
         config.task.target[..2].copy_from_slice(&centre);

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::anyhow;
 use rally_core::check::{self, Checked, Invalid, Validate};
-use rally_core::hitting::{HittingWorld, TaskConfig};
+use rally_core::hitting::{CostKind, HittingWorld, TaskConfig};
 use rally_core::policy_search::{Algorithm, Baseline, Surrogate};
 use rally_core::scene::SimConfig;
 use serde::{Deserialize, Serialize};
@@ -35,6 +35,19 @@ pub struct PolicyConfig {
     pub sigma: f64,
     /// No σ goes below this.
     pub min_sigma: f64,
+    /// Where θ's mean starts.
+    pub start: Start,
+}
+
+/// A learner's first policy mean.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Start {
+    /// The contact-aware prior's θ, fitted on the policy's features over the task's
+    /// states: the stroke the physics says returns each ball to τ_des.
+    Model,
+    /// θ = 0 in every state: the ProMP's mean at the hit (the thesis's start).
+    PrompMean,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -97,6 +110,7 @@ impl Default for PolicyConfig {
         Self {
             sigma: 0.2,
             min_sigma: 0.01,
+            start: Start::Model,
         }
     }
 }
@@ -126,7 +140,9 @@ impl Files {
 impl Validate for LearnConfig {
     fn validate(&self) -> Checked {
         self.task.validate().map_err(|e| e.within("task"))?;
-        let PolicyConfig { sigma, min_sigma } = self.policy;
+        let PolicyConfig {
+            sigma, min_sigma, ..
+        } = self.policy;
         check::positive("policy.sigma", sigma, 100.0, "")?;
         check::within(
             "policy.min_sigma",
@@ -171,20 +187,50 @@ impl LearnConfig {
         Ok(config)
     }
 
-    pub fn algorithm(&self, name: AlgorithmName) -> Algorithm {
-        match name {
+    /// The thesis's task and start: any landing scored (eq. 5.5 as printed) and θ = 0,
+    /// the ProMP's mean — what the experiments that compare learners from nothing use.
+    pub fn thesis(mut self) -> Self {
+        self.task.cost = CostKind::Landing;
+        self.policy.start = Start::PrompMean;
+        self
+    }
+
+    /// The settings of a policy-search algorithm; `model` searches nothing.
+    pub fn algorithm(&self, name: AlgorithmName) -> Result<Algorithm, Failure> {
+        Ok(match name {
             AlgorithmName::Ppo => self.ppo,
             AlgorithmName::Reps => self.reps,
             AlgorithmName::Npg => self.npg,
             AlgorithmName::Pg => self.pg,
             AlgorithmName::Creps => self.creps,
             AlgorithmName::Crkr => self.crkr,
-        }
+            AlgorithmName::Model => {
+                return Err(Failure::BadInput(anyhow!(
+                    "--algo model is the contact-aware prior itself: it searches nothing \
+                     (take ppo, reps, npg, pg, creps or crkr)"
+                )));
+            }
+        })
     }
 
     /// The world as the sim sees it (its config file, or the sim's defaults when the
     /// file is missing), with this config's task.
     pub fn world(&self) -> Result<HittingWorld, Failure> {
+        let sim = self.scene()?;
+        Ok(HittingWorld {
+            ball: sim.ball.properties(),
+            gravity: sim.physics.gravity,
+            restitution: sim.racket.effective_restitution(),
+            mount: sim.arm.mount,
+            rest: sim.arm.rest,
+            throws: sim.launcher,
+            court: sim.court,
+            task: self.task.clone(),
+        })
+    }
+
+    /// The sim's config file (`files.sim`), or the sim's defaults when it is missing.
+    pub fn scene(&self) -> Result<SimConfig, Failure> {
         let sim = match std::fs::read_to_string(&self.files.sim) {
             Ok(text) => SimConfig::from_toml(&text).map_err(|e| {
                 Failure::BadInput(anyhow!("sim config {}: {e}", self.files.sim.display()))
@@ -197,15 +243,7 @@ impl LearnConfig {
                 )));
             }
         };
-        Ok(HittingWorld {
-            ball: sim.ball.properties(),
-            gravity: sim.physics.gravity,
-            restitution: sim.racket.restitution,
-            mount: sim.arm.mount,
-            rest: sim.arm.rest,
-            throws: sim.launcher,
-            task: self.task.clone(),
-        })
+        Ok(sim)
     }
 }
 
@@ -218,6 +256,8 @@ pub enum AlgorithmName {
     Pg,
     Creps,
     Crkr,
+    /// No learning: the contact-aware prior's strokes, fitted on the policy's features.
+    Model,
 }
 
 #[cfg(test)]

@@ -1,6 +1,7 @@
 //! A policy's hit rate and cost on fresh throws, and on the batch it just played.
 
 use nalgebra::Vector3;
+use rally_core::court::Fate;
 use rally_core::hitting::{CONTEXT_DIM, HittingTask, Stroke, TARGET};
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Batch, Task, column};
@@ -15,6 +16,10 @@ pub struct Evaluation {
     pub balls: usize,
     pub hits: usize,
     pub hit_rate: f64,
+    /// The share of balls returned: over the net and in the opponent's half.
+    pub return_rate: f64,
+    /// The share of balls hit into the net.
+    pub net_rate: f64,
     pub mean_cost: f64,
     /// Mean distance of the hit balls' landing points from τ_des, m (NaN with no hit).
     pub landing_error: f64,
@@ -27,10 +32,13 @@ impl Evaluation {
     /// Over strokes, each with the τ_des it was played for.
     fn of(strokes: impl Iterator<Item = (Stroke, Vector3<f64>)>) -> Self {
         let (mut balls, mut hits, mut cost, mut landing, mut strained) = (0, 0, 0.0, 0.0, 0);
+        let (mut returns, mut net) = (0, 0);
         for (stroke, target) in strokes {
             balls += 1;
             cost += stroke.cost;
             strained += usize::from(stroke.demand.torque > 0.0);
+            returns += usize::from(stroke.returned());
+            net += usize::from(stroke.judged.is_some_and(|j| j.fate == Fate::Net));
             if stroke.hit() {
                 hits += 1;
                 if let Some(at) = stroke.outcome.landing {
@@ -42,6 +50,8 @@ impl Evaluation {
             balls,
             hits,
             hit_rate: hits as f64 / balls.max(1) as f64,
+            return_rate: returns as f64 / balls.max(1) as f64,
+            net_rate: net as f64 / balls.max(1) as f64,
             mean_cost: cost / balls.max(1) as f64,
             landing_error: if hits > 0 {
                 landing / hits as f64

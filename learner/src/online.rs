@@ -42,7 +42,7 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
     }
     let objective = objective(args)?;
     let mut policy = starting_policy(args, config)?;
-    let mut algorithm = config.algorithm(args.algo).build();
+    let mut algorithm = config.algorithm(args.algo)?.build();
     let node = node("rally-learn")?;
     let episodes = subscriber(&node, &services::EPISODES)?;
     let bar = progress::bar(args.iterations, args.quiet, "learning online");
@@ -123,7 +123,7 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
 fn starting_policy(args: &Args, config: &LearnConfig) -> Result<GaussianPolicy, Failure> {
     let Some(path) = &args.from else {
         let task = task(config)?;
-        let algorithm = config.algorithm(args.algo);
+        let algorithm = config.algorithm(args.algo)?;
         return Ok(fresh_policy(
             &task,
             config,

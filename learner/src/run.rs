@@ -5,16 +5,17 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, anyhow};
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
 use rally_core::hitting::HittingTask;
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures, mean_pairwise_distance};
 use rally_core::policy_search::{Algorithm, Task, Trainer};
 use rally_core::risk::Objective;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{AlgorithmName, LearnConfig};
+use crate::config::{AlgorithmName, LearnConfig, Start};
 use crate::evaluation::{self, Evaluation, evaluate};
 use rally_cli::failure::Failure;
 use rally_cli::progress;
@@ -151,10 +152,13 @@ pub fn offline(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
         }
         writeln!(
             out,
-            "\npolicy mean on {} fresh throws: hit rate {:.1} %, mean cost {:.2}, landing {:.2} m from τ_des;\n\
+            "\npolicy mean on {} fresh throws: hit rate {:.1} %, returned {:.1} % ({:.1} % into the net), \
+             mean cost {:.2}, landing {:.2} m from τ_des;\n\
              {:.0} % of its strokes ask a motor for more than its torque limit before the hit",
             e.balls,
             100.0 * e.hit_rate,
+            100.0 * e.return_rate,
+            100.0 * e.net_rate,
             e.mean_cost,
             e.landing_error,
             100.0 * e.strained
@@ -196,6 +200,8 @@ pub fn offline(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
             "gamma": args.gamma,
             "seed": args.seed,
             "hit_rate": e.hit_rate,
+            "return_rate": e.return_rate,
+            "net_rate": e.net_rate,
             "mean_cost": e.mean_cost,
             "landing_error": e.landing_error,
             "strained": e.strained,
@@ -243,8 +249,11 @@ pub fn learn(args: &Args, config: &LearnConfig) -> Result<Learned, Failure> {
     }
     let objective = objective(args)?;
     let task = task(config)?;
+    if args.algo == AlgorithmName::Model {
+        return model_only(args, config, &task);
+    }
     let checkpoint_path = beside(&args.out, "checkpoint.json");
-    let algorithm = config.algorithm(args.algo);
+    let algorithm = config.algorithm(args.algo)?;
     let (policy, mut curve, start) = match resume(args, &checkpoint_path)? {
         Some(checkpoint) => (checkpoint.policy, checkpoint.curve, checkpoint.iteration),
         None => (
@@ -331,7 +340,9 @@ pub fn fresh_trainer<'t>(
     rollouts: usize,
     seed: u64,
 ) -> Trainer<'t, HittingTask> {
-    let algorithm = config.algorithm(algo);
+    let algorithm = config
+        .algorithm(algo)
+        .expect("the experiments run policy-search algorithms");
     let policy = fresh_policy(task, config, &algorithm, features, seed);
     Trainer::new(
         task,
@@ -343,9 +354,10 @@ pub fn fresh_trainer<'t>(
     )
 }
 
-/// The policy a run of `algorithm` starts from: θ = the ProMP's mean, `[policy]`'s σ
-/// and floor — or the algorithm's own floor when that is higher (a first batch below it
-/// would be spent exploring less than the rule ever will).
+/// The policy a run of `algorithm` starts from: `[policy]`'s start (the contact-aware
+/// prior's strokes, or θ = the ProMP's mean), its σ and floor — or the algorithm's own
+/// floor when that is higher (a first batch below it would be spent exploring less than
+/// the rule ever will).
 pub fn fresh_policy(
     task: &HittingTask,
     config: &LearnConfig,
@@ -357,32 +369,145 @@ pub fn fresh_policy(
         .policy
         .sigma
         .max(algorithm.min_sigma().unwrap_or(0.0));
-    initial_policy(task, features, sigma, seed).with_min_sigma(config.policy.min_sigma)
+    let policy = match config.policy.start {
+        Start::Model => model_policy(task, features, sigma, seed).0,
+        Start::PrompMean => initial_policy(task, features, sigma, seed),
+    };
+    policy.with_min_sigma(config.policy.min_sigma)
+}
+
+/// States the contact-aware prior is fitted on.
+const MODEL_STATES: usize = 12000;
+
+/// What fitting the prior came to.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct ModelFit {
+    /// States the prior planned a return for, of [`MODEL_STATES`].
+    pub planned: usize,
+    /// Of those, the ones whose ρ lies beyond the ProMP's ±width σ (taken at the edge).
+    pub clamped: usize,
+}
+
+/// The contact-aware prior as a policy on `count` RFFs: its θ for each of
+/// [`MODEL_STATES`] states of the task, fitted by ridge regression (a weighted fit with
+/// equal weights); σ is the fit's residual, at least `sigma`.
+pub fn model_policy(
+    task: &HittingTask,
+    count: usize,
+    sigma: f64,
+    seed: u64,
+) -> (GaussianPolicy, ModelFit) {
+    let mut policy = initial_policy(task, count, sigma, seed);
+    let mut rng = SmallRng::seed_from_u64(0x0DE1 ^ seed);
+    let contexts: Vec<Vec<f64>> = (0..MODEL_STATES)
+        .map(|_| {
+            let mut s = vec![0.0; task.context_dim()];
+            task.sample_context(&mut rng, &mut s);
+            s
+        })
+        .collect();
+    let planned: Vec<(&Vec<f64>, Vec<f64>)> = contexts
+        .par_iter()
+        .filter_map(|s| {
+            let mut theta = vec![0.0; task.action_dim()];
+            task.model(s, &mut theta).ok().map(|_| (s, theta))
+        })
+        .collect();
+    let fit = ModelFit {
+        planned: planned.len(),
+        clamped: planned
+            .iter()
+            .filter(|(_, t)| t.iter().any(|v| v.abs() > 6.0))
+            .count(),
+    };
+    // A ρ beyond the ProMP's reach (θ at the squashing's edge) is no stroke the policy can
+    // play; fitted, its extreme θ would pull its neighbours' strokes off theirs.
+    let planned: Vec<_> = planned
+        .into_iter()
+        .filter(|(_, t)| t.iter().all(|v| v.abs() <= 6.0))
+        .collect();
+    if planned.len() < 2 {
+        return (policy, fit);
+    }
+    let features = DMatrix::from_fn(policy.feature_count(), planned.len(), |_, _| 0.0);
+    let mut features = features;
+    let mut phi = vec![0.0; policy.feature_count()];
+    for (i, (s, _)) in planned.iter().enumerate() {
+        policy.features().evaluate(s, &mut phi);
+        features.column_mut(i).copy_from_slice(&phi);
+    }
+    let actions = DMatrix::from_fn(task.action_dim(), planned.len(), |j, i| planned[i].1[j]);
+    let weights = vec![1.0; planned.len()];
+    // A fit that fails (it does not for these sizes) leaves θ = 0, the thesis's start.
+    let _ = policy.fit_weighted(&features, &actions, &weights, sigma, 1e-9);
+    (policy, fit)
+}
+
+/// `--algo model`: the prior fitted, at the exploration floor, written and evaluated.
+fn model_only(args: &Args, config: &LearnConfig, task: &HittingTask) -> Result<Learned, Failure> {
+    let started = Instant::now();
+    let (policy, fit) = model_policy(task, args.features(), config.policy.min_sigma, args.seed);
+    let policy = policy.with_max_sigma(config.policy.min_sigma);
+    let seconds = started.elapsed().as_secs_f64();
+    write_json(&args.out, &policy)?;
+    if !args.quiet {
+        rally_cli::errln!(
+            "the contact-aware prior planned {} of {MODEL_STATES} states ({} beyond the ProMP's \
+             ±{}σ, taken at its edge); fitted on {} features in {seconds:.1} s",
+            fit.planned,
+            fit.clamped,
+            config.task.width,
+            args.features()
+        );
+    }
+    let evaluation = evaluate(task, &policy, args.eval_balls, args.seed ^ 0xE7A1);
+    Ok(Learned {
+        episodes: 0,
+        policy,
+        curve: Vec::new(),
+        evaluation,
+        seconds,
+    })
 }
 
 /// θ = 0 (the ProMP's mean at the hit) in every state, exploration `sigma`, on `count`
-/// RFFs of s with the thesis's bandwidth: the mean pairwise distance of sampled states.
+/// RFFs of the standardised state (each dimension scaled by its spread over sampled
+/// states, so that T's tenth of a second counts as much as a metre of target) with the
+/// thesis's bandwidth rule in those units: the mean pairwise distance of the states.
 pub fn initial_policy(task: &HittingTask, count: usize, sigma: f64, seed: u64) -> GaussianPolicy {
     let mut rng = SmallRng::seed_from_u64(0xFEA7 ^ seed);
+    let dim = task.context_dim();
     let states: Vec<DVector<f64>> = (0..200)
         .map(|_| {
-            let mut s = DVector::zeros(task.context_dim());
+            let mut s = DVector::zeros(dim);
             task.sample_context(&mut rng, s.as_mut_slice());
             s
         })
         .collect();
-    let bandwidth = mean_pairwise_distance(&states).unwrap_or(1.0);
-    let features = Features::RandomFourier(RandomFourierFeatures::new(
-        count,
-        task.context_dim(),
-        bandwidth,
-        &mut rng,
+    let n = states.len() as f64;
+    let mean: Vec<f64> = (0..dim)
+        .map(|j| states.iter().map(|s| s[j]).sum::<f64>() / n)
+        .collect();
+    // A dimension that does not vary (one target) keeps its units.
+    let scale: Vec<f64> = (0..dim)
+        .map(|j| {
+            let var = states.iter().map(|s| (s[j] - mean[j]).powi(2)).sum::<f64>() / n;
+            if var > 1e-12 { var.sqrt() } else { 1.0 }
+        })
+        .collect();
+    let standardized: Vec<DVector<f64>> = states
+        .iter()
+        .map(|s| DVector::from_fn(dim, |j, _| (s[j] - mean[j]) / scale[j]))
+        .collect();
+    let bandwidth = mean_pairwise_distance(&standardized).unwrap_or(1.0);
+    let features = Features::RandomFourier(RandomFourierFeatures::standardized(
+        count, &mean, &scale, bandwidth, &mut rng,
     ));
-    let dim = task.action_dim();
+    let actions = task.action_dim();
     GaussianPolicy::contextual(
         features,
-        &DVector::zeros(dim),
-        &DVector::from_element(dim, sigma),
+        &DVector::zeros(actions),
+        &DVector::from_element(actions, sigma),
     )
 }
 

@@ -77,6 +77,29 @@ impl RandomFourierFeatures {
         }
     }
 
+    /// `count` features of the standardised state zⱼ = (sⱼ − μⱼ)/σⱼ with bandwidth ν in z,
+    /// folded into W and the phases (Wᵢⱼ/σⱼ, φᵢ − Σⱼ Wᵢⱼ μⱼ/(σⱼ ν)) so that they are
+    /// evaluated on s itself: a state whose dimensions vary on different scales (metres,
+    /// m/s, a tenth of a second) is resolved along each. `scale` must be positive.
+    pub fn standardized(
+        count: usize,
+        mean: &[f64],
+        scale: &[f64],
+        bandwidth: f64,
+        rng: &mut impl Rng,
+    ) -> Self {
+        let mut features = Self::new(count, mean.len(), bandwidth, rng);
+        for i in 1..count {
+            let mut shift = 0.0;
+            for (j, (m, s)) in mean.iter().zip(scale).enumerate() {
+                features.weights[(i, j)] /= s;
+                shift += features.weights[(i, j)] * m;
+            }
+            features.phases[i] -= shift / bandwidth;
+        }
+        features
+    }
+
     /// Features from their parts: W (features × context, row 0 the bias's zeros),
     /// phases and bandwidth; None when they do not fit together or are not finite.
     pub fn from_parts(weights: DMatrix<f64>, phases: DVector<f64>, bandwidth: f64) -> Option<Self> {
@@ -147,6 +170,32 @@ pub fn mean_pairwise_distance(states: &[DVector<f64>]) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Standardised features of s are the plain features of (s − μ)/σ.
+    #[test]
+    fn standardised_features_are_those_of_the_standardised_state() {
+        use rand::SeedableRng;
+        let (mean, scale) = ([1.0, -4.0, 0.65], [0.3, 2.0, 0.05]);
+        let standardized = RandomFourierFeatures::standardized(
+            6,
+            &mean,
+            &scale,
+            1.5,
+            &mut rand::rngs::SmallRng::seed_from_u64(2),
+        );
+        let plain =
+            RandomFourierFeatures::new(6, 3, 1.5, &mut rand::rngs::SmallRng::seed_from_u64(2));
+        let s = [1.2, -3.0, 0.61];
+        let z: Vec<f64> = (0..3).map(|j| (s[j] - mean[j]) / scale[j]).collect();
+        let (mut a, mut b) = ([0.0; 6], [0.0; 6]);
+        standardized.evaluate(&s, &mut a);
+        plain.evaluate(&z, &mut b);
+        assert!(
+            a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-12),
+            "{a:?} {b:?}"
+        );
+    }
+
     use rand::SeedableRng;
     use rand::rngs::SmallRng;
 
