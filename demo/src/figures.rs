@@ -1,10 +1,10 @@
-//! The demo's figures and table: the hitting plane with hits and misses, the landing
-//! points, and the EKF's prediction of one ball's crossing against the truth (as the
-//! thesis's Fig. 5.4).
+//! The demo's figures and table: the hitting plane with hits and misses, the court with
+//! each landing joined to its target, and the EKF's prediction of one ball's crossing
+//! against the truth (as the thesis's Fig. 5.4).
 
 use std::path::Path;
 
-use nalgebra::Vector3;
+use rally_core::court::Court;
 
 use crate::{Ball, PredictionTrace};
 use rally_cli::failure::Failure;
@@ -14,7 +14,7 @@ pub fn write(
     out: &Path,
     balls: &[Ball],
     trace: &PredictionTrace,
-    target: Vector3<f64>,
+    court: &Court,
 ) -> Result<(), Failure> {
     rally_cli::write_csv(&out.join("balls.csv"), balls.iter().map(Row::of))?;
     // Where each ball crossed the plane (or, met before it, where rallyd predicted it).
@@ -36,26 +36,48 @@ pub fn write(
     plot::scatter_groups(
         &out.join("hitting_plane.png"),
         &chart("Balls at the hitting plane", "y (m)", "z (m)"),
-        &[group("hit", true), group("missed", false)],
+        &[group("missed", false), group("hit", true)],
     )
     .map_err(Failure::Failed)?;
-    let landings = Series {
-        name: "returned balls".into(),
-        points: balls
+    let landing = |b: &Ball| b.landing.map(|l| (l[0], l[1]));
+    let struck = |returned: bool| {
+        balls
             .iter()
-            .filter(|b| b.hit)
-            .filter_map(|b| b.landing)
-            .map(|l| (l[0], l[1]))
-            .collect(),
+            .filter(move |b| b.hit && b.returned == returned)
+            .filter_map(landing)
+            .collect()
     };
-    let goal = Series {
-        name: "target τ_des".into(),
-        points: vec![(target.x, target.y)],
-    };
-    plot::scatter_groups(
+    let groups = [
+        Series {
+            name: "not returned".into(),
+            points: struck(false),
+        },
+        Series {
+            name: "returned".into(),
+            points: struck(true),
+        },
+        Series {
+            name: "target τ_des".into(),
+            points: balls
+                .iter()
+                .filter_map(|b| b.target.map(|[x, y]| (x, y)))
+                .collect(),
+        },
+    ];
+    let mut lines = court_lines(court);
+    lines.extend(balls.iter().filter(|b| b.hit).filter_map(|b| {
+        let (l, [x, y]) = (landing(b)?, b.target?);
+        Some(vec![l, (x, y)])
+    }));
+    plot::map(
         &out.join("landing.png"),
-        &chart("Where the returned balls land", "x (m)", "y (m)"),
-        &[landings, goal],
+        &chart(
+            "Where the hit balls land, each joined to its target",
+            "x (m)",
+            "y (m)",
+        ),
+        &lines,
+        &groups,
     )
     .map_err(Failure::Failed)?;
     if let Some(truth) = balls.iter().find_map(|b| b.crossing)
@@ -89,10 +111,22 @@ pub fn write(
     Ok(())
 }
 
+/// The opponent's half and the net, as polylines on the floor.
+fn court_lines(court: &Court) -> Vec<Vec<(f64, f64)>> {
+    let ([x0, x1], [y0, y1]) = (court.opponent_x, court.opponent_y);
+    let half = court.net_width / 2.0;
+    vec![
+        vec![(x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0)],
+        vec![(court.net_x, -half), (court.net_x, half)],
+    ]
+}
+
 #[derive(serde::Serialize)]
 struct Row {
     ball: usize,
     hit: bool,
+    returned: bool,
+    net: bool,
     committed: bool,
     let_go: Option<&'static str>,
     crossing_y: Option<f64>,
@@ -101,6 +135,8 @@ struct Row {
     predicted_z: Option<f64>,
     landing_x: Option<f64>,
     landing_y: Option<f64>,
+    target_x: Option<f64>,
+    target_y: Option<f64>,
     cost: Option<f64>,
 }
 
@@ -109,6 +145,8 @@ impl Row {
         Self {
             ball: b.ball,
             hit: b.hit,
+            returned: b.returned,
+            net: b.net,
             committed: b.committed,
             let_go: b.let_go,
             crossing_y: b.crossing.map(|c| c[0]),
@@ -117,6 +155,8 @@ impl Row {
             predicted_z: b.predicted.map(|c| c[1]),
             landing_x: b.landing.map(|l| l[0]),
             landing_y: b.landing.map(|l| l[1]),
+            target_x: b.target.map(|t| t[0]),
+            target_y: b.target.map(|t| t[1]),
             cost: b.cost,
         }
     }

@@ -18,12 +18,15 @@ use std::time::{Duration, Instant};
 use anyhow::anyhow;
 use nalgebra::Vector3;
 use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
+use rally_core::scene::SimConfig;
 use rally_core::tracking::Observation;
 use rally_ipc::messages::{
     BallObservation, EpisodeReason, EpisodeReport, EventKind, LaunchRequest, LaunchResponse, Phase,
     PolicyMessage, SimEvent, Telemetry,
 };
 use rally_ipc::{Client, Subscriber, open_node_with_prefix, services, to_seconds};
+use rand::rngs::SmallRng;
+use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 
 use rally_cli::args::finite_numbers;
@@ -59,8 +62,19 @@ pub struct Args {
     /// τ_des x,y on the floor, m: where rallyd returns the balls [default: rallyd's
     /// config]. A policy learnt over a region of targets (`[task] target_spread`) aims
     /// for it; any other plays as it learnt.
-    #[arg(long, value_parser = finite_numbers::<2>, allow_hyphen_values = true)]
+    #[arg(long, value_parser = finite_numbers::<2>, allow_hyphen_values = true, conflicts_with = "targets")]
     target: Option<[f64; 2]>,
+    /// τ_des drawn per ball uniformly in the rectangle `--targets=x0,y0,x1,y1` on the
+    /// floor, m, and told to rallyd before each throw; alone, a 2 m × 2 m square at the
+    /// centre of the opponent's half.
+    #[arg(
+        long,
+        value_parser = finite_numbers::<4>,
+        allow_hyphen_values = true,
+        num_args = 0..=1,
+        require_equals = true
+    )]
+    targets: Option<Option<[f64; 4]>>,
     /// The sim steps once per rallyd command: deterministic timing, as fast as the
     /// processes go (the default).
     #[arg(long, conflicts_with = "realtime")]
@@ -97,6 +111,12 @@ pub struct Ball {
     pub let_go: Option<&'static str>,
     /// The racket sent the ball back (a sim contact with the ball leaving towards +x).
     pub hit: bool,
+    /// The sim judged its landing in the opponent's half.
+    pub returned: bool,
+    /// It touched the net.
+    pub net: bool,
+    /// τ_des rallyd aimed this ball at.
+    pub target: Option<[f64; 2]>,
     /// Where the ball first touched the floor.
     pub landing: Option<[f64; 3]>,
     /// rallyd's cost of the episode (eq. 5.5).
@@ -110,8 +130,22 @@ struct Summary {
     throws: usize,
     hits: usize,
     hit_rate: f64,
+    /// Over the net and in the opponent's half, of all balls.
+    returns: usize,
+    return_rate: f64,
+    /// Balls that touched the net.
+    net: usize,
     committed: usize,
+    /// Of the returned balls: the landing's distance from the ball's τ_des, m.
     mean_landing_error: f64,
+    landing_error_median_m: f64,
+    /// The share of returned balls within 20 cm and 50 cm of their τ_des.
+    within_20cm: f64,
+    within_50cm: f64,
+    /// The least-squares slope of landing against τ_des, in x and in y (NaN with one
+    /// target).
+    slope_x: f64,
+    slope_y: f64,
     mean_cost: f64,
     commit_p99_us: f64,
     jitter_p99_us: f64,
@@ -244,13 +278,45 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         std::fs::File::create(&episodes_path)
             .map_err(|e| Failure::Failed(anyhow!("creating {}: {e}", episodes_path.display())))?,
     );
+    let court = scene(&root.join(&sim_config))?.court;
+    let targets = args.targets.map(|given| {
+        given.unwrap_or_else(|| {
+            let [x, y] = court.centre();
+            [x - 1.0, y - 1.0, x + 1.0, y + 1.0]
+        })
+    });
+    let mut aim_rng = SmallRng::seed_from_u64(args.seed ^ 0x7A26_E700);
     let bar = rally_cli::progress::bar(args.throws as u64, args.quiet || args.json, "balls");
     for index in 1..=args.throws {
         // The next ball waits for the arm to be back at rest.
+        let mut phase = Phase::Idle as u32;
         wait_for(&mut stack, &stop, Duration::from_secs(30), || {
-            Ok(ports.telemetry()?.filter(|t| t.phase == Phase::Idle as u32))
+            let telemetry = ports.telemetry()?;
+            if let Some(t) = telemetry {
+                phase = t.phase;
+            }
+            Ok(telemetry.filter(|t| t.phase == Phase::Idle as u32))
         })?
-        .ok_or_else(|| Failure::Failed(anyhow!("rallyd did not come back to idle within 30 s")))?;
+        .ok_or_else(|| {
+            let name = Phase::from_u32(phase).map_or("unknown", Phase::name);
+            Failure::Failed(anyhow!(
+                "rallyd did not come back to idle within 30 s (it is in {name})"
+            ))
+        })?;
+        // This ball's τ_des: drawn and told to rallyd, or rallyd's own.
+        let aim = match targets {
+            Some([x0, y0, x1, y1]) => {
+                let aim = [aim_rng.random_range(x0..=x1), aim_rng.random_range(y0..=y1)];
+                let answer = rally_cli::live::target::set_target(&node, aim, 5.0)?;
+                if answer.accepted != 1 {
+                    return Err(Failure::BadInput(anyhow!(
+                        "--targets: rallyd refused τ_des {aim:?}"
+                    )));
+                }
+                aim
+            }
+            None => last_telemetry.target,
+        };
         let request = LaunchRequest {
             speed: 0.0,
             target: [0.0; 2],
@@ -273,6 +339,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         filter.reset();
         let mut ball = Ball {
             ball: index,
+            target: Some(aim),
             ..Ball::default()
         };
         let mut predictions = Vec::new();
@@ -300,6 +367,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                             .for_each(|p: &mut (f64, f64, f64)| p.0 -= to_seconds(e.timestamp_ns));
                     }
                     k if k == EventKind::Contact as u32 && e.velocity[0] > 0.0 => ball.hit = true,
+                    k if k == EventKind::Net as u32 => ball.net = true,
+                    k if k == EventKind::In as u32 => ball.returned = true,
                     k if k == EventKind::Landing as u32 && !landed => {
                         ball.landing = Some(e.position);
                         landed = true;
@@ -364,36 +433,43 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     }
     drop(stack);
 
-    // The τ_des rallyd played for, on the floor.
-    let [x, y] = last_telemetry.target;
-    let target = Vector3::new(x, y, 0.0);
     let hits = balls.iter().filter(|b| b.hit).count();
-    let landings: Vec<f64> = balls
+    let returned: Vec<&Ball> = balls.iter().filter(|b| b.returned).collect();
+    // Each returned ball's landing against its own τ_des.
+    let pairs: Vec<([f64; 2], [f64; 2])> = returned
         .iter()
-        .filter(|b| b.hit)
-        .filter_map(|b| b.landing)
-        .map(|l| (Vector3::from(l) - target).xy().norm())
+        .filter_map(|b| Some((b.target?, b.landing?)))
+        .map(|(t, l)| (t, [l[0], l[1]]))
         .collect();
+    let mut errors: Vec<f64> = pairs
+        .iter()
+        .map(|(t, l)| (l[0] - t[0]).hypot(l[1] - t[1]))
+        .collect();
+    errors.sort_by(f64::total_cmp);
+    let within = |limit: f64| {
+        errors.iter().filter(|e| **e <= limit).count() as f64 / errors.len().max(1) as f64
+    };
     // Swings only: a ball let go has no cost (NaN: nothing was measured).
     let costs: Vec<f64> = balls
         .iter()
         .filter_map(|b| b.cost)
         .filter(|c| c.is_finite())
         .collect();
-    let mean = |v: &[f64]| {
-        if v.is_empty() {
-            f64::NAN
-        } else {
-            v.iter().sum::<f64>() / v.len() as f64
-        }
-    };
     let summary = Summary {
         mode: &mode[2..],
         throws: balls.len(),
         hits,
         hit_rate: hits as f64 / balls.len().max(1) as f64,
+        returns: returned.len(),
+        return_rate: returned.len() as f64 / balls.len().max(1) as f64,
+        net: balls.iter().filter(|b| b.net).count(),
         committed: balls.iter().filter(|b| b.committed).count(),
-        mean_landing_error: mean(&landings),
+        mean_landing_error: mean(&errors),
+        landing_error_median_m: errors.get(errors.len() / 2).copied().unwrap_or(f64::NAN),
+        within_20cm: within(0.2),
+        within_50cm: within(0.5),
+        slope_x: slope(pairs.iter().map(|(t, l)| (t[0], l[0]))),
+        slope_y: slope(pairs.iter().map(|(t, l)| (t[1], l[1]))),
         mean_cost: mean(&costs),
         commit_p99_us: last_telemetry.commit_p99_us,
         jitter_p99_us: last_telemetry.jitter_p99_us,
@@ -404,8 +480,34 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         out: out.clone(),
         seconds: started.elapsed().as_secs_f64(),
     };
-    figures::write(&out, &balls, &trace, target)?;
+    figures::write(&out, &balls, &trace, &court)?;
     print_summary(&summary, args.json)
+}
+
+fn mean(values: &[f64]) -> f64 {
+    if values.is_empty() {
+        f64::NAN
+    } else {
+        values.iter().sum::<f64>() / values.len() as f64
+    }
+}
+
+/// The least-squares slope of y against x (NaN when x does not vary).
+fn slope(points: impl Iterator<Item = (f64, f64)> + Clone) -> f64 {
+    let n = points.clone().count() as f64;
+    let (mx, my) = points
+        .clone()
+        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
+    let (sxy, sxx) = points.fold((0.0, 0.0), |(a, b), (x, y)| {
+        (a + (x - mx) * (y - my), b + (x - mx) * (x - mx))
+    });
+    if sxx > 1e-12 { sxy / sxx } else { f64::NAN }
+}
+
+/// The scene config the sim reads (its court is what returns are judged against).
+fn scene(path: &std::path::Path) -> Result<SimConfig, Failure> {
+    SimConfig::from_toml(&rally_cli::config::read(path)?)
+        .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))
 }
 
 fn print_summary(s: &Summary, json: bool) -> Result<(), Failure> {
@@ -418,14 +520,38 @@ fn print_summary(s: &Summary, json: bool) -> Result<(), Failure> {
         )?;
         return Ok(());
     }
-    let rows: [(&str, String); 11] = [
+    let rows: [(&str, String); 15] = [
         ("balls", s.throws.to_string()),
         ("hits", s.hits.to_string()),
         ("hit rate", format!("{:.1} %", 100.0 * s.hit_rate)),
+        (
+            "returned",
+            format!(
+                "{} ({:.1} %: over the net and in)",
+                s.returns,
+                100.0 * s.return_rate
+            ),
+        ),
+        ("into the net", s.net.to_string()),
         ("committed swings", s.committed.to_string()),
         (
-            "mean landing error",
-            format!("{:.2} m from τ_des", s.mean_landing_error),
+            "landing error",
+            format!(
+                "median {:.2} m, mean {:.2} m from τ_des (returns)",
+                s.landing_error_median_m, s.mean_landing_error
+            ),
+        ),
+        (
+            "within 20 / 50 cm",
+            format!(
+                "{:.0} % / {:.0} %",
+                100.0 * s.within_20cm,
+                100.0 * s.within_50cm
+            ),
+        ),
+        (
+            "slope to τ_des",
+            format!("x {:.2}, y {:.2}", s.slope_x, s.slope_y),
         ),
         ("mean cost (eq. 5.5)", format!("{:.2}", s.mean_cost)),
         ("commit latency p99", format!("{:.1} µs", s.commit_p99_us)),

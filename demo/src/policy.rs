@@ -39,29 +39,38 @@ pub fn choose(
         });
     }
     rally_cli::errln!(
-        "rally demo: no policy given and none cached for this setup: learning one \
-         (PPO, {} iterations × {} rollouts, {} features) …",
-        args.iterations,
-        args.rollouts,
+        "rally demo: no policy given and none cached for this setup: fitting the \
+         contact-aware prior's strokes on {} features …",
         args.features()
     );
     let args = learn::Args { quiet, ..args };
     let learned = learn::learn(&args, &config)?;
     Ok(Chosen {
         source: format!(
-            "learned now in {:.0} s (fast evaluation: {:.1} % hit), cached at {}",
+            "learned now in {:.0} s (fast evaluation: {:.1} % hit, {:.1} % returned), cached at {}",
             learned.seconds,
             100.0 * learned.evaluation.hit_rate,
+            100.0 * learned.evaluation.return_rate,
             args.out.display()
         ),
         policy: learned.policy,
     })
 }
 
-/// `rally learn`'s own defaults — the thesis's settings: PPO, 800 iterations of 100
-/// rollouts on 800 features — writing to `out`.
+/// The contact-aware prior fitted on the most features rallyd takes (`rally learn --algo
+/// model --features 1024`), writing to `out`: on the fast task PPO from it returns as
+/// many balls but lands them further from τ_des (docs/learning.md).
 fn learn_args(out: PathBuf) -> learn::Args {
-    let mut args = <learn::Args as clap::Parser>::parse_from(["rally-learn", "--out", "-"]);
+    let features = rally_core::hitting::MAX_FEATURES.to_string();
+    let mut args = <learn::Args as clap::Parser>::parse_from([
+        "rally-learn",
+        "--out",
+        "-",
+        "--algo",
+        "model",
+        "--features",
+        &features,
+    ]);
     args.out = out;
     args
 }
@@ -114,13 +123,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_demo_learns_with_the_thesis_settings() {
+    fn the_demo_fits_the_prior_on_the_most_features_rallyd_takes() {
         let args = learn_args(PathBuf::from("p.json"));
-        assert_eq!(args.algo, learn::config::AlgorithmName::Ppo);
-        assert_eq!(
-            (args.iterations, args.rollouts, args.features()),
-            (800, 100, 800)
-        );
+        assert_eq!(args.algo, learn::config::AlgorithmName::Model);
+        assert_eq!(args.features(), rally_core::hitting::MAX_FEATURES);
         assert_eq!((args.gamma, args.out), (0.0, PathBuf::from("p.json")));
     }
 }

@@ -23,25 +23,47 @@ fn last_json(output: &Output) -> Value {
         .unwrap_or_else(|e| panic!("{e}: {stdout}\n{}", String::from_utf8_lossy(&output.stderr)))
 }
 
-fn learn(dir: &Path, name: &str, iterations: &str) -> String {
+/// A policy from `rally learn` with `args`, written into `dir`.
+fn learn(dir: &Path, name: &str, args: &[&str]) -> String {
     let out = dir.join(name).to_string_lossy().into_owned();
-    let learned = rally(&[
+    let mut all = vec![
         "learn",
-        "--iterations",
-        iterations,
         "--eval-balls",
         "200",
         "--out",
         &out,
         "--quiet",
         "--json",
-    ]);
+    ];
+    all.extend_from_slice(args);
+    let learned = rally(&all);
     assert!(
         learned.status.success(),
         "{}",
         String::from_utf8_lossy(&learned.stderr)
     );
     out
+}
+
+/// config/learn.toml with the thesis's start (θ = 0, the ProMP's mean) and its files
+/// named absolutely, in `dir`.
+fn promp_mean_config(dir: &Path) -> String {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../config");
+    let text = std::fs::read_to_string(format!("{root}/learn.toml"))
+        .unwrap()
+        .replace("start = \"model\"", "start = \"promp-mean\"")
+        .replace(
+            "urdf = \"wam7.urdf\"",
+            &format!("urdf = \"{root}/wam7.urdf\""),
+        )
+        .replace(
+            "promp = \"promp.json\"",
+            &format!("promp = \"{root}/promp.json\""),
+        )
+        .replace("sim = \"sim.toml\"", &format!("sim = \"{root}/sim.toml\""));
+    let path = dir.join("learn.toml");
+    std::fs::write(&path, text).unwrap();
+    path.to_string_lossy().into_owned()
 }
 
 fn demo(dir: &Path, policy: &str, throws: &str) -> Value {
@@ -69,16 +91,24 @@ fn demo(dir: &Path, policy: &str, throws: &str) -> Value {
     last_json(&run)
 }
 
+/// The contact-aware prior's strokes return what the ProMP's mean stroke (θ = 0, where the
+/// thesis's learners start) does not: its face, tilted for the mean ball, sends the
+/// others into the net or out.
 #[test]
-fn a_learnt_policy_hits_what_the_untrained_one_misses_through_the_whole_stack() {
+fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
     let dir = tempfile::tempdir().unwrap();
-    let trained = learn(dir.path(), "trained.json", "800");
-    let untrained = learn(dir.path(), "untrained.json", "1");
+    let model = learn(dir.path(), "model.json", &["--algo", "model"]);
+    let config = promp_mean_config(dir.path());
+    let mean = learn(
+        dir.path(),
+        "mean.json",
+        &["--iterations", "1", "--config", &config],
+    );
     let throws = "20";
-    let with_trained = demo(dir.path(), &trained, throws);
-    let with_untrained = demo(dir.path(), &untrained, throws);
-    let hits = |v: &Value| v["hits"].as_u64().unwrap();
-    for run in [&with_trained, &with_untrained] {
+    let with_model = demo(dir.path(), &model, throws);
+    let with_mean = demo(dir.path(), &mean, throws);
+    let returns = |v: &Value| v["returns"].as_u64().unwrap();
+    for run in [&with_model, &with_mean] {
         assert_eq!(run["throws"].as_u64(), Some(20));
         assert_eq!(run["faults"].as_u64(), Some(0), "{run}");
         assert_eq!(
@@ -88,10 +118,10 @@ fn a_learnt_policy_hits_what_the_untrained_one_misses_through_the_whole_stack() 
         );
     }
     assert!(
-        // Measured: 195 of 200 (97.5 %) against 4 of 20; 16 of 20 is the 90 % bar
-        // less two balls of sampling error.
-        hits(&with_trained) >= hits(&with_untrained) + 4 && hits(&with_trained) >= 16,
-        "trained {with_trained}\nuntrained {with_untrained}"
+        // Measured over 200 balls: 91 % returned; 16 of 20 leaves two balls of sampling
+        // error below 90 %.
+        returns(&with_model) >= returns(&with_mean) + 4 && returns(&with_model) >= 16,
+        "model {with_model}\nProMP mean {with_mean}"
     );
 }
 
@@ -118,7 +148,7 @@ fn children(parent: u32, name: &str) -> Vec<i32> {
 #[test]
 fn a_child_that_dies_mid_demo_ends_it_with_an_error_and_nothing_left_behind() {
     let dir = tempfile::tempdir().unwrap();
-    let policy = learn(dir.path(), "policy.json", "1");
+    let policy = learn(dir.path(), "policy.json", &["--iterations", "1"]);
     let mut demo = Command::new(rally_testkit::binary("rally"))
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .args([

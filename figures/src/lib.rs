@@ -222,6 +222,61 @@ pub fn scatter_groups(path: &Path, chart: &Chart, groups: &[Series]) -> anyhow::
     Ok(())
 }
 
+/// Groups of points as dots over thin grey polylines (say, a court's lines and the
+/// segments joining each landing to its target), into the PNG `path`; the axes fit
+/// both and keep x and y to one scale, as a map does.
+pub fn map(
+    path: &Path,
+    chart: &Chart,
+    lines: &[Vec<(f64, f64)>],
+    groups: &[Series],
+) -> anyhow::Result<()> {
+    register_font()?;
+    let (x_range, y_range) = bounds(
+        groups
+            .iter()
+            .flat_map(|g| g.points.iter().copied())
+            .chain(lines.iter().flatten().copied()),
+    );
+    // One metre is as long along y as along x (the figure is 900 × 600 pixels).
+    let (width, height) = (x_range.end - x_range.start, y_range.end - y_range.start);
+    let aspect = SIZE.0 as f64 / SIZE.1 as f64;
+    let (x_range, y_range) = if width / height > aspect {
+        let grow = (width / aspect - height) / 2.0;
+        (x_range, (y_range.start - grow)..(y_range.end + grow))
+    } else {
+        let grow = (height * aspect - width) / 2.0;
+        ((x_range.start - grow)..(x_range.end + grow), y_range)
+    };
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    let mut plot = cartesian(&root, chart, x_range, y_range, false)?;
+    for line in lines {
+        plot.draw_series(std::iter::once(PathElement::new(
+            line.clone(),
+            RGBColor(140, 140, 140).stroke_width(1),
+        )))?;
+    }
+    for (k, group) in groups.iter().enumerate() {
+        let color = Palette99::pick(k).to_rgba();
+        plot.draw_series(
+            group
+                .points
+                .iter()
+                .map(|&p| Circle::new(p, 4, color.filled())),
+        )?
+        .label(group.name.clone())
+        .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
+    }
+    plot.configure_series_labels()
+        .label_font((FONT, 15))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
 /// One arrow of a quiver plot, on a cell of the grid shaded by `value`.
 pub struct Arrow {
     pub at: (f64, f64),
