@@ -551,7 +551,11 @@ fn print_summary(s: &Summary, json: bool) -> Result<(), Failure> {
         ),
         (
             "slope to τ_des",
-            format!("x {:.2}, y {:.2}", s.slope_x, s.slope_y),
+            if s.slope_x.is_finite() && s.slope_y.is_finite() {
+                format!("x {:.2}, y {:.2}", s.slope_x, s.slope_y)
+            } else {
+                "– (one target: --targets draws one per ball)".into()
+            },
         ),
         ("mean cost (eq. 5.5)", format!("{:.2}", s.mean_cost)),
         ("commit latency p99", format!("{:.1} µs", s.commit_p99_us)),
