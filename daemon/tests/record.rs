@@ -75,7 +75,9 @@ fn a_recorded_run_replays_bit_for_bit_and_a_changed_one_departs() {
         .lines()
         .map(|line| serde_json::from_str(line).expect("a report"))
         .collect();
-    assert_eq!(replayed, vec![first, second]);
+    // As JSON: a field not measured is NaN, which equals nothing, and null in JSON.
+    let json = |reports: &[EpisodeReport]| serde_json::to_string(reports).unwrap();
+    assert_eq!(json(&replayed), json(&[first, second]));
 
     // One observation of the first ball a centimetre off: the filter, the commit and
     // every command after it change.
