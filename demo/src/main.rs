@@ -289,18 +289,20 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let bar = rally_cli::progress::bar(args.throws as u64, args.quiet || args.json, "balls");
     for index in 1..=args.throws {
         // The next ball waits for the arm to be back at rest.
-        let mut phase = Phase::Idle as u32;
+        let (mut phase, mut holding) = (Phase::Idle as u32, 0u32);
         wait_for(&mut stack, &stop, Duration::from_secs(30), || {
             let telemetry = ports.telemetry()?;
             if let Some(t) = telemetry {
-                phase = t.phase;
+                (phase, holding) = (t.phase, t.faults);
             }
             Ok(telemetry.filter(|t| t.phase == Phase::Idle as u32))
         })?
         .ok_or_else(|| {
             let name = Phase::from_u32(phase).map_or("unknown", Phase::name);
+            let faults: Vec<_> = rally_ipc::messages::faults::names(holding).collect();
             Failure::Failed(anyhow!(
-                "rallyd did not come back to idle within 30 s (it is in {name})"
+                "rallyd did not come back to idle within 30 s (it is in {name}; faults: {})",
+                faults.join(", ")
             ))
         })?;
         // This ball's τ_des: drawn and told to rallyd, or rallyd's own.
