@@ -13,20 +13,13 @@ use nalgebra::DVector;
 use rally_benches::latencies::{Latencies, histogram};
 use rally_benches::{estimate_ahead, tracked_throw};
 use rally_core::estimation::{CrossingPredictor, EstimatorConfig};
-use rally_core::hitting::{CONTEXT_DIM, Committer, ContactPrior, aimed_promp};
+use rally_core::hitting::{CONTEXT_DIM, Committer};
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
 fn committer() -> Committer {
-    let scene = rally_core::scene::SimConfig::default();
-    let prior = ContactPrior::of_scene(
-        &scene,
-        include_str!("../../config/wam7.urdf"),
-        rally_core::hitting::CLEARANCE,
-    )
-    .expect("the URDF");
-    let promp = aimed_promp(&prior, &scene.launcher).expect("the aimed strokes' ProMP");
+    let promp = rally_testkit::fixtures::promp();
     let mut rng = SmallRng::seed_from_u64(1);
     let rff = RandomFourierFeatures::new(800, CONTEXT_DIM, 1.0, &mut rng);
     let policy = GaussianPolicy::contextual(

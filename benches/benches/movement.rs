@@ -5,25 +5,14 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use rally_core::hitting::{AIMED_COUNT, ContactPrior, aimed_strokes, aimed_targets};
-use rally_core::movement::{FitOptions, ProMp, StrokeOptions, ViaPointConditioner};
+use rally_core::movement::{FitOptions, ProMp, ViaPointConditioner};
 
 /// A stroke's hit: q and q̇.
 type Hit = (Vec<f64>, Vec<f64>);
 
 fn model() -> (ProMp, Vec<Hit>) {
-    let scene = rally_core::scene::SimConfig::default();
-    let prior = ContactPrior::of_scene(
-        &scene,
-        include_str!("../../config/wam7.urdf"),
-        rally_core::hitting::CLEARANCE,
-    )
-    .expect("the WAM URDF loads");
-    let targets = aimed_targets(&prior);
-    let options = StrokeOptions::default();
-    let (strokes, _) = aimed_strokes(&prior, &scene.launcher, targets, AIMED_COUNT, &options)
-        .expect("the aimed strokes are reachable");
-    let arm = prior.arm;
+    let strokes = rally_testkit::fixtures::aimed_strokes();
+    let (arm, _) = rally_testkit::fixtures::arm();
     let demos: Vec<_> = strokes.iter().map(|s| s.demonstration.clone()).collect();
     let promp = ProMp::fit(&demos, arm.joint_ranges(), &FitOptions::default()).expect("a ProMP");
     let hits = strokes

@@ -3,7 +3,7 @@
 
 use nalgebra::{DVector, Vector3};
 use rally_core::ball::Crossing;
-use rally_core::hitting::{CONTEXT_DIM, Committer, ContactPrior, aimed_promp};
+use rally_core::hitting::{CONTEXT_DIM, Committer};
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
 use rally_testkit::{Allocations, CountingAllocator};
 use rand::SeedableRng;
@@ -14,14 +14,7 @@ static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn a_commit_allocates_nothing() {
-    let scene = rally_core::scene::SimConfig::default();
-    let prior = ContactPrior::of_scene(
-        &scene,
-        include_str!("../../config/wam7.urdf"),
-        rally_core::hitting::CLEARANCE,
-    )
-    .expect("the URDF");
-    let promp = aimed_promp(&prior, &scene.launcher).expect("the aimed strokes' ProMP");
+    let promp = rally_testkit::fixtures::promp();
     let mut rng = SmallRng::seed_from_u64(1);
     let rff = RandomFourierFeatures::new(800, CONTEXT_DIM, 1.0, &mut rng);
     let policy = GaussianPolicy::contextual(

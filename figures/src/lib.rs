@@ -195,28 +195,7 @@ pub fn scatter_groups(path: &Path, chart: &Chart, groups: &[Series]) -> anyhow::
     let (x_range, y_range) = bounds(groups.iter().flat_map(|g| g.points.iter().copied()));
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     let mut plot = cartesian(&root, chart, x_range, y_range, true)?;
-    for (k, group) in groups.iter().enumerate() {
-        let color = if groups.len() == 1 {
-            BLUE.to_rgba()
-        } else {
-            Palette99::pick(k).to_rgba()
-        };
-        plot.draw_series(
-            group
-                .points
-                .iter()
-                .map(|&p| Circle::new(p, 5, color.filled())),
-        )?
-        .label(group.name.clone())
-        .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
-    }
-    if groups.len() > 1 {
-        plot.configure_series_labels()
-            .label_font((FONT, 15))
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
-    }
+    dots(&mut plot, groups, 5)?;
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
@@ -256,22 +235,7 @@ pub fn map(
             RGBColor(140, 140, 140).stroke_width(1),
         )))?;
     }
-    for (k, group) in groups.iter().enumerate() {
-        let color = Palette99::pick(k).to_rgba();
-        plot.draw_series(
-            group
-                .points
-                .iter()
-                .map(|&p| Circle::new(p, 4, color.filled())),
-        )?
-        .label(group.name.clone())
-        .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
-    }
-    plot.configure_series_labels()
-        .label_font((FONT, 15))
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
+    dots(&mut plot, groups, 4)?;
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
@@ -349,6 +313,34 @@ pub fn quiver(
     }
     root.present()
         .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// Each group's points as dots of `radius` pixels, one colour and legend entry per group
+/// (one group alone: blue, no legend).
+fn dots<'b, 'a: 'b>(plot: &mut Plot<'b, 'a>, groups: &[Series], radius: u32) -> anyhow::Result<()> {
+    for (k, group) in groups.iter().enumerate() {
+        let color = if groups.len() == 1 {
+            BLUE.to_rgba()
+        } else {
+            Palette99::pick(k).to_rgba()
+        };
+        plot.draw_series(
+            group
+                .points
+                .iter()
+                .map(|&p| Circle::new(p, radius, color.filled())),
+        )?
+        .label(group.name.clone())
+        .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
+    }
+    if groups.len() > 1 {
+        plot.configure_series_labels()
+            .label_font((FONT, 15))
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+    }
     Ok(())
 }
 

@@ -429,8 +429,7 @@ pub fn model_policy(
     if planned.len() < 2 {
         return (policy, fit);
     }
-    let features = DMatrix::from_fn(policy.feature_count(), planned.len(), |_, _| 0.0);
-    let mut features = features;
+    let mut features = DMatrix::zeros(policy.feature_count(), planned.len());
     let mut phi = vec![0.0; policy.feature_count()];
     for (i, (s, _)) in planned.iter().enumerate() {
         policy.features().evaluate(s, &mut phi);

@@ -1,10 +1,12 @@
-//! The shipped robot, ProMP and the zero policy, as every test and benchmark uses them.
+//! The shipped robot, ProMP, the aimed demonstrations and the zero policy, as every test
+//! and benchmark uses them.
 
 use nalgebra::DVector;
-use rally_core::hitting::ACTION_DIM;
-use rally_core::movement::ProMp;
+use rally_core::hitting::{self, ACTION_DIM, AIMED_COUNT, CLEARANCE, ContactPrior};
+use rally_core::movement::{ProMp, StrokeOptions, SyntheticStroke};
 use rally_core::policy::GaussianPolicy;
 use rally_core::robot::{Arm, Frame, RACKET_HEAD};
+use rally_core::scene::SimConfig;
 
 use crate::domain::workspace_root;
 
@@ -18,6 +20,24 @@ pub fn arm() -> (Arm, Frame) {
     let arm = Arm::from_urdf(&urdf(), RACKET_HEAD).expect("config/wam7.urdf parses");
     let head = arm.frame(RACKET_HEAD).expect("a racket head").clone();
     (arm, head)
+}
+
+/// The contact-aware prior of the default scene on the shipped arm, at the default
+/// clearance.
+pub fn prior() -> ContactPrior {
+    ContactPrior::of_scene(&SimConfig::default(), &urdf(), CLEARANCE)
+        .expect("config/wam7.urdf parses")
+}
+
+/// The default aimed demonstrations (what `rally promp demos` writes to config/demos).
+pub fn aimed_strokes() -> Vec<SyntheticStroke> {
+    let prior = prior();
+    let throws = SimConfig::default().launcher;
+    let targets = hitting::aimed_targets(&prior);
+    let options = StrokeOptions::default();
+    hitting::aimed_strokes(&prior, &throws, targets, AIMED_COUNT, &options)
+        .expect("the aimed strokes are reachable")
+        .0
 }
 
 /// config/promp.json.

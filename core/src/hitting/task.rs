@@ -50,7 +50,8 @@ pub struct HittingWorld {
     pub throws: ThrowDistribution,
     pub ball: BallProperties,
     pub gravity: f64,
-    /// Ball on strings.
+    /// Ball on strings: the effective restitution of the sim's contact
+    /// (`RacketConfig::effective_restitution`).
     pub restitution: f64,
     /// The arm's shoulder (URDF root) in the world; the arm is mounted upright.
     pub mount: [f64; 3],
