@@ -68,6 +68,14 @@ struct Stream {
     wall_ns: u64,
     /// Whether a message of this publisher was taken yet (order is checked from then on).
     started: bool,
+    /// The largest `timestamp − arrival` of the messages taken, ns: the one that waited
+    /// least tells the publisher's clock best (one that waited long — stamped, then its
+    /// publisher preempted before it sent — would make every prompt one after it look
+    /// early).
+    lead_ns: i64,
+    /// Since when (arrival, ns) every message of this publisher was refused for its order
+    /// or its clock; 0 while they are taken.
+    refused_since_ns: u64,
 }
 
 impl Stream {
@@ -90,12 +98,34 @@ impl Stream {
     }
 
     fn take(&mut self, sequence: u64, timestamp_ns: u64, wall_ns: u64) {
+        let lead = timestamp_ns as i64 - wall_ns as i64;
+        self.lead_ns = if self.started {
+            self.lead_ns.max(lead)
+        } else {
+            lead
+        };
         self.sequence = sequence;
         self.timestamp_ns = timestamp_ns;
         self.wall_ns = wall_ns;
         self.started = true;
+        self.refused_since_ns = 0;
+    }
+
+    /// Counts a message refused for its order or its clock at `wall_ns`; true once every
+    /// message has been refused for longer than `alive_ns`: the publisher's clock or
+    /// counter jumped, and the stream starts again from its next message rather than
+    /// stay blind to it for good.
+    fn refuse(&mut self, wall_ns: u64, alive_ns: u64) -> bool {
+        if self.refused_since_ns == 0 {
+            self.refused_since_ns = wall_ns.max(1);
+        }
+        wall_ns.saturating_sub(self.refused_since_ns) > alive_ns
     }
 }
+
+/// States lost between two taken that the sequence gap may account for (a subscriber's
+/// buffer of them); beyond it only the wall clock does.
+const STATE_GAP_CREDIT: u64 = rally_ipc::services::JOINT_STATE.buffer as u64;
 
 /// A joint state taken in.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -189,21 +219,40 @@ impl InputGuard {
         }
         let mut stream = self.states;
         let new_backend = stream.admit(received.publisher, wall_ns, alive_ns)?;
-        if stream.started {
-            if s.sequence <= stream.sequence || s.timestamp_ns <= stream.timestamp_ns {
-                return Err(DropReason::OutOfOrder);
+        if stream.started
+            && let Err(reason) = self.in_order_and_on_time(&stream, s, wall_ns)
+        {
+            if !self.states.refuse(wall_ns, alive_ns) {
+                return Err(reason);
             }
-            // A backend's clock advances with the wall clock (or by one period per state
-            // in lockstep), never faster.
-            let allowed =
-                wall_ns.saturating_sub(stream.wall_ns).max(self.period_ns) + self.future_ns;
-            if s.timestamp_ns - stream.timestamp_ns > allowed {
-                return Err(DropReason::FromTheFuture);
-            }
+            stream.started = false;
         }
         stream.take(s.sequence, s.timestamp_ns, wall_ns);
         self.states = stream;
         Ok(new_backend)
+    }
+
+    /// A state follows the last taken (sequence and stamp), and its stamp is no further
+    /// ahead than the backend's clock can be: as far as the wall clock moved since the
+    /// promptest state taken, or one period per state since the last (in lockstep the
+    /// sim's clock runs faster than the wall's), and the tolerance.
+    fn in_order_and_on_time(
+        &self,
+        stream: &Stream,
+        s: &JointState,
+        wall_ns: u64,
+    ) -> Result<(), DropReason> {
+        if s.sequence <= stream.sequence || s.timestamp_ns <= stream.timestamp_ns {
+            return Err(DropReason::OutOfOrder);
+        }
+        let by_wall = (wall_ns as i64).saturating_add(stream.lead_ns);
+        let states = (s.sequence - stream.sequence).min(STATE_GAP_CREDIT);
+        let by_sequence = stream.timestamp_ns + states * self.period_ns;
+        let allowed = by_wall.max(by_sequence as i64) + self.future_ns as i64;
+        if s.timestamp_ns as i64 > allowed {
+            return Err(DropReason::FromTheFuture);
+        }
+        Ok(())
     }
 
     /// Whether a second backend spoke within the last `window_ns`.
@@ -268,7 +317,10 @@ impl InputGuard {
         if stream.started
             && (o.timestamp_ns <= stream.timestamp_ns || o.sequence <= stream.sequence)
         {
-            return Err(DropReason::OutOfOrder);
+            if !self.observations.refuse(wall_ns, TRACKER_ALIVE_NS) {
+                return Err(DropReason::OutOfOrder);
+            }
+            stream.started = false;
         }
         stream.take(o.sequence, o.timestamp_ns, wall_ns);
         self.observations = stream;
@@ -342,6 +394,71 @@ mod tests {
             guard
                 .take_state(&other, 1100 * MS, alive)
                 .is_some_and(|t| t.new_backend)
+        );
+    }
+
+    #[test]
+    fn a_state_that_waited_to_be_sent_does_not_make_the_prompt_ones_after_it_look_early() {
+        let mut guard = guard();
+        let alive = 20 * MS;
+        assert!(guard.take_state(&state(1, 0), 1000 * MS, alive).is_some());
+        assert!(guard.take_state(&state(2, 2), 1002 * MS, alive).is_some());
+        // Stamped at 4 ms, then its backend was preempted for 28 ms before sending it.
+        assert!(guard.take_state(&state(3, 4), 1032 * MS, alive).is_some());
+        // The next ones are prompt: 28 ms of stamp in no time since the last taken.
+        for k in 0..100 {
+            let (stamp, wall) = (32 + 2 * k, 1032 + 2 * k);
+            assert!(
+                guard
+                    .take_state(&state(4 + k, stamp), wall * MS, alive)
+                    .is_some(),
+                "state {k} after the late one"
+            );
+        }
+        assert_eq!(guard.dropped_states, [0; DROP_REASONS]);
+    }
+
+    #[test]
+    fn in_lockstep_the_clock_may_run_ahead_of_the_wall_one_period_per_state() {
+        let mut guard = guard();
+        let alive = 250 * MS;
+        let wall = |k: u64| 1_000 * MS + k * 100_000;
+        for k in 1..=50 {
+            assert!(guard.take_state(&state(k, 2 * k), wall(k), alive).is_some());
+        }
+        // Three states lost: four periods.
+        assert!(guard.take_state(&state(54, 108), wall(51), alive).is_some());
+        // One state, 1000 s.
+        assert!(
+            guard
+                .take_state(&state(55, 1_000_000), wall(52), alive)
+                .is_none()
+        );
+        assert!(guard.take_state(&state(56, 112), wall(53), alive).is_some());
+        assert_eq!(guard.dropped_states[DropReason::FromTheFuture as usize], 1);
+    }
+
+    #[test]
+    fn a_backend_whose_clock_jumped_for_good_is_followed_again_after_the_timeout() {
+        let mut guard = guard();
+        let alive = 20 * MS;
+        assert!(guard.take_state(&state(1, 0), 1000 * MS, alive).is_some());
+        // From here on its clock reads 1000 s more: refused while the arm can hold on
+        // the last good state, then taken as the backend's clock.
+        let jumped = |k: u64| state(1 + k, 1_000_000 + 2 * k);
+        let taken: Vec<bool> = (1..=20)
+            .map(|k| {
+                guard
+                    .take_state(&jumped(k), (1000 + 2 * k) * MS, alive)
+                    .is_some()
+            })
+            .collect();
+        let first = taken.iter().position(|&t| t).expect("followed again");
+        assert!(taken[first..].iter().all(|&t| t), "{taken:?}");
+        assert!((10..=12).contains(&first), "after 20 ms: {first}");
+        assert_eq!(
+            guard.dropped_states[DropReason::FromTheFuture as usize],
+            first as u64
         );
     }
 

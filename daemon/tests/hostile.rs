@@ -5,7 +5,7 @@
 use std::time::{Duration, Instant};
 
 use rally_ipc::messages::{
-    DropReason, EpisodeReason, EpisodeReport, JointCommand, Telemetry, faults,
+    DROP_REASONS, DropReason, EpisodeReason, EpisodeReport, JointCommand, Telemetry, faults,
 };
 use rally_ipc::{Subscriber, services};
 use rally_testkit::{Domain, Process};
@@ -190,6 +190,32 @@ fn states_from_the_future_the_past_and_zero_are_dropped_and_the_backend_keeps_ac
             watch.reports
         );
     }
+}
+
+#[test]
+fn a_state_sent_late_does_not_make_the_prompt_ones_after_it_look_early() {
+    let _serial = Domain::timing();
+    let domain = Domain::new("late_state");
+    let mut watch = Watch::new(&domain);
+    let _backend = hostile(
+        &domain,
+        &[
+            "--seconds",
+            "5",
+            "--fault",
+            "late",
+            "--at",
+            "1.0",
+            "--balls",
+            "2.0",
+        ],
+    );
+    let _rallyd = rallyd(&domain, &[]);
+    watch.gather(Duration::from_millis(4700));
+    let t = watch.last();
+    assert_eq!(t.dropped_states, [0; DROP_REASONS], "{t:?}");
+    assert_eq!(t.faults, 0, "{t:?}");
+    assert!(watch.swings() >= 1, "rallyd swings: {:?}", watch.reports);
 }
 
 #[test]

@@ -21,8 +21,8 @@ use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, Estim
 use rally_core::scene::SimConfig;
 use rally_core::tracking::Observation;
 use rally_ipc::messages::{
-    BallObservation, EpisodeReason, EpisodeReport, EventKind, LaunchRequest, LaunchResponse, Phase,
-    PolicyMessage, SimEvent, Telemetry,
+    BallObservation, DropReason, EpisodeReason, EpisodeReport, EventKind, LaunchRequest,
+    LaunchResponse, Phase, PolicyMessage, SimEvent, Telemetry,
 };
 use rally_ipc::{Client, Subscriber, open_node_with_prefix, services, to_seconds};
 use rand::rngs::SmallRng;
@@ -289,20 +289,16 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let bar = rally_cli::progress::bar(args.throws as u64, args.quiet || args.json, "balls");
     for index in 1..=args.throws {
         // The next ball waits for the arm to be back at rest.
-        let (mut phase, mut holding) = (Phase::Idle as u32, 0u32);
+        let mut seen = None;
         wait_for(&mut stack, &stop, Duration::from_secs(30), || {
             let telemetry = ports.telemetry()?;
-            if let Some(t) = telemetry {
-                (phase, holding) = (t.phase, t.faults);
-            }
+            seen = telemetry.or(seen);
             Ok(telemetry.filter(|t| t.phase == Phase::Idle as u32))
         })?
         .ok_or_else(|| {
-            let name = Phase::from_u32(phase).map_or("unknown", Phase::name);
-            let faults: Vec<_> = rally_ipc::messages::faults::names(holding).collect();
             Failure::Failed(anyhow!(
-                "rallyd did not come back to idle within 30 s (it is in {name}; faults: {})",
-                faults.join(", ")
+                "rallyd did not come back to idle within 30 s ({})",
+                why_not_idle(seen)
             ))
         })?;
         // This ball's τ_des: drawn and told to rallyd, or rallyd's own.
@@ -637,4 +633,28 @@ impl Ports {
             .map(|s| s.map(|s| *s))
             .map_err(ipc_failure("telemetry"))
     }
+}
+
+/// What rallyd's last telemetry says about why it is not idle: its phase, its faults and
+/// the joint states it dropped, by reason.
+fn why_not_idle(telemetry: Option<Telemetry>) -> String {
+    let Some(t) = telemetry else {
+        return "no telemetry from it".into();
+    };
+    let phase = Phase::from_u32(t.phase).map_or("unknown", Phase::name);
+    let faults: Vec<_> = rally_ipc::messages::faults::names(t.faults).collect();
+    let dropped: Vec<_> = DropReason::ALL
+        .iter()
+        .filter(|r| t.dropped_states[**r as usize] > 0)
+        .map(|r| format!("{} {}", r.name(), t.dropped_states[*r as usize]))
+        .collect();
+    format!(
+        "it is in {phase}; faults: {}; joint states dropped: {}",
+        faults.join(", "),
+        if dropped.is_empty() {
+            "none".into()
+        } else {
+            dropped.join(", ")
+        }
+    )
 }

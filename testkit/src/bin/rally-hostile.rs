@@ -3,9 +3,9 @@
 //! into its joint states at 500 Hz on its own CLOCK_MONOTONIC (since it started), as a
 //! hardware adapter stamps them; as a tracker it throws synthetic balls at the hitting
 //! area and publishes their positions at 120 Hz on the same clock. Then, as asked: a
-//! NaN state, a state from the future or the past, commands rejected, an observation
-//! from the future, a flood of outliers — or, alone, one foreign command with the
-//! highest sequence there is.
+//! NaN state, a state from the future or the past, a state sent late, commands
+//! rejected, an observation from the future, a flood of outliers — or, alone, one
+//! foreign command with the highest sequence there is.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -34,6 +34,9 @@ enum Fault {
     Huge,
     /// Every tracking command rejected as outside the range (holds accepted).
     Reject,
+    /// A state held back 30 ms between its stamp and its sending, as a backend
+    /// preempted there would (the states after it are prompt).
+    Late,
 }
 
 #[derive(Debug, Parser)]
@@ -169,6 +172,10 @@ fn main() {
                 Fault::Backwards => state.timestamp_ns = now.saturating_sub(1_000_000_000),
                 Fault::Zero => state.timestamp_ns = 0,
                 Fault::Huge => state.q[0] = 1e300,
+                Fault::Late => {
+                    std::thread::sleep(Duration::from_millis(30));
+                    deadline = Instant::now() + period;
+                }
                 Fault::Reject => {}
             }
         }
