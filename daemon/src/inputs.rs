@@ -435,7 +435,17 @@ mod tests {
                 .is_none()
         );
         assert!(guard.take_state(&state(56, 112), wall(53), alive).is_some());
-        assert_eq!(guard.dropped_states[DropReason::FromTheFuture as usize], 1);
+        // 20 states past a joint's speed limit (a strained stroke): dropped, and the
+        // first one within it, 21 periods on, taken.
+        for k in 57..77 {
+            let mut fast = state(k, 2 * k);
+            fast.message.qd[1] = 100.0;
+            assert!(guard.take_state(&fast, wall(k), alive).is_none());
+        }
+        assert!(guard.take_state(&state(77, 154), wall(77), alive).is_some());
+        let d = guard.dropped_states;
+        assert_eq!(d[DropReason::FromTheFuture as usize], 1);
+        assert_eq!(d[DropReason::OutOfBounds as usize], 20);
     }
 
     #[test]
