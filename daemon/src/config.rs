@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use rally_core::check::{self, Checked, Invalid, Validate};
+use rally_core::court::Court;
 use rally_core::robot::DOF;
 use serde::{Deserialize, Serialize};
 
@@ -25,6 +26,8 @@ pub struct RallydConfig {
     pub hitting: HittingConfig,
     pub episode: EpisodeConfig,
     pub inputs: InputConfig,
+    /// The net and the opponent's half a hit ball is judged against.
+    pub court: Court,
     pub files: FilesConfig,
 }
 
@@ -123,6 +126,9 @@ pub struct EpisodeConfig {
     /// Recovering from a fault this close to rest (every joint), rallyd goes idle at once
     /// instead of retracting, rad.
     pub rest_tolerance: f64,
+    /// The ball's radius, m: a judged flight lands with its centre this high and clears
+    /// the net by its underside.
+    pub ball_radius: f64,
 }
 
 /// What rallyd takes in, and what it drops (counted by reason in telemetry).
@@ -213,6 +219,7 @@ impl Default for EpisodeConfig {
             let_go_pause: 0.2,
             lost_pause: 0.1,
             rest_tolerance: 0.02,
+            ball_radius: 0.02,
         }
     }
 }
@@ -303,6 +310,7 @@ impl Validate for RallydConfig {
         self.hitting.validate().map_err(|e| e.within("hitting"))?;
         self.episode.validate().map_err(|e| e.within("episode"))?;
         self.inputs.validate().map_err(|e| e.within("inputs"))?;
+        self.court.validate().map_err(|e| e.within("court"))?;
         // A state older than a period is stale at once; a timeout shorter than two would
         // fault on every late tick.
         if self.control.state_timeout < 2.0 * self.control.period {
@@ -402,6 +410,7 @@ impl Validate for EpisodeConfig {
         check::within("hit_window", self.hit_window, 0.0..=10.0, "s")?;
         check::within("turnback", self.turnback, 0.0..=1.0, "m")?;
         check::within("landing_height", self.landing_height, 0.0..=1.0, "m")?;
+        check::within("ball_radius", self.ball_radius, 0.0..=0.2, "m")?;
         check::within("let_go_pause", self.let_go_pause, 0.0..=10.0, "s")?;
         check::within("lost_pause", self.lost_pause, 0.0..=10.0, "s")?;
         check::within("rest_tolerance", self.rest_tolerance, 0.0..=0.5, "rad")

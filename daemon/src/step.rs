@@ -301,6 +301,7 @@ impl Step {
             commit_p99_us: f64::NAN,
             commit_max_us: f64::NAN,
             episodes: self.controller.episodes(),
+            returned: self.controller.returned(),
             ball: self.controller.estimate(),
             target: self.controller.target(),
             backend_status: self.monitor.status,

@@ -22,7 +22,7 @@ use rally_core::scene::SimConfig;
 use rally_core::tracking::Observation;
 use rally_ipc::messages::{
     BallObservation, DropReason, EpisodeReason, EpisodeReport, EventKind, LaunchRequest,
-    LaunchResponse, Phase, PolicyMessage, SimEvent, Telemetry,
+    LaunchResponse, Phase, PolicyMessage, ReturnFate, SimEvent, Telemetry,
 };
 use rally_ipc::{Client, Subscriber, open_node_with_prefix, services, to_seconds};
 use rand::rngs::SmallRng;
@@ -121,6 +121,10 @@ pub struct Ball {
     pub landing: Option<[f64; 3]>,
     /// rallyd's cost of the episode (eq. 5.5).
     pub cost: Option<f64>,
+    /// rallyd's own judgement from the outgoing track: returned or not, and where it
+    /// says the ball lands (None: not judged).
+    pub judged_returned: Option<bool>,
+    pub judged_landing: Option<[f64; 3]>,
 }
 
 /// The run's summary, also the `--json` line.
@@ -136,6 +140,11 @@ struct Summary {
     /// Balls that touched the net.
     net: usize,
     committed: usize,
+    /// Of the balls the sim saw hit: the share rallyd judged (from its tracker alone) as
+    /// the sim did, returned or not; and the median distance of its judged landing from
+    /// the sim's, m.
+    judged_agree: f64,
+    judged_landing_error_m: f64,
     /// Of the returned balls: the landing's distance from the ball's τ_des, m.
     mean_landing_error: f64,
     landing_error_median_m: f64,
@@ -404,6 +413,12 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                     .then(|| report.reason().map_or("unknown", EpisodeReason::name));
                 ball.predicted = Some([report.predicted_position[1], report.predicted_position[2]]);
                 ball.cost = Some(report.cost);
+                if report.fate().is_some_and(|f| f != ReturnFate::Unjudged) {
+                    ball.judged_returned = Some(report.returned == 1);
+                    ball.judged_landing = report.judged_landing[0]
+                        .is_finite()
+                        .then_some(report.judged_landing);
+                }
             }
             while let Some(t) = ports.telemetry()? {
                 if t.phase == Phase::Fault as u32 && last_telemetry.phase != Phase::Fault as u32 {
@@ -447,6 +462,17 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let within = |limit: f64| {
         errors.iter().filter(|e| **e <= limit).count() as f64 / errors.len().max(1) as f64
     };
+    let hit: Vec<&Ball> = balls.iter().filter(|b| b.hit).collect();
+    let agree = hit
+        .iter()
+        .filter(|b| b.judged_returned == Some(b.returned))
+        .count();
+    let mut judged_errors: Vec<f64> = hit
+        .iter()
+        .filter_map(|b| Some((b.judged_landing?, b.landing?)))
+        .map(|(j, l)| (j[0] - l[0]).hypot(j[1] - l[1]))
+        .collect();
+    judged_errors.sort_by(f64::total_cmp);
     // Swings only: a ball let go has no cost (NaN: nothing was measured).
     let costs: Vec<f64> = balls
         .iter()
@@ -462,6 +488,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         return_rate: returned.len() as f64 / balls.len().max(1) as f64,
         net: balls.iter().filter(|b| b.net).count(),
         committed: balls.iter().filter(|b| b.committed).count(),
+        judged_agree: agree as f64 / hit.len().max(1) as f64,
+        judged_landing_error_m: judged_errors
+            .get(judged_errors.len() / 2)
+            .copied()
+            .unwrap_or(f64::NAN),
         mean_landing_error: mean(&errors),
         landing_error_median_m: errors.get(errors.len() / 2).copied().unwrap_or(f64::NAN),
         within_20cm: within(0.2),
@@ -518,7 +549,7 @@ fn print_summary(s: &Summary, json: bool) -> Result<(), Failure> {
         )?;
         return Ok(());
     }
-    let rows: [(&str, String); 15] = [
+    let rows: [(&str, String); 16] = [
         ("balls", s.throws.to_string()),
         ("hits", s.hits.to_string()),
         ("hit rate", format!("{:.1} %", 100.0 * s.hit_rate)),
@@ -531,6 +562,14 @@ fn print_summary(s: &Summary, json: bool) -> Result<(), Failure> {
             ),
         ),
         ("into the net", s.net.to_string()),
+        (
+            "rallyd's judgement",
+            format!(
+                "as the sim's for {:.0} % of hits; its landings {:.0} mm from the sim's (median)",
+                100.0 * s.judged_agree,
+                1e3 * s.judged_landing_error_m
+            ),
+        ),
         ("committed swings", s.committed.to_string()),
         (
             "landing error",

@@ -123,6 +123,15 @@ fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
         returns(&with_model) >= returns(&with_mean) + 4 && returns(&with_model) >= 16,
         "model {with_model}\nProMP mean {with_mean}"
     );
+    // rallyd judges each hit from its tracker's outgoing track alone; the sim's rapier
+    // flight is the truth it is checked against (the mean's hits include balls short,
+    // out and into the net, so both answers are tried).
+    for run in [&with_model, &with_mean] {
+        let agree = run["judged_agree"].as_f64().unwrap();
+        let off = run["judged_landing_error_m"].as_f64().unwrap();
+        assert!(agree >= 0.9, "rallyd's judgement agrees for {agree}: {run}");
+        assert!(off < 0.1, "rallyd's landings {off} m from the sim's: {run}");
+    }
 }
 
 /// The pids of `parent`'s children named `name`, from /proc.

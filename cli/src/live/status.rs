@@ -6,7 +6,8 @@ use std::time::Duration;
 
 use anyhow::anyhow;
 use rally_ipc::messages::{
-    CommandRejection, DROP_REASONS, DropReason, EpisodeReason, EpisodeReport, Phase, faults, status,
+    CommandRejection, DROP_REASONS, DropReason, EpisodeReason, EpisodeReport, Phase, ReturnFate,
+    faults, status,
 };
 use rally_ipc::{services, to_seconds};
 use serde::Serialize;
@@ -53,6 +54,7 @@ struct Status {
     commit_p99_us: f64,
     commit_max_us: f64,
     episodes: u64,
+    returned: u64,
     time: f64,
     /// null when not tracking.
     ball: [f64; 7],
@@ -128,6 +130,7 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
         commit_p99_us: t.commit_p99_us,
         commit_max_us: t.commit_max_us,
         episodes: t.episodes,
+        returned: t.returned,
         time: to_seconds(t.timestamp_ns),
         ball: t.ball,
         target: t.target,
@@ -172,7 +175,7 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
     };
     writeln!(
         out,
-        "rallyd {} (faults: {}), policy v{}, {} ticks, {} overruns, jitter p50 {} µs p99 {} µs max {} µs, commit p99 {} µs, {} episodes, τ_des ({}, {}) m",
+        "rallyd {} (faults: {}), policy v{}, {} ticks, {} overruns, jitter p50 {} µs p99 {} µs max {} µs, commit p99 {} µs, {} episodes ({} returned), τ_des ({}, {}) m",
         status.state,
         list(&status.faults),
         status.policy_version,
@@ -183,6 +186,7 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
         shown(status.jitter_max_us),
         shown(status.commit_p99_us),
         status.episodes,
+        status.returned,
         status.target[0],
         status.target[1]
     )?;
@@ -234,6 +238,13 @@ pub struct Episode {
     hit: bool,
     landing: Option<[f64; 3]>,
     cost: f64,
+    /// Over the net and in, as the outgoing track's flight says.
+    returned: bool,
+    /// "in", "out", "net", "short" or "unjudged".
+    fate: &'static str,
+    judged_landing: Option<[f64; 3]>,
+    /// From τ_des, m.
+    landing_error: Option<f64>,
 }
 
 impl From<&EpisodeReport> for Episode {
@@ -254,6 +265,10 @@ impl From<&EpisodeReport> for Episode {
             hit: r.hit == 1,
             landing: (r.has_landing == 1).then_some(r.landing),
             cost: r.cost,
+            returned: r.returned == 1,
+            fate: r.fate().map_or("unknown", ReturnFate::name),
+            judged_landing: r.judged_landing[0].is_finite().then_some(r.judged_landing),
+            landing_error: r.landing_error.is_finite().then_some(r.landing_error),
         }
     }
 }

@@ -61,6 +61,9 @@ pub struct Controller {
     mount: Isometry3<f64>,
     rest: [f64; DOF],
     filter: BallFilter,
+    /// The hit ball on its way out, tracked from the first sign it was hit: its flight,
+    /// judged against the court, says whether it was returned.
+    outgoing: BallFilter,
     predictor: CrossingPredictor,
     committer: Committer,
     hit_phase: f64,
@@ -74,6 +77,8 @@ pub struct Controller {
     ignore_until: f64,
     policy_version: u64,
     episodes: u64,
+    /// Episodes whose ball was returned (over the net and in).
+    returned: u64,
     commits: u64,
     /// The newest observation taken in, whatever became of it (for latency tracing).
     observation_sequence: u64,
@@ -128,6 +133,7 @@ impl Controller {
             safety: Safety::new(limits, c.period, &rest),
             rest,
             filter: BallFilter::new(estimator),
+            outgoing: BallFilter::new(estimator),
             predictor: CrossingPredictor::new(estimator),
             rng: SmallRng::seed_from_u64(config.hitting.seed),
             committer,
@@ -139,6 +145,7 @@ impl Controller {
             ignore_until: f64::NEG_INFINITY,
             policy_version: 1,
             episodes: 0,
+            returned: 0,
             commits: 0,
             observation_sequence: 0,
             target: [config.hitting.target[0], config.hitting.target[1]],
@@ -203,6 +210,10 @@ impl Controller {
 
     pub fn episodes(&self) -> u64 {
         self.episodes
+    }
+
+    pub fn returned(&self) -> u64 {
+        self.returned
     }
 
     pub fn commits(&self) -> u64 {
@@ -394,8 +405,12 @@ impl Controller {
             return;
         };
         *least_x = least_x.min(p.x);
-        if p.x > *least_x + turnback {
+        if report.hit == 0 && p.x > *least_x + turnback {
             report.hit = 1;
+            self.outgoing.reset();
+        }
+        if report.hit == 1 {
+            let _ = self.outgoing.observe(&Observation::new(t, *p));
         }
         if report.hit == 1 && report.has_landing == 0 && p.z < landing_height {
             report.has_landing = 1;
@@ -572,6 +587,18 @@ impl Controller {
     }
 
     fn finish(&mut self, mut report: EpisodeReport) {
+        if report.hit == 1
+            && let Some(estimate) = self.outgoing.estimate()
+        {
+            report::judge(
+                &mut report,
+                &estimate,
+                &self.config.court,
+                &self.predictor.model,
+                self.config.episode.ball_radius,
+            );
+            self.returned += u64::from(report.returned);
+        }
         report.cost = report::cost(&report, self.config.hitting.target[2]);
         self.episodes += 1;
         report.sequence = self.episodes;

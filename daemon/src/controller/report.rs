@@ -1,9 +1,12 @@
 //! Episode reports: an empty one (nothing measured yet), the cost of a finished one, and
 //! the few a tick may finish.
 
-use nalgebra::Vector3;
-use rally_core::hitting::{ACTION_DIM, CONTEXT_DIM, HitOutcome, TARGET, cost as thesis_cost};
-use rally_ipc::messages::EpisodeReport;
+use nalgebra::{Vector2, Vector3};
+use rally_core::ball::FlightModel;
+use rally_core::court::{Court, Fate};
+use rally_core::estimation::Estimate;
+use rally_core::hitting::{ACTION_DIM, CONTEXT_DIM, HitOutcome, TARGET, return_cost};
+use rally_ipc::messages::{EpisodeReport, ReturnFate};
 
 /// A report with nothing measured: every measurement NaN, no hit, no landing.
 pub fn empty() -> EpisodeReport {
@@ -24,25 +27,63 @@ pub fn empty() -> EpisodeReport {
         has_landing: 0,
         landing: [f64::NAN; 3],
         cost: f64::NAN,
+        returned: 0,
+        fate: 0,
+        judged_landing: [f64::NAN; 3],
+        landing_error: f64::NAN,
     }
 }
 
-/// The thesis's cost (eq. 5.5) to the target in the episode's state; NaN when ball or
-/// racket at the hit were not measured (a ball let go, a swing cut short).
+/// The episode's cost: eq. 5.5 with a return as what a hit was (as the learner's task
+/// scores it) — the landing term is the judged landing's L1 distance from the τ_des of
+/// the episode's state if the ball was returned, else 10; NaN when ball or racket at the
+/// hit were not measured (a ball let go, a swing cut short).
 pub fn cost(report: &EpisodeReport, target_z: f64) -> f64 {
     let target = Vector3::new(
         report.context[TARGET.start],
         report.context[TARGET.start + 1],
         target_z,
     );
+    let landing = if report.judged_landing[0].is_finite() {
+        Some(Vector3::from(report.judged_landing))
+    } else {
+        (report.has_landing == 1).then(|| Vector3::from(report.landing))
+    };
     let outcome = HitOutcome {
         ball_at_hit: Vector3::from(report.ball_at_hit),
         racket_at_hit: Vector3::from(report.racket_at_hit),
-        landing: (report.has_landing == 1).then(|| Vector3::from(report.landing)),
-        // Eq. 5.5 as the thesis has it scores any landing, returned or not.
-        returned: false,
+        landing,
+        returned: report.returned == 1,
     };
-    thesis_cost(&outcome, &target)
+    return_cost(&outcome, &target)
+}
+
+/// How the hit ball's flight ends, from the outgoing track's `estimate` flown on with
+/// its own drag against `court`: returned or not, its fate, where it lands and how far
+/// from the episode's τ_des. No allocation: the flight is integrated in place.
+pub fn judge(
+    report: &mut EpisodeReport,
+    estimate: &Estimate,
+    court: &Court,
+    flight: &FlightModel,
+    radius: f64,
+) {
+    let judged = court.judge(flight, &estimate.state(), radius);
+    report.fate = match judged.fate {
+        Fate::In => ReturnFate::In,
+        Fate::Out => ReturnFate::Out,
+        Fate::Net => ReturnFate::Net,
+        Fate::Short => ReturnFate::Short,
+    } as u32;
+    report.returned = u32::from(judged.returned());
+    if let Some(landing) = judged.landing {
+        report.judged_landing = landing.into();
+        let target = Vector2::new(
+            report.context[TARGET.start],
+            report.context[TARGET.start + 1],
+        );
+        report.landing_error = (landing.xy() - target).norm();
+    }
 }
 
 /// The reports finished in one tick (rarely more than one: a fault can end a swing's
@@ -83,5 +124,69 @@ impl Finished {
         self.reports.rotate_left(1);
         self.len -= 1;
         Some(first)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rally_core::ball::{Matrix7, Vector7};
+
+    /// Without drag the flight is a parabola: it lands where the closed form says, and
+    /// the report says returned, in, and how far from τ_des.
+    #[test]
+    fn a_judged_flight_lands_where_the_parabola_does() {
+        let g: f64 = 9.81;
+        let (p, v) = (Vector3::new(0.6, 0.1, 1.2), Vector3::new(6.0, 0.3, 3.0));
+        let radius: f64 = 0.02;
+        // z(t) = radius: the later root of p.z + v.z t − g t²/2 = radius.
+        let t = (v.z + (v.z * v.z + 2.0 * g * (p.z - radius)).sqrt()) / g;
+        let landing = p.xy() + v.xy() * t;
+        let mut report = empty();
+        report.context[TARGET.start] = 5.35;
+        report.context[TARGET.start + 1] = 0.0;
+        let estimate = Estimate {
+            t: 0.0,
+            x: Vector7::from_column_slice(&[p.x, p.y, p.z, v.x, v.y, v.z, 0.0]),
+            p: Matrix7::identity(),
+        };
+        judge(
+            &mut report,
+            &estimate,
+            &Court::default(),
+            &FlightModel::new(g),
+            radius,
+        );
+        assert_eq!(report.fate, ReturnFate::In as u32);
+        assert_eq!(report.returned, 1);
+        let judged = Vector2::new(report.judged_landing[0], report.judged_landing[1]);
+        assert!(
+            (judged - landing).norm() < 1e-3,
+            "{judged} against {landing}"
+        );
+        let error = (landing - Vector2::new(5.35, 0.0)).norm();
+        assert!((report.landing_error - error).abs() < 1e-3);
+    }
+
+    /// Too flat: it meets the net, and nothing lands.
+    #[test]
+    fn a_flat_drive_into_the_net_is_judged_net() {
+        let mut report = empty();
+        report.context[TARGET.start] = 5.35;
+        let estimate = Estimate {
+            t: 0.0,
+            x: Vector7::from_column_slice(&[0.6, 0.0, 1.0, 8.0, 0.0, 0.0, 0.0]),
+            p: Matrix7::identity(),
+        };
+        judge(
+            &mut report,
+            &estimate,
+            &Court::default(),
+            &FlightModel::new(9.81),
+            0.02,
+        );
+        assert_eq!(report.fate, ReturnFate::Net as u32);
+        assert_eq!(report.returned, 0);
+        assert!(report.judged_landing[0].is_nan() && report.landing_error.is_nan());
     }
 }

@@ -149,6 +149,8 @@ pub struct Telemetry {
     pub commit_p99_us: f64,
     pub commit_max_us: f64,
     pub episodes: u64,
+    /// Of those, the hit balls returned: over the net and in.
+    pub returned: u64,
     /// The EKF's ball position, velocity and k (NaN when not tracking).
     pub ball: [f64; 7],
     /// τ_des of the next commit, x and y on the floor, m.
@@ -218,6 +220,40 @@ impl EpisodeReason {
     }
 }
 
+/// How a hit ball's flight ends (`EpisodeReport::fate`), judged against the court.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u32)]
+pub enum ReturnFate {
+    /// Not judged: not hit, or not seen long enough after the hit.
+    Unjudged = 0,
+    /// Over the net and into the opponent's half: returned.
+    In = 1,
+    /// Over (or around) the net, landing outside the opponent's half.
+    Out = 2,
+    /// Into the net.
+    Net = 3,
+    /// Down on the robot's own side without reaching the net.
+    Short = 4,
+}
+
+impl ReturnFate {
+    pub const ALL: [Self; 5] = [Self::Unjudged, Self::In, Self::Out, Self::Net, Self::Short];
+
+    pub fn from_u32(value: u32) -> Option<Self> {
+        Self::ALL.into_iter().find(|r| *r as u32 == value)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Unjudged => "unjudged",
+            Self::In => "in",
+            Self::Out => "out",
+            Self::Net => "net",
+            Self::Short => "short",
+        }
+    }
+}
+
 /// rallyd → learner: one ball's episode.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("rally::v1::EpisodeReport")]
@@ -253,14 +289,30 @@ pub struct EpisodeReport {
     pub has_landing: u32,
     #[serde(with = "super::nan::array")]
     pub landing: [f64; 3],
-    /// The thesis's cost (eq. 5.5).
+    /// The episode's cost: eq. 5.5 with a return as what a hit was — 100 × the L1 miss
+    /// at the hit, plus the judged landing's L1 distance from τ_des if returned, else 10.
     #[serde(with = "super::nan::scalar")]
     pub cost: f64,
+    /// 1 when the hit ball was returned: over the net and into the opponent's half.
+    pub returned: u32,
+    /// A [`ReturnFate`] as u32: how the hit ball's flight ends, judged from its outgoing
+    /// track (0: not judged — not hit, or not seen long enough after the hit).
+    pub fate: u32,
+    /// Where that flight first reaches the floor (NaN: into the net, or not judged).
+    #[serde(with = "super::nan::array")]
+    pub judged_landing: [f64; 3],
+    /// Its distance from τ_des on the floor, m (NaN without a judged landing).
+    #[serde(with = "super::nan::scalar")]
+    pub landing_error: f64,
 }
 
 impl EpisodeReport {
     pub fn reason(&self) -> Option<EpisodeReason> {
         EpisodeReason::from_u32(self.reason)
+    }
+
+    pub fn fate(&self) -> Option<ReturnFate> {
+        ReturnFate::from_u32(self.fate)
     }
 
     /// Whether `other` is the same report, bit for bit (NaN, "not measured", equals
@@ -276,7 +328,8 @@ impl EpisodeReport {
                 .chain(&r.ball_at_hit)
                 .chain(&r.racket_at_hit)
                 .chain(&r.landing)
-                .chain(std::iter::once(&r.cost))
+                .chain(&r.judged_landing)
+                .chain([&r.cost, &r.landing_error])
                 .map(|v| v.to_bits());
             (
                 [
@@ -285,7 +338,14 @@ impl EpisodeReport {
                     r.policy_version,
                     r.predicted_time_ns,
                 ],
-                [r.committed, r.reason, r.hit, r.has_landing],
+                [
+                    r.committed,
+                    r.reason,
+                    r.hit,
+                    r.has_landing,
+                    r.returned,
+                    r.fate,
+                ],
                 floats.collect::<Vec<u64>>(),
             )
         };

@@ -17,8 +17,8 @@ mod tracker;
 
 pub use arm::{CommandMode, CommandRejection, JointCommand, JointState, status};
 pub use daemon::{
-    DROP_REASONS, DropReason, EpisodeReason, EpisodeReport, Phase, TargetAnswer, TargetRequest,
-    Telemetry, faults,
+    DROP_REASONS, DropReason, EpisodeReason, EpisodeReport, Phase, ReturnFate, TargetAnswer,
+    TargetRequest, Telemetry, faults,
 };
 pub use policy::{PolicyAnswer, PolicyMessage, PolicyMessageError};
 pub use sim::{BallTruth, EventKind, LaunchRequest, LaunchResponse, SimClock, SimEvent};
