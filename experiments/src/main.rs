@@ -5,6 +5,7 @@ mod learning;
 mod meta_learning;
 mod portfolio;
 mod prediction;
+mod returns;
 mod risk_measures;
 mod targets;
 mod timing;
@@ -51,6 +52,10 @@ enum Command {
     /// τ_des in the state (thesis ch. 5.6): one policy learnt over a region of targets
     /// against one learnt for its centre, judged by where the returned balls land.
     Targets(targets::Args),
+    /// Risk on the real task (thesis ch. 3, 5.6): returns learnt at several γ of the
+    /// exponential utility, through the EKF's prediction errors at the tracker noise
+    /// given — how high, fast, safe and precise each returns the ball.
+    Returns(returns::Args),
 }
 
 fn run(command: &Command) -> Result<(), Failure> {
@@ -64,5 +69,6 @@ fn run(command: &Command) -> Result<(), Failure> {
         Command::Timing(args) => timing::run(args),
         Command::MetaLearning(args) => meta_learning::run(args),
         Command::Targets(args) => targets::run(args),
+        Command::Returns(args) => returns::run(args),
     }
 }

@@ -16,7 +16,7 @@ pub mod promp;
 mod run;
 
 pub use evaluation::{evaluate, mean_strokes};
-pub use run::{Args, default_features, fresh_trainer, learn, task};
+pub use run::{Args, default_features, fresh_policy, fresh_trainer, learn, task};
 
 use rally_cli::failure::Failure;
 

@@ -1,0 +1,492 @@
+//! `rally exp returns` (thesis ch. 3 on the real task): what a risk-averse or a
+//! risk-seeking return looks like. For each tracker noise the EKF tracks simulated throws
+//! and commits as rallyd does; what it gets wrong at the commit (the true ball at the
+//! planned hit less the predicted one) is kept as a pool of prediction errors. Every
+//! rollout then meets the predicted ball of its state plus one error drawn from the
+//! pool, so a stroke pays for the racket it left no margin on. From the contact-aware
+//! prior, PPO learns once per γ of the exponential utility (γ > 0 averse, < 0 seeking,
+//! 0 neutral); each policy's mean then plays the same fresh throws with the same errors.
+//! The thesis expects a cautious return to be a high, slow clear and a bold one a flat,
+//! fast drive: the rows say the outgoing speed and elevation, the net clearance, the
+//! landing error and its spread.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::anyhow;
+use nalgebra::Vector2;
+use rally_core::ball::FlightModel;
+use rally_core::ball::throw::state_at;
+use rally_core::court::Fate;
+use rally_core::estimation::evaluation::simulate_tracked_throw;
+use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
+use rally_core::hitting::{CONTEXT_DIM, HittingTask, Stroke, Timing};
+use rally_core::policy::GaussianPolicy;
+use rally_core::policy_search::{Algorithm, Pairing, Task};
+use rally_core::risk::Objective;
+use rally_core::tracking::TrackerNoise;
+use rand::rngs::{SmallRng, StdRng};
+use rand::{RngExt, SeedableRng};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::learning::{self, RunSpec};
+use rally_cli::failure::Failure;
+use rally_cli::progress;
+use rally_figures::{self as plot, Chart, Scale, Series};
+use rally_learner::config::{AlgorithmName, LearnConfig};
+use rally_learner::fresh_policy;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// γ of the exponential utility, one policy each (0: risk-neutral, > 0: averse).
+    #[arg(long, value_delimiter = ',', default_values_t = [-1.0, 0.0, 1.0, 10.0], allow_negative_numbers = true)]
+    gammas: Vec<f64>,
+    /// Tracker noise per axis, m: one pool of prediction errors each.
+    #[arg(long, value_delimiter = ',', default_values_t = [0.003, 0.01])]
+    noise: Vec<f64>,
+    #[arg(long, value_enum, default_value_t = AlgorithmName::Ppo)]
+    algo: AlgorithmName,
+    /// Policy updates per γ.
+    #[arg(long, default_value_t = 200)]
+    iterations: usize,
+    /// Episodes per update.
+    #[arg(long, default_value_t = 100)]
+    rollouts: usize,
+    /// Random Fourier features of the policies (and of the prior they start from).
+    #[arg(long, default_value_t = 1024)]
+    features: usize,
+    /// The exploration σ of θ the refinement starts with (the prior's fit residual when
+    /// smaller).
+    #[arg(long, default_value_t = 0.05)]
+    sigma: f64,
+    /// PPO's Adam step for the refinement (the config's suits learning from nothing; from
+    /// the prior it walks the strokes away within a few updates).
+    #[arg(long, default_value_t = 2e-5)]
+    learning_rate: f64,
+    /// Tracked throws per noise level whose prediction errors make the pool.
+    #[arg(long, default_value_t = 4000)]
+    tracks: usize,
+    /// Fresh throws every policy's mean plays (the same for all).
+    #[arg(long, default_value_t = 2000)]
+    eval_balls: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long)]
+    config: Option<PathBuf>,
+    #[command(flatten)]
+    output: learning::OutputArgs,
+}
+
+/// The fresh throws (and the errors they meet) every policy is judged on.
+const EVALUATION_SEED: u64 = 0x7E7A_0B45;
+
+/// The true ball at the planned hit less the predicted one: position and velocity.
+type PredictionError = [f64; 6];
+
+/// The hitting task seen through a tracker: a rollout meets its state's ball plus a
+/// prediction error drawn from `errors` (none: the ball exactly as predicted).
+struct Tracked<'t> {
+    task: &'t HittingTask,
+    errors: Vec<PredictionError>,
+}
+
+impl Tracked<'_> {
+    /// The stroke θ plays for the predicted ball of `context`, met by that ball plus an
+    /// error drawn with `rng`.
+    fn stroke(&self, context: &[f64], theta: &[f64], rng: &mut SmallRng) -> Stroke {
+        let mut ball: [f64; 6] = std::array::from_fn(|i| context[i]);
+        if !self.errors.is_empty() {
+            let error = &self.errors[rng.random_range(0..self.errors.len())];
+            for (b, e) in ball.iter_mut().zip(error) {
+                *b += e;
+            }
+        }
+        self.task.evaluate_against(context, theta, &ball)
+    }
+}
+
+impl Task for Tracked<'_> {
+    fn context_dim(&self) -> usize {
+        self.task.context_dim()
+    }
+
+    fn sample_context(&self, rng: &mut SmallRng, out: &mut [f64]) {
+        self.task.sample_context(rng, out);
+    }
+
+    fn rollout(&self, context: &[f64], theta: &[f64], rng: &mut SmallRng) -> f64 {
+        -self.stroke(context, theta, rng).cost
+    }
+
+    fn admissible(&self, context: &[f64], theta: &[f64]) -> bool {
+        self.task.admissible(context, theta)
+    }
+}
+
+/// One policy at one noise level: a JSON line.
+#[derive(Clone, Debug, Serialize)]
+struct Row {
+    noise: f64,
+    /// The policy: "prior" (the contact-aware prior it started from) or "learnt".
+    policy: &'static str,
+    /// NaN for the prior.
+    gamma: f64,
+    return_rate: f64,
+    hit_rate: f64,
+    net_rate: f64,
+    /// Of the balls that reached the net's line: the mean and the 10th percentile of
+    /// how far they passed above it, m.
+    clearance_mean_m: f64,
+    clearance_p10_m: f64,
+    /// Of the returns: the mean distance from τ_des and its standard deviation, m.
+    landing_error_m: f64,
+    landing_error_sd_m: f64,
+    /// Of the returns: the RMS distance of landing − τ_des from its own mean, m.
+    landing_spread_m: f64,
+    /// Of the hits: the ball's speed and its elevation just after the racket.
+    speed_m_s: f64,
+    elevation_deg: f64,
+    mean_cost: f64,
+    cost_sd: f64,
+    /// The policy's exploration: its mean σ over θ.
+    exploration: f64,
+}
+
+pub fn run(args: &Args) -> Result<(), Failure> {
+    if args.rollouts < 2 || args.iterations == 0 || args.features == 0 || args.eval_balls == 0 {
+        return Err(Failure::BadInput(anyhow!(
+            "want --rollouts ≥ 2 and --iterations, --features, --eval-balls ≥ 1"
+        )));
+    }
+    if !(args.learning_rate > 0.0 && args.learning_rate.is_finite()) {
+        return Err(Failure::BadInput(anyhow!(
+            "--learning-rate must be > 0: got {}",
+            args.learning_rate
+        )));
+    }
+    if !(args.sigma > 0.0 && args.sigma.is_finite()) {
+        return Err(Failure::BadInput(anyhow!(
+            "--sigma must be > 0: got {}",
+            args.sigma
+        )));
+    }
+    if let Some(bad) = args.noise.iter().find(|n| !(**n >= 0.0 && n.is_finite())) {
+        return Err(Failure::BadInput(anyhow!("--noise must be ≥ 0: got {bad}")));
+    }
+    let objectives: Vec<Objective> = args
+        .gammas
+        .iter()
+        .map(|&gamma| {
+            if !gamma.is_finite() {
+                return Err(Failure::BadInput(anyhow!(
+                    "--gammas must be finite: got {gamma}"
+                )));
+            }
+            let objective = if gamma == 0.0 {
+                Objective::Neutral
+            } else {
+                Objective::Exponential { gamma }
+            };
+            objective
+                .validate()
+                .map(|()| objective)
+                .map_err(|e| Failure::BadInput(anyhow!("--gammas {gamma}: {e}")))
+        })
+        .collect::<Result<_, _>>()?;
+    let config = LearnConfig::load(args.config.as_deref())?;
+    let task = rally_learner::task(&config)?;
+    let mut algorithm = config.algorithm(args.algo)?;
+    if let Algorithm::Ppo { learning_rate, .. } = &mut algorithm {
+        *learning_rate = args.learning_rate;
+    }
+    let started = Instant::now();
+    let prior = fresh_policy(&task, &config, &algorithm, args.features, args.seed)
+        .with_max_sigma(args.sigma);
+    let bar = progress::bar(
+        (args.noise.len() * (args.tracks + objectives.len() * args.iterations)) as u64,
+        args.output.quiet,
+        "returns",
+    );
+    let mut rows = Vec::new();
+    for &noise in &args.noise {
+        let tracked = Tracked {
+            task: &task,
+            errors: prediction_errors(&task, noise, args.tracks, args.seed, &bar),
+        };
+        let specs: Vec<RunSpec> = objectives
+            .iter()
+            .map(|&objective| RunSpec {
+                algorithm,
+                objective,
+                seed: args.seed,
+                iterations: args.iterations,
+                episodes: args.rollouts,
+                pairing: Pairing::Mirrored,
+            })
+            .collect();
+        let learnt = learning::run_all(&tracked, &specs, |_| prior.clone(), &bar)?;
+        rows.push(judge(
+            &tracked,
+            &prior,
+            noise,
+            "prior",
+            f64::NAN,
+            args.eval_balls,
+        ));
+        for (outcome, gamma) in learnt.iter().zip(&args.gammas) {
+            rows.push(judge(
+                &tracked,
+                &outcome.policy,
+                noise,
+                "learnt",
+                *gamma,
+                args.eval_balls,
+            ));
+        }
+    }
+    bar.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+    if args.output.json {
+        learning::print_json_lines(&rows)?;
+    } else {
+        print_table(args, &rows, seconds);
+    }
+    if let Some(dir) = learning::out_dir(&args.output.out)? {
+        learning::write_csv(&dir.join("returns.csv"), rows.iter())?;
+        figure(&dir.join("returns.png"), args, &rows)?;
+    }
+    Ok(())
+}
+
+/// The EKF's prediction errors at the commit on `count` tracked throws at `noise`: the
+/// filter and the commit rule rallyd runs by default, the drag prior at the ball's own.
+fn prediction_errors(
+    task: &HittingTask,
+    noise: f64,
+    count: usize,
+    seed: u64,
+    bar: &indicatif::ProgressBar,
+) -> Vec<PredictionError> {
+    if noise == 0.0 {
+        bar.inc(count as u64);
+        return Vec::new();
+    }
+    let world = task.world();
+    let model = FlightModel::new(world.gravity);
+    let tracker = TrackerNoise {
+        sigma: noise,
+        dropout: 0.0,
+        outlier: 0.0,
+        ..TrackerNoise::default()
+    };
+    let mut estimator = EstimatorConfig {
+        measurement_sigma: noise,
+        ..EstimatorConfig::rally()
+    };
+    estimator.drag_prior.mean = world.ball.drag;
+    let predictor = CrossingPredictor::new(&estimator);
+    let (range, plane_x) = (world.task.horizon, world.throws.plane_x);
+    let timing = Timing::Confident { sigma: 0.04 };
+    (0..count)
+        .into_par_iter()
+        .filter_map(|i| {
+            let mut rng = StdRng::seed_from_u64(seed * 1_000_003 + i as u64);
+            let throw =
+                simulate_tracked_throw(&model, world.ball.drag, &world.throws, &tracker, &mut rng);
+            bar.inc(1);
+            let mut filter = BallFilter::new(&estimator);
+            for observation in &throw.observations {
+                if filter.observe(observation).is_err() {
+                    continue;
+                }
+                let estimate = filter.estimate()?;
+                let Some(crossing) = predictor.hitting_mean(&estimate, plane_x) else {
+                    continue;
+                };
+                let to_go = crossing.time - observation.t;
+                if to_go < range[0] - 0.02 {
+                    return None;
+                }
+                if !timing.commit_now(range, range[0], to_go, || {
+                    predictor.hitting_sigma(&estimate, plane_x)
+                }) {
+                    continue;
+                }
+                let truth = state_at(&model, &throw.throw, crossing.time);
+                let (p, v) = (crossing.position, crossing.velocity);
+                let predicted = [p.x, p.y, p.z, v.x, v.y, v.z];
+                return Some(std::array::from_fn(|k| truth[k] - predicted[k]));
+            }
+            None
+        })
+        .collect()
+}
+
+/// `policy`'s mean on `balls` fresh throws, each meeting a prediction error.
+fn judge(
+    tracked: &Tracked,
+    policy: &GaussianPolicy,
+    noise: f64,
+    name: &'static str,
+    gamma: f64,
+    balls: usize,
+) -> Row {
+    let strokes: Vec<([f64; CONTEXT_DIM], Stroke)> = (0..balls)
+        .into_par_iter()
+        .map(|ball| {
+            let mut rng =
+                SmallRng::seed_from_u64(EVALUATION_SEED ^ (ball as u64).wrapping_mul(0x9E37_79B9));
+            let mut context = [0.0; CONTEXT_DIM];
+            tracked.sample_context(&mut rng, &mut context);
+            let mut phi = vec![0.0; policy.feature_count()];
+            policy.features().evaluate(&context, &mut phi);
+            let mut theta = vec![0.0; policy.action_dim()];
+            policy.mean(&phi, &mut theta);
+            let stroke = tracked.stroke(&context, &theta, &mut rng);
+            (context, stroke)
+        })
+        .collect();
+    let n = balls as f64;
+    let share =
+        |f: &dyn Fn(&Stroke) -> bool| strokes.iter().filter(|(_, s)| f(s)).count() as f64 / n;
+    let mut clearances: Vec<f64> = strokes
+        .iter()
+        .filter_map(|(_, s)| s.judged.map(|j| j.clearance))
+        .filter(|c| c.is_finite())
+        .collect();
+    clearances.sort_by(f64::total_cmp);
+    let offsets: Vec<Vector2<f64>> = strokes
+        .iter()
+        .filter(|(_, s)| s.returned())
+        .filter_map(|(c, s)| {
+            let target = tracked.task.target_of(c);
+            s.outcome.landing.map(|at| (at - target).xy())
+        })
+        .collect();
+    let errors: Vec<f64> = offsets.iter().map(|d| d.norm()).collect();
+    let (error, error_variance) = learning::mean_variance(&errors);
+    let centre = offsets.iter().sum::<Vector2<f64>>() / offsets.len().max(1) as f64;
+    let spread = learning::mean_variance(
+        &offsets
+            .iter()
+            .map(|d| (d - centre).norm())
+            .collect::<Vec<_>>(),
+    );
+    let outgoing: Vec<(f64, f64)> = strokes
+        .iter()
+        .filter_map(|(_, s)| s.strike)
+        .map(|s| {
+            let v = s.velocity;
+            (v.norm(), v.z.atan2(v.xy().norm()).to_degrees())
+        })
+        .collect();
+    let costs: Vec<f64> = strokes.iter().map(|(_, s)| s.cost).collect();
+    let (mean_cost, cost_variance) = learning::mean_variance(&costs);
+    let nan_if_none = |values: &[f64], v: f64| if values.is_empty() { f64::NAN } else { v };
+    Row {
+        noise,
+        policy: name,
+        gamma,
+        return_rate: share(&|s| s.returned()),
+        hit_rate: share(&|s| s.hit()),
+        net_rate: share(&|s| s.judged.is_some_and(|j| j.fate == Fate::Net)),
+        clearance_mean_m: nan_if_none(&clearances, learning::mean_variance(&clearances).0),
+        clearance_p10_m: clearances
+            .get(clearances.len() / 10)
+            .copied()
+            .unwrap_or(f64::NAN),
+        landing_error_m: nan_if_none(&errors, error),
+        landing_error_sd_m: nan_if_none(&errors, error_variance.sqrt()),
+        landing_spread_m: nan_if_none(&errors, (spread.0.powi(2) + spread.1).sqrt()),
+        speed_m_s: outgoing.iter().map(|o| o.0).sum::<f64>() / outgoing.len().max(1) as f64,
+        elevation_deg: outgoing.iter().map(|o| o.1).sum::<f64>() / outgoing.len().max(1) as f64,
+        mean_cost,
+        cost_sd: cost_variance.sqrt(),
+        exploration: policy.sigma().mean(),
+    }
+}
+
+fn print_table(args: &Args, rows: &[Row], seconds: f64) {
+    rally_cli::outln!(
+        "{:>8} {:>8} {:>9} {:>7} {:>7} {:>13} {:>15} {:>9} {:>8} {:>7} {:>11} {:>6}",
+        "noise",
+        "γ",
+        "returned",
+        "net",
+        "hit",
+        "clearance",
+        "landing error",
+        "spread",
+        "speed",
+        "elev.",
+        "cost",
+        "σ"
+    );
+    for r in rows {
+        let gamma = if r.gamma.is_nan() {
+            "prior".to_string()
+        } else {
+            format!("{}", r.gamma)
+        };
+        rally_cli::outln!(
+            "{:>6.0}mm {gamma:>8} {:>8.1}% {:>6.1}% {:>6.1}% {:>6.2} ({:>4.2}) {:>8.2} ± {:>4.2} {:>7.2} m {:>4.1} m/s {:>5.1}° {:>5.2}±{:<5.2} {:>6.3}",
+            r.noise * 1e3,
+            100.0 * r.return_rate,
+            100.0 * r.net_rate,
+            100.0 * r.hit_rate,
+            r.clearance_mean_m,
+            r.clearance_p10_m,
+            r.landing_error_m,
+            r.landing_error_sd_m,
+            r.landing_spread_m,
+            r.speed_m_s,
+            r.elevation_deg,
+            r.mean_cost,
+            r.cost_sd,
+            r.exploration,
+        );
+    }
+    rally_cli::outln!(
+        "\n{:?}, {} updates × {} episodes per γ from the contact-aware prior ({seconds:.0} s); \
+         each policy's mean on {} fresh throws, each meeting a prediction error of the EKF \
+         ({} tracked throws per noise); clearance: mean (10th percentile) above the net, m",
+        args.algo,
+        args.iterations,
+        args.rollouts,
+        args.eval_balls,
+        args.tracks
+    );
+}
+
+/// Per noise level: the return rate and the landing spread of the learnt policies
+/// against γ.
+fn figure(path: &std::path::Path, args: &Args, rows: &[Row]) -> Result<(), Failure> {
+    let series = |value: fn(&Row) -> f64, what: &str| -> Vec<Series> {
+        args.noise
+            .iter()
+            .map(|&noise| Series {
+                name: format!("{what}, noise {:.0} mm", noise * 1e3),
+                points: rows
+                    .iter()
+                    .filter(|r| r.noise == noise && !r.gamma.is_nan())
+                    .map(|r| (r.gamma, value(r)))
+                    .collect(),
+            })
+            .collect()
+    };
+    let mut all = series(|r| 100.0 * r.return_rate, "returned, %");
+    all.extend(series(|r| 100.0 * r.landing_spread_m, "landing spread, cm"));
+    all.extend(series(|r| r.elevation_deg, "elevation, °"));
+    plot::lines(
+        path,
+        &Chart {
+            title: "Risk on the real task: returns against γ of the exponential utility",
+            x_label: "γ (> 0: risk-averse)",
+            y_label: "%, cm, °",
+            x_scale: Scale::Linear,
+        },
+        &all,
+    )
+    .map_err(Failure::Failed)
+}
