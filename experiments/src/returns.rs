@@ -124,10 +124,23 @@ impl Task for Tracked<'_> {
     }
 }
 
+/// The prediction errors a noise level makes: on how many tracked throws the EKF
+/// committed, and their RMS in position and velocity at the planned hit.
+#[derive(Clone, Copy, Debug)]
+struct PoolError {
+    commits: usize,
+    position_rms_m: f64,
+    velocity_rms_m_s: f64,
+}
+
 /// One policy at one noise level: a JSON line.
 #[derive(Clone, Debug, Serialize)]
 struct Row {
     noise: f64,
+    /// The EKF at the hit at this noise: commits, RMS position and velocity error.
+    prediction_commits: usize,
+    prediction_position_rms_m: f64,
+    prediction_velocity_rms_m_s: f64,
     /// The policy: "prior" (the contact-aware prior it started from) or "learnt".
     policy: &'static str,
     /// NaN for the prior.
@@ -214,6 +227,28 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             task: &task,
             errors: prediction_errors(&task, noise, args.tracks, args.seed, &bar),
         };
+        if noise > 0.0 && tracked.errors.len() < args.tracks / 2 {
+            return Err(Failure::Failed(anyhow!(
+                "at noise {noise} m the EKF committed on only {} of {} tracked throws",
+                tracked.errors.len(),
+                args.tracks
+            )));
+        }
+        let rms = |range: std::ops::Range<usize>| {
+            let n = tracked.errors.len().max(1) as f64;
+            (tracked
+                .errors
+                .iter()
+                .map(|e| e[range.clone()].iter().map(|v| v * v).sum::<f64>())
+                .sum::<f64>()
+                / n)
+                .sqrt()
+        };
+        let error = PoolError {
+            commits: tracked.errors.len(),
+            position_rms_m: rms(0..3),
+            velocity_rms_m_s: rms(3..6),
+        };
         let specs: Vec<RunSpec> = objectives
             .iter()
             .map(|&objective| RunSpec {
@@ -230,6 +265,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             &tracked,
             &prior,
             noise,
+            error,
             "prior",
             f64::NAN,
             args.eval_balls,
@@ -239,6 +275,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 &tracked,
                 &outcome.policy,
                 noise,
+                error,
                 "learnt",
                 *gamma,
                 args.eval_balls,
@@ -300,7 +337,9 @@ fn prediction_errors(
                 if filter.observe(observation).is_err() {
                     continue;
                 }
-                let estimate = filter.estimate()?;
+                let Some(estimate) = filter.estimate() else {
+                    continue;
+                };
                 let Some(crossing) = predictor.hitting_mean(&estimate, plane_x) else {
                     continue;
                 };
@@ -328,6 +367,7 @@ fn judge(
     tracked: &Tracked,
     policy: &GaussianPolicy,
     noise: f64,
+    prediction: PoolError,
     name: &'static str,
     gamma: f64,
     balls: usize,
@@ -386,6 +426,9 @@ fn judge(
     let nan_if_none = |values: &[f64], v: f64| if values.is_empty() { f64::NAN } else { v };
     Row {
         noise,
+        prediction_commits: prediction.commits,
+        prediction_position_rms_m: prediction.position_rms_m,
+        prediction_velocity_rms_m_s: prediction.velocity_rms_m_s,
         policy: name,
         gamma,
         return_rate: share(&|s| s.returned()),
@@ -424,6 +467,15 @@ fn print_table(args: &Args, rows: &[Row], seconds: f64) {
         "σ"
     );
     for r in rows {
+        if r.gamma.is_nan() {
+            rally_cli::outln!(
+                "{:>6.0}mm   EKF at the hit: {:.1} mm, {:.2} m/s RMS ({} commits)",
+                r.noise * 1e3,
+                r.prediction_position_rms_m * 1e3,
+                r.prediction_velocity_rms_m_s,
+                r.prediction_commits
+            );
+        }
         let gamma = if r.gamma.is_nan() {
             "prior".to_string()
         } else {

@@ -246,3 +246,44 @@ fn the_exponential_gradient_rests_on_fewer_episodes_as_gamma_grows() {
         assert_eq!(number(&row, "ess"), 1000.0, "{row}");
     }
 }
+
+/// `rally exp returns`: the EKF's prediction errors cost the contact-aware prior, and
+/// nothing at zero noise, where it returns as the fast task says it does.
+#[test]
+fn prediction_errors_cost_the_returns_and_none_without_noise() {
+    let rows = json_lines(&[
+        "exp",
+        "returns",
+        "--gammas",
+        "0",
+        "--noise",
+        "0,0.01",
+        "--iterations",
+        "3",
+        "--features",
+        "256",
+        "--tracks",
+        "300",
+        "--eval-balls",
+        "300",
+        "--json",
+        "--quiet",
+    ]);
+    assert_eq!(rows.len(), 4, "2 noise levels × (the prior, γ = 0)");
+    let prior = |noise: f64| {
+        rows.iter()
+            .find(|r| r["policy"] == "prior" && number(r, "noise") == noise)
+            .expect("a prior row")
+    };
+    let (exact, noisy) = (prior(0.0), prior(0.01));
+    assert_eq!(number(exact, "prediction_commits"), 0.0);
+    assert_eq!(number(exact, "prediction_position_rms_m"), 0.0);
+    assert!(number(noisy, "prediction_commits") >= 150.0, "{noisy}");
+    let rms = number(noisy, "prediction_position_rms_m");
+    assert!(rms > 0.001 && rms < 0.1, "{noisy}");
+    assert!(number(exact, "return_rate") >= 0.95, "{exact}");
+    assert!(
+        number(noisy, "mean_cost") > number(exact, "mean_cost"),
+        "a predicted ball off the strings costs: {exact} against {noisy}"
+    );
+}
