@@ -29,12 +29,12 @@ pub fn write_csv<R: serde::Serialize>(
     use anyhow::Context as _;
     let mut writer = csv::Writer::from_path(path)
         .with_context(|| format!("creating {}", path.display()))
-        .map_err(Failure::Failed)?;
+        .map_err(Failure::failed)?;
     for row in rows {
         writer
             .serialize(row)
             .with_context(|| format!("writing {}", path.display()))
-            .map_err(Failure::Failed)?;
+            .map_err(Failure::failed)?;
     }
     writer.flush().map_err(|e| Failure::Failed(e.into()))?;
     Ok(())

@@ -38,7 +38,7 @@ pub fn write(
         &chart("Balls at the hitting plane", "y (m)", "z (m)"),
         &[group("missed", false), group("hit", true)],
     )
-    .map_err(Failure::Failed)?;
+    .map_err(Failure::failed)?;
     let landing = |b: &Ball| b.landing.map(|l| (l[0], l[1]));
     let struck = |returned: bool| {
         balls
@@ -79,7 +79,7 @@ pub fn write(
         &lines,
         &groups,
     )
-    .map_err(Failure::Failed)?;
+    .map_err(Failure::failed)?;
     if let Some(truth) = balls.iter().find_map(|b| b.crossing)
         && !trace.is_empty()
     {
@@ -106,7 +106,7 @@ pub fn write(
             ),
             &[py, ty, pz, tz],
         )
-        .map_err(Failure::Failed)?;
+        .map_err(Failure::failed)?;
     }
     Ok(())
 }

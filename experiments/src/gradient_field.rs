@@ -141,7 +141,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 spacing(panel.figure, args.grid),
                 &arrows,
             )
-            .map_err(Failure::Failed)?;
+            .map_err(Failure::failed)?;
         }
     }
     Ok(())

@@ -97,7 +97,7 @@ pub fn out_dir(out: &Option<PathBuf>) -> Result<Option<&Path>, Failure> {
     if let Some(dir) = out {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("creating {}", dir.display()))
-            .map_err(Failure::Failed)?;
+            .map_err(Failure::failed)?;
     }
     Ok(out.as_deref())
 }

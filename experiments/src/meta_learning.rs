@@ -285,5 +285,5 @@ fn figure(path: &std::path::Path, args: &Args, runs: &[Run]) -> Result<(), Failu
         y_label: "hit rate, %",
         x_scale: Scale::Linear,
     };
-    plot::lines(path, &chart, &series).map_err(Failure::Failed)
+    plot::lines(path, &chart, &series).map_err(Failure::failed)
 }

@@ -491,7 +491,7 @@ fn write_outputs(
         })
         .collect();
     let figure = |file: &str| dir.join(format!("{prefix}_{file}.png"));
-    let failed = |e: anyhow::Error| Failure::Failed(e);
+    let failed = |e: rally_figures::FigureError| Failure::failed(e);
     plot::lines(
         &figure("returns"),
         &Chart {

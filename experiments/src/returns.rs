@@ -540,5 +540,5 @@ fn figure(path: &std::path::Path, args: &Args, rows: &[Row]) -> Result<(), Failu
         },
         &all,
     )
-    .map_err(Failure::Failed)
+    .map_err(Failure::failed)
 }

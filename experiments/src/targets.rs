@@ -305,5 +305,5 @@ fn figure(path: &std::path::Path, targets: &[[f64; 2]], cells: &[Cell]) -> Resul
             },
         ],
     )
-    .map_err(Failure::Failed)
+    .map_err(Failure::failed)
 }

@@ -296,5 +296,5 @@ fn figure(path: &std::path::Path, rows: &[Row]) -> Result<(), Failure> {
         },
         &series,
     )
-    .map_err(Failure::Failed)
+    .map_err(Failure::failed)
 }

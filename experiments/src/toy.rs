@@ -256,7 +256,7 @@ pub fn write_outputs(
         &against_gamma(&format!("{title}: launch speed v0 and error e against γ")),
         &[series("v0 m/s", |r| r.v0), series("e m", |r| r.error)],
     )
-    .map_err(Failure::Failed)?;
+    .map_err(Failure::failed)?;
     plot::lines(
         &figure("variance"),
         &against_gamma(&format!("{title}: cost and variances against γ")),
@@ -266,7 +266,7 @@ pub fn write_outputs(
             series("Var[x1]", |r| r.var_x1),
         ],
     )
-    .map_err(Failure::Failed)?;
+    .map_err(Failure::failed)?;
     plot::lines(
         &figure("convergence"),
         &per_iteration(
@@ -275,7 +275,7 @@ pub fn write_outputs(
         ),
         &learning::mean_curves(outcomes, gammas, gamma_of, |it| it.objective, "γ"),
     )
-    .map_err(Failure::Failed)?;
+    .map_err(Failure::failed)?;
     plot::lines(
         &figure("exploration"),
         &per_iteration(
@@ -284,6 +284,6 @@ pub fn write_outputs(
         ),
         &learning::mean_curves(outcomes, gammas, gamma_of, |it| it.exploration, "γ"),
     )
-    .map_err(Failure::Failed)?;
+    .map_err(Failure::failed)?;
     Ok(())
 }

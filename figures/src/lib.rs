@@ -1,10 +1,9 @@
 //! PNG figures with plotters and an embedded font (Ubuntu Light, from egui's font
 //! crate), so a headless machine without fonts draws them the same.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Once;
 
-use anyhow::{Context, anyhow};
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
@@ -13,7 +12,34 @@ use plotters::style::FontStyle;
 const FONT: &str = "sans-serif";
 const SIZE: (u32, u32) = (900, 600);
 
-fn register_font() -> anyhow::Result<()> {
+/// Why a figure was not drawn.
+#[derive(Debug, thiserror::Error)]
+pub enum FigureError {
+    #[error("the embedded font does not load")]
+    Font,
+    #[error("drawing a figure: {0}")]
+    Draw(String),
+    #[error("writing {}: {message}", path.display())]
+    Write { path: PathBuf, message: String },
+}
+
+impl<E: std::error::Error + Send + Sync> From<DrawingAreaErrorKind<E>> for FigureError {
+    fn from(error: DrawingAreaErrorKind<E>) -> Self {
+        Self::Draw(error.to_string())
+    }
+}
+
+/// The error of presenting `path`'s drawing (the PNG written).
+fn writing<E: std::fmt::Display>(path: &Path) -> impl FnOnce(E) -> FigureError + '_ {
+    move |error| FigureError::Write {
+        path: path.to_owned(),
+        message: error.to_string(),
+    }
+}
+
+pub type Result<T> = std::result::Result<T, FigureError>;
+
+fn register_font() -> Result<()> {
     static REGISTER: Once = Once::new();
     let mut result = Ok(());
     REGISTER.call_once(|| {
@@ -22,7 +48,7 @@ fn register_font() -> anyhow::Result<()> {
             FontStyle::Normal,
             epaint_default_fonts::UBUNTU_LIGHT,
         )
-        .map_err(|_| anyhow!("the embedded font does not load"));
+        .map_err(|_| FigureError::Font);
     });
     result
 }
@@ -58,7 +84,7 @@ pub struct Chart<'a> {
 }
 
 /// A line chart of `series` into the PNG `path`.
-pub fn lines(path: &Path, chart: &Chart, series: &[Series]) -> anyhow::Result<()> {
+pub fn lines(path: &Path, chart: &Chart, series: &[Series]) -> Result<()> {
     register_font()?;
     let mapped: Vec<Vec<(f64, f64)>> = series
         .iter()
@@ -109,8 +135,7 @@ pub fn lines(path: &Path, chart: &Chart, series: &[Series]) -> anyhow::Result<()
             .border_style(BLACK)
             .draw()?;
     }
-    root.present()
-        .with_context(|| format!("writing {}", path.display()))?;
+    root.present().map_err(writing(path))?;
     Ok(())
 }
 
@@ -125,12 +150,7 @@ pub struct BandPanel {
 }
 
 /// Panels in a grid of two columns into the PNG `path`, under one caption.
-pub fn bands(
-    path: &Path,
-    caption: &str,
-    x_label: &str,
-    panels: &[BandPanel],
-) -> anyhow::Result<()> {
+pub fn bands(path: &Path, caption: &str, x_label: &str, panels: &[BandPanel]) -> Result<()> {
     register_font()?;
     let rows = panels.len().div_ceil(2);
     let root = BitMapBackend::new(path, (1200, 330 * rows as u32)).into_drawing_area();
@@ -172,13 +192,12 @@ pub fn bands(
             BLUE.stroke_width(2),
         ))?;
     }
-    root.present()
-        .with_context(|| format!("writing {}", path.display()))?;
+    root.present().map_err(writing(path))?;
     Ok(())
 }
 
 /// Points as dots into the PNG `path`.
-pub fn scatter(path: &Path, chart: &Chart, points: &[(f64, f64)]) -> anyhow::Result<()> {
+pub fn scatter(path: &Path, chart: &Chart, points: &[(f64, f64)]) -> Result<()> {
     scatter_groups(
         path,
         chart,
@@ -190,26 +209,20 @@ pub fn scatter(path: &Path, chart: &Chart, points: &[(f64, f64)]) -> anyhow::Res
 }
 
 /// Groups of points as dots, one colour and legend entry per group, into the PNG `path`.
-pub fn scatter_groups(path: &Path, chart: &Chart, groups: &[Series]) -> anyhow::Result<()> {
+pub fn scatter_groups(path: &Path, chart: &Chart, groups: &[Series]) -> Result<()> {
     register_font()?;
     let (x_range, y_range) = bounds(groups.iter().flat_map(|g| g.points.iter().copied()));
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     let mut plot = cartesian(&root, chart, x_range, y_range, true)?;
     dots(&mut plot, groups, 5)?;
-    root.present()
-        .with_context(|| format!("writing {}", path.display()))?;
+    root.present().map_err(writing(path))?;
     Ok(())
 }
 
 /// Groups of points as dots over thin grey polylines (say, a court's lines and the
 /// segments joining each landing to its target), into the PNG `path`; the axes fit
 /// both and keep x and y to one scale, as a map does.
-pub fn map(
-    path: &Path,
-    chart: &Chart,
-    lines: &[Vec<(f64, f64)>],
-    groups: &[Series],
-) -> anyhow::Result<()> {
+pub fn map(path: &Path, chart: &Chart, lines: &[Vec<(f64, f64)>], groups: &[Series]) -> Result<()> {
     register_font()?;
     let (x_range, y_range) = bounds(
         groups
@@ -236,8 +249,7 @@ pub fn map(
         )))?;
     }
     dots(&mut plot, groups, 4)?;
-    root.present()
-        .with_context(|| format!("writing {}", path.display()))?;
+    root.present().map_err(writing(path))?;
     Ok(())
 }
 
@@ -252,12 +264,7 @@ pub struct Arrow {
 /// high), the cells shaded by value (viridis, bright = high). Arrows keep their
 /// direction on screen; their lengths are relative, capped at a cell, so where they
 /// shrink to points the field vanishes.
-pub fn quiver(
-    path: &Path,
-    chart: &Chart,
-    spacing: (f64, f64),
-    arrows: &[Arrow],
-) -> anyhow::Result<()> {
+pub fn quiver(path: &Path, chart: &Chart, spacing: (f64, f64), arrows: &[Arrow]) -> Result<()> {
     register_font()?;
     let (sx, sy) = spacing;
     let (x_range, y_range) = bounds(arrows.iter().flat_map(|a| {
@@ -311,14 +318,13 @@ pub fn quiver(
             PathElement::new([barb(0.5), tip, barb(-0.5)], style),
         ])?;
     }
-    root.present()
-        .with_context(|| format!("writing {}", path.display()))?;
+    root.present().map_err(writing(path))?;
     Ok(())
 }
 
 /// Each group's points as dots of `radius` pixels, one colour and legend entry per group
 /// (one group alone: blue, no legend).
-fn dots<'b, 'a: 'b>(plot: &mut Plot<'b, 'a>, groups: &[Series], radius: u32) -> anyhow::Result<()> {
+fn dots<'b, 'a: 'b>(plot: &mut Plot<'b, 'a>, groups: &[Series], radius: u32) -> Result<()> {
     for (k, group) in groups.iter().enumerate() {
         let color = if groups.len() == 1 {
             BLUE.to_rgba()
@@ -354,7 +360,7 @@ fn cartesian<'b, 'a>(
     x_range: std::ops::Range<f64>,
     y_range: std::ops::Range<f64>,
     mesh: bool,
-) -> anyhow::Result<Plot<'b, 'a>> {
+) -> Result<Plot<'b, 'a>> {
     root.fill(&WHITE)?;
     let mut plot = ChartBuilder::on(root)
         .caption(chart.title, (FONT, 22))

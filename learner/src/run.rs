@@ -563,7 +563,7 @@ pub(super) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), Fai
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .with_context(|| format!("creating {}", dir.display()))
-            .map_err(Failure::Failed)?;
+            .map_err(Failure::failed)?;
     }
     let text = serde_json::to_string(value).map_err(|e| Failure::Failed(e.into()))?;
     // Write then rename: an interrupted run never leaves half a file.
@@ -571,7 +571,7 @@ pub(super) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), Fai
     std::fs::write(&partial, text)
         .and_then(|()| std::fs::rename(&partial, path))
         .with_context(|| format!("writing {}", path.display()))
-        .map_err(Failure::Failed)
+        .map_err(Failure::failed)
 }
 
 /// The learning curve as CSV and PNG beside the policy; returns the PNG's path.
@@ -600,6 +600,6 @@ pub(super) fn write_curve(out: &Path, curve: &[CurvePoint]) -> Result<PathBuf, F
         y_label: "hit rate % / cost",
         x_scale: Scale::Linear,
     };
-    plot::lines(&png, &chart, &series).map_err(Failure::Failed)?;
+    plot::lines(&png, &chart, &series).map_err(Failure::failed)?;
     Ok(png)
 }

@@ -204,5 +204,5 @@ fn frontier_figure(path: &Path, portfolio: &Portfolio, rows: &[Row]) -> Result<(
             group("CVaR: learnt", "cvar", false),
         ],
     )
-    .map_err(Failure::Failed)
+    .map_err(Failure::failed)
 }

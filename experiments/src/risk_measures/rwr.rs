@@ -113,7 +113,7 @@ pub fn run(args: &Args, out: Option<&Path>) -> Result<(), Failure> {
             },
             &curves,
         )
-        .map_err(Failure::Failed)?;
+        .map_err(Failure::failed)?;
     }
     Ok(())
 }

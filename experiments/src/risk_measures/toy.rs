@@ -197,5 +197,5 @@ fn figure(path: &Path, rows: &[Row]) -> Result<(), Failure> {
             group("neutral", "neutral"),
         ],
     )
-    .map_err(Failure::Failed)
+    .map_err(Failure::failed)
 }

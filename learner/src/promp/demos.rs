@@ -73,12 +73,12 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         .map_err(|e| Failure::Failed(e.into()))?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))
-        .map_err(Failure::Failed)?;
+        .map_err(Failure::failed)?;
     for (k, stroke) in strokes.iter().enumerate() {
         let path = args.out.join(format!("demo_{:02}.csv", k + 1));
         std::fs::write(&path, stroke.demonstration.to_csv())
             .with_context(|| format!("writing {}", path.display()))
-            .map_err(Failure::Failed)?;
+            .map_err(Failure::failed)?;
     }
     let tilt = |r: &rally_core::hitting::RacketState| r.normal.z.asin().to_degrees();
     let (lo, hi) = states

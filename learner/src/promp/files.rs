@@ -78,5 +78,5 @@ pub fn write_model(path: &Path, model: &ProMp) -> Result<(), Failure> {
     let text = serde_json::to_string(model).map_err(|e| Failure::Failed(e.into()))?;
     std::fs::write(path, text)
         .with_context(|| format!("writing {}", path.display()))
-        .map_err(Failure::Failed)
+        .map_err(Failure::failed)
 }

@@ -30,7 +30,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let (arm, head) = files::robot(&args.robot)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))
-        .map_err(Failure::Failed)?;
+        .map_err(Failure::failed)?;
     // Everything over the phase, drawn in seconds of the model's mean duration.
     let steps = 400;
     let distributions: Vec<_> = (0..=steps)
@@ -72,7 +72,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         "time (s), at the mean duration",
         &panels,
     )
-    .map_err(Failure::Failed)?;
+    .map_err(Failure::failed)?;
     let area = HittingArea::wam();
     let hits: Vec<(f64, f64)> = demos
         .iter()
@@ -95,7 +95,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         },
         &hits,
     )
-    .map_err(Failure::Failed)?;
+    .map_err(Failure::failed)?;
     rally_cli::outln!("{} and {}", joints.display(), hits_path.display());
     Ok(())
 }
