@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 use rally_core::ball::{BallState, FlightModel, Throw};
 use rally_core::movement::Demonstration;
-use rally_core::scene::SimConfig;
+use rally_core::scene::{RacketConfig, SimConfig};
 use rally_sim::world::{BallEvent, World};
 
 const URDF: &str = include_str!("../../config/wam7.urdf");
@@ -180,12 +180,16 @@ fn contact_of(
     None
 }
 
-/// Newton's restitution law on the strings' normal: the relative normal velocity after
-/// contact is −e times the one before, whatever the racket's motion or recoil. Rapier
-/// meets it exactly against a fixed body but 6–10 % low against the motor-driven
-/// multibody (0.72–0.76 for e = 0.8, depending on the posture, at any substep count), so
-/// this checks within 12 %, not the 5 % asked (docs/sim.md).
-fn check_restitution(event: BallEvent, normal: &Vector3<f64>, e: f64) -> f64 {
+/// Newton's restitution law on the strings' normal, as the fast contact model the learner
+/// and the contact-aware prior use (`rally_core::hitting::strike`) plays it: the relative
+/// normal velocity after contact is −e times the one before, the tangential one kept.
+/// Rapier meets e exactly against a fixed body but returns less against the motor-driven
+/// multibody (0.70–0.76 for e = 0.8, depending on the posture and the swing, at any
+/// substep count), so the fast model uses the calibrated `effective_restitution` (0.9 e).
+/// This checks the ratio against the nominal e within 12 %, and the whole outgoing
+/// velocity against the fast model's at the calibrated e within 6 % of the approach
+/// speed (−2 % and +5 % measured here).
+fn check_restitution(event: BallEvent, normal: &Vector3<f64>, racket: &RacketConfig) -> f64 {
     let BallEvent::Contact {
         t,
         v_in,
@@ -197,6 +201,7 @@ fn check_restitution(event: BallEvent, normal: &Vector3<f64>, e: f64) -> f64 {
     else {
         unreachable!()
     };
+    let e = racket.restitution;
     let before = (v_in - racket_in).dot(normal);
     let after = (v_out - racket_out).dot(normal);
     assert!(before < 0.0, "approaching");
@@ -204,6 +209,19 @@ fn check_restitution(event: BallEvent, normal: &Vector3<f64>, e: f64) -> f64 {
     assert!(
         (ratio - e).abs() < 0.12 * e,
         "relative normal velocity ratio {ratio} vs e = {e}"
+    );
+    let relative = v_in - racket_in;
+    let fast = racket_in + relative
+        - (1.0 + racket.effective_restitution()) * relative.dot(normal) * normal;
+    let off = (v_out - fast).norm() / relative.norm();
+    eprintln!(
+        "contact: e {ratio:.3} of nominal {e}; rapier and the fast model {:.1} % apart",
+        100.0 * off
+    );
+    assert!(
+        off < 0.06,
+        "rapier's ball leaves at {v_out}, the fast model's at {fast}: {:.1} % apart",
+        100.0 * off
     );
     t
 }
@@ -219,7 +237,7 @@ fn a_ball_bounces_off_the_still_racket_by_its_restitution() {
     let rest: [f64; 7] = std::array::from_fn(|i| world.config.arm.rest[i]);
     let event =
         contact_of(&mut world, 200, |_| (rest, [0.0; 7])).expect("the ball hits the racket");
-    let t = check_restitution(event, &normal, world.config.racket.restitution);
+    let t = check_restitution(event, &normal, &world.config.racket);
     // It reaches the strings 0.3 m − radius away at ≈ 5 m/s (gravity adds little).
     let expected = (0.3 - world.config.ball.properties().radius) / speed;
     assert!((t - expected).abs() < 0.004, "contact at {t} vs {expected}");
@@ -249,7 +267,7 @@ fn a_ball_bounces_off_the_swinging_racket_by_its_restitution() {
     let start = head_then.translation.vector + normal * (0.4 + 0.02);
     world.launch(&throw(start, -normal * speed, 0.0));
     let event = contact_of(&mut world, 200, swing).expect("the ball hits the racket");
-    check_restitution(event, &normal, world.config.racket.restitution);
+    check_restitution(event, &normal, &world.config.racket);
 }
 
 #[test]
