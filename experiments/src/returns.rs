@@ -70,8 +70,12 @@ pub struct Args {
     /// Fresh throws every policy's mean plays (the same for all).
     #[arg(long, default_value_t = 2000)]
     eval_balls: usize,
+    /// The seed of the prior's features, the tracked throws and the first learning run.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Learning runs per γ, seeded from `--seed` on (the prior and the errors stay).
+    #[arg(long, default_value_t = 1)]
+    seeds: u64,
     #[arg(long)]
     config: Option<PathBuf>,
     #[command(flatten)]
@@ -133,6 +137,13 @@ struct PoolError {
     velocity_rms_m_s: f64,
 }
 
+/// A tracker noise and the prediction errors it makes.
+#[derive(Clone, Copy, Debug)]
+struct Level {
+    noise: f64,
+    prediction: PoolError,
+}
+
 /// One policy at one noise level: a JSON line.
 #[derive(Clone, Debug, Serialize)]
 struct Row {
@@ -145,6 +156,8 @@ struct Row {
     policy: &'static str,
     /// NaN for the prior.
     gamma: f64,
+    /// Of the learning run (the prior's: `--seed`).
+    seed: u64,
     return_rate: f64,
     hit_rate: f64,
     net_rate: f64,
@@ -167,9 +180,14 @@ struct Row {
 }
 
 pub fn run(args: &Args) -> Result<(), Failure> {
-    if args.rollouts < 2 || args.iterations == 0 || args.features == 0 || args.eval_balls == 0 {
+    if args.rollouts < 2
+        || args.iterations == 0
+        || args.features == 0
+        || args.eval_balls == 0
+        || args.seeds == 0
+    {
         return Err(Failure::BadInput(anyhow!(
-            "want --rollouts ≥ 2 and --iterations, --features, --eval-balls ≥ 1"
+            "want --rollouts ≥ 2 and --iterations, --features, --eval-balls, --seeds ≥ 1"
         )));
     }
     if !(args.learning_rate > 0.0 && args.learning_rate.is_finite()) {
@@ -249,37 +267,53 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             position_rms_m: rms(0..3),
             velocity_rms_m_s: rms(3..6),
         };
-        let specs: Vec<RunSpec> = objectives
+        let level = Level {
+            noise,
+            prediction: error,
+        };
+        let runs: Vec<(f64, u64)> = args
+            .gammas
             .iter()
-            .map(|&objective| RunSpec {
+            .flat_map(|&gamma| (0..args.seeds).map(move |k| (gamma, args.seed + k)))
+            .collect();
+        let specs: Vec<RunSpec> = runs
+            .iter()
+            .zip(
+                objectives
+                    .iter()
+                    .flat_map(|o| std::iter::repeat_n(*o, args.seeds as usize)),
+            )
+            .map(|(&(_, seed), objective)| RunSpec {
                 algorithm,
                 objective,
-                seed: args.seed,
+                seed,
                 iterations: args.iterations,
                 episodes: args.rollouts,
                 pairing: Pairing::Mirrored,
             })
             .collect();
         let learnt = learning::run_all(&tracked, &specs, |_| prior.clone(), &bar)?;
-        rows.push(judge(
+        let prior_row = judge(
             &tracked,
             &prior,
-            noise,
-            error,
+            level,
             "prior",
             f64::NAN,
+            args.seed,
             args.eval_balls,
-        ));
-        for (outcome, gamma) in learnt.iter().zip(&args.gammas) {
-            rows.push(judge(
+        );
+        rows.push(prior_row);
+        for (outcome, &(gamma, seed)) in learnt.iter().zip(&runs) {
+            let row = judge(
                 &tracked,
                 &outcome.policy,
-                noise,
-                error,
+                level,
                 "learnt",
-                *gamma,
+                gamma,
+                seed,
                 args.eval_balls,
-            ));
+            );
+            rows.push(row);
         }
     }
     bar.finish_and_clear();
@@ -366,12 +400,13 @@ fn prediction_errors(
 fn judge(
     tracked: &Tracked,
     policy: &GaussianPolicy,
-    noise: f64,
-    prediction: PoolError,
+    level: Level,
     name: &'static str,
     gamma: f64,
+    seed: u64,
     balls: usize,
 ) -> Row {
+    let Level { noise, prediction } = level;
     let strokes: Vec<([f64; CONTEXT_DIM], Stroke)> = (0..balls)
         .into_par_iter()
         .map(|ball| {
@@ -431,6 +466,7 @@ fn judge(
         prediction_velocity_rms_m_s: prediction.velocity_rms_m_s,
         policy: name,
         gamma,
+        seed,
         return_rate: share(&|s| s.returned()),
         hit_rate: share(&|s| s.hit()),
         net_rate: share(&|s| s.judged.is_some_and(|j| j.fate == Fate::Net)),
@@ -476,10 +512,10 @@ fn print_table(args: &Args, rows: &[Row], seconds: f64) {
                 r.prediction_commits
             );
         }
-        let gamma = if r.gamma.is_nan() {
-            "prior".to_string()
-        } else {
-            format!("{}", r.gamma)
+        let gamma = match (r.gamma.is_nan(), args.seeds > 1) {
+            (true, _) => "prior".to_string(),
+            (false, false) => format!("{}", r.gamma),
+            (false, true) => format!("{} s{}", r.gamma, r.seed),
         };
         rally_cli::outln!(
             "{:>6.0}mm {gamma:>8} {:>8.1}% {:>6.1}% {:>6.1}% {:>6.2} ({:>4.2}) {:>8.2} ± {:>4.2} {:>7.2} m {:>4.1} m/s {:>5.1}° {:>5.2}±{:<5.2} {:>6.3}",
