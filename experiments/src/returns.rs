@@ -235,7 +235,9 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let prior = fresh_policy(&task, &config, &algorithm, args.features, args.seed)
         .with_max_sigma(args.sigma);
     let bar = progress::bar(
-        (args.noise.len() * (args.tracks + objectives.len() * args.iterations)) as u64,
+        (args.noise.len()
+            * (args.tracks + objectives.len() * args.seeds as usize * args.iterations))
+            as u64,
         args.output.quiet,
         "returns",
     );
