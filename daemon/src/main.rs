@@ -75,9 +75,8 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
-            rallyd::note!("rallyd: {e:#}");
-            let refused = e.downcast_ref::<rallyd::run::Refused>().is_some();
-            ExitCode::from(if refused { 2 } else { 1 })
+            rallyd::note!("rallyd: {e}");
+            ExitCode::from(if e.is_refusal() { 2 } else { 1 })
         }
     }
 }
@@ -86,7 +85,7 @@ fn replay(path: &Path) -> ExitCode {
     let result = match rallyd::record::replay(path) {
         Ok(result) => result,
         Err(e) => {
-            rallyd::note!("rallyd: {e:#}");
+            rallyd::note!("rallyd: {e}");
             return ExitCode::from(1);
         }
     };

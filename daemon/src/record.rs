@@ -15,12 +15,11 @@
 
 use std::collections::HashMap;
 use std::io::{BufRead, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use anyhow::{Context, anyhow, bail};
 use rally_core::estimation::EstimatorConfig;
 use rally_core::movement::ProMp;
 use rally_core::policy::GaussianPolicy;
@@ -28,6 +27,7 @@ use rally_ipc::messages::{BallObservation, EpisodeReport, JointCommand, JointSta
 use serde::{Deserialize, Serialize};
 
 use crate::config::RallydConfig;
+use crate::controller::StartError;
 use crate::inputs::Received;
 use crate::motion::{self, Motion};
 use crate::safety::Limits;
@@ -37,6 +37,36 @@ use crate::step::{Input, Mode, OBSERVATION_CAPACITY, STATE_CAPACITY, Step};
 const RING_TICKS: usize = 4096;
 /// Episode reports a tick publishes at most (the loop takes the rest the next tick).
 pub const EPISODES_PER_TICK: usize = 2;
+
+/// Why a recording could not be written or replayed.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("{}: {source}", path.display())]
+    File {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("writing the recording: {0}")]
+    Write(#[from] std::io::Error),
+    #[error("writing the recording: {0}")]
+    Encode(#[from] serde_json::Error),
+    #[error("policy {0} never reached the recorder")]
+    PolicyLost(u64),
+    #[error("{}: line {line} is not a recording line: {source}", path.display())]
+    Line {
+        path: PathBuf,
+        line: usize,
+        source: serde_json::Error,
+    },
+    #[error("{}: {what}", path.display())]
+    Malformed { path: PathBuf, what: &'static str },
+    #[error("tick {tick}: policy {version} is not in the recording")]
+    MissingPolicy { tick: u64, version: u64 },
+    #[error("the recorded set-up: {0}")]
+    Setup(#[from] StartError),
+    #[error("the recorded robot: {0}")]
+    Robot(#[from] rally_core::robot::ModelError),
+}
 
 /// One tick, as the control thread hands it over: fixed size, no heap.
 #[derive(Clone, Copy, Debug)]
@@ -110,9 +140,11 @@ impl Recorder {
         path: &Path,
         setup: &Setup,
         policies: mpsc::Receiver<(u64, GaussianPolicy)>,
-    ) -> anyhow::Result<(Recorder, JoinHandle<anyhow::Result<()>>)> {
-        let file = std::fs::File::create(path)
-            .with_context(|| format!("creating the recording {}", path.display()))?;
+    ) -> Result<(Recorder, JoinHandle<Result<(), RecordError>>), RecordError> {
+        let file = std::fs::File::create(path).map_err(|source| RecordError::File {
+            path: path.to_owned(),
+            source,
+        })?;
         let mut out = std::io::BufWriter::new(file);
         write_line(&mut out, &Line::Setup(Box::new(setup.clone())))?;
         let (ring, consumer) = rtrb::RingBuffer::new(RING_TICKS);
@@ -134,7 +166,7 @@ impl Recorder {
     }
 }
 
-fn write_line(out: &mut impl Write, line: &Line) -> anyhow::Result<()> {
+fn write_line(out: &mut impl Write, line: &Line) -> Result<(), RecordError> {
     serde_json::to_writer(&mut *out, line)?;
     out.write_all(b"\n")?;
     Ok(())
@@ -147,7 +179,7 @@ fn write_all(
     mut out: std::io::BufWriter<std::fs::File>,
     mut ring: rtrb::Consumer<TickRecord>,
     policies: mpsc::Receiver<(u64, GaussianPolicy)>,
-) -> anyhow::Result<()> {
+) -> Result<(), RecordError> {
     let (mut written_version, mut last_tick) = (1u64, None::<u64>);
     loop {
         let Ok(record) = ring.pop() else {
@@ -161,7 +193,7 @@ fn write_all(
         while let Some(version) = record.policy.filter(|v| *v > written_version) {
             let (got, policy) = policies
                 .recv_timeout(Duration::from_secs(5))
-                .map_err(|_| anyhow!("policy {version} never reached the recorder"))?;
+                .map_err(|_| RecordError::PolicyLost(version))?;
             write_line(
                 &mut out,
                 &Line::Policy {
@@ -266,25 +298,30 @@ fn comparable(command: Option<JointCommand>) -> Option<JointCommand> {
 
 /// Rebuilds the step from `path`'s set-up and replays its ticks through it, comparing
 /// each command and episode report with the recorded ones.
-pub fn replay(path: &Path) -> anyhow::Result<Replay> {
-    let file = std::fs::File::open(path)
-        .with_context(|| format!("opening the recording {}", path.display()))?;
-    let mut lines = std::io::BufReader::new(file).lines().enumerate();
-    let parse = |(number, line): (usize, std::io::Result<String>)| -> anyhow::Result<Line> {
-        let line = line?;
-        serde_json::from_str(&line).with_context(|| {
-            format!(
-                "{}: line {} is not a recording line",
-                path.display(),
-                number + 1
-            )
+pub fn replay(path: &Path) -> Result<Replay, RecordError> {
+    let file = |source| RecordError::File {
+        path: path.to_owned(),
+        source,
+    };
+    let malformed = |what| RecordError::Malformed {
+        path: path.to_owned(),
+        what,
+    };
+    let opened = std::fs::File::open(path).map_err(file)?;
+    let mut lines = std::io::BufReader::new(opened).lines().enumerate();
+    let parse = |(number, line): (usize, std::io::Result<String>)| -> Result<Line, RecordError> {
+        let line = line.map_err(file)?;
+        serde_json::from_str(&line).map_err(|source| RecordError::Line {
+            path: path.to_owned(),
+            line: number + 1,
+            source,
         })
     };
     let Some(first) = lines.next() else {
-        bail!("{}: empty recording", path.display());
+        return Err(malformed("empty recording"));
     };
     let Line::Setup(setup) = parse(first)? else {
-        bail!("{}: the first line is not the set-up", path.display());
+        return Err(malformed("the first line is not the set-up"));
     };
     let mut step = Step::new(
         setup.config.clone(),
@@ -299,7 +336,7 @@ pub fn replay(path: &Path) -> anyhow::Result<Replay> {
     let mut commands = Vec::new();
     for line in lines {
         match parse(line)? {
-            Line::Setup(_) => bail!("{}: a second set-up line", path.display()),
+            Line::Setup(_) => return Err(malformed("a second set-up line")),
             Line::Policy { version, policy } => {
                 policies.insert(version, policy);
             }
@@ -311,12 +348,12 @@ pub fn replay(path: &Path) -> anyhow::Result<Replay> {
                 let policy = match line.policy {
                     Some(version) => Some((
                         version,
-                        policies.remove(&version).ok_or_else(|| {
-                            anyhow!(
-                                "tick {}: policy {version} is not in the recording",
-                                line.tick
-                            )
-                        })?,
+                        policies
+                            .remove(&version)
+                            .ok_or(RecordError::MissingPolicy {
+                                tick: line.tick,
+                                version,
+                            })?,
                     )),
                     None => None,
                 };

@@ -12,22 +12,23 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 
-use anyhow::Context;
+use rally_core::check::ConfigError;
 use rally_core::estimation::EstimatorConfig;
 use rally_core::movement::ProMp;
 use rally_core::policy::GaussianPolicy;
 use rally_ipc::iceoryx2::port::update_connections::UpdateConnections;
 use rally_ipc::iceoryx2::prelude::ZeroCopySend;
 use rally_ipc::messages::{BallObservation, EpisodeReport, JointCommand, JointState, Telemetry};
-use rally_ipc::{Publisher, Subscriber, open_node_with_prefix, services};
+use rally_ipc::{IpcError, Publisher, Subscriber, open_node_with_prefix, services};
 
 use crate::clock::{monotonic_ns, setup_realtime};
 use crate::config::RallydConfig;
+use crate::controller::StartError;
 use crate::inputs::{Received, publisher_id};
-use crate::lock::ArmLock;
+use crate::lock::{ArmLock, LockError};
 use crate::mailbox::{LoopSide, mailboxes};
 use crate::pacer::{OwnTimer, Pacer, StateClocked, Wake};
-use crate::record::{EPISODES_PER_TICK, Recorder, Setup, TickRecord};
+use crate::record::{EPISODES_PER_TICK, RecordError, Recorder, Setup, TickRecord};
 use crate::requests;
 use crate::step::{Input, Mode, OBSERVATION_CAPACITY, STATE_CAPACITY, Step};
 use crate::telemetry::LoopTiming;
@@ -45,11 +46,46 @@ pub struct Options {
     pub prefix: Option<String>,
 }
 
-/// A start refused for what rallyd was given (a file or the config), not for the machine:
-/// the binary exits 2 for it, as for a bad config.
+/// Why rallyd could not start, or stopped.
 #[derive(Debug, thiserror::Error)]
-#[error("{0:#}")]
-pub struct Refused(pub anyhow::Error);
+pub enum RunError {
+    #[error(transparent)]
+    Files(#[from] FilesError),
+    #[error(transparent)]
+    Start(#[from] StartError),
+    #[error(transparent)]
+    Lock(#[from] LockError),
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error("another process publishes joint commands already: {0}")]
+    SecondController(IpcError),
+    #[error("the recording: {0}")]
+    Record(#[from] RecordError),
+    #[error("installing the signal handler: {0}")]
+    Signal(#[from] ctrlc::Error),
+    #[error("joint commands could not be sent for {UNSENDABLE_TICKS} ticks in a row")]
+    Unsendable,
+}
+
+impl RunError {
+    /// A start refused for what rallyd was given (a file, or files that do not fit
+    /// together), not for the machine: the binary exits 2 for it, as for a bad config.
+    pub fn is_refusal(&self) -> bool {
+        matches!(self, Self::Files(_) | Self::Start(_))
+    }
+}
+
+/// A file the config names that could not be read, or is not what it should be.
+#[derive(Debug, thiserror::Error)]
+pub enum FilesError {
+    #[error("reading {}: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: {source}", path.display())]
+    Invalid { path: PathBuf, source: ConfigError },
+}
 
 /// The files the config names, read and checked.
 pub struct Files {
@@ -60,17 +96,22 @@ pub struct Files {
 }
 
 impl Files {
-    pub fn read(config: &RallydConfig) -> anyhow::Result<Self> {
+    pub fn read(config: &RallydConfig) -> Result<Self, FilesError> {
         let read = |path: &Path| {
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))
+            std::fs::read_to_string(path).map_err(|source| FilesError::Read {
+                path: path.to_owned(),
+                source,
+            })
+        };
+        let invalid = |path: &Path| {
+            let path = path.to_owned();
+            move |source| FilesError::Invalid { path, source }
         };
         let f = &config.files;
         let urdf = read(&f.urdf)?;
-        let promp = rally_core::movement::ProMp::from_json(&read(&f.promp)?)
-            .with_context(|| f.promp.display().to_string())?;
+        let promp = ProMp::from_json(&read(&f.promp)?).map_err(invalid(&f.promp))?;
         let policy = match &f.policy {
-            Some(path) => GaussianPolicy::from_json(&read(path)?)
-                .with_context(|| path.display().to_string())?,
+            Some(path) => GaussianPolicy::from_json(&read(path)?).map_err(invalid(path))?,
             // The zero policy: θ = 0, the ProMP's own mean at the hit.
             None => GaussianPolicy::episodic(
                 &nalgebra::DVector::zeros(rally_core::hitting::ACTION_DIM),
@@ -78,8 +119,7 @@ impl Files {
             ),
         };
         let estimator = match &f.estimator {
-            Some(path) => EstimatorConfig::from_toml_str(&read(path)?)
-                .with_context(|| path.display().to_string())?,
+            Some(path) => EstimatorConfig::from_toml_str(&read(path)?).map_err(invalid(path))?,
             None => EstimatorConfig::rally(),
         };
         Ok(Self {
@@ -104,11 +144,11 @@ struct Ports {
 impl Ports {
     /// rallyd's ports in `prefix`'s domain. Commands first: iceoryx2 refuses a second
     /// publisher (another controller).
-    fn open(prefix: Option<&str>) -> anyhow::Result<Self> {
+    fn open(prefix: Option<&str>) -> Result<Self, RunError> {
         let node = open_node_with_prefix("rallyd", prefix)?;
         let commands = services::JOINT_COMMAND
             .publisher(&node)
-            .context("another process publishes joint commands already")?;
+            .map_err(RunError::SecondController)?;
         Ok(Self {
             states: services::JOINT_STATE.subscriber(&node)?,
             observations: services::OBSERVATIONS.subscriber(&node)?,
@@ -132,7 +172,7 @@ pub struct Daemon {
     ports: Ports,
     mail: LoopSide,
     timing: LoopTiming,
-    recorder: Option<(Recorder, JoinHandle<anyhow::Result<()>>)>,
+    recorder: Option<(Recorder, JoinHandle<Result<(), RecordError>>)>,
     requests: Option<JoinHandle<()>>,
     pub stop: Arc<AtomicBool>,
     states: [Received<JointState>; STATE_CAPACITY],
@@ -151,11 +191,11 @@ pub struct Daemon {
 impl Daemon {
     /// Takes the arm's lock, reads and checks the files, opens the ports and starts the
     /// request thread (and the recorder). `stop` ends the loop, safely.
-    pub fn start(options: &Options, stop: Arc<AtomicBool>) -> anyhow::Result<Self> {
+    pub fn start(options: &Options, stop: Arc<AtomicBool>) -> Result<Self, RunError> {
         let prefix = options.prefix.as_deref();
         let lock = ArmLock::acquire(prefix)?;
         let config = &options.config;
-        let files = Files::read(config).map_err(Refused)?;
+        let files = Files::read(config)?;
         let step = Step::new(
             config.clone(),
             &files.urdf,
@@ -163,8 +203,7 @@ impl Daemon {
             files.policy.clone(),
             &files.estimator,
             options.mode,
-        )
-        .map_err(|e| Refused(e.into()))?;
+        )?;
         let (request_side, mail) = mailboxes();
         let (log, recorder) = match &options.record {
             Some(path) => {
@@ -229,7 +268,7 @@ impl Daemon {
 
     /// Runs the loop until `stop` is set and the arm is at rest (a swing under way is
     /// finished and retracted first), or commands cannot be sent.
-    pub fn run(&mut self, pacer: &mut dyn Pacer) -> anyhow::Result<()> {
+    pub fn run(&mut self, pacer: &mut dyn Pacer) -> Result<(), RunError> {
         crate::allocator::mark_loop_thread();
         let never = AtomicBool::new(false);
         loop {
@@ -249,7 +288,7 @@ impl Daemon {
 
     /// One tick, from the pacer's wake: drain the inputs, step, send what the step
     /// produced, record the tick.
-    pub fn tick(&mut self, wake: Wake) -> anyhow::Result<()> {
+    pub fn tick(&mut self, wake: Wake) -> Result<(), RunError> {
         if let Some(late) = wake.late_ns {
             self.timing.lateness(late);
         }
@@ -307,7 +346,7 @@ impl Daemon {
         // next send (iceoryx2 maps the subscriber's buffer and names it, allocating).
         self.ports.connect();
         if self.unsendable >= UNSENDABLE_TICKS {
-            anyhow::bail!("joint commands could not be sent for {UNSENDABLE_TICKS} ticks in a row");
+            return Err(RunError::Unsendable);
         }
         Ok(())
     }
@@ -390,7 +429,7 @@ impl Daemon {
                     format!("; recorded, {dropped} ticks dropped (the disk fell behind)")
                 }
                 Ok(Ok(())) => "; recorded every tick".to_owned(),
-                Ok(Err(e)) => format!("; the recording failed: {e:#}"),
+                Ok(Err(e)) => format!("; the recording failed: {e}"),
                 Err(_) => "; the recorder thread panicked".to_owned(),
             };
         }
@@ -427,11 +466,10 @@ fn drain<T: core::fmt::Debug + Copy + ZeroCopySend + 'static>(
 
 /// Runs rallyd until SIGINT or SIGTERM (then a safe stop: a swing is finished and the
 /// arm retracted), and returns what it did.
-pub fn run(options: &Options) -> anyhow::Result<String> {
+pub fn run(options: &Options) -> Result<String, RunError> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
-    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))
-        .context("installing the signal handler")?;
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst))?;
     let mut daemon = Daemon::start(options, stop)?;
     if options.mode != Mode::Lockstep {
         let r = &options.config.realtime;
