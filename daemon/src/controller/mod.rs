@@ -25,6 +25,9 @@ use self::report::Finished;
 use crate::config::RallydConfig;
 use crate::safety::{Limits, NonFinite, Safety};
 
+/// Observations of a hit ball its flight is judged from: 0.2 s of a 120 Hz tracker.
+const OUTGOING_OBSERVATIONS: usize = 24;
+
 /// q, q̇, q̈ of one tick.
 pub type Setpoint = ([f64; DOF], [f64; DOF], [f64; DOF]);
 
@@ -64,6 +67,8 @@ pub struct Controller {
     /// The hit ball on its way out, tracked from the first sign it was hit: its flight,
     /// judged against the court, says whether it was returned.
     outgoing: BallFilter,
+    /// Observations the outgoing filter has taken for the ball now watched.
+    outgoing_seen: usize,
     predictor: CrossingPredictor,
     committer: Committer,
     hit_phase: f64,
@@ -134,6 +139,7 @@ impl Controller {
             rest,
             filter: BallFilter::new(estimator),
             outgoing: BallFilter::new(estimator),
+            outgoing_seen: 0,
             predictor: CrossingPredictor::new(estimator),
             rng: SmallRng::seed_from_u64(config.hitting.seed),
             committer,
@@ -408,8 +414,12 @@ impl Controller {
         if report.hit == 0 && p.x > *least_x + turnback {
             report.hit = 1;
             self.outgoing.reset();
+            self.outgoing_seen = 0;
         }
-        if report.hit == 1 {
+        // The first fifth of a second of the outgoing track tells its flight well enough;
+        // beyond it a flood of outliers would only cost the tick filter restarts.
+        if report.hit == 1 && self.outgoing_seen < OUTGOING_OBSERVATIONS {
+            self.outgoing_seen += 1;
             let _ = self.outgoing.observe(&Observation::new(t, *p));
         }
         if report.hit == 1 && report.has_landing == 0 && p.z < landing_height {
