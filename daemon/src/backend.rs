@@ -15,6 +15,8 @@ pub struct BackendMonitor {
     progress_ns: u64,
     /// Bits of `faults` this monitor raises.
     faults: u32,
+    /// A command rallyd never sent was accepted.
+    foreign: bool,
     /// Rejections keep their fault this long after the last (holds are accepted, so
     /// without it the fault would flicker with every retry).
     rejection_hold_ns: u64,
@@ -35,6 +37,7 @@ impl BackendMonitor {
             accepted: 0,
             progress_ns: 0,
             faults: 0,
+            foreign: false,
             status: 0,
             rejection: 0,
             rejections: 0,
@@ -42,6 +45,7 @@ impl BackendMonitor {
     }
 
     /// Reads a state taken in at `wall_ns`; `new_backend` for the first of a backend.
+    /// Call [`Self::judge`] once after the tick's states.
     pub fn observe(&mut self, state: &JointState, wall_ns: u64, new_backend: bool) {
         self.status = state.status;
         self.rejections = state.rejected_commands;
@@ -50,24 +54,30 @@ impl BackendMonitor {
             self.rejection = state.last_rejection;
         }
         let accepted = state.command_sequence;
-        let mut faults = 0;
         if new_backend {
             // Continue where the backend is: after a restart of rallyd the backend
             // accepts the next command at once. u64::MAX leaves no next command.
             self.sent = self.sent.max(accepted);
             self.progress_ns = wall_ns;
         } else if accepted > self.sent {
-            faults |= faults::FOREIGN_COMMANDS;
+            self.foreign = true;
         }
         if accepted == u64::MAX {
             // No command can follow it: locked out until the backend restarts.
-            faults |= faults::FOREIGN_COMMANDS;
+            self.foreign = true;
         }
         if accepted > self.accepted || accepted == self.sent || new_backend {
             self.progress_ns = wall_ns;
         }
         self.accepted = accepted;
-        if self.sent > accepted
+    }
+
+    /// Judges the tick's states, taken in at `wall_ns`, as a whole: the states that
+    /// queued while rallyd was preempted show commands the backend has since accepted,
+    /// so only the newest of them says whether it is refusing.
+    pub fn judge(&mut self, wall_ns: u64) {
+        let mut faults = 0;
+        if self.sent > self.accepted
             && wall_ns.saturating_sub(self.progress_ns) > self.rejection_timeout_ns
         {
             self.rejected_ns = Some(wall_ns);
@@ -78,17 +88,15 @@ impl BackendMonitor {
         {
             faults |= faults::COMMANDS_REJECTED;
         }
-        if state.status & status::FAULT != 0 {
+        if self.status & status::FAULT != 0 {
             faults |= faults::BACKEND_FAULT;
         }
         // A foreign command seen once keeps the fault until rallyd's own are accepted.
-        let foreign_persists = self.faults & faults::FOREIGN_COMMANDS != 0 && accepted != self.sent;
-        self.faults = faults
-            | if foreign_persists {
-                faults::FOREIGN_COMMANDS
-            } else {
-                0
-            };
+        self.foreign &= self.accepted != self.sent || self.accepted == u64::MAX;
+        if self.foreign {
+            faults |= faults::FOREIGN_COMMANDS;
+        }
+        self.faults = faults;
     }
 
     /// The fault bits the backend's states raise.
@@ -122,10 +130,20 @@ mod tests {
         JointState::tracking(1, 0, REST, [0.0; 7], accepted)
     }
 
+    impl BackendMonitor {
+        /// One tick that takes `states` at `wall_ns`.
+        fn tick(&mut self, states: &[JointState], wall_ns: u64, new_backend: bool) {
+            for s in states {
+                self.observe(s, wall_ns, new_backend);
+            }
+            self.judge(wall_ns);
+        }
+    }
+
     #[test]
     fn a_restarted_rallyd_continues_the_backends_sequence() {
         let mut monitor = BackendMonitor::new(0.01, 0.5);
-        monitor.observe(&state(5_300), 0, true);
+        monitor.tick(&[state(5_300)], 0, true);
         assert_eq!(monitor.next_sequence(), 5_301);
         assert_eq!(monitor.faults(), 0);
     }
@@ -133,37 +151,52 @@ mod tests {
     #[test]
     fn rejections_for_longer_than_the_timeout_are_a_fault() {
         let mut monitor = BackendMonitor::new(0.01, 0.5);
-        monitor.observe(&state(0), 0, true);
+        monitor.tick(&[state(0)], 0, true);
         for tick in 1..=10u64 {
             monitor.next_sequence();
             let mut rejected = state(0);
             rejected.status |= status::REJECTED;
-            monitor.observe(&rejected, tick * 2 * MS, false);
+            monitor.tick(&[rejected], tick * 2 * MS, false);
         }
         assert_eq!(monitor.faults(), faults::COMMANDS_REJECTED);
         // Accepted again: the fault holds for its half second, then clears.
         monitor.next_sequence();
-        monitor.observe(&state(monitor.sent()), 22 * MS, false);
+        monitor.tick(&[state(monitor.sent())], 22 * MS, false);
         assert_eq!(monitor.faults(), faults::COMMANDS_REJECTED);
         monitor.next_sequence();
-        monitor.observe(&state(monitor.sent()), 600 * MS, false);
+        monitor.tick(&[state(monitor.sent())], 600 * MS, false);
         assert_eq!(monitor.faults(), 0);
+    }
+
+    #[test]
+    fn states_queued_while_rallyd_was_preempted_are_no_rejection() {
+        let mut monitor = BackendMonitor::new(0.01, 0.5);
+        monitor.tick(&[state(0)], 0, true);
+        let sent = monitor.next_sequence();
+        // rallyd stalls 15 ms; the backend published one state before it read the
+        // command and then accepted it.
+        monitor.tick(&[state(0), state(sent)], 15 * MS, false);
+        assert_eq!(monitor.faults(), 0);
+        // A backend that shows no progress in the newest state of the tick refuses.
+        monitor.next_sequence();
+        monitor.tick(&[state(sent), state(sent)], 30 * MS, false);
+        assert_eq!(monitor.faults(), faults::COMMANDS_REJECTED);
     }
 
     #[test]
     fn a_command_rallyd_never_sent_is_a_foreign_controller() {
         let mut monitor = BackendMonitor::new(0.01, 0.5);
-        monitor.observe(&state(0), 0, true);
+        monitor.tick(&[state(0)], 0, true);
         monitor.next_sequence();
-        monitor.observe(&state(1), 2 * MS, false);
-        monitor.observe(&state(u64::MAX), 4 * MS, false);
+        monitor.tick(&[state(1)], 2 * MS, false);
+        monitor.tick(&[state(u64::MAX)], 4 * MS, false);
         assert_eq!(
             monitor.faults() & faults::FOREIGN_COMMANDS,
             faults::FOREIGN_COMMANDS
         );
         // A backend left at u64::MAX locks any controller out: a fault from the start.
         let mut fresh = BackendMonitor::new(0.01, 0.5);
-        fresh.observe(&state(u64::MAX), 0, true);
+        fresh.tick(&[state(u64::MAX)], 0, true);
         assert_eq!(
             fresh.faults() & faults::FOREIGN_COMMANDS,
             faults::FOREIGN_COMMANDS

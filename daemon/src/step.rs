@@ -128,11 +128,16 @@ impl Step {
         self.started_ns.get_or_insert(wall);
         self.ipc_errors += u64::from(input.ipc_errors);
         self.take_requests(input.policy, input.target);
+        let mut took_state = false;
         for received in input.states {
             if let Some(taken) = self.guard.take_state(received, wall, self.state_timeout_ns) {
                 self.monitor.observe(&taken.state, wall, taken.new_backend);
                 self.newest = Some(taken);
+                took_state = true;
             }
+        }
+        if took_state {
+            self.monitor.judge(wall);
         }
         let Some(newest) = self.newest else {
             // No backend yet: nothing to command; silent past the timeout is a fault.
