@@ -429,3 +429,41 @@ fn a_filter_that_lost_the_ball_restarts_on_the_new_one() {
     let truth = throw::state_at(&model, &second, e.t);
     assert!((e.x - truth).fixed_rows::<3>(0).norm() < 1e-3);
 }
+
+#[test]
+fn a_start_needs_observations_a_ball_could_have_made() {
+    let config = EstimatorConfig::rally();
+    let model = config.flight_model();
+    let mut rng = StdRng::seed_from_u64(9);
+    // Points all over the room at 10 kHz: no ball moves a metre in 0.1 ms.
+    let mut filter = BallFilter::new(&config);
+    for i in 0..3000 {
+        let p = Vector3::new(
+            rng.random_range(0.5..4.0),
+            rng.random_range(-2.0..2.0),
+            rng.random_range(0.5..2.5),
+        );
+        let _ = filter.observe(&Observation::new(i as f64 * 1e-4, p));
+    }
+    assert!(filter.estimate().is_none(), "a track started from noise");
+    // A real throw starts at once, and not if it were faster than a ball can be.
+    let throw = throws().sample(&model, 0.11, &mut rng);
+    let speed = throw.launch.velocity.norm();
+    let track = |config: &EstimatorConfig| {
+        let mut filter = BallFilter::new(config);
+        for i in 0..config.start.observations {
+            let t = i as f64 / 120.0;
+            let x = throw::state_at(&model, &throw, t);
+            let _ = filter.observe(&Observation::new(t, Vector3::new(x[0], x[1], x[2])));
+        }
+        filter.estimate().is_some()
+    };
+    assert!(track(&config), "a {speed:.1} m/s throw");
+    let mut slow = config.clone();
+    slow.gating.max_speed = 0.5 * speed;
+    assert!(
+        !track(&slow),
+        "a {speed:.1} m/s throw with a {:.1} m/s bound",
+        0.5 * speed
+    );
+}

@@ -358,31 +358,46 @@ fn a_second_backend_cannot_publish_states() {
 #[test]
 fn an_outlier_flood_is_cut_to_the_budget_and_does_not_starve_the_loop() {
     let _serial = Domain::timing();
-    let domain = Domain::new("flood");
-    let mut watch = Watch::new(&domain);
-    let _backend = hostile(
-        &domain,
-        &["--seconds", "6", "--flood", "10000", "--balls", "1.5"],
+    // The same backend without the flood, in the same run: CPU time on a shared
+    // two-core machine is only comparable within one run.
+    let (quiet_cpu, _, _) = rallyd_against(&Domain::new("flood_quiet"), &[]);
+    let (cpu, t, ticks) = rallyd_against(&Domain::new("flood"), &["--flood", "10000"]);
+    assert!(
+        t.dropped_observations[DropReason::OverBudget as usize] > 10_000,
+        "{t:?}"
     );
-    let rallyd = rallyd(&domain, &[]);
+    assert_eq!(t.faults, 0, "the backend kept its commands coming: {t:?}");
+    eprintln!(
+        "flood: rallyd at {:.0} % of a core ({:.0} % without it), {} overruns, {ticks} ticks in 4 s",
+        100.0 * cpu,
+        100.0 * quiet_cpu,
+        t.overruns
+    );
+    assert!(
+        cpu < quiet_cpu + 0.15,
+        "rallyd at {:.0} % of a core under the flood, {:.0} % without",
+        100.0 * cpu,
+        100.0 * quiet_cpu
+    );
+}
+
+/// rallyd against a hostile backend throwing a ball every 1.5 s (and `extra`): its CPU
+/// share over 4 s after a second's start, its last telemetry, and its ticks in the 4 s.
+fn rallyd_against(domain: &Domain, extra: &[&str]) -> (f64, Telemetry, u64) {
+    let mut watch = Watch::new(domain);
+    let args: Vec<&str> = ["--seconds", "6", "--balls", "1.5"]
+        .into_iter()
+        .chain(extra.iter().copied())
+        .collect();
+    let _backend = hostile(domain, &args);
+    let rallyd = rallyd(domain, &[]);
     watch.gather(Duration::from_millis(1000));
     let (cpu_before, at) = (cpu_seconds(rallyd.0.id()), Instant::now());
     let ticks_before = watch.last().ticks;
     watch.gather(Duration::from_secs(4));
     let cpu = (cpu_seconds(rallyd.0.id()) - cpu_before) / at.elapsed().as_secs_f64();
     let t = watch.last();
-    assert!(
-        t.dropped_observations[DropReason::OverBudget as usize] > 10_000,
-        "{t:?}"
-    );
-    assert_eq!(t.faults, 0, "the backend kept its commands coming: {t:?}");
-    let ticks = t.ticks - ticks_before;
-    eprintln!(
-        "flood: rallyd at {:.0} % of a core, {} overruns, {ticks} ticks in 4 s",
-        100.0 * cpu,
-        t.overruns
-    );
-    assert!(cpu < 0.6, "rallyd at {:.0} % of a core", 100.0 * cpu);
+    (cpu, t, t.ticks - ticks_before)
 }
 
 #[test]

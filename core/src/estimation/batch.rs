@@ -105,6 +105,27 @@ pub fn fit<const CAP: usize>(
     })
 }
 
+/// Whether a ball no faster than `max_speed` could have made all but the quarter of
+/// `samples` that [`fit`] may drop: some sample lies within reach of that many (itself
+/// included), reach being `max_speed`·|Δt| plus the `tolerance` two observations inside
+/// the gate may be apart. A necessary condition for a fit that passes the gate at that
+/// speed, at O(n²) distances instead of a fit's iterated flights.
+pub fn could_be_one_ball<const CAP: usize>(
+    samples: &Window<Sample, CAP>,
+    max_speed: f64,
+    tolerance: f64,
+) -> bool {
+    let n = samples.len();
+    let needed = n - n / 4;
+    samples.iter().any(|a| {
+        let within_reach = |b: &&Sample| {
+            let (a, b) = (&a.observation, &b.observation);
+            (a.position - b.position).norm() <= max_speed * (a.t - b.t).abs() + tolerance
+        };
+        samples.iter().filter(within_reach).count() >= needed
+    })
+}
+
 /// Fits, then drops the worst-explained inlier and refits while it lies outside the gate,
 /// up to a quarter of the samples. None if that is not enough.
 fn drop_outliers<const CAP: usize>(

@@ -78,6 +78,16 @@ pub struct Gating {
     pub max_consecutive_outliers: usize,
     /// A gap longer than this between observations starts a new track, s.
     pub max_gap: f64,
+    /// No ball is faster: a start is only fitted to observations that a ball this fast
+    /// could have made (a flood of outliers then costs no fits), m/s.
+    #[serde(default = "Gating::default_max_speed")]
+    pub max_speed: f64,
+}
+
+impl Gating {
+    fn default_max_speed() -> f64 {
+        60.0
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -146,6 +156,7 @@ impl Validate for EstimatorConfig {
             ));
         }
         positive("gating.max_gap", self.gating.max_gap, 10.0, "s")?;
+        positive("gating.max_speed", self.gating.max_speed, 1000.0, "m/s")?;
         positive("prediction.step", self.prediction.step, 0.05, "s")?;
         positive("prediction.horizon", self.prediction.horizon, 100.0, "s")?;
         positive("batch.window", self.batch.window, 100.0, "s")?;
@@ -192,6 +203,7 @@ impl EstimatorConfig {
                 chi2: 16.27,
                 max_consecutive_outliers: 5,
                 max_gap: 0.25,
+                max_speed: Gating::default_max_speed(),
             },
             prediction: Prediction {
                 step: 0.01,

@@ -15,7 +15,7 @@
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
 use super::EstimatorConfig;
-use super::batch::{FitProblem, Sample, fit};
+use super::batch::{FitProblem, Sample, could_be_one_ball, fit};
 use super::config::StartMethod;
 use super::ekf::{Ekf, MeasurementModel, ProcessModel};
 use super::estimate::{Accepted, BallEstimator, Counters, Estimate, Rejection, check_order};
@@ -233,6 +233,11 @@ impl BallFilter {
     }
 
     fn least_squares_start(&mut self) -> Option<Estimate> {
+        // Two observations inside the gate lie up to 2σ√χ² from where the ball was.
+        let tolerance = 2.0 * self.config.measurement_sigma * self.config.gating.chi2.sqrt();
+        if !could_be_one_ball(&self.pending, self.config.gating.max_speed, tolerance) {
+            return None;
+        }
         fit(&self.start, &mut self.pending, None)
     }
 
