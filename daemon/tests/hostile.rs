@@ -160,62 +160,44 @@ fn states_from_the_future_the_past_and_zero_are_dropped_and_the_backend_keeps_ac
         ("zero", DropReason::OutOfOrder),
         ("huge", DropReason::OutOfBounds),
     ] {
-        let domain = Domain::new(&format!("state_{fault}"));
-        let mut watch = Watch::new(&domain);
-        let _backend = hostile(
-            &domain,
-            &[
-                "--seconds",
-                "5",
-                "--fault",
-                fault,
-                "--at",
-                "1.0",
-                "--balls",
-                "2.0",
-            ],
-        );
-        let _rallyd = rallyd(&domain, &[]);
-        watch.gather(Duration::from_millis(4700));
-        let t = watch.last();
+        let (t, swings, reports) = with_a_bad_state(fault);
         assert_eq!(t.dropped_states[reason as usize], 1, "{fault}: {t:?}");
         assert_eq!(
             t.backend_rejections, 0,
             "{fault}: the backend never refused a command"
         );
-        let swings = watch.swings();
-        assert!(
-            swings >= 1,
-            "{fault}: rallyd still swings: {:?}",
-            watch.reports
-        );
+        assert!(swings >= 1, "{fault}: rallyd still swings: {reports:?}");
     }
 }
 
 #[test]
 fn a_state_sent_late_does_not_make_the_prompt_ones_after_it_look_early() {
     let _serial = Domain::timing();
-    let domain = Domain::new("late_state");
-    let mut watch = Watch::new(&domain);
-    let _backend = hostile(
-        &domain,
-        &[
-            "--seconds",
-            "5",
-            "--fault",
-            "late",
-            "--at",
-            "1.0",
-            "--balls",
-            "2.0",
-        ],
-    );
-    let _rallyd = rallyd(&domain, &[]);
-    watch.gather(Duration::from_millis(4700));
-    let t = watch.last();
+    let (t, swings, reports) = with_a_bad_state("late");
     assert_eq!(t.dropped_states, [0; DROP_REASONS], "{t:?}");
     assert_eq!(t.faults, 0, "{t:?}");
-    assert!(watch.swings() >= 1, "rallyd swings: {:?}", watch.reports);
+    assert!(swings >= 1, "rallyd swings: {reports:?}");
+}
+
+/// rallyd against a backend that sends one state with `fault` 1 s in and throws a ball
+/// every 2 s: its last telemetry, swings and episode reports over 4.7 s.
+fn with_a_bad_state(fault: &str) -> (Telemetry, usize, Vec<EpisodeReport>) {
+    let domain = Domain::new(&format!("state_{fault}"));
+    let mut watch = Watch::new(&domain);
+    let args = [
+        "--seconds",
+        "5",
+        "--fault",
+        fault,
+        "--at",
+        "1.0",
+        "--balls",
+        "2.0",
+    ];
+    let _backend = hostile(&domain, &args);
+    let _rallyd = rallyd(&domain, &[]);
+    watch.gather(Duration::from_millis(4700));
+    (watch.last(), watch.swings(), watch.reports)
 }
 
 #[test]

@@ -20,7 +20,7 @@ use rally_core::ball::throw::state_at;
 use rally_core::court::Fate;
 use rally_core::estimation::evaluation::simulate_tracked_throw;
 use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
-use rally_core::hitting::{CONTEXT_DIM, HittingTask, Stroke, Timing};
+use rally_core::hitting::{HittingTask, Stroke, Timing};
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Algorithm, Pairing, Task};
 use rally_core::risk::Objective;
@@ -35,7 +35,7 @@ use rally_cli::failure::Failure;
 use rally_cli::progress;
 use rally_figures::{self as plot, Chart, Scale, Series};
 use rally_learner::config::{AlgorithmName, LearnConfig};
-use rally_learner::fresh_policy;
+use rally_learner::{fresh_policy, mean_actions};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -409,21 +409,13 @@ fn judge(
     balls: usize,
 ) -> Row {
     let Level { noise, prediction } = level;
-    let strokes: Vec<([f64; CONTEXT_DIM], Stroke)> = (0..balls)
-        .into_par_iter()
-        .map(|ball| {
-            let mut rng =
-                SmallRng::seed_from_u64(EVALUATION_SEED ^ (ball as u64).wrapping_mul(0x9E37_79B9));
-            let mut context = [0.0; CONTEXT_DIM];
-            tracked.sample_context(&mut rng, &mut context);
-            let mut phi = vec![0.0; policy.feature_count()];
-            policy.features().evaluate(&context, &mut phi);
-            let mut theta = vec![0.0; policy.action_dim()];
-            policy.mean(&phi, &mut theta);
-            let stroke = tracked.stroke(&context, &theta, &mut rng);
-            (context, stroke)
-        })
-        .collect();
+    let strokes = mean_actions(
+        policy,
+        balls,
+        EVALUATION_SEED,
+        |rng, context| tracked.sample_context(rng, context),
+        |context, theta, rng| tracked.stroke(context, theta, rng),
+    );
     let n = balls as f64;
     let share =
         |f: &dyn Fn(&Stroke) -> bool| strokes.iter().filter(|(_, s)| f(s)).count() as f64 / n;

@@ -194,10 +194,7 @@ fn play(
         let sigma = asked.unwrap_or_else(plane_sigma);
         let [x, y, _] = world.task.target;
         let s = context(&crossing, to_go, [x, y]);
-        let mut phi = vec![0.0; policy.feature_count()];
-        policy.features().evaluate(&s, &mut phi);
-        let mut theta = vec![0.0; policy.action_dim()];
-        policy.mean(&phi, &mut theta);
+        let theta = policy.mean_of(&s);
         // The true ball at the instant the stroke was planned to meet it.
         let truth = state_at(model, &throw.throw, crossing.time);
         let ball: [f64; 6] = std::array::from_fn(|i| truth[i]);

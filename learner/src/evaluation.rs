@@ -87,20 +87,38 @@ pub fn mean_strokes(
     seed: u64,
     told: Option<[f64; 2]>,
 ) -> Vec<([f64; CONTEXT_DIM], Stroke)> {
+    mean_actions(
+        policy,
+        balls,
+        seed,
+        |rng, context| {
+            task.sample_context(rng, context);
+            if let Some(target) = told {
+                context[TARGET].copy_from_slice(&target);
+            }
+        },
+        |context, theta, _| task.evaluate(context, theta),
+    )
+}
+
+/// What `play` makes of the policy's mean on `balls` states that `draw` makes, each ball
+/// with its own generator from `seed` (so a ball's result does not depend on the others
+/// or on the threads), each with its state.
+pub fn mean_actions<T: Send>(
+    policy: &GaussianPolicy,
+    balls: usize,
+    seed: u64,
+    draw: impl Fn(&mut SmallRng, &mut [f64; CONTEXT_DIM]) + Sync,
+    play: impl Fn(&[f64; CONTEXT_DIM], &[f64], &mut SmallRng) -> T + Sync,
+) -> Vec<([f64; CONTEXT_DIM], T)> {
     (0..balls)
         .into_par_iter()
         .map(|ball| {
             let mut rng = SmallRng::seed_from_u64(seed ^ (ball as u64).wrapping_mul(0x9E37_79B9));
             let mut context = [0.0; CONTEXT_DIM];
-            task.sample_context(&mut rng, &mut context);
-            if let Some(target) = told {
-                context[TARGET].copy_from_slice(&target);
-            }
-            let mut phi = vec![0.0; policy.feature_count()];
-            policy.features().evaluate(&context, &mut phi);
-            let mut theta = vec![0.0; policy.action_dim()];
-            policy.mean(&phi, &mut theta);
-            (context, task.evaluate(&context, &theta))
+            draw(&mut rng, &mut context);
+            let played = play(&context, &policy.mean_of(&context), &mut rng);
+            (context, played)
         })
         .collect()
 }

@@ -15,7 +15,7 @@ mod online;
 pub mod promp;
 mod run;
 
-pub use evaluation::{evaluate, mean_strokes};
+pub use evaluation::{evaluate, mean_actions, mean_strokes};
 pub use run::{Args, default_features, fresh_policy, fresh_trainer, learn, task};
 
 use rally_cli::failure::Failure;

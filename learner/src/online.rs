@@ -214,12 +214,12 @@ fn collect(
 /// rallyd must sample θ for the learner to learn: with `explore = false` every θ is the
 /// policy's mean at its context.
 fn check_exploring(policy: &GaussianPolicy, batch: &[Episode]) -> Result<(), Failure> {
-    let mut phi = vec![0.0; policy.feature_count()];
-    let mut mean = vec![0.0; policy.action_dim()];
     let sampled = batch.iter().any(|e| {
-        policy.features().evaluate(&e.context, &mut phi);
-        policy.mean(&phi, &mut mean);
-        mean.iter().zip(&e.theta).any(|(m, t)| (m - t).abs() > 1e-9)
+        policy
+            .mean_of(&e.context)
+            .iter()
+            .zip(&e.theta)
+            .any(|(m, t)| (m - t).abs() > 1e-9)
     });
     if sampled {
         Ok(())

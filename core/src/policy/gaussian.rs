@@ -303,6 +303,16 @@ impl GaussianPolicy {
         }
     }
 
+    /// The mean at state `context`, features and all, in new buffers: for callers off
+    /// the control loop (which evaluates into buffers of its own).
+    pub fn mean_of(&self, context: &[f64]) -> Vec<f64> {
+        let mut phi = vec![0.0; self.feature_count()];
+        self.features().evaluate(context, &mut phi);
+        let mut theta = vec![0.0; self.action_dim()];
+        self.mean(&phi, &mut theta);
+        theta
+    }
+
     /// θ ~ π(·|φ) into `out`.
     pub fn sample(&self, phi: &[f64], rng: &mut impl Rng, out: &mut [f64]) {
         self.sample_scaled(phi, self.log_sigma.iter().map(|l| l.exp()), rng, out);
