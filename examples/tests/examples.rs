@@ -3,8 +3,7 @@
 //! from PyPI, set up in target/python-venv on first use) with the same tracker. Both
 //! must serve every ball: rallyd swings at each, reports each, and faults never.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use rally_ipc::messages::{EpisodeReason, EpisodeReport, Telemetry};
@@ -66,29 +65,12 @@ fn the_rust_mirror_backend_and_custom_tracker_serve_rallyd() {
 
 /// Python with the `iceoryx2` package of the crate's version, in target/python-venv.
 fn python() -> PathBuf {
-    let venv = workspace_root().join("target/python-venv");
-    let python = venv.join("bin/python3");
-    let has_package = |python: &Path| {
-        Command::new(python)
-            .args(["-c", "import iceoryx2"])
-            .output()
-            .is_ok_and(|o| o.status.success())
-    };
-    if !has_package(&python) {
-        let made = Command::new("python3")
-            .args(["-m", "venv"])
-            .arg(&venv)
-            .status()
-            .expect("python3 (3.8 or newer) is needed for the Python example");
-        assert!(made.success(), "python3 -m venv {} failed", venv.display());
-        let installed = Command::new(venv.join("bin/pip"))
-            .args(["install", "--quiet", "iceoryx2==0.10.0"])
-            .status()
-            .expect("pip runs");
-        assert!(installed.success(), "pip install iceoryx2==0.10.0 failed");
-    }
-    assert!(has_package(&python), "the iceoryx2 package does not import");
-    python
+    let venv = rally_testkit::python::venv(
+        "python-venv",
+        "iceoryx2==0.10.0",
+        &["python3", "-c", "import iceoryx2"],
+    );
+    venv.join("bin/python3")
 }
 
 #[test]

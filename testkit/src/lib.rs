@@ -6,12 +6,14 @@
 //! - [`within`] and [`next`]: waiting on the wall clock for something to arrive;
 //! - [`CountingAllocator`]: allocations and frees counted on the threads that ask;
 //! - [`fixtures`]: the WAM, its ProMP and the zero policy, read from config/;
-//! - [`corpus`]: the malformed files the bad-input tests refuse.
+//! - [`corpus`]: the malformed files the bad-input tests refuse;
+//! - [`python::venv`]: a PyPI package a test needs, in a venv of its own under target/.
 
 mod alloc;
 pub mod corpus;
 mod domain;
 pub mod fixtures;
+pub mod python;
 mod wait;
 
 pub use alloc::{Allocations, CountingAllocator};
