@@ -20,8 +20,9 @@ pub const JOINT_STATE: PubSub<JointState> = PubSub::new("rally/backend/state", 1
 /// tracker feed → rallyd, 120 Hz.
 pub const OBSERVATIONS: PubSub<BallObservation> =
     PubSub::new("rally/tracker/observations", 0, 64, 1, PEERS);
-/// sim → tracker feed and scoring, every control period.
-pub const BALL_TRUTH: PubSub<BallTruth> = PubSub::new("rally/sim/ball", 1, 64, 1, PEERS);
+/// sim → tracker feed, scoring and the view, every control period: a second of it
+/// buffered, so a subscriber that stalls (the view, logging) loses none.
+pub const BALL_TRUTH: PubSub<BallTruth> = PubSub::new("rally/sim/ball", 1, 512, 1, PEERS);
 /// sim → everyone in lockstep, every control period.
 pub const SIM_CLOCK: PubSub<SimClock> = PubSub::new("rally/sim/clock", 1, 64, 1, PEERS);
 /// sim → anyone: launches, crossings, contacts, landings.

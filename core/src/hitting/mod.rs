@@ -46,6 +46,9 @@ pub const STATE_BOUND: [f64; CONTEXT_DIM] = [
 /// balls slower than planned in the net (the simulated arm lags the harder strokes).
 pub const CLEARANCE: f64 = 0.4;
 
+/// Where T, the time until the ball reaches the plane, sits in the state.
+pub const HORIZON: usize = 6;
+
 /// Where τ_des sits in the state (x and y; it lies on the floor).
 pub const TARGET: std::ops::Range<usize> = 7..9;
 
