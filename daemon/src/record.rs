@@ -245,13 +245,24 @@ pub struct Replay {
     pub motion: Motion,
 }
 
-/// One recorded tick through `step`; the first command or episode report that differs
-/// from the recorded one is `result`'s divergence.
+/// One tick of a replay, as the replayed step saw and answered it: what a view of the
+/// recording draws.
+#[derive(Clone, Copy, Debug)]
+pub struct ReplayedTick<'a> {
+    pub states: &'a [Received<JointState>],
+    pub observations: &'a [Received<BallObservation>],
+    pub command: Option<&'a JointCommand>,
+    pub episodes: &'a [EpisodeReport],
+}
+
+/// One recorded tick through `step`, shown to `on_tick`; the first command or episode
+/// report that differs from the recorded one is `result`'s divergence.
 fn replay_tick(
     step: &mut Step,
     line: &TickLine,
     policy: Option<(u64, GaussianPolicy)>,
     result: &mut Replay,
+    on_tick: &mut impl FnMut(ReplayedTick),
 ) {
     let output = step.step(Input {
         wall_ns: line.wall_ns,
@@ -266,6 +277,12 @@ fn replay_tick(
         .collect();
     result.ticks += 1;
     result.episodes.extend(&reports);
+    on_tick(ReplayedTick {
+        states: &line.states,
+        observations: &line.observations,
+        command: output.command.as_ref(),
+        episodes: &reports,
+    });
     if result.divergence.is_some() {
         return;
     }
@@ -299,6 +316,14 @@ fn comparable(command: Option<JointCommand>) -> Option<JointCommand> {
 /// Rebuilds the step from `path`'s set-up and replays its ticks through it, comparing
 /// each command and episode report with the recorded ones.
 pub fn replay(path: &Path) -> Result<Replay, RecordError> {
+    replay_with(path, |_| {})
+}
+
+/// [`replay`], showing every replayed tick to `on_tick` as it goes.
+pub fn replay_with(
+    path: &Path,
+    mut on_tick: impl FnMut(ReplayedTick),
+) -> Result<Replay, RecordError> {
     let file = |source| RecordError::File {
         path: path.to_owned(),
         source,
@@ -357,7 +382,7 @@ pub fn replay(path: &Path) -> Result<Replay, RecordError> {
                     )),
                     None => None,
                 };
-                replay_tick(&mut step, &line, policy, &mut result);
+                replay_tick(&mut step, &line, policy, &mut result, &mut on_tick);
                 if let Some(command) = line.command {
                     commands.push((command, line.states.last().map(|s| s.message)));
                 }
