@@ -37,6 +37,10 @@ enum Command {
     /// OptiTrack (runs rally-tracker).
     #[command(disable_help_flag = true, disable_version_flag = true)]
     Tracker(Forwarded),
+    /// The running stack in 3-D, in Rerun: live, or saved to an .rrd file (runs
+    /// rally-view).
+    #[command(disable_help_flag = true, disable_version_flag = true)]
+    View(Forwarded),
     /// Predict a recorded track's hitting-plane crossing.
     Predict(predict::Args),
     /// Ask the running sim to throw a ball and report its events.
@@ -67,6 +71,7 @@ fn main() -> ExitCode {
         Command::Exp(f) => program::exec("rally-exp", &f.args),
         Command::Promp(f) => program::exec("rally-promp", &f.args),
         Command::Tracker(f) => program::exec("rally-tracker", &f.args),
+        Command::View(f) => program::exec("rally-view", &f.args),
         Command::Predict(args) => predict::run(&args),
         Command::Launch(args) => live::launch::run(&args),
         Command::Status(args) => live::status::status(&args),
