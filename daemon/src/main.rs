@@ -34,12 +34,17 @@ struct Args {
     /// match, 3 at the first that does not. Nothing else runs.
     #[arg(long, conflicts_with_all = ["config", "lockstep", "clocked_by_backend", "record"])]
     replay: Option<PathBuf>,
+    /// With --replay: then show the replayed run in Rerun (runs `rally-view --replay FILE
+    /// --spawn`, found beside rallyd).
+    #[arg(long, requires = "replay")]
+    view: bool,
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
     if let Some(path) = &args.replay {
-        return replay(path);
+        let checked = replay(path);
+        return if args.view { view(path) } else { checked };
     }
     let config = match &args.config {
         Some(path) => RallydConfig::load(path),
@@ -79,6 +84,21 @@ fn main() -> ExitCode {
             ExitCode::from(if e.is_refusal() { 2 } else { 1 })
         }
     }
+}
+
+/// Runs rally-view on the recording in rallyd's place.
+fn view(path: &Path) -> ExitCode {
+    use std::os::unix::process::CommandExt as _;
+    let program = std::env::current_exe()
+        .map(|exe| exe.with_file_name("rally-view"))
+        .unwrap_or_else(|_| PathBuf::from("rally-view"));
+    let error = std::process::Command::new(&program)
+        .arg("--replay")
+        .arg(path)
+        .arg("--spawn")
+        .exec();
+    rallyd::note!("rallyd: starting {}: {error}", program.display());
+    ExitCode::from(1)
 }
 
 fn replay(path: &Path) -> ExitCode {
