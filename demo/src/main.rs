@@ -96,6 +96,10 @@ pub struct Args {
     /// Have rallyd record every tick to this file, for `rallyd --replay`.
     #[arg(long)]
     record: Option<PathBuf>,
+    /// Run `rally view` beside the stack, saving the run to demo.rrd in the output
+    /// folder (open it with `rerun`).
+    #[arg(long)]
+    view: bool,
 }
 
 /// One ball, as the sim saw it and rallyd reported it.
@@ -207,6 +211,17 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         args.ball.config_file("sim.toml"),
         args.ball.config_file("rallyd.toml"),
     );
+    if args.view {
+        // First, so that it sees the first state and ball.
+        let rrd = out.join("demo.rrd").to_string_lossy().into_owned();
+        stack.spawn(
+            "rally-view",
+            &program::sibling("rally-view")?,
+            &["--save", &rrd, "--sim-config", &sim_config],
+            &out.join("rally-view.log"),
+        )?;
+        std::thread::sleep(Duration::from_millis(200));
+    }
     stack.spawn(
         "rally-sim",
         &sim_binary,
