@@ -6,6 +6,7 @@
 
 mod arm;
 mod court;
+mod layout;
 mod view;
 
 use std::path::PathBuf;
@@ -201,5 +202,6 @@ fn recording(args: &Args) -> anyhow::Result<rerun::RecordingStream> {
     };
     // Metres, z up: the world frame of config/sim.toml.
     rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
+    layout::send(&rec)?;
     Ok(rec)
 }
