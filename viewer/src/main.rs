@@ -133,7 +133,9 @@ fn run(args: &Args) -> Result<(), Failure> {
             drain!(ports.events => view.event);
             drain!(ports.telemetry => view.telemetry);
             drain!(ports.episodes => view.episode);
-            std::thread::sleep(Duration::from_micros(500));
+            // Every buffer holds more than 100 ms of its stream (docs/backend-contract.md):
+            // waking every 10 ms loses nothing and keeps the view off the CPU rallyd needs.
+            std::thread::sleep(Duration::from_millis(10));
         }
         Ok(())
     })();
