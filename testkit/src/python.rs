@@ -17,6 +17,12 @@ pub fn venv(name: &str, requirement: &str, check: &[&str]) -> PathBuf {
             .output()
             .is_ok_and(|o| o.status.success())
     };
+    // Tests in one run ask for the same venv at once: the first to hold the lock makes
+    // it, the others wait and find it working.
+    std::fs::create_dir_all(venv.parent().expect("target/")).expect("target/ can be created");
+    let lock = std::fs::File::create(venv.with_extension("lock"))
+        .expect("a lock file beside the venv can be created");
+    lock.lock().expect("the venv's lock is taken");
     if !works(&venv) {
         let made = Command::new("python3")
             .args(["-m", "venv"])
@@ -31,5 +37,6 @@ pub fn venv(name: &str, requirement: &str, check: &[&str]) -> PathBuf {
         assert!(installed.success(), "pip install {requirement} failed");
     }
     assert!(works(&venv), "{requirement}: `{}` fails", check.join(" "));
+    drop(lock);
     venv
 }
