@@ -135,9 +135,7 @@ impl View {
         self.at(b.timestamp_ns);
         self.rec.log(
             "world/ball/truth",
-            &rerun::Points3D::new([point(b.position)])
-                .with_radii([0.02])
-                .with_colors([rerun::Color::from_rgb(255, 255, 255)]),
+            &dot(point(b.position), 0.02, [255, 255, 255]),
         )?;
         self.logged.truth += 1;
         let t = to_seconds(b.timestamp_ns);
@@ -166,9 +164,7 @@ impl View {
         let t = self.at(o.timestamp_ns);
         self.rec.log(
             "world/ball/observations",
-            &rerun::Points3D::new([point(o.position)])
-                .with_radii([0.008])
-                .with_colors([rerun::Color::from_rgb(255, 80, 200)]),
+            &dot(point(o.position), 0.008, [255, 80, 200]),
         )?;
         self.logged.observations += 1;
         while self
@@ -183,12 +179,8 @@ impl View {
             && let Some(e) = self.filter.estimate()
         {
             let p = [e.x[0], e.x[1], e.x[2]];
-            self.rec.log(
-                "world/ball/estimate",
-                &rerun::Points3D::new([point(p)])
-                    .with_radii([0.012])
-                    .with_colors([rerun::Color::from_rgb(0, 220, 120)]),
-            )?;
+            self.rec
+                .log("world/ball/estimate", &dot(point(p), 0.012, [0, 220, 120]))?;
         }
         Ok(())
     }
@@ -215,9 +207,11 @@ impl View {
             self.target = Some(t.target);
             self.rec.log(
                 "world/target",
-                &rerun::Points3D::new([[t.target[0] as f32, t.target[1] as f32, 0.0]])
-                    .with_radii([0.06])
-                    .with_colors([rerun::Color::from_rgb(255, 60, 60)]),
+                &dot(
+                    [t.target[0] as f32, t.target[1] as f32, 0.0],
+                    0.06,
+                    [255, 60, 60],
+                ),
             )?;
         }
         Ok(())
@@ -228,9 +222,7 @@ impl View {
             self.at(e.timestamp_ns);
             self.rec.log(
                 "world/landing/sim",
-                &rerun::Points3D::new([point(e.position)])
-                    .with_radii([0.05])
-                    .with_colors([rerun::Color::from_rgb(255, 255, 255)]),
+                &dot(point(e.position), 0.05, [255, 255, 255]),
             )?;
         }
         Ok(())
@@ -253,9 +245,7 @@ impl View {
         if r.returned == 1 || r.judged_landing.iter().all(|v| v.is_finite()) {
             self.rec.log(
                 "world/landing/judged",
-                &rerun::Points3D::new([point(r.judged_landing)])
-                    .with_radii([0.05])
-                    .with_colors([rerun::Color::from_rgb(0, 220, 120)]),
+                &dot(point(r.judged_landing), 0.05, [0, 220, 120]),
             )?;
         }
         if r.committed == 1 {
@@ -274,9 +264,7 @@ impl View {
         self.logged.commits += 1;
         self.rec.log(
             "world/commit/crossing",
-            &rerun::Points3D::new([point(r.predicted_position)])
-                .with_radii([0.025])
-                .with_colors([rerun::Color::from_rgb(255, 220, 0)]),
+            &dot(point(r.predicted_position), 0.025, [255, 220, 0]),
         )?;
         let plane_x = r.predicted_position[0];
         let mut filter = BallFilter::new(&self.config);
@@ -336,6 +324,13 @@ impl View {
         }
         Ok(())
     }
+}
+
+/// One ball-sized marker: a point of the given radius (m) and colour.
+fn dot(at: [f32; 3], radius: f32, rgb: [u8; 3]) -> rerun::Points3D {
+    rerun::Points3D::new([at])
+        .with_radii([radius])
+        .with_colors([rerun::Color::from_rgb(rgb[0], rgb[1], rgb[2])])
 }
 
 fn point(p: [f64; 3]) -> [f32; 3] {

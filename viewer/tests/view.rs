@@ -23,6 +23,21 @@ fn rerun() -> PathBuf {
 
 /// Rows logged per entity path, as `rerun rrd print` lists the recording's chunks
 /// ("Chunk(…) with N rows (…) - /entity/path - data columns: […]").
+/// Each entity has rows, and there is one commit marker per committed episode.
+fn assert_shown(rows: &BTreeMap<String, u64>, committed: u64, entities: &[&str]) {
+    for entity in entities {
+        assert!(
+            rows.get(*entity).is_some_and(|&n| n > 0),
+            "no {entity} in {rows:#?}"
+        );
+    }
+    assert!(committed >= 1, "no ball was committed to");
+    assert_eq!(
+        rows["/world/commit/crossing"], committed,
+        "one commit marker per committed episode"
+    );
+}
+
 fn rows_per_entity(rrd: &std::path::Path) -> BTreeMap<String, u64> {
     let printed = Command::new(rerun())
         .env("RERUN_ANALYTICS", "0")
@@ -129,33 +144,27 @@ fn the_view_records_each_entity_every_ball_truth_sample_and_one_commit_per_commi
     drop(rerun_program);
 
     let rows = rows_per_entity(&rrd);
-    for entity in [
-        "/world/arm/link3",
-        "/world/arm/racket_head",
-        "/world/command/link3",
-        "/world/ball/truth",
-        "/world/ball/observations",
-        "/world/ball/estimate",
-        "/world/commit/crossing",
-        "/world/commit/covariance",
-        "/world/commit/racket",
-        "/world/court/net",
-        "/world/court/opponent",
-        "/world/target",
-        "/world/landing/sim",
-        "/metrics/commit_max_us",
-        "/metrics/faults",
-        "/episodes",
-    ] {
-        assert!(
-            rows.get(entity).is_some_and(|&n| n > 0),
-            "no {entity} in {rows:#?}"
-        );
-    }
-    assert!(committed >= 1, "no ball was committed to");
-    assert_eq!(
-        rows["/world/commit/crossing"], committed,
-        "one commit marker per committed episode"
+    assert_shown(
+        &rows,
+        committed,
+        &[
+            "/world/arm/link3",
+            "/world/arm/racket_head",
+            "/world/command/link3",
+            "/world/ball/truth",
+            "/world/ball/observations",
+            "/world/ball/estimate",
+            "/world/commit/crossing",
+            "/world/commit/covariance",
+            "/world/commit/racket",
+            "/world/court/net",
+            "/world/court/opponent",
+            "/world/target",
+            "/world/landing/sim",
+            "/metrics/commit_max_us",
+            "/metrics/faults",
+            "/episodes",
+        ],
     );
     let published: u64 = spans.values().map(|(first, last)| last - first + 1).sum();
     assert_eq!(
@@ -199,21 +208,15 @@ fn a_recording_of_rallyd_is_shown_as_its_replay_plays_it() {
         String::from_utf8_lossy(&shown.stderr)
     );
     let rows = rows_per_entity(&rrd);
-    for entity in [
-        "/world/arm/racket_head",
-        "/world/command/link3",
-        "/world/ball/observations",
-        "/world/ball/estimate",
-        "/episodes",
-    ] {
-        assert!(
-            rows.get(entity).is_some_and(|&n| n > 0),
-            "no {entity} in {rows:#?}"
-        );
-    }
-    assert!(committed >= 1, "no ball was committed to");
-    assert_eq!(
-        rows["/world/commit/crossing"], committed,
-        "one commit marker per committed episode"
+    assert_shown(
+        &rows,
+        committed,
+        &[
+            "/world/arm/racket_head",
+            "/world/command/link3",
+            "/world/ball/observations",
+            "/world/ball/estimate",
+            "/episodes",
+        ],
     );
 }
