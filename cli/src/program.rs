@@ -84,6 +84,7 @@ fn package_of(name: &str) -> &'static str {
         "rally-tracker" => "rally-tracker",
         "rally-sim" => "rally-sim",
         "rallyd" => "rallyd",
+        "rally-view" => "rally-view",
         _ => "rally-cli",
     }
 }
