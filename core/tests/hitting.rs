@@ -15,7 +15,7 @@ fn promp() -> ProMp {
     let prior = ContactPrior::of_scene(
         &scene,
         include_str!("../../config/wam7.urdf"),
-        rally_core::hitting::CLEARANCE,
+        rally_core::hitting::DEMO_CLEARANCE,
     )
     .unwrap();
     aimed_promp(&prior, &scene.launcher).unwrap()

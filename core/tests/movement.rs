@@ -17,7 +17,7 @@ const URDF: &str = include_str!("../../config/wam7.urdf");
 /// The aimed demonstrations config/promp.json is fitted to.
 fn strokes() -> (Arm, Vec<SyntheticStroke>) {
     let scene = SimConfig::default();
-    let prior = ContactPrior::of_scene(&scene, URDF, rally_core::hitting::CLEARANCE).unwrap();
+    let prior = ContactPrior::of_scene(&scene, URDF, rally_core::hitting::DEMO_CLEARANCE).unwrap();
     let targets = aimed_targets(&prior);
     let options = StrokeOptions::default();
     let (strokes, _) =

@@ -2,7 +2,7 @@
 //! and benchmark uses them.
 
 use nalgebra::DVector;
-use rally_core::hitting::{self, ACTION_DIM, AIMED_COUNT, CLEARANCE, ContactPrior};
+use rally_core::hitting::{self, ACTION_DIM, AIMED_COUNT, ContactPrior, DEMO_CLEARANCE};
 use rally_core::movement::{ProMp, StrokeOptions, SyntheticStroke};
 use rally_core::policy::GaussianPolicy;
 use rally_core::robot::{Arm, Frame, RACKET_HEAD};
@@ -22,10 +22,10 @@ pub fn arm() -> (Arm, Frame) {
     (arm, head)
 }
 
-/// The contact-aware prior of the default scene on the shipped arm, at the default
-/// clearance.
+/// The contact-aware prior of the default scene on the shipped arm, at the clearance the
+/// shipped demonstrations were made with.
 pub fn prior() -> ContactPrior {
-    ContactPrior::of_scene(&SimConfig::default(), &urdf(), CLEARANCE)
+    ContactPrior::of_scene(&SimConfig::default(), &urdf(), DEMO_CLEARANCE)
         .expect("config/wam7.urdf parses")
 }
 

@@ -42,9 +42,14 @@ pub const STATE_BOUND: [f64; CONTEXT_DIM] = [
     30.0, 30.0, 20.0, 50.0, 50.0, 50.0, 5.0, MAX_TARGET, MAX_TARGET,
 ];
 
-/// How far a return clears the net by, at least, unless told otherwise, m: 0.2 m left
-/// balls slower than planned in the net (the simulated arm lags the harder strokes).
-pub const CLEARANCE: f64 = 0.4;
+/// How far a return clears the net by, at least, unless told otherwise, m: 0.2 and
+/// 0.4 m left balls slower than planned in the net (the simulated arm lags the harder
+/// strokes, those at the hitting area's edges most).
+pub const CLEARANCE: f64 = 0.6;
+
+/// The clearance the shipped demonstrations (config/demos, and config/promp.json fitted
+/// to them) were made with, m: `rally promp demos`'s default.
+pub const DEMO_CLEARANCE: f64 = 0.4;
 
 /// Where T, the time until the ball reaches the plane, sits in the state.
 pub const HORIZON: usize = 6;

@@ -611,8 +611,8 @@ mod tests {
     fn a_stroke_too_fast_for_the_joints_is_a_miss_with_a_penalty() {
         let task = task();
         let (mut context, theta) = modelled(&task, 2);
-        // The same stroke in a third of the time asks three times the joint speeds.
-        context[6] /= 3.0;
+        // The same stroke in a fifth of the time asks five times the joint speeds.
+        context[6] /= 5.0;
         let stroke = task.evaluate(&context, &theta);
         assert!(stroke.demand.speed > 0.0, "{:?}", stroke.demand);
         assert!(!task.admissible(&context, &theta));

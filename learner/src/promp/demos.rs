@@ -35,7 +35,7 @@ pub struct Args {
     )]
     targets: Option<Vec<f64>>,
     /// The least the returns clear the net by, m.
-    #[arg(long, default_value_t = rally_core::hitting::CLEARANCE)]
+    #[arg(long, default_value_t = rally_core::hitting::DEMO_CLEARANCE)]
     clearance: f64,
     #[arg(long, default_value_t = 1)]
     seed: u64,
