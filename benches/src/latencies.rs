@@ -3,6 +3,18 @@
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
+/// The median of `values` (the mean of the middle two for an even count; NaN for none):
+/// how every benchmark that runs in rounds reports a percentile over them.
+pub fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    match n {
+        0 => f64::NAN,
+        _ if n % 2 == 1 => values[n / 2],
+        _ => 0.5 * (values[n / 2 - 1] + values[n / 2]),
+    }
+}
+
 /// A histogram of nanoseconds from 1 ns to 10 s at 3 significant digits.
 pub fn histogram() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 10_000_000_000, 3).expect("valid bounds")

@@ -17,7 +17,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use clap::Parser;
-use rally_benches::latencies::{Latencies, histogram};
+use rally_benches::latencies::{self, Latencies, histogram};
 use rally_benches::mirror::{Mirror, publish_states};
 use rally_benches::steal::CpuTimes;
 use rally_ipc::messages::DOF;
@@ -74,16 +74,7 @@ impl Timing {
     /// sums, the maximum the largest.
     fn over_rounds(rounds: &[Timing]) -> Timing {
         let median = |f: fn(&Latencies) -> f64| {
-            let mut values: Vec<f64> = rounds.iter().map(|t| f(&t.lateness)).collect();
-            values.sort_by(f64::total_cmp);
-            let n = values.len();
-            if n == 0 {
-                f64::NAN
-            } else if n % 2 == 1 {
-                values[n / 2]
-            } else {
-                0.5 * (values[n / 2 - 1] + values[n / 2])
-            }
+            latencies::median(rounds.iter().map(|t| f(&t.lateness)).collect())
         };
         Timing {
             lateness: Latencies {

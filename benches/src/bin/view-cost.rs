@@ -8,6 +8,7 @@
 use std::time::{Duration, Instant};
 
 use clap::Parser;
+use rally_benches::latencies;
 use rally_benches::steal::CpuTimes;
 use rally_ipc::messages::Telemetry;
 use rally_ipc::services;
@@ -60,9 +61,7 @@ fn main() {
         .map(|view| round(view, args.seconds))
         .collect();
     let median = |view: bool, f: fn(&Round) -> f64| {
-        let mut v: Vec<f64> = rounds.iter().filter(|r| r.view == view).map(f).collect();
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
+        latencies::median(rounds.iter().filter(|r| r.view == view).map(f).collect())
     };
     let ratio = |f: fn(&Round) -> f64| median(true, f) / median(false, f);
     let report = Report {
