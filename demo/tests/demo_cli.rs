@@ -126,15 +126,17 @@ fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
     // rallyd judges each hit from its tracker's outgoing track alone; the sim's rapier
     // flight is the truth it is checked against (the mean's hits include balls short,
     // out and into the net, so both answers are tried).
+    // rallyd flies each landing on from the first 0.2 s of its outgoing track: over 200
+    // balls its median is 5 cm from the sim's, over these 20 it was 6.5-11.6 cm in eight
+    // runs (tracker frames fall on different ticks from run to run), so 15 cm.
     for run in [&with_model, &with_mean] {
         let agree = run["judged_agree"].as_f64().unwrap();
         let off = run["judged_landing_error_m"].as_f64().unwrap();
         assert!(agree >= 0.9, "rallyd's judgement agrees for {agree}: {run}");
-        // The mean's two or three hits make a median of too few landings to hold to 10 cm
-        // (11 cm seen once); the model's sixteen and more do.
-        if std::ptr::eq(run, &with_model) {
-            assert!(off < 0.1, "rallyd's landings {off} m from the sim's: {run}");
-        }
+        assert!(
+            off < 0.15,
+            "rallyd's landings {off} m from the sim's: {run}"
+        );
     }
 }
 
