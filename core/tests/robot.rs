@@ -175,6 +175,79 @@ fn inverse_kinematics_reaches_the_whole_hitting_area() {
     }
 }
 
+/// Facing IK (position and face normal, the roll free) finds the posture nearest the
+/// rest posture that it is asked for: over a grid of points and face tilts it reaches
+/// the point and the normal; no roll of the face about its normal, solved by the full
+/// pose IK from there, comes nearer; and a millimetre's move of the point moves no joint
+/// by more than 10 mrad (a fixed set of rolls would jump by one of its steps).
+#[test]
+fn facing_ik_finds_the_nearest_posture_and_follows_the_point_smoothly() {
+    let arm = wam();
+    let head = arm.frame("racket_head").unwrap();
+    let area = HittingArea::wam();
+    let options = IkOptions {
+        max_iterations: 600,
+        ..IkOptions::default()
+    };
+    let centre = area.point(0.5, 0.5);
+    let up = Vector3::new(1.0, 0.0, 1.0).normalize();
+    let (_, start) = area
+        .reach_facing(&arm, head, &centre, &up, &rally_core::robot::REST, &options)
+        .expect("the centre is reached");
+    let rest = start.q.as_slice().to_vec();
+    let gap = |q: &[f64]| -> f64 { q.iter().zip(&rest).map(|(a, b)| (a - b).powi(2)).sum() };
+    let mut solved = 0;
+    for (u, v) in [(0.3, 0.3), (0.5, 0.6), (0.7, 0.4), (0.4, 0.7), (0.6, 0.5)] {
+        for normal in [
+            up,
+            Vector3::new(1.0, 0.3, 0.6),
+            Vector3::new(1.0, -0.2, 1.2),
+        ] {
+            let normal = normal.normalize();
+            let point = area.point(u, v).coords;
+            let solve = |point: &Vector3<f64>| {
+                arm.inverse_kinematics_facing(head, point, &normal, &rest, &rest, &options)
+            };
+            let Ok(solution) = solve(&point) else {
+                continue;
+            };
+            solved += 1;
+            let q = solution.q.as_slice();
+            let pose = arm.pose(q, head);
+            assert!((pose.translation.vector - point).norm() < 1e-4, "{point}");
+            assert!(
+                (pose.rotation * Vector3::z() - normal).norm() < 1e-4,
+                "{normal}"
+            );
+            for roll in [-0.05, 0.05] {
+                let rolled = Isometry3::from_parts(
+                    pose.translation,
+                    UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(normal), roll)
+                        * pose.rotation,
+                );
+                let other = arm
+                    .inverse_kinematics(head, &rolled, q, &options)
+                    .expect("a slightly rolled face is reached");
+                assert!(
+                    gap(other.q.as_slice()) >= gap(q) - 1e-9,
+                    "rolling by {roll} comes nearer: {} < {}",
+                    gap(other.q.as_slice()),
+                    gap(q)
+                );
+            }
+            for axis in [Vector3::x(), Vector3::y(), Vector3::z()] {
+                let moved = solve(&(point + axis * 1e-3)).expect("a millimetre away is reached");
+                let jump = (&moved.q - &solution.q).amax();
+                assert!(
+                    jump < 0.01,
+                    "{point} + 1 mm {axis}: a joint moves {jump} rad"
+                );
+            }
+        }
+    }
+    assert!(solved >= 12, "only {solved} of 15 solved");
+}
+
 #[test]
 fn bad_urdfs_are_refused_with_the_reason() {
     assert!(Arm::from_urdf("<robot", "x").is_err());

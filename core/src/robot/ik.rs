@@ -1,6 +1,9 @@
-//! Damped-least-squares inverse kinematics for a frame's full pose.
+//! Damped-least-squares inverse kinematics: for a frame's full pose, and for its
+//! position and one axis with the roll about it left to the arm's redundancy.
 
-use nalgebra::{DVector, Isometry3, Matrix6, Vector3, Vector6};
+use nalgebra::{
+    DVector, Isometry3, Matrix3x2, Matrix5, Matrix5xX, Matrix6, Vector3, Vector5, Vector6,
+};
 
 use super::model::{Arm, Frame};
 
@@ -124,11 +127,123 @@ impl Arm {
         })
     }
 
+    /// Joint angles, within the limits, that put `frame`'s origin at `point` with its z
+    /// axis along `axis` (a unit vector), the roll about it free: of all such postures
+    /// the one nearest `rest` (a local minimum of |q − rest|², reached from `seed`).
+    /// Damped least squares on the five constrained directions, with the two left over
+    /// (the roll and the elbow's self-motion) pulled towards `rest` in their null space.
+    /// Being a minimum rather than wherever a path from the seed ended, the solution
+    /// moves smoothly with the point and the axis, so neighbouring targets get
+    /// neighbouring postures.
+    pub fn inverse_kinematics_facing(
+        &self,
+        frame: &Frame,
+        point: &Vector3<f64>,
+        axis: &Vector3<f64>,
+        rest: &[f64],
+        seed: &[f64],
+        options: &IkOptions,
+    ) -> Result<IkSolution, IkFailed> {
+        let n = self.dof();
+        let mut q = DVector::from_column_slice(seed);
+        let rest = DVector::from_column_slice(rest);
+        let margin = options.limit_margin;
+        self.clamp(&mut q, margin);
+        let lambda2 = options.damping * options.damping;
+        let (mut position_error, mut orientation_error) = (f64::NAN, f64::NAN);
+        for iteration in 0..=options.max_iterations {
+            let pose = self.pose(q.as_slice(), frame);
+            let (error, basis) = facing_error(&pose, point, axis);
+            position_error = error.fixed_rows::<3>(0).norm();
+            orientation_error = error.fixed_rows::<2>(3).norm();
+            let full = self.jacobian(q.as_slice(), frame);
+            let mut jacobian = Matrix5xX::zeros(n);
+            jacobian.rows_mut(0, 3).copy_from(&full.fixed_rows::<3>(0));
+            jacobian
+                .rows_mut(3, 2)
+                .copy_from(&(basis.transpose() * full.fixed_rows::<3>(3)));
+            let damping = lambda2 * (position_error + orientation_error).min(1.0);
+            let gram: Matrix5<f64> = &jacobian * jacobian.transpose();
+            let (Some(task), Some(exact)) = (
+                (gram + Matrix5::identity() * damping).cholesky(),
+                (gram + Matrix5::identity() * NULL_SPACE_REGULARISATION).cholesky(),
+            ) else {
+                break;
+            };
+            let mut step = jacobian.transpose() * task.solve(&error);
+            // (I − J⁺J)(rest − q): the part of the way to rest that moves nothing constrained.
+            let towards = &rest - &q;
+            let null = &towards - jacobian.transpose() * exact.solve(&(&jacobian * &towards));
+            step += null * NULL_SPACE_GAIN;
+            let largest = step.amax();
+            if largest > options.max_step {
+                step *= options.max_step / largest;
+            }
+            let before = q.clone();
+            q += step;
+            self.clamp(&mut q, margin);
+            let moved = (&q - before).amax();
+            if position_error < options.position_tolerance
+                && orientation_error < options.orientation_tolerance
+                && moved < NULL_SPACE_TOLERANCE
+            {
+                return Ok(IkSolution {
+                    q,
+                    position_error,
+                    orientation_error,
+                    iterations: iteration,
+                });
+            }
+        }
+        Err(IkFailed {
+            position_error,
+            orientation_error,
+            iterations: options.max_iterations,
+            best: q,
+        })
+    }
+
     fn clamp(&self, q: &mut DVector<f64>, margin: f64) {
         for (value, joint) in q.iter_mut().zip(&self.joints) {
             *value = value.clamp(joint.lower + margin, joint.upper - margin);
         }
     }
+}
+
+/// The share of the way to the rest posture the null-space pull takes per step.
+const NULL_SPACE_GAIN: f64 = 0.5;
+
+/// λ² of the null-space projector (I − Jᵀ(JJᵀ + λ²I)⁻¹J): small, only to keep it finite
+/// at a singularity.
+const NULL_SPACE_REGULARISATION: f64 = 1e-9;
+
+/// A facing solve has settled when no joint moves more than this in a step, rad.
+const NULL_SPACE_TOLERANCE: f64 = 1e-7;
+
+/// [target − position; the rotation taking the frame's z axis onto `axis`, in two
+/// directions across the z axis], and those two directions (as columns).
+fn facing_error(
+    current: &Isometry3<f64>,
+    point: &Vector3<f64>,
+    axis: &Vector3<f64>,
+) -> (Vector5<f64>, Matrix3x2<f64>) {
+    let dp = point - current.translation.vector;
+    let z = current.rotation * Vector3::z();
+    let u = z
+        .cross(&Vector3::x())
+        .try_normalize(1e-6)
+        .unwrap_or_else(|| z.cross(&Vector3::y()).normalize());
+    let basis = Matrix3x2::from_columns(&[u, z.cross(&u)]);
+    let cross = z.cross(axis);
+    let angle = cross.norm().atan2(z.dot(axis));
+    let rotation = match cross.try_normalize(1e-12) {
+        Some(direction) => direction * angle,
+        // Facing straight away, any turn across the axis will do; facing it, none.
+        None if angle > 1.0 => u * angle,
+        None => Vector3::zeros(),
+    };
+    let across = basis.transpose() * rotation;
+    (Vector5::new(dp.x, dp.y, dp.z, across.x, across.y), basis)
 }
 
 /// Δq = Jᵀ(JJᵀ + λ²I)⁻¹e.
