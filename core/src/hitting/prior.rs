@@ -5,7 +5,7 @@
 //! 1. **Flight.** The velocity the ball must leave the strings with to land on τ_des
 //!    under the ball's own drag, clearing the net: for each elevation of a grid, Newton
 //!    on speed and azimuth; of those that clear the net by the asked margin, the slowest
-//!    (the least the arm must do).
+//!    (the least the arm must do), its elevation then refined between the grid's steps.
 //! 2. **Contact.** Strings that reverse the normal part of the relative velocity scaled
 //!    by the restitution e change the ball's velocity along the face normal only, so the
 //!    normal is n ∝ v_out − v_in; the racket's speed along n follows from
@@ -13,9 +13,14 @@
 //!    tangential velocity, so that nothing slides on the strings and their friction has
 //!    nothing to act on — the fast model and rapier's frictional contact then agree.
 //! 3. **Arm.** IK puts the head there with the face along n (the roll about n is free:
-//!    the solution nearest the ProMP's mean posture wins), and the least-norm q̇ = J_v⁺ v_r
+//!    of all such postures the one nearest the ProMP's mean), and the least-norm q̇ = J_v⁺ v_r
 //!    moves it at v_r (the face may turn: the ball meets the strings near their centre,
 //!    where turning adds little to their velocity).
+//!
+//! Each step is a smooth function of the ball and τ_des, none picking among discrete
+//! choices: a policy fitted to the prior's strokes interpolates between neighbouring
+//! states, and an average of two different strokes that each return the ball to τ_des
+//! does not.
 
 use nalgebra::{DVector, Matrix2, Point3, Vector2, Vector3};
 
@@ -32,7 +37,13 @@ const ELEVATIONS: std::ops::RangeInclusive<u32> = 1..=20;
 const ELEVATION_STEP: f64 = 0.0524;
 
 /// Newton on (speed, azimuth) stops when the landing is this close to τ_des, m.
-const LANDING_TOLERANCE: f64 = 1e-3;
+const LANDING_TOLERANCE: f64 = 1e-4;
+
+/// Steps refining the grid's elevation, and when they stop: the net cleared within
+/// this of the margin, m, or the elevation settled within this, rad.
+const REFINEMENTS: usize = 12;
+const CLEARANCE_TOLERANCE: f64 = 1e-4;
+const ELEVATION_TOLERANCE: f64 = 1e-5;
 
 /// The fastest ball a stroke is asked to send, m/s.
 const MAX_SPEED: f64 = 30.0;
@@ -109,34 +120,159 @@ impl ContactPrior {
     }
 
     /// The slowest velocity from `from` that lands on `target` and clears the net by
-    /// the margin, and its clearance.
+    /// the margin, and its clearance. The elevation grid finds the slowest clearing
+    /// flight to within a step; the elevation is then refined so that it varies
+    /// smoothly with the ball and the target (a policy fitted to the prior's strokes
+    /// averages neighbouring states' flights, and two flights a grid step apart that
+    /// both land on τ_des average to one that does not).
     pub fn outgoing(&self, from: &Vector3<f64>, target: [f64; 2]) -> Option<(Vector3<f64>, f64)> {
         let goal = Vector2::from(target);
+        let flights: Vec<Option<Flight>> = ELEVATIONS
+            .map(|k| self.flight_at(from, &goal, k as f64 * ELEVATION_STEP, None))
+            .collect();
+        let clears = |f: &Option<Flight>| f.as_ref().is_some_and(|f| f.clearance >= self.clearance);
+        let (best, flight) = flights
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| clears(f))
+            .filter_map(|(k, f)| f.as_ref().map(|f| (k, f)))
+            .min_by(|a, b| a.1.speed().total_cmp(&b.1.speed()))?;
+        let below = best.checked_sub(1).and_then(|k| flights[k].as_ref());
+        let above = flights.get(best + 1).and_then(Option::as_ref);
+        let refined = match (below, above) {
+            // The net decides: the least elevation that clears it by the margin.
+            (Some(low), _) if low.clearance < self.clearance => {
+                self.clearing_elevation(from, &goal, low, flight)
+            }
+            // Both neighbours clear and are faster: the speed's minimum lies between.
+            (Some(low), Some(high)) if clears(&Some(*high)) => {
+                self.slowest_elevation(from, &goal, low, flight, high)
+            }
+            _ => None,
+        };
+        let chosen = refined
+            .filter(|r| r.clearance >= self.clearance)
+            .unwrap_or(*flight);
+        Some((chosen.velocity, chosen.clearance))
+    }
+
+    /// The flight at `elevation` that lands on `goal`, Newton started at `start` or at
+    /// the vacuum solution.
+    fn flight_at(
+        &self,
+        from: &Vector3<f64>,
+        goal: &Vector2<f64>,
+        elevation: f64,
+        start: Option<Vector2<f64>>,
+    ) -> Option<Flight> {
         let offset = goal - from.xy();
         let distance = offset.norm();
-        let height = from.z - self.radius;
-        let mut best: Option<(Vector3<f64>, f64)> = None;
-        for k in ELEVATIONS {
-            let elevation = k as f64 * ELEVATION_STEP;
-            // The vacuum solution starts Newton: D = s cos α t, h + D tan α = g D²/(2 s² cos² α).
-            let lift = height + distance * elevation.tan();
-            if lift <= 0.0 {
-                continue;
+        let start = match start {
+            Some(start) => start,
+            None => {
+                // The vacuum solution: D = s cos α t, h + D tan α = g D²/(2 s² cos² α).
+                let lift = from.z - self.radius + distance * elevation.tan();
+                if lift <= 0.0 {
+                    return None;
+                }
+                let speed = (self.flight.gravity * distance * distance
+                    / (2.0 * elevation.cos().powi(2) * lift))
+                    .sqrt();
+                Vector2::new(speed, offset.y.atan2(offset.x))
             }
-            let speed = (self.flight.gravity * distance * distance
-                / (2.0 * elevation.cos().powi(2) * lift))
-                .sqrt();
-            let start = Vector2::new(speed, offset.y.atan2(offset.x));
-            let Some(solved) = self.solve(from, elevation, start, &goal) else {
-                continue;
-            };
-            let velocity = launch(solved, elevation);
-            let (_, clearance) = self.trace(from, &velocity);
-            if clearance >= self.clearance && best.is_none_or(|(b, _)| velocity.norm() < b.norm()) {
-                best = Some((velocity, clearance));
+        };
+        let solved = self.solve(from, elevation, start, goal)?;
+        let velocity = launch(solved, elevation);
+        let (_, clearance) = self.trace(from, &velocity);
+        Some(Flight {
+            elevation,
+            solved,
+            velocity,
+            clearance,
+        })
+    }
+
+    /// The elevation between `low` (short of the margin) and `high` (clearing it) at
+    /// which the flight clears the net by exactly the margin: regula falsi (Illinois).
+    fn clearing_elevation(
+        &self,
+        from: &Vector3<f64>,
+        goal: &Vector2<f64>,
+        low: &Flight,
+        high: &Flight,
+    ) -> Option<Flight> {
+        let (mut low, mut high) = (*low, *high);
+        let (mut f_low, mut f_high) = (
+            low.clearance - self.clearance,
+            high.clearance - self.clearance,
+        );
+        for _ in 0..REFINEMENTS {
+            if high.clearance - self.clearance < CLEARANCE_TOLERANCE {
+                break;
+            }
+            let s = f_low / (f_low - f_high);
+            let elevation = low.elevation + s * (high.elevation - low.elevation);
+            let start = low.solved + (high.solved - low.solved) * s;
+            let mid = self.flight_at(from, goal, elevation, Some(start))?;
+            let f_mid = mid.clearance - self.clearance;
+            if f_mid >= 0.0 {
+                high = mid;
+                f_high = f_mid;
+                f_low *= 0.5;
+            } else {
+                low = mid;
+                f_low = f_mid;
+                f_high *= 0.5;
             }
         }
-        best
+        Some(high)
+    }
+
+    /// The slowest flight between `low` and `high` about `mid` (the grid's slowest):
+    /// successive parabolic interpolation of the speed in the elevation.
+    fn slowest_elevation(
+        &self,
+        from: &Vector3<f64>,
+        goal: &Vector2<f64>,
+        low: &Flight,
+        mid: &Flight,
+        high: &Flight,
+    ) -> Option<Flight> {
+        let (mut a, mut b, mut c) = (*low, *mid, *high);
+        for _ in 0..REFINEMENTS {
+            let (xa, xb, xc) = (a.elevation, b.elevation, c.elevation);
+            let (fa, fb, fc) = (a.speed(), b.speed(), c.speed());
+            let denominator = (xb - xa) * (fb - fc) - (xb - xc) * (fb - fa);
+            if denominator.abs() < 1e-15 {
+                break;
+            }
+            let x = xb
+                - 0.5 * ((xb - xa).powi(2) * (fb - fc) - (xb - xc).powi(2) * (fb - fa))
+                    / denominator;
+            if !(x > xa && x < xc) || (x - xb).abs() < ELEVATION_TOLERANCE {
+                break;
+            }
+            let start = if x < xb {
+                a.solved.lerp(&b.solved, (x - xa) / (xb - xa))
+            } else {
+                b.solved.lerp(&c.solved, (x - xb) / (xc - xb))
+            };
+            let new = self.flight_at(from, goal, x, Some(start))?;
+            // Keep the three points bracketing the minimum.
+            if new.speed() < fb {
+                if x < xb {
+                    c = b
+                } else {
+                    a = b
+                }
+                b = new;
+            } else if x < xb {
+                a = new;
+            } else {
+                c = new;
+            }
+        }
+        Some(b)
     }
 
     /// Newton on (speed, azimuth) at one elevation, from `start`.
@@ -207,16 +343,33 @@ impl ContactPrior {
         let point = Point3::from(racket.position - self.mount);
         let ik = IkOptions {
             limit_margin: 0.05,
+            max_iterations: 600,
             ..IkOptions::default()
         };
-        // From the ProMP's mean posture only, and the solution nearest it: the posture
-        // family the demonstrations share.
-        let gap =
-            |q: &DVector<f64>| -> f64 { q.iter().zip(near).map(|(a, b)| (a - b).powi(2)).sum() };
-        let (_, solution) = area
-            .solutions(&self.arm, &self.head, &point, &racket.normal, near, &ik)
-            .into_iter()
-            .min_by(|a, b| gap(&a.1.q).total_cmp(&gap(&b.1.q)))?;
+        // The posture nearest the ProMP's mean with the face along n, the roll free: a
+        // smooth function of the racket state, so that a policy fitted to the prior's
+        // strokes can follow it. Started at the mean, or where IK at the nearest of a
+        // few fixed rolls ended when the mean is too far for the first.
+        let facing = |seed: &[f64]| {
+            self.arm.inverse_kinematics_facing(
+                &self.head,
+                &point.coords,
+                &racket.normal,
+                near,
+                seed,
+                &ik,
+            )
+        };
+        let solution = facing(near).ok().or_else(|| {
+            let gap = |q: &DVector<f64>| -> f64 {
+                q.iter().zip(near).map(|(a, b)| (a - b).powi(2)).sum()
+            };
+            let (_, fixed) = area
+                .solutions(&self.arm, &self.head, &point, &racket.normal, near, &ik)
+                .into_iter()
+                .min_by(|a, b| gap(&a.1.q).total_cmp(&gap(&b.1.q)))?;
+            facing(fixed.q.as_slice()).ok()
+        })?;
         let q = solution.q;
         let qd = self
             .arm
@@ -272,6 +425,22 @@ impl ContactPrior {
                 Some(self.racket(&ball, &Vector3::new(at[3], at[4], at[5]), &outgoing))
             })
             .collect()
+    }
+}
+
+/// A flight from the strings that lands on the target, at one elevation.
+#[derive(Clone, Copy, Debug)]
+struct Flight {
+    elevation: f64,
+    /// Newton's (speed, azimuth).
+    solved: Vector2<f64>,
+    velocity: Vector3<f64>,
+    clearance: f64,
+}
+
+impl Flight {
+    fn speed(&self) -> f64 {
+        self.solved.x
     }
 }
 
@@ -332,6 +501,32 @@ mod tests {
             );
             assert!(clearance >= prior.clearance && (clearance - judged.clearance).abs() < 1e-9);
         }
+    }
+
+    /// The slowest clearing flight moves smoothly with the target: along 2 m of targets
+    /// in 1 cm steps the outgoing velocity changes by less than 3 cm/s per step, where
+    /// the elevation grid alone jumps by one of its 3° steps (tens of cm/s at these
+    /// speeds); and where the net decides, it is cleared by the margin to a millimetre.
+    #[test]
+    fn the_outgoing_velocity_follows_the_target_smoothly() {
+        let prior = ContactPrior {
+            clearance: 0.6,
+            ..prior()
+        };
+        let from = Vector3::new(0.6, 0.1, 1.1);
+        let mut before: Option<Vector3<f64>> = None;
+        let mut at_margin = 0;
+        for step in 0..=200 {
+            let target = [4.0 + 0.01 * step as f64, 0.3];
+            let (v, clearance) = prior.outgoing(&from, target).expect("a flight");
+            assert!(clearance >= prior.clearance);
+            at_margin += usize::from(clearance - prior.clearance < 1e-3);
+            if let Some(b) = before {
+                assert!((v - b).norm() < 0.03, "{target:?}: {b} → {v}");
+            }
+            before = Some(v);
+        }
+        assert!(at_margin > 100, "the net decided only {at_margin} of 201");
     }
 
     /// The planned racket state, played through the fast contact model, sends the ball
