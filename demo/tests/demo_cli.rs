@@ -118,23 +118,30 @@ fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
         );
     }
     assert!(
-        // Measured over 200 balls: 91 % returned; 16 of 20 leaves two balls of sampling
-        // error below 90 %.
-        returns(&with_model) >= returns(&with_mean) + 4 && returns(&with_model) >= 16,
+        // Measured: 99-99.5 % of 200 balls returned on 1024 features, 20 of these 20 on
+        // the 800 the test fits; 18 leaves two balls for the stack's variation.
+        returns(&with_model) >= returns(&with_mean) + 4 && returns(&with_model) >= 18,
         "model {with_model}\nProMP mean {with_mean}"
     );
     // rallyd judges each hit from its tracker's outgoing track alone; the sim's rapier
-    // flight is the truth it is checked against (the mean's hits include balls short,
-    // out and into the net, so both answers are tried).
+    // flight is the truth it is checked against. The mean's two or three hits include
+    // balls short, out and into the net, so both answers are tried; one of them may
+    // graze the net, which rallyd's flight model does not know, so one disagreement is
+    // allowed on a run of few hits.
     // rallyd flies each landing on from the first 0.2 s of its outgoing track: over 200
-    // balls its median is 5 cm from the sim's, over these 20 it was 6.5-11.6 cm in eight
-    // runs (tracker frames fall on different ticks from run to run), so 15 cm.
+    // balls its median is 5 cm from the sim's, over 20 it was 6.5-11.6 cm in eight runs
+    // (tracker frames fall on different ticks from run to run), so 15 cm; over two or
+    // three hits a median says nothing, so it is held only on runs of ten or more.
     for run in [&with_model, &with_mean] {
-        let agree = run["judged_agree"].as_f64().unwrap();
+        let hits = run["hits"].as_u64().unwrap() as f64;
+        let disagree = ((1.0 - run["judged_agree"].as_f64().unwrap()) * hits).round();
         let off = run["judged_landing_error_m"].as_f64().unwrap();
-        assert!(agree >= 0.9, "rallyd's judgement agrees for {agree}: {run}");
         assert!(
-            off < 0.15,
+            disagree <= (0.1 * hits).max(1.0),
+            "rallyd's judgement differs from the sim's on {disagree} hits: {run}"
+        );
+        assert!(
+            hits < 10.0 || off < 0.15,
             "rallyd's landings {off} m from the sim's: {run}"
         );
     }
