@@ -7,6 +7,7 @@ mod portfolio;
 mod prediction;
 mod returns;
 mod risk_measures;
+mod sweep;
 mod targets;
 mod timing;
 mod toy;
@@ -56,19 +57,66 @@ enum Command {
     /// exponential utility, through the EKF's prediction errors at the tracker noise
     /// given — how high, fast, safe and precise each returns the ball.
     Returns(returns::Args),
+    /// Joins the JSON lines of a sweep's shards (`--shard I/N`) into the table, JSON
+    /// lines and figures the whole sweep gives: give the experiment and its options as
+    /// the shards were run, after `--from`.
+    Merge(MergeArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct MergeArgs {
+    /// The shards' `--json` output, one file each.
+    #[arg(long, value_delimiter = ',', required = true)]
+    from: Vec<std::path::PathBuf>,
+    #[command(subcommand)]
+    experiment: Sharded,
+}
+
+/// The experiments that shard.
+#[derive(Debug, clap::Subcommand)]
+enum Sharded {
+    Portfolio(portfolio::Args),
+    Toy(toy::Args),
+    ToyContextual(toy_contextual::Args),
+}
+
+impl Sharded {
+    fn shard(&self) -> Option<sweep::Shard> {
+        match self {
+            Sharded::Portfolio(args) => args.sweep.shard,
+            Sharded::Toy(args) => args.sweep.shard,
+            Sharded::ToyContextual(args) => args.sweep.shard,
+        }
+    }
 }
 
 fn run(command: &Command) -> Result<(), Failure> {
     match command {
         Command::Prediction(args) => prediction::run(args),
-        Command::Portfolio(args) => portfolio::run(args),
-        Command::Toy(args) => toy::run(args),
-        Command::ToyContextual(args) => toy_contextual::run(args),
+        Command::Portfolio(args) => portfolio::run(args, sweep::Source::Run(args.sweep.shard)),
+        Command::Toy(args) => toy::run(args, sweep::Source::Run(args.sweep.shard)),
+        Command::ToyContextual(args) => {
+            toy_contextual::run(args, sweep::Source::Run(args.sweep.shard))
+        }
         Command::GradientField(args) => gradient_field::run(args),
         Command::RiskMeasures(args) => risk_measures::run(args),
         Command::Timing(args) => timing::run(args),
         Command::MetaLearning(args) => meta_learning::run(args),
         Command::Targets(args) => targets::run(args),
         Command::Returns(args) => returns::run(args),
+        Command::Merge(merge) => {
+            let (shard, from) = (merge.experiment.shard(), sweep::Source::Merge(&merge.from));
+            if shard.is_some() {
+                return Err(Failure::BadInput(anyhow::anyhow!(
+                    "rally exp merge joins all shards: give the experiment's options without \
+                     --shard"
+                )));
+            }
+            match &merge.experiment {
+                Sharded::Portfolio(args) => portfolio::run(args, from),
+                Sharded::Toy(args) => toy::run(args, from),
+                Sharded::ToyContextual(args) => toy_contextual::run(args, from),
+            }
+        }
     }
 }

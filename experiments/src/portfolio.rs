@@ -10,9 +10,10 @@ use rally_core::risk::{Objective, log_mean_exp};
 use rally_core::tasks::{Portfolio, softmax};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::learning::{self, RunOutcome, RunSpec};
+use crate::sweep::{self, Source};
 use rally_cli::failure::Failure;
 use rally_cli::progress;
 use rally_figures::{self as plot, Chart, Scale, Series};
@@ -71,6 +72,8 @@ pub struct Args {
     samples: usize,
     #[command(flatten)]
     output: learning::OutputArgs,
+    #[command(flatten)]
+    pub sweep: sweep::ShardArgs,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -142,9 +145,9 @@ impl Algo {
 }
 
 /// One run's result, a JSON line.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RunResult {
-    pub algo: &'static str,
+    pub algo: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gamma: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -175,7 +178,7 @@ pub struct RunResult {
     pub allocation: Vec<f64>,
 }
 
-pub fn run(args: &Args) -> Result<(), Failure> {
+pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
     let reps = args.algo == Algo::Reps;
     let portfolio = if reps {
         Portfolio::equal_means()
@@ -216,6 +219,40 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let out = learning::out_dir(&args.output.out)?;
     let iterations = args.iterations.unwrap_or(args.algo.iterations());
     let specs = run_specs(args, parameters, iterations);
+    let runs = sweep::gather(
+        &source,
+        specs,
+        swept,
+        |r: &RunResult| sweep::key(parameter_of(r), r.seed),
+        |specs| learn(args, &portfolio, specs, iterations, floor),
+    )?;
+    if args.output.json {
+        runs.print_json()?;
+    } else {
+        print_summary(&runs.rows, parameters, reps);
+    }
+    if let Some(dir) = out {
+        write_outputs(
+            dir,
+            runs.outcomes.as_deref(),
+            &runs.rows,
+            parameters,
+            reps,
+            &portfolio,
+        )?;
+    }
+    Ok(())
+}
+
+/// Learns the runs of `specs` and judges each.
+fn learn(
+    args: &Args,
+    portfolio: &Portfolio,
+    specs: &[RunSpec],
+    iterations: usize,
+    floor: f64,
+) -> Result<(Vec<RunResult>, Vec<RunOutcome>), Failure> {
+    let reps = args.algo == Algo::Reps;
     let bar = progress::bar(
         (specs.len() * iterations) as u64,
         args.output.quiet,
@@ -224,30 +261,28 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let start = std::time::Instant::now();
     let ceiling = if reps { f64::INFINITY } else { args.max_sigma };
     let outcomes = learning::run_all(
-        &portfolio,
-        &specs,
+        portfolio,
+        specs,
         |_| {
-            initial_policy(&portfolio)
+            initial_policy(portfolio)
                 .with_min_sigma(floor)
                 .with_max_sigma(ceiling)
         },
         &bar,
     )?;
     bar.finish_and_clear();
-    let elapsed = start.elapsed();
-    let results: Vec<RunResult> = outcomes
+    if !args.output.quiet {
+        rally_cli::errln!(
+            "{} runs in {:.1} s",
+            specs.len(),
+            start.elapsed().as_secs_f64()
+        );
+    }
+    let results = outcomes
         .iter()
-        .map(|o| evaluate(&portfolio, o, reps))
+        .map(|o| evaluate(portfolio, o, reps))
         .collect();
-    if args.output.json {
-        learning::print_json_lines(&results)?;
-    } else {
-        print_summary(&results, parameters, reps, elapsed);
-    }
-    if let Some(dir) = out {
-        write_outputs(dir, &outcomes, &results, parameters, reps, &portfolio)?;
-    }
-    Ok(())
+    Ok((results, outcomes))
 }
 
 fn run_specs(args: &Args, parameters: &[f64], iterations: usize) -> Vec<RunSpec> {
@@ -333,7 +368,7 @@ pub fn evaluate(portfolio: &Portfolio, outcome: &RunOutcome, reps: bool) -> RunR
         )
     };
     RunResult {
-        algo: outcome.spec.algorithm.name(),
+        algo: outcome.spec.algorithm.name().to_owned(),
         gamma: (!reps).then_some(gamma),
         epsilon: reps.then(|| swept(&outcome.spec)),
         seed: outcome.spec.seed,
@@ -360,12 +395,7 @@ fn parameter_of(result: &RunResult) -> f64 {
     result.gamma.or(result.epsilon).unwrap_or(0.0)
 }
 
-fn print_summary(
-    results: &[RunResult],
-    parameters: &[f64],
-    reps: bool,
-    elapsed: std::time::Duration,
-) {
+fn print_summary(results: &[RunResult], parameters: &[f64], reps: bool) {
     let name = if reps { "ε" } else { "γ" };
     rally_cli::outln!(
         "{:>8} {:>14} {:>14} {:>14} {:>10} {:>10} {:>9}",
@@ -379,6 +409,10 @@ fn print_summary(
     );
     for &p in parameters {
         let runs: Vec<&RunResult> = results.iter().filter(|r| parameter_of(r) == p).collect();
+        // A shard may hold none of a parameter's runs.
+        if runs.is_empty() {
+            continue;
+        }
         let (mean, mean_sd) = learning::mean_std(runs.iter().map(|r| r.mean_r));
         let (var, var_sd) = learning::mean_std(runs.iter().map(|r| r.var_r));
         let (j, j_sd) = learning::mean_std(runs.iter().map(|r| r.j_risk));
@@ -397,17 +431,12 @@ fn print_summary(
             }
         );
     }
-    rally_cli::outln!(
-        "{} runs in {:.1} s{}",
-        results.len(),
-        elapsed.as_secs_f64(),
-        if reps {
-            ""
-        } else {
-            "; gap: the worst seed's distance below the optimum; ESS: the episodes of a \
-             batch the final gradient rests on, mean over seeds"
-        }
-    );
+    if !reps {
+        rally_cli::outln!(
+            "gap: the worst seed's distance below the optimum; ESS: the episodes of a batch \
+             the final gradient rests on, mean over seeds"
+        );
+    }
 }
 
 #[derive(Serialize)]
@@ -422,20 +451,29 @@ struct RunRow<'a> {
     allocation: String,
 }
 
+/// The runs' CSV and figures; the learning curves only with `outcomes` (runs learnt
+/// here: merged shards bring their results, and their curves stay in each shard's own
+/// `--out` folder).
 fn write_outputs(
     dir: &std::path::Path,
-    outcomes: &[RunOutcome],
+    outcomes: Option<&[RunOutcome]>,
     results: &[RunResult],
     parameters: &[f64],
     reps: bool,
     portfolio: &Portfolio,
 ) -> Result<(), Failure> {
-    let algo = results.first().map_or("pg", |r| r.algo);
+    let algo = results.first().map_or("pg", |r| r.algo.as_str());
+    // A shard's folder shows the parameters it ran.
+    let parameters: &[f64] = &parameters
+        .iter()
+        .copied()
+        .filter(|&p| results.iter().any(|r| parameter_of(r) == p))
+        .collect::<Vec<_>>();
     let prefix = format!("portfolio_{algo}");
     learning::write_csv(
         &dir.join(format!("{prefix}_runs.csv")),
         results.iter().map(|r| RunRow {
-            algo: r.algo,
+            algo: &r.algo,
             parameter: parameter_of(r),
             seed: r.seed,
             mean_r: r.mean_r,
@@ -449,10 +487,6 @@ fn write_outputs(
                 .collect::<Vec<_>>()
                 .join(" "),
         }),
-    )?;
-    learning::write_csv(
-        &dir.join(format!("{prefix}_convergence.csv")),
-        learning::curve_rows(outcomes, swept),
     )?;
     let name = if reps { "ε" } else { "γ" };
     let by_parameter = |p: f64| results.iter().filter(move |r| parameter_of(r) == p);
@@ -556,17 +590,24 @@ fn write_outputs(
         &allocations,
     )
     .map_err(failed)?;
-    let convergence = learning::mean_curves(outcomes, parameters, swept, |it| it.objective, name);
-    plot::lines(
-        &figure("convergence"),
-        &Chart {
-            title: &format!("Portfolio ({algo}): objective on each batch, mean over seeds"),
-            x_label: "iteration",
-            y_label: if reps { "E[R]" } else { "J_risk" },
-            x_scale: Scale::Linear,
-        },
-        &convergence,
-    )
-    .map_err(failed)?;
+    if let Some(outcomes) = outcomes {
+        learning::write_csv(
+            &dir.join(format!("{prefix}_convergence.csv")),
+            learning::curve_rows(outcomes, swept),
+        )?;
+        let convergence =
+            learning::mean_curves(outcomes, parameters, swept, |it| it.objective, name);
+        plot::lines(
+            &figure("convergence"),
+            &Chart {
+                title: &format!("Portfolio ({algo}): objective on each batch, mean over seeds"),
+                x_label: "iteration",
+                y_label: if reps { "E[R]" } else { "J_risk" },
+                x_scale: Scale::Linear,
+            },
+            &convergence,
+        )
+        .map_err(failed)?;
+    }
     Ok(())
 }

@@ -9,9 +9,10 @@ use rally_core::risk::Objective;
 use rally_core::tasks::ToyThrow;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::learning::{self, RunOutcome, RunSpec};
+use crate::sweep::{self, Gathered, Source};
 use rally_cli::failure::Failure;
 use rally_cli::progress;
 use rally_figures::{self as plot, Chart, Scale, Series};
@@ -37,10 +38,12 @@ pub struct Args {
     kl_bound: f64,
     #[command(flatten)]
     output: learning::OutputArgs,
+    #[command(flatten)]
+    pub sweep: sweep::ShardArgs,
 }
 
 /// One run's final policy, judged on 20 000 fresh throws.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RunResult {
     pub gamma: f64,
     pub seed: u64,
@@ -55,7 +58,7 @@ pub struct RunResult {
     pub var_x1: f64,
 }
 
-pub fn run(args: &Args) -> Result<(), Failure> {
+pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
     check_sweep(&args.gammas, args.samples)?;
     let out = learning::out_dir(&args.output.out)?;
     let toy = ToyThrow::thesis();
@@ -64,26 +67,39 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         damping: 1e-4,
     };
     let specs = gamma_sweep(npg, &args.gammas, args.seeds, args.iterations, args.samples);
-    let bar = progress::bar(
-        (specs.len() * args.iterations) as u64,
-        args.output.quiet,
-        "toy",
-    );
-    let outcomes = learning::run_all(&toy, &specs, |_| initial_policy(), &bar)?;
-    bar.finish_and_clear();
-    let results: Vec<RunResult> = outcomes.iter().map(|o| evaluate(&toy, o)).collect();
-    report(&args.output, &results, &args.gammas)?;
-    if let Some(dir) = out {
-        write_outputs(
-            dir,
+    let runs = gather(&source, specs, |specs| {
+        let bar = progress::bar(
+            (specs.len() * args.iterations) as u64,
+            args.output.quiet,
             "toy",
-            "Toy throw (NPG)",
-            &outcomes,
-            &results,
-            &args.gammas,
-        )?;
+        );
+        let outcomes = learning::run_all(&toy, specs, |_| initial_policy(), &bar)?;
+        bar.finish_and_clear();
+        Ok((
+            outcomes.iter().map(|o| evaluate(&toy, o)).collect(),
+            outcomes,
+        ))
+    })?;
+    report(&args.output, &runs, &args.gammas)?;
+    if let Some(dir) = out {
+        write_outputs(dir, "toy", "Toy throw (NPG)", &runs, &args.gammas)?;
     }
     Ok(())
+}
+
+/// The runs of a γ sweep from `source` (`learn` runs the specs given it).
+pub fn gather(
+    source: &Source,
+    specs: Vec<RunSpec>,
+    learn: impl FnOnce(&[RunSpec]) -> Result<(Vec<RunResult>, Vec<RunOutcome>), Failure>,
+) -> Result<Gathered<RunResult>, Failure> {
+    sweep::gather(
+        source,
+        specs,
+        |s| s.objective.gamma(),
+        |r: &RunResult| sweep::key(r.gamma, r.seed),
+        learn,
+    )
 }
 
 /// One run of `algorithm` on the exponential utility per γ and seed.
@@ -127,12 +143,13 @@ pub fn check_sweep(gammas: &[f64], samples: usize) -> Result<(), Failure> {
 /// JSON lines, or a table of the means over seeds.
 pub fn report(
     output: &learning::OutputArgs,
-    results: &[RunResult],
+    runs: &Gathered<RunResult>,
     gammas: &[f64],
 ) -> Result<(), Failure> {
     if output.json {
-        return learning::print_json_lines(results);
+        return runs.print_json();
     }
+    let results = &runs.rows;
     rally_cli::outln!(
         "{:>8} {:>8} {:>9} {:>8} {:>8} {:>8}",
         "γ",
@@ -194,6 +211,8 @@ pub fn evaluate(toy: &ToyThrow, outcome: &RunOutcome) -> RunResult {
 pub fn summary(gammas: &[f64], results: &[RunResult]) -> Vec<(f64, RunResult)> {
     gammas
         .iter()
+        // A shard may hold none of a γ's runs.
+        .filter(|&&gamma| results.iter().any(|r| r.gamma == gamma))
         .map(|&gamma| {
             let runs: Vec<&RunResult> = results.iter().filter(|r| r.gamma == gamma).collect();
             let mean = |f: fn(&RunResult) -> f64| learning::mean_std(runs.iter().map(|r| f(r))).0;
@@ -215,20 +234,17 @@ pub fn summary(gammas: &[f64], results: &[RunResult]) -> Vec<(f64, RunResult)> {
 
 /// `{prefix}_runs.csv`, `{prefix}_convergence.csv` and the figures of Fig. 4.8 / 4.10
 /// (quantities against γ) and A.5 (objective and exploration per iteration).
+/// The runs' CSV and figures; the learning curves only for runs learnt here.
 pub fn write_outputs(
     dir: &std::path::Path,
     prefix: &str,
     title: &str,
-    outcomes: &[RunOutcome],
-    results: &[RunResult],
+    runs: &Gathered<RunResult>,
     gammas: &[f64],
 ) -> Result<(), Failure> {
     let gamma_of = |s: &RunSpec| s.objective.gamma();
+    let results = &runs.rows;
     learning::write_csv(&dir.join(format!("{prefix}_runs.csv")), results.iter())?;
-    learning::write_csv(
-        &dir.join(format!("{prefix}_convergence.csv")),
-        learning::curve_rows(outcomes, gamma_of),
-    )?;
     let rows = summary(gammas, results);
     let series = |name: &str, f: fn(&RunResult) -> f64| Series {
         name: name.to_owned(),
@@ -267,13 +283,22 @@ pub fn write_outputs(
         ],
     )
     .map_err(Failure::failed)?;
+    let Some(outcomes) = runs.outcomes.as_deref() else {
+        return Ok(());
+    };
+    learning::write_csv(
+        &dir.join(format!("{prefix}_convergence.csv")),
+        learning::curve_rows(outcomes, gamma_of),
+    )?;
+    // A shard's folder shows the γ it ran.
+    let gammas: Vec<f64> = rows.iter().map(|(g, _)| *g).collect();
     plot::lines(
         &figure("convergence"),
         &per_iteration(
             &format!("{title}: objective on each batch, mean over seeds"),
             "J = -1/γ log E[exp(-γR)]",
         ),
-        &learning::mean_curves(outcomes, gammas, gamma_of, |it| it.objective, "γ"),
+        &learning::mean_curves(outcomes, &gammas, gamma_of, |it| it.objective, "γ"),
     )
     .map_err(Failure::failed)?;
     plot::lines(
@@ -282,7 +307,7 @@ pub fn write_outputs(
             &format!("{title}: exploration, mean over seeds"),
             "mean σ, m/s",
         ),
-        &learning::mean_curves(outcomes, gammas, gamma_of, |it| it.exploration, "γ"),
+        &learning::mean_curves(outcomes, &gammas, gamma_of, |it| it.exploration, "γ"),
     )
     .map_err(Failure::failed)?;
     Ok(())

@@ -10,6 +10,7 @@ use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
 use crate::learning::{self, RunOutcome};
+use crate::sweep::{self, Source};
 use crate::toy::{self, RunResult};
 use rally_cli::failure::Failure;
 use rally_cli::progress;
@@ -39,9 +40,11 @@ pub struct Args {
     learning_rate: f64,
     #[command(flatten)]
     output: learning::OutputArgs,
+    #[command(flatten)]
+    pub sweep: sweep::ShardArgs,
 }
 
-pub fn run(args: &Args) -> Result<(), Failure> {
+pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
     toy::check_sweep(&args.gammas, args.samples)?;
     if args.features == 0 {
         return Err(Failure::BadInput(anyhow::anyhow!(
@@ -56,27 +59,29 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         learning_rate: args.learning_rate,
     };
     let specs = toy::gamma_sweep(ppo, &args.gammas, args.seeds, args.iterations, args.samples);
-    let bar = progress::bar(
-        (specs.len() * args.iterations) as u64,
-        args.output.quiet,
-        "toy-contextual",
-    );
-    let outcomes = learning::run_all(
-        &task,
-        &specs,
-        |spec| initial_policy(&task, args.features, spec.seed),
-        &bar,
-    )?;
-    bar.finish_and_clear();
-    let results: Vec<RunResult> = outcomes.iter().map(|o| evaluate(&task, o)).collect();
-    toy::report(&args.output, &results, &args.gammas)?;
+    let runs = toy::gather(&source, specs, |specs| {
+        let bar = progress::bar(
+            (specs.len() * args.iterations) as u64,
+            args.output.quiet,
+            "toy-contextual",
+        );
+        let outcomes = learning::run_all(
+            &task,
+            specs,
+            |spec| initial_policy(&task, args.features, spec.seed),
+            &bar,
+        )?;
+        bar.finish_and_clear();
+        let results: Vec<RunResult> = outcomes.iter().map(|o| evaluate(&task, o)).collect();
+        Ok((results, outcomes))
+    })?;
+    toy::report(&args.output, &runs, &args.gammas)?;
     if let Some(dir) = out {
         toy::write_outputs(
             dir,
             "toy_contextual",
             "Contextual toy throw (PPO)",
-            &outcomes,
-            &results,
+            &runs,
             &args.gammas,
         )?;
     }

@@ -1,13 +1,14 @@
 //! The policy-search experiments as a user runs them: the real binary, its JSON lines,
 //! checked against the thesis's findings and the toy's physics.
 
+use std::path::Path;
 use std::process::Command;
 
 use serde_json::Value;
 
 /// `rally ARGS` from the repository root (the experiments on the hitting task read
-/// config/), its JSON lines.
-fn json_lines(args: &[&str]) -> Vec<Value> {
+/// config/), its stdout.
+fn stdout(args: &[&str]) -> String {
     let output = Command::new(rally_testkit::binary("rally"))
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .args(args)
@@ -18,7 +19,12 @@ fn json_lines(args: &[&str]) -> Vec<Value> {
         "rally {args:?}: {}",
         String::from_utf8_lossy(&output.stderr)
     );
-    String::from_utf8_lossy(&output.stdout)
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+/// The same, its JSON lines.
+fn json_lines(args: &[&str]) -> Vec<Value> {
+    stdout(args)
         .lines()
         .map(|line| serde_json::from_str(line).expect("a JSON line"))
         .collect()
@@ -286,4 +292,120 @@ fn prediction_errors_cost_the_returns_and_none_without_noise() {
         number(noisy, "mean_cost") > number(exact, "mean_cost"),
         "a predicted ball off the strings costs: {exact} against {noisy}"
     );
+}
+
+/// A sweep in four shards: each shard's JSON lines are the whole sweep's lines for its
+/// runs, every run is in exactly one shard, and `rally exp merge` of the four prints the
+/// whole sweep's JSON lines and table digit for digit.
+#[test]
+fn a_sharded_sweep_merges_into_the_whole_sweeps_output() {
+    let sweep = [
+        "portfolio",
+        "--gammas",
+        "0.1,5",
+        "--seeds",
+        "3",
+        "--iterations",
+        "60",
+        "--samples",
+        "200",
+        "--quiet",
+    ];
+    let run = |extra: &[&str]| stdout(&[&["exp"], &sweep[..], extra].concat());
+    let whole = run(&["--json"]);
+    let dir = tempfile::tempdir().unwrap();
+    let mut files = Vec::new();
+    let mut sharded: Vec<String> = Vec::new();
+    for i in 1..=4 {
+        let lines = run(&["--json", "--shard", &format!("{i}/4")]);
+        let file = dir.path().join(format!("shard{i}.jsonl"));
+        std::fs::write(&file, &lines).unwrap();
+        files.push(file.to_string_lossy().into_owned());
+        sharded.extend(lines.lines().map(str::to_owned));
+    }
+    let mut all: Vec<String> = whole.lines().map(str::to_owned).collect();
+    assert_eq!(all.len(), 6);
+    all.sort();
+    sharded.sort();
+    assert_eq!(
+        sharded, all,
+        "the shards' lines are the whole sweep's, each once"
+    );
+    let from = files.join(",");
+    let merge =
+        |extra: &[&str]| stdout(&[&["exp", "merge", "--from", &from], &sweep[..], extra].concat());
+    assert_eq!(merge(&["--json"]), whole);
+    assert_eq!(merge(&[]), run(&[]));
+}
+
+/// deploy/sweep's Slurm array job and Kubernetes Indexed Job, each task run as its
+/// scheduler would run it (the environment it sets, bash as the shell): every shard's
+/// file is the sweep's `--shard I/N` output, under both schedulers' numbering.
+#[test]
+fn the_cluster_jobs_write_each_shard_of_the_sweep() {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let sweep = [
+        "--gammas",
+        "0.1,5",
+        "--seeds",
+        "2",
+        "--iterations",
+        "40",
+        "--samples",
+        "200",
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    let task = |script: &str, env: &[(&str, String)], out: &Path, args: &[&str]| {
+        let status = Command::new("bash")
+            .arg(Path::new(root).join(script))
+            .args(args)
+            .current_dir(root)
+            .envs(env.iter().map(|(k, v)| (*k, v.as_str())))
+            .env("SWEEP_DIR", out)
+            .env("RALLY", rally_testkit::binary("rally"))
+            .status()
+            .expect("bash runs");
+        assert!(status.success(), "{script} {env:?}");
+    };
+    let (slurm, kubernetes) = (dir.path().join("slurm"), dir.path().join("kubernetes"));
+    for i in 1..=2 {
+        task(
+            "deploy/sweep/portfolio.sbatch",
+            &[
+                // An array --array=3-4: the shard is the task's place in it.
+                ("SLURM_ARRAY_TASK_ID", (i + 2).to_string()),
+                ("SLURM_ARRAY_TASK_MIN", "3".into()),
+                ("SLURM_ARRAY_TASK_COUNT", "2".into()),
+                ("SLURM_SUBMIT_DIR", root.into()),
+            ],
+            &slurm,
+            &sweep,
+        );
+        let mut args = vec!["portfolio"];
+        args.extend(sweep);
+        task(
+            "deploy/sweep/run-shard.sh",
+            &[
+                ("JOB_COMPLETION_INDEX", (i - 1).to_string()),
+                ("SHARDS", "2".into()),
+            ],
+            &kubernetes,
+            &args,
+        );
+    }
+    for i in 1..=2 {
+        let expected = stdout(
+            &[
+                &["exp", "portfolio"],
+                &sweep[..],
+                &["--json", "--quiet", "--shard", &format!("{i}/2")],
+            ]
+            .concat(),
+        );
+        for folder in [&slurm, &kubernetes] {
+            let file = folder.join(format!("shard-{i}-of-2.jsonl"));
+            let written = std::fs::read_to_string(&file).expect("the shard's file");
+            assert_eq!(written, expected, "{}", file.display());
+        }
+    }
 }
