@@ -75,8 +75,11 @@ struct MergeArgs {
 /// The experiments that shard.
 #[derive(Debug, clap::Subcommand)]
 enum Sharded {
+    /// The portfolio sweep, with the options its shards were run with.
     Portfolio(portfolio::Args),
+    /// The toy throw's sweep, with the options its shards were run with.
     Toy(toy::Args),
+    /// The contextual toy throw's sweep, with the options its shards were run with.
     ToyContextual(toy_contextual::Args),
 }
 

@@ -54,7 +54,8 @@ impl FromStr for Shard {
     }
 }
 
-/// The option of an experiment that shards.
+// The option of an experiment that shards (a plain comment: clap would take a doc
+// comment for the help of every experiment it is flattened into).
 #[derive(Debug, Default, clap::Args)]
 pub struct ShardArgs {
     /// Run only shard I of N of the sweep's (parameter, seed) runs; its JSON lines are
