@@ -3,9 +3,9 @@
 //! controller, one tracker; iceoryx2 refuses a second.
 
 use crate::messages::{
-    BallObservation, BallTruth, EpisodeReport, JointCommand, JointState, LaunchRequest,
-    LaunchResponse, PolicyAnswer, PolicyMessage, SimClock, SimEvent, TargetAnswer, TargetRequest,
-    Telemetry,
+    BallObservation, BallTruth, BridgeStatus, EpisodeReport, JointCommand, JointState,
+    LaunchRequest, LaunchResponse, PolicyAnswer, PolicyMessage, SimClock, SimEvent, TargetAnswer,
+    TargetRequest, Telemetry,
 };
 use crate::service::{PubSub, RequestResponse};
 
@@ -31,6 +31,9 @@ pub const SIM_EVENTS: PubSub<SimEvent> = PubSub::new("rally/sim/events", 16, 64,
 pub const TELEMETRY: PubSub<Telemetry> = PubSub::new("rally/daemon/telemetry", 1, 64, 1, PEERS);
 /// rallyd → learner: one report per ball; the last 64 for whoever joins late.
 pub const EPISODES: PubSub<EpisodeReport> = PubSub::new("rally/daemon/episodes", 64, 256, 1, PEERS);
+
+/// bridge → operator, twice a second: its peers and what it refused.
+pub const BRIDGE_STATUS: PubSub<BridgeStatus> = PubSub::new("rally/bridge/status", 1, 16, 1, PEERS);
 
 /// operator / learner → sim: throw a ball.
 pub const LAUNCH: RequestResponse<LaunchRequest, LaunchResponse> =

@@ -561,7 +561,7 @@ impl Controller {
     }
 
     fn report(&self, why: EpisodeReason, now: f64, crossing: &Crossing) -> EpisodeReport {
-        let mut report = report::empty();
+        let mut report = EpisodeReport::empty();
         report.timestamp_ns = to_ns(now);
         report.reason = why as u32;
         report.policy_version = self.policy_version;

@@ -1,38 +1,11 @@
-//! Episode reports: an empty one (nothing measured yet), the cost of a finished one, and
-//! the few a tick may finish.
+//! Episode reports: the cost of a finished one, and the few a tick may finish.
 
 use nalgebra::{Vector2, Vector3};
 use rally_core::ball::FlightModel;
 use rally_core::court::{Court, Fate};
 use rally_core::estimation::Estimate;
-use rally_core::hitting::{ACTION_DIM, CONTEXT_DIM, HitOutcome, TARGET, return_cost};
+use rally_core::hitting::{HitOutcome, TARGET, return_cost};
 use rally_ipc::messages::{EpisodeReport, ReturnFate};
-
-/// A report with nothing measured: every measurement NaN, no hit, no landing.
-pub fn empty() -> EpisodeReport {
-    EpisodeReport {
-        sequence: 0,
-        timestamp_ns: 0,
-        committed: 0,
-        reason: 0,
-        policy_version: 0,
-        context: [f64::NAN; CONTEXT_DIM],
-        theta: [f64::NAN; ACTION_DIM],
-        rho: [f64::NAN; ACTION_DIM],
-        predicted_time_ns: 0,
-        predicted_position: [f64::NAN; 3],
-        ball_at_hit: [f64::NAN; 3],
-        racket_at_hit: [f64::NAN; 3],
-        hit: 0,
-        has_landing: 0,
-        landing: [f64::NAN; 3],
-        cost: f64::NAN,
-        returned: 0,
-        fate: 0,
-        judged_landing: [f64::NAN; 3],
-        landing_error: f64::NAN,
-    }
-}
 
 /// The episode's cost: eq. 5.5 with a return as what a hit was (as the learner's task
 /// scores it) — the landing term is the judged landing's L1 distance from the τ_des of
@@ -99,7 +72,7 @@ impl Finished {
 
     pub fn new() -> Self {
         Self {
-            reports: [empty(); Self::CAPACITY],
+            reports: [EpisodeReport::empty(); Self::CAPACITY],
             len: 0,
         }
     }
@@ -142,7 +115,7 @@ mod tests {
         // z(t) = radius: the later root of p.z + v.z t − g t²/2 = radius.
         let t = (v.z + (v.z * v.z + 2.0 * g * (p.z - radius)).sqrt()) / g;
         let landing = p.xy() + v.xy() * t;
-        let mut report = empty();
+        let mut report = EpisodeReport::empty();
         report.context[TARGET.start] = 5.35;
         report.context[TARGET.start + 1] = 0.0;
         let estimate = Estimate {
@@ -171,7 +144,7 @@ mod tests {
     /// Too flat: it meets the net, and nothing lands.
     #[test]
     fn a_flat_drive_into_the_net_is_judged_net() {
-        let mut report = empty();
+        let mut report = EpisodeReport::empty();
         report.context[TARGET.start] = 5.35;
         let estimate = Estimate {
             t: 0.0,

@@ -125,7 +125,7 @@ impl DropReason {
 }
 
 /// rallyd → operator, 10 Hz and at once when the phase or the faults change.
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("rally::v1::Telemetry")]
 #[repr(C)]
 pub struct Telemetry {
@@ -307,6 +307,32 @@ pub struct EpisodeReport {
 }
 
 impl EpisodeReport {
+    /// A report with nothing measured: every measurement NaN, no hit, no landing.
+    pub fn empty() -> Self {
+        Self {
+            sequence: 0,
+            timestamp_ns: 0,
+            committed: 0,
+            reason: 0,
+            policy_version: 0,
+            context: [f64::NAN; CONTEXT_DIM],
+            theta: [f64::NAN; ACTION_DIM],
+            rho: [f64::NAN; ACTION_DIM],
+            predicted_time_ns: 0,
+            predicted_position: [f64::NAN; 3],
+            ball_at_hit: [f64::NAN; 3],
+            racket_at_hit: [f64::NAN; 3],
+            hit: 0,
+            has_landing: 0,
+            landing: [f64::NAN; 3],
+            cost: f64::NAN,
+            returned: 0,
+            fate: 0,
+            judged_landing: [f64::NAN; 3],
+            landing_error: f64::NAN,
+        }
+    }
+
     pub fn reason(&self) -> Option<EpisodeReason> {
         EpisodeReason::from_u32(self.reason)
     }
@@ -355,7 +381,7 @@ impl EpisodeReport {
 
 /// operator / learner → rallyd: return the balls to τ_des = (x, y) on the floor, world,
 /// m, from the next commit on (`rally/daemon/target`, request-response).
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("rally::v1::TargetRequest")]
 #[repr(C)]
 pub struct TargetRequest {
@@ -363,7 +389,7 @@ pub struct TargetRequest {
 }
 
 /// rallyd → requester.
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("rally::v1::TargetAnswer")]
 #[repr(C)]
 pub struct TargetAnswer {

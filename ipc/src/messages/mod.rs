@@ -9,6 +9,7 @@
 //! started in real time). An f64 that was not measured is NaN (JSON: null), never 0.
 
 mod arm;
+mod bridge;
 mod daemon;
 mod nan;
 mod policy;
@@ -16,6 +17,7 @@ mod sim;
 mod tracker;
 
 pub use arm::{CommandMode, CommandRejection, JointCommand, JointState, status};
+pub use bridge::{BRIDGE_PEERS, BridgeStatus};
 pub use daemon::{
     DROP_REASONS, DropReason, EpisodeReason, EpisodeReport, Phase, ReturnFate, TargetAnswer,
     TargetRequest, Telemetry, faults,

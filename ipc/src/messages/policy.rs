@@ -7,10 +7,12 @@ use iceoryx2::prelude::ZeroCopySend;
 use nalgebra::{DMatrix, DVector};
 use rally_core::hitting::{ACTION_DIM, CONTEXT_DIM, MAX_FEATURES};
 use rally_core::policy::{Features, GaussianPolicy, PolicyError, RandomFourierFeatures};
+use serde::{Deserialize, Serialize};
+use serde_big_array::BigArray;
 
 /// N(Mᵀφ(s), diag(σ²)) with φ the bias alone (`features` = 1, `context_dim` = 0) or
 /// random Fourier features of the state.
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("rally::v1::PolicyMessage")]
 #[repr(C)]
 pub struct PolicyMessage {
@@ -21,15 +23,18 @@ pub struct PolicyMessage {
     pub fourier: u32,
     pub bandwidth: f64,
     /// W, row-major: feature f, state dimension c at f·CONTEXT_DIM + c.
+    #[serde(with = "BigArray")]
     pub projection: [f64; MAX_FEATURES * CONTEXT_DIM],
+    #[serde(with = "BigArray")]
     pub phases: [f64; MAX_FEATURES],
     /// M: feature f, action a at f·ACTION_DIM + a.
+    #[serde(with = "BigArray")]
     pub weights: [f64; MAX_FEATURES * ACTION_DIM],
     pub sigma: [f64; ACTION_DIM],
 }
 
 /// rallyd's answer to a push.
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("rally::v1::PolicyAnswer")]
 #[repr(C)]
 pub struct PolicyAnswer {
@@ -37,6 +42,7 @@ pub struct PolicyAnswer {
     /// The version the policy has (accepted), or the version still running (rejected).
     pub version: u64,
     /// Why it was rejected, UTF-8, zero-padded.
+    #[serde(with = "BigArray")]
     pub reason: [u8; 256],
 }
 
