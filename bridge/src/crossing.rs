@@ -1,0 +1,314 @@
+//! The four ways a service crosses: a topic exported (iceoryx2 → Zenoh) or imported
+//! (Zenoh → iceoryx2); a command accepted (a Zenoh query answered by this domain's
+//! rallyd) or forwarded (this domain's request answered by another stack's bridge); and
+//! the refusal of a command that may not cross. Each is polled by the bridge's loop and
+//! never waits: requests in flight are kept with their deadline.
+
+use core::fmt::Debug;
+use std::time::{Duration, Instant};
+
+use rally_ipc::iceoryx2::active_request::ActiveRequest;
+use rally_ipc::iceoryx2::pending_response::PendingResponse;
+use rally_ipc::iceoryx2::prelude::{ZeroCopySend, ipc};
+use rally_ipc::{Client, Publisher, Server, Subscriber};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use zenoh::Wait;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::query::{Query, Queryable, Reply};
+use zenoh::sample::Sample;
+
+use crate::answer::{Answer, Answers, Retag, Running};
+use crate::codec::{decode, encode};
+use crate::log::Counts;
+use crate::versions::{Versions, stack_of};
+
+/// A message that crosses: an iceoryx2 payload that serde encodes.
+pub trait Message: Debug + Copy + ZeroCopySend + Serialize + DeserializeOwned + 'static {}
+impl<T: Debug + Copy + ZeroCopySend + Serialize + DeserializeOwned + 'static> Message for T {}
+
+/// What every crossing's pump sees of the bridge.
+pub struct Context<'a> {
+    pub now: Instant,
+    pub running: &'a Running,
+    pub counts: &'a mut Counts,
+    pub versions: &'a mut Versions,
+}
+
+/// One crossing, polled.
+pub trait Crossing {
+    /// Moves what is waiting; true when something moved.
+    fn pump(&mut self, cx: &mut Context) -> bool;
+}
+
+/// This domain's samples of a topic, published through every door.
+pub struct Export<T: Message> {
+    pub subscriber: Subscriber<T>,
+    pub publishers: Vec<zenoh::pubsub::Publisher<'static>>,
+}
+
+impl<T: Message> Crossing for Export<T> {
+    fn pump(&mut self, cx: &mut Context) -> bool {
+        let counts = &mut *cx.counts;
+        let mut moved = false;
+        loop {
+            let sample = match self.subscriber.receive() {
+                Ok(Some(sample)) => sample,
+                Ok(None) => break,
+                Err(_) => {
+                    counts.ipc_errors += 1;
+                    break;
+                }
+            };
+            let bytes = encode(&*sample);
+            for publisher in &self.publishers {
+                if publisher.put(bytes.clone()).wait().is_err() {
+                    counts.network_errors += 1;
+                }
+            }
+            counts.status.exported += 1;
+            moved = true;
+        }
+        moved
+    }
+}
+
+/// Another stack's samples of a topic, published in this domain.
+pub struct Import<T: Message> {
+    pub subscriber: zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>,
+    pub publisher: Publisher<T>,
+    pub what: &'static str,
+}
+
+impl<T: Message + Retag> Crossing for Import<T> {
+    fn pump(&mut self, cx: &mut Context) -> bool {
+        let counts = &mut *cx.counts;
+        let mut moved = false;
+        while let Ok(Some(sample)) = self.subscriber.try_recv() {
+            moved = true;
+            match decode::<T>(&sample.payload().to_bytes(), self.what) {
+                Ok(mut message) => {
+                    message.retag(stack_of(sample.key_expr().as_str()), cx.versions);
+                    if self.publisher.send_copy(message).is_err() {
+                        counts.ipc_errors += 1;
+                    }
+                    counts.status.imported += 1;
+                }
+                Err(error) => counts.malformed(&error, sample.key_expr().as_str()),
+            }
+        }
+        moved
+    }
+}
+
+/// Queries for a command answered by this domain's rallyd: decoded, sent to its server,
+/// its answer sent back as it is.
+pub struct Accept<Req: Message, Res: Message> {
+    pub queryable: Queryable<FifoChannelHandler<Query>>,
+    /// Its own key: the reply's, so that an asker of every stack knows whose it is.
+    pub key: String,
+    pub client: Client<Req, Res>,
+    pub timeout: Duration,
+    pub what: &'static str,
+    #[allow(clippy::type_complexity)]
+    pub pending: Vec<(
+        Query,
+        PendingResponse<ipc::Service, Req, (), Res, ()>,
+        Instant,
+    )>,
+}
+
+impl<Req: Message, Res: Message + Answer> Crossing for Accept<Req, Res> {
+    fn pump(&mut self, cx: &mut Context) -> bool {
+        let (now, running, counts) = (cx.now, cx.running, &mut *cx.counts);
+        let mut moved = false;
+        while let Ok(Some(query)) = self.queryable.try_recv() {
+            moved = true;
+            let bytes = query.payload().map(|p| p.to_bytes().into_owned());
+            let request = match bytes.as_deref().map(|b| decode::<Req>(b, self.what)) {
+                Some(Ok(request)) => request,
+                Some(Err(error)) => {
+                    counts.malformed(&error, query.key_expr().as_str());
+                    let _ = query.reply_err(error.to_string()).wait();
+                    continue;
+                }
+                None => {
+                    let reason = format!("a {} query without a payload", self.what);
+                    counts.refuse(self.what, "authenticated", &reason);
+                    let answer = Res::refused(&reason, running);
+                    let _ = query.reply(&self.key, encode(&answer)).wait();
+                    continue;
+                }
+            };
+            match self.client.send_copy(request) {
+                Ok(pending) => self.pending.push((query, pending, now + self.timeout)),
+                Err(_) => {
+                    counts.ipc_errors += 1;
+                    let _ = query.reply_err("the bridge could not reach rallyd").wait();
+                }
+            }
+        }
+        let mut i = 0;
+        while i < self.pending.len() {
+            let (query, pending, deadline) = &self.pending[i];
+            match pending.receive() {
+                Ok(Some(answer)) => {
+                    let _ = query.reply(&self.key, encode(&*answer)).wait();
+                    counts.status.answered += 1;
+                }
+                Ok(None) if now < *deadline => {
+                    i += 1;
+                    continue;
+                }
+                Ok(None) | Err(_) => {
+                    let reason = format!("rallyd did not answer the {} in time", self.what);
+                    let _ = query.reply_err(reason).wait();
+                    counts.status.unanswered += 1;
+                }
+            }
+            self.pending.swap_remove(i);
+            moved = true;
+        }
+        moved
+    }
+}
+
+/// Queries for a command that may not cross this door: refused with the reason, logged,
+/// counted.
+pub struct Refuse<Res: Message> {
+    pub queryable: Queryable<FifoChannelHandler<Query>>,
+    pub key: String,
+    pub door: &'static str,
+    pub what: &'static str,
+    pub reason: &'static str,
+    pub answer: core::marker::PhantomData<fn() -> Res>,
+}
+
+impl<Res: Message + Answer> Crossing for Refuse<Res> {
+    fn pump(&mut self, cx: &mut Context) -> bool {
+        let mut moved = false;
+        while let Ok(Some(query)) = self.queryable.try_recv() {
+            moved = true;
+            cx.counts.refuse(self.what, self.door, self.reason);
+            let answer = Res::refused(self.reason, cx.running);
+            let _ = query.reply(&self.key, encode(&answer)).wait();
+        }
+        moved
+    }
+}
+
+/// A request asked of the network, and the answers so far.
+pub struct InFlight<Req: Message, Res: Message> {
+    request: ActiveRequest<ipc::Service, Req, (), Res, ()>,
+    replies: FifoChannelHandler<Reply>,
+    answers: Answers<Res>,
+    deadline: Instant,
+}
+
+/// This domain's requests for a command, served here and asked of the other stack — or
+/// of every stack (`remote = "*"`), whose answers are gathered into one: taken if every
+/// stack took it.
+pub struct Forward<Req: Message, Res: Message> {
+    pub server: Server<Req, Res>,
+    pub session: zenoh::Session,
+    pub key: String,
+    pub timeout: Duration,
+    pub what: &'static str,
+    pub pending: Vec<InFlight<Req, Res>>,
+}
+
+impl<Req: Message, Res: Message + Answer> Forward<Req, Res> {
+    /// The replies that came; true once the query is over (every stack answered, or the
+    /// deadline passed).
+    fn gather(&self, call: &mut InFlight<Req, Res>, now: Instant, counts: &mut Counts) -> bool {
+        loop {
+            match call.replies.try_recv() {
+                Ok(Some(reply)) => {
+                    let answer = match reply.result() {
+                        Ok(sample) => {
+                            let stack = stack_of(sample.key_expr().as_str()).to_owned();
+                            match decode::<Res>(&sample.payload().to_bytes(), self.what) {
+                                Ok(answer) => (stack, Ok(answer)),
+                                Err(error) => {
+                                    counts.malformed(&error, &self.key);
+                                    (stack, Err(error.to_string()))
+                                }
+                            }
+                        }
+                        Err(error) => {
+                            let text = error.payload().try_to_string().map(|s| s.into_owned());
+                            (
+                                "?".to_owned(),
+                                Err(text.unwrap_or_else(|_| "refused".into())),
+                            )
+                        }
+                    };
+                    call.answers.push(answer);
+                }
+                Ok(None) => return now >= call.deadline,
+                // The query is over: every stack it reached has answered.
+                Err(_) => return true,
+            }
+        }
+    }
+}
+
+impl<Req: Message, Res: Message + Answer> Crossing for Forward<Req, Res> {
+    fn pump(&mut self, cx: &mut Context) -> bool {
+        let mut moved = false;
+        loop {
+            let request = match self.server.receive() {
+                Ok(Some(request)) => request,
+                Ok(None) => break,
+                Err(_) => {
+                    cx.counts.ipc_errors += 1;
+                    break;
+                }
+            };
+            moved = true;
+            let asked = self
+                .session
+                .get(&self.key)
+                .payload(encode(&*request))
+                .allowed_destination(zenoh::sample::Locality::Remote)
+                .timeout(self.timeout)
+                .wait();
+            match asked {
+                Ok(replies) => self.pending.push(InFlight {
+                    request,
+                    replies,
+                    answers: Vec::new(),
+                    deadline: cx.now + self.timeout,
+                }),
+                Err(e) => {
+                    cx.counts.network_errors += 1;
+                    let reason = format!("asking {}: {e}", self.key);
+                    let _ = request.send_copy(Res::refused(&reason, cx.running));
+                }
+            }
+        }
+        let mut i = 0;
+        while i < self.pending.len() {
+            let mut call = self.pending.swap_remove(i);
+            if !self.gather(&mut call, cx.now, cx.counts) {
+                self.pending.push(call);
+                let last = self.pending.len() - 1;
+                self.pending.swap(i, last);
+                i += 1;
+                continue;
+            }
+            if call.answers.is_empty() {
+                cx.counts.status.unanswered += 1;
+            } else {
+                cx.counts.status.answered += 1;
+            }
+            let answers = std::mem::take(&mut call.answers);
+            let answer = Res::gather(answers, cx.versions, cx.running);
+            if call.request.send_copy(answer).is_err() {
+                cx.counts.ipc_errors += 1;
+            }
+            moved = true;
+        }
+        moved
+    }
+}

@@ -1,0 +1,183 @@
+//! A stack on another machine, reached through its bridge without a bridge of one's own:
+//! what `rally status`, `rally episodes`, `rally policy push`, `rally target` and `rally
+//! learn --online` use with `--remote ENDPOINT`. A `tcp/` endpoint is the bridge's open
+//! door (it shows what is exported and refuses commands); a `tls/` one its authenticated
+//! door, with this machine's certificate from the lab's CA.
+
+use std::marker::PhantomData;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use rally_ipc::{PubSub, RequestResponse};
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::sample::Sample;
+use zenoh::{Session, Wait};
+
+use crate::codec::{Malformed, decode, encode};
+use crate::config::{AuthenticatedDoor, OpenDoor};
+use crate::crossing::Message;
+use crate::doors::{self, DoorError};
+
+/// Why a remote exchange failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RemoteError {
+    #[error(transparent)]
+    Door(#[from] DoorError),
+    #[error("{endpoint} is not a tcp/HOST:PORT or tls/HOST:PORT endpoint")]
+    Endpoint { endpoint: String },
+    #[error("a tls/ endpoint needs --identity DIR/NAME (DIR/ca.pem, DIR/NAME.pem, DIR/NAME.key)")]
+    NoIdentity,
+    #[error("no bridge at {endpoint} within {seconds} s: is it running, and listening there?")]
+    Unreachable { endpoint: String, seconds: f64 },
+    #[error("{key}: {reason}")]
+    Network { key: String, reason: String },
+    /// The remote bridge's own error (rallyd did not answer it, a malformed request).
+    #[error("the stack's bridge: {0}")]
+    Bridge(String),
+    #[error("no answer on {key} within {seconds} s: is the stack called {stack:?}?")]
+    NoAnswer {
+        key: String,
+        stack: String,
+        seconds: f64,
+    },
+    #[error(transparent)]
+    Malformed(#[from] Malformed),
+}
+
+/// A session with one stack's bridge.
+pub struct Remote {
+    session: Session,
+    stack: String,
+}
+
+/// `DIR/NAME`: the lab's CA `DIR/ca.pem`, this machine's `DIR/NAME.pem` and `DIR/NAME.key`.
+pub fn identity(prefix: &Path, connect: &str) -> AuthenticatedDoor {
+    let folder = prefix.parent().unwrap_or(Path::new("")).to_path_buf();
+    let name = prefix.file_name().map(PathBuf::from).unwrap_or_default();
+    let file = |extension: &str| folder.join(name.with_extension(extension));
+    AuthenticatedDoor {
+        listen: Vec::new(),
+        connect: vec![connect.to_owned()],
+        ca: folder.join("ca.pem"),
+        certificate: file("pem"),
+        key: file("key"),
+    }
+}
+
+impl Remote {
+    /// Connects to the bridge at `endpoint` as a peer, and waits up to `within` for the
+    /// connection.
+    pub fn connect(
+        endpoint: &str,
+        stack: &str,
+        identity_prefix: Option<&Path>,
+        within: Duration,
+    ) -> Result<Self, RemoteError> {
+        let session = if endpoint.starts_with("tls/") {
+            let prefix = identity_prefix.ok_or(RemoteError::NoIdentity)?;
+            doors::authenticated_door(&identity(prefix, endpoint))?
+        } else if endpoint.starts_with("tcp/") {
+            doors::open_door(&OpenDoor {
+                listen: Vec::new(),
+                connect: vec![endpoint.to_owned()],
+            })?
+        } else {
+            return Err(RemoteError::Endpoint {
+                endpoint: endpoint.to_owned(),
+            });
+        };
+        let until = Instant::now() + within;
+        while session.info().peers_zid().wait().next().is_none() {
+            if Instant::now() >= until {
+                return Err(RemoteError::Unreachable {
+                    endpoint: endpoint.to_owned(),
+                    seconds: within.as_secs_f64(),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        Ok(Self {
+            session,
+            stack: stack.to_owned(),
+        })
+    }
+
+    /// Asks the stack's `service` and waits up to `timeout` for its answer.
+    pub fn ask<Req: Message, Res: Message>(
+        &self,
+        service: &RequestResponse<Req, Res>,
+        request: &Req,
+        timeout: Duration,
+    ) -> Result<Res, RemoteError> {
+        let key = doors::key(&self.stack, service.name);
+        let network = |reason: String| RemoteError::Network {
+            key: key.clone(),
+            reason,
+        };
+        let replies = self
+            .session
+            .get(&key)
+            .payload(encode(request))
+            .timeout(timeout)
+            .wait()
+            .map_err(|e| network(e.to_string()))?;
+        let reply = replies
+            .recv_timeout(timeout)
+            .ok()
+            .flatten()
+            .ok_or_else(|| RemoteError::NoAnswer {
+                key: key.clone(),
+                stack: self.stack.clone(),
+                seconds: timeout.as_secs_f64(),
+            })?;
+        match reply.into_result() {
+            Ok(sample) => Ok(decode(&sample.payload().to_bytes(), "answer")?),
+            Err(error) => Err(RemoteError::Bridge(
+                error
+                    .payload()
+                    .try_to_string()
+                    .map_or_else(|_| "an error without text".into(), |s| s.into_owned()),
+            )),
+        }
+    }
+
+    /// The stack's samples of `service`, from now on (the network keeps no history).
+    pub fn subscribe<T: Message>(
+        &self,
+        service: &PubSub<T>,
+    ) -> Result<RemoteSubscriber<T>, RemoteError> {
+        let key = doors::key(&self.stack, service.name);
+        let subscriber = self
+            .session
+            .declare_subscriber(key.clone())
+            .wait()
+            .map_err(|e| RemoteError::Network {
+                key,
+                reason: e.to_string(),
+            })?;
+        Ok(RemoteSubscriber {
+            subscriber,
+            payload: PhantomData,
+        })
+    }
+}
+
+/// A remote topic, received as a local subscriber's is.
+pub struct RemoteSubscriber<T> {
+    subscriber: zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>,
+    payload: PhantomData<fn() -> T>,
+}
+
+impl<T: Message> RemoteSubscriber<T> {
+    /// The next sample, if one is waiting.
+    pub fn receive(&self) -> Result<Option<T>, RemoteError> {
+        match self.subscriber.try_recv() {
+            Ok(Some(sample)) => Ok(Some(decode(&sample.payload().to_bytes(), "sample")?)),
+            Ok(None) => Ok(None),
+            Err(e) => Err(RemoteError::Network {
+                key: self.subscriber.key_expr().to_string(),
+                reason: e.to_string(),
+            }),
+        }
+    }
+}
