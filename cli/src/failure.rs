@@ -29,6 +29,15 @@ impl Failure {
         }
     }
 
+    /// The same failure, saying what was being done.
+    pub fn context(self, what: &'static str) -> Self {
+        match self {
+            Failure::BadInput(e) => Failure::BadInput(e.context(what)),
+            Failure::Failed(e) => Failure::Failed(e.context(what)),
+            Failure::Rejected(e) => Failure::Rejected(e.context(what)),
+        }
+    }
+
     pub fn error(&self) -> &anyhow::Error {
         match self {
             Failure::BadInput(e) | Failure::Failed(e) | Failure::Rejected(e) => e,

@@ -41,6 +41,10 @@ enum Command {
     /// rally-view).
     #[command(disable_help_flag = true, disable_version_flag = true)]
     View(Forwarded),
+    /// Chosen services of this domain to and from other machines, through Zenoh;
+    /// commands only from peers that authenticate (runs rally-bridge).
+    #[command(disable_help_flag = true, disable_version_flag = true)]
+    Bridge(Forwarded),
     /// Predict a recorded track's hitting-plane crossing.
     Predict(predict::Args),
     /// Ask the running sim to throw a ball and report its events.
@@ -72,6 +76,7 @@ fn main() -> ExitCode {
         Command::Promp(f) => program::exec("rally-promp", &f.args),
         Command::Tracker(f) => program::exec("rally-tracker", &f.args),
         Command::View(f) => program::exec("rally-view", &f.args),
+        Command::Bridge(f) => program::exec("rally-bridge", &f.args),
         Command::Predict(args) => predict::run(&args),
         Command::Launch(args) => live::launch::run(&args),
         Command::Status(args) => live::status::status(&args),

@@ -13,12 +13,13 @@ use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Batch, PolicyUpdate};
 use rally_core::risk::Objective;
 use rally_ipc::messages::{EpisodeReason, EpisodeReport, PolicyMessage};
-use rally_ipc::{Subscriber, services};
+use rally_ipc::services;
 
 use crate::config::LearnConfig;
 use crate::run::{Args, CurvePoint, fresh_policy, objective, task, write_curve, write_json};
 use rally_cli::failure::Failure;
-use rally_cli::live::{IpcNode, ipc_failure, node, poll, subscriber};
+use rally_cli::live::link::{Feed, Link};
+use rally_cli::live::poll;
 use rally_cli::progress;
 
 /// One committed episode rallyd played with the policy being learnt.
@@ -43,13 +44,13 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
     let objective = objective(args)?;
     let mut policy = starting_policy(args, config)?;
     let mut algorithm = config.algorithm(args.algo)?.build();
-    let node = node("rally-learn")?;
-    let episodes = subscriber(&node, &services::EPISODES)?;
+    let link = Link::open(&args.remote, "rally-learn")?;
+    let episodes = link.subscribe(&services::EPISODES)?;
     let bar = progress::bar(args.iterations, args.quiet, "learning online");
     let started = Instant::now();
     let mut curve = Vec::new();
     // rallyd may still be starting: the first push waits for it as long as an episode.
-    let mut version = push(&node, &policy, args.episode_timeout)?;
+    let mut version = push(&link, &policy, args.episode_timeout)?;
     for iteration in 0..args.iterations {
         let batch = collect(&episodes, version, args, &bar)?;
         if iteration == 0 {
@@ -67,7 +68,7 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
             kl: update.kl,
         });
         write_json(&args.out, &policy)?;
-        version = push(&node, &policy, PUSH_TIMEOUT)?;
+        version = push(&link, &policy, PUSH_TIMEOUT)?;
         bar.set_message(format!(
             "hit {:.0} %, policy version {version}",
             100.0 * hits as f64 / batch.len() as f64
@@ -140,12 +141,12 @@ const PUSH_TIMEOUT: f64 = 2.0;
 
 /// Pushes `policy` to rallyd, again and again for up to `within` s while it does not
 /// answer (a request sent before its server is up is lost); its version there.
-fn push(node: &IpcNode, policy: &GaussianPolicy, within: f64) -> Result<u64, Failure> {
+fn push(link: &Link, policy: &GaussianPolicy, within: f64) -> Result<u64, Failure> {
     let message = PolicyMessage::from_policy(policy)
         .map_err(|e| Failure::BadInput(anyhow!("the policy does not fit a push: {e}")))?;
     let until = Instant::now() + Duration::from_secs_f64(within);
     let answer = loop {
-        match rally_cli::live::policy::push_from(node, &message, PUSH_TIMEOUT.min(within)) {
+        match rally_cli::live::policy::push_via(link, &message, PUSH_TIMEOUT.min(within)) {
             Err(Failure::Failed(_)) if Instant::now() < until => {
                 std::thread::sleep(Duration::from_millis(100))
             }
@@ -165,7 +166,7 @@ fn push(node: &IpcNode, policy: &GaussianPolicy, within: f64) -> Result<u64, Fai
 /// (a swing under way when the push came), balls let go and swings a fault cut short
 /// are skipped.
 fn collect(
-    subscriber: &Subscriber<EpisodeReport>,
+    subscriber: &Feed<EpisodeReport>,
     version: u64,
     args: &Args,
     bar: &indicatif::ProgressBar,
@@ -174,10 +175,7 @@ fn collect(
     while batch.len() < args.rollouts {
         let timeout = Duration::from_secs_f64(args.episode_timeout);
         let report = poll(timeout, || {
-            subscriber
-                .receive()
-                .map_err(ipc_failure("receiving an episode report"))
-                .map(|sample| sample.map(|s| *s))
+            subscriber.receive("receiving an episode report")
         })?
         .ok_or_else(|| {
             Failure::Failed(anyhow!(

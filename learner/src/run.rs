@@ -78,6 +78,9 @@ pub struct Args {
     /// With `--online`: fail when rallyd reports no episode for this long, s.
     #[arg(long, default_value_t = 60.0, requires = "online")]
     pub episode_timeout: f64,
+    /// `--online` and `--push` with a stack on another machine, through its bridge.
+    #[command(flatten)]
+    pub remote: rally_cli::live::link::RemoteArgs,
 }
 
 impl Args {
@@ -175,7 +178,8 @@ pub fn offline(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
     let answer = if args.push {
         let message = rally_ipc::messages::PolicyMessage::from_policy(&learned.policy)
             .map_err(|e| Failure::Failed(anyhow!("the learned policy does not fit a push: {e}")))?;
-        let answer = rally_cli::live::policy::push(&message, 2.0)?;
+        let link = rally_cli::live::link::Link::open(&args.remote, "rally-learn")?;
+        let answer = rally_cli::live::policy::push_via(&link, &message, 2.0)?;
         if !args.json {
             if answer.accepted == 1 {
                 writeln!(

@@ -8,6 +8,7 @@ use anyhow::anyhow;
 use rally_ipc::messages::{PolicyAnswer, PolicyMessage};
 use rally_ipc::services;
 
+use super::link::{Link, RemoteArgs};
 use super::{ask, node};
 use crate::failure::Failure;
 
@@ -19,15 +20,21 @@ pub enum Command {
         /// Wait this long for the answer, s.
         #[arg(long, default_value_t = 2.0)]
         timeout: f64,
+        #[command(flatten)]
+        remote: RemoteArgs,
     },
 }
 
 pub fn run(command: &Command) -> Result<(), Failure> {
-    let Command::Push { file, timeout } = command;
+    let Command::Push {
+        file,
+        timeout,
+        remote,
+    } = command;
     let policy = crate::policy_file::read(file)?;
     let message = PolicyMessage::from_policy(&policy)
         .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", file.display())))?;
-    let answer = push(&message, *timeout)?;
+    let answer = push_via(&Link::open(remote, "rally-policy")?, &message, *timeout)?;
     let mut out = std::io::stdout().lock();
     if answer.accepted == 1 {
         writeln!(out, "accepted: policy version {}", answer.version)?;
@@ -46,6 +53,16 @@ pub fn run(command: &Command) -> Result<(), Failure> {
 /// Sends `message` to rallyd's policy slot and waits for the answer.
 pub fn push(message: &PolicyMessage, timeout: f64) -> Result<PolicyAnswer, Failure> {
     push_from(&node("rally-policy")?, message, timeout)
+}
+
+/// [`push`] through `link`: this domain or a remote stack; a bridge's refusal is a
+/// rejection.
+pub fn push_via(
+    link: &Link,
+    message: &PolicyMessage,
+    timeout: f64,
+) -> Result<PolicyAnswer, Failure> {
+    link.ask(&services::POLICY, *message, timeout, "pushing the policy")
 }
 
 /// [`push`] from a node of the caller's (and so its iceoryx2 domain).

@@ -6,13 +6,14 @@ use std::time::Duration;
 
 use anyhow::anyhow;
 use rally_ipc::messages::{
-    CommandRejection, DROP_REASONS, DropReason, EpisodeReason, EpisodeReport, Phase, ReturnFate,
-    faults, status,
+    BridgeStatus, CommandRejection, DROP_REASONS, DropReason, EpisodeReason, EpisodeReport, Phase,
+    ReturnFate, faults, status,
 };
 use rally_ipc::{services, to_seconds};
 use serde::Serialize;
 
-use super::{ipc_failure, node, poll, subscriber};
+use super::link::{Link, RemoteArgs};
+use super::poll;
 use crate::failure::Failure;
 
 #[derive(Debug, clap::Args)]
@@ -23,6 +24,8 @@ pub struct StatusArgs {
     /// Wait this long for telemetry, s.
     #[arg(long, default_value_t = 2.0)]
     timeout: f64,
+    #[command(flatten)]
+    remote: RemoteArgs,
 }
 
 /// What the backend says of rallyd's commands.
@@ -67,6 +70,55 @@ struct Status {
     ipc_errors: u64,
     /// System allocations and frees on the loop thread since it started: 0 when healthy.
     loop_allocations: u64,
+    /// The domain's bridge to the network, when one runs.
+    bridge: Option<Bridge>,
+}
+
+/// What the domain's bridge says of itself.
+#[derive(Serialize)]
+struct Bridge {
+    /// Peers connected through its authenticated (TLS) door and its open one.
+    authenticated_peers: u32,
+    open_peers: u32,
+    /// Their Zenoh ids, authenticated ones first (the first eight).
+    peers: Vec<String>,
+    /// Commands refused: from peers that did not authenticate, or not accepted.
+    refused: u64,
+    exported: u64,
+    imported: u64,
+    answered: u64,
+    unanswered: u64,
+    malformed: u64,
+}
+
+impl From<&BridgeStatus> for Bridge {
+    fn from(s: &BridgeStatus) -> Self {
+        Self {
+            authenticated_peers: s.authenticated_peers,
+            open_peers: s.open_peers,
+            peers: s.peer_ids().map(str::to_owned).collect(),
+            refused: s.refused,
+            exported: s.exported,
+            imported: s.imported,
+            answered: s.answered,
+            unanswered: s.unanswered,
+            malformed: s.malformed,
+        }
+    }
+}
+
+/// The bridge's newest status, if a bridge runs: here its service keeps the last, which
+/// a new subscriber gets at the bridge's next one; remotely the next one comes. It
+/// publishes twice a second.
+fn bridge_status(link: &Link) -> Result<Option<Bridge>, Failure> {
+    if !link.has_publisher(&services::BRIDGE_STATUS)? {
+        return Ok(None);
+    }
+    let feed = link.subscribe(&services::BRIDGE_STATUS)?;
+    let newest = poll(Duration::from_millis(1200), || {
+        feed.receive("the bridge's status")
+    })?;
+    Ok(newest.as_ref().map(Bridge::from))
 }
 
 /// The reasons with a count.
@@ -103,13 +155,10 @@ fn shown(value: f64) -> String {
 }
 
 pub fn status(args: &StatusArgs) -> Result<(), Failure> {
-    let node = node("rally-status")?;
-    let subscriber = subscriber(&node, &services::TELEMETRY)?;
+    let link = Link::open(&args.remote, "rally-status")?;
+    let feed = link.subscribe(&services::TELEMETRY)?;
     let t = poll(Duration::from_secs_f64(args.timeout.max(0.0)), || {
-        subscriber
-            .receive()
-            .map(|s| s.map(|s| *s))
-            .map_err(ipc_failure("telemetry"))
+        feed.receive("telemetry")
     })?
     .ok_or_else(|| {
         Failure::Failed(anyhow!(
@@ -146,6 +195,7 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
         dropped_observations: by_reason(&t.dropped_observations),
         ipc_errors: t.ipc_errors,
         loop_allocations: t.loop_allocations,
+        bridge: bridge_status(&link)?,
     };
     let mut out = std::io::stdout().lock();
     if args.json {
@@ -207,6 +257,21 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
         status.ipc_errors,
         status.loop_allocations
     )?;
+    if let Some(bridge) = &status.bridge {
+        writeln!(
+            out,
+            "bridge: {} authenticated and {} open peers ({}), {} refused; {} exported, {} imported, {} answered, {} unanswered, {} malformed",
+            bridge.authenticated_peers,
+            bridge.open_peers,
+            list(&bridge.peers.iter().map(String::as_str).collect::<Vec<_>>()),
+            bridge.refused,
+            bridge.exported,
+            bridge.imported,
+            bridge.answered,
+            bridge.unanswered,
+            bridge.malformed
+        )?;
+    }
     Ok(())
 }
 
@@ -218,6 +283,8 @@ pub struct EpisodesArgs {
     /// Give up after this many seconds.
     #[arg(long, default_value_t = 30.0)]
     timeout: f64,
+    #[command(flatten)]
+    remote: RemoteArgs,
 }
 
 /// An episode report as JSON shows it.
@@ -274,16 +341,17 @@ impl From<&EpisodeReport> for Episode {
 }
 
 /// Prints rallyd's episode reports as JSON lines: the last ones rallyd kept for late
-/// subscribers (up to 64), then the new ones as they come, until `--count` of them;
-/// fewer within `--timeout` is a failure that says how many came.
+/// subscribers (up to 64; remotely none: the network keeps no history), then the new
+/// ones as they come, until `--count` of them; fewer within `--timeout` is a failure that
+/// says how many came.
 pub fn episodes(args: &EpisodesArgs) -> Result<(), Failure> {
-    let node = node("rally-episodes")?;
-    let subscriber = subscriber(&node, &services::EPISODES)?;
+    let link = Link::open(&args.remote, "rally-episodes")?;
+    let feed = link.subscribe(&services::EPISODES)?;
     let mut out = std::io::stdout().lock();
     let mut seen = 0;
     let done = poll(Duration::from_secs_f64(args.timeout.max(0.0)), || {
-        while let Some(r) = subscriber.receive().map_err(ipc_failure("episodes"))? {
-            let episode = Episode::from(&*r);
+        while let Some(r) = feed.receive("episodes")? {
+            let episode = Episode::from(&r);
             writeln!(
                 out,
                 "{}",

@@ -10,7 +10,8 @@ use rally_core::hitting::MAX_TARGET;
 use rally_ipc::messages::{TargetAnswer, TargetRequest};
 use rally_ipc::services;
 
-use super::{IpcNode, ask, node};
+use super::link::{Link, RemoteArgs};
+use super::{IpcNode, ask};
 use crate::failure::Failure;
 
 #[derive(Debug, clap::Args)]
@@ -24,10 +25,16 @@ pub struct Args {
     /// Wait this long for the answer, s.
     #[arg(long, default_value_t = 2.0)]
     timeout: f64,
+    #[command(flatten)]
+    remote: RemoteArgs,
 }
 
 pub fn run(args: &Args) -> Result<(), Failure> {
-    let answer = set_target(&node("rally-target")?, [args.x, args.y], args.timeout)?;
+    let link = Link::open(&args.remote, "rally-target")?;
+    let request = TargetRequest {
+        target: [args.x, args.y],
+    };
+    let answer = link.ask(&services::TARGET, request, args.timeout, "setting τ_des")?;
     let [x, y] = answer.target;
     let mut out = std::io::stdout().lock();
     if answer.accepted == 1 {
@@ -37,10 +44,19 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         )?;
         Ok(())
     } else {
-        let reason = format!(
-            "τ_des ({}, {}) must be finite, x and y within {MAX_TARGET} m",
-            args.x, args.y
-        );
+        let valid = [args.x, args.y]
+            .iter()
+            .all(|v| v.is_finite() && v.abs() <= MAX_TARGET);
+        let reason = if valid && link.is_remote() {
+            "refused by the stack's bridge: target changes are taken only from peers that \
+             authenticate, and only where its config accepts them"
+                .to_owned()
+        } else {
+            format!(
+                "τ_des ({}, {}) must be finite, x and y within {MAX_TARGET} m",
+                args.x, args.y
+            )
+        };
         writeln!(out, "rejected: {reason} (rallyd keeps ({x}, {y}) m)")?;
         Err(Failure::Rejected(anyhow!(reason)))
     }
