@@ -4,6 +4,7 @@
 
 pub mod latencies;
 pub mod mirror;
+pub mod rallyd;
 pub mod steal;
 
 use rally_core::ball::{FlightModel, ThrowDistribution};

@@ -21,8 +21,7 @@ use rally_benches::latencies::{self, Latencies, histogram};
 use rally_benches::mirror::{Mirror, publish_states};
 use rally_benches::steal::CpuTimes;
 use rally_ipc::messages::DOF;
-use rally_ipc::{open_node_with_prefix, services};
-use rally_testkit::{Domain, Process};
+use rally_testkit::Domain;
 use rallyd::clock::{monotonic_ns, setup_realtime};
 use rallyd::config::RallydConfig;
 use rallyd::pacer::{OwnTimer, Pacer};
@@ -265,39 +264,11 @@ fn bare_loop(config: &RallydConfig, seconds: f64, warnings: &mut Vec<String>) ->
 /// rallyd in real time for `seconds`; its own lateness histogram, from its telemetry.
 /// Commands feed the mirror (ignored when the sim is the backend).
 fn run_rallyd(domain: &Domain, seconds: f64, mirror: &Mutex<Mirror>) -> Timing {
-    let node = open_node_with_prefix("jitter", Some(&domain.prefix)).expect("a node");
-    let telemetry = services::TELEMETRY
-        .subscriber(&node)
-        .expect("a telemetry subscriber");
-    let commands = services::JOINT_COMMAND
-        .subscriber(&node)
-        .expect("a command subscriber");
     let cpu = CpuTimes::now();
-    let rallyd: Process = domain.start("rallyd", &[]);
-    let end = monotonic_ns() + (seconds * 1e9) as u64;
-    let mut last = None;
-    while monotonic_ns() < end {
-        while let Ok(Some(c)) = commands.receive() {
-            if let Ok(mut m) = mirror.lock() {
-                m.follow(&c);
-            }
-        }
-        while let Ok(Some(t)) = telemetry.receive() {
-            last = Some(*t);
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-    drop(rallyd);
-    let t = last.expect("rallyd's telemetry");
+    let run = rally_benches::rallyd::run_rallyd(domain, seconds, Some(mirror));
     Timing {
-        lateness: Latencies {
-            samples: t.ticks,
-            p50_us: t.jitter_p50_us,
-            p99_us: t.jitter_p99_us,
-            p999_us: t.jitter_p999_us,
-            max_us: t.jitter_max_us,
-        },
-        overruns: t.overruns,
+        lateness: run.lateness,
+        overruns: run.overruns,
         steal_percent: cpu.steal_percent_since(),
         round_p99_us: Vec::new(),
     }
