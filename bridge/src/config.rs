@@ -222,20 +222,7 @@ impl Validate for BridgeConfig {
     }
 }
 
-/// A config file that could not be used.
-#[derive(Debug, thiserror::Error)]
-pub enum LoadError {
-    #[error("{}: {source}", path.display())]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{}: {source}", path.display())]
-    Config {
-        path: PathBuf,
-        source: check::ConfigError,
-    },
-}
+pub use check::LoadError;
 
 impl BridgeConfig {
     /// `text` laid over the defaults, checked.
@@ -246,20 +233,11 @@ impl BridgeConfig {
     /// Reads, parses and checks `path`; the certificate paths are then relative to the
     /// file's folder.
     pub fn load(path: &Path) -> Result<Self, LoadError> {
-        let text = std::fs::read_to_string(path).map_err(|source| LoadError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
-        let mut config = Self::from_toml(&text).map_err(|source| LoadError::Config {
-            path: path.to_owned(),
-            source,
-        })?;
+        let mut config = check::config_file(path, std::fs::read_to_string(path), Self::from_toml)?;
         let folder = path.parent().unwrap_or(Path::new(""));
         if let Some(door) = config.authenticated.as_mut() {
             for file in [&mut door.ca, &mut door.certificate, &mut door.key] {
-                if file.is_relative() {
-                    *file = folder.join(&*file);
-                }
+                check::relative_to(folder, file);
             }
         }
         Ok(config)

@@ -9,6 +9,7 @@
 
 use std::fmt::Display;
 use std::ops::RangeInclusive;
+use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
 
@@ -59,14 +60,56 @@ pub enum ConfigError {
 /// Parses `text` as TOML into `T` (unknown keys refused where `T` says
 /// `deny_unknown_fields`) and checks it.
 pub fn from_toml<T: DeserializeOwned + Validate>(text: &str) -> Result<T, ConfigError> {
-    let value: T = toml::from_str(text).map_err(|e| ConfigError::Syntax {
+    let value: T = toml::from_str(text).map_err(syntax(text))?;
+    value.validate()?;
+    Ok(value)
+}
+
+/// A TOML syntax error in `text`, with its line.
+fn syntax(text: &str) -> impl Fn(toml::de::Error) -> ConfigError + '_ {
+    move |e| ConfigError::Syntax {
         line: e.span().map_or(0, |span| {
             text[..span.start.min(text.len())].lines().count().max(1)
         }),
         message: e.message().to_owned(),
+    }
+}
+
+/// A config file that could not be used: unreadable, or not a valid config.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadError {
+    #[error("{}: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: {source}", path.display())]
+    Config { path: PathBuf, source: ConfigError },
+}
+
+/// The config `parse` makes of the file at `path`, whose reading gave `text` (the
+/// caller reads: this crate does no I/O); either error names the file.
+pub fn config_file<T>(
+    path: &Path,
+    text: std::io::Result<String>,
+    parse: impl FnOnce(&str) -> Result<T, ConfigError>,
+) -> Result<T, LoadError> {
+    let text = text.map_err(|source| LoadError::Read {
+        path: path.to_owned(),
+        source,
     })?;
-    value.validate()?;
-    Ok(value)
+    parse(&text).map_err(|source| LoadError::Config {
+        path: path.to_owned(),
+        source,
+    })
+}
+
+/// Makes `path`, if relative, relative to `folder` (a config file's) instead of the
+/// working folder.
+pub fn relative_to(folder: &Path, path: &mut PathBuf) {
+    if path.is_relative() {
+        *path = folder.join(&*path);
+    }
 }
 
 /// Parses `text` as TOML laid over `defaults`, key by key (a file names only what it
@@ -76,13 +119,7 @@ pub fn from_toml_over<T>(text: &str, defaults: &T) -> Result<T, ConfigError>
 where
     T: DeserializeOwned + serde::Serialize + Validate,
 {
-    let syntax = |e: toml::de::Error| ConfigError::Syntax {
-        line: e.span().map_or(0, |span| {
-            text[..span.start.min(text.len())].lines().count().max(1)
-        }),
-        message: e.message().to_owned(),
-    };
-    let top: toml::Table = toml::from_str(text).map_err(syntax)?;
+    let top: toml::Table = toml::from_str(text).map_err(syntax(text))?;
     let mut base = toml::Table::try_from(defaults)
         .map_err(|e| ConfigError::Refused(format!("the defaults do not serialise: {e}")))?;
     overlay(&mut base, top);

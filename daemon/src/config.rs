@@ -247,20 +247,7 @@ impl Default for FilesConfig {
     }
 }
 
-/// A config file that could not be used.
-#[derive(Debug, thiserror::Error)]
-pub enum LoadError {
-    #[error("{}: {source}", path.display())]
-    Read {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{}: {source}", path.display())]
-    Config {
-        path: PathBuf,
-        source: check::ConfigError,
-    },
-}
+pub use check::LoadError;
 
 impl RallydConfig {
     pub fn from_toml(text: &str) -> Result<Self, check::ConfigError> {
@@ -270,14 +257,7 @@ impl RallydConfig {
     /// Reads, parses and checks `path`; the paths of `[files]` are then relative to the
     /// file's folder.
     pub fn load(path: &Path) -> Result<Self, LoadError> {
-        let text = std::fs::read_to_string(path).map_err(|source| LoadError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
-        let mut config = Self::from_toml(&text).map_err(|source| LoadError::Config {
-            path: path.to_owned(),
-            source,
-        })?;
+        let mut config = check::config_file(path, std::fs::read_to_string(path), Self::from_toml)?;
         let folder = path.parent().unwrap_or(Path::new(""));
         config.files.resolve(folder);
         Ok(config)
@@ -287,11 +267,7 @@ impl RallydConfig {
 impl FilesConfig {
     /// Makes every relative path relative to `folder` instead of the working folder.
     pub fn resolve(&mut self, folder: &Path) {
-        let resolve = |path: &mut PathBuf| {
-            if path.is_relative() {
-                *path = folder.join(&*path);
-            }
-        };
+        let resolve = |path: &mut PathBuf| check::relative_to(folder, path);
         resolve(&mut self.urdf);
         resolve(&mut self.promp);
         if let Some(policy) = self.policy.as_mut() {
