@@ -80,24 +80,25 @@ impl Answer for PolicyAnswer {
 }
 
 impl Answer for TargetAnswer {
-    fn refused(_reason: &str, running: &Running) -> Self {
-        TargetAnswer {
-            accepted: 0,
-            target: running.target,
-        }
+    fn refused(reason: &str, running: &Running) -> Self {
+        TargetAnswer::rejected(running.target, reason)
     }
 
+    /// Taken if every stack took it; else refused with each refusing stack's reason.
     fn gather(answers: Answers<Self>, _: &mut Versions, running: &Running) -> Self {
-        let refusal = answers.iter().find_map(|(_, a)| match a {
-            Ok(a) if a.accepted == 1 => None,
-            Ok(a) => Some(*a),
-            Err(_) => Some(Self::refused("", running)),
-        });
-        match (refusal, answers.first()) {
-            (Some(refusal), _) => refusal,
-            (None, Some((_, Ok(first)))) => *first,
-            _ => Self::refused("no stack answered in time", running),
+        let Some((_, first)) = answers.first() else {
+            return Self::refused("no stack answered in time", running);
+        };
+        let taken = |a: &Result<Self, String>| matches!(a, Ok(a) if a.accepted == 1);
+        if answers.len() == 1 || answers.iter().all(|(_, a)| taken(a)) {
+            return first
+                .clone()
+                .unwrap_or_else(|text| Self::refused(&text, running));
         }
+        let why = reasons(&answers, |a| {
+            (a.accepted != 1).then(|| a.reason().to_owned())
+        });
+        Self::refused(&why, running)
     }
 }
 

@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, mpsc};
 use std::time::Duration;
 
-use rally_core::hitting::{Committer, valid_target};
+use rally_core::hitting::{Committer, MAX_TARGET, valid_target};
 use rally_core::policy::GaussianPolicy;
 use rally_ipc::messages::{PolicyAnswer, PolicyMessage, TargetAnswer};
 use rally_ipc::{IpcError, open_node_with_prefix, services};
@@ -74,15 +74,19 @@ pub fn serve(
                 let _ = request.send_copy(answer);
             }
             while let Ok(Some(request)) = targets.receive() {
-                let accepted =
-                    valid_target(request.target) && mail.targets.push(request.target).is_ok();
-                if accepted {
+                let [x, y] = request.target;
+                let answer = if !valid_target(request.target) {
+                    let reason =
+                        format!("τ_des ({x}, {y}) must be finite, x and y within {MAX_TARGET} m");
+                    TargetAnswer::rejected(target, &reason)
+                } else if mail.targets.push(request.target).is_err() {
+                    let reason = "a target change already waits for the loop; set it again later";
+                    TargetAnswer::rejected(target, reason)
+                } else {
                     target = request.target;
-                }
-                let _ = request.send_copy(TargetAnswer {
-                    accepted: u32::from(accepted),
-                    target,
-                });
+                    TargetAnswer::accepted(target)
+                };
+                let _ = request.send_copy(answer);
             }
             // Policies the loop replaced are dropped here.
             while mail.retired.pop().is_ok() {}

@@ -42,7 +42,9 @@ fn a_new_target_reaches_the_next_commit_and_a_bad_one_is_refused() {
         let text = String::from_utf8_lossy(&output.stdout);
         assert_eq!(output.status.code(), Some(3), "{text}");
         assert!(
-            text.contains("rejected") && text.contains("keeps (1.25, -0.375)"),
+            text.contains("rejected: τ_des")
+                && text.contains("must be finite")
+                && text.contains("keeps (1.25, -0.375)"),
             "{text}"
         );
     }

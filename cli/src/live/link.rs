@@ -97,10 +97,6 @@ impl Link {
             Self::Remote(_) => Ok(true),
         }
     }
-
-    pub fn is_remote(&self) -> bool {
-        matches!(self, Self::Remote(_))
-    }
 }
 
 /// A subscriber of either kind.

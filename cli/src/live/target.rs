@@ -6,7 +6,6 @@
 use std::io::Write;
 
 use anyhow::anyhow;
-use rally_core::hitting::MAX_TARGET;
 use rally_ipc::messages::{TargetAnswer, TargetRequest};
 use rally_ipc::services;
 
@@ -44,19 +43,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         )?;
         Ok(())
     } else {
-        let valid = [args.x, args.y]
-            .iter()
-            .all(|v| v.is_finite() && v.abs() <= MAX_TARGET);
-        let reason = if valid && link.is_remote() {
-            "refused by the stack's bridge: target changes are taken only from peers that \
-             authenticate, and only where its config accepts them"
-                .to_owned()
-        } else {
-            format!(
-                "τ_des ({}, {}) must be finite, x and y within {MAX_TARGET} m",
-                args.x, args.y
-            )
-        };
+        let reason = answer.reason().to_owned();
         writeln!(out, "rejected: {reason} (rallyd keeps ({x}, {y}) m)")?;
         Err(Failure::Rejected(anyhow!(reason)))
     }

@@ -4,6 +4,9 @@
 use iceoryx2::prelude::ZeroCopySend;
 use rally_core::hitting::{ACTION_DIM, CONTEXT_DIM};
 use serde::{Deserialize, Serialize};
+use serde_big_array::BigArray;
+
+use super::reason::{self, REASON_BYTES};
 
 /// rallyd's episode phase, as in telemetry.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -390,12 +393,40 @@ pub struct TargetRequest {
 
 /// rallyd → requester.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("rally::v1::TargetAnswer")]
+#[type_name("rally::v2::TargetAnswer")]
 #[repr(C)]
 pub struct TargetAnswer {
     /// 0 when refused: a target that is not finite or further than
-    /// `rally_core::hitting::MAX_TARGET` from the world's origin.
+    /// `rally_core::hitting::MAX_TARGET` from the world's origin, one while another
+    /// waits for the loop, or (through a bridge) one from a peer it does not take
+    /// commands from.
     pub accepted: u32,
     /// The target of the next commit: the new one, or the old one when refused.
     pub target: [f64; 2],
+    /// Why it was refused, UTF-8, zero-padded.
+    #[serde(with = "BigArray")]
+    pub reason: [u8; REASON_BYTES],
+}
+
+impl TargetAnswer {
+    pub fn accepted(target: [f64; 2]) -> Self {
+        Self {
+            accepted: 1,
+            target,
+            reason: [0; REASON_BYTES],
+        }
+    }
+
+    /// Rejected for `reason`; `target` stays.
+    pub fn rejected(target: [f64; 2], reason: &str) -> Self {
+        Self {
+            accepted: 0,
+            target,
+            reason: reason::encode(reason),
+        }
+    }
+
+    pub fn reason(&self) -> &str {
+        reason::decode(&self.reason)
+    }
 }

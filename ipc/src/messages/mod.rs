@@ -13,6 +13,7 @@ mod bridge;
 mod daemon;
 mod nan;
 mod policy;
+mod reason;
 mod sim;
 mod tracker;
 
@@ -23,6 +24,7 @@ pub use daemon::{
     TargetRequest, Telemetry, faults,
 };
 pub use policy::{PolicyAnswer, PolicyMessage, PolicyMessageError};
+pub use reason::REASON_BYTES;
 pub use sim::{BallTruth, EventKind, LaunchRequest, LaunchResponse, SimClock, SimEvent};
 pub use tracker::BallObservation;
 

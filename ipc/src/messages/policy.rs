@@ -10,6 +10,8 @@ use rally_core::policy::{Features, GaussianPolicy, PolicyError, RandomFourierFea
 use serde::{Deserialize, Serialize};
 use serde_big_array::BigArray;
 
+use super::reason::{self, REASON_BYTES};
+
 /// N(Mᵀφ(s), diag(σ²)) with φ the bias alone (`features` = 1, `context_dim` = 0) or
 /// random Fourier features of the state.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
@@ -43,7 +45,7 @@ pub struct PolicyAnswer {
     pub version: u64,
     /// Why it was rejected, UTF-8, zero-padded.
     #[serde(with = "BigArray")]
-    pub reason: [u8; 256],
+    pub reason: [u8; REASON_BYTES],
 }
 
 impl PolicyAnswer {
@@ -51,32 +53,21 @@ impl PolicyAnswer {
         Self {
             accepted: 1,
             version,
-            reason: [0; 256],
+            reason: [0; REASON_BYTES],
         }
     }
 
     /// Rejected for `reason` (cut at 255 bytes, on a character boundary).
     pub fn rejected(version: u64, reason: &str) -> Self {
-        let mut bytes = [0u8; 256];
-        let mut end = reason.len().min(255);
-        while !reason.is_char_boundary(end) {
-            end -= 1;
-        }
-        bytes[..end].copy_from_slice(&reason.as_bytes()[..end]);
         Self {
             accepted: 0,
             version,
-            reason: bytes,
+            reason: reason::encode(reason),
         }
     }
 
     pub fn reason(&self) -> &str {
-        let end = self
-            .reason
-            .iter()
-            .position(|b| *b == 0)
-            .unwrap_or(self.reason.len());
-        std::str::from_utf8(&self.reason[..end]).unwrap_or("(not UTF-8)")
+        reason::decode(&self.reason)
     }
 }
 
