@@ -254,6 +254,7 @@ impl Bridge {
     /// The counts so far, and the peers at each door now.
     pub fn status(&self) -> BridgeStatus {
         let mut status = self.counts.status;
+        status.refused_handshakes = crate::handshakes::refused();
         status.open_peers = 0;
         status.authenticated_peers = 0;
         let mut named = 0;

@@ -25,6 +25,7 @@ pub mod codec;
 pub mod config;
 pub mod crossing;
 pub mod doors;
+pub mod handshakes;
 mod log;
 pub mod remote;
 pub mod versions;

@@ -1,6 +1,6 @@
-//! What the bridge counts, and the lines it logs: every refusal (each is a security
-//! event), and the first malformed payloads (then one in a thousand, so a flood cannot
-//! fill the disk).
+//! What the bridge counts, and the lines it logs: the first refusals and malformed
+//! payloads, then one in a thousand of each, so that a flood cannot fill the disk (the
+//! counts in the status stay exact).
 
 use rally_ipc::messages::BridgeStatus;
 
@@ -24,19 +24,26 @@ impl Counts {
 
     pub fn refuse(&mut self, what: &str, door: &str, reason: &str) {
         self.status.refused += 1;
-        eprintln!(
-            "rally-bridge: refused a {what} through the {door} door ({} refused so far): {reason}",
-            self.status.refused
-        );
+        let n = self.status.refused;
+        if logged(n) {
+            eprintln!(
+                "rally-bridge: refused a {what} through the {door} door ({n} refused so far): {reason}"
+            );
+        }
     }
 
     pub fn malformed(&mut self, error: &Malformed, key: &str) {
         self.status.malformed += 1;
         let n = self.status.malformed;
-        if n <= 20 || n.is_multiple_of(1000) {
+        if logged(n) {
             eprintln!("rally-bridge: dropped {n}. malformed payload on {key}: {error}");
         }
     }
+}
+
+/// Whether the `n`-th of a kind of event gets a line: the first 20, then every 1000th.
+fn logged(n: u64) -> bool {
+    n <= 20 || n.is_multiple_of(1000)
 }
 
 impl Default for Counts {

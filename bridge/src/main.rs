@@ -27,8 +27,9 @@ struct Args {
 fn main() -> ExitCode {
     let args = Args::parse();
     // Zenoh's own lines: warnings, and each TLS connection accepted or refused (with
-    // why: no certificate, one the lab's CA did not sign). RUST_LOG overrides.
-    zenoh::init_log_from_env_or("warn,zenoh_link_tls=debug");
+    // why: no certificate, one the lab's CA did not sign), the refused ones counted.
+    // RUST_LOG overrides.
+    rally_bridge::handshakes::init_log("warn,zenoh_link_tls=debug");
     let config = match &args.config {
         Some(path) => BridgeConfig::load(path),
         None => Ok(BridgeConfig::default()),

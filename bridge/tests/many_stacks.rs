@@ -11,7 +11,8 @@ use std::time::{Duration, Instant};
 
 use rally_ipc::services;
 use rally_testkit::{
-    BridgeKeys, BridgedStack, Domain, Process, free_port, lab_ca, next, thrower, workspace_root,
+    BridgeKeys, BridgedStack, Domain, Process, free_port, lab_ca, next, thrower, within,
+    workspace_root,
 };
 
 #[test]
@@ -102,10 +103,15 @@ fn one_learner_learns_from_two_stacks_and_pushes_to_both() {
     assert_eq!(summary["policy_version"], 3, "{summary}");
     for (robot, versions) in robots.iter().zip(&played) {
         let domain = &robot.domain;
-        // Each stack ran every push (its own first policy is version 1) ...
+        // Each stack takes every push (its own first policy is version 1); the last
+        // runs once the loop is between episodes, so its telemetry may lag the answer.
         let telemetry = services::TELEMETRY.subscriber(&domain.node()).unwrap();
-        let t = next(&telemetry, Duration::from_secs(5)).expect("telemetry");
-        assert_eq!(t.policy_version, 4, "{}", domain.prefix);
+        let running = within(Duration::from_secs(10), || {
+            next(&telemetry, Duration::from_millis(200))
+                .map(|t| t.policy_version)
+                .filter(|&v| v == 4)
+        });
+        assert_eq!(running, Some(4), "{}", domain.prefix);
         // ... and played for the learner with the policies it pushed before the last.
         assert!(
             versions.iter().any(|v| (2..=3).contains(v)),

@@ -1,8 +1,8 @@
 //! Two stacks' worth of domains on one machine, joined only by Zenoh on the loopback: a
 //! learner's domain pushes a policy through its bridge and the robot's to the robot's
-//! rallyd, and the robot's episodes and telemetry come back; a peer at the open door, and
-//! one whose certificate another CA signed, are refused, and rallyd's policy does not
-//! change.
+//! rallyd, and the robot's episodes and telemetry come back; a peer at the open door (a
+//! push and a target change), and one whose certificate another CA signed (its TLS
+//! handshakes), are refused and counted, and rallyd's policy does not change.
 
 use std::process::Output;
 use std::time::Duration;
@@ -109,8 +109,11 @@ fn a_learner_pushes_through_two_bridges_and_only_authenticated_peers_command() {
 
     // Telemetry and episodes come back: the learner's domain sees the robot's rallyd.
     let telemetry = services::TELEMETRY.subscriber(&learner.node()).unwrap();
+    // The first sample may be one the bridge imported before the push took.
     let version = within(Duration::from_secs(5), || {
-        next(&telemetry, Duration::from_millis(200)).map(|t| t.policy_version)
+        next(&telemetry, Duration::from_millis(200))
+            .map(|t| t.policy_version)
+            .filter(|&v| v == 2)
     });
     assert_eq!(version, Some(2), "the robot's telemetry, imported");
     let episodes = services::EPISODES.subscriber(&learner.node()).unwrap();
@@ -127,6 +130,16 @@ fn a_learner_pushes_through_two_bridges_and_only_authenticated_peers_command() {
         "{}",
         text(&output.stdout)
     );
+    // A target change straight at the open door: refused, with the bridge's reason.
+    let open_door = format!("tcp/127.0.0.1:{open}");
+    let output = intruder.rally(&["target", "1.0", "0.0", "--remote", &open_door]);
+    assert_eq!(output.status.code(), Some(3), "{}", text(&output.stderr));
+    assert!(
+        text(&output.stdout)
+            .contains("rejected: commands are taken only from peers that authenticate"),
+        "{}",
+        text(&output.stdout)
+    );
     let output = push(&impostor);
     assert_eq!(
         output.status.code(),
@@ -138,13 +151,20 @@ fn a_learner_pushes_through_two_bridges_and_only_authenticated_peers_command() {
 
     let refused = within(Duration::from_secs(5), || {
         let s: BridgeStatus = next(&status, Duration::from_millis(600))?;
-        (s.refused >= 1).then_some(s)
+        (s.refused >= 2 && s.refused_handshakes >= 1).then_some(s)
     })
     .expect("the robot's bridge counts the refusal");
-    assert_eq!(refused.refused, 1, "one push reached the open door");
+    assert_eq!(
+        refused.refused, 2,
+        "one push and one target change reached the open door"
+    );
     assert_eq!(
         refused.authenticated_peers, 1,
         "the impostor did not connect"
+    );
+    assert!(
+        refused.refused_handshakes >= 1,
+        "the impostor's handshakes are counted: {refused:?}"
     );
     let output = robot.rally(&["status", "--json"]);
     let status: serde_json::Value = serde_json::from_slice(&output.stdout).expect("status JSON");
@@ -152,5 +172,9 @@ fn a_learner_pushes_through_two_bridges_and_only_authenticated_peers_command() {
         status["policy_version"], 2,
         "rallyd kept the learner's policy"
     );
-    assert_eq!(status["bridge"]["refused"], 1, "{status}");
+    assert_eq!(status["bridge"]["refused"], 2, "{status}");
+    assert!(
+        status["bridge"]["refused_handshakes"].as_u64() >= Some(1),
+        "{status}"
+    );
 }

@@ -84,6 +84,8 @@ struct Bridge {
     peers: Vec<String>,
     /// Commands refused: from peers that did not authenticate, or not accepted.
     refused: u64,
+    /// TLS connections its authenticated door did not accept (no lab certificate).
+    refused_handshakes: u64,
     exported: u64,
     imported: u64,
     answered: u64,
@@ -98,6 +100,7 @@ impl From<&BridgeStatus> for Bridge {
             open_peers: s.open_peers,
             peers: s.peer_ids().map(str::to_owned).collect(),
             refused: s.refused,
+            refused_handshakes: s.refused_handshakes,
             exported: s.exported,
             imported: s.imported,
             answered: s.answered,
@@ -260,11 +263,12 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
     if let Some(bridge) = &status.bridge {
         writeln!(
             out,
-            "bridge: {} authenticated and {} open peers ({}), {} refused; {} exported, {} imported, {} answered, {} unanswered, {} malformed",
+            "bridge: {} authenticated and {} open peers ({}), {} commands and {} TLS handshakes refused; {} exported, {} imported, {} answered, {} unanswered, {} malformed",
             bridge.authenticated_peers,
             bridge.open_peers,
             list(&bridge.peers.iter().map(String::as_str).collect::<Vec<_>>()),
             bridge.refused,
+            bridge.refused_handshakes,
             bridge.exported,
             bridge.imported,
             bridge.answered,

@@ -21,6 +21,9 @@ pub struct BridgeStatus {
     pub peers: [[u8; 32]; BRIDGE_PEERS],
     /// Commands refused: from a peer that did not authenticate, or not accepted here.
     pub refused: u64,
+    /// TLS connections the authenticated door did not accept: no certificate, one the
+    /// lab's CA did not sign, or none in time. A peer that keeps trying counts each time.
+    pub refused_handshakes: u64,
     /// Samples sent to the network and taken from it.
     pub exported: u64,
     pub imported: u64,
@@ -39,6 +42,7 @@ impl BridgeStatus {
             authenticated_peers: 0,
             peers: [[0; 32]; BRIDGE_PEERS],
             refused: 0,
+            refused_handshakes: 0,
             exported: 0,
             imported: 0,
             answered: 0,
