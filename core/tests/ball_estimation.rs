@@ -4,12 +4,13 @@
 use nalgebra::Vector3;
 use rally_core::ball::{BallState, FlightModel, Throw, ThrowDistribution, throw};
 use rally_core::estimation::evaluation::{
-    Scoring, TrackedThrow, score_throw, simulate_tracked_throw,
+    Scoring, TrackedThrow, first_commit, score_throw, simulate_tracked_throw,
 };
 use rally_core::estimation::{
     Accepted, BallEstimator, BallFilter, BatchEstimator, CrossingPredictor, EstimatorConfig,
     Rejection,
 };
+use rally_core::hitting::Timing;
 use rally_core::tracking::{Observation, TrackerNoise};
 use rand::{RngExt, SeedableRng, rngs::StdRng};
 use rand_distr::{Distribution, Normal};
@@ -466,4 +467,49 @@ fn a_start_needs_observations_a_ball_could_have_made() {
         "a {speed:.1} m/s throw with a {:.1} m/s bound",
         0.5 * speed
     );
+}
+
+/// The offline commit is rallyd's rule at the first chance: a fixed T commits at the
+/// first observation with at most T to go (the one before had more), a ball first seen
+/// closer than the range allows gets no commit, and a rule that asks for σ reports it.
+#[test]
+fn the_offline_commit_is_the_first_the_rule_allows() {
+    let config = EstimatorConfig::rally();
+    let model = config.flight_model();
+    let noise = TrackerNoise {
+        sigma: 0.0,
+        ..TrackerNoise::default()
+    };
+    let mut rng = StdRng::seed_from_u64(11);
+    let range = [0.3, 0.4];
+    let fixed = Timing::Fixed { horizon: 0.35 };
+    for _ in 0..5 {
+        let tracked =
+            simulate_tracked_throw(&model, config.drag_prior.mean, &throws(), &noise, &mut rng);
+        let observations = &tracked.observations;
+        let commit = first_commit(&config, observations, PLANE_X, range, &fixed, 0.35)
+            .expect("an exact track commits");
+        assert!(commit.to_go <= 0.35, "{}", commit.to_go);
+        assert_eq!(commit.sigma, None, "a fixed T asks for no σ");
+        let at = observations
+            .iter()
+            .position(|o| o.t == commit.estimate.t)
+            .expect("the commit is at an observation");
+        // The observation before: more than T to the same crossing (to within the
+        // prediction's change between the two, µs on an exact track).
+        let before = observations[at - 1].t;
+        assert!(commit.crossing.time - before > 0.35 - 1e-3, "{before}");
+        // Seen first when it is too late for any stroke in the range: nothing.
+        let late: Vec<Observation> = observations
+            .iter()
+            .filter(|o| tracked.crossing.time - o.t < range[0] - 0.05)
+            .cloned()
+            .collect();
+        assert!(first_commit(&config, &late, PLANE_X, range, &fixed, 0.35).is_none());
+        let confident = Timing::Confident { sigma: 1.0 };
+        let commit = first_commit(&config, observations, PLANE_X, range, &confident, 0.35)
+            .expect("a lax σ commits as soon as the range opens");
+        assert!(commit.sigma.is_some_and(|s| s <= 1.0), "{:?}", commit.sigma);
+        assert!(commit.to_go <= range[1]);
+    }
 }

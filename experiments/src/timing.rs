@@ -10,8 +10,10 @@ use std::path::PathBuf;
 use anyhow::anyhow;
 use rally_core::ball::FlightModel;
 use rally_core::ball::throw::state_at;
-use rally_core::estimation::evaluation::{TrackedThrow, simulate_tracked_throw};
-use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
+use rally_core::estimation::evaluation::{
+    Commit, TrackedThrow, first_commit, simulate_tracked_throw,
+};
+use rally_core::estimation::{CrossingPredictor, EstimatorConfig};
 use rally_core::hitting::{HittingTask, Timing, context};
 use rally_core::policy::GaussianPolicy;
 use rally_core::tracking::TrackerNoise;
@@ -166,52 +168,45 @@ fn play(
     drawn: f64,
 ) -> Outcome {
     let world = task.world();
-    let range = world.task.horizon;
-    let plane_x = world.throws.plane_x;
-    let mut filter = BallFilter::new(estimator);
-    let predictor = CrossingPredictor::new(estimator);
-    for observation in &throw.observations {
-        if filter.observe(observation).is_err() {
-            continue;
-        }
-        let Some(estimate) = filter.estimate() else {
-            continue;
-        };
-        let Some(crossing) = predictor.hitting_mean(&estimate, plane_x) else {
-            continue;
-        };
-        let to_go = crossing.time - observation.t;
-        if to_go < range[0] - 0.02 {
-            // Tracked too late: the stroke cannot start in time.
-            return Outcome::default();
-        }
-        // The crossing's σ in the plane, with its covariance: asked for only when needed.
-        let plane_sigma = || predictor.hitting_sigma(&estimate, plane_x);
-        let mut asked = None;
-        if !timing.commit_now(range, drawn, to_go, || *asked.insert(plane_sigma())) {
-            continue;
-        }
-        let sigma = asked.unwrap_or_else(plane_sigma);
-        let [x, y, _] = world.task.target;
-        let s = context(&crossing, to_go, [x, y]);
-        let theta = policy.mean_of(&s);
-        // The true ball at the instant the stroke was planned to meet it.
-        let truth = state_at(model, &throw.throw, crossing.time);
-        let ball: [f64; 6] = std::array::from_fn(|i| truth[i]);
-        let stroke = task.evaluate_against(&s, &theta, &ball);
-        let error = ((crossing.position.y - throw.crossing.position.y).powi(2)
-            + (crossing.position.z - throw.crossing.position.z).powi(2))
-        .sqrt();
-        return Outcome {
-            committed: true,
-            hit: stroke.hit(),
-            cost: stroke.cost,
-            horizon: to_go,
-            error,
-            sigma,
-        };
+    let (range, plane_x) = (world.task.horizon, world.throws.plane_x);
+    // Tracked too late (the stroke cannot start in time) or never committed: no stroke.
+    let Some(commit) = first_commit(
+        estimator,
+        &throw.observations,
+        plane_x,
+        range,
+        timing,
+        drawn,
+    ) else {
+        return Outcome::default();
+    };
+    let Commit {
+        estimate,
+        crossing,
+        to_go,
+        sigma,
+    } = commit;
+    // The crossing's σ in the plane, with its covariance, if the rule did not ask.
+    let sigma = sigma
+        .unwrap_or_else(|| CrossingPredictor::new(estimator).hitting_sigma(&estimate, plane_x));
+    let [x, y, _] = world.task.target;
+    let s = context(&crossing, to_go, [x, y]);
+    let theta = policy.mean_of(&s);
+    // The true ball at the instant the stroke was planned to meet it.
+    let truth = state_at(model, &throw.throw, crossing.time);
+    let ball: [f64; 6] = std::array::from_fn(|i| truth[i]);
+    let stroke = task.evaluate_against(&s, &theta, &ball);
+    let error = ((crossing.position.y - throw.crossing.position.y).powi(2)
+        + (crossing.position.z - throw.crossing.position.z).powi(2))
+    .sqrt();
+    Outcome {
+        committed: true,
+        hit: stroke.hit(),
+        cost: stroke.cost,
+        horizon: to_go,
+        error,
+        sigma,
     }
-    Outcome::default()
 }
 
 fn summarise(timing: &Timing, noise: f64, outcomes: impl Iterator<Item = Outcome>) -> Row {

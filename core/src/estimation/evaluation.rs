@@ -5,9 +5,11 @@
 use nalgebra::Vector3;
 use rand::Rng;
 
-use super::{BallEstimator, CrossingPredictor};
+use super::{BallEstimator, BallFilter, CrossingPredictor, Estimate, EstimatorConfig};
 use crate::ball::crossing::predict_crossing;
+use crate::ball::throw::Interval;
 use crate::ball::{Crossing, CrossingPlane, FlightModel, Integration, Throw, ThrowDistribution};
+use crate::hitting::Timing;
 use crate::tracking::{Observation, TrackerNoise, simulate_track};
 
 /// A simulated throw with what the tracker made of it and where it truly crossed.
@@ -40,6 +42,60 @@ pub fn simulate_tracked_throw(
         observations,
         crossing,
     }
+}
+
+/// The moment a commit rule chose on a track, as rallyd chooses it.
+#[derive(Clone, Debug)]
+pub struct Commit {
+    pub estimate: Estimate,
+    /// The crossing predicted then.
+    pub crossing: Crossing,
+    /// T: from the observation to the predicted crossing, s.
+    pub to_go: f64,
+    /// The prediction's σ in the plane, if the rule asked for it.
+    pub sigma: Option<f64>,
+}
+
+/// The commit `timing` makes on `observations` with `range` the horizons the policy
+/// learnt and `drawn` this ball's draw from it: the EKF of `estimator` takes the
+/// observations in order and after each the rule may commit. None when it never does,
+/// or when the ball was tracked too late for a stroke to start in time.
+pub fn first_commit(
+    estimator: &EstimatorConfig,
+    observations: &[Observation],
+    plane_x: f64,
+    range: Interval,
+    timing: &Timing,
+    drawn: f64,
+) -> Option<Commit> {
+    let mut filter = BallFilter::new(estimator);
+    let predictor = CrossingPredictor::new(estimator);
+    for observation in observations {
+        if filter.observe(observation).is_err() {
+            continue;
+        }
+        let Some(estimate) = filter.estimate() else {
+            continue;
+        };
+        let Some(crossing) = predictor.hitting_mean(&estimate, plane_x) else {
+            continue;
+        };
+        let to_go = crossing.time - observation.t;
+        if to_go < range[0] - 0.02 {
+            return None;
+        }
+        let mut sigma = None;
+        let plane_sigma = || *sigma.insert(predictor.hitting_sigma(&estimate, plane_x));
+        if timing.commit_now(range, drawn, to_go, plane_sigma) {
+            return Some(Commit {
+                estimate,
+                crossing,
+                to_go,
+                sigma,
+            });
+        }
+    }
+    None
 }
 
 /// What to score.
