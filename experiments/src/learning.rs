@@ -191,3 +191,10 @@ pub fn mean_curves(
         })
         .collect()
 }
+
+/// serde_json writes a NaN as `null`: read it back as the NaN it was (a measurement of
+/// nothing), so that a sweep's shards merge.
+pub fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    use serde::Deserialize as _;
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}

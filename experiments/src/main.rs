@@ -81,6 +81,12 @@ enum Sharded {
     Toy(toy::Args),
     /// The contextual toy throw's sweep, with the options its shards were run with.
     ToyContextual(toy_contextual::Args),
+    /// The learners' sweep on the hitting task, with the options its shards were run
+    /// with.
+    MetaLearning(meta_learning::Args),
+    /// The returns' sweep over noise, γ and seeds, with the options its shards were run
+    /// with.
+    Returns(returns::Args),
 }
 
 impl Sharded {
@@ -89,6 +95,8 @@ impl Sharded {
             Sharded::Portfolio(args) => args.sweep.shard,
             Sharded::Toy(args) => args.sweep.shard,
             Sharded::ToyContextual(args) => args.sweep.shard,
+            Sharded::MetaLearning(args) => args.sweep.shard,
+            Sharded::Returns(args) => args.sweep.shard,
         }
     }
 }
@@ -104,9 +112,11 @@ fn run(command: &Command) -> Result<(), Failure> {
         Command::GradientField(args) => gradient_field::run(args),
         Command::RiskMeasures(args) => risk_measures::run(args),
         Command::Timing(args) => timing::run(args),
-        Command::MetaLearning(args) => meta_learning::run(args),
+        Command::MetaLearning(args) => {
+            meta_learning::run(args, sweep::Source::Run(args.sweep.shard))
+        }
         Command::Targets(args) => targets::run(args),
-        Command::Returns(args) => returns::run(args),
+        Command::Returns(args) => returns::run(args, sweep::Source::Run(args.sweep.shard)),
         Command::Merge(merge) => {
             let (shard, from) = (merge.experiment.shard(), sweep::Source::Merge(&merge.from));
             if shard.is_some() {
@@ -119,6 +129,8 @@ fn run(command: &Command) -> Result<(), Failure> {
                 Sharded::Portfolio(args) => portfolio::run(args, from),
                 Sharded::Toy(args) => toy::run(args, from),
                 Sharded::ToyContextual(args) => toy_contextual::run(args, from),
+                Sharded::MetaLearning(args) => meta_learning::run(args, from),
+                Sharded::Returns(args) => returns::run(args, from),
             }
         }
     }

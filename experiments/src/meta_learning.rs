@@ -12,9 +12,10 @@ use anyhow::anyhow;
 use rally_core::hitting::HittingTask;
 use rally_core::policy_search::Trainer;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::learning;
+use crate::sweep::{self, Source};
 use rally_cli::failure::Failure;
 use rally_cli::progress;
 use rally_figures::{self as plot, Chart, Scale, Series};
@@ -51,10 +52,12 @@ pub struct Args {
     config: Option<PathBuf>,
     #[command(flatten)]
     output: learning::OutputArgs,
+    #[command(flatten)]
+    pub sweep: sweep::ShardArgs,
 }
 
 /// One evaluation of one run.
-#[derive(Clone, Copy, Debug, Serialize)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 struct Point {
     episodes: usize,
     hit_rate: f64,
@@ -62,7 +65,7 @@ struct Point {
 }
 
 /// One run: a learner, a seed, its curve.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct Run {
     algo: AlgorithmName,
     seed: u64,
@@ -74,6 +77,7 @@ struct Run {
     /// The first evaluation at or above the goal, in episodes (None: not within the
     /// budget).
     episodes_to_goal: Option<usize>,
+    /// Wall time of the run (the one field a rerun does not repeat).
     seconds: f64,
     curve: Vec<Point>,
 }
@@ -88,7 +92,26 @@ struct CurveRow {
     mean_cost: f64,
 }
 
-pub fn run(args: &Args) -> Result<(), Failure> {
+/// A run's identity in the sweep: its learner, its features and its seed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct RunId {
+    algo: AlgorithmName,
+    features: usize,
+    seed: u64,
+}
+
+impl std::fmt::Display for RunId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let Self {
+            algo,
+            features,
+            seed,
+        } = self;
+        write!(f, "learner {algo:?} on {features} features, seed {seed}")
+    }
+}
+
+pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
     if args.rollouts < 2 || args.episodes < args.rollouts || args.eval_every == 0 {
         return Err(Failure::BadInput(anyhow!(
             "want --rollouts ≥ 2, --episodes ≥ --rollouts and --eval-every ≥ 1"
@@ -118,20 +141,40 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             (1..=args.seeds).map(move |seed| (algo, features, seed))
         })
         .collect();
-    let bar = progress::bar(
-        (specs.len() * iterations) as u64,
-        args.output.quiet,
-        "meta-learning",
-    );
-    let runs: Vec<Run> = specs
-        .par_iter()
-        .map(|&(algo, features, seed)| learn(args, &config, &task, algo, features, seed, &bar))
-        .collect::<Result<_, _>>()?;
-    bar.finish_and_clear();
+    let gathered = sweep::gather_by(
+        &source,
+        specs,
+        |&(algo, features, seed)| RunId {
+            algo,
+            features,
+            seed,
+        },
+        |r: &Run| RunId {
+            algo: r.algo,
+            features: r.features,
+            seed: r.seed,
+        },
+        |specs| {
+            let bar = progress::bar(
+                (specs.len() * iterations) as u64,
+                args.output.quiet,
+                "meta-learning",
+            );
+            let runs: Vec<Run> = specs
+                .par_iter()
+                .map(|&(algo, features, seed)| {
+                    learn(args, &config, &task, algo, features, seed, &bar)
+                })
+                .collect::<Result<_, _>>()?;
+            bar.finish_and_clear();
+            Ok((runs, ()))
+        },
+    )?;
+    let runs = &gathered.rows;
     if args.output.json {
-        learning::print_json_lines(&runs)?;
+        gathered.print_json()?;
     } else {
-        print_table(args, &runs);
+        print_table(args, runs);
     }
     if let Some(dir) = learning::out_dir(&args.output.out)? {
         learning::write_csv(
@@ -146,7 +189,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 })
             }),
         )?;
-        figure(&dir.join("meta_learning.png"), args, &runs)?;
+        figure(&dir.join("meta_learning.png"), args, runs)?;
     }
     Ok(())
 }
@@ -216,7 +259,7 @@ fn print_table(args: &Args, runs: &[Run]) {
         "episodes to goal",
         "s / run"
     );
-    for &algo in &args.algos {
+    for algo in learners(args, runs) {
         let of: Vec<&Run> = runs.iter().filter(|r| r.algo == algo).collect();
         let (mean, std) = learning::mean_std(of.iter().map(|r| r.hit_rate));
         let worst = of.iter().map(|r| r.hit_rate).fold(f64::INFINITY, f64::min);
@@ -252,12 +295,16 @@ fn print_table(args: &Args, runs: &[Run]) {
     );
 }
 
+/// The learners of `--algos` that have runs here (a shard may hold none of one's).
+fn learners<'a>(args: &'a Args, runs: &'a [Run]) -> impl Iterator<Item = AlgorithmName> + 'a {
+    let ran = |algo: &AlgorithmName| runs.iter().any(|r| r.algo == *algo);
+    args.algos.iter().copied().filter(ran)
+}
+
 /// Hit rate against episodes, averaged over seeds, one line per learner, and the goal.
 fn figure(path: &std::path::Path, args: &Args, runs: &[Run]) -> Result<(), Failure> {
-    let mut series: Vec<Series> = args
-        .algos
-        .iter()
-        .map(|&algo| {
+    let mut series: Vec<Series> = learners(args, runs)
+        .map(|algo| {
             let of: Vec<&Run> = runs.iter().filter(|r| r.algo == algo).collect();
             let len = of.iter().map(|r| r.curve.len()).min().unwrap_or(0);
             Series {

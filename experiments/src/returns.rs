@@ -18,8 +18,8 @@ use nalgebra::Vector2;
 use rally_core::ball::FlightModel;
 use rally_core::ball::throw::state_at;
 use rally_core::court::Fate;
-use rally_core::estimation::evaluation::simulate_tracked_throw;
-use rally_core::estimation::{BallEstimator, BallFilter, CrossingPredictor, EstimatorConfig};
+use rally_core::estimation::EstimatorConfig;
+use rally_core::estimation::evaluation::{first_commit, simulate_tracked_throw};
 use rally_core::hitting::{HittingTask, Stroke, Timing};
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Algorithm, Pairing, Task};
@@ -28,9 +28,10 @@ use rally_core::tracking::TrackerNoise;
 use rand::rngs::{SmallRng, StdRng};
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::learning::{self, RunSpec};
+use crate::sweep::{self, Source};
 use rally_cli::failure::Failure;
 use rally_cli::progress;
 use rally_figures::{self as plot, Chart, Scale, Series};
@@ -80,6 +81,8 @@ pub struct Args {
     config: Option<PathBuf>,
     #[command(flatten)]
     output: learning::OutputArgs,
+    #[command(flatten)]
+    pub sweep: sweep::ShardArgs,
 }
 
 /// The fresh throws (and the errors they meet) every policy is judged on.
@@ -107,6 +110,25 @@ impl Tracked<'_> {
             }
         }
         self.task.evaluate_against(context, theta, &ball)
+    }
+}
+
+impl Tracked<'_> {
+    /// How many errors the pool holds, and their RMS in position and velocity.
+    fn pool_error(&self) -> PoolError {
+        let n = self.errors.len().max(1) as f64;
+        let rms = |range: std::ops::Range<usize>| {
+            let squares = self
+                .errors
+                .iter()
+                .map(|e| e[range.clone()].iter().map(|v| v * v).sum::<f64>());
+            (squares.sum::<f64>() / n).sqrt()
+        };
+        PoolError {
+            commits: self.errors.len(),
+            position_rms_m: rms(0..3),
+            velocity_rms_m_s: rms(3..6),
+        }
     }
 }
 
@@ -144,17 +166,28 @@ struct Level {
     prediction: PoolError,
 }
 
-/// One policy at one noise level: a JSON line.
-#[derive(Clone, Debug, Serialize)]
+/// Which policy a row judges.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum Played {
+    /// The contact-aware prior every run starts from.
+    Prior,
+    /// A learning run's policy.
+    Learnt,
+}
+
+/// One policy at one noise level: a JSON line. A measurement of nothing (no return, no
+/// ball over the net) is NaN, `null` in JSON.
+#[derive(Clone, Debug, Serialize, Deserialize)]
 struct Row {
     noise: f64,
     /// The EKF at the hit at this noise: commits, RMS position and velocity error.
     prediction_commits: usize,
     prediction_position_rms_m: f64,
     prediction_velocity_rms_m_s: f64,
-    /// The policy: "prior" (the contact-aware prior it started from) or "learnt".
-    policy: &'static str,
+    policy: Played,
     /// NaN for the prior.
+    #[serde(deserialize_with = "learning::nan_if_null")]
     gamma: f64,
     /// Of the learning run (the prior's: `--seed`).
     seed: u64,
@@ -163,12 +196,17 @@ struct Row {
     net_rate: f64,
     /// Of the balls that reached the net's line: the mean and the 10th percentile of
     /// how far they passed above it, m.
+    #[serde(deserialize_with = "learning::nan_if_null")]
     clearance_mean_m: f64,
+    #[serde(deserialize_with = "learning::nan_if_null")]
     clearance_p10_m: f64,
     /// Of the returns: the mean distance from τ_des and its standard deviation, m.
+    #[serde(deserialize_with = "learning::nan_if_null")]
     landing_error_m: f64,
+    #[serde(deserialize_with = "learning::nan_if_null")]
     landing_error_sd_m: f64,
     /// Of the returns: the RMS distance of landing − τ_des from its own mean, m.
+    #[serde(deserialize_with = "learning::nan_if_null")]
     landing_spread_m: f64,
     /// Of the hits: the ball's speed and its elevation just after the racket.
     speed_m_s: f64,
@@ -179,7 +217,7 @@ struct Row {
     exploration: f64,
 }
 
-pub fn run(args: &Args) -> Result<(), Failure> {
+pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
     if args.rollouts < 2
         || args.iterations == 0
         || args.features == 0
@@ -232,20 +270,144 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         *learning_rate = args.learning_rate;
     }
     let started = Instant::now();
-    let prior = fresh_policy(&task, &config, &algorithm, args.features, args.seed)
-        .with_max_sigma(args.sigma);
+    // The sweep's rows in their order: per noise level the prior, then each γ's runs.
+    let items: Vec<Item> = args
+        .noise
+        .iter()
+        .flat_map(|&noise| {
+            let runs = args
+                .gammas
+                .iter()
+                .zip(&objectives)
+                .flat_map(move |(&gamma, &objective)| {
+                    (0..args.seeds).map(move |k| Item {
+                        noise,
+                        run: Some(Run {
+                            gamma,
+                            objective,
+                            seed: args.seed + k,
+                        }),
+                    })
+                });
+            std::iter::once(Item { noise, run: None }).chain(runs)
+        })
+        .collect();
+    let gathered = sweep::gather_by(
+        &source,
+        items,
+        |item| item.id(args.seed),
+        Row::id,
+        |items| {
+            let prior = fresh_policy(&task, &config, &algorithm, args.features, args.seed)
+                .with_max_sigma(args.sigma);
+            let rows = play_all(args, &task, &algorithm, &prior, items)?;
+            Ok((rows, ()))
+        },
+    )?;
+    let rows = &gathered.rows;
+    if !args.output.quiet {
+        rally_cli::errln!(
+            "{} rows in {:.0} s",
+            rows.len(),
+            started.elapsed().as_secs_f64()
+        );
+    }
+    if args.output.json {
+        gathered.print_json()?;
+    } else {
+        print_table(args, rows);
+    }
+    if let Some(dir) = learning::out_dir(&args.output.out)? {
+        learning::write_csv(&dir.join("returns.csv"), rows.iter())?;
+        figure(&dir.join("returns.png"), args, rows)?;
+    }
+    Ok(())
+}
+
+/// A row of the sweep: the prior (`run` None) or one learning run, at a noise level.
+#[derive(Clone, Copy, Debug)]
+struct Item {
+    noise: f64,
+    run: Option<Run>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Run {
+    gamma: f64,
+    objective: Objective,
+    seed: u64,
+}
+
+/// A row's identity in the sweep: its noise level, and the prior or a run's γ and seed
+/// (the values by their bits, as the rows' own are compared).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct RowId {
+    noise: u64,
+    gamma: Option<u64>,
+    seed: u64,
+}
+
+impl std::fmt::Display for RowId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let noise = f64::from_bits(self.noise);
+        match self.gamma {
+            None => write!(f, "noise {noise} m, the prior (seed {})", self.seed),
+            Some(gamma) => {
+                let gamma = f64::from_bits(gamma);
+                write!(f, "noise {noise} m, γ {gamma}, seed {}", self.seed)
+            }
+        }
+    }
+}
+
+impl Item {
+    /// Its id; the prior's seed is `--seed`.
+    fn id(&self, prior_seed: u64) -> RowId {
+        RowId {
+            noise: self.noise.to_bits(),
+            gamma: self.run.map(|r| r.gamma.to_bits()),
+            seed: self.run.map_or(prior_seed, |r| r.seed),
+        }
+    }
+}
+
+impl Row {
+    fn id(&self) -> RowId {
+        RowId {
+            noise: self.noise.to_bits(),
+            gamma: (self.policy == Played::Learnt).then_some(self.gamma.to_bits()),
+            seed: self.seed,
+        }
+    }
+}
+
+/// The rows of `items` (all of the sweep's, or a shard's), in their order: per noise
+/// level among them the EKF's errors on tracked throws, the runs learnt from the prior
+/// through them, and every policy judged.
+fn play_all(
+    args: &Args,
+    task: &HittingTask,
+    algorithm: &Algorithm,
+    prior: &GaussianPolicy,
+    items: &[Item],
+) -> Result<Vec<Row>, Failure> {
+    let levels: Vec<f64> = args
+        .noise
+        .iter()
+        .copied()
+        .filter(|&noise| items.iter().any(|i| i.noise == noise))
+        .collect();
+    let runs = items.iter().filter(|i| i.run.is_some()).count();
     let bar = progress::bar(
-        (args.noise.len()
-            * (args.tracks + objectives.len() * args.seeds as usize * args.iterations))
-            as u64,
+        (levels.len() * args.tracks + runs * args.iterations) as u64,
         args.output.quiet,
         "returns",
     );
-    let mut rows = Vec::new();
-    for &noise in &args.noise {
+    let mut rows = Vec::with_capacity(items.len());
+    for noise in levels {
         let tracked = Tracked {
-            task: &task,
-            errors: prediction_errors(&task, noise, args.tracks, args.seed, &bar),
+            task,
+            errors: prediction_errors(task, noise, args.tracks, args.seed, &bar),
         };
         if noise > 0.0 && tracked.errors.len() < args.tracks / 2 {
             return Err(Failure::Failed(anyhow!(
@@ -254,82 +416,53 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 args.tracks
             )));
         }
-        let rms = |range: std::ops::Range<usize>| {
-            let n = tracked.errors.len().max(1) as f64;
-            (tracked
-                .errors
-                .iter()
-                .map(|e| e[range.clone()].iter().map(|v| v * v).sum::<f64>())
-                .sum::<f64>()
-                / n)
-                .sqrt()
-        };
-        let error = PoolError {
-            commits: tracked.errors.len(),
-            position_rms_m: rms(0..3),
-            velocity_rms_m_s: rms(3..6),
-        };
         let level = Level {
             noise,
-            prediction: error,
+            prediction: tracked.pool_error(),
         };
-        let runs: Vec<(f64, u64)> = args
-            .gammas
+        let here: Vec<&Item> = items.iter().filter(|i| i.noise == noise).collect();
+        let specs: Vec<RunSpec> = here
             .iter()
-            .flat_map(|&gamma| (0..args.seeds).map(move |k| (gamma, args.seed + k)))
-            .collect();
-        let specs: Vec<RunSpec> = runs
-            .iter()
-            .zip(
-                objectives
-                    .iter()
-                    .flat_map(|o| std::iter::repeat_n(*o, args.seeds as usize)),
-            )
-            .map(|(&(_, seed), objective)| RunSpec {
-                algorithm,
-                objective,
-                seed,
+            .filter_map(|i| i.run)
+            .map(|run| RunSpec {
+                algorithm: *algorithm,
+                objective: run.objective,
+                seed: run.seed,
                 iterations: args.iterations,
                 episodes: args.rollouts,
                 pairing: Pairing::Mirrored,
             })
             .collect();
-        let learnt = learning::run_all(&tracked, &specs, |_| prior.clone(), &bar)?;
-        let prior_row = judge(
-            &tracked,
-            &prior,
-            level,
-            "prior",
-            f64::NAN,
-            args.seed,
-            args.eval_balls,
-        );
-        rows.push(prior_row);
-        for (outcome, &(gamma, seed)) in learnt.iter().zip(&runs) {
-            let row = judge(
-                &tracked,
-                &outcome.policy,
-                level,
-                "learnt",
-                gamma,
-                seed,
-                args.eval_balls,
-            );
+        let mut learnt = learning::run_all(&tracked, &specs, |_| prior.clone(), &bar)?.into_iter();
+        for item in here {
+            let row = match item.run {
+                None => judge(
+                    &tracked,
+                    prior,
+                    level,
+                    Played::Prior,
+                    f64::NAN,
+                    args.seed,
+                    args.eval_balls,
+                ),
+                Some(run) => {
+                    let outcome = learnt.next().expect("one outcome per run");
+                    judge(
+                        &tracked,
+                        &outcome.policy,
+                        level,
+                        Played::Learnt,
+                        run.gamma,
+                        run.seed,
+                        args.eval_balls,
+                    )
+                }
+            };
             rows.push(row);
         }
     }
     bar.finish_and_clear();
-    let seconds = started.elapsed().as_secs_f64();
-    if args.output.json {
-        learning::print_json_lines(&rows)?;
-    } else {
-        print_table(args, &rows, seconds);
-    }
-    if let Some(dir) = learning::out_dir(&args.output.out)? {
-        learning::write_csv(&dir.join("returns.csv"), rows.iter())?;
-        figure(&dir.join("returns.png"), args, &rows)?;
-    }
-    Ok(())
+    Ok(rows)
 }
 
 /// The EKF's prediction errors at the commit on `count` tracked throws at `noise`: the
@@ -358,7 +491,6 @@ fn prediction_errors(
         ..EstimatorConfig::rally()
     };
     estimator.drag_prior.mean = world.ball.drag;
-    let predictor = CrossingPredictor::new(&estimator);
     let (range, plane_x) = (world.task.horizon, world.throws.plane_x);
     let timing = Timing::Confident { sigma: 0.04 };
     (0..count)
@@ -368,32 +500,12 @@ fn prediction_errors(
             let throw =
                 simulate_tracked_throw(&model, world.ball.drag, &world.throws, &tracker, &mut rng);
             bar.inc(1);
-            let mut filter = BallFilter::new(&estimator);
-            for observation in &throw.observations {
-                if filter.observe(observation).is_err() {
-                    continue;
-                }
-                let Some(estimate) = filter.estimate() else {
-                    continue;
-                };
-                let Some(crossing) = predictor.hitting_mean(&estimate, plane_x) else {
-                    continue;
-                };
-                let to_go = crossing.time - observation.t;
-                if to_go < range[0] - 0.02 {
-                    return None;
-                }
-                if !timing.commit_now(range, range[0], to_go, || {
-                    predictor.hitting_sigma(&estimate, plane_x)
-                }) {
-                    continue;
-                }
-                let truth = state_at(&model, &throw.throw, crossing.time);
-                let (p, v) = (crossing.position, crossing.velocity);
-                let predicted = [p.x, p.y, p.z, v.x, v.y, v.z];
-                return Some(std::array::from_fn(|k| truth[k] - predicted[k]));
-            }
-            None
+            let observations = &throw.observations;
+            let commit = first_commit(&estimator, observations, plane_x, range, &timing, range[0])?;
+            let truth = state_at(&model, &throw.throw, commit.crossing.time);
+            let (p, v) = (commit.crossing.position, commit.crossing.velocity);
+            let predicted = [p.x, p.y, p.z, v.x, v.y, v.z];
+            Some(std::array::from_fn(|k| truth[k] - predicted[k]))
         })
         .collect()
 }
@@ -403,7 +515,7 @@ fn judge(
     tracked: &Tracked,
     policy: &GaussianPolicy,
     level: Level,
-    name: &'static str,
+    played: Played,
     gamma: f64,
     seed: u64,
     balls: usize,
@@ -458,7 +570,7 @@ fn judge(
         prediction_commits: prediction.commits,
         prediction_position_rms_m: prediction.position_rms_m,
         prediction_velocity_rms_m_s: prediction.velocity_rms_m_s,
-        policy: name,
+        policy: played,
         gamma,
         seed,
         return_rate: share(&|s| s.returned()),
@@ -480,7 +592,7 @@ fn judge(
     }
 }
 
-fn print_table(args: &Args, rows: &[Row], seconds: f64) {
+fn print_table(args: &Args, rows: &[Row]) {
     rally_cli::outln!(
         "{:>8} {:>8} {:>9} {:>7} {:>7} {:>13} {:>15} {:>9} {:>8} {:>7} {:>11} {:>6}",
         "noise",
@@ -530,7 +642,7 @@ fn print_table(args: &Args, rows: &[Row], seconds: f64) {
         );
     }
     rally_cli::outln!(
-        "\n{:?}, {} updates × {} episodes per γ from the contact-aware prior ({seconds:.0} s); \
+        "\n{:?}, {} updates × {} episodes per γ from the contact-aware prior; \
          each policy's mean on {} fresh throws, each meeting a prediction error of the EKF \
          ({} tracked throws per noise); clearance: mean (10th percentile) above the net, m",
         args.algo,

@@ -1,8 +1,9 @@
 //! A sweep split over machines: `--shard I/N` runs every N-th of an experiment's
-//! (parameter, seed) runs from the I-th, each exactly as the whole sweep runs it (a run
+//! (parameter, seed) runs — or (learner, seed), or (noise, γ, seed) — from the I-th, each exactly as the whole sweep runs it (a run
 //! depends only on its own spec), and `rally exp merge` joins the shards' JSON lines back
 //! into what the whole sweep prints.
 
+use std::fmt::Display;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
@@ -73,17 +74,17 @@ pub enum Source<'a> {
 }
 
 /// An experiment's runs and what they came to.
-pub struct Gathered<R> {
+pub struct Gathered<R, O = Vec<RunOutcome>> {
     /// One row per run, in the sweep's order (a shard's: its own runs).
     pub rows: Vec<R>,
-    /// The runs as learnt here; None when merged (the learning curves stay in each
-    /// shard's own `--out` folder).
-    pub outcomes: Option<Vec<RunOutcome>>,
+    /// What the runs learnt here left besides their rows; None when merged (the
+    /// learning curves stay in each shard's own `--out` folder).
+    pub outcomes: Option<O>,
     /// The shards' JSON lines as read, when merged.
     lines: Option<Vec<String>>,
 }
 
-impl<R: Serialize> Gathered<R> {
+impl<R: Serialize, O> Gathered<R, O> {
     /// One JSON line per run on stdout: the rows', or when merged the shards' own lines,
     /// so that the merged output is theirs digit for digit.
     pub fn print_json(&self) -> Result<(), Failure> {
@@ -107,6 +108,18 @@ pub fn gather<R: DeserializeOwned>(
     key_of: impl Fn(&R) -> RunKey,
     learn: impl FnOnce(&[RunSpec]) -> Result<(Vec<R>, Vec<RunOutcome>), Failure>,
 ) -> Result<Gathered<R>, Failure> {
+    gather_by(source, specs, |s| key(swept(s), s.seed), key_of, learn)
+}
+
+/// [`gather`] for any sweep: its runs `specs`, each known by `id_of_spec` as its row
+/// is by `id_of_row` (the two must agree).
+pub fn gather_by<S, R: DeserializeOwned, K: PartialEq + Display, O>(
+    source: &Source,
+    specs: Vec<S>,
+    id_of_spec: impl Fn(&S) -> K,
+    id_of_row: impl Fn(&R) -> K,
+    learn: impl FnOnce(&[S]) -> Result<(Vec<R>, O), Failure>,
+) -> Result<Gathered<R, O>, Failure> {
     match source {
         Source::Run(shard) => {
             let specs = match shard {
@@ -121,8 +134,8 @@ pub fn gather<R: DeserializeOwned>(
             })
         }
         Source::Merge(files) => {
-            let wanted: Vec<RunKey> = specs.iter().map(|s| key(swept(s), s.seed)).collect();
-            let (lines, rows) = assemble(files, &wanted, key_of)?.into_iter().unzip();
+            let wanted: Vec<K> = specs.iter().map(id_of_spec).collect();
+            let (lines, rows) = assemble(files, &wanted, id_of_row)?.into_iter().unzip();
             Ok(Gathered {
                 rows,
                 outcomes: None,
@@ -132,21 +145,35 @@ pub fn gather<R: DeserializeOwned>(
     }
 }
 
-/// A run's identity in a sweep: its swept parameter and seed (the parameter by its
-/// bits, as the runs' own values are compared).
-pub type RunKey = (u64, u64);
+/// A run's identity in a sweep of one parameter: the parameter (by its bits, as the
+/// runs' own values are compared) and the seed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RunKey {
+    parameter: u64,
+    seed: u64,
+}
+
+impl Display for RunKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let parameter = f64::from_bits(self.parameter);
+        write!(f, "parameter {parameter}, seed {}", self.seed)
+    }
+}
 
 pub fn key(parameter: f64, seed: u64) -> RunKey {
-    (parameter.to_bits(), seed)
+    RunKey {
+        parameter: parameter.to_bits(),
+        seed,
+    }
 }
 
 /// The shards' JSON lines of every run in `wanted` (the whole sweep's runs, in its
 /// order), each as read and parsed, in that order. Refuses a run no shard has, a run two
 /// shards have, and a line that is no run of this sweep.
-fn assemble<R: DeserializeOwned>(
+fn assemble<R: DeserializeOwned, K: PartialEq + Display>(
     files: &[PathBuf],
-    wanted: &[RunKey],
-    key_of: impl Fn(&R) -> RunKey,
+    wanted: &[K],
+    id_of: impl Fn(&R) -> K,
 ) -> Result<Vec<(String, R)>, Failure> {
     let mut found: Vec<Option<(String, R)>> = wanted.iter().map(|_| None).collect();
     for file in files {
@@ -155,25 +182,22 @@ fn assemble<R: DeserializeOwned>(
             let row: R = serde_json::from_str(&line)
                 .with_context(|| format!("{}: not a JSON line of this experiment", at()))
                 .map_err(Failure::BadInput)?;
-            let key = key_of(&row);
-            let describe = || format!("parameter {}, seed {}", f64::from_bits(key.0), key.1);
+            let id = id_of(&row);
             let slot = wanted
                 .iter()
-                .position(|k| *k == key)
+                .position(|k| *k == id)
                 .ok_or_else(|| {
                     anyhow!(
-                        "{}: the run with {} is not one of this sweep's (were the shards run \
+                        "{}: the run with {id} is not one of this sweep's (were the shards run \
                          with other options?)",
                         at(),
-                        describe()
                     )
                 })
                 .map_err(Failure::BadInput)?;
             if found[slot].is_some() {
                 return Err(Failure::BadInput(anyhow!(
-                    "{}: the run with {} is in the shards' output twice",
+                    "{}: the run with {id} is in the shards' output twice",
                     at(),
-                    describe()
                 )));
             }
             found[slot] = Some((line, row));
@@ -182,12 +206,10 @@ fn assemble<R: DeserializeOwned>(
     found
         .into_iter()
         .zip(wanted)
-        .map(|(run, &(parameter, seed))| {
+        .map(|(run, id)| {
             run.ok_or_else(|| {
                 Failure::BadInput(anyhow!(
-                    "no shard has the run with parameter {}, seed {seed}: give every shard's \
-                     output",
-                    f64::from_bits(parameter)
+                    "no shard has the run with {id}: give every shard's output"
                 ))
             })
         })

@@ -294,48 +294,88 @@ fn prediction_errors_cost_the_returns_and_none_without_noise() {
     );
 }
 
-/// A sweep in four shards: each shard's JSON lines are the whole sweep's lines for its
-/// runs, every run is in exactly one shard, and `rally exp merge` of the four prints the
-/// whole sweep's JSON lines and table digit for digit.
-#[test]
-fn a_sharded_sweep_merges_into_the_whole_sweeps_output() {
-    let sweep = [
-        "portfolio",
-        "--gammas",
-        "0.1,5",
-        "--seeds",
-        "3",
-        "--iterations",
-        "60",
-        "--samples",
-        "200",
-        "--quiet",
-    ];
-    let run = |extra: &[&str]| stdout(&[&["exp"], &sweep[..], extra].concat());
+/// `sweep` (an experiment and its options) in `shards` shards: each shard's JSON lines
+/// are the whole sweep's lines for its runs, every run is in exactly one shard, and
+/// `rally exp merge` of the shards prints the whole sweep's JSON lines, in its order, and
+/// its table — all digit for digit but for the fields in `timed` (wall times, the
+/// table's last column).
+fn shards_merge_into_the_whole(sweep: &str, shards: usize, runs: usize, timed: &[&str]) {
+    let sweep: Vec<&str> = sweep.split_whitespace().collect();
+    let sweep = &sweep[..];
+    let run = |extra: &[&str]| stdout(&[&["exp"], sweep, extra].concat());
+    let untimed = |lines: &str| -> Vec<String> {
+        let untime = |line: &str| {
+            let mut row: Value = serde_json::from_str(line).expect("a JSON line");
+            timed.iter().for_each(|field| row[*field] = Value::Null);
+            row.to_string()
+        };
+        lines.lines().map(untime).collect()
+    };
+    let sorted = |mut lines: Vec<String>| {
+        lines.sort();
+        lines
+    };
     let whole = run(&["--json"]);
     let dir = tempfile::tempdir().unwrap();
     let mut files = Vec::new();
-    let mut sharded: Vec<String> = Vec::new();
-    for i in 1..=4 {
-        let lines = run(&["--json", "--shard", &format!("{i}/4")]);
+    let mut sharded = String::new();
+    for i in 1..=shards {
+        let lines = run(&["--json", "--shard", &format!("{i}/{shards}")]);
         let file = dir.path().join(format!("shard{i}.jsonl"));
         std::fs::write(&file, &lines).unwrap();
         files.push(file.to_string_lossy().into_owned());
-        sharded.extend(lines.lines().map(str::to_owned));
+        sharded.push_str(&lines);
     }
-    let mut all: Vec<String> = whole.lines().map(str::to_owned).collect();
-    assert_eq!(all.len(), 6);
-    all.sort();
-    sharded.sort();
+    assert_eq!(whole.lines().count(), runs, "{whole}");
     assert_eq!(
-        sharded, all,
+        sorted(untimed(&sharded)),
+        sorted(untimed(&whole)),
         "the shards' lines are the whole sweep's, each once"
     );
     let from = files.join(",");
     let merge =
-        |extra: &[&str]| stdout(&[&["exp", "merge", "--from", &from], &sweep[..], extra].concat());
-    assert_eq!(merge(&["--json"]), whole);
-    assert_eq!(merge(&[]), run(&[]));
+        |extra: &[&str]| stdout(&[&["exp", "merge", "--from", &from], sweep, extra].concat());
+    let merged = merge(&["--json"]);
+    assert_eq!(
+        untimed(&merged),
+        untimed(&whole),
+        "in the whole sweep's order"
+    );
+    if timed.is_empty() {
+        assert_eq!(merged, whole, "byte for byte");
+    }
+    let untimed_table = |table: String| -> Vec<String> {
+        let last_column_aside = |line: &str| match line.trim_end().rsplit_once(' ') {
+            Some((rest, _)) if !timed.is_empty() => rest.trim_end().to_owned(),
+            _ => line.to_owned(),
+        };
+        table.lines().map(last_column_aside).collect()
+    };
+    assert_eq!(untimed_table(merge(&[])), untimed_table(run(&[])));
+}
+
+/// The portfolio sweep in four shards merges digit for digit.
+#[test]
+fn a_sharded_sweep_merges_into_the_whole_sweeps_output() {
+    let sweep = "portfolio --gammas 0.1,5 --seeds 3 --iterations 60 --samples 200 --quiet";
+    shards_merge_into_the_whole(sweep, 4, 6, &[]);
+}
+
+/// The returns' sweep — per noise level the prior and each (γ, seed) run, through the
+/// EKF's errors — in two shards merges digit for digit.
+#[test]
+fn the_returns_sweep_shards() {
+    let sweep = "returns --gammas 0,1 --noise 0,0.01 --iterations 1 --rollouts 20 \
+                 --features 64 --tracks 100 --eval-balls 50 --quiet";
+    shards_merge_into_the_whole(sweep, 2, 6, &[]);
+}
+
+/// The learners' sweep in two shards: the same runs, their wall times aside.
+#[test]
+fn the_meta_learning_sweep_shards() {
+    let sweep = "meta-learning --algos crkr,creps --episodes 200 --rollouts 100 --seeds 2 \
+                 --eval-every 100 --eval-balls 50 --quiet";
+    shards_merge_into_the_whole(sweep, 2, 4, &["seconds"]);
 }
 
 /// deploy/sweep's Slurm array job and Kubernetes Indexed Job, each task run as its
