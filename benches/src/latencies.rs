@@ -42,6 +42,20 @@ impl Latencies {
         }
     }
 
+    /// Rounds of one latency together: each percentile the median over rounds, the
+    /// samples their sum, the maximum the largest.
+    pub fn over_rounds<'a>(rounds: impl IntoIterator<Item = &'a Latencies>) -> Self {
+        let rounds: Vec<&Latencies> = rounds.into_iter().collect();
+        let median_of = |f: fn(&Latencies) -> f64| median(rounds.iter().map(|l| f(l)).collect());
+        Self {
+            samples: rounds.iter().map(|l| l.samples).sum(),
+            p50_us: median_of(|l| l.p50_us),
+            p99_us: median_of(|l| l.p99_us),
+            p999_us: median_of(|l| l.p999_us),
+            max_us: rounds.iter().map(|l| l.max_us).fold(0.0, f64::max),
+        }
+    }
+
     /// One table row: `name | samples | p50 | p99 | p99.9 | max`.
     pub fn row(&self, name: &str) -> String {
         format!(

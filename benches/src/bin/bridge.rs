@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use clap::Parser;
 use nalgebra::DVector;
-use rally_benches::latencies::{Latencies, histogram, median};
+use rally_benches::latencies::{Latencies, histogram};
 use rally_benches::rallyd::run_rallyd;
 use rally_benches::steal::CpuTimes;
 use rally_bridge::Remote;
@@ -73,14 +73,30 @@ fn policy_message() -> Box<PolicyMessage> {
     PolicyMessage::from_policy(&policy).expect("the policy fits a push")
 }
 
-/// One push through `client`, timed; None when unanswered within 2 s.
-fn push(client: &Client<PolicyMessage, PolicyAnswer>, message: &PolicyMessage) -> Option<u64> {
+/// One push through `client`: its round trip, ns, or why it has none.
+fn push(
+    client: &Client<PolicyMessage, PolicyAnswer>,
+    message: &PolicyMessage,
+) -> Result<u64, String> {
     let start = Instant::now();
-    let pending = client.send_copy(*message).ok()?;
+    let pending = client
+        .send_copy(*message)
+        .map_err(|e| format!("not sent: {e:?}"))?;
     let answer = within(Duration::from_secs(2), || {
         pending.receive().ok().flatten().map(|a| *a)
-    })?;
-    (answer.accepted == 1).then(|| start.elapsed().as_nanos() as u64)
+    });
+    timed(
+        start,
+        answer.ok_or_else(|| "unanswered within 2 s".to_owned())?,
+    )
+}
+
+/// The round trip since `start` of an accepted push; a rejected one's reason.
+fn timed(start: Instant, answer: PolicyAnswer) -> Result<u64, String> {
+    match answer.accepted {
+        1 => Ok(start.elapsed().as_nanos() as u64),
+        _ => Err(format!("rejected: {}", answer.reason())),
+    }
 }
 
 /// A learner's domain joined to the robot's (its stack running) by two bridges.
@@ -145,14 +161,10 @@ fn main() {
     let (without, with, overruns) = loop_with_and_without(&dir, args.seconds, args.rounds);
     let steal_percent = cpu.steal_percent_since();
     let _ = std::fs::remove_dir_all(&dir);
-    let over = |runs: &[Latencies]| Latencies {
-        samples: runs.iter().map(|l| l.samples).sum(),
-        p50_us: median(runs.iter().map(|l| l.p50_us).collect()),
-        p99_us: median(runs.iter().map(|l| l.p99_us).collect()),
-        p999_us: median(runs.iter().map(|l| l.p999_us).collect()),
-        max_us: runs.iter().map(|l| l.max_us).fold(0.0, f64::max),
-    };
-    let (loop_without, loop_with) = (over(&without), over(&with));
+    let (loop_without, loop_with) = (
+        Latencies::over_rounds(&without),
+        Latencies::over_rounds(&with),
+    );
     let report = Report {
         push_direct,
         push_one_bridge,
@@ -225,9 +237,8 @@ fn pushes(dir: &Path, n: usize) -> (Latencies, Latencies, Latencies, [u64; 3]) {
         let start = Instant::now();
         let answer = remote.ask(&services::POLICY, &*message, Duration::from_secs(2));
         let remote_ns = answer
-            .ok()
-            .filter(|a| a.accepted == 1)
-            .map(|_| start.elapsed().as_nanos() as u64);
+            .map_err(|e| e.to_string())
+            .and_then(|answer| timed(start, answer));
         let bridges_ns = push(&through, &message);
         if i > 0 {
             let paths = [
@@ -237,10 +248,15 @@ fn pushes(dir: &Path, n: usize) -> (Latencies, Latencies, Latencies, [u64; 3]) {
             ];
             for (k, (h, ns)) in paths.into_iter().enumerate() {
                 match ns {
-                    Some(ns) => {
+                    Ok(ns) => {
                         let _ = h.record(ns.max(1));
                     }
-                    None => unanswered[k] += 1,
+                    Err(why) => {
+                        unanswered[k] += 1;
+                        eprintln!(
+                            "push {i} on path {k} (0 direct, 1 --remote, 2 two bridges): {why}"
+                        );
+                    }
                 }
             }
         }

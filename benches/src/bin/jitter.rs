@@ -17,7 +17,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use clap::Parser;
-use rally_benches::latencies::{self, Latencies, histogram};
+use rally_benches::latencies::{Latencies, histogram};
 use rally_benches::mirror::{Mirror, publish_states};
 use rally_benches::steal::CpuTimes;
 use rally_ipc::messages::DOF;
@@ -72,17 +72,8 @@ impl Timing {
     /// The rounds together: percentiles are medians over rounds, samples and overruns
     /// sums, the maximum the largest.
     fn over_rounds(rounds: &[Timing]) -> Timing {
-        let median = |f: fn(&Latencies) -> f64| {
-            latencies::median(rounds.iter().map(|t| f(&t.lateness)).collect())
-        };
         Timing {
-            lateness: Latencies {
-                samples: rounds.iter().map(|t| t.lateness.samples).sum(),
-                p50_us: median(|l| l.p50_us),
-                p99_us: median(|l| l.p99_us),
-                p999_us: median(|l| l.p999_us),
-                max_us: rounds.iter().map(|t| t.lateness.max_us).fold(0.0, f64::max),
-            },
+            lateness: Latencies::over_rounds(rounds.iter().map(|t| &t.lateness)),
             overruns: rounds.iter().map(|t| t.overruns).sum(),
             steal_percent: rounds.iter().map(|t| t.steal_percent).sum::<f64>()
                 / rounds.len().max(1) as f64,
