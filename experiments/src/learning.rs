@@ -198,3 +198,17 @@ pub fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Err
     use serde::Deserialize as _;
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
+
+/// `rows` in groups of one `key` each, in the order the keys first come (a sweep's rows
+/// of one setting are next to each other; a key that comes back joins its group).
+pub fn grouped<R, K: PartialEq>(rows: &[R], key: impl Fn(&R) -> K) -> Vec<(K, Vec<&R>)> {
+    let mut groups: Vec<(K, Vec<&R>)> = Vec::new();
+    for row in rows {
+        let k = key(row);
+        match groups.iter_mut().find(|(g, _)| *g == k) {
+            Some((_, members)) => members.push(row),
+            None => groups.push((k, vec![row])),
+        }
+    }
+    groups
+}

@@ -480,10 +480,9 @@ fn prediction_errors(
     }
     let world = task.world();
     let model = FlightModel::new(world.gravity);
+    // Gaussian noise alone: the default tracker drops and jumps nothing.
     let tracker = TrackerNoise {
         sigma: noise,
-        dropout: 0.0,
-        outlier: 0.0,
         ..TrackerNoise::default()
     };
     let mut estimator = EstimatorConfig {

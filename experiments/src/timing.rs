@@ -109,10 +109,9 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     );
     let mut rows = Vec::new();
     for &noise in &args.noises {
+        // Gaussian noise alone: the default tracker drops and jumps nothing.
         let tracker = TrackerNoise {
             sigma: noise,
-            dropout: 0.0,
-            outlier: 0.0,
             ..TrackerNoise::default()
         };
         let mut estimator = EstimatorConfig {

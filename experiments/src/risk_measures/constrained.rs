@@ -137,13 +137,7 @@ fn summary(rows: &[Row], elapsed: std::time::Duration) {
         "Var opt",
         "worst gap %"
     );
-    let mut keys: Vec<(&str, f64)> = rows.iter().map(|r| (r.objective, r.parameter)).collect();
-    keys.dedup();
-    for (objective, parameter) in keys {
-        let runs: Vec<&Row> = rows
-            .iter()
-            .filter(|r| r.objective == objective && r.parameter == parameter)
-            .collect();
+    for ((objective, parameter), runs) in learning::grouped(rows, |r| (r.objective, r.parameter)) {
         let mean = |f: fn(&Row) -> f64| learning::mean_std(runs.iter().map(|r| f(r))).0;
         let worst = runs
             .iter()

@@ -166,13 +166,7 @@ fn summary(rows: &[Row], elapsed: std::time::Duration) {
         "min Var",
         "max Var"
     );
-    let mut keys: Vec<(&str, f64)> = rows.iter().map(|r| (r.algo, r.parameter)).collect();
-    keys.dedup();
-    for (algo, parameter) in keys {
-        let runs: Vec<&Row> = rows
-            .iter()
-            .filter(|r| r.algo == algo && r.parameter == parameter)
-            .collect();
+    for ((algo, parameter), runs) in learning::grouped(rows, |r| (r.algo, r.parameter)) {
         let (mean, _) = learning::mean_std(runs.iter().map(|r| r.mean_r));
         let (var, _) = learning::mean_std(runs.iter().map(|r| r.var_r));
         let lo = runs.iter().map(|r| r.var_r).fold(f64::INFINITY, f64::min);
