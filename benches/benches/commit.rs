@@ -9,24 +9,16 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use nalgebra::DVector;
 use rally_benches::latencies::{Latencies, histogram};
 use rally_benches::{estimate_ahead, tracked_throw};
 use rally_core::estimation::{CrossingPredictor, EstimatorConfig};
-use rally_core::hitting::{CONTEXT_DIM, Committer};
-use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
+use rally_core::hitting::Committer;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
 fn committer() -> Committer {
     let promp = rally_testkit::fixtures::promp();
-    let mut rng = SmallRng::seed_from_u64(1);
-    let rff = RandomFourierFeatures::new(800, CONTEXT_DIM, 1.0, &mut rng);
-    let policy = GaussianPolicy::contextual(
-        Features::RandomFourier(rff),
-        &DVector::zeros(14),
-        &DVector::from_element(14, 0.3),
-    );
+    let policy = rally_testkit::fixtures::rff_policy(0.3);
     Committer::new(&promp, 0.52, policy).expect("the policy fits")
 }
 

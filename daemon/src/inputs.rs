@@ -19,17 +19,7 @@ pub struct Received<T> {
 impl Received<JointState> {
     /// A slot of the loop's buffer before anything arrived.
     pub const EMPTY: Self = Self {
-        message: JointState {
-            sequence: 0,
-            timestamp_ns: 0,
-            q: [0.0; DOF],
-            qd: [0.0; DOF],
-            torque: [0.0; DOF],
-            status: 0,
-            last_rejection: 0,
-            rejected_commands: 0,
-            command_sequence: 0,
-        },
+        message: JointState::ZERO,
         publisher: 0,
     };
 }

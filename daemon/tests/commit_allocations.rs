@@ -1,10 +1,9 @@
 //! The commit allocates nothing once set up: counted on this thread by the test kit's
 //! global allocator.
 
-use nalgebra::{DVector, Vector3};
+use nalgebra::Vector3;
 use rally_core::ball::Crossing;
-use rally_core::hitting::{CONTEXT_DIM, Committer};
-use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
+use rally_core::hitting::Committer;
 use rally_testkit::{Allocations, CountingAllocator};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
@@ -15,13 +14,8 @@ static GLOBAL: CountingAllocator = CountingAllocator;
 #[test]
 fn a_commit_allocates_nothing() {
     let promp = rally_testkit::fixtures::promp();
+    let policy = rally_testkit::fixtures::rff_policy(0.3);
     let mut rng = SmallRng::seed_from_u64(1);
-    let rff = RandomFourierFeatures::new(800, CONTEXT_DIM, 1.0, &mut rng);
-    let policy = GaussianPolicy::contextual(
-        Features::RandomFourier(rff),
-        &DVector::zeros(14),
-        &DVector::from_element(14, 0.3),
-    );
     let mut committer = Committer::new(&promp, 0.52, policy).unwrap();
     let crossing = Crossing {
         time: 0.8,

@@ -2,11 +2,15 @@
 //! and benchmark uses them.
 
 use nalgebra::DVector;
-use rally_core::hitting::{self, ACTION_DIM, AIMED_COUNT, ContactPrior, DEMO_CLEARANCE};
+use rally_core::hitting::{
+    self, ACTION_DIM, AIMED_COUNT, CONTEXT_DIM, ContactPrior, DEMO_CLEARANCE,
+};
 use rally_core::movement::{ProMp, StrokeOptions, SyntheticStroke};
-use rally_core::policy::GaussianPolicy;
+use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
 use rally_core::robot::{Arm, Frame, RACKET_HEAD};
 use rally_core::scene::SimConfig;
+use rand::SeedableRng;
+use rand::rngs::SmallRng;
 
 use crate::domain::workspace_root;
 
@@ -50,6 +54,19 @@ pub fn zero_policy() -> GaussianPolicy {
     GaussianPolicy::episodic(
         &DVector::zeros(ACTION_DIM),
         &DVector::from_element(ACTION_DIM, 0.5),
+    )
+}
+
+/// θ = 0 on the state's 800 random Fourier features (the thesis's count, seed 1, unit
+/// bandwidth) with exploration σ: the size of policy rallyd commits with and a learner
+/// pushes.
+pub fn rff_policy(sigma: f64) -> GaussianPolicy {
+    let mut rng = SmallRng::seed_from_u64(1);
+    let rff = RandomFourierFeatures::new(800, CONTEXT_DIM, 1.0, &mut rng);
+    GaussianPolicy::contextual(
+        Features::RandomFourier(rff),
+        &DVector::zeros(ACTION_DIM),
+        &DVector::from_element(ACTION_DIM, sigma),
     )
 }
 

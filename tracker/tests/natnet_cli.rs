@@ -6,7 +6,7 @@
 use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
-use rally_ipc::messages::{DOF, JointState};
+use rally_ipc::messages::JointState;
 use rally_ipc::services;
 use rally_testkit::Domain;
 
@@ -76,13 +76,7 @@ fn natnet_frames_become_observations_on_the_backends_clock() {
         let state = JointState {
             sequence,
             timestamp_ns: backend_ns(Instant::now()),
-            q: [0.0; DOF],
-            qd: [0.0; DOF],
-            torque: [0.0; DOF],
-            status: 0,
-            last_rejection: 0,
-            rejected_commands: 0,
-            command_sequence: 0,
+            ..JointState::ZERO
         };
         states.send_copy(state).expect("a state goes out");
     };

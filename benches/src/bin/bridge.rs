@@ -10,18 +10,13 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use nalgebra::DVector;
 use rally_benches::latencies::{Latencies, histogram};
 use rally_benches::rallyd::run_rallyd;
 use rally_benches::steal::CpuTimes;
 use rally_bridge::Remote;
-use rally_core::hitting::{ACTION_DIM, CONTEXT_DIM};
-use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
 use rally_ipc::messages::{EpisodeReport, PolicyAnswer, PolicyMessage};
 use rally_ipc::{Client, Node, services};
 use rally_testkit::{BridgeKeys, Domain, Process, free_port, lab_ca, within};
-use rand::SeedableRng;
-use rand::rngs::SmallRng;
 use serde::Serialize;
 
 #[derive(Debug, Parser)]
@@ -63,13 +58,7 @@ struct Report {
 }
 
 fn policy_message() -> Box<PolicyMessage> {
-    let mut rng = SmallRng::seed_from_u64(1);
-    let rff = RandomFourierFeatures::new(800, CONTEXT_DIM, 1.0, &mut rng);
-    let policy = GaussianPolicy::contextual(
-        Features::RandomFourier(rff),
-        &DVector::zeros(ACTION_DIM),
-        &DVector::from_element(ACTION_DIM, 0.2),
-    );
+    let policy = rally_testkit::fixtures::rff_policy(0.2);
     PolicyMessage::from_policy(&policy).expect("the policy fits a push")
 }
 

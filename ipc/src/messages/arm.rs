@@ -155,6 +155,20 @@ pub struct JointState {
 }
 
 impl JointState {
+    /// Nothing measured: sequence 0, every joint at zero, no status flag, nothing
+    /// commanded or rejected.
+    pub const ZERO: Self = Self {
+        sequence: 0,
+        timestamp_ns: 0,
+        q: [0.0; DOF],
+        qd: [0.0; DOF],
+        torque: [0.0; DOF],
+        status: 0,
+        last_rejection: 0,
+        rejected_commands: 0,
+        command_sequence: 0,
+    };
+
     /// An arm tracking its command at (q, q̇), no torque reported, nothing rejected: what
     /// a mirroring backend (benchmarks, tests, examples) publishes.
     pub fn tracking(
