@@ -217,20 +217,20 @@ pub struct Forward<Req: Message, Res: Message> {
     pub pending: Vec<InFlight<Req, Res>>,
 }
 
-impl<Req: Message, Res: Message + Answer> Forward<Req, Res> {
-    /// The replies that came; true once the query is over (every stack answered, or the
-    /// deadline passed).
-    fn gather(&self, call: &mut InFlight<Req, Res>, now: Instant, counts: &mut Counts) -> bool {
+impl<Req: Message, Res: Message> InFlight<Req, Res> {
+    /// The replies that came to the query for a `what` at `key`; true once it is over
+    /// (every stack answered, or the deadline passed).
+    fn gather(&mut self, what: &'static str, key: &str, now: Instant, counts: &mut Counts) -> bool {
         loop {
-            match call.replies.try_recv() {
+            match self.replies.try_recv() {
                 Ok(Some(reply)) => {
                     let answer = match reply.result() {
                         Ok(sample) => {
                             let stack = stack_of(sample.key_expr().as_str()).to_owned();
-                            match decode::<Res>(&sample.payload().to_bytes(), self.what) {
+                            match decode::<Res>(&sample.payload().to_bytes(), what) {
                                 Ok(answer) => (stack, Ok(answer)),
                                 Err(error) => {
-                                    counts.malformed(&error, &self.key);
+                                    counts.malformed(&error, key);
                                     (stack, Err(error.to_string()))
                                 }
                             }
@@ -243,9 +243,9 @@ impl<Req: Message, Res: Message + Answer> Forward<Req, Res> {
                             )
                         }
                     };
-                    call.answers.push(answer);
+                    self.answers.push(answer);
                 }
-                Ok(None) => return now >= call.deadline,
+                Ok(None) => return now >= self.deadline,
                 // The query is over: every stack it reached has answered.
                 Err(_) => return true,
             }
@@ -289,14 +289,11 @@ impl<Req: Message, Res: Message + Answer> Crossing for Forward<Req, Res> {
         }
         let mut i = 0;
         while i < self.pending.len() {
-            let mut call = self.pending.swap_remove(i);
-            if !self.gather(&mut call, cx.now, cx.counts) {
-                self.pending.push(call);
-                let last = self.pending.len() - 1;
-                self.pending.swap(i, last);
+            if !self.pending[i].gather(self.what, &self.key, cx.now, cx.counts) {
                 i += 1;
                 continue;
             }
+            let mut call = self.pending.swap_remove(i);
             if call.answers.is_empty() {
                 cx.counts.status.unanswered += 1;
             } else {
