@@ -4,7 +4,7 @@
 use nalgebra::DVector;
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
 use rally_core::policy_search::{
-    Algorithm, Batch, Pairing, Surrogate, Task, Trainer, objective_gradient,
+    Algorithm, Batch, Pairing, PolicyUpdate, Surrogate, Task, Trainer, objective_gradient,
 };
 use rally_core::risk::Objective;
 use rally_core::tasks::{LinearSystem, Portfolio, softmax};
@@ -39,6 +39,13 @@ impl Task for Tracking {
     }
 }
 
+/// `algorithm`'s rule for `objective`, which every run here gives a rule that takes it.
+fn rule(algorithm: Algorithm, objective: Objective) -> Box<dyn PolicyUpdate> {
+    algorithm
+        .build(objective)
+        .expect("the rule takes the objective")
+}
+
 fn train<T: Task>(
     task: &T,
     policy: GaussianPolicy,
@@ -47,11 +54,22 @@ fn train<T: Task>(
     episodes: usize,
     iterations: usize,
 ) -> GaussianPolicy {
-    let mut trainer = Trainer::new(task, policy, objective, algorithm.build(), episodes, 7);
+    let mut trainer = Trainer::new(task, policy, rule(algorithm, objective), episodes, 7);
     for _ in 0..iterations {
         trainer.step().expect("an update");
     }
     trainer.policy
+}
+
+/// A policy of a 1-D context on `features` RFFs (drawn from `seed`), mean 0 and σ `sigma`.
+fn contextual(features: usize, seed: u64, sigma: f64) -> GaussianPolicy {
+    let mut rng = SmallRng::seed_from_u64(seed);
+    let features = Features::RandomFourier(RandomFourierFeatures::new(features, 1, 1.0, &mut rng));
+    GaussianPolicy::contextual(
+        features,
+        &DVector::zeros(1),
+        &DVector::from_element(1, sigma),
+    )
 }
 
 fn one_d(mean: f64, sigma: f64) -> GaussianPolicy {
@@ -140,13 +158,7 @@ fn risk_aversion_shrinks_exploration_on_a_deterministic_system_and_seeking_grows
 
 #[test]
 fn contextual_policies_learn_the_mapping_from_context() {
-    let mut rng = SmallRng::seed_from_u64(1);
-    let features = Features::RandomFourier(RandomFourierFeatures::new(30, 1, 1.0, &mut rng));
-    let policy = GaussianPolicy::contextual(
-        features,
-        &DVector::from_element(1, 0.0),
-        &DVector::from_element(1, 0.5),
-    );
+    let policy = contextual(30, 1, 0.5);
     for algorithm in [
         Algorithm::Reps {
             epsilon: 0.5,
@@ -286,10 +298,7 @@ impl Task for OnTheStatesSide {
 /// thread or many, as the draws.
 #[test]
 fn exploration_redraws_what_the_task_does_not_admit() {
-    let mut rng = SmallRng::seed_from_u64(2);
-    let features = Features::RandomFourier(RandomFourierFeatures::new(20, 1, 1.0, &mut rng));
-    let policy =
-        GaussianPolicy::contextual(features, &DVector::zeros(1), &DVector::from_element(1, 1.0));
+    let policy = contextual(20, 2, 1.0);
     let task = OnTheStatesSide;
     for draws in [1, 3] {
         let mut batch = Batch::new(&task, &policy, 20_000);
@@ -313,13 +322,7 @@ fn exploration_redraws_what_the_task_does_not_admit() {
 /// made of them: the same features, actions and returns.
 #[test]
 fn a_batch_of_episodes_played_elsewhere_is_the_batch_collected_from_them() {
-    let mut rng = SmallRng::seed_from_u64(2);
-    let features = Features::RandomFourier(RandomFourierFeatures::new(20, 1, 1.0, &mut rng));
-    let policy = GaussianPolicy::contextual(
-        features,
-        &DVector::from_element(1, 0.0),
-        &DVector::from_element(1, 0.5),
-    );
+    let policy = contextual(20, 2, 0.5);
     let mut collected = Batch::new(&Tracking, &policy, 50);
     collected.collect(&Tracking, &policy, 5, 0, false, 1, Pairing::Independent);
     let episodes = (0..collected.len()).map(|i| {
@@ -384,7 +387,7 @@ fn portfolio_pg_on_mirrored_pairs_ends_within_one_percent_of_the_optimum() {
             learning_rate: 0.01,
         };
         let objective = Objective::MeanVariance { gamma };
-        let mut trainer = Trainer::new(&portfolio, policy, objective, algorithm.build(), 1000, 3);
+        let mut trainer = Trainer::new(&portfolio, policy, rule(algorithm, objective), 1000, 3);
         trainer.pairing = Pairing::Mirrored;
         trainer.parallel = true;
         for _ in 0..2000 {
@@ -416,12 +419,13 @@ fn toy_throw_speed_and_landing_variance_follow_gamma() {
                     &DVector::from_row_slice(&[3.0, 3.0]),
                     &DVector::from_element(2, 1.0),
                 ),
-                Objective::Exponential { gamma },
-                Algorithm::Npg {
-                    kl_bound: 0.02,
-                    damping: 1e-4,
-                }
-                .build(),
+                rule(
+                    Algorithm::Npg {
+                        kl_bound: 0.02,
+                        damping: 1e-4,
+                    },
+                    Objective::Exponential { gamma },
+                ),
                 1000,
                 seed,
             );

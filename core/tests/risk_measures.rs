@@ -17,7 +17,7 @@ fn train<T: Task>(
     algorithm: Algorithm,
     iterations: usize,
 ) -> GaussianPolicy {
-    let mut trainer = Trainer::new(task, policy, objective, algorithm.build(), 1000, 3);
+    let mut trainer = Trainer::new(task, policy, algorithm.build(objective).unwrap(), 1000, 3);
     for _ in 0..iterations {
         trainer.step().expect("an update");
     }

@@ -61,14 +61,10 @@ pub fn run_all<T: Task>(
         .par_iter()
         .map(|spec| {
             let policy = initial(spec);
-            let mut trainer = Trainer::new(
-                task,
-                policy,
-                spec.objective,
-                spec.algorithm.build(),
-                spec.episodes,
-                spec.seed,
-            );
+            let rule = spec.algorithm.build(spec.objective).map_err(|e| {
+                Failure::BadInput(anyhow::anyhow!("{}: {e}", spec.algorithm.name()))
+            })?;
+            let mut trainer = Trainer::new(task, policy, rule, spec.episodes, spec.seed);
             trainer.pairing = spec.pairing;
             let mut curve = Vec::with_capacity(spec.iterations);
             for _ in 0..spec.iterations {
@@ -84,8 +80,8 @@ pub fn run_all<T: Task>(
             }
             Ok(RunOutcome {
                 spec: spec.clone(),
+                objective: trainer.objective(),
                 policy: trainer.policy,
-                objective: trainer.objective,
                 curve,
             })
         })

@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 use anyhow::anyhow;
 use rally_core::check::{self, Checked, Invalid, Validate};
 use rally_core::hitting::{CostKind, HittingWorld, TaskConfig};
-use rally_core::policy_search::{Algorithm, Baseline, Surrogate};
+use rally_core::policy_search::{
+    Algorithm, Baseline, ContextualReps, CostRegularizedKernelRegression, Surrogate,
+};
 use rally_core::scene::SimConfig;
 use serde::{Deserialize, Serialize};
 
@@ -85,21 +87,21 @@ impl Default for LearnConfig {
             pg: Algorithm::Pg {
                 learning_rate: 0.01,
             },
-            creps: Algorithm::Creps {
+            creps: Algorithm::Creps(ContextualReps {
                 epsilon: 2.0,
                 baseline: Baseline::Quadratic,
                 memory: 20,
                 min_sigma: 0.2,
                 ridge: 1e-3,
                 draws: 10,
-            },
-            crkr: Algorithm::Crkr {
+            }),
+            crkr: Algorithm::Crkr(CostRegularizedKernelRegression {
                 temperature: 5.0,
                 noise_sigma: 0.02,
                 prior_sigma: 1.0,
                 min_sigma: 0.3,
                 draws: 10,
-            },
+            }),
             files: Files::default(),
         }
     }

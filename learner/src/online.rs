@@ -11,12 +11,11 @@ use std::time::{Duration, Instant};
 use anyhow::anyhow;
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Batch, PolicyUpdate};
-use rally_core::risk::Objective;
 use rally_ipc::messages::{EpisodeReason, EpisodeReport, PolicyMessage};
 use rally_ipc::services;
 
 use crate::config::LearnConfig;
-use crate::run::{Args, CurvePoint, fresh_policy, objective, task, write_curve, write_json};
+use crate::run::{Args, CurvePoint, fresh_policy, objective, rule, task, write_curve, write_json};
 use rally_cli::failure::Failure;
 use rally_cli::live::link::{Feed, Link};
 use rally_cli::live::poll;
@@ -43,7 +42,7 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
     }
     let objective = objective(args)?;
     let mut policy = starting_policy(args, config)?;
-    let mut algorithm = config.algorithm(args.algo)?.build();
+    let mut algorithm = rule(&config.algorithm(args.algo)?, objective)?;
     let link = Link::open(&args.remote, "rally-learn")?;
     let episodes = link.subscribe(&services::EPISODES)?;
     let bar = progress::bar(args.iterations, args.quiet, "learning online");
@@ -58,7 +57,7 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
         }
         let hits = batch.iter().filter(|e| e.hit).count();
         let mean_cost = batch.iter().map(|e| e.cost).sum::<f64>() / batch.len() as f64;
-        let update = improve(&mut policy, algorithm.as_mut(), &objective, &batch)
+        let update = improve(&mut policy, algorithm.as_mut(), &batch)
             .map_err(|e| Failure::Failed(anyhow!("update {iteration}: {e}")))?;
         curve.push(CurvePoint {
             iteration,
@@ -233,7 +232,6 @@ fn check_exploring(policy: &GaussianPolicy, batch: &[Episode]) -> Result<(), Fai
 fn improve(
     policy: &mut GaussianPolicy,
     algorithm: &mut dyn PolicyUpdate,
-    objective: &Objective,
     batch: &[Episode],
 ) -> Result<rally_core::policy_search::Update, rally_core::policy_search::UpdateError> {
     let batch = Batch::from_episodes(
@@ -242,5 +240,5 @@ fn improve(
             .iter()
             .map(|e| (&e.context[..], &e.theta[..], -e.cost)),
     );
-    algorithm.update(policy, &batch, objective)
+    algorithm.update(policy, &batch)
 }

@@ -8,7 +8,7 @@ use anyhow::{Context, anyhow};
 use nalgebra::{DMatrix, DVector};
 use rally_core::hitting::HittingTask;
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures, mean_pairwise_distance};
-use rally_core::policy_search::{Algorithm, Task, Trainer};
+use rally_core::policy_search::{Algorithm, PolicyUpdate, Task, Trainer};
 use rally_core::risk::Objective;
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
@@ -230,6 +230,14 @@ pub fn offline(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
     }
 }
 
+/// `algorithm`'s rule for `objective`, refused before any rollout if it cannot take it
+/// (contextual REPS and CrKR maximise the mean only).
+pub fn rule(algorithm: &Algorithm, objective: Objective) -> Result<Box<dyn PolicyUpdate>, Failure> {
+    algorithm
+        .build(objective)
+        .map_err(|e| Failure::BadInput(anyhow!("--algo {} with --gamma: {e}", algorithm.name())))
+}
+
 /// The exponential utility of `--gamma` (eq. 3.4; 0 is risk-neutral).
 pub(super) fn objective(args: &Args) -> Result<Objective, Failure> {
     let objective = Objective::Exponential { gamma: args.gamma };
@@ -266,14 +274,8 @@ pub fn learn(args: &Args, config: &LearnConfig) -> Result<Learned, Failure> {
             0,
         ),
     };
-    let mut trainer = Trainer::new(
-        &task,
-        policy,
-        objective,
-        algorithm.build(),
-        args.rollouts,
-        args.seed,
-    );
+    let rule = rule(&algorithm, objective)?;
+    let mut trainer = Trainer::new(&task, policy, rule, args.rollouts, args.seed);
     trainer.parallel = true;
     trainer.resume_at(start);
     let bar = progress::bar(args.iterations, args.quiet, "learning");
@@ -348,14 +350,10 @@ pub fn fresh_trainer<'t>(
         .algorithm(algo)
         .expect("the experiments run policy-search algorithms");
     let policy = fresh_policy(task, config, &algorithm, features, seed);
-    Trainer::new(
-        task,
-        policy,
-        Objective::Neutral,
-        algorithm.build(),
-        rollouts,
-        seed,
-    )
+    let rule = algorithm
+        .build(Objective::Neutral)
+        .expect("every rule takes the mean");
+    Trainer::new(task, policy, rule, rollouts, seed)
 }
 
 /// The policy a run of `algorithm` starts from: `[policy]`'s start (the contact-aware

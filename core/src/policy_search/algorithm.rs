@@ -2,10 +2,12 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::rwr::utility_gamma;
 use super::{
-    Baseline, ContextualReps, CostRegularizedKernelRegression, NaturalPolicyGradient,
-    PolicyGradient, PolicyUpdate, Ppo, Reps, RewardWeightedRegression, Surrogate,
+    ContextualReps, CostRegularizedKernelRegression, NaturalPolicyGradient, PolicyGradient,
+    PolicyUpdate, Ppo, Reps, RewardWeightedRegression, Surrogate, UpdateError, neutral_only,
 };
+use crate::risk::Objective;
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
@@ -33,39 +35,30 @@ pub enum Algorithm {
         ridge: f64,
     },
     /// REPS against a value baseline of the context, over the last `memory` batches.
-    Creps {
-        epsilon: f64,
-        baseline: Baseline,
-        memory: usize,
-        min_sigma: f64,
-        ridge: f64,
-        /// Draws of θ per episode until the task admits it ([`super::Task::admissible`]).
-        draws: usize,
-    },
+    Creps(ContextualReps),
     /// Cost-regularised kernel regression over every episode so far (Kober et al. 2012).
-    Crkr {
-        temperature: f64,
-        noise_sigma: f64,
-        prior_sigma: f64,
-        min_sigma: f64,
-        /// Draws of θ per episode until the task admits it ([`super::Task::admissible`]).
-        draws: usize,
-    },
+    Crkr(CostRegularizedKernelRegression),
 }
 
 impl Algorithm {
-    /// A fresh update rule (optimiser state, PPO's β) for one learning run.
-    pub fn build(&self) -> Box<dyn PolicyUpdate> {
-        match *self {
-            Algorithm::Pg { learning_rate } => Box::new(PolicyGradient::new(learning_rate)),
-            Algorithm::Npg { kl_bound, damping } => {
-                Box::new(NaturalPolicyGradient { kl_bound, damping })
+    /// A fresh update rule (optimiser state, PPO's β) for one learning run of
+    /// `objective`, or why the rule cannot maximise it — before any episode is played.
+    pub fn build(&self, objective: Objective) -> Result<Box<dyn PolicyUpdate>, UpdateError> {
+        self.accepts(&objective)?;
+        Ok(match *self {
+            Algorithm::Pg { learning_rate } => {
+                Box::new(PolicyGradient::new(learning_rate, objective))
             }
+            Algorithm::Npg { kl_bound, damping } => Box::new(NaturalPolicyGradient {
+                kl_bound,
+                damping,
+                objective,
+            }),
             Algorithm::Ppo {
                 surrogate,
                 epochs,
                 learning_rate,
-            } => Box::new(Ppo::new(surrogate, epochs, learning_rate)),
+            } => Box::new(Ppo::new(surrogate, epochs, learning_rate, objective)),
             Algorithm::Reps {
                 epsilon,
                 min_sigma,
@@ -74,36 +67,27 @@ impl Algorithm {
                 epsilon,
                 min_sigma,
                 ridge,
+                objective,
             }),
-            Algorithm::Rwr { min_sigma, ridge } => {
-                Box::new(RewardWeightedRegression { min_sigma, ridge })
-            }
-            Algorithm::Creps {
-                epsilon,
-                baseline,
-                memory,
+            Algorithm::Rwr { min_sigma, ridge } => Box::new(RewardWeightedRegression {
                 min_sigma,
                 ridge,
-                draws,
-            } => Box::new(ContextualReps::new(
-                epsilon, baseline, memory, min_sigma, ridge, draws,
-            )),
-            Algorithm::Crkr {
-                temperature,
-                noise_sigma,
-                prior_sigma,
-                min_sigma,
-                draws,
-            } => Box::new(
-                CostRegularizedKernelRegression {
-                    temperature,
-                    noise_sigma,
-                    prior_sigma,
-                    min_sigma,
-                    draws,
-                }
-                .start(),
-            ),
+                objective,
+            }),
+            Algorithm::Creps(settings) => Box::new(settings.start(objective)),
+            Algorithm::Crkr(settings) => Box::new(settings.start(objective)),
+        })
+    }
+
+    /// Refuses an objective the rule cannot maximise: the gradient rules take any; the
+    /// weighted-ML ones a utility of the return (neutral or exponential); contextual REPS
+    /// and CrKR the mean only.
+    pub fn accepts(&self, objective: &Objective) -> Result<(), UpdateError> {
+        match self {
+            Algorithm::Pg { .. } | Algorithm::Npg { .. } | Algorithm::Ppo { .. } => Ok(()),
+            Algorithm::Reps { .. } | Algorithm::Rwr { .. } => utility_gamma(objective).map(drop),
+            Algorithm::Creps(_) => neutral_only(objective, "contextual REPS"),
+            Algorithm::Crkr(_) => neutral_only(objective, "CrKR"),
         }
     }
 
@@ -139,31 +123,19 @@ impl Algorithm {
                 positive("epsilon", epsilon, big, "")?;
                 positive("min_sigma", min_sigma, big, "")
             }
-            Algorithm::Creps {
-                epsilon,
-                min_sigma,
-                memory,
-                draws,
-                ..
-            } => {
-                at_least_one("memory", memory)?;
-                at_least_one("draws", draws)?;
-                positive("epsilon", epsilon, big, "")?;
-                positive("min_sigma", min_sigma, big, "")
+            Algorithm::Creps(creps) => {
+                at_least_one("memory", creps.memory)?;
+                at_least_one("draws", creps.draws)?;
+                positive("epsilon", creps.epsilon, big, "")?;
+                positive("min_sigma", creps.min_sigma, big, "")
             }
             Algorithm::Rwr { min_sigma, .. } => positive("min_sigma", min_sigma, big, ""),
-            Algorithm::Crkr {
-                temperature,
-                noise_sigma,
-                prior_sigma,
-                min_sigma,
-                draws,
-            } => {
-                at_least_one("draws", draws)?;
-                positive("temperature", temperature, big, "")?;
-                positive("noise_sigma", noise_sigma, big, "")?;
-                positive("prior_sigma", prior_sigma, big, "")?;
-                positive("min_sigma", min_sigma, big, "")
+            Algorithm::Crkr(crkr) => {
+                at_least_one("draws", crkr.draws)?;
+                positive("temperature", crkr.temperature, big, "")?;
+                positive("noise_sigma", crkr.noise_sigma, big, "")?;
+                positive("prior_sigma", crkr.prior_sigma, big, "")?;
+                positive("min_sigma", crkr.min_sigma, big, "")
             }
         }
     }
@@ -171,10 +143,9 @@ impl Algorithm {
     /// The least exploration σ the rule keeps, if it keeps one.
     pub fn min_sigma(&self) -> Option<f64> {
         match *self {
-            Algorithm::Reps { min_sigma, .. }
-            | Algorithm::Rwr { min_sigma, .. }
-            | Algorithm::Creps { min_sigma, .. }
-            | Algorithm::Crkr { min_sigma, .. } => Some(min_sigma),
+            Algorithm::Reps { min_sigma, .. } | Algorithm::Rwr { min_sigma, .. } => Some(min_sigma),
+            Algorithm::Creps(creps) => Some(creps.min_sigma),
+            Algorithm::Crkr(crkr) => Some(crkr.min_sigma),
             Algorithm::Pg { .. } | Algorithm::Npg { .. } | Algorithm::Ppo { .. } => None,
         }
     }
@@ -186,8 +157,8 @@ impl Algorithm {
             Algorithm::Ppo { .. } => "ppo",
             Algorithm::Reps { .. } => "reps",
             Algorithm::Rwr { .. } => "rwr",
-            Algorithm::Creps { .. } => "creps",
-            Algorithm::Crkr { .. } => "crkr",
+            Algorithm::Creps(_) => "creps",
+            Algorithm::Crkr(_) => "crkr",
         }
     }
 }

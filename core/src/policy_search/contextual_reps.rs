@@ -23,7 +23,7 @@ use std::collections::VecDeque;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use super::{Batch, DualSolution, PolicyUpdate, Update, UpdateError, solve_dual};
+use super::{Batch, DualSolution, PolicyUpdate, Update, UpdateError, neutral_only, solve_dual};
 use crate::policy::GaussianPolicy;
 use crate::risk::Objective;
 
@@ -291,40 +291,44 @@ pub fn baseline_features(contexts: &DMatrix<f64>, baseline: Baseline) -> DMatrix
     psi
 }
 
-/// Contextual REPS with the weighted ML fit of A.6–A.10, over the last `memory` batches.
-#[derive(Clone, Debug)]
+/// Contextual REPS's settings (config/learn.toml's `[creps]`): REPS against a value
+/// baseline of the context, with the weighted ML fit of A.6–A.10, over the last `memory`
+/// batches.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ContextualReps {
     pub epsilon: f64,
     pub baseline: Baseline,
     pub memory: usize,
     pub min_sigma: f64,
     pub ridge: f64,
-    /// Draws of θ per episode until the task admits it: the weighted fit takes the
-    /// truncated exploration as it is (the KL bound is then to what was played).
+    /// Draws of θ per episode until the task admits it ([`super::Task::admissible`]): the
+    /// weighted fit takes the truncated exploration as it is (the KL bound is then to
+    /// what was played).
     pub draws: usize,
-    past: VecDeque<Batch>,
 }
 
 impl ContextualReps {
-    pub fn new(
-        epsilon: f64,
-        baseline: Baseline,
-        memory: usize,
-        min_sigma: f64,
-        ridge: f64,
-        draws: usize,
-    ) -> Self {
-        Self {
-            epsilon,
-            baseline,
-            memory: memory.max(1),
-            min_sigma,
-            ridge,
-            draws,
+    /// A learner for `objective` with no batch yet (the state one run accumulates).
+    pub fn start(self, objective: Objective) -> ContextualRepsState {
+        ContextualRepsState {
+            settings: self,
+            objective,
             past: VecDeque::new(),
         }
     }
+}
 
+/// What contextual REPS remembers: the last `memory` batches.
+#[derive(Clone, Debug)]
+pub struct ContextualRepsState {
+    settings: ContextualReps,
+    /// Neutral: the survey's contextual REPS maximises the mean.
+    objective: Objective,
+    past: VecDeque<Batch>,
+}
+
+impl ContextualRepsState {
     /// The remembered batches as one.
     fn pooled(&self) -> Batch {
         let n: usize = self.past.iter().map(Batch::len).sum();
@@ -351,9 +355,9 @@ impl ContextualReps {
     }
 }
 
-impl PolicyUpdate for ContextualReps {
+impl PolicyUpdate for ContextualRepsState {
     fn draws(&self) -> usize {
-        self.draws
+        self.settings.draws
     }
 
     /// Risk-neutral, as the survey's; for a risk objective use REPS on the utility.
@@ -361,29 +365,28 @@ impl PolicyUpdate for ContextualReps {
         &mut self,
         policy: &mut GaussianPolicy,
         batch: &Batch,
-        objective: &Objective,
     ) -> Result<Update, UpdateError> {
-        if !objective.is_neutral() {
-            return Err(UpdateError::Numerical(
-                "contextual REPS is risk-neutral: use γ = 0 (or REPS / PPO for a risk objective)",
-            ));
-        }
-        if self.past.len() == self.memory {
+        neutral_only(&self.objective, "contextual REPS")?;
+        if self.past.len() >= self.settings.memory.max(1) {
             self.past.pop_front();
         }
         self.past.push_back(batch.clone());
         let pooled = self.pooled();
-        let psi = baseline_features(&pooled.contexts, self.baseline);
-        let solution = solve_contextual_dual(&pooled.returns, &psi, self.epsilon)?;
-        let mut update = Update::refit(
-            policy,
-            &pooled,
-            &solution.weights,
-            self.min_sigma,
-            self.ridge,
-        )?;
-        update.eta = Some(solution.eta);
-        Ok(update)
+        let ContextualReps {
+            epsilon,
+            baseline,
+            min_sigma,
+            ridge,
+            ..
+        } = self.settings;
+        let psi = baseline_features(&pooled.contexts, baseline);
+        let solution = solve_contextual_dual(&pooled.returns, &psi, epsilon)?;
+        let update = Update::refit(policy, &pooled, &solution.weights, min_sigma, ridge);
+        Ok(update?.with_eta(solution.eta))
+    }
+
+    fn objective(&self) -> Objective {
+        self.objective
     }
 }
 

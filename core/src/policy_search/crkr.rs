@@ -29,12 +29,14 @@
 
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
-use super::{Batch, PolicyUpdate, Update, UpdateError};
+use super::{Batch, PolicyUpdate, Update, UpdateError, neutral_only};
 use crate::policy::GaussianPolicy;
 use crate::risk::Objective;
 
-/// CrKR's settings (config/learn.toml's `[crkr]`).
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// CrKR's settings (config/learn.toml's `[crkr]`): cost-regularised kernel regression
+/// over every episode so far (Kober et al. 2012).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CostRegularizedKernelRegression {
     /// τ: how much worse a return must be to count e times noisier, in return units.
     pub temperature: f64,
@@ -44,7 +46,8 @@ pub struct CostRegularizedKernelRegression {
     pub prior_sigma: f64,
     /// Exploration never falls below this σ (see the module's note).
     pub min_sigma: f64,
-    /// Draws of θ per episode until the task admits it (see the module's note).
+    /// Draws of θ per episode until the task admits it ([`super::Task::admissible`]; see
+    /// the module's note).
     pub draws: usize,
 }
 
@@ -53,6 +56,8 @@ pub struct CostRegularizedKernelRegression {
 #[derive(Clone, Debug)]
 pub struct CrkrState {
     settings: CostRegularizedKernelRegression,
+    /// Neutral: CrKR's costs are noise levels, not utilities.
+    objective: Objective,
     /// Σᵢ φᵢφᵢᵀ/cᵢ, features × features.
     gram: DMatrix<f64>,
     /// Σᵢ φᵢθᵢᵀ/cᵢ, features × actions.
@@ -70,10 +75,11 @@ pub struct CrkrState {
 }
 
 impl CostRegularizedKernelRegression {
-    /// A learner with no episodes yet (the state one run accumulates).
-    pub fn start(self) -> CrkrState {
+    /// A learner for `objective` with no episodes yet (the state one run accumulates).
+    pub fn start(self, objective: Objective) -> CrkrState {
         CrkrState {
             settings: self,
+            objective,
             gram: DMatrix::zeros(0, 0),
             cross: DMatrix::zeros(0, 0),
             kappa: 0.0,
@@ -178,16 +184,11 @@ impl PolicyUpdate for CrkrState {
         &mut self,
         policy: &mut GaussianPolicy,
         batch: &Batch,
-        objective: &Objective,
     ) -> Result<Update, UpdateError> {
-        if !objective.is_neutral() {
-            return Err(UpdateError::Numerical(
-                "CrKR is risk-neutral: use γ = 0 (or REPS / PPO for a risk objective)",
-            ));
-        }
         if let Some(r) = batch.returns.iter().find(|r| !r.is_finite()) {
             return Err(UpdateError::NonFiniteReturn(*r));
         }
+        neutral_only(&self.objective, "CrKR")?;
         if batch.is_empty() {
             return Err(UpdateError::Numerical("CrKR needs at least one episode"));
         }
@@ -205,6 +206,10 @@ impl PolicyUpdate for CrkrState {
             .collect();
         policy.set_parameters(&omega)?;
         Ok(Update::measured(&old, policy, batch))
+    }
+
+    fn objective(&self) -> Objective {
+        self.objective
     }
 }
 
@@ -275,11 +280,9 @@ mod tests {
             random_batch(&policy, 7, &mut rng),
             random_batch(&policy, 5, &mut rng),
         );
-        let mut crkr = SETTINGS.start();
-        crkr.update(&mut policy, &first, &Objective::Neutral)
-            .unwrap();
-        crkr.update(&mut policy, &second, &Objective::Neutral)
-            .unwrap();
+        let mut crkr = SETTINGS.start(Objective::Neutral);
+        crkr.update(&mut policy, &first).unwrap();
+        crkr.update(&mut policy, &second).unwrap();
         assert_eq!(crkr.episodes(), 12);
 
         let kappa = SETTINGS.prior_sigma.powi(2) / (first.features.norm_squared() / 7.0);
@@ -381,8 +384,7 @@ mod tests {
         let mut trainer = Trainer::new(
             &Linear,
             policy(60, 8),
-            Objective::Neutral,
-            Box::new(settings.start()),
+            Box::new(settings.start(Objective::Neutral)),
             50,
             9,
         );
@@ -400,16 +402,16 @@ mod tests {
             worst = worst.max((theta[0] - best[0]).abs().max((theta[1] - best[1]).abs()));
         }
         assert!(worst < 0.06, "the mean is {worst} from θ*");
-        // A risk objective is refused by name.
+        // A risk objective is refused by name, by the rule and before any episode.
+        let averse = Objective::Exponential { gamma: 1.0 };
         let batch = trainer.batch().clone();
-        let mut crkr = settings.start();
-        let error = crkr
-            .update(
-                &mut trainer.policy,
-                &batch,
-                &Objective::Exponential { gamma: 1.0 },
-            )
+        let error = settings
+            .start(averse)
+            .update(&mut trainer.policy, &batch)
             .unwrap_err();
+        assert_eq!(error, UpdateError::RiskNeutralOnly("CrKR"));
         assert!(error.to_string().contains("risk-neutral"));
+        let algorithm = crate::policy_search::Algorithm::Crkr(settings);
+        assert_eq!(algorithm.build(averse).err(), Some(error));
     }
 }

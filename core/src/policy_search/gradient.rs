@@ -35,12 +35,14 @@ pub fn objective_gradient(
 #[derive(Clone, Debug)]
 pub struct PolicyGradient {
     adam: Adam,
+    objective: Objective,
 }
 
 impl PolicyGradient {
-    pub fn new(learning_rate: f64) -> Self {
+    pub fn new(learning_rate: f64, objective: Objective) -> Self {
         Self {
             adam: Adam::new(learning_rate),
+            objective,
         }
     }
 }
@@ -50,13 +52,17 @@ impl PolicyUpdate for PolicyGradient {
         &mut self,
         policy: &mut GaussianPolicy,
         batch: &Batch,
-        objective: &Objective,
     ) -> Result<Update, UpdateError> {
-        let gradient = objective_gradient(policy, batch, objective);
+        let gradient = objective_gradient(policy, batch, &self.objective);
+        self.objective.adapt(&batch.returns);
         let step = self.adam.step(&gradient);
         let old = policy.clone();
         policy.step_parameters(&step)?;
         Ok(Update::measured(&old, policy, batch))
+    }
+
+    fn objective(&self) -> Objective {
+        self.objective
     }
 }
 

@@ -18,7 +18,8 @@ mod trainer;
 pub use adam::Adam;
 pub use algorithm::Algorithm;
 pub use contextual_reps::{
-    Baseline, ContextualDual, ContextualReps, baseline_features, solve_contextual_dual,
+    Baseline, ContextualDual, ContextualReps, ContextualRepsState, baseline_features,
+    solve_contextual_dual,
 };
 pub use crkr::{CostRegularizedKernelRegression, CrkrState};
 pub use gradient::{PolicyGradient, mean_kl, objective_gradient, score_matrix};
@@ -49,6 +50,14 @@ impl Update {
         }
     }
 
+    /// The same update, made with REPS's multiplier `eta`.
+    fn with_eta(self, eta: f64) -> Self {
+        Self {
+            eta: Some(eta),
+            ..self
+        }
+    }
+
     /// Refits `policy` to `batch` by weighted maximum likelihood (A.6–A.10), the step of
     /// REPS and of reward-weighted regression, and measures it.
     fn refit(
@@ -68,26 +77,40 @@ impl Update {
 pub enum UpdateError {
     #[error("a rollout returned a non-finite return ({0})")]
     NonFiniteReturn(f64),
+    #[error("{0} is risk-neutral: use γ = 0 (or REPS / PPO for a risk objective)")]
+    RiskNeutralOnly(&'static str),
+    #[error("weighted-ML updates (RWR, REPS) take the neutral or exponential objective")]
+    NotAUtility,
     #[error("{0}")]
     Numerical(&'static str),
     #[error(transparent)]
     Policy(#[from] PolicyError),
 }
 
-/// One policy-update rule.
+/// One policy-update rule, built for the objective it maximises
+/// ([`Algorithm::build`]).
 pub trait PolicyUpdate: Send {
-    /// Improves `policy` from `batch`, sampled from it, for `objective`. On an error the
-    /// policy is left as it was.
-    fn update(
-        &mut self,
-        policy: &mut GaussianPolicy,
-        batch: &Batch,
-        objective: &Objective,
-    ) -> Result<Update, UpdateError>;
+    /// Improves `policy` from `batch`, sampled from it, for the rule's objective, and
+    /// moves what of the objective follows the batches (a variance bound's multiplier).
+    /// On an error the policy is left as it was.
+    fn update(&mut self, policy: &mut GaussianPolicy, batch: &Batch)
+    -> Result<Update, UpdateError>;
+
+    /// The objective as it stands after the last update.
+    fn objective(&self) -> Objective;
 
     /// How many times exploration may draw an episode's θ until the task admits it
     /// ([`Batch::collect`]): 1, θ ~ π exactly, for the rules whose update needs it.
     fn draws(&self) -> usize {
         1
+    }
+}
+
+/// Refuses a risk objective for a rule (`rule` names it) that maximises the mean only.
+fn neutral_only(objective: &Objective, rule: &'static str) -> Result<(), UpdateError> {
+    if objective.is_neutral() {
+        Ok(())
+    } else {
+        Err(UpdateError::RiskNeutralOnly(rule))
     }
 }

@@ -16,6 +16,7 @@ pub struct NaturalPolicyGradient {
     /// Added to F's diagonal, relative to its mean diagonal entry: keeps F invertible
     /// when there are fewer samples than parameters or a direction carries no score.
     pub damping: f64,
+    pub objective: Objective,
 }
 
 impl PolicyUpdate for NaturalPolicyGradient {
@@ -23,10 +24,10 @@ impl PolicyUpdate for NaturalPolicyGradient {
         &mut self,
         policy: &mut GaussianPolicy,
         batch: &Batch,
-        objective: &Objective,
     ) -> Result<Update, UpdateError> {
         let scores = score_matrix(policy, batch);
-        let gradient = objective_gradient(policy, batch, objective);
+        let gradient = objective_gradient(policy, batch, &self.objective);
+        self.objective.adapt(&batch.returns);
         let direction = natural_direction(&scores, &gradient, self.damping)?;
         let curvature = gradient.dot(&direction);
         if !(curvature > 0.0 && curvature.is_finite()) {
@@ -37,6 +38,10 @@ impl PolicyUpdate for NaturalPolicyGradient {
         let old = policy.clone();
         policy.step_parameters(&(step * direction))?;
         Ok(Update::measured(&old, policy, batch))
+    }
+
+    fn objective(&self) -> Objective {
+        self.objective
     }
 }
 

@@ -25,10 +25,16 @@ pub struct Ppo {
     pub epochs: usize,
     adam: Adam,
     beta: f64,
+    objective: Objective,
 }
 
 impl Ppo {
-    pub fn new(surrogate: Surrogate, epochs: usize, learning_rate: f64) -> Self {
+    pub fn new(
+        surrogate: Surrogate,
+        epochs: usize,
+        learning_rate: f64,
+        objective: Objective,
+    ) -> Self {
         let beta = match surrogate {
             Surrogate::AdaptiveKl { initial_beta, .. } => initial_beta,
             Surrogate::Clipped { .. } => 0.0,
@@ -38,6 +44,7 @@ impl Ppo {
             epochs,
             adam: Adam::new(learning_rate),
             beta,
+            objective,
         }
     }
 
@@ -52,11 +59,11 @@ impl PolicyUpdate for Ppo {
         &mut self,
         policy: &mut GaussianPolicy,
         batch: &Batch,
-        objective: &Objective,
     ) -> Result<Update, UpdateError> {
         let n = batch.len();
         let mut advantages = vec![0.0; n];
-        objective.advantages(&batch.returns, &mut advantages);
+        self.objective.advantages(&batch.returns, &mut advantages);
+        self.objective.adapt(&batch.returns);
         let spread = (advantages.iter().map(|a| a * a).sum::<f64>() / n as f64).sqrt();
         if !(spread > 0.0 && spread.is_finite()) {
             return Ok(Update::default());
@@ -112,5 +119,9 @@ impl PolicyUpdate for Ppo {
             }
         }
         Ok(update)
+    }
+
+    fn objective(&self) -> Objective {
+        self.objective
     }
 }

@@ -125,6 +125,7 @@ pub struct Reps {
     pub min_sigma: f64,
     /// Ridge of the contextual mean regression, relative to its largest diagonal entry.
     pub ridge: f64,
+    pub objective: Objective,
 }
 
 impl PolicyUpdate for Reps {
@@ -136,20 +137,21 @@ impl PolicyUpdate for Reps {
         &mut self,
         policy: &mut GaussianPolicy,
         batch: &Batch,
-        objective: &Objective,
     ) -> Result<Update, UpdateError> {
-        let solution = match objective {
+        let solution = match self.objective {
             Objective::Neutral => solve_dual(&batch.returns, self.epsilon)?,
             _ => {
                 let mut utilities = vec![0.0; batch.len()];
-                utility_weights(&batch.returns, objective, &mut utilities)?;
+                utility_weights(&batch.returns, &self.objective, &mut utilities)?;
                 solve_dual(&utilities, self.epsilon)?
             }
         };
-        let mut update =
-            Update::refit(policy, batch, &solution.weights, self.min_sigma, self.ridge)?;
-        update.eta = Some(solution.eta);
-        Ok(update)
+        let update = Update::refit(policy, batch, &solution.weights, self.min_sigma, self.ridge);
+        Ok(update?.with_eta(solution.eta))
+    }
+
+    fn objective(&self) -> Objective {
+        self.objective
     }
 }
 

@@ -17,6 +17,17 @@ pub struct RewardWeightedRegression {
     pub min_sigma: f64,
     /// Ridge of the contextual mean regression, relative to its largest diagonal entry.
     pub ridge: f64,
+    pub objective: Objective,
+}
+
+/// γ of the utility a weighted-ML update weighs by: 0 for the neutral objective; no
+/// other objective is a utility of one return.
+pub fn utility_gamma(objective: &Objective) -> Result<f64, UpdateError> {
+    match *objective {
+        Objective::Neutral => Ok(0.0),
+        Objective::Exponential { gamma } => Ok(gamma),
+        _ => Err(UpdateError::NotAUtility),
+    }
 }
 
 /// The weights dᵢ ∝ U(Rᵢ) − min U into `out`, scaled so the largest is 1 (an affine
@@ -29,15 +40,7 @@ pub fn utility_weights(
     objective: &Objective,
     out: &mut [f64],
 ) -> Result<(), UpdateError> {
-    let gamma = match *objective {
-        Objective::Neutral => 0.0,
-        Objective::Exponential { gamma } => gamma,
-        _ => {
-            return Err(UpdateError::Numerical(
-                "weighted-ML updates (RWR, REPS) take the neutral or exponential objective",
-            ));
-        }
-    };
+    let gamma = utility_gamma(objective)?;
     if let Some(r) = returns.iter().find(|r| !r.is_finite()) {
         return Err(UpdateError::NonFiniteReturn(*r));
     }
@@ -64,11 +67,14 @@ impl PolicyUpdate for RewardWeightedRegression {
         &mut self,
         policy: &mut GaussianPolicy,
         batch: &Batch,
-        objective: &Objective,
     ) -> Result<Update, UpdateError> {
         let mut weights = vec![0.0; batch.len()];
-        utility_weights(&batch.returns, objective, &mut weights)?;
+        utility_weights(&batch.returns, &self.objective, &mut weights)?;
         Update::refit(policy, batch, &weights, self.min_sigma, self.ridge)
+    }
+
+    fn objective(&self) -> Objective {
+        self.objective
     }
 }
 

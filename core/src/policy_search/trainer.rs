@@ -42,7 +42,8 @@ pub struct Iteration {
 ///     &DVector::from_element(1, 1.0),
 /// );
 /// let reps = Algorithm::Reps { epsilon: 0.5, min_sigma: 1e-3, ridge: 0.0 };
-/// let mut trainer = Trainer::new(&Quadratic, start, Objective::Neutral, reps.build(), 100, 7);
+/// let rule = reps.build(Objective::Neutral).expect("REPS takes the mean");
+/// let mut trainer = Trainer::new(&Quadratic, start, rule, 100, 7);
 /// for _ in 0..60 {
 ///     trainer.step().expect("an update");
 /// }
@@ -52,7 +53,6 @@ pub struct Iteration {
 pub struct Trainer<'t, T: Task> {
     pub task: &'t T,
     pub policy: GaussianPolicy,
-    pub objective: Objective,
     update: Box<dyn PolicyUpdate>,
     batch: Batch,
     seed: u64,
@@ -67,7 +67,6 @@ impl<'t, T: Task> Trainer<'t, T> {
     pub fn new(
         task: &'t T,
         policy: GaussianPolicy,
-        objective: Objective,
         update: Box<dyn PolicyUpdate>,
         episodes: usize,
         seed: u64,
@@ -76,7 +75,6 @@ impl<'t, T: Task> Trainer<'t, T> {
         Self {
             task,
             policy,
-            objective,
             update,
             batch,
             seed,
@@ -90,6 +88,11 @@ impl<'t, T: Task> Trainer<'t, T> {
     /// here on are the ones the uninterrupted run would have drawn.
     pub fn resume_at(&mut self, iteration: u64) {
         self.iteration = iteration;
+    }
+
+    /// The objective the run maximises, as it stands after the last update.
+    pub fn objective(&self) -> Objective {
+        self.update.objective()
     }
 
     /// The last batch sampled.
@@ -119,11 +122,8 @@ impl<'t, T: Task> Trainer<'t, T> {
             .map(|r| (r - mean_return) * (r - mean_return))
             .sum::<f64>()
             / n;
-        let objective = self.objective.value(returns);
-        let update = self
-            .update
-            .update(&mut self.policy, &self.batch, &self.objective)?;
-        self.objective.adapt(&self.batch.returns);
+        let objective = self.update.objective().value(returns);
+        let update = self.update.update(&mut self.policy, &self.batch)?;
         let iteration = Iteration {
             index: self.iteration,
             mean_return,
