@@ -156,43 +156,34 @@ pub fn number(value: f64) -> String {
     }
 }
 
+/// `Ok` when `holds`, else the refusal `refuse` makes (its message formatted only then).
+fn require(holds: bool, refuse: impl FnOnce() -> Invalid) -> Checked {
+    if holds { Ok(()) } else { Err(refuse()) }
+}
+
 /// `value` is a number (not NaN, not infinite).
 pub fn finite(key: &str, value: f64) -> Checked {
-    if value.is_finite() {
-        Ok(())
-    } else {
-        Err(Invalid::new(key, number(value), "must be a finite number"))
-    }
+    require(value.is_finite(), || {
+        Invalid::new(key, number(value), "must be a finite number")
+    })
 }
 
 /// Every value of `values` is finite.
 pub fn all_finite(key: &str, values: &[f64]) -> Checked {
     match values.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
-        Some(i) => Err(Invalid::new(
-            format!("{key}[{i}]"),
-            number(values[i]),
-            "must be a finite number",
-        )),
+        // The key names the element only when it is refused.
+        Some(i) => finite(&format!("{key}[{i}]"), values[i]),
     }
 }
 
 /// `value` lies in `range` (`unit` names its unit in the message).
 pub fn within(key: &str, value: f64, range: RangeInclusive<f64>, unit: &str) -> Checked {
-    if value.is_finite() && range.contains(&value) {
-        Ok(())
-    } else {
-        Err(Invalid::new(
-            key,
-            number(value),
-            format!(
-                "must be in [{}, {}]{}",
-                number(*range.start()),
-                number(*range.end()),
-                with_space(unit)
-            ),
-        ))
-    }
+    require(value.is_finite() && range.contains(&value), || {
+        let (lo, hi) = (number(*range.start()), number(*range.end()));
+        let expected = format!("must be in [{lo}, {hi}]{}", with_space(unit));
+        Invalid::new(key, number(value), expected)
+    })
 }
 
 /// Every value of `values` lies in `range`.
@@ -202,59 +193,48 @@ pub fn all_within(key: &str, values: &[f64], range: RangeInclusive<f64>, unit: &
         .position(|v| !(v.is_finite() && range.contains(v)))
     {
         None => Ok(()),
-        // The key names the element only when it is refused.
         Some(i) => within(&format!("{key}[{i}]"), values[i], range, unit),
     }
 }
 
 /// `value` is finite and above zero, at most `max`.
 pub fn positive(key: &str, value: f64, max: f64, unit: &str) -> Checked {
-    if value.is_finite() && value > 0.0 && value <= max {
-        Ok(())
-    } else {
-        Err(Invalid::new(
-            key,
-            number(value),
-            format!(
-                "must be above 0 and at most {}{}",
-                number(max),
-                with_space(unit)
-            ),
-        ))
-    }
+    require(value.is_finite() && value > 0.0 && value <= max, || {
+        let expected = format!(
+            "must be above 0 and at most {}{}",
+            number(max),
+            with_space(unit)
+        );
+        Invalid::new(key, number(value), expected)
+    })
 }
 
 /// `range` is [min, max] with both finite, min ≤ max, both inside `bounds`.
 pub fn ordered(key: &str, range: [f64; 2], bounds: RangeInclusive<f64>, unit: &str) -> Checked {
     let [lo, hi] = range;
-    if lo.is_finite() && hi.is_finite() && lo <= hi && bounds.contains(&lo) && bounds.contains(&hi)
-    {
-        Ok(())
-    } else {
-        Err(Invalid::new(
+    let inside = |x: f64| x.is_finite() && bounds.contains(&x);
+    require(inside(lo) && inside(hi) && lo <= hi, || {
+        let (min, max) = (number(*bounds.start()), number(*bounds.end()));
+        Invalid::new(
             key,
             format!("[{}, {}]", number(lo), number(hi)),
             format!(
-                "must be [min, max] with min ≤ max, both in [{}, {}]{}",
-                number(*bounds.start()),
-                number(*bounds.end()),
+                "must be [min, max] with min ≤ max, both in [{min}, {max}]{}",
                 with_space(unit)
             ),
-        ))
-    }
+        )
+    })
 }
 
 /// `got` items where `want` are needed.
 pub fn count(key: &str, got: usize, want: usize, what: &str) -> Checked {
-    if got == want {
-        Ok(())
-    } else {
-        Err(Invalid::new(
+    require(got == want, || {
+        Invalid::new(
             key,
             format!("{got} {what}"),
             format!("must have {want} {what}"),
-        ))
-    }
+        )
+    })
 }
 
 fn with_space(unit: &str) -> String {

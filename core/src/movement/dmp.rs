@@ -160,31 +160,15 @@ impl HittingDmp {
             let (mut y, mut v) = (self.start[j], self.start_velocity[j] * speed);
             positions[(j, 0)] = y;
             velocities[(j, 0)] = v;
+            // RK4 on the state (y, v), whose slope is (v, acceleration).
+            let mut slope = |t: f64, (y, v): (f64, f64)| (v, acceleration(t, y, v, &mut psi));
             for s in 0..steps {
                 let t = s as f64 * h;
-                let k1 = (v, acceleration(t, y, v, &mut psi));
-                let k2 = (
-                    v + 0.5 * h * k1.1,
-                    acceleration(
-                        t + 0.5 * h,
-                        y + 0.5 * h * k1.0,
-                        v + 0.5 * h * k1.1,
-                        &mut psi,
-                    ),
-                );
-                let k3 = (
-                    v + 0.5 * h * k2.1,
-                    acceleration(
-                        t + 0.5 * h,
-                        y + 0.5 * h * k2.0,
-                        v + 0.5 * h * k2.1,
-                        &mut psi,
-                    ),
-                );
-                let k4 = (
-                    v + h * k3.1,
-                    acceleration(t + h, y + h * k3.0, v + h * k3.1, &mut psi),
-                );
+                let along = |k: (f64, f64), by: f64| (y + by * k.0, v + by * k.1);
+                let k1 = slope(t, (y, v));
+                let k2 = slope(t + 0.5 * h, along(k1, 0.5 * h));
+                let k3 = slope(t + 0.5 * h, along(k2, 0.5 * h));
+                let k4 = slope(t + h, along(k3, h));
                 y += h / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
                 v += h / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1);
                 positions[(j, s + 1)] = y;
