@@ -27,7 +27,7 @@ use rally_ipc::messages::{BallObservation, EpisodeReport, JointCommand, JointSta
 use serde::{Deserialize, Serialize};
 
 use crate::config::RallydConfig;
-use crate::controller::StartError;
+use crate::controller::{Controller, StartError};
 use crate::inputs::Received;
 use crate::motion::{self, Motion};
 use crate::safety::Limits;
@@ -348,14 +348,14 @@ pub fn replay_with(
     let Line::Setup(setup) = parse(first)? else {
         return Err(malformed("the first line is not the set-up"));
     };
-    let mut step = Step::new(
+    let controller = Controller::new(
         setup.config.clone(),
         &setup.urdf,
         &setup.promp,
         setup.policy.clone(),
         &setup.estimator,
-        setup.mode,
     )?;
+    let mut step = Step::new(controller, setup.mode);
     let mut policies: HashMap<u64, GaussianPolicy> = HashMap::new();
     let mut result = Replay::default();
     let mut commands = Vec::new();

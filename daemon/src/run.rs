@@ -23,7 +23,7 @@ use rally_ipc::{IpcError, Publisher, Subscriber, open_node_with_prefix, services
 
 use crate::clock::{monotonic_ns, setup_realtime};
 use crate::config::RallydConfig;
-use crate::controller::StartError;
+use crate::controller::{Controller, StartError};
 use crate::inputs::{Received, publisher_id};
 use crate::lock::{ArmLock, LockError};
 use crate::mailbox::{LoopSide, mailboxes};
@@ -196,14 +196,14 @@ impl Daemon {
         let lock = ArmLock::acquire(prefix)?;
         let config = &options.config;
         let files = Files::read(config)?;
-        let step = Step::new(
+        let controller = Controller::new(
             config.clone(),
             &files.urdf,
             &files.promp,
             files.policy.clone(),
             &files.estimator,
-            options.mode,
         )?;
+        let step = Step::new(controller, options.mode);
         let (request_side, mail) = mailboxes();
         let (log, recorder) = match &options.record {
             Some(path) => {

@@ -9,8 +9,6 @@
 //! hold; once they clear it starts again from the arm as measured. Out: the command
 //! and the episode reports finished.
 
-use rally_core::estimation::EstimatorConfig;
-use rally_core::movement::ProMp;
 use rally_core::policy::GaussianPolicy;
 use rally_ipc::messages::{
     BallObservation, EpisodeReport, JointCommand, JointState, Phase, Telemetry, faults,
@@ -18,8 +16,7 @@ use rally_ipc::messages::{
 use rally_ipc::{to_ns, to_seconds};
 
 use crate::backend::BackendMonitor;
-use crate::config::RallydConfig;
-use crate::controller::{Controller, StartError};
+use crate::controller::Controller;
 use crate::inputs::{InputGuard, Received, TakenState};
 use crate::safety::NonFinite;
 
@@ -85,24 +82,18 @@ pub enum Mode {
 }
 
 impl Step {
-    pub fn new(
-        config: RallydConfig,
-        urdf: &str,
-        promp: &ProMp,
-        policy: GaussianPolicy,
-        estimator: &EstimatorConfig,
-        mode: Mode,
-    ) -> Result<Self, StartError> {
+    /// The loop around `controller` (its arm and config set the input guard's ranges and
+    /// the backend's timeouts), paced as `mode` says.
+    pub fn new(controller: Controller, mode: Mode) -> Self {
+        let config = controller.config();
         let c = &config.control;
         let state_timeout = match mode {
             Mode::Lockstep => c.lockstep_state_timeout,
             Mode::RealTime | Mode::ClockedByBackend => c.state_timeout,
         };
-        let arm = rally_core::robot::Arm::from_urdf(urdf, rally_core::robot::RACKET_HEAD)?;
-        let guard = InputGuard::new(&arm, &config.inputs, c.period);
+        let guard = InputGuard::new(controller.arm(), &config.inputs, c.period);
         let monitor = BackendMonitor::new(c.rejection_timeout, c.rejection_hold);
-        let controller = Controller::new(config, urdf, promp, policy, estimator)?;
-        Ok(Self {
+        Self {
             guard,
             monitor,
             controller,
@@ -120,7 +111,7 @@ impl Step {
                 position: [0.0; 3],
             }; OBSERVATION_CAPACITY],
             committed: false,
-        })
+        }
     }
 
     pub fn step(&mut self, input: Input) -> Output {

@@ -14,6 +14,7 @@ use rally_ipc::messages::{
 use rally_ipc::{to_ns, to_seconds};
 use rally_testkit::fixtures;
 use rallyd::config::RallydConfig;
+use rallyd::controller::Controller;
 use rallyd::inputs::Received;
 use rallyd::step::{Input, Mode, Step};
 
@@ -38,15 +39,15 @@ struct Bench {
 impl Bench {
     fn new(start: [f64; 7], start_speed: [f64; 7]) -> Self {
         let config = RallydConfig::default();
-        let step = Step::new(
+        let controller = Controller::new(
             config,
             &fixtures::urdf(),
             &fixtures::promp(),
             fixtures::zero_policy(),
             &EstimatorConfig::rally(),
-            Mode::Lockstep,
         )
         .unwrap();
+        let step = Step::new(controller, Mode::Lockstep);
         Self {
             step,
             q: start,

@@ -170,6 +170,16 @@ impl Controller {
         matches!(self.episode, Episode::Held)
     }
 
+    /// The config it was built with.
+    pub fn config(&self) -> &RallydConfig {
+        &self.config
+    }
+
+    /// The arm it drives.
+    pub fn arm(&self) -> &Arm {
+        &self.arm
+    }
+
     /// Whether rallyd may stop now: no swing under way, the arm at rest or held.
     pub fn is_idle_or_tracking(&self) -> bool {
         matches!(
