@@ -72,11 +72,7 @@ fn exact_throw() -> (Vec<Observation>, f64, [f64; 2]) {
 }
 
 fn json(output: &Output) -> serde_json::Value {
-    assert!(
-        output.status.success(),
-        "stderr: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    rally_testkit::success("rally predict", output);
     serde_json::from_slice(&output.stdout).expect("one JSON object")
 }
 

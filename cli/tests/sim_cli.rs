@@ -15,11 +15,7 @@ fn sim(domain: &Domain) -> Process {
 }
 
 fn json(output: &Output) -> Value {
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    rally_testkit::success("rally", output);
     serde_json::from_slice(&output.stdout).expect("one JSON object")
 }
 
@@ -160,11 +156,7 @@ fn the_tracker_feed_has_its_noise_model_and_replays_exactly() {
         "--record",
         again.to_str().unwrap(),
     ]);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    rally_testkit::success("rally tracker", &output);
     assert_eq!(
         std::fs::read_to_string(&recording).unwrap(),
         std::fs::read_to_string(&again).unwrap()

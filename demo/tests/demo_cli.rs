@@ -9,11 +9,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 fn rally(args: &[&str]) -> Output {
-    Command::new(rally_testkit::binary("rally"))
-        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-        .args(args)
-        .output()
-        .expect("rally runs")
+    rally_testkit::run("rally", args)
 }
 
 fn last_json(output: &Output) -> Value {
@@ -37,11 +33,7 @@ fn learn(dir: &Path, name: &str, args: &[&str]) -> String {
     ];
     all.extend_from_slice(args);
     let learned = rally(&all);
-    assert!(
-        learned.status.success(),
-        "{}",
-        String::from_utf8_lossy(&learned.stderr)
-    );
+    rally_testkit::success("rally learn", &learned);
     out
 }
 
@@ -80,11 +72,7 @@ fn demo(dir: &Path, policy: &str, throws: &str) -> Value {
         "--out",
         &out.to_string_lossy(),
     ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    rally_testkit::success("rally demo", &run);
     for figure in ["hitting_plane.png", "landing.png", "balls.csv"] {
         assert!(out.join(figure).exists(), "{figure} written");
     }

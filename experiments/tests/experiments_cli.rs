@@ -9,16 +9,8 @@ use serde_json::Value;
 /// `rally ARGS` from the repository root (the experiments on the hitting task read
 /// config/), its stdout.
 fn stdout(args: &[&str]) -> String {
-    let output = Command::new(rally_testkit::binary("rally"))
-        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-        .args(args)
-        .output()
-        .expect("rally runs");
-    assert!(
-        output.status.success(),
-        "rally {args:?}: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    let output = rally_testkit::run("rally", args);
+    rally_testkit::success(&format!("rally {args:?}"), &output);
     String::from_utf8_lossy(&output.stdout).into_owned()
 }
 

@@ -2,25 +2,17 @@
 //! drawn by the real binary, bad input refused with the file, line or joint named.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 use serde_json::Value;
 
 fn rally(args: &[&str]) -> Output {
-    Command::new(rally_testkit::binary("rally"))
-        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-        .args(args)
-        .output()
-        .expect("rally runs")
+    rally_testkit::run("rally", args)
 }
 
 fn ok(args: &[&str]) -> String {
     let output = rally(args);
-    assert!(
-        output.status.success(),
-        "rally {args:?}: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    rally_testkit::success(&format!("rally {args:?}"), &output);
     String::from_utf8_lossy(&output.stdout).into_owned()
 }
 

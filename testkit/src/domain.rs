@@ -238,6 +238,25 @@ pub fn binary(name: &str) -> PathBuf {
     binary
 }
 
+/// Runs rally binary `name` with `args` from the repository's root, as a user would, and
+/// waits for its output.
+pub fn run(name: &str, args: &[&str]) -> Output {
+    Command::new(binary(name))
+        .current_dir(workspace_root())
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("{name} does not run: {e}"))
+}
+
+/// Asserts that the program `what` names exited 0 (its stderr the message if not).
+pub fn success(what: &str, output: &Output) {
+    assert!(
+        output.status.success(),
+        "{what}: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
 /// The repository's root: config/ and the binaries' working folder.
 pub fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")

@@ -28,11 +28,7 @@ pub fn lab_ca(dir: &Path, names: &[&str]) {
         .args(names)
         .output()
         .expect("bash runs the script");
-    assert!(
-        output.status.success(),
-        "make-lab-ca.sh: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    crate::domain::success("make-lab-ca.sh", &output);
 }
 
 /// One bridge's config, key by key.

@@ -20,6 +20,6 @@ pub mod python;
 mod wait;
 
 pub use alloc::{Allocations, CountingAllocator};
-pub use domain::{Domain, Process, Stack, binary, launch, workspace_root};
+pub use domain::{Domain, Process, Stack, binary, launch, run, success, workspace_root};
 pub use lab::{BridgeKeys, BridgedStack, free_port, lab_ca, thrower};
 pub use wait::{next, within};

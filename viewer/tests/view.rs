@@ -45,11 +45,7 @@ fn rows_per_entity(rrd: &std::path::Path) -> BTreeMap<String, u64> {
         .arg(rrd)
         .output()
         .expect("rerun rrd print runs");
-    assert!(
-        printed.status.success(),
-        "{}",
-        String::from_utf8_lossy(&printed.stderr)
-    );
+    rally_testkit::success("rerun rrd print", &printed);
     let mut rows = BTreeMap::new();
     for line in String::from_utf8_lossy(&printed.stdout).lines() {
         let Some(rest) = line.strip_prefix("Chunk(") else {
@@ -202,11 +198,7 @@ fn a_recording_of_rallyd_is_shown_as_its_replay_plays_it() {
         )
         .output()
         .expect("rally-view runs");
-    assert!(
-        shown.status.success(),
-        "{}",
-        String::from_utf8_lossy(&shown.stderr)
-    );
+    rally_testkit::success("rally-view", &shown);
     let rows = rows_per_entity(&rrd);
     assert_shown(
         &rows,
