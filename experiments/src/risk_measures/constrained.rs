@@ -9,7 +9,7 @@ use rally_core::risk::Objective;
 use rally_core::tasks::{Portfolio, softmax};
 use serde::Serialize;
 
-use super::{Args, learn_all, variance_bound};
+use super::{Args, learn_all, report, variance_bound};
 use crate::learning::{self, RunOutcome};
 use crate::portfolio::initial_policy;
 use rally_cli::failure::Failure;
@@ -67,13 +67,8 @@ pub fn run(args: &Args, out: Option<&Path>) -> Result<(), Failure> {
         || initial_policy(&portfolio),
     )?;
     let rows: Vec<Row> = outcomes.iter().map(|o| evaluate(&portfolio, o)).collect();
-    if args.output.json {
-        learning::print_json_lines(&rows)?;
-    } else {
-        summary(&rows, start.elapsed());
-    }
-    if let Some(dir) = out {
-        learning::write_csv(&dir.join("risk_measures_constrained.csv"), rows.iter())?;
+    let csv = "risk_measures_constrained.csv";
+    if let Some(dir) = report(&rows, args, out, csv, |rows| summary(rows, start.elapsed()))? {
         frontier_figure(&dir.join("risk_measures_frontier.png"), &portfolio, &rows)?;
     }
     Ok(())

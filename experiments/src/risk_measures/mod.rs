@@ -13,6 +13,8 @@ mod constrained;
 mod rwr;
 mod toy;
 
+use std::path::Path;
+
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Algorithm, Pairing, Task};
 use rally_core::risk::Objective;
@@ -20,6 +22,7 @@ use rally_core::risk::Objective;
 use crate::learning::{self, RunOutcome, RunSpec};
 use rally_cli::failure::Failure;
 use rally_cli::progress;
+use serde::Serialize;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Part {
@@ -142,6 +145,26 @@ fn learn_all<T: Task>(
     let outcomes = learning::run_all(task, &specs, |_| initial(), &bar)?;
     bar.finish_and_clear();
     Ok(outcomes)
+}
+
+/// Shows a part's `rows` (JSON lines, or its `summary`) and, given an output folder,
+/// writes them to `csv` there; returns the folder for the part's figures.
+fn report<'o, R: Serialize>(
+    rows: &[R],
+    args: &Args,
+    out: Option<&'o Path>,
+    csv: &str,
+    summary: impl FnOnce(&[R]),
+) -> Result<Option<&'o Path>, Failure> {
+    if args.output.json {
+        learning::print_json_lines(rows)?;
+    } else {
+        summary(rows);
+    }
+    if let Some(dir) = out {
+        learning::write_csv(&dir.join(csv), rows.iter())?;
+    }
+    Ok(out)
 }
 
 /// The variance bound, from the plain mean (λ = 0).

@@ -13,7 +13,7 @@ use rally_core::risk::Objective;
 use rally_core::tasks::{Portfolio, softmax};
 use serde::Serialize;
 
-use super::{Args, learn_all};
+use super::{Args, learn_all, report};
 use crate::learning::{self, RunOutcome, RunSpec};
 use crate::portfolio::initial_policy;
 use rally_cli::failure::Failure;
@@ -69,13 +69,8 @@ pub fn run(args: &Args, out: Option<&Path>) -> Result<(), Failure> {
         initial_policy(&portfolio)
     })?;
     let rows: Vec<Row> = outcomes.iter().map(|o| evaluate(&portfolio, o)).collect();
-    if args.output.json {
-        learning::print_json_lines(&rows)?;
-    } else {
-        summary(&rows, start.elapsed());
-    }
-    if let Some(dir) = out {
-        learning::write_csv(&dir.join("risk_measures_rwr.csv"), rows.iter())?;
+    let csv = "risk_measures_rwr.csv";
+    if let Some(dir) = report(&rows, args, out, csv, |rows| summary(rows, start.elapsed()))? {
         let mut curves = Vec::new();
         for name in ["rwr", "reps", "reps-neutral"] {
             // Runs of another algorithm sweep NaN, which matches no γ.

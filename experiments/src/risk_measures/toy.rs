@@ -11,7 +11,7 @@ use rally_core::risk::Objective;
 use rally_core::tasks::ToyThrow;
 use serde::Serialize;
 
-use super::{Args, learn_all, variance_bound};
+use super::{Args, learn_all, report, variance_bound};
 use crate::learning;
 use crate::toy::{self as thesis_toy, RunResult};
 use rally_cli::failure::Failure;
@@ -96,13 +96,8 @@ pub fn run(args: &Args, out: Option<&Path>) -> Result<(), Failure> {
         let i = k / seeds;
         row(r, "variance-bound", args.toy_gammas[i], Some(bounds[i]))
     }));
-    if args.output.json {
-        learning::print_json_lines(&rows)?;
-    } else {
-        summary(&toy, &rows, &args.toy_gammas, start.elapsed());
-    }
-    if let Some(dir) = out {
-        learning::write_csv(&dir.join("risk_measures_toy.csv"), rows.iter())?;
+    let show = |rows: &[Row]| summary(&toy, rows, &args.toy_gammas, start.elapsed());
+    if let Some(dir) = report(&rows, args, out, "risk_measures_toy.csv", show)? {
         figure(&dir.join("risk_measures_toy.png"), &rows)?;
     }
     Ok(())
