@@ -5,6 +5,7 @@
 pub mod latencies;
 pub mod mirror;
 pub mod rallyd;
+pub mod rounds;
 pub mod steal;
 
 use rally_core::ball::{FlightModel, ThrowDistribution};

@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 use clap::Parser;
 use rally_benches::latencies::{Latencies, histogram};
 use rally_benches::rallyd::run_rallyd;
+use rally_benches::rounds::Rounds;
 use rally_benches::steal::CpuTimes;
 use rally_bridge::Remote;
 use rally_ipc::messages::{EpisodeReport, PolicyAnswer, PolicyMessage};
@@ -28,13 +29,9 @@ struct Args {
     /// Episode reports published.
     #[arg(long, default_value_t = 10000)]
     episodes: usize,
-    /// rallyd's run with and without the bridge, s, over all rounds.
-    #[arg(long, default_value_t = 60.0)]
-    seconds: f64,
-    #[arg(long, default_value_t = 6)]
-    rounds: usize,
-    #[arg(long)]
-    json: bool,
+    /// rallyd's loop, with and without the bridge.
+    #[command(flatten)]
+    run: Rounds,
 }
 
 #[derive(Debug, Serialize)]
@@ -141,13 +138,14 @@ fn joined(dir: &Path, robot: Domain, topics: &[&'static str]) -> Joined {
 
 fn main() {
     let args = Args::parse();
+    args.run.check("bridge");
     let dir = std::env::temp_dir().join(format!("rally-bridge-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("a folder for the lab's certificates");
     lab_ca(&dir.join("lab"), &["robot", "learner"]);
     let cpu = CpuTimes::now();
     let (push_direct, push_one_bridge, push_two_bridges, push_failed) = pushes(&dir, args.pushes);
     let (episode_direct, episode_two_bridges) = episodes(&dir, args.episodes);
-    let (without, with, overruns) = loop_with_and_without(&dir, args.seconds, args.rounds);
+    let (without, with, overruns) = loop_with_and_without(&dir, args.run.seconds, args.run.rounds);
     let steal_percent = cpu.steal_percent_since();
     let _ = std::fs::remove_dir_all(&dir);
     let (loop_without, loop_with) = (
@@ -171,7 +169,7 @@ fn main() {
         overruns,
         steal_percent,
     };
-    if args.json {
+    if args.run.json {
         println!("{}", serde_json::to_string(&report).expect("serialisable"));
         return;
     }

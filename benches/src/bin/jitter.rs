@@ -19,6 +19,7 @@ use std::time::Duration;
 use clap::Parser;
 use rally_benches::latencies::{Latencies, histogram};
 use rally_benches::mirror::{Mirror, publish_states};
+use rally_benches::rounds::Rounds;
 use rally_benches::steal::CpuTimes;
 use rally_ipc::messages::DOF;
 use rally_testkit::Domain;
@@ -30,15 +31,9 @@ use serde::Serialize;
 #[derive(Debug, Parser)]
 #[command(about = "rallyd's loop jitter against a bare loop's, under three loads")]
 struct Args {
-    /// How long each loop runs under each load, s, in all rounds together.
-    #[arg(long, default_value_t = 60.0)]
-    seconds: f64,
-    /// Rounds of bare loop then rallyd per load.
-    #[arg(long, default_value_t = 6)]
-    rounds: usize,
-    /// One JSON object on stdout instead of the table.
-    #[arg(long)]
-    json: bool,
+    /// Each load's rounds, each a bare loop then rallyd.
+    #[command(flatten)]
+    run: Rounds,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -107,33 +102,30 @@ struct Report {
 }
 
 fn main() {
-    let args = Args::parse();
-    if args.rounds == 0 || args.seconds.is_nan() || args.seconds <= 0.0 {
-        eprintln!("jitter: --rounds must be at least 1 and --seconds > 0");
-        std::process::exit(2);
-    }
+    let Args { run } = Args::parse();
+    run.check("jitter");
     let config = RallydConfig::default();
     let period = (config.control.period * 1e9) as u64;
     let mut warnings = Vec::new();
     let conditions: Vec<Condition> = [Load::Quiet, Load::Sim, Load::SimAndLearner]
         .into_iter()
-        .map(|load| measure(load, &config, args.seconds, args.rounds, &mut warnings))
+        .map(|load| measure(load, &config, run.seconds, run.rounds, &mut warnings))
         .collect();
     warnings.sort();
     warnings.dedup();
     let sim = &conditions[1];
     let report = Report {
-        seconds: args.seconds,
-        rounds: args.rounds,
+        seconds: run.seconds,
+        rounds: run.rounds,
         loop_p99_us: sim.rallyd.lateness.p99_us,
         bare_loop_p99_us: sim.bare.lateness.p99_us,
         loop_overruns: sim.rallyd.overruns,
         bare_loop_overruns: sim.bare.overruns,
-        ticks: (args.seconds * 1e9) as u64 / period,
+        ticks: (run.seconds * 1e9) as u64 / period,
         warnings,
         conditions,
     };
-    if args.json {
+    if run.json {
         println!("{}", serde_json::to_string(&report).expect("serialisable"));
         return;
     }
