@@ -41,8 +41,8 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
         )));
     }
     let objective = objective(args)?;
-    let mut policy = starting_policy(args, config)?;
     let mut algorithm = rule(&config.algorithm(args.algo)?, objective)?;
+    let mut policy = starting_policy(args, config)?;
     let link = Link::open(&args.remote, "rally-learn")?;
     let episodes = link.subscribe(&services::EPISODES)?;
     let bar = progress::bar(args.iterations, args.quiet, "learning online");

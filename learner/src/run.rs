@@ -260,12 +260,14 @@ pub fn learn(args: &Args, config: &LearnConfig) -> Result<Learned, Failure> {
         )));
     }
     let objective = objective(args)?;
-    let task = task(config)?;
     if args.algo == AlgorithmName::Model {
-        return model_only(args, config, &task);
+        return model_only(args, config, &task(config)?);
     }
-    let checkpoint_path = beside(&args.out, "checkpoint.json");
     let algorithm = config.algorithm(args.algo)?;
+    // Refused before the task is built, which takes seconds.
+    let rule = rule(&algorithm, objective)?;
+    let task = task(config)?;
+    let checkpoint_path = beside(&args.out, "checkpoint.json");
     let (policy, mut curve, start) = match resume(args, &checkpoint_path)? {
         Some(checkpoint) => (checkpoint.policy, checkpoint.curve, checkpoint.iteration),
         None => (
@@ -274,7 +276,6 @@ pub fn learn(args: &Args, config: &LearnConfig) -> Result<Learned, Failure> {
             0,
         ),
     };
-    let rule = rule(&algorithm, objective)?;
     let mut trainer = Trainer::new(&task, policy, rule, args.rollouts, args.seed);
     trainer.parallel = true;
     trainer.resume_at(start);
