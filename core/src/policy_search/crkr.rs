@@ -175,10 +175,6 @@ impl CrkrState {
 }
 
 impl PolicyUpdate for CrkrState {
-    fn draws(&self) -> usize {
-        self.settings.draws
-    }
-
     /// Risk-neutral only: CrKR's costs are noise levels, not utilities.
     fn update(
         &mut self,
@@ -210,6 +206,10 @@ impl PolicyUpdate for CrkrState {
 
     fn objective(&self) -> Objective {
         self.objective
+    }
+
+    fn draws(&self) -> usize {
+        self.settings.draws
     }
 }
 
