@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use super::rwr::utility_gamma;
 use super::{
     ContextualReps, CostRegularizedKernelRegression, NaturalPolicyGradient, PolicyGradient,
-    PolicyUpdate, Ppo, Reps, RewardWeightedRegression, Surrogate, UpdateError, neutral_only,
+    PolicyUpdate, Ppo, Reps, RewardWeightedRegression, Surrogate, UpdateError,
 };
 use crate::risk::Objective;
 
@@ -42,9 +42,13 @@ pub enum Algorithm {
 
 impl Algorithm {
     /// A fresh update rule (optimiser state, PPO's β) for one learning run of
-    /// `objective`, or why the rule cannot maximise it — before any episode is played.
+    /// `objective`, or why the rule cannot maximise it — before any episode is played:
+    /// the gradient rules take any; the weighted-ML ones a utility of the return (neutral
+    /// or exponential); contextual REPS and CrKR the mean only.
     pub fn build(&self, objective: Objective) -> Result<Box<dyn PolicyUpdate>, UpdateError> {
-        self.accepts(&objective)?;
+        if let Algorithm::Reps { .. } | Algorithm::Rwr { .. } = self {
+            utility_gamma(&objective)?;
+        }
         Ok(match *self {
             Algorithm::Pg { learning_rate } => {
                 Box::new(PolicyGradient::new(learning_rate, objective))
@@ -74,21 +78,9 @@ impl Algorithm {
                 ridge,
                 objective,
             }),
-            Algorithm::Creps(settings) => Box::new(settings.start(objective)),
-            Algorithm::Crkr(settings) => Box::new(settings.start(objective)),
+            Algorithm::Creps(settings) => Box::new(settings.start(objective)?),
+            Algorithm::Crkr(settings) => Box::new(settings.start(objective)?),
         })
-    }
-
-    /// Refuses an objective the rule cannot maximise: the gradient rules take any; the
-    /// weighted-ML ones a utility of the return (neutral or exponential); contextual REPS
-    /// and CrKR the mean only.
-    pub fn accepts(&self, objective: &Objective) -> Result<(), UpdateError> {
-        match self {
-            Algorithm::Pg { .. } | Algorithm::Npg { .. } | Algorithm::Ppo { .. } => Ok(()),
-            Algorithm::Reps { .. } | Algorithm::Rwr { .. } => utility_gamma(objective).map(drop),
-            Algorithm::Creps(_) => neutral_only(objective, "contextual REPS"),
-            Algorithm::Crkr(_) => neutral_only(objective, "CrKR"),
-        }
     }
 
     /// Refuses settings no run can use, naming the one at fault (its key as in

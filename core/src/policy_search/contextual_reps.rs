@@ -309,13 +309,15 @@ pub struct ContextualReps {
 }
 
 impl ContextualReps {
-    /// A learner for `objective` with no batch yet (the state one run accumulates).
-    pub fn start(self, objective: Objective) -> ContextualRepsState {
-        ContextualRepsState {
+    /// A learner for `objective` with no batch yet (the state one run accumulates), or
+    /// the refusal of a risk objective.
+    pub fn start(self, objective: Objective) -> Result<ContextualRepsState, UpdateError> {
+        neutral_only(&objective, "contextual REPS")?;
+        Ok(ContextualRepsState {
             settings: self,
             objective,
             past: VecDeque::new(),
-        }
+        })
     }
 }
 
@@ -366,7 +368,6 @@ impl PolicyUpdate for ContextualRepsState {
         policy: &mut GaussianPolicy,
         batch: &Batch,
     ) -> Result<Update, UpdateError> {
-        neutral_only(&self.objective, "contextual REPS")?;
         if self.past.len() >= self.settings.memory.max(1) {
             self.past.pop_front();
         }

@@ -75,9 +75,11 @@ pub struct CrkrState {
 }
 
 impl CostRegularizedKernelRegression {
-    /// A learner for `objective` with no episodes yet (the state one run accumulates).
-    pub fn start(self, objective: Objective) -> CrkrState {
-        CrkrState {
+    /// A learner for `objective` with no episodes yet (the state one run accumulates), or
+    /// the refusal of a risk objective.
+    pub fn start(self, objective: Objective) -> Result<CrkrState, UpdateError> {
+        neutral_only(&objective, "CrKR")?;
+        Ok(CrkrState {
             settings: self,
             objective,
             gram: DMatrix::zeros(0, 0),
@@ -86,7 +88,7 @@ impl CostRegularizedKernelRegression {
             prior_mean: DMatrix::zeros(0, 0),
             posterior: None,
             episodes: 0,
-        }
+        })
     }
 }
 
@@ -184,7 +186,6 @@ impl PolicyUpdate for CrkrState {
         if let Some(r) = batch.returns.iter().find(|r| !r.is_finite()) {
             return Err(UpdateError::NonFiniteReturn(*r));
         }
-        neutral_only(&self.objective, "CrKR")?;
         if batch.is_empty() {
             return Err(UpdateError::Numerical("CrKR needs at least one episode"));
         }
@@ -280,7 +281,7 @@ mod tests {
             random_batch(&policy, 7, &mut rng),
             random_batch(&policy, 5, &mut rng),
         );
-        let mut crkr = SETTINGS.start(Objective::Neutral);
+        let mut crkr = SETTINGS.start(Objective::Neutral).unwrap();
         crkr.update(&mut policy, &first).unwrap();
         crkr.update(&mut policy, &second).unwrap();
         assert_eq!(crkr.episodes(), 12);
@@ -384,7 +385,7 @@ mod tests {
         let mut trainer = Trainer::new(
             &Linear,
             policy(60, 8),
-            Box::new(settings.start(Objective::Neutral)),
+            Box::new(settings.start(Objective::Neutral).unwrap()),
             50,
             9,
         );
@@ -404,11 +405,7 @@ mod tests {
         assert!(worst < 0.06, "the mean is {worst} from θ*");
         // A risk objective is refused by name, by the rule and before any episode.
         let averse = Objective::Exponential { gamma: 1.0 };
-        let batch = trainer.batch().clone();
-        let error = settings
-            .start(averse)
-            .update(&mut trainer.policy, &batch)
-            .unwrap_err();
+        let error = settings.start(averse).unwrap_err();
         assert_eq!(error, UpdateError::RiskNeutralOnly("CrKR"));
         assert!(error.to_string().contains("risk-neutral"));
         let algorithm = crate::policy_search::Algorithm::Crkr(settings);
