@@ -15,12 +15,12 @@ use super::model::Arm;
 #[derive(Clone, Debug)]
 pub struct DynamicsScratch {
     poses: Vec<Isometry3<f64>>,
-    motion: Vec<JointMotion>,
+    motion: Vec<FrameMotion>,
 }
 
 /// How joint i's frame moves, in the root frame.
 #[derive(Clone, Copy, Debug, Default)]
-struct JointMotion {
+struct FrameMotion {
     /// The joint's axis.
     axis: Vector3<f64>,
     /// The frame's origin, on the axis.
@@ -36,7 +36,7 @@ impl DynamicsScratch {
     pub fn new(arm: &Arm) -> Self {
         Self {
             poses: vec![Isometry3::identity(); arm.dof()],
-            motion: vec![JointMotion::default(); arm.dof()],
+            motion: vec![FrameMotion::default(); arm.dof()],
         }
     }
 }
@@ -58,9 +58,9 @@ impl Arm {
         debug_assert!(q.len() == n && qd.len() == n && qdd.len() == n && torque.len() == n);
         self.joint_poses(q, &mut scratch.poses);
         // The root at rest, accelerating up at g: gravity on every link at once.
-        let mut before = JointMotion {
+        let mut before = FrameMotion {
             origin_acceleration: -gravity,
-            ..JointMotion::default()
+            ..FrameMotion::default()
         };
         for i in 0..n {
             let pose = &scratch.poses[i];
@@ -68,7 +68,7 @@ impl Arm {
             let origin = pose.translation.vector;
             let lever = origin - before.origin;
             let spin = axis * qd[i];
-            let motion = JointMotion {
+            let motion = FrameMotion {
                 axis,
                 origin,
                 angular_velocity: before.angular_velocity + spin,

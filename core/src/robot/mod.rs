@@ -1,18 +1,23 @@
 //! The robot: the arm's kinematic chain from its URDF, forward kinematics, the geometric
-//! Jacobian, inverse kinematics and inverse dynamics, and the racket on it.
+//! Jacobian, inverse kinematics and inverse dynamics, the racket on it, and a joint's motion stepped
+//! and braked to rest.
 
 mod dynamics;
 mod hitting;
 mod ik;
 mod kinematics;
 mod model;
+mod motion;
 mod racket;
+mod stop;
 
 pub use dynamics::DynamicsScratch;
 pub use hitting::HittingArea;
 pub use ik::{IkFailed, IkOptions, IkSolution};
 pub use model::{Arm, Frame, Joint, ModelError};
+pub use motion::{BrakeLimits, JointMotion};
 pub use racket::Racket;
+pub use stop::StopPlanner;
 
 /// The WAM's joint count.
 pub const DOF: usize = 7;
