@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use rally_ipc::messages::{DOF, JointCommand, JointState};
 use rally_ipc::{open_node_with_prefix, services};
-use rallyd::clock::{monotonic_ns, setup_realtime, sleep_until};
+use rally_program::clock::{monotonic_ns, setup_realtime, sleep_until};
 
 /// The mirrored arm: the last command's setpoint is the next state.
 pub struct Mirror {

@@ -5,8 +5,8 @@ use std::sync::Mutex;
 use std::time::Duration;
 
 use rally_ipc::{open_node_with_prefix, services};
+use rally_program::clock::monotonic_ns;
 use rally_testkit::{Domain, Process};
-use rallyd::clock::monotonic_ns;
 
 use crate::latencies::Latencies;
 use crate::mirror::Mirror;

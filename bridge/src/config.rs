@@ -233,7 +233,7 @@ impl BridgeConfig {
     /// Reads, parses and checks `path`; the certificate paths are then relative to the
     /// file's folder.
     pub fn load(path: &Path) -> Result<Self, LoadError> {
-        let mut config = check::config_file(path, std::fs::read_to_string(path), Self::from_toml)?;
+        let mut config = check::config_file(path, rally_program::read_text(path), Self::from_toml)?;
         let folder = path.parent().unwrap_or(Path::new(""));
         if let Some(door) = config.authenticated.as_mut() {
             for file in [&mut door.ca, &mut door.certificate, &mut door.key] {

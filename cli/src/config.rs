@@ -10,7 +10,7 @@ use crate::failure::Failure;
 
 /// The text of the config file named on the command line.
 pub fn read(path: &Path) -> Result<String, Failure> {
-    std::fs::read_to_string(path)
+    rally_program::read_text(path)
         .with_context(|| format!("cannot read the config {}", path.display()))
         .map_err(Failure::BadInput)
 }

@@ -9,7 +9,7 @@ use rally_core::policy::GaussianPolicy;
 use crate::failure::Failure;
 
 pub fn read(path: &Path) -> Result<GaussianPolicy, Failure> {
-    let text = std::fs::read_to_string(path)
+    let text = rally_program::read_text(path)
         .map_err(|e| Failure::BadInput(anyhow!("reading {}: {e}", path.display())))?;
     GaussianPolicy::from_json(&text)
         .map_err(|e| Failure::BadInput(anyhow!("{}: {e}", path.display())))

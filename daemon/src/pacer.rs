@@ -15,7 +15,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use crate::clock::{monotonic_ns, sleep_until};
+use rally_program::clock::{Deadlines, monotonic_ns};
 
 /// A tick that is due.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -42,36 +42,24 @@ pub trait Pacer {
 
 /// rallyd's own timer.
 pub struct OwnTimer {
-    period_ns: u64,
-    spin_ns: u64,
-    deadline_ns: u64,
+    deadlines: Deadlines,
 }
 
 impl OwnTimer {
     pub fn new(period_ns: u64, spin_ns: u64) -> Self {
         Self {
-            period_ns,
-            spin_ns,
-            deadline_ns: monotonic_ns() + period_ns,
+            deadlines: Deadlines::new(period_ns, spin_ns),
         }
     }
 }
 
 impl Pacer for OwnTimer {
     fn wait(&mut self, _: &mut dyn FnMut() -> bool, stop: &AtomicBool) -> Option<Wake> {
-        let late = sleep_until(self.deadline_ns, self.spin_ns, stop)?;
-        self.deadline_ns += self.period_ns;
-        let now = monotonic_ns();
-        let mut missed = 0;
-        if now > self.deadline_ns {
-            // Missed ticks are counted and skipped, never run back to back.
-            missed = (now - self.deadline_ns) / self.period_ns + 1;
-            self.deadline_ns += missed * self.period_ns;
-        }
+        let deadline = self.deadlines.wait(stop)?;
         Some(Wake {
-            wall_ns: now,
-            late_ns: Some(late),
-            missed,
+            wall_ns: deadline.wall_ns,
+            late_ns: Some(deadline.late_ns),
+            missed: deadline.missed,
         })
     }
 

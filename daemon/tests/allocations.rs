@@ -20,9 +20,9 @@ use rally_ipc::messages::{
     BallObservation, JointState, Phase, PolicyAnswer, PolicyMessage, TargetRequest,
 };
 use rally_ipc::{Client, services, to_ns};
+use rally_program::clock::monotonic_ns;
 use rally_testkit::{Domain, within, workspace_root};
 use rallyd::allocator::{LoopAllocator, loop_allocations, mark_loop_thread, pool_allocations};
-use rallyd::clock::monotonic_ns;
 use rallyd::config::RallydConfig;
 use rallyd::pacer::Wake;
 use rallyd::record::replay;
