@@ -24,7 +24,7 @@ fn control_period(c: &mut Criterion) {
             s += 1;
             let mut q = rest;
             q[0] += 0.3 * (s as f64 * 0.004).sin();
-            world.command(&q, &[0.0; 7]).expect("a valid command");
+            world.drive(&q, &[0.0; 7]);
             world.step_period();
             if s.is_multiple_of(400) {
                 let throw = world.random_throw();

@@ -46,8 +46,15 @@ pub struct ArmConfig {
     pub stiffness: Vec<f64>,
     /// Joint motor damping, 1/s, per joint.
     pub damping: Vec<f64>,
-    /// Commands older than this make the arm hold where it is, s.
+    /// Commands older than this are stale, and this long without one the arm stops
+    /// (brakes, then holds where it stopped), s.
     pub command_timeout: f64,
+    /// How hard the arm brakes each joint in a stop (told to hold, or commands
+    /// stopped): |q̈|, rad/s², and |d³q/dt³|, rad/s³, at most; along the arm's path with
+    /// at most this share of each joint's effort limit (the URDF's).
+    pub brake_acceleration: [f64; DOF],
+    pub brake_jerk: [f64; DOF],
+    pub brake_torque_share: f64,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -104,6 +111,9 @@ impl Default for ArmConfig {
             stiffness: vec![40_000.0; 7],
             damping: vec![400.0; 7],
             command_timeout: 0.05,
+            brake_acceleration: [100.0; DOF],
+            brake_jerk: [8000.0; DOF],
+            brake_torque_share: 0.5,
         }
     }
 }
@@ -199,6 +209,19 @@ impl Validate for SimConfig {
         check::count("arm.damping", a.damping.len(), DOF, "values")?;
         check::all_within("arm.damping", &a.damping, 0.0..=1e7, "1/s")?;
         check::positive("arm.command_timeout", a.command_timeout, 10.0, "s")?;
+        check::all_within(
+            "arm.brake_acceleration",
+            &a.brake_acceleration,
+            1.0..=10_000.0,
+            "rad/s²",
+        )?;
+        check::all_within("arm.brake_jerk", &a.brake_jerk, 100.0..=1e7, "rad/s³")?;
+        check::within(
+            "arm.brake_torque_share",
+            a.brake_torque_share,
+            0.05..=1.0,
+            "",
+        )?;
         let r = &self.racket;
         check::within("racket.restitution", r.restitution, 0.0..=1.0, "")?;
         check::within("racket.friction", r.friction, 0.0..=10.0, "")?;

@@ -1,40 +1,81 @@
-//! The backend contract on top of the world (docs/backend-contract.md): joint commands
-//! checked and applied, joint states, ball truth and events as messages, launches.
+//! The simulated world as an arm behind the backend shell: the shell checks rallyd's
+//! commands, times them out and brakes the arm (docs/backend-contract.md); this writes
+//! its setpoints to the world's motors, steps the world, reads the arm back, and
+//! publishes what only a simulator has — the ball's truth, the sim clock, ball events —
+//! and serves launches.
 
 use nalgebra::Vector3;
+use rally_backend_shell::{Arm, ArmState, ContractConfig, Setpoint};
 use rally_core::ball::{BallState, FlightModel, Throw, ThrowDistribution, throw::aim};
+use rally_core::robot::{BrakeLimits, DOF, StopPlanner};
 use rally_ipc::messages::{
-    BallTruth, CommandMode, CommandRejection, EventKind, JointCommand, JointState, LaunchRequest,
-    LaunchResponse, SimEvent, status,
+    BallTruth, EventKind, JointState, LaunchRequest, LaunchResponse, SimClock, SimEvent,
 };
-use rally_ipc::to_ns;
+use rally_ipc::{IpcError, Node, Publisher, Server, services, to_ns};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
-use crate::world::{BallEvent, Rejection, World};
+use crate::world::{BallEvent, World};
+
+/// The sim's publications besides the joint states, and its launch service.
+pub struct SimPorts {
+    balls: Publisher<BallTruth>,
+    clock: Publisher<SimClock>,
+    events: Publisher<SimEvent>,
+    launches: Server<LaunchRequest, LaunchResponse>,
+}
+
+impl SimPorts {
+    pub fn open(node: &Node) -> Result<Self, IpcError> {
+        Ok(Self {
+            balls: services::BALL_TRUTH.publisher(node)?,
+            clock: services::SIM_CLOCK.publisher(node)?,
+            events: services::SIM_EVENTS.publisher(node)?,
+            launches: services::LAUNCH.server(node)?,
+        })
+    }
+}
 
 pub struct Backend {
     pub world: World,
-    state_sequence: u64,
+    ports: Option<SimPorts>,
     event_sequence: u64,
-    last_command: u64,
-    last_rejection: CommandRejection,
-    rejected: u64,
     launch_id: u64,
-    ever_commanded: bool,
+    /// Events drained from the world, reused between periods.
+    pending: Vec<SimEvent>,
+    /// Failed sends and receives of the sim's own ports.
+    pub ipc_errors: u64,
 }
 
 impl Backend {
-    pub fn new(world: World) -> Self {
+    /// The world behind the shell; with `ports`, it publishes and serves on them.
+    pub fn new(world: World, ports: Option<SimPorts>) -> Self {
         Self {
             world,
-            state_sequence: 0,
+            ports,
             event_sequence: 0,
-            last_command: 0,
-            last_rejection: CommandRejection::None,
-            rejected: 0,
             launch_id: 0,
-            ever_commanded: false,
+            pending: Vec::with_capacity(16),
+            ipc_errors: 0,
+        }
+    }
+
+    /// What the shell needs to know of this arm: its ranges (the URDF's), the command
+    /// timeout and brake limits of `[arm]`, the arm's dynamics (a stop the motors can
+    /// follow), the control period.
+    pub fn contract(&self) -> ContractConfig {
+        let model = &self.world.arm.model;
+        let arm = &self.world.config.arm;
+        let caps = std::array::from_fn(|j| BrakeLimits {
+            acceleration: arm.brake_acceleration[j],
+            jerk: arm.brake_jerk[j],
+        });
+        ContractConfig {
+            lower: std::array::from_fn(|j| model.joints[j].lower),
+            upper: std::array::from_fn(|j| model.joints[j].upper),
+            command_timeout_ns: to_ns(arm.command_timeout),
+            stop: StopPlanner::new(Some(model), arm.brake_torque_share, caps),
+            period: self.world.config.physics.control_period,
         }
     }
 
@@ -43,82 +84,11 @@ impl Backend {
         to_ns(self.world.time())
     }
 
-    /// Applies `command`, or rejects it (counted, the arm keeps its last good command
-    /// or holds).
-    pub fn accept(&mut self, command: &JointCommand) -> Result<(), CommandRejection> {
-        let verdict = self.check(command);
-        match verdict {
-            Ok(CommandMode::Track) => match self.world.command(&command.q, &command.qd) {
-                Ok(()) => {}
-                Err(Rejection::NonFinite) => return self.reject(CommandRejection::NonFinite),
-                Err(Rejection::OutOfRange) => return self.reject(CommandRejection::OutOfRange),
-            },
-            Ok(CommandMode::Hold) => self.world.hold(),
-            Err(why) => return self.reject(why),
-        }
-        self.last_command = command.sequence;
-        self.ever_commanded = true;
-        self.last_rejection = CommandRejection::None;
-        Ok(())
-    }
-
-    fn check(&self, command: &JointCommand) -> Result<CommandMode, CommandRejection> {
-        let mode = command.mode().ok_or(CommandRejection::UnknownMode)?;
-        let values = command.q.iter().chain(&command.qd).chain(&command.qdd);
-        if values.chain(&command.torque).any(|v| !v.is_finite()) {
-            return Err(CommandRejection::NonFinite);
-        }
-        let timeout = to_ns(self.world.config.arm.command_timeout);
-        if command.sequence <= self.last_command || command.timestamp_ns + timeout < self.now_ns() {
-            return Err(CommandRejection::Stale);
-        }
-        Ok(mode)
-    }
-
-    fn reject(&mut self, why: CommandRejection) -> Result<(), CommandRejection> {
-        self.rejected += 1;
-        self.last_rejection = why;
-        Err(why)
-    }
-
-    /// One control period.
-    pub fn step(&mut self) {
-        self.world.step_period();
-    }
-
-    pub fn joint_state(&mut self) -> JointState {
-        let arm = self.world.arm_state();
-        self.state_sequence += 1;
-        let mut flags = if self.world.holding() || !self.ever_commanded {
-            status::HOLDING
-        } else {
-            status::TRACKING
-        };
-        if self.ever_commanded && self.world.timed_out() {
-            flags |= status::COMMAND_TIMEOUT;
-        }
-        if self.last_rejection != CommandRejection::None {
-            flags |= status::REJECTED;
-        }
-        JointState {
-            sequence: self.state_sequence,
-            timestamp_ns: self.now_ns(),
-            q: arm.q,
-            qd: arm.qd,
-            // The sim does not read back its motors' impulses; see the contract.
-            torque: [0.0; 7],
-            status: flags,
-            last_rejection: self.last_rejection as u32,
-            rejected_commands: self.rejected,
-            command_sequence: self.last_command,
-        }
-    }
-
-    pub fn ball_truth(&self) -> BallTruth {
+    pub fn ball_truth(&self, sequence: u64) -> BallTruth {
         let ball = self.world.ball_state();
         let (p, v) = ball.unwrap_or((Vector3::zeros(), Vector3::zeros()));
         BallTruth {
-            sequence: self.state_sequence,
+            sequence,
             timestamp_ns: self.now_ns(),
             launch_id: if ball.is_some() { self.launch_id } else { 0 },
             position: p.into(),
@@ -206,5 +176,70 @@ impl Backend {
             radius: properties.radius,
             plane_x: launcher.plane_x,
         }
+    }
+}
+
+impl Arm for Backend {
+    fn clock_ns(&mut self) -> u64 {
+        self.now_ns()
+    }
+
+    fn read(&mut self) -> ArmState {
+        let arm = self.world.arm_state();
+        ArmState {
+            q: arm.q,
+            qd: arm.qd,
+            // The sim does not read back its motors' impulses; see the contract.
+            torque: [0.0; DOF],
+            fault: false,
+        }
+    }
+
+    fn write(&mut self, setpoint: &Setpoint) {
+        self.world.drive(&setpoint.q, &setpoint.qd);
+    }
+
+    fn advance(&mut self) {
+        self.world.step_period();
+    }
+
+    fn published(&mut self, state: &JointState) {
+        let mut pending = std::mem::take(&mut self.pending);
+        pending.clear();
+        self.events(&mut pending);
+        let truth = self.ball_truth(state.sequence);
+        if let Some(ports) = &self.ports {
+            let clock = SimClock {
+                sequence: state.sequence,
+                timestamp_ns: state.timestamp_ns,
+            };
+            let mut failed = u64::from(ports.balls.send_copy(truth).is_err());
+            failed += u64::from(ports.clock.send_copy(clock).is_err());
+            for event in &pending {
+                failed += u64::from(ports.events.send_copy(*event).is_err());
+            }
+            self.ipc_errors += failed;
+        }
+        self.pending = pending;
+    }
+
+    fn serve(&mut self) {
+        let Some(ports) = self.ports.take() else {
+            return;
+        };
+        loop {
+            match ports.launches.receive() {
+                Ok(Some(request)) => {
+                    let response = self.launch(&request);
+                    self.ipc_errors += u64::from(request.send_copy(response).is_err());
+                }
+                Ok(None) => break,
+                Err(_) => {
+                    self.ipc_errors += 1;
+                    break;
+                }
+            }
+        }
+        self.ports = Some(ports);
     }
 }

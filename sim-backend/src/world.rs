@@ -1,5 +1,6 @@
 //! The simulated world: the arm, the ball with drag, the floor; stepped one control
-//! period at a time with the last joint command held, and the ball's events detected.
+//! period at a time with the last setpoint held, and the ball's events detected. The
+//! contract — checks, timeouts, stops — is the backend shell's; the world only moves.
 
 use nalgebra::Vector3;
 use rally_core::ball::{BallProperties, FlightModel, Throw};
@@ -40,13 +41,6 @@ pub enum BallEvent {
     },
 }
 
-/// Why a joint command was refused (the arm then holds).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Rejection {
-    NonFinite,
-    OutOfRange,
-}
-
 struct Ball {
     body: RigidBodyHandle,
     collider: ColliderHandle,
@@ -72,11 +66,7 @@ pub struct World {
     net: ColliderHandle,
     ball: Option<Ball>,
     time: f64,
-    /// When the command being held arrived.
-    commanded_at: f64,
-    holding: bool,
     events: Vec<BallEvent>,
-    pub rejected: u64,
     pub rng: SmallRng,
 }
 
@@ -144,10 +134,7 @@ impl World {
             net,
             ball: None,
             time: 0.0,
-            commanded_at: 0.0,
-            holding: false,
             events: Vec::with_capacity(16),
-            rejected: 0,
             rng: SmallRng::seed_from_u64(seed),
             config,
         };
@@ -169,38 +156,9 @@ impl World {
         self.arm.state(&self.physics)
     }
 
-    /// Whether the arm holds its position (for want of fresh commands, or asked to).
-    pub fn holding(&self) -> bool {
-        self.holding
-    }
-
-    /// Whether the last command is older than the command timeout.
-    pub fn timed_out(&self) -> bool {
-        self.time - self.commanded_at > self.config.arm.command_timeout
-    }
-
-    /// Takes a joint setpoint, held until the next; refused (and counted) when not finite
-    /// or outside the joint ranges.
-    pub fn command(&mut self, q: &[f64; 7], qd: &[f64; 7]) -> Result<(), Rejection> {
-        if q.iter().chain(qd).any(|v| !v.is_finite()) {
-            self.rejected += 1;
-            return Err(Rejection::NonFinite);
-        }
-        if self.arm.model.out_of_range(q).is_some() {
-            self.rejected += 1;
-            return Err(Rejection::OutOfRange);
-        }
-        self.commanded_at = self.time;
-        self.holding = false;
+    /// Drives every joint towards (q, q̇) until the next setpoint.
+    pub fn drive(&mut self, q: &[f64; 7], qd: &[f64; 7]) {
         self.arm.set_targets(&mut self.physics, q, qd);
-        Ok(())
-    }
-
-    /// Holds the arm where it is now (a Hold command, or no commands).
-    pub fn hold(&mut self) {
-        let now = self.arm_state();
-        self.holding = true;
-        self.arm.set_targets(&mut self.physics, &now.q, &[0.0; 7]);
     }
 
     /// Throws a ball: it appears at the throw's launch state now.
@@ -269,12 +227,8 @@ impl World {
         self.events.drain(..)
     }
 
-    /// One control period: the physics steps it holds, the command held throughout;
-    /// past the command timeout the arm holds where it is.
+    /// One control period: the physics steps it holds, the setpoint held throughout.
     pub fn step_period(&mut self) {
-        if !self.holding && self.timed_out() {
-            self.hold();
-        }
         for _ in 0..self.config.steps_per_period() {
             self.step_physics();
         }

@@ -25,7 +25,7 @@ fn throw(p: Vector3<f64>, v: Vector3<f64>, drag: f64) -> Throw {
 fn run(world: &mut World, periods: usize) {
     let rest: [f64; 7] = std::array::from_fn(|i| world.config.arm.rest[i]);
     for _ in 0..periods {
-        world.command(&rest, &[0.0; 7]).unwrap();
+        world.drive(&rest, &[0.0; 7]);
         world.step_period();
     }
 }
@@ -139,7 +139,7 @@ fn the_arm_tracks_a_demonstration() {
     for s in 0..k - 1 {
         let (q, next) = (column(s + 1), column((s + 2).min(k - 1)));
         let qd: [f64; 7] = std::array::from_fn(|j| (next[j] - column(s)[j]) / (2.0 * 0.002));
-        world.command(&q, &qd).unwrap();
+        world.drive(&q, &qd);
         world.step_period();
         let state = world.arm_state();
         for (actual, wanted) in state.q.iter().zip(&q) {
@@ -168,7 +168,7 @@ fn contact_of(
 ) -> Option<BallEvent> {
     for s in 0..periods {
         let (q, qd) = command(s);
-        world.command(&q, &qd).unwrap();
+        world.drive(&q, &qd);
         world.step_period();
         if let Some(event) = world
             .drain_events()
@@ -280,7 +280,7 @@ fn lockstep_runs_are_bit_identical() {
         for s in 0..400 {
             let mut q: [f64; 7] = std::array::from_fn(|i| w.config.arm.rest[i]);
             q[0] += 0.3 * (s as f64 * 0.01).sin();
-            w.command(&q, &[0.0; 7]).unwrap();
+            w.drive(&q, &[0.0; 7]);
             w.step_period();
             let state = w.arm_state();
             trace.push((state.q, w.ball_state().unwrap().0));
@@ -297,23 +297,86 @@ fn lockstep_runs_are_bit_identical() {
     }));
 }
 
+/// The world behind the backend shell, told to hold at full swing speed: the arm
+/// brakes along its path within the shell's limits and half its motors' torque (not a
+/// freeze), and comes to rest where the stop ends.
 #[test]
-fn bad_commands_are_refused_and_silence_makes_the_arm_hold() {
-    let mut world = world(SimConfig::default());
-    let mut q: [f64; 7] = std::array::from_fn(|i| world.config.arm.rest[i]);
-    q[2] = f64::NAN;
-    assert!(world.command(&q, &[0.0; 7]).is_err());
-    q[2] = 5.0;
-    assert!(world.command(&q, &[0.0; 7]).is_err());
-    assert_eq!(world.rejected, 2);
-    for _ in 0..50 {
-        world.step_period();
+fn told_to_hold_at_speed_the_simulated_arm_brakes_to_rest_within_the_limits() {
+    use rally_backend_shell::{Arm, Contract, Drive};
+    use rally_ipc::messages::JointCommand;
+    let mut backend = rally_sim::backend::Backend::new(world(SimConfig::default()), None);
+    let config = backend.contract();
+    let period = config.period;
+    let rest: [f64; 7] = std::array::from_fn(|i| backend.world.config.arm.rest[i]);
+    let mut contract = Contract::new(config, &rest);
+    let mut measured = backend.read();
+    // Accelerate joints 1 and 4 to 2 rad/s along a ramp that is a consistent motion.
+    let mut sequence = 0;
+    for k in 1..=100u64 {
+        let t = k as f64 * period;
+        let speed = (20.0 * t).min(2.0);
+        let travel = if t <= 0.1 {
+            10.0 * t * t
+        } else {
+            0.1 + 2.0 * (t - 0.1)
+        };
+        let (mut q, mut qd) = (rest, [0.0; 7]);
+        for j in [0, 3] {
+            q[j] = rest[j] - travel;
+            qd[j] = -speed;
+        }
+        sequence += 1;
+        let now = backend.clock_ns();
+        contract
+            .receive(&JointCommand::track(sequence, now, q, qd, [0.0; 7]), now)
+            .unwrap();
+        let setpoint = contract.setpoint(now, &measured);
+        backend.write(&setpoint);
+        backend.advance();
+        measured = backend.read();
     }
-    assert!(world.holding(), "no command for 0.1 s");
-    let rest: [f64; 7] = std::array::from_fn(|i| world.config.arm.rest[i]);
-    world.command(&rest, &[0.0; 7]).unwrap();
-    world.step_period();
-    assert!(!world.holding());
+    let at_hold = measured;
+    assert!(at_hold.qd[0] < -1.9, "swinging at {} rad/s", at_hold.qd[0]);
+    let now = backend.clock_ns();
+    contract
+        .receive(&JointCommand::hold(sequence + 1, now, at_hold.q), now)
+        .unwrap();
+    let mut speeds = vec![at_hold.qd[0]];
+    for _ in 0..150 {
+        let now = backend.clock_ns();
+        let setpoint = contract.setpoint(now, &measured);
+        backend.write(&setpoint);
+        backend.advance();
+        measured = backend.read();
+        speeds.push(measured.qd[0]);
+    }
+    assert_eq!(contract.drive(), Drive::Hold);
+    // No freeze: the speed falls no faster than the brake's cap, never reverses, and the
+    // arm is at rest by the end.
+    let cap = backend.world.config.arm.brake_acceleration[0];
+    for pair in speeds.windows(2) {
+        let deceleration = (pair[1] - pair[0]).abs() / period;
+        assert!(deceleration < cap, "{deceleration} rad/s² in {speeds:?}");
+    }
+    assert!(
+        speeds[1] < -1.5,
+        "still moving a period after the hold: {}",
+        speeds[1]
+    );
+    // The motors settle onto where the stop ended with a small overshoot, no swing back.
+    assert!(speeds.iter().all(|v| *v < 0.1), "it swung back: {speeds:?}");
+    assert!(
+        measured.qd.iter().all(|v| v.abs() < 0.02),
+        "{:?}",
+        measured.qd
+    );
+    // It stopped along its motion, beyond where it was told to hold.
+    assert!(
+        measured.q[0] < at_hold.q[0] - 0.02,
+        "{} after {}",
+        measured.q[0],
+        at_hold.q[0]
+    );
 }
 
 /// The net is a collider: a ball driven into it touches it at its face and drops on the

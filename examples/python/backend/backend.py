@@ -2,7 +2,8 @@
 
 It takes rallyd's joint commands and publishes joint states at 500 Hz, its "arm"
 following each accepted setpoint exactly. It checks every command as the contract says,
-holds when commands stop, and reports what it rejected. Run it in a domain with
+reports what it rejected, and when told to hold or when commands stop it brakes the arm
+to rest (never a freeze at speed) and holds where it stopped. Run it in a domain with
 
     RALLY_IOX2_PREFIX=mylab_ python3 examples/python/backend/backend.py [SECONDS]
 
@@ -29,6 +30,9 @@ UPPER = [2.6, 2.0, 2.8, 3.1, 1.24, 1.6, 3.0]
 REST = [1.28, 0.95, -0.03, 2.51, -1.2, 0.98, -0.16]
 COMMAND_TIMEOUT_NS = 50_000_000
 PERIOD_NS = 2_000_000
+# How hard a stop brakes each joint, rad/s² (a constant deceleration: this arm has no
+# motors to spare a jerk limit for).
+BRAKE = 100.0
 
 # Command modes, status bits and rejection reasons (docs/backend-contract.md).
 TRACK, HOLD = 1, 2
@@ -122,6 +126,13 @@ def check(command, accepted, now):
     return NONE
 
 
+def braked(q, qd):
+    """One period of a stop: each joint slows by at most BRAKE·period, moving on as it does."""
+    dt = PERIOD_NS * 1e-9
+    slowed = [v - max(-BRAKE * dt, min(BRAKE * dt, v)) for v in qd]
+    return [p + 0.5 * (v + w) * dt for p, v, w in zip(q, qd, slowed)], slowed
+
+
 def main():
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else float("inf")
     stopping = []
@@ -152,11 +163,13 @@ def main():
             if command.mode == TRACK:
                 q, qd, holding = list(command.q), list(command.qd), False
             else:
-                qd, holding = [0.0] * DOF, True
+                holding = True
             accepted, accepted_at, last_rejection = command.sequence, now, NONE
         timed_out = accepted > 0 and now - accepted_at > COMMAND_TIMEOUT_NS
         if timed_out:
-            qd, holding = [0.0] * DOF, True
+            holding = True
+        if holding:
+            q, qd = braked(q, qd)
         flags = (HOLDING if holding else TRACKING) | (COMMAND_TIMEOUT if timed_out else 0)
         if last_rejection != NONE:
             flags |= REJECTED
