@@ -15,7 +15,7 @@ fn filter(c: &mut Criterion) {
     let k = &config.control;
     let limits = Limits::of(&arm, k.limit_margin, &k.acceleration_limits, &k.jerk_limits);
     let rest: [f64; 7] = std::array::from_fn(|j| k.rest[j]);
-    let mut safety = Safety::new(limits, k.period, &rest);
+    let mut safety = Safety::new(limits, k.period, &rest, &arm, k.stop_torque_share);
     let (w, dt) = (std::f64::consts::TAU, k.period);
     let mut tick = 0u64;
     // A 1 Hz, 0.1 rad stroke: within the limits, passed unchanged.

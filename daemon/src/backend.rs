@@ -1,8 +1,10 @@
 //! What the backend says about rallyd's commands, read every tick: its FAULT bit, its
 //! rejections, and the last command sequence it accepted. The command sequence is
 //! continued from the backend's, so a restarted rallyd is accepted at its first command;
-//! a backend that accepts none of rallyd's commands for `control.rejection_timeout`, or
-//! accepted one rallyd never sent, is a fault with the backend's reason.
+//! a backend that rejects rallyd's commands (its count of rejections grows) and accepts
+//! none for `control.rejection_timeout`, or accepted one rallyd never sent, is a fault
+//! with the backend's reason. Commands merely not yet read — a backend that stalled for
+//! a few milliseconds, within the state timeout — are no rejection.
 
 use rally_ipc::messages::{JointState, faults, status};
 
@@ -13,6 +15,9 @@ pub struct BackendMonitor {
     /// The last the backend accepted, and when that last advanced (or caught up).
     accepted: u64,
     progress_ns: u64,
+    /// The backend's rejection count when its accepted sequence last advanced: a
+    /// rejection fault needs it to have grown since.
+    rejections_at_progress: u64,
     /// Bits of `faults` this monitor raises.
     faults: u32,
     /// A command rallyd never sent was accepted.
@@ -36,6 +41,7 @@ impl BackendMonitor {
             sent: 0,
             accepted: 0,
             progress_ns: 0,
+            rejections_at_progress: 0,
             faults: 0,
             foreign: false,
             status: 0,
@@ -68,6 +74,7 @@ impl BackendMonitor {
         }
         if accepted > self.accepted || accepted == self.sent || new_backend {
             self.progress_ns = wall_ns;
+            self.rejections_at_progress = state.rejected_commands;
         }
         self.accepted = accepted;
     }
@@ -78,6 +85,7 @@ impl BackendMonitor {
     pub fn judge(&mut self, wall_ns: u64) {
         let mut faults = 0;
         if self.sent > self.accepted
+            && self.rejections > self.rejections_at_progress
             && wall_ns.saturating_sub(self.progress_ns) > self.rejection_timeout_ns
         {
             self.rejected_ns = Some(wall_ns);
@@ -156,6 +164,7 @@ mod tests {
             monitor.next_sequence();
             let mut rejected = state(0);
             rejected.status |= status::REJECTED;
+            rejected.rejected_commands = tick;
             monitor.tick(&[rejected], tick * 2 * MS, false);
         }
         assert_eq!(monitor.faults(), faults::COMMANDS_REJECTED);
@@ -177,10 +186,35 @@ mod tests {
         // command and then accepted it.
         monitor.tick(&[state(0), state(sent)], 15 * MS, false);
         assert_eq!(monitor.faults(), 0);
-        // A backend that shows no progress in the newest state of the tick refuses.
+        // A backend that shows no progress in the newest state of the tick and counts
+        // rejections refuses.
         monitor.next_sequence();
-        monitor.tick(&[state(sent), state(sent)], 30 * MS, false);
+        let mut refusing = state(sent);
+        refusing.rejected_commands = 1;
+        monitor.tick(&[state(sent), refusing], 30 * MS, false);
         assert_eq!(monitor.faults(), faults::COMMANDS_REJECTED);
+    }
+
+    /// A backend that stalled 10–15 ms (within the state timeout) shows, in its first
+    /// state after the stall, none of the commands rallyd sent meanwhile: it has not
+    /// read them yet, and rejected none. No fault.
+    #[test]
+    fn a_stalled_backend_that_rejects_nothing_is_no_rejection() {
+        let mut monitor = BackendMonitor::new(0.01, 0.5);
+        monitor.tick(&[state(0)], 0, true);
+        let mut wall = 0;
+        for gap_ms in [10, 12, 15, 10, 14] {
+            let accepted = monitor.next_sequence();
+            wall += 2 * MS;
+            monitor.tick(&[state(accepted)], wall, false);
+            // Commands go out every 2 ms while the backend is silent.
+            for _ in 0..gap_ms / 2 {
+                monitor.next_sequence();
+            }
+            wall += gap_ms * MS;
+            monitor.tick(&[state(accepted)], wall, false);
+            assert_eq!(monitor.faults(), 0, "after a {gap_ms} ms stall");
+        }
     }
 
     #[test]

@@ -46,6 +46,9 @@ pub struct ControlConfig {
     /// That fault holds the arm at least this long after the last rejection (a backend
     /// that rejects strokes takes holds: the fault would flicker with every retry), s.
     pub rejection_hold: f64,
+    /// A fault ends once its cause has been gone this long (and the arm has stopped): a
+    /// cause that flickers holds one fault, not one per tick, s.
+    pub fault_clear: f64,
     /// No observation for this long before the commit abandons the ball, s.
     pub tracker_timeout: f64,
     /// Time from the end of a swing back to rest (longer when a joint would go faster
@@ -61,6 +64,10 @@ pub struct ControlConfig {
     /// |d³q/dt³| limit of the setpoints per joint, rad/s³: keeps each tick's q, q̇ and q̈
     /// consistent with the next (Δq̈ ≤ jerk·period), far above a stroke's own.
     pub jerk_limits: [f64; DOF],
+    /// A fault's controlled stop brakes along the arm's path with at most this share of
+    /// each joint's effort limit (the URDF's), within the limits above: a stop the
+    /// motors can follow.
+    pub stop_torque_share: f64,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -171,12 +178,14 @@ impl Default for ControlConfig {
             lockstep_state_timeout: 0.25,
             rejection_timeout: 0.01,
             rejection_hold: 1.0,
+            fault_clear: 0.1,
             tracker_timeout: 0.1,
             retract_time: 1.0,
             rest: rally_core::robot::REST.to_vec(),
             limit_margin: 0.02,
             acceleration_limits: [100.0; DOF],
             jerk_limits: [8000.0; DOF],
+            stop_torque_share: 0.5,
         }
     }
 }
@@ -257,7 +266,7 @@ impl RallydConfig {
     /// Reads, parses and checks `path`; the paths of `[files]` are then relative to the
     /// file's folder.
     pub fn load(path: &Path) -> Result<Self, LoadError> {
-        let mut config = check::config_file(path, std::fs::read_to_string(path), Self::from_toml)?;
+        let mut config = check::config_file(path, rally_program::read_text(path), Self::from_toml)?;
         let folder = path.parent().unwrap_or(Path::new(""));
         config.files.resolve(folder);
         Ok(config)
@@ -287,6 +296,15 @@ impl Validate for RallydConfig {
         self.episode.validate().map_err(|e| e.within("episode"))?;
         self.inputs.validate().map_err(|e| e.within("inputs"))?;
         self.court.validate().map_err(|e| e.within("court"))?;
+        // Spinning longer than a period would spin through the next deadline.
+        let period_us = self.control.period * 1e6;
+        if self.realtime.spin_us as f64 >= period_us {
+            return Err(Invalid::new(
+                "realtime.spin_us",
+                self.realtime.spin_us,
+                format!("must be less than control.period ({period_us} µs)"),
+            ));
+        }
         // A state older than a period is stale at once; a timeout shorter than two would
         // fault on every late tick.
         if self.control.state_timeout < 2.0 * self.control.period {
@@ -320,6 +338,7 @@ impl Validate for ControlConfig {
             "s",
         )?;
         check::within("rejection_hold", self.rejection_hold, 0.0..=60.0, "s")?;
+        check::within("fault_clear", self.fault_clear, 0.0..=60.0, "s")?;
         check::within("tracker_timeout", self.tracker_timeout, 0.001..=10.0, "s")?;
         check::within("retract_time", self.retract_time, 0.05..=60.0, "s")?;
         check::count("rest", self.rest.len(), DOF, "angles")?;
@@ -331,7 +350,8 @@ impl Validate for ControlConfig {
             1.0..=10_000.0,
             "rad/s²",
         )?;
-        check::all_within("jerk_limits", &self.jerk_limits, 100.0..=1e7, "rad/s³")
+        check::all_within("jerk_limits", &self.jerk_limits, 100.0..=1e7, "rad/s³")?;
+        check::within("stop_torque_share", self.stop_torque_share, 0.05..=1.0, "")
     }
 }
 

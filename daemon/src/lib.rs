@@ -4,10 +4,14 @@
 //! - [`step`]: one tick, whole — inputs checked ([`inputs`]), the backend's word on the
 //!   commands ([`backend`]), faults, the [`controller`] (EKF, commit, episode), the
 //!   [`safety`] layer — driven alike by the live loop, the replay and the tests;
-//! - [`pacer`]: when to tick (own timer, lockstep, clocked by the backend), on [`clock`];
-//! - [`run`]: the live loop on iceoryx2, with [`telemetry`], the [`mailbox`]es to the
-//!   [`requests`] thread, the [`record`]er (and the [`motion`] check of a recording's
-//!   command stream), and the arm's [`lock`](mod@lock);
+//! - [`pacer`]: when to tick (own timer, lockstep, clocked by the backend), on
+//!   [`rally_program::clock`];
+//! - [`faults`]: which faults hold the arm, entered at once and left once their cause
+//!   has been gone a while, counted and logged;
+//! - [`run`]: the live loop on iceoryx2, with [`telemetry`], the [`outbox`] thread that
+//!   publishes it, the reports and the fault log, the [`mailbox`]es to the [`requests`]
+//!   thread, the [`record`]er (and the [`motion`] check of a recording's command
+//!   stream), and the arm's [`lock`](mod@lock);
 //! - [`config`], config/rallyd.toml;
 //! - [`allocator`], the global allocator whose pool takes the loop thread's few small
 //!   allocations (iceoryx2's, per sample sent), so a tick never calls into the system's.
@@ -24,13 +28,14 @@ macro_rules! note {
 
 pub mod allocator;
 pub mod backend;
-pub mod clock;
 pub mod config;
 pub mod controller;
+pub mod faults;
 pub mod inputs;
 pub mod lock;
 pub mod mailbox;
 pub mod motion;
+pub mod outbox;
 pub mod pacer;
 pub mod record;
 pub mod requests;

@@ -1,7 +1,8 @@
 //! The live loop: the pacer wakes it, [`Daemon::tick`] reads the ports into the step's
-//! input, runs the step, sends the command, the episode reports and telemetry, and hands
-//! the tick to the recorder. Everything is allocated in [`Daemon::start`]; a tick
-//! allocates and frees nothing (tests/allocations.rs counts, on real ports).
+//! input, runs the step, sends the command, hands the episode reports, telemetry and
+//! fault changes to the [`outbox`](crate::outbox) thread, and the tick to the recorder.
+//! Everything is allocated in [`Daemon::start`]; a tick allocates and frees nothing
+//! (tests/allocations.rs counts, on real ports).
 //!
 //! An IPC failure inside a tick is counted and is a fault (the arm holds), never a
 //! return from the middle of a swing; only commands that cannot be sent for a whole
@@ -18,20 +19,21 @@ use rally_core::movement::ProMp;
 use rally_core::policy::GaussianPolicy;
 use rally_ipc::iceoryx2::port::update_connections::UpdateConnections;
 use rally_ipc::iceoryx2::prelude::ZeroCopySend;
-use rally_ipc::messages::{BallObservation, EpisodeReport, JointCommand, JointState, Telemetry};
+use rally_ipc::messages::{BallObservation, EpisodeReport, JointCommand, JointState};
 use rally_ipc::{IpcError, Publisher, Subscriber, open_node_with_prefix, services};
 
-use crate::clock::{monotonic_ns, setup_realtime};
 use crate::config::RallydConfig;
 use crate::controller::{Controller, StartError};
 use crate::inputs::{Received, publisher_id};
 use crate::lock::{ArmLock, LockError};
 use crate::mailbox::{LoopSide, mailboxes};
+use crate::outbox::{self, Outbox};
 use crate::pacer::{OwnTimer, Pacer, StateClocked, Wake};
 use crate::record::{EPISODES_PER_TICK, RecordError, Recorder, Setup, TickRecord};
 use crate::requests;
 use crate::step::{Input, Mode, OBSERVATION_CAPACITY, STATE_CAPACITY, Step};
 use crate::telemetry::LoopTiming;
+use rally_program::clock::{monotonic_ns, setup_realtime};
 
 /// Commands that fail to send this many ticks in a row end the loop (a second at 500 Hz).
 const UNSENDABLE_TICKS: u32 = 500;
@@ -98,7 +100,7 @@ pub struct Files {
 impl Files {
     pub fn read(config: &RallydConfig) -> Result<Self, FilesError> {
         let read = |path: &Path| {
-            std::fs::read_to_string(path).map_err(|source| FilesError::Read {
+            rally_program::read_text(path).map_err(|source| FilesError::Read {
                 path: path.to_owned(),
                 source,
             })
@@ -136,8 +138,6 @@ struct Ports {
     states: Subscriber<JointState>,
     observations: Subscriber<BallObservation>,
     commands: Publisher<JointCommand>,
-    telemetry: Publisher<Telemetry>,
-    episodes: Publisher<EpisodeReport>,
     _node: rally_ipc::Node,
 }
 
@@ -153,24 +153,18 @@ impl Ports {
             states: services::JOINT_STATE.subscriber(&node)?,
             observations: services::OBSERVATIONS.subscriber(&node)?,
             commands,
-            telemetry: services::TELEMETRY.publisher(&node)?,
-            episodes: services::EPISODES.publisher(&node)?,
             _node: node,
         })
     }
-
-    fn connect(&self) {
-        let _ = self.commands.update_connections();
-        let _ = self.telemetry.update_connections();
-        let _ = self.episodes.update_connections();
-    }
 }
 
-/// rallyd running: its step, ports, mailboxes, timing and recorder.
+/// rallyd running: its step, ports, mailboxes, outbox, timing and recorder.
 pub struct Daemon {
     step: Step,
     ports: Ports,
     mail: LoopSide,
+    outbox: Outbox,
+    outbox_thread: Option<JoinHandle<()>>,
     timing: LoopTiming,
     recorder: Option<(Recorder, JoinHandle<Result<(), RecordError>>)>,
     requests: Option<JoinHandle<()>>,
@@ -180,7 +174,7 @@ pub struct Daemon {
     /// IPC failures of this tick, reported to the step at the next.
     ipc_errors: u32,
     unsendable: u32,
-    /// Samples sent (commands, reports, telemetry): each loans one from iceoryx2.
+    /// Commands sent: each loans one sample from iceoryx2.
     sent: u64,
     mode: Mode,
     period_ns: u64,
@@ -221,6 +215,7 @@ impl Daemon {
             None => (None, None),
         };
         let ports = Ports::open(prefix)?;
+        let (outbox, outbox_thread) = outbox::start(prefix)?;
         let requests = requests::serve(
             prefix,
             request_side,
@@ -233,6 +228,8 @@ impl Daemon {
             step,
             ports,
             mail,
+            outbox,
+            outbox_thread: Some(outbox_thread),
             timing: LoopTiming::new(options.mode == Mode::RealTime),
             recorder,
             requests: Some(requests),
@@ -302,7 +299,7 @@ impl Daemon {
         let policy = self.mail.policies.pop().ok();
         let offered = policy.as_ref().map(|(version, _)| *version);
         let target = self.mail.targets.pop().ok();
-        let ipc_errors = std::mem::take(&mut self.ipc_errors);
+        let ipc_errors = std::mem::take(&mut self.ipc_errors) + self.outbox.take_errors();
         let began = monotonic_ns();
         let output = self.step.step(Input {
             wall_ns: wake.wall_ns,
@@ -316,7 +313,7 @@ impl Daemon {
             self.timing.commit(monotonic_ns() - began);
         }
         let command = output.command.map(|command| self.send_command(command));
-        let episodes = self.send_episodes();
+        let episodes = self.hand_over();
         self.retire_policies();
         if let Some((recorder, _)) = self.recorder.as_mut() {
             recorder.push(&TickRecord {
@@ -334,21 +331,41 @@ impl Daemon {
             });
         }
         self.timing.ticks += 1;
-        if self.timing.due(self.step.phase(), self.step.faults()) {
-            let telemetry = self.timing.stamp(self.step.telemetry());
-            self.sent += 1;
-            if self.ports.telemetry.send_copy(telemetry).is_err() {
-                self.ipc_errors += 1;
-            }
-        }
-        // A subscriber that joined or left since (`rally status`, a learner, a view): its
-        // connection is set up here, after the command is out, rather than inside the
-        // next send (iceoryx2 maps the subscriber's buffer and names it, allocating).
-        self.ports.connect();
+        // A subscriber of the commands that joined since (a view, a second backend's
+        // attempt): its connection is set up here, after the command is out.
+        let _ = self.ports.commands.update_connections();
         if self.unsendable >= UNSENDABLE_TICKS {
             return Err(RunError::Unsendable);
         }
         Ok(())
+    }
+
+    /// Hands the episode reports the step finished (at most a tick's worth), the fault
+    /// changes and, when due, telemetry to the outbox; returns the reports.
+    fn hand_over(&mut self) -> [Option<EpisodeReport>; EPISODES_PER_TICK] {
+        let mut episodes = [None; EPISODES_PER_TICK];
+        let mut handed = false;
+        for slot in &mut episodes {
+            let Some(report) = self.step.take_episode() else {
+                break;
+            };
+            self.outbox.episode(report);
+            *slot = Some(report);
+            handed = true;
+        }
+        while let Some(change) = self.step.take_fault_change() {
+            self.outbox.fault(change);
+            handed = true;
+        }
+        if self.timing.due(self.step.phase(), self.step.faults()) {
+            self.outbox
+                .telemetry(self.timing.stamp(self.step.telemetry()));
+            handed = true;
+        }
+        if handed {
+            self.outbox.wake();
+        }
+        episodes
     }
 
     /// `command`, stamped and sent; a send that fails is counted (and, in a row, ends
@@ -363,22 +380,6 @@ impl Daemon {
             self.unsendable = 0;
         }
         command
-    }
-
-    /// The episode reports the step finished, sent (at most a tick's worth).
-    fn send_episodes(&mut self) -> [Option<EpisodeReport>; EPISODES_PER_TICK] {
-        let mut episodes = [None; EPISODES_PER_TICK];
-        for slot in &mut episodes {
-            let Some(report) = self.step.take_episode() else {
-                break;
-            };
-            self.sent += 1;
-            if self.ports.episodes.send_copy(report).is_err() {
-                self.ipc_errors += 1;
-            }
-            *slot = Some(report);
-        }
-        episodes
     }
 
     /// Policies the step replaced go back to the request thread, which frees them: the
@@ -400,7 +401,7 @@ impl Daemon {
         self.timing.ticks
     }
 
-    /// Samples sent so far: commands, episode reports, telemetry.
+    /// Commands sent so far (each loans one sample from iceoryx2).
     pub fn samples_sent(&self) -> u64 {
         self.sent
     }
@@ -414,6 +415,10 @@ impl Daemon {
         self.stop.store(true, Ordering::SeqCst);
         if let Some(requests) = self.requests.take() {
             let _ = requests.join();
+        }
+        self.outbox.close();
+        if let Some(outbox) = self.outbox_thread.take() {
+            let _ = outbox.join();
         }
         let (ticks, overruns) = (self.timing.ticks, self.timing.overruns);
         let mut summary = format!(

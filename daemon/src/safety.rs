@@ -15,7 +15,7 @@
 //! target state, not along a moving plan, and have no position range in their open
 //! editions; this is a few lines of kinematics per joint, and it allocates nothing.
 
-use rally_core::robot::{Arm, DOF};
+use rally_core::robot::{Arm, BrakeLimits, DOF, JointMotion, StopPlanner};
 
 /// A setpoint with a NaN or an infinity.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -45,14 +45,6 @@ impl Limits {
     }
 }
 
-/// One joint's commanded motion.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-struct Motion {
-    q: f64,
-    v: f64,
-    a: f64,
-}
-
 /// How far a passing plan may stray from one constant-jerk step before it is followed
 /// rather than passed: well below what a joint controller notices, well above a smooth
 /// stroke's own discretisation (the change of its jerk over Δt⁴).
@@ -70,19 +62,37 @@ const BRAKING_SHARE: f64 = 0.3;
 pub struct Safety {
     limits: Limits,
     dt: f64,
-    last: [Motion; DOF],
+    last: [JointMotion; DOF],
     /// Whether each joint is passing its plan unchanged.
     passing: [bool; DOF],
+    /// How hard a controlled stop may brake (the limits, along the arm's path within
+    /// its torques), and the limits of the stop under way.
+    stop: StopPlanner,
+    braking: [BrakeLimits; DOF],
 }
 
 impl Safety {
-    /// Starts at rest at `q`; [`Self::reset`] seeds it from the measured arm.
-    pub fn new(limits: Limits, period: f64, q: &[f64; DOF]) -> Self {
+    /// Starts at rest at `q`; [`Self::reset`] seeds it from the measured arm. A stop
+    /// brakes within the limits along the arm's path, its torques within
+    /// `stop_torque_share` of `arm`'s effort limits.
+    pub fn new(
+        limits: Limits,
+        period: f64,
+        q: &[f64; DOF],
+        arm: &Arm,
+        stop_torque_share: f64,
+    ) -> Self {
+        let caps = std::array::from_fn(|j| BrakeLimits {
+            acceleration: limits.acceleration[j],
+            jerk: limits.jerk[j],
+        });
         let mut safety = Self {
             limits,
             dt: period,
-            last: [Motion::default(); DOF],
+            last: [JointMotion::default(); DOF],
             passing: [false; DOF],
+            stop: StopPlanner::new(Some(arm), stop_torque_share, caps),
+            braking: caps,
         };
         safety.reset(q, &[0.0; DOF]);
         safety
@@ -101,13 +111,47 @@ impl Safety {
     /// no acceleration (the first command, and the first after a hold).
     pub fn reset(&mut self, q: &[f64; DOF], qd: &[f64; DOF]) {
         for j in 0..DOF {
-            self.last[j] = Motion {
+            self.last[j] = JointMotion {
                 q: q[j],
                 v: qd[j],
                 a: 0.0,
             };
         }
         self.passing = [false; DOF];
+    }
+
+    /// Starts a controlled stop from the arm as `measured` (q, q̇), the acceleration
+    /// carried on from the last setpoint's, or else from the last setpoint: how hard
+    /// each joint may brake is planned here, once (no allocation).
+    pub fn start_stop(&mut self, measured: Option<(&[f64; DOF], &[f64; DOF])>) {
+        if let Some((q, qd)) = measured {
+            for j in 0..DOF {
+                self.last[j].q = q[j];
+                self.last[j].v = qd[j];
+            }
+        }
+        let (q, qd, qdd) = (
+            std::array::from_fn(|j| self.last[j].q),
+            std::array::from_fn(|j| self.last[j].v),
+            std::array::from_fn(|j| self.last[j].a),
+        );
+        self.braking = self.stop.limits(&q, &qd, &qdd);
+        self.passing = [false; DOF];
+    }
+
+    /// The next setpoint of the stop: each joint brakes from its last setpoint as the
+    /// stop was planned, and stays where it stopped.
+    pub fn brake(&mut self, q: &mut [f64; DOF], qd: &mut [f64; DOF], qdd: &mut [f64; DOF]) {
+        for j in 0..DOF {
+            let next = self.last[j].braked(&self.braking[j], self.dt);
+            (q[j], qd[j], qdd[j]) = (next.q, next.v, next.a);
+            self.last[j] = next;
+        }
+    }
+
+    /// Whether the last setpoint stands still: a stop has ended.
+    pub fn at_rest(&self) -> bool {
+        self.last.iter().all(JointMotion::at_rest)
     }
 
     /// Turns the plan (q, q̇, q̈) into the next setpoint, in place; refused (and nothing
@@ -127,7 +171,7 @@ impl Safety {
         }
         for j in 0..DOF {
             let joint = Joint::of(&self.limits, j, self.dt);
-            let plan = Motion {
+            let plan = JointMotion {
                 q: q[j],
                 v: qd[j],
                 a: qdd[j],
@@ -169,20 +213,14 @@ impl Joint {
         }
     }
 
-    /// The motion one step on from `last`, its acceleration going linearly to `a` (a
-    /// constant jerk over the step, as a smooth plan's is to within Δt⁴).
-    fn step(&self, last: &Motion, a: f64) -> Motion {
-        let dt = self.dt;
-        Motion {
-            q: last.q + last.v * dt + (2.0 * last.a + a) * dt * dt / 6.0,
-            v: last.v + 0.5 * (last.a + a) * dt,
-            a,
-        }
+    /// The motion one step on from `last`, its acceleration going linearly to `a`.
+    fn step(&self, last: &JointMotion, a: f64) -> JointMotion {
+        last.stepped(a, self.dt)
     }
 
     /// Whether `plan` is itself a motion this joint can follow from `last`: one step on,
     /// within every limit, and able to stop before the range's ends.
-    fn passes(&self, last: &Motion, plan: &Motion) -> bool {
+    fn passes(&self, last: &JointMotion, plan: &JointMotion) -> bool {
         let stepped = self.step(last, plan.a);
         (plan.q - stepped.q).abs() <= PASS_POSITION
             && (plan.v - stepped.v).abs() <= PASS_VELOCITY
@@ -193,25 +231,24 @@ impl Joint {
 
     /// Within the limits, and able to keep within them: the speed can level off below
     /// the limit, and the joint can stop before either end of its range.
-    fn admissible(&self, m: &Motion) -> bool {
+    fn admissible(&self, m: &JointMotion) -> bool {
         m.a.abs() <= self.acceleration
             && self.speed_headroom(m) >= 0.0
             && self.range_headroom(m) >= 0.0
     }
 
     /// The smaller margin to the speed limit once the acceleration is ramped to zero.
-    fn speed_headroom(&self, m: &Motion) -> f64 {
+    fn speed_headroom(&self, m: &JointMotion) -> f64 {
         self.velocity - self.levelled(m).abs()
     }
 
-    /// The speed once the acceleration is ramped to zero as fast as the jerk allows (plus
-    /// half a step of it: the ramp ends within a step, not on one).
-    fn levelled(&self, m: &Motion) -> f64 {
-        m.v + m.a * (m.a.abs() / (2.0 * self.jerk) + 0.5 * self.dt)
+    /// The speed once the acceleration is ramped to zero as fast as the jerk allows.
+    fn levelled(&self, m: &JointMotion) -> f64 {
+        m.levelled(self.jerk, self.dt)
     }
 
     /// The smaller margin to either end of the range once the joint has braked to rest.
-    fn range_headroom(&self, m: &Motion) -> f64 {
+    fn range_headroom(&self, m: &JointMotion) -> f64 {
         let up = self.upper - (m.q + self.stopping(m.v, m.a));
         let down = (m.q - self.stopping(-m.v, -m.a)) - self.lower;
         up.min(down)
@@ -250,7 +287,7 @@ impl Joint {
     }
 
     /// The next motion towards `plan` from `last`, within every limit.
-    fn follow(&self, last: &Motion, plan: &Motion) -> Motion {
+    fn follow(&self, last: &JointMotion, plan: &JointMotion) -> JointMotion {
         let (big_a, dt) = (self.acceleration, self.dt);
         // The acceleration the follower wants: the plan's, plus what closes the gap to
         // where the plan's acceleration alone would leave it — in speed, and in position
@@ -280,7 +317,7 @@ impl Joint {
         // Creeping up to an end of the range, it arrives and stops there.
         for end in [self.lower, self.upper] {
             if (next.q - end).abs() < 1e-6 && next.v.abs() < 1e-4 && next.a.abs() < step {
-                return Motion {
+                return JointMotion {
                     q: end,
                     v: 0.0,
                     a: 0.0,
@@ -291,7 +328,7 @@ impl Joint {
         if next.q > self.upper || next.q < self.lower {
             let q = next.q.clamp(self.lower, self.upper);
             let v = (q - last.q) / dt;
-            return Motion {
+            return JointMotion {
                 q,
                 v,
                 a: (v - last.v) / dt,
@@ -398,7 +435,13 @@ mod tests {
                 [0.3 * w * w * c; DOF],
             )
         };
-        let mut safety = Safety::new(limits(), PERIOD, &REST_LIKE);
+        let mut safety = Safety::new(
+            limits(),
+            PERIOD,
+            &REST_LIKE,
+            &rally_testkit::fixtures::arm().0,
+            0.5,
+        );
         // From rest the stroke's acceleration (27 rad/s²) is more than one tick's jerk:
         // it is followed at first, and passed unchanged once caught up.
         let played = play(&mut safety, 750, stroke);
@@ -423,7 +466,13 @@ mod tests {
 
     #[test]
     fn a_jump_is_played_within_the_limits_and_arrives_without_overshoot() {
-        let mut safety = Safety::new(limits(), PERIOD, &REST_LIKE);
+        let mut safety = Safety::new(
+            limits(),
+            PERIOD,
+            &REST_LIKE,
+            &rally_testkit::fixtures::arm().0,
+            0.5,
+        );
         let target: [f64; DOF] = std::array::from_fn(|j| REST_LIKE[j] + 0.5);
         let played = play(&mut safety, 600, |t| {
             (
@@ -455,7 +504,13 @@ mod tests {
     #[test]
     fn a_plan_beyond_the_range_is_braked_to_a_stop_at_its_margin() {
         let limits = limits();
-        let mut safety = Safety::new(limits, PERIOD, &REST_LIKE);
+        let mut safety = Safety::new(
+            limits,
+            PERIOD,
+            &REST_LIKE,
+            &rally_testkit::fixtures::arm().0,
+            0.5,
+        );
         // Every joint driven at 3 rad/s straight through its upper end.
         let played = play(&mut safety, 1500, |t| {
             (
@@ -493,7 +548,13 @@ mod tests {
     #[test]
     fn a_start_away_from_the_plan_moving_fast_stays_within_the_limits() {
         let limits = limits();
-        let mut safety = Safety::new(limits, PERIOD, &REST_LIKE);
+        let mut safety = Safety::new(
+            limits,
+            PERIOD,
+            &REST_LIKE,
+            &rally_testkit::fixtures::arm().0,
+            0.5,
+        );
         // Measured 1.8 rad from the plan and moving at 4 rad/s the other way.
         let start: [f64; DOF] = std::array::from_fn(|j| REST_LIKE[j] - 1.0);
         safety.reset(&start, &[-4.0; DOF]);
@@ -521,7 +582,7 @@ mod tests {
             jump_at in 0usize..400,
         ) {
             let limits = limits();
-            let mut safety = Safety::new(limits, PERIOD, &REST_LIKE);
+            let mut safety = Safety::new(limits, PERIOD, &REST_LIKE, &rally_testkit::fixtures::arm().0, 0.5);
             let start: [f64; DOF] = std::array::from_fn(|j| {
                 (REST_LIKE[j] + start[j]).clamp(limits.lower[j], limits.upper[j])
             });
@@ -544,7 +605,13 @@ mod tests {
 
     #[test]
     fn non_finite_setpoints_are_refused() {
-        let mut safety = Safety::new(limits(), PERIOD, &REST_LIKE);
+        let mut safety = Safety::new(
+            limits(),
+            PERIOD,
+            &REST_LIKE,
+            &rally_testkit::fixtures::arm().0,
+            0.5,
+        );
         let (mut q, mut qd, mut qdd) = ([f64::NAN; DOF], [0.0; DOF], [0.0; DOF]);
         assert_eq!(safety.filter(&mut q, &mut qd, &mut qdd), Err(NonFinite));
     }

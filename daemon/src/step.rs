@@ -5,9 +5,10 @@
 //! In: the joint states and observations received since the last tick (checked here,
 //! dropped by reason), a policy or a target handed over by the request thread. Then
 //! the faults — states stale, the backend's FAULT, rejections, a foreign command
-//! sequence, a second backend, a failed send — and while any holds the arm is told to
-//! hold; once they clear it starts again from the arm as measured. Out: the command
-//! and the episode reports finished.
+//! sequence, a second backend, a failed send — and while any holds the arm is brought
+//! to rest (a controlled stop) and told to hold there; once they have cleared and the
+//! arm has stopped, it starts again from the arm as measured. Out: the command and the
+//! episode reports finished.
 
 use rally_core::policy::GaussianPolicy;
 use rally_ipc::messages::{
@@ -17,6 +18,7 @@ use rally_ipc::{to_ns, to_seconds};
 
 use crate::backend::BackendMonitor;
 use crate::controller::Controller;
+use crate::faults::{FaultChange, Faults};
 use crate::inputs::{InputGuard, Received, TakenState};
 use crate::safety::NonFinite;
 
@@ -57,7 +59,7 @@ pub struct Step {
     /// The newest joint state taken and when it arrived.
     newest: Option<TakenState>,
     started_ns: Option<u64>,
-    faults: u32,
+    faults: Faults,
     ipc_errors: u64,
     /// A policy waiting for the episode to end, and the one it replaced (dropped off
     /// the loop thread by whoever takes it).
@@ -93,6 +95,7 @@ impl Step {
         };
         let guard = InputGuard::new(controller.arm(), &config.inputs, c.period);
         let monitor = BackendMonitor::new(c.rejection_timeout, c.rejection_hold);
+        let faults = Faults::new(c.fault_clear);
         Self {
             guard,
             monitor,
@@ -101,7 +104,7 @@ impl Step {
             state_timeout_ns: to_ns(state_timeout),
             newest: None,
             started_ns: None,
-            faults: 0,
+            faults,
             ipc_errors: 0,
             pending_policy: None,
             retired: [None, None],
@@ -135,7 +138,8 @@ impl Step {
             let silent = self
                 .started_ns
                 .is_some_and(|start| wall.saturating_sub(start) > self.state_timeout_ns);
-            self.faults = if silent { faults::BACKEND_STALE } else { 0 };
+            let cause = if silent { faults::BACKEND_STALE } else { 0 };
+            self.faults.update(cause, wall, 0);
             return Output {
                 command: None,
                 committed: false,
@@ -148,24 +152,45 @@ impl Step {
         let count = self
             .guard
             .take_observations(input.observations, now_ns, wall, &mut self.taken);
-        let mut faults = self.input_faults(since, wall, input.ipc_errors);
+        let causes = self.input_faults(since, wall, input.ipc_errors);
         let commits = self.controller.commits();
-        let command = if faults != 0 {
-            self.controller.hold(now);
-            self.hold(&state)
+        let stopping = |step: &Self| step.controller.is_held() && !step.controller.stopped();
+        let command = if self.faults.update(causes, wall, now_ns) != 0 || stopping(self) {
+            self.stop(now_ns, &state, took_state)
         } else {
             self.track(now, &state, count).unwrap_or_else(|NonFinite| {
-                faults |= faults::NON_FINITE_SETPOINT;
-                self.controller.hold(now);
-                self.hold(&state)
+                self.faults
+                    .update(causes | faults::NON_FINITE_SETPOINT, wall, now_ns);
+                self.stop(now_ns, &state, took_state)
             })
         };
-        self.faults = faults;
         self.committed = self.controller.commits() != commits;
         Output {
             command: Some(command),
             committed: self.committed,
         }
+    }
+
+    /// A tick of the controlled stop a fault makes: the episode under way ends at its
+    /// first tick, and the safety layer brakes the arm from where it is — the newest
+    /// joint state if it arrived this tick, else the last setpoint (the arm was last told
+    /// that) — within its acceleration and jerk limits; once at rest, the arm is told to
+    /// hold its measured posture. Every command carries rallyd's estimate of the
+    /// backend's clock now, so a contract backend takes it even while states are stale.
+    fn stop(&mut self, now_ns: u64, state: &JointState, measured: bool) -> JointCommand {
+        if !self.controller.is_held() {
+            self.controller
+                .stop(to_seconds(now_ns), measured.then_some(state));
+        }
+        let sequence = self.monitor.next_sequence();
+        let mut command = if self.controller.stopped() {
+            JointCommand::hold(sequence, now_ns, state.q)
+        } else {
+            let (q, qd, qdd) = self.controller.brake();
+            JointCommand::track(sequence, now_ns, q, qd, qdd)
+        };
+        command.observation_sequence = self.controller.observation_sequence();
+        command
     }
 
     /// A pushed policy waits for the arm to be idle; a target applies from the next
@@ -182,8 +207,8 @@ impl Step {
         }
     }
 
-    /// The faults the inputs show this tick: the backend's own (rejections, a foreign
-    /// command), states older than the timeout, a second backend, IPC failures.
+    /// The causes of faults the inputs show this tick: the backend's own (rejections, a
+    /// foreign command), states older than the timeout, a second backend, IPC failures.
     fn input_faults(&self, since_state_ns: u64, wall: u64, ipc_errors: u32) -> u32 {
         let mut faults = self.monitor.faults();
         if since_state_ns > self.state_timeout_ns {
@@ -218,13 +243,6 @@ impl Step {
             JointCommand::track(self.monitor.next_sequence(), state.timestamp_ns, q, qd, qdd);
         command.observation_sequence = self.controller.observation_sequence();
         Ok(command)
-    }
-
-    fn hold(&mut self, state: &JointState) -> JointCommand {
-        let mut command =
-            JointCommand::hold(self.monitor.next_sequence(), state.timestamp_ns, state.q);
-        command.observation_sequence = self.controller.observation_sequence();
-        command
     }
 
     /// A pushed policy takes effect between episodes, never in a swing.
@@ -274,9 +292,14 @@ impl Step {
         self.controller.phase()
     }
 
-    /// The faults of the last tick ([`faults`] bits).
+    /// The faults that hold after the last tick ([`faults`] bits).
     pub fn faults(&self) -> u32 {
-        self.faults
+        self.faults.active()
+    }
+
+    /// The oldest fault entered or left that the log has not taken.
+    pub fn take_fault_change(&mut self) -> Option<FaultChange> {
+        self.faults.take_change()
     }
 
     /// Telemetry of the step: everything but the loop's timing, which
@@ -286,7 +309,7 @@ impl Step {
             sequence: 0,
             timestamp_ns: self.newest.map_or(0, |n| n.state.timestamp_ns),
             phase: self.controller.phase() as u32,
-            faults: self.faults,
+            faults: self.faults.active(),
             policy_version: self.controller.policy_version(),
             ticks: 0,
             overruns: 0,
@@ -309,6 +332,7 @@ impl Step {
             dropped_observations: self.guard.dropped_observations,
             ipc_errors: self.ipc_errors,
             loop_allocations: 0,
+            fault_counts: self.faults.entered(),
         }
     }
 

@@ -157,7 +157,15 @@ fn a_fault_while_idle_reports_nothing_and_the_next_ball_is_swung_at() {
     // The backend stalls for 0.4 s (past the 0.25 s lockstep timeout), at rest.
     bench.run(200, true);
     assert!(bench.step.faults() & faults::BACKEND_STALE != 0);
-    bench.run(1, false);
+    // States are back: the fault ends once its cause has been gone for
+    // `control.fault_clear` (0.1 s).
+    bench.run(49, false);
+    assert_eq!(
+        bench.step.phase(),
+        Phase::Fault,
+        "the fault holds its clear time"
+    );
+    bench.run(2, false);
     assert!(
         bench.reports.is_empty(),
         "no report without an episode: {:?}",

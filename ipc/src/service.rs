@@ -1,13 +1,17 @@
 //! Service descriptors: everything about a service stated once, and the ports made from
 //! it. Every rally process opens its services through these, so the settings can never
-//! differ between the creator and the others (iceoryx2 refuses to open a service whose
-//! settings fall short of what the opener asks for).
+//! differ between the creator and the others. iceoryx2 opens a service whose settings
+//! are at least what the opener asks for, so a process that created one first with more
+//! room (two publishers of joint commands where the contract has one) would go
+//! unnoticed; every open therefore checks the service as it exists against the contract
+//! and refuses it, naming the processes on it.
 
 use core::fmt::Debug;
 use core::marker::PhantomData;
 
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::PortFactory;
 
 use crate::node::{IpcError, Node};
 
@@ -61,7 +65,8 @@ impl<T: Debug + ZeroCopySend + 'static> PubSub<T> {
             .name
             .try_into()
             .map_err(|e| IpcError::new(format!("the service name {:?}", self.name), e))?;
-        node.service_builder(&name)
+        let factory = node
+            .service_builder(&name)
             .publish_subscribe::<T>()
             .max_publishers(self.publishers)
             .max_subscribers(self.subscribers)
@@ -69,7 +74,17 @@ impl<T: Debug + ZeroCopySend + 'static> PubSub<T> {
             .subscriber_max_buffer_size(self.buffer)
             .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(|e| IpcError::new(format!("opening {}", self.name), e))
+            .map_err(|e| IpcError::new(format!("opening {}", self.name), e))?;
+        let found = factory.static_config();
+        let settings = [
+            ("publishers", found.max_publishers(), self.publishers),
+            ("subscribers", found.max_subscribers(), self.subscribers),
+            ("history", found.history_size(), self.history),
+            ("buffer", found.subscriber_max_buffer_size(), self.buffer),
+            ("safe overflow", usize::from(found.has_safe_overflow()), 1),
+        ];
+        refuse_foreign_settings(self.name, &settings, &factory)?;
+        Ok(factory)
     }
 
     /// A publisher, connected to the subscribers there are.
@@ -126,12 +141,20 @@ where
             .name
             .try_into()
             .map_err(|e| IpcError::new(format!("the service name {:?}", self.name), e))?;
-        node.service_builder(&name)
+        let factory = node
+            .service_builder(&name)
             .request_response::<Req, Res>()
             .max_servers(self.servers)
             .max_clients(self.clients)
             .open_or_create()
-            .map_err(|e| IpcError::new(format!("opening {}", self.name), e))
+            .map_err(|e| IpcError::new(format!("opening {}", self.name), e))?;
+        let found = factory.static_config();
+        let settings = [
+            ("servers", found.max_servers(), self.servers),
+            ("clients", found.max_clients(), self.clients),
+        ];
+        refuse_foreign_settings(self.name, &settings, &factory)?;
+        Ok(factory)
     }
 
     pub fn server(&self, node: &Node) -> Result<Server<Req, Res>, IpcError> {
@@ -147,4 +170,60 @@ where
             .create()
             .map_err(|e| IpcError::new(format!("a client of {}", self.name), e))
     }
+}
+
+/// A service whose settings are not the contract's: another process created it first.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "it exists with settings the contract does not give it ({wrong}): another process \
+     created it first ({who}); stop it, or use a domain of your own (RALLY_IOX2_PREFIX)"
+)]
+pub struct ForeignService {
+    /// The settings that differ, as found against the contract's.
+    pub wrong: String,
+    /// The processes on the service, by node name and pid.
+    pub who: String,
+}
+
+/// Refuses `service` (named `name`) unless every (setting, found, contract) agrees.
+fn refuse_foreign_settings<F: PortFactory>(
+    name: &str,
+    settings: &[(&str, usize, usize)],
+    service: &F,
+) -> Result<(), IpcError> {
+    let wrong: Vec<String> = settings
+        .iter()
+        .filter(|(_, found, contract)| found != contract)
+        .map(|(setting, found, contract)| format!("{setting} {found}, not {contract}"))
+        .collect();
+    if wrong.is_empty() {
+        return Ok(());
+    }
+    let mut who = Vec::new();
+    let _ = service.nodes(|state| {
+        if let iceoryx2::node::NodeState::Alive(node) = state {
+            use iceoryx2::node::NodeView;
+            match node.details() {
+                Some(details) => who.push(format!(
+                    "{} pid {}",
+                    details.name().as_str(),
+                    details.process_id().value()
+                )),
+                None => who.push(format!("a node of another user ({:?})", node.id())),
+            }
+        }
+        CallbackProgression::Continue
+    });
+    let who = if who.is_empty() {
+        "no process of it is alive now".to_owned()
+    } else {
+        who.join(", ")
+    };
+    Err(IpcError::new(
+        format!("opening {name}"),
+        ForeignService {
+            wrong: wrong.join(", "),
+            who,
+        },
+    ))
 }

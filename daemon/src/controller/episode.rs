@@ -35,8 +35,8 @@ pub struct Swing {
     pub first_tick: bool,
     /// Whether the hitting time has passed (ball and racket recorded).
     pub hit_recorded: bool,
-    /// The ball's least x seen after the hitting time: a ball moving back from it was hit.
-    pub least_x: f64,
+    /// The ball after the hitting time.
+    pub watch: Watch,
     pub report: EpisodeReport,
 }
 
@@ -51,10 +51,40 @@ pub struct Retract {
 #[derive(Clone, Copy, Debug)]
 pub struct Pending {
     pub report: EpisodeReport,
-    /// The ball's least x seen after the hitting time: a ball moving back from it was hit.
-    pub least_x: f64,
+    pub watch: Watch,
     /// After this, the ball is no longer watched and the report goes out, s.
     pub until: f64,
+}
+
+/// What the tracker shows of a ball after the hitting time: whether it turned back (was
+/// hit), and where its outgoing track crossed the net's line.
+#[derive(Clone, Copy, Debug)]
+pub struct Watch {
+    /// The least x seen: a ball moving back from it was hit.
+    pub least_x: f64,
+    /// The hit ball's previous observation (NaN before the first).
+    pub previous: [f64; 3],
+    /// Where the outgoing track crossed the net's line, (y, z) interpolated between the
+    /// observations either side (NaN: not seen crossing it).
+    pub at_net: [f64; 2],
+}
+
+impl Watch {
+    pub const NOTHING_SEEN: Self = Self {
+        least_x: f64::INFINITY,
+        previous: [f64::NAN; 3],
+        at_net: [f64::NAN; 2],
+    };
+
+    /// Takes an observation `p` of the hit ball; `net_x`, the net's line.
+    pub fn outgoing(&mut self, p: [f64; 3], net_x: f64) {
+        let [x0, y0, z0] = self.previous;
+        if self.at_net[0].is_nan() && x0 < net_x && p[0] >= net_x {
+            let s = (net_x - x0) / (p[0] - x0);
+            self.at_net = [y0 + s * (p[1] - y0), z0 + s * (p[2] - z0)];
+        }
+        self.previous = p;
+    }
 }
 
 impl Episode {

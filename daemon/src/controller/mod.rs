@@ -20,7 +20,7 @@ use rally_ipc::{to_ns, to_seconds};
 use rand::rngs::SmallRng;
 use rand::{RngExt, SeedableRng};
 
-use self::episode::{Episode, Pending, Retract, Swing};
+use self::episode::{Episode, Pending, Retract, Swing, Watch};
 use self::report::Finished;
 use crate::config::RallydConfig;
 use crate::safety::{Limits, NonFinite, Safety};
@@ -135,7 +135,7 @@ impl Controller {
         Ok(Self {
             trajectory: promp.trajectory(&promp.mean, promp.duration),
             mount: Isometry3::translation(mx, my, mz),
-            safety: Safety::new(limits, c.period, &rest),
+            safety: Safety::new(limits, c.period, &rest, &arm, c.stop_torque_share),
             rest,
             filter: BallFilter::new(estimator),
             outgoing: BallFilter::new(estimator),
@@ -249,26 +249,44 @@ impl Controller {
         self.finished.pop()
     }
 
-    /// The arm must hold (a fault): the episode under way ends, reported with the
-    /// `fault` reason if a ball was in play; a swing's open report goes out as it is.
-    pub fn hold(&mut self, now: f64) {
+    /// A fault stops the arm: the episode under way ends — a tracked ball is let go with
+    /// the `fault` reason (and not tracked again: one ball, one report), a swing's open
+    /// report goes out as it is — and the stop starts from `measured` (the arm's newest
+    /// state, when it is fresh) or else from the last setpoint. [`Self::brake`] then
+    /// gives the stop's setpoints until [`Self::stopped`].
+    pub fn stop(&mut self, now: f64, measured: Option<&JointState>) {
         self.finish_pending();
         match self.episode {
             Episode::Tracking { horizon } => {
                 if let Some(crossing) = self.predicted_crossing() {
                     self.report_let_go(EpisodeReason::Fault, now, &crossing, horizon);
+                    self.ignore_until = crossing.time + self.config.episode.let_go_pause;
                 }
             }
             Episode::Swing(swing) => {
                 let mut report = swing.report;
                 report.reason = EpisodeReason::Fault as u32;
-                self.finish(report);
+                self.finish(report, &swing.watch);
             }
             _ => {}
         }
+        self.safety
+            .start_stop(measured.map(|state| (&state.q, &state.qd)));
         self.filter.reset();
         self.estimate = [f64::NAN; 7];
         self.episode = Episode::Held;
+    }
+
+    /// The next setpoint of the stop: braked within the limits from the last.
+    pub fn brake(&mut self) -> Setpoint {
+        let (mut q, mut qd, mut qdd) = ([0.0; DOF], [0.0; DOF], [0.0; DOF]);
+        self.safety.brake(&mut q, &mut qd, &mut qdd);
+        (q, qd, qdd)
+    }
+
+    /// Whether the stop has brought the setpoints to rest.
+    pub fn stopped(&self) -> bool {
+        self.safety.at_rest()
     }
 
     /// Starts again from the arm as measured (the first state, or the first after a
@@ -314,7 +332,7 @@ impl Controller {
             Episode::Swing(swing) if now - swing.start >= swing.duration => {
                 self.pending = Some(Pending {
                     report: swing.report,
-                    least_x: swing.least_x,
+                    watch: swing.watch,
                     until: self.ignore_until,
                 });
                 self.episode = self.retract_from(now, &self.safety.last_position());
@@ -412,19 +430,23 @@ impl Controller {
             self.config.episode.turnback,
             self.config.episode.landing_height,
         );
+        let net_x = self.config.court.net_x;
         let watched = match (&mut self.episode, &mut self.pending) {
-            (Episode::Swing(swing), _) => Some((&mut swing.report, &mut swing.least_x)),
-            (_, Some(pending)) => Some((&mut pending.report, &mut pending.least_x)),
+            (Episode::Swing(swing), _) => Some((&mut swing.report, &mut swing.watch)),
+            (_, Some(pending)) => Some((&mut pending.report, &mut pending.watch)),
             _ => None,
         };
-        let Some((report, least_x)) = watched else {
+        let Some((report, watch)) = watched else {
             return;
         };
-        *least_x = least_x.min(p.x);
-        if report.hit == 0 && p.x > *least_x + turnback {
+        watch.least_x = watch.least_x.min(p.x);
+        if report.hit == 0 && p.x > watch.least_x + turnback {
             report.hit = 1;
             self.outgoing.reset();
             self.outgoing_seen = 0;
+        }
+        if report.hit == 1 {
+            watch.outgoing((*p).into(), net_x);
         }
         // The first fifth of a second of the outgoing track tells its flight well enough;
         // beyond it a flood of outliers would only cost the tick filter restarts.
@@ -462,9 +484,16 @@ impl Controller {
                 }
             }
         };
+        let was_tracking = matches!(self.episode, Episode::Tracking { .. });
         self.episode = Episode::Tracking { horizon };
         let last_seen = estimate.t;
         if now - last_seen > self.config.control.tracker_timeout {
+            // A ball that was coming and went unseen: its report says so.
+            let plane_x = self.config.hitting.plane_x;
+            if was_tracking && let Some(crossing) = self.predictor.hitting_mean(&estimate, plane_x)
+            {
+                self.report_let_go(EpisodeReason::TrackerLost, now, &crossing, horizon);
+            }
             self.lose_track(now);
             return;
         }
@@ -533,7 +562,7 @@ impl Controller {
             offset,
             first_tick: true,
             hit_recorded: false,
-            least_x: f64::INFINITY,
+            watch: Watch::NOTHING_SEEN,
             report,
         });
         self.ignore_until = crossing.time + self.config.episode.hit_window;
@@ -567,7 +596,7 @@ impl Controller {
         let mut report = self.report(why, now, crossing);
         // The state of this ball, not of the last commit.
         report.context = context(crossing, horizon, self.target);
-        self.finish(report);
+        self.finish(report, &Watch::NOTHING_SEEN);
     }
 
     fn report(&self, why: EpisodeReason, now: f64, crossing: &Crossing) -> EpisodeReport {
@@ -602,17 +631,20 @@ impl Controller {
 
     fn finish_pending(&mut self) {
         if let Some(pending) = self.pending.take() {
-            self.finish(pending.report);
+            self.finish(pending.report, &pending.watch);
         }
     }
 
-    fn finish(&mut self, mut report: EpisodeReport) {
+    /// Judges a hit ball's return from what `watch` saw of it and its outgoing track,
+    /// costs the report and queues it.
+    fn finish(&mut self, mut report: EpisodeReport, watch: &Watch) {
         if report.hit == 1
             && let Some(estimate) = self.outgoing.estimate()
         {
             report::judge(
                 &mut report,
                 &estimate,
+                watch.at_net,
                 &self.config.court,
                 &self.predictor.model,
                 self.config.episode.ball_radius,

@@ -2,7 +2,7 @@
 
 use nalgebra::{Vector2, Vector3};
 use rally_core::ball::FlightModel;
-use rally_core::court::{Court, Fate};
+use rally_core::court::{Court, Fate, Judged};
 use rally_core::estimation::Estimate;
 use rally_core::hitting::{HitOutcome, TARGET, return_cost};
 use rally_ipc::messages::{EpisodeReport, ReturnFate};
@@ -31,17 +31,30 @@ pub fn cost(report: &EpisodeReport, target_z: f64) -> f64 {
     return_cost(&outcome, &target)
 }
 
-/// How the hit ball's flight ends, from the outgoing track's `estimate` flown on with
-/// its own drag against `court`: returned or not, its fate, where it lands and how far
-/// from the episode's τ_des. No allocation: the flight is integrated in place.
+/// How the hit ball's flight ends, judged against `court`: where the outgoing track was
+/// seen crossing the net's line, `at_net` (y, z; NaN when it was not), says whether it
+/// cleared the net; the track's `estimate` flown on with its own drag says the rest —
+/// returned or not, its fate, where it lands and how far from the episode's τ_des. No
+/// allocation: the flight is integrated in place.
 pub fn judge(
     report: &mut EpisodeReport,
     estimate: &Estimate,
+    at_net: [f64; 2],
     court: &Court,
     flight: &FlightModel,
     radius: f64,
 ) {
-    let judged = court.judge(flight, &estimate.state(), radius);
+    let [y, z] = at_net;
+    let seen_in_the_net = z - radius < court.net_height && 2.0 * y.abs() <= court.net_width;
+    let judged = if seen_in_the_net {
+        Judged {
+            fate: Fate::Net,
+            landing: None,
+            clearance: z - radius - court.net_height,
+        }
+    } else {
+        court.judge(flight, &estimate.state(), radius)
+    };
     report.fate = match judged.fate {
         Fate::In => ReturnFate::In,
         Fate::Out => ReturnFate::Out,
@@ -126,6 +139,7 @@ mod tests {
         judge(
             &mut report,
             &estimate,
+            [f64::NAN; 2],
             &Court::default(),
             &FlightModel::new(g),
             radius,
@@ -154,6 +168,7 @@ mod tests {
         judge(
             &mut report,
             &estimate,
+            [f64::NAN; 2],
             &Court::default(),
             &FlightModel::new(9.81),
             0.02,
@@ -161,5 +176,30 @@ mod tests {
         assert_eq!(report.fate, ReturnFate::Net as u32);
         assert_eq!(report.returned, 0);
         assert!(report.judged_landing[0].is_nan() && report.landing_error.is_nan());
+    }
+
+    /// A return seen crossing the net's line at 1.29 m (net 1.55 m) went into the net,
+    /// whatever its flight from the estimate (here past the net already, flying on to a
+    /// landing in the opponent's half) would say.
+    #[test]
+    fn a_track_seen_crossing_the_net_line_below_its_top_is_judged_net() {
+        let estimate = Estimate {
+            t: 0.0,
+            x: Vector7::from_column_slice(&[2.2, 0.0, 1.25, 6.0, 0.0, 1.0, 0.0]),
+            p: Matrix7::identity(),
+        };
+        let (court, flight) = (Court::default(), FlightModel::new(9.81));
+        let mut report = EpisodeReport::empty();
+        report.context[TARGET.start] = 5.35;
+        judge(&mut report, &estimate, [f64::NAN; 2], &court, &flight, 0.02);
+        assert_eq!(report.fate, ReturnFate::In as u32, "unseen: flown on");
+        let mut report = EpisodeReport::empty();
+        judge(&mut report, &estimate, [0.1, 1.29], &court, &flight, 0.02);
+        assert_eq!(report.fate, ReturnFate::Net as u32);
+        assert_eq!(report.returned, 0);
+        let mut report = EpisodeReport::empty();
+        report.context[TARGET.start] = 5.35;
+        judge(&mut report, &estimate, [0.1, 1.60], &court, &flight, 0.02);
+        assert_eq!(report.fate, ReturnFate::In as u32, "over the top");
     }
 }

@@ -47,7 +47,8 @@ impl Phase {
     }
 }
 
-/// Fault bits of rallyd's telemetry: while any is set, rallyd tells the arm to hold.
+/// Fault bits of rallyd's telemetry: while any is set, rallyd stops the arm (it brakes
+/// within its limits, then holds where it stopped). Bit k is kind k of `fault_counts`.
 pub mod faults {
     /// Joint states stopped or went stale.
     pub const BACKEND_STALE: u32 = 1;
@@ -65,7 +66,10 @@ pub mod faults {
     /// Sending or receiving on a service failed.
     pub const IPC: u32 = 1 << 6;
 
-    pub const NAMES: [(u32, &str); 7] = [
+    /// How many kinds there are: the bits 1 << 0 to 1 << (FAULT_KINDS − 1).
+    pub const FAULT_KINDS: usize = 7;
+
+    pub const NAMES: [(u32, &str); FAULT_KINDS] = [
         (BACKEND_STALE, "backend_stale"),
         (NON_FINITE_SETPOINT, "non_finite_setpoint"),
         (BACKEND_FAULT, "backend_fault"),
@@ -129,7 +133,7 @@ impl DropReason {
 
 /// rallyd → operator, 10 Hz and at once when the phase or the faults change.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("rally::v1::Telemetry")]
+#[type_name("rally::v2::Telemetry")]
 #[repr(C)]
 pub struct Telemetry {
     pub sequence: u64,
@@ -137,7 +141,7 @@ pub struct Telemetry {
     pub timestamp_ns: u64,
     /// A [`Phase`] as u32.
     pub phase: u32,
-    /// [`faults`] bits.
+    /// [`faults`] bits: the faults that hold the arm now.
     pub faults: u32,
     pub policy_version: u64,
     pub ticks: u64,
@@ -174,6 +178,8 @@ pub struct Telemetry {
     /// Allocations and frees the loop thread made in the system allocator since it
     /// started ticking: 0 in a healthy run.
     pub loop_allocations: u64,
+    /// Times each fault was entered since rallyd started, by bit position ([`faults`]).
+    pub fault_counts: [u64; faults::FAULT_KINDS],
 }
 
 impl Telemetry {
