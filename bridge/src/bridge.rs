@@ -3,6 +3,7 @@
 //! never slows rallyd down: a slow network loses the oldest samples of the bridge's own
 //! subscriber buffers (iceoryx2's safe overflow), never a tick.
 
+use std::collections::VecDeque;
 use std::marker::PhantomData;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -50,7 +51,7 @@ pub struct Bridge {
 impl Bridge {
     /// Opens the doors and every crossing of `config` in `node`'s domain.
     pub fn open(config: BridgeConfig, node: Node) -> Result<Self, BridgeError> {
-        let open = doors::open_door(&config.open)?;
+        let open = doors::open_door(&config.open, &config.stack)?;
         let authenticated = match &config.authenticated {
             Some(door) => Some(doors::authenticated_door(door)?),
             None => None,
@@ -109,7 +110,8 @@ impl Bridge {
         authenticated.into_iter().chain([("open", &self.open)])
     }
 
-    /// The door this side talks to another stack through: the authenticated one if there is.
+    /// The door this side talks to another stack through: the authenticated one (the
+    /// config takes `import` and `forward` only with one).
     fn outward(&self) -> &Session {
         self.authenticated.as_ref().unwrap_or(&self.open)
     }
@@ -196,6 +198,7 @@ impl Bridge {
                     client: service.client(&self.node)?,
                     timeout: Duration::from_secs_f64(self.config.timeout),
                     what,
+                    waiting: VecDeque::new(),
                     pending: Vec::new(),
                 }));
             } else {

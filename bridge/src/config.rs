@@ -33,8 +33,9 @@ pub enum Command {
 pub struct BridgeConfig {
     /// The stack this bridge speaks for: its services are `rally/<stack>/…` on the network.
     pub stack: String,
-    /// The door anyone who reaches it may use: what is exported is seen there; every
-    /// command that comes through it is refused, logged and counted.
+    /// The door anyone who reaches it may use, read-only: what is exported is seen there;
+    /// every command that comes through it is refused, logged and counted, and nothing a
+    /// peer publishes or answers there is taken or relayed.
     pub open: OpenDoor,
     /// The authenticated door: mutual TLS, only peers with a certificate of the lab's CA
     /// connect. Commands are taken through it alone.
@@ -47,11 +48,12 @@ pub struct BridgeConfig {
     #[serde(default)]
     pub accept: Vec<Command>,
     /// Another stack's services published in this domain, as if local (the learner's or
-    /// the operator's side).
+    /// the operator's side); through the authenticated door only.
     #[serde(default)]
     pub import: Vec<Topic>,
     /// Commands in this domain sent on to another stack, answered by its rallyd through
-    /// its bridge: the bridge serves them here as rallyd would.
+    /// its bridge: the bridge serves them here as rallyd would; through the
+    /// authenticated door only.
     #[serde(default)]
     pub forward: Vec<Command>,
     /// The stack `import` and `forward` talk to; `*`: every stack that answers (many
@@ -180,13 +182,34 @@ impl Validate for BridgeConfig {
         if let Some(door) = &self.authenticated {
             endpoints("authenticated.listen", &door.listen, "tls")?;
             endpoints("authenticated.connect", &door.connect, "tls")?;
-        } else if !self.accept.is_empty() {
-            return Err(Invalid::new(
-                "accept",
-                format!("{:?}", self.accept),
-                "needs an [authenticated] door: commands are taken only from peers that \
-                 authenticate",
-            ));
+        } else {
+            // The open door is read-only: nothing comes in through it.
+            let incoming = [
+                (
+                    "accept",
+                    format!("{:?}", self.accept),
+                    !self.accept.is_empty(),
+                ),
+                (
+                    "import",
+                    format!("{:?}", self.import),
+                    !self.import.is_empty(),
+                ),
+                (
+                    "forward",
+                    format!("{:?}", self.forward),
+                    !self.forward.is_empty(),
+                ),
+            ];
+            if let Some((key, value, _)) = incoming.into_iter().find(|(_, _, named)| *named) {
+                return Err(Invalid::new(
+                    key,
+                    value,
+                    "needs an [authenticated] door: the open door is read-only, and \
+                     nothing comes in — no command, no observation, no other stack's \
+                     samples — but from peers that authenticate",
+                ));
+            }
         }
         for (key, list) in [("import", &self.import), ("export", &self.export)] {
             if let Some(topic) = list
@@ -268,8 +291,23 @@ mod tests {
         assert!(error.to_string().starts_with("stack = \"a/b\""), "{error}");
         let error = BridgeConfig::from_toml("[open]\nlisten = [\"udp/1.2.3.4:5\"]").unwrap_err();
         assert!(error.to_string().starts_with("open.listen[0]"), "{error}");
-        let error = BridgeConfig::from_toml("import = [\"episodes\"]").unwrap_err();
+        let door = "[authenticated]\nca = \"ca.pem\"\ncertificate = \"a.pem\"\nkey = \"a.key\"\n";
+        let error =
+            BridgeConfig::from_toml(&format!("import = [\"episodes\"]\n{door}")).unwrap_err();
         assert!(error.to_string().contains("crosses one way"), "{error}");
+        // Nothing comes in at the open door: observations (which move the arm) least of
+        // all.
+        for keys in [
+            "export = []\nimport = [\"observations\"]",
+            "export = []\nimport = [\"telemetry\"]",
+            "forward = [\"policy\"]",
+        ] {
+            let error = BridgeConfig::from_toml(keys).unwrap_err().to_string();
+            assert!(
+                error.contains("[authenticated]") && error.contains("read-only"),
+                "{keys}: {error}"
+            );
+        }
         let error = BridgeConfig::from_toml("export = [\"pose\"]").unwrap_err();
         assert!(error.to_string().contains("pose"), "{error}");
     }

@@ -5,6 +5,7 @@
 //! never waits: requests in flight are kept with their deadline.
 
 use core::fmt::Debug;
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use rally_ipc::iceoryx2::active_request::ActiveRequest;
@@ -102,7 +103,11 @@ impl<T: Message + Retag> Crossing for Import<T> {
 }
 
 /// Queries for a command answered by this domain's rallyd: decoded, sent to its server,
-/// its answer sent back as it is.
+/// its answer sent back as it is. They go to rallyd [`IN_FLIGHT`] at a time and wait
+/// their turn in arrival order meanwhile, each peer (named by the Zenoh id its query
+/// carries as attachment, as rally's clients and bridges attach) with at most
+/// [`WAITING_PER_PEER`] waiting: a peer that floods the door is told it is busy, and
+/// every other peer's command still goes through.
 pub struct Accept<Req: Message, Res: Message> {
     pub queryable: Queryable<FifoChannelHandler<Query>>,
     /// Its own key: the reply's, so that an asker of every stack knows whose it is.
@@ -110,6 +115,7 @@ pub struct Accept<Req: Message, Res: Message> {
     pub client: Client<Req, Res>,
     pub timeout: Duration,
     pub what: &'static str,
+    pub waiting: VecDeque<Waiting<Req>>,
     #[allow(clippy::type_complexity)]
     pub pending: Vec<(
         Query,
@@ -118,9 +124,36 @@ pub struct Accept<Req: Message, Res: Message> {
     )>,
 }
 
-impl<Req: Message, Res: Message + Answer> Crossing for Accept<Req, Res> {
-    fn pump(&mut self, cx: &mut Context) -> bool {
-        let (now, running, counts) = (cx.now, cx.running, &mut *cx.counts);
+/// A command waiting for rallyd: who asked, the query to answer, the request, and until
+/// when it may wait.
+pub struct Waiting<Req> {
+    peer: String,
+    query: Query,
+    request: Req,
+    deadline: Instant,
+}
+
+/// Commands at rallyd's server at once: it answers each within a poll of its request
+/// thread, so more would only wait there.
+pub const IN_FLIGHT: usize = 2;
+/// Commands one peer may have waiting; beyond, it is told the bridge is busy.
+pub const WAITING_PER_PEER: usize = 4;
+/// Commands all peers may have waiting (each holds its payload: a policy is ~220 KB).
+pub const WAITING: usize = 64;
+
+/// The peer a query names in its attachment (its Zenoh id), or "anonymous".
+pub fn peer_of(query: &Query) -> String {
+    query
+        .attachment()
+        .and_then(|a| a.try_to_string().ok().map(|s| s.into_owned()))
+        .filter(|s| !s.is_empty() && s.len() <= 64)
+        .unwrap_or_else(|| "anonymous".into())
+}
+
+impl<Req: Message, Res: Message + Answer> Accept<Req, Res> {
+    /// Takes the door's new queries into the queue, or refuses them (malformed, or the
+    /// peer or the bridge too busy).
+    fn admit(&mut self, cx: &mut Context) -> bool {
         let mut moved = false;
         while let Ok(Some(query)) = self.queryable.try_recv() {
             moved = true;
@@ -128,26 +161,77 @@ impl<Req: Message, Res: Message + Answer> Crossing for Accept<Req, Res> {
             let request = match bytes.as_deref().map(|b| decode::<Req>(b, self.what)) {
                 Some(Ok(request)) => request,
                 Some(Err(error)) => {
-                    counts.malformed(&error, query.key_expr().as_str());
+                    cx.counts.malformed(&error, query.key_expr().as_str());
                     let _ = query.reply_err(error.to_string()).wait();
                     continue;
                 }
                 None => {
                     let reason = format!("a {} query without a payload", self.what);
-                    counts.refuse(self.what, "authenticated", &reason);
-                    let answer = Res::refused(&reason, running);
-                    let _ = query.reply(&self.key, encode(&answer)).wait();
+                    self.refuse(&query, &reason, cx);
                     continue;
                 }
             };
-            match self.client.send_copy(request) {
-                Ok(pending) => self.pending.push((query, pending, now + self.timeout)),
+            let peer = peer_of(&query);
+            let of_peer = self.waiting.iter().filter(|w| w.peer == peer).count();
+            if of_peer >= WAITING_PER_PEER || self.waiting.len() >= WAITING {
+                let reason = format!(
+                    "the bridge is busy: {of_peer} of this peer's and {} commands in all wait \
+                     for rallyd; ask again when one is answered",
+                    self.waiting.len()
+                );
+                self.refuse(&query, &reason, cx);
+                continue;
+            }
+            self.waiting.push_back(Waiting {
+                peer,
+                query,
+                request,
+                deadline: cx.now + self.timeout,
+            });
+        }
+        moved
+    }
+
+    fn refuse(&self, query: &Query, reason: &str, cx: &mut Context) {
+        cx.counts.refuse(self.what, "authenticated", reason);
+        let answer = Res::refused(reason, cx.running);
+        let _ = query.reply(&self.key, encode(&answer)).wait();
+    }
+
+    /// Hands waiting commands to rallyd while it has room, oldest first.
+    fn dispatch(&mut self, cx: &mut Context) -> bool {
+        let mut moved = false;
+        while self.pending.len() < IN_FLIGHT {
+            let Some(next) = self.waiting.pop_front() else {
+                break;
+            };
+            moved = true;
+            if cx.now >= next.deadline {
+                let reason = format!("rallyd did not answer the {} in time", self.what);
+                let _ = next.query.reply_err(reason).wait();
+                cx.counts.status.unanswered += 1;
+                continue;
+            }
+            match self.client.send_copy(next.request) {
+                Ok(pending) => self.pending.push((next.query, pending, next.deadline)),
                 Err(_) => {
-                    counts.ipc_errors += 1;
-                    let _ = query.reply_err("the bridge could not reach rallyd").wait();
+                    cx.counts.ipc_errors += 1;
+                    let _ = next
+                        .query
+                        .reply_err("the bridge could not reach rallyd")
+                        .wait();
                 }
             }
         }
+        moved
+    }
+}
+
+impl<Req: Message, Res: Message + Answer> Crossing for Accept<Req, Res> {
+    fn pump(&mut self, cx: &mut Context) -> bool {
+        let mut moved = self.admit(cx);
+        moved |= self.dispatch(cx);
+        let (now, counts) = (cx.now, &mut *cx.counts);
         let mut i = 0;
         while i < self.pending.len() {
             let (query, pending, deadline) = &self.pending[i];
@@ -169,7 +253,7 @@ impl<Req: Message, Res: Message + Answer> Crossing for Accept<Req, Res> {
             self.pending.swap_remove(i);
             moved = true;
         }
-        moved
+        moved | self.dispatch(cx)
     }
 }
 
@@ -270,6 +354,7 @@ impl<Req: Message, Res: Message + Answer> Crossing for Forward<Req, Res> {
                 .session
                 .get(&self.key)
                 .payload(encode(&*request))
+                .attachment(self.session.zid().to_string())
                 .allowed_destination(zenoh::sample::Locality::Remote)
                 .timeout(self.timeout)
                 .wait();

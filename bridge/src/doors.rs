@@ -1,6 +1,13 @@
 //! The bridge's Zenoh sessions, one per door. They are separate sessions with scouting
 //! off, so nothing that reaches the open door is routed to the authenticated one: a
 //! peer's door is the door it connected through.
+//!
+//! The open door is read-only, held by Zenoh's access control on the bridge's own
+//! session: of what peers send, only subscriptions and queries to this stack's keys come
+//! in (a query for a command is answered with its refusal); a peer's publications,
+//! queryables and replies are denied at the door, so the bridge relays no one's samples
+//! or answers to anyone — a replayed telemetry sample or a fake policy service at the
+//! open door reaches no one.
 
 use std::path::Path;
 
@@ -42,9 +49,40 @@ fn base(door: &'static str, listen: &[String], connect: &[String]) -> Result<Con
     Ok(config)
 }
 
-pub fn open_door(door: &OpenDoor) -> Result<Session, DoorError> {
-    let config = base("open", &door.listen, &door.connect)?;
+/// The bridge's open door for `stack`: read-only (see the module's docs).
+pub fn open_door(door: &OpenDoor, stack: &str) -> Result<Session, DoorError> {
+    let mut config = base("open", &door.listen, &door.connect)?;
+    config
+        .insert_json5("access_control", &read_only(stack))
+        .map_err(error("open"))?;
     zenoh::open(config).wait().map_err(error("open"))
+}
+
+/// A client's session through a bridge's open door: it listens nowhere and takes what
+/// the bridge sends.
+pub fn open_client(connect: &str) -> Result<Session, DoorError> {
+    let config = base("open", &[], &[connect.to_owned()])?;
+    zenoh::open(config).wait().map_err(error("open"))
+}
+
+/// Zenoh's access control for a read-only door of `stack`: out go this stack's samples,
+/// its queryables and its replies; in come only subscriptions and queries.
+fn read_only(stack: &str) -> String {
+    let keys = format!("[{:?}]", format!("rally/{stack}/**"));
+    format!(
+        r#"{{
+            enabled: true,
+            default_permission: "deny",
+            rules: [
+                {{ id: "out", permission: "allow", flows: ["egress"],
+                   messages: ["put", "reply", "declare_queryable"], key_exprs: {keys} }},
+                {{ id: "in", permission: "allow", flows: ["ingress"],
+                   messages: ["declare_subscriber", "query"], key_exprs: {keys} }},
+            ],
+            subjects: [{{ id: "anyone" }}],
+            policies: [{{ rules: ["out", "in"], subjects: ["anyone"] }}],
+        }}"#
+    )
 }
 
 /// Mutual TLS: this side shows its certificate, and takes only peers whose certificate

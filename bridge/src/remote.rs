@@ -1,8 +1,9 @@
 //! A stack on another machine, reached through its bridge without a bridge of one's own:
 //! what `rally status`, `rally episodes`, `rally policy push`, `rally target` and `rally
 //! learn --online` use with `--remote ENDPOINT`. A `tcp/` endpoint is the bridge's open
-//! door (it shows what is exported and refuses commands); a `tls/` one its authenticated
-//! door, with this machine's certificate from the lab's CA.
+//! door, read-only: it shows what is exported, and a command is not even asked there; a
+//! `tls/` one its authenticated door, with this machine's certificate from the lab's CA.
+//! An answer is believed only from the stack asked (its reply's key is that stack's).
 
 use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
@@ -14,7 +15,7 @@ use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
 use crate::codec::{Malformed, decode, encode};
-use crate::config::{AuthenticatedDoor, OpenDoor};
+use crate::config::AuthenticatedDoor;
 use crate::crossing::Message;
 use crate::doors::{self, DoorError};
 
@@ -29,6 +30,20 @@ pub enum RemoteError {
     NoIdentity,
     #[error("no bridge at {endpoint} within {seconds} s: is it running, and listening there?")]
     Unreachable { endpoint: String, seconds: f64 },
+    #[error(
+        "the bridge at {endpoint} refused this identity's TLS handshake: is {certificate} \
+         signed by the bridge's lab CA, and {ca} that CA?"
+    )]
+    Refused {
+        endpoint: String,
+        certificate: String,
+        ca: String,
+    },
+    #[error(
+        "{endpoint} is a bridge's open door, which is read-only: commands go only through \
+         its authenticated door (--remote tls/HOST:PORT --identity DIR/NAME)"
+    )]
+    OpenDoor { endpoint: String },
     #[error("{key}: {reason}")]
     Network { key: String, reason: String },
     /// The remote bridge's own error (rallyd did not answer it, a malformed request).
@@ -48,6 +63,9 @@ pub enum RemoteError {
 pub struct Remote {
     session: Session,
     stack: String,
+    endpoint: String,
+    /// Through the authenticated door (a `tls/` endpoint).
+    authenticated: bool,
 }
 
 /// `DIR/NAME`: the lab's CA `DIR/ca.pem`, this machine's `DIR/NAME.pem` and `DIR/NAME.key`.
@@ -77,10 +95,7 @@ impl Remote {
             let prefix = identity_prefix.ok_or(RemoteError::NoIdentity)?;
             doors::authenticated_door(&identity(prefix, endpoint))?
         } else if endpoint.starts_with("tcp/") {
-            doors::open_door(&OpenDoor {
-                listen: Vec::new(),
-                connect: vec![endpoint.to_owned()],
-            })?
+            doors::open_client(endpoint)?
         } else {
             return Err(RemoteError::Endpoint {
                 endpoint: endpoint.to_owned(),
@@ -89,26 +104,31 @@ impl Remote {
         let until = Instant::now() + within;
         while session.info().peers_zid().wait().next().is_none() {
             if Instant::now() >= until {
-                return Err(RemoteError::Unreachable {
-                    endpoint: endpoint.to_owned(),
-                    seconds: within.as_secs_f64(),
-                });
+                return Err(not_connected(endpoint, identity_prefix, within));
             }
             std::thread::sleep(Duration::from_millis(5));
         }
         Ok(Self {
             session,
             stack: stack.to_owned(),
+            endpoint: endpoint.to_owned(),
+            authenticated: endpoint.starts_with("tls/"),
         })
     }
 
-    /// Asks the stack's `service` and waits up to `timeout` for its answer.
+    /// Asks the stack's `service` (a command: through the authenticated door only) and
+    /// waits up to `timeout` for its answer — an answer from the stack asked.
     pub fn ask<Req: Message, Res: Message>(
         &self,
         service: &RequestResponse<Req, Res>,
         request: &Req,
         timeout: Duration,
     ) -> Result<Res, RemoteError> {
+        if !self.authenticated {
+            return Err(RemoteError::OpenDoor {
+                endpoint: self.endpoint.clone(),
+            });
+        }
         let key = doors::key(&self.stack, service.name);
         let network = |reason: String| RemoteError::Network {
             key: key.clone(),
@@ -118,26 +138,36 @@ impl Remote {
             .session
             .get(&key)
             .payload(encode(request))
+            .attachment(self.session.zid().to_string())
             .timeout(timeout)
             .wait()
             .map_err(|e| network(e.to_string()))?;
-        let reply = replies
-            .recv_timeout(timeout)
-            .ok()
-            .flatten()
-            .ok_or_else(|| RemoteError::NoAnswer {
-                key: key.clone(),
-                stack: self.stack.clone(),
-                seconds: timeout.as_secs_f64(),
-            })?;
-        match reply.into_result() {
-            Ok(sample) => Ok(decode(&sample.payload().to_bytes(), "answer")?),
-            Err(error) => Err(RemoteError::Bridge(
-                error
-                    .payload()
-                    .try_to_string()
-                    .map_or_else(|_| "an error without text".into(), |s| s.into_owned()),
-            )),
+        let until = Instant::now() + timeout;
+        loop {
+            let left = until.saturating_duration_since(Instant::now());
+            let reply =
+                replies
+                    .recv_timeout(left)
+                    .ok()
+                    .flatten()
+                    .ok_or_else(|| RemoteError::NoAnswer {
+                        key: key.clone(),
+                        stack: self.stack.clone(),
+                        seconds: timeout.as_secs_f64(),
+                    })?;
+            match reply.into_result() {
+                // Another stack's answer (a peer answering for it) is not believed.
+                Ok(sample) if sample.key_expr().as_str() != key => continue,
+                Ok(sample) => return Ok(decode(&sample.payload().to_bytes(), "answer")?),
+                Err(error) => {
+                    return Err(RemoteError::Bridge(
+                        error
+                            .payload()
+                            .try_to_string()
+                            .map_or_else(|_| "an error without text".into(), |s| s.into_owned()),
+                    ));
+                }
+            }
         }
     }
 
@@ -179,5 +209,33 @@ impl<T: Message> RemoteSubscriber<T> {
                 reason: e.to_string(),
             }),
         }
+    }
+}
+
+/// Why no bridge came at `endpoint`: at a `tls/` endpoint whose port takes a TCP
+/// connection, the bridge is there and refused the identity's handshake.
+fn not_connected(endpoint: &str, identity_prefix: Option<&Path>, within: Duration) -> RemoteError {
+    let address = endpoint
+        .split_once('/')
+        .map_or(endpoint, |(_, address)| address);
+    let listening = std::net::ToSocketAddrs::to_socket_addrs(address)
+        .ok()
+        .and_then(|mut addresses| addresses.next())
+        .is_some_and(|socket| {
+            std::net::TcpStream::connect_timeout(&socket, Duration::from_secs(1)).is_ok()
+        });
+    match identity_prefix {
+        Some(prefix) if listening && endpoint.starts_with("tls/") => {
+            let door = identity(prefix, endpoint);
+            RemoteError::Refused {
+                endpoint: endpoint.to_owned(),
+                certificate: door.certificate.display().to_string(),
+                ca: door.ca.display().to_string(),
+            }
+        }
+        _ => RemoteError::Unreachable {
+            endpoint: endpoint.to_owned(),
+            seconds: within.as_secs_f64(),
+        },
     }
 }

@@ -16,9 +16,9 @@ use crate::failure::Failure;
 /// The options that send a live command to another machine.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct RemoteArgs {
-    /// A stack on another machine, through its bridge: `tcp/HOST:7447` (its open door:
-    /// what it exports; commands are refused there) or `tls/HOST:7448` (its authenticated
-    /// door, with --identity).
+    /// A stack on another machine, through its bridge: `tcp/HOST:7447` (its open door,
+    /// read-only: what it exports; no command goes there) or `tls/HOST:7448` (its
+    /// authenticated door, with --identity).
     #[arg(long, value_name = "ENDPOINT")]
     pub remote: Option<String>,
     /// The remote stack's name (its bridge's `stack`).
@@ -43,6 +43,8 @@ impl From<RemoteError> for Failure {
         match error {
             RemoteError::Endpoint { .. } | RemoteError::NoIdentity => Self::BadInput(error.into()),
             RemoteError::Door(_) => Self::BadInput(error.into()),
+            // Refused before it was asked: a command the open door never takes.
+            RemoteError::OpenDoor { .. } => Self::Rejected(error.into()),
             _ => Self::Failed(error.into()),
         }
     }
