@@ -74,7 +74,7 @@ pub fn serve(
                 let _ = request.send_copy(answer);
             }
             while let Ok(Some(request)) = targets.receive() {
-                let [x, y] = request.target;
+                let [x, y] = request.target.map(rally_core::check::number);
                 let answer = if !valid_target(request.target) {
                     let reason =
                         format!("τ_des ({x}, {y}) must be finite, x and y within {MAX_TARGET} m");

@@ -1,7 +1,9 @@
 //! The live loop allocates and frees nothing once rallyd is set up: a whole episode —
 //! tracking, commit, swing, retract — through [`Daemon::tick`] on real iceoryx2 ports,
-//! with two policy pushes and a target change through the real request thread and the
-//! recorder running. rally's own code is counted under the testkit's counting allocator
+//! with two policy pushes and a target change through the real request thread, the
+//! recorder running, and a status poller subscribing to telemetry and episodes and
+//! leaving again every 20 ms, as `rally status` and a learner do, and a fault (the
+//! backend's FAULT flag) with its controlled stop and restart. rally's own code is counted under the testkit's counting allocator
 //! on top of rallyd's own (this thread, the loop's: the request and recorder threads
 //! allocate as they like): nothing at all but iceoryx2's per-sample cell, which rallyd's
 //! pool takes, so the system allocator sees nothing from the loop either. Each command
@@ -41,6 +43,25 @@ fn a_whole_episode_with_two_pushes_and_a_target_change_allocates_and_frees_nothi
     episode("confident", Timing::Confident { sigma: 0.04 });
 }
 
+/// What `rally status` and a learner do, again and again until `polling` is cleared:
+/// subscribe to telemetry and episodes, read a sample, leave. Returns how often.
+fn poll_status(prefix: &str, polling: Arc<AtomicBool>) -> std::thread::JoinHandle<u64> {
+    let prefix = prefix.to_owned();
+    std::thread::spawn(move || {
+        let mut polls = 0;
+        while polling.load(std::sync::atomic::Ordering::Relaxed) {
+            let node = rally_ipc::open_node_with_prefix("status", Some(&prefix)).unwrap();
+            let telemetry = services::TELEMETRY.subscriber(&node).unwrap();
+            let episodes = services::EPISODES.subscriber(&node).unwrap();
+            let _ = rally_testkit::next(&telemetry, Duration::from_millis(30));
+            let _ = episodes.receive();
+            polls += 1;
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        polls
+    })
+}
+
 /// Pushes `policy` and waits for rallyd's answer.
 fn push(client: &Client<PolicyMessage, PolicyAnswer>, policy: &GaussianPolicy) -> PolicyAnswer {
     let message = PolicyMessage::from_policy(policy).unwrap();
@@ -64,6 +85,9 @@ fn episode(name: &str, timing: Timing) {
     let mut config = RallydConfig::default();
     config.files.resolve(&workspace_root().join("config"));
     config.hitting.timing = timing;
+    // The fault below ends with its cause: this test ticks far faster than the wall
+    // clock, which `fault_clear` counts in.
+    config.control.fault_clear = 0.0;
     let rest: [f64; 7] = std::array::from_fn(|j| config.control.rest[j]);
     let options = Options {
         config,
@@ -72,6 +96,8 @@ fn episode(name: &str, timing: Timing) {
         prefix: Some(domain.prefix.clone()),
     };
     let mut daemon = Daemon::start(&options, Arc::new(AtomicBool::new(false))).unwrap();
+    let polling = Arc::new(AtomicBool::new(true));
+    let poller = poll_status(&domain.prefix, polling.clone());
     // A ball aimed at (0.6, 0, 1.1), launched at 1 s and 0.8 s from the plane, seen
     // every 1/120 s.
     let model = FlightModel::new(9.80665);
@@ -91,7 +117,13 @@ fn episode(name: &str, timing: Timing) {
     let (mut pool, mut system, mut sends) = (0, 0, 0);
     for tick in 0..2500u64 {
         let now = tick as f64 * 0.002;
-        let _ = states.send_copy(JointState::tracking(tick + 1, to_ns(now), q, qd, accepted));
+        let mut state = JointState::tracking(tick + 1, to_ns(now), q, qd, accepted);
+        // Late in the episode the backend reports FAULT for 0.1 s: a controlled stop, holds,
+        // and a restart from the measured arm.
+        if (1500..1550).contains(&tick) {
+            state.status |= rally_ipc::messages::status::FAULT;
+        }
+        let _ = states.send_copy(state);
         if now >= next_frame && now < launched + 1.0 {
             let x = model.propagate(&throw.launch.to_vector(), next_frame - launched, 0.001);
             sequence += 1;
@@ -152,6 +184,9 @@ fn episode(name: &str, timing: Timing) {
         }
         phases[daemon.step().controller().phase() as usize] = true;
     }
+    polling.store(false, std::sync::atomic::Ordering::Relaxed);
+    let polls = poller.join().unwrap();
+    assert!(polls >= 2, "status polled {polls} times");
     assert_eq!(first_answer.map(|a| (a.accepted, a.version)), Some((1, 2)));
     assert_eq!(second_answer.map(|a| (a.accepted, a.version)), Some((1, 3)));
     assert_eq!(target_answer.map(|a| a.accepted), Some(1));
@@ -170,12 +205,20 @@ fn episode(name: &str, timing: Timing) {
     assert_eq!(status.episodes, 1);
     assert_eq!(status.faults, 0, "{status:?}");
     assert_eq!(
+        status.fault_counts[2], 1,
+        "the backend's FAULT, once: {status:?}"
+    );
+    assert!(
+        phases[Phase::Fault as usize],
+        "the fault's stop and holds were ticked"
+    );
+    assert_eq!(
         system, 0,
         "system allocations and frees on the loop thread in 2490 ticks"
     );
     assert_eq!(
         pool, sends,
-        "the loop's only allocations are iceoryx2's, one per sample sent, from the pool"
+        "the loop's only allocations are iceoryx2's, one per command sent, from the pool"
     );
     assert!(traced, "every command names the newest observation drained");
     let summary = daemon.finish();

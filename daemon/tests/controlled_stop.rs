@@ -263,6 +263,7 @@ fn gaps_of_ten_to_fifteen_ms_on_a_loaded_machine_are_no_fault() {
             last.fault_counts
         );
         assert_eq!(last.backend_rejections, 0, "{gap} ms gaps: rejections");
+        eprintln!("{gap} ms gaps: loop allocations {}", last.loop_allocations);
         let states = seen.states.len();
         assert!(states > 1000, "{gap} ms gaps: {states} states");
     }

@@ -83,6 +83,11 @@ impl Bench {
 
     /// `ticks` ticks; with `silent` the backend publishes nothing (states stop).
     fn run(&mut self, ticks: u64, silent: bool) {
+        self.run_seeing(ticks, silent, true);
+    }
+
+    /// [`Self::run`]; without `seeing`, the tracker sees nothing (the balls fly on).
+    fn run_seeing(&mut self, ticks: u64, silent: bool, seeing: bool) {
         let model = FlightModel::new(9.80665);
         for _ in 0..ticks {
             let now = self.now();
@@ -94,7 +99,7 @@ impl Bench {
                         self.next_frame - launched,
                         0.001,
                     );
-                    if self.next_frame >= *launched && x[2] > 0.05 && x[0] > -1.0 {
+                    if seeing && self.next_frame >= *launched && x[2] > 0.05 && x[0] > -1.0 {
                         self.observation_sequence += 1;
                         observations.push(Received {
                             message: BallObservation {
@@ -211,6 +216,29 @@ fn a_ball_lost_to_a_fault_is_reported_with_the_fault_reason() {
     // Its state is this ball's: the crossing it predicted, with T and τ_des.
     assert_eq!(report.context[..3], report.predicted_position);
     assert!(report.cost.is_nan(), "nothing was measured: no cost");
+    // States are back while the ball still flies: it is not tracked again — one ball,
+    // one report.
+    bench.run(600, false);
+    assert_eq!(bench.reports.len(), 1, "{:?}", bench.reports);
+}
+
+/// A ball tracked and then unseen (the tracker went silent) before the commit is
+/// reported `tracker lost`, with its own state; a ball seen again later is a new one.
+#[test]
+fn a_ball_that_goes_unseen_before_the_commit_is_reported_tracker_lost() {
+    let mut bench = Bench::new(REST, [0.0; 7]);
+    bench.run(50, false);
+    bench.throw(0.0, 1.1);
+    // Tracked for 0.1 s, then nothing more is seen of it.
+    bench.run(50, false);
+    assert_eq!(bench.step.phase(), Phase::Tracking);
+    bench.run_seeing(400, false, false);
+    assert_eq!(bench.reports.len(), 1, "{:?}", bench.reports);
+    let report = bench.reports[0];
+    assert_eq!(report.reason(), Some(EpisodeReason::TrackerLost));
+    assert_eq!(report.committed, 0);
+    assert_eq!(report.context[..3], report.predicted_position);
+    assert_eq!(bench.step.phase(), Phase::Idle);
 }
 
 #[test]

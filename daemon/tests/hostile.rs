@@ -315,6 +315,45 @@ fn a_second_rallyd_refuses_to_start_naming_the_first_and_a_killed_ones_lock_is_n
         .expect("a rallyd after one killed with SIGKILL runs");
 }
 
+/// A process that created `rally/backend/command` first, with room for two publishers,
+/// could command the arm beside rallyd: rallyd refuses to start on it, saying which
+/// setting is not the contract's and who is on the service — and so does the backend.
+#[test]
+fn a_squatted_command_service_is_refused_naming_the_squatter() {
+    use rally_ipc::iceoryx2::prelude::ServiceName;
+    let domain = Domain::new("squatter");
+    let squatter = rally_ipc::open_node_with_prefix("squatter", Some(&domain.prefix)).unwrap();
+    let name: ServiceName = services::JOINT_COMMAND.name.try_into().unwrap();
+    let _service = squatter
+        .service_builder(&name)
+        .publish_subscribe::<JointCommand>()
+        .max_publishers(2)
+        .max_subscribers(16)
+        .history_size(0)
+        .subscriber_max_buffer_size(64)
+        .enable_safe_overflow(true)
+        .create()
+        .unwrap();
+    for program in ["rallyd", "rally-sim"] {
+        let output = domain
+            .command(program, &["--lockstep"])
+            .stderr(std::process::Stdio::piped())
+            .output()
+            .unwrap();
+        assert!(
+            !output.status.success(),
+            "{program} ran beside the squatter"
+        );
+        let said = String::from_utf8_lossy(&output.stderr);
+        assert!(
+            said.contains("rally/backend/command")
+                && said.contains("publishers 2, not 1")
+                && said.contains(&format!("squatter pid {}", std::process::id())),
+            "{program}: {said}"
+        );
+    }
+}
+
 #[test]
 fn a_second_backend_cannot_publish_states() {
     let _serial = Domain::timing();

@@ -37,12 +37,18 @@ fn a_new_target_reaches_the_next_commit_and_a_bad_one_is_refused() {
         })
     };
     assert_eq!(shown(), Some(told), "telemetry shows the new target");
-    for (x, y) in [("nan", "0"), ("1.0", "1e9")] {
+    for (x, y, shown) in [
+        ("nan", "0", "NaN"),
+        ("1.0", "1e9", "1e9"),
+        ("1e300", "0", "1e300"),
+    ] {
         let output = set_target(&domain, x, y);
         let text = String::from_utf8_lossy(&output.stdout);
         assert_eq!(output.status.code(), Some(3), "{text}");
+        // The reason whole, its numbers as written (1e300, not three hundred digits).
         assert!(
             text.contains("rejected: τ_des")
+                && text.contains(shown)
                 && text.contains("must be finite")
                 && text.contains("keeps (1.25, -0.375)"),
             "{text}"

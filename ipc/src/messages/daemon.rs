@@ -436,3 +436,72 @@ impl TargetAnswer {
         reason::decode(&self.reason)
     }
 }
+
+#[cfg(test)]
+mod layout {
+    //! The layouts docs/backend-contract.md gives another language, held to the code.
+    use core::mem::{align_of, offset_of, size_of};
+
+    use super::*;
+
+    #[test]
+    fn the_documented_layouts_are_the_code_s() {
+        assert_eq!((size_of::<Telemetry>(), align_of::<Telemetry>()), (384, 8));
+        let telemetry = [
+            offset_of!(Telemetry, phase),
+            offset_of!(Telemetry, faults),
+            offset_of!(Telemetry, policy_version),
+            offset_of!(Telemetry, jitter_p50_us),
+            offset_of!(Telemetry, commit_p99_us),
+            offset_of!(Telemetry, episodes),
+            offset_of!(Telemetry, returned),
+            offset_of!(Telemetry, ball),
+            offset_of!(Telemetry, target),
+            offset_of!(Telemetry, backend_status),
+            offset_of!(Telemetry, backend_rejections),
+            offset_of!(Telemetry, command_sequence),
+            offset_of!(Telemetry, dropped_states),
+            offset_of!(Telemetry, dropped_observations),
+            offset_of!(Telemetry, ipc_errors),
+            offset_of!(Telemetry, loop_allocations),
+            offset_of!(Telemetry, fault_counts),
+        ];
+        assert_eq!(
+            telemetry,
+            [
+                16, 20, 24, 48, 80, 96, 104, 112, 168, 184, 192, 200, 216, 264, 312, 320, 328
+            ]
+        );
+        assert_eq!(
+            (size_of::<EpisodeReport>(), align_of::<EpisodeReport>()),
+            (488, 8)
+        );
+        let report = [
+            offset_of!(EpisodeReport, committed),
+            offset_of!(EpisodeReport, reason),
+            offset_of!(EpisodeReport, policy_version),
+            offset_of!(EpisodeReport, context),
+            offset_of!(EpisodeReport, theta),
+            offset_of!(EpisodeReport, rho),
+            offset_of!(EpisodeReport, predicted_time_ns),
+            offset_of!(EpisodeReport, predicted_position),
+            offset_of!(EpisodeReport, ball_at_hit),
+            offset_of!(EpisodeReport, racket_at_hit),
+            offset_of!(EpisodeReport, hit),
+            offset_of!(EpisodeReport, has_landing),
+            offset_of!(EpisodeReport, landing),
+            offset_of!(EpisodeReport, cost),
+            offset_of!(EpisodeReport, returned),
+            offset_of!(EpisodeReport, fate),
+            offset_of!(EpisodeReport, judged_landing),
+            offset_of!(EpisodeReport, landing_error),
+        ];
+        assert_eq!(
+            report,
+            [
+                16, 20, 24, 32, 104, 216, 328, 336, 360, 384, 408, 412, 416, 440, 448, 452, 456,
+                480
+            ]
+        );
+    }
+}
