@@ -1,6 +1,6 @@
 //! The live loop: the pacer wakes it, [`Daemon::tick`] reads the ports into the step's
 //! input, runs the step, sends the command, hands the episode reports, telemetry and
-//! fault changes to the [`outbox`](crate::outbox) thread, and the tick to the recorder.
+//! fault changes to the [`outbox`] thread, and the tick to the recorder.
 //! Everything is allocated in [`Daemon::start`]; a tick allocates and frees nothing
 //! (tests/allocations.rs counts, on real ports).
 //!

@@ -100,6 +100,10 @@ pub struct Args {
     /// folder (open it with `rerun`).
     #[arg(long)]
     view: bool,
+    /// A world unlike the model (config/worlds/): the sim and its tracker play it; the
+    /// policy, the prior and rallyd know only the model.
+    #[arg(long)]
+    world: Option<PathBuf>,
 }
 
 /// One ball, as the sim saw it and rallyd reported it.
@@ -222,10 +226,12 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         )?;
         std::thread::sleep(Duration::from_millis(200));
     }
+    let world = args.world.as_ref().map(|w| w.to_string_lossy().into_owned());
+    let world_args: Vec<&str> = world.iter().flat_map(|w| ["--world", w.as_str()]).collect();
     stack.spawn(
         "rally-sim",
         &sim_binary,
-        &[mode, "--config", &sim_config],
+        &[&[mode, "--config", &sim_config][..], &world_args].concat(),
         &out.join("rally-sim.log"),
     )?;
     let record = args
@@ -249,7 +255,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     stack.spawn(
         "rally-tracker",
         &tracker_binary,
-        &["--source", "sim", "--seed", &seed],
+        &[&["--source", "sim", "--seed", &seed][..], &world_args].concat(),
         &out.join("tracker.log"),
     )?;
 

@@ -58,6 +58,35 @@ pub fn read_text(path: &Path) -> io::Result<String> {
     Ok(text)
 }
 
+/// A file a user names, read and parsed by `parse`: the error names the path and says
+/// whether reading or parsing failed, and what.
+pub fn read_parsed<T, E: std::fmt::Display>(
+    path: &Path,
+    parse: impl FnOnce(&str) -> Result<T, E>,
+) -> Result<T, FileError> {
+    let failed = |message: String| FileError {
+        path: path.display().to_string(),
+        message,
+    };
+    let text = read_text(path).map_err(|e| failed(format!("reading it: {e}")))?;
+    parse(&text).map_err(|e| failed(e.to_string()))
+}
+
+/// A file that could not be read or parsed: its path and what is wrong.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FileError {
+    pub path: String,
+    pub message: String,
+}
+
+impl std::fmt::Display for FileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.path, self.message)
+    }
+}
+
+impl std::error::Error for FileError {}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -54,11 +54,14 @@ pub enum ArmError {
     Config(#[from] rally_core::check::Invalid),
 }
 
-/// What the racket's head is made of.
+/// The racket as this world has it: what its head is made of, and how it is mounted on
+/// the flange against the URDF (a world unlike the model).
 #[derive(Clone, Copy, Debug)]
-pub struct HeadMaterial {
+pub struct Racket {
     pub restitution: f64,
     pub friction: f64,
+    /// The racket's frames (and colliders, and mass) moved by this in the flange frame.
+    pub mounting: Isometry3<f64>,
 }
 
 impl SimArm {
@@ -68,7 +71,7 @@ impl SimArm {
         world: &mut PhysicsWorld,
         urdf: &str,
         config: &ArmConfig,
-        head: HeadMaterial,
+        racket: Racket,
         group: InteractionGroups,
     ) -> Result<Self, ArmError> {
         let model = Arm::from_urdf(urdf, rally_core::robot::RACKET_HEAD)?;
@@ -102,13 +105,21 @@ impl SimArm {
             // ones after it (the racket, its head).
             let mut mass = MassProperties::default();
             let mut colliders = Vec::new();
-            for frame in model.frames.iter().filter(|f| f.after == after) {
+            let on_body = model.frames.iter().filter(|f| f.after == after);
+            for (k, frame) in on_body.enumerate() {
+                // After the last joint, the frames beyond its own link (the first) are
+                // the racket's, fixed to the flange as this world mounts it.
+                let offset = if index == 7 && k > 0 {
+                    racket.mounting * frame.offset
+                } else {
+                    frame.offset
+                };
                 let link = robot
                     .links
                     .iter()
                     .find(|l| l.name == frame.name)
                     .ok_or_else(|| ArmError::MissingLink(frame.name.clone()))?;
-                let inertial = frame.offset * pose(&link.inertial.origin);
+                let inertial = offset * pose(&link.inertial.origin);
                 let i = &link.inertial.inertia;
                 let tensor = Matrix3::new(
                     i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
@@ -122,11 +133,11 @@ impl SimArm {
                     DMat3::from_cols_slice(rotated.as_slice()),
                 );
                 for collision in &link.collision {
-                    let local = frame.offset * pose(&collision.origin);
+                    let local = offset * pose(&collision.origin);
                     if let Some(shape) = collider(&collision.geometry, &local) {
                         let is_head = frame.name == rally_core::robot::RACKET_HEAD;
                         if is_head {
-                            head_in_link = frame.offset;
+                            head_in_link = offset;
                         }
                         colliders.push((shape, is_head));
                     }
@@ -144,8 +155,8 @@ impl SimArm {
                 let shape = shape.density(0.0).collision_groups(group);
                 let shape = if is_head {
                     shape
-                        .restitution(head.restitution)
-                        .friction(head.friction)
+                        .restitution(racket.restitution)
+                        .friction(racket.friction)
                         .restitution_combine_rule(CoefficientCombineRule::Max)
                         .active_events(ActiveEvents::COLLISION_EVENTS)
                 } else {
@@ -197,6 +208,21 @@ impl SimArm {
         };
         arm.set_positions(world, &config.rest);
         Ok(arm)
+    }
+
+    /// Scales every joint motor's torque limit by `factor` (the URDF's effort limits as
+    /// this world's motors give them).
+    pub fn scale_torque_limits(&self, world: &mut PhysicsWorld, factor: f64) {
+        let Some((multibody, _)) = world.multibody_joints.get_mut(self.joints[0]) else {
+            return;
+        };
+        for (k, joint) in self.model.joints.iter().enumerate() {
+            if let Some(link) = multibody.link_mut(k + 1) {
+                link.joint
+                    .data
+                    .set_motor_max_force(JointAxis::AngX, joint.effort * factor);
+            }
+        }
     }
 
     /// Puts the arm at `q` at rest (before a run; not during one).

@@ -4,6 +4,8 @@
 //! publishes what only a simulator has — the ball's truth, the sim clock, ball events —
 //! and serves launches.
 
+use std::collections::VecDeque;
+
 use nalgebra::Vector3;
 use rally_backend_shell::{Arm, ArmState, ContractConfig, Setpoint};
 use rally_core::ball::{BallState, FlightModel, Throw, ThrowDistribution, throw::aim};
@@ -39,6 +41,9 @@ impl SimPorts {
 pub struct Backend {
     pub world: World,
     ports: Option<SimPorts>,
+    /// Setpoints on their way to the motors: this world's command delay, in periods.
+    delayed: VecDeque<Setpoint>,
+    delay_periods: usize,
     event_sequence: u64,
     launch_id: u64,
     /// Events drained from the world, reused between periods.
@@ -50,9 +55,13 @@ pub struct Backend {
 impl Backend {
     /// The world behind the shell; with `ports`, it publishes and serves on them.
     pub fn new(world: World, ports: Option<SimPorts>) -> Self {
+        let period = world.config.physics.control_period;
+        let delay_periods = world.departures.command_delay_periods(period);
         Self {
             world,
             ports,
+            delayed: VecDeque::with_capacity(delay_periods + 1),
+            delay_periods,
             event_sequence: 0,
             launch_id: 0,
             pending: Vec::with_capacity(16),
@@ -141,7 +150,7 @@ impl Backend {
         } else {
             SmallRng::from_rng(&mut self.world.rng)
         };
-        let properties = self.world.config.ball.properties();
+        let properties = self.world.ball_properties();
         let model = FlightModel::new(self.world.config.physics.gravity);
         let launcher: ThrowDistribution = self.world.config.launcher.clone();
         let mut throw = launcher.sample(&model, properties.drag, &mut rng);
@@ -195,8 +204,14 @@ impl Arm for Backend {
         }
     }
 
+    /// The motors get each setpoint `delay_periods` late (this world's command path).
     fn write(&mut self, setpoint: &Setpoint) {
-        self.world.drive(&setpoint.q, &setpoint.qd);
+        self.delayed.push_back(*setpoint);
+        if self.delayed.len() > self.delay_periods
+            && let Some(due) = self.delayed.pop_front()
+        {
+            self.world.drive(&due.q, &due.qd);
+        }
     }
 
     fn advance(&mut self) {

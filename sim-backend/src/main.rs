@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::Context;
 use clap::Parser;
 use rally_backend_shell::{Pacing, Shell};
-use rally_core::scene::SimConfig;
+use rally_core::scene::{SimConfig, WorldConfig, WorldFile};
 use rally_ipc::open_node;
 use rally_sim::backend::{Backend, SimPorts};
 use rally_sim::world::World;
@@ -34,6 +34,10 @@ struct Args {
     /// Seed of the launcher's random throws.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// A world unlike the model (config/worlds/): how this simulated world departs from
+    /// the scene the learner and rallyd believe. Without it: the model's world.
+    #[arg(long)]
+    world: Option<PathBuf>,
 }
 
 /// A line on stderr that never panics (a closed stderr makes `eprintln!` panic).
@@ -77,8 +81,14 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let urdf = rally_program::read_text(&args.urdf)
         .with_context(|| format!("reading {}", args.urdf.display()))
         .map_err(refused)?;
+    let departures = match &args.world {
+        Some(path) => rally_program::read_parsed(path, WorldFile::from_toml)
+            .map_err(|e| refused(e.into()))?
+            .world,
+        None => WorldConfig::default(),
+    };
     let period = config.physics.control_period;
-    let world = World::new(&urdf, config, args.seed)
+    let world = World::unlike_the_model(&urdf, config, departures, args.seed)
         .context("building the world")
         .map_err(refused)?;
 

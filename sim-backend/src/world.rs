@@ -8,8 +8,8 @@ use rand::SeedableRng;
 use rand::rngs::SmallRng;
 use rapier3d_f64::prelude::*;
 
-use crate::arm::{ArmError, HeadMaterial, JointState, SimArm, vector};
-use rally_core::scene::SimConfig;
+use crate::arm::{ArmError, JointState, Racket, SimArm, vector};
+use rally_core::scene::{SimConfig, WorldConfig};
 
 /// What happened to the ball, on the sim clock.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -61,6 +61,12 @@ struct Ball {
 pub struct World {
     physics: PhysicsWorld,
     pub config: SimConfig,
+    /// How this world departs from the model `config` describes.
+    pub departures: WorldConfig,
+    /// The ball's properties in this world (its drag the world's).
+    ball_properties: BallProperties,
+    /// The strings' friction in this world.
+    friction: f64,
     pub arm: SimArm,
     floor: ColliderHandle,
     net: ColliderHandle,
@@ -81,25 +87,52 @@ const NET_FRICTION: f64 = 0.8;
 
 impl World {
     /// The world of `config` (checked: a value rapier cannot take is refused here, not
-    /// met inside a step) with the arm of `urdf` at rest.
+    /// met inside a step) with the arm of `urdf` at rest: the model's world.
     pub fn new(urdf: &str, config: SimConfig, seed: u64) -> Result<Self, ArmError> {
+        Self::unlike_the_model(urdf, config, WorldConfig::default(), seed)
+    }
+
+    /// The world of `config` as `departures` changes it (config/worlds/): the racket's
+    /// contact and mounting, the air's drag, the motors' torques and stiffness.
+    pub fn unlike_the_model(
+        urdf: &str,
+        config: SimConfig,
+        departures: WorldConfig,
+        seed: u64,
+    ) -> Result<Self, ArmError> {
         rally_core::check::Validate::validate(&config)?;
+        rally_core::check::Validate::validate(&departures)?;
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vector::new(0.0, 0.0, -config.physics.gravity);
         physics.integration_parameters.dt = config.physics.step;
         physics.integration_parameters.num_solver_iterations = config.physics.substeps;
+        let friction = config.racket.friction * departures.racket_friction_factor;
+        let [roll, pitch, yaw] = departures.racket_tilt_deg.map(f64::to_radians);
+        let [dx, dy, dz] = departures.racket_offset_m;
+        let racket = Racket {
+            restitution: departures.restitution(config.racket.restitution)?,
+            friction,
+            mounting: nalgebra::Isometry3::from_parts(
+                nalgebra::Translation3::new(dx, dy, dz),
+                nalgebra::UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+            ),
+        };
+        let mut motors = config.arm.clone();
+        motors.stiffness.iter_mut().for_each(|k| *k *= departures.motor_stiffness_factor);
+        let damping = departures.motor_damping_factor();
+        motors.damping.iter_mut().for_each(|d| *d *= damping);
         // The arm touches the ball only; its links neither collide with each other nor
         // with the floor (the real one has no floor sensor either).
         let arm = SimArm::build(
             &mut physics,
             urdf,
-            &config.arm,
-            HeadMaterial {
-                restitution: config.racket.restitution,
-                friction: config.racket.friction,
-            },
+            &motors,
+            racket,
             InteractionGroups::new(ARM_GROUP, BALL_GROUP, InteractionTestMode::And),
         )?;
+        arm.scale_torque_limits(&mut physics, departures.torque_limit_factor);
+        let mut ball_properties = config.ball.properties();
+        ball_properties.drag *= departures.drag_factor;
         let ground = physics.insert_body(RigidBodyBuilder::fixed());
         let floor = physics.insert_collider(
             ColliderBuilder::halfspace(rapier3d_f64::na::Unit::new_unchecked(Vector::Z))
@@ -129,6 +162,9 @@ impl World {
         let rest: [f64; 7] = std::array::from_fn(|i| config.arm.rest[i]);
         let mut world = Self {
             physics,
+            departures,
+            ball_properties,
+            friction,
             arm,
             floor,
             net,
@@ -140,6 +176,12 @@ impl World {
         };
         world.arm.set_targets(&mut world.physics, &rest, &[0.0; 7]);
         Ok(world)
+    }
+
+    /// The ball's properties in this world: the launcher aims with its drag (it was
+    /// set up in this air).
+    pub fn ball_properties(&self) -> BallProperties {
+        self.ball_properties
     }
 
     /// The sim clock, s.
@@ -166,7 +208,7 @@ impl World {
         if let Some(old) = self.ball.take() {
             self.physics.remove_body_with_colliders(old.body, true);
         }
-        let properties = self.config.ball.properties();
+        let properties = self.ball_properties;
         let p = throw.launch.position;
         let v = throw.launch.velocity;
         let body = self.physics.insert_body(
@@ -180,7 +222,7 @@ impl World {
             ColliderBuilder::ball(properties.radius)
                 .mass(properties.mass)
                 .restitution(0.0)
-                .friction(self.config.racket.friction)
+                .friction(self.friction)
                 .collision_groups(InteractionGroups::new(
                     BALL_GROUP,
                     ARM_GROUP | FLOOR_GROUP | NET_GROUP,
@@ -207,7 +249,7 @@ impl World {
     /// A throw drawn from the launcher's distribution (seeded), with this ball's drag.
     pub fn random_throw(&mut self) -> Throw {
         let model = FlightModel::new(self.config.physics.gravity);
-        let drag = self.config.ball.properties().drag;
+        let drag = self.ball_properties.drag;
         self.config
             .launcher
             .clone()

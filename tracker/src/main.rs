@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
 use nalgebra::Vector3;
+use rally_core::scene::{WorldConfig, WorldFile};
 use rally_core::tracking::TrackerNoise;
 use rally_ipc::messages::{BallObservation, BallTruth};
 use rally_ipc::{services, to_ns, to_seconds};
@@ -78,6 +79,10 @@ pub struct Args {
     /// Stop after this long (sim time for the sim, wall time for a replay or NatNet), s.
     #[arg(long)]
     duration: Option<f64>,
+    /// A world unlike the model (config/worlds/): with the sim, its cameras' calibration
+    /// error and unaccounted latency (`tracker_offset_m`, `tracker_delay_ms`).
+    #[arg(long)]
+    world: Option<PathBuf>,
     #[command(flatten)]
     natnet: crate::natnet::NatNetArgs,
 }
@@ -149,8 +154,16 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         }
         Ok(())
     };
+    let cameras = match &args.world {
+        Some(path) => {
+            rally_program::read_parsed(path, WorldFile::from_toml)
+                .map_err(|e| Failure::BadInput(e.into()))?
+                .world
+        }
+        None => WorldConfig::default(),
+    };
     match args.source {
-        Source::Sim => from_sim(&node, &noise, args, &stop, &mut publish)?,
+        Source::Sim => from_sim(&node, &noise, &cameras, args, &stop, &mut publish)?,
         Source::Natnet => {
             crate::natnet::run(&node, &args.natnet, args.duration, &stop, &mut publish)?
         }
@@ -186,11 +199,13 @@ pub fn run(args: &Args) -> Result<(), Failure> {
 pub type Publish<'a> = dyn FnMut(u64, &Vector3<f64>) -> Result<(), Failure> + 'a;
 
 /// Samples the sim's ball truth at the camera rate on the sim clock (between two truths
-/// the ball moves along their chord, 2 ms apart), through the noise model, published
-/// `latency` later on the sim clock.
+/// the ball moves along their chord, 2 ms apart), through the noise model — seen by
+/// cameras registered `world.tracker_offset_m` off and stamped `tracker_delay_ms` early
+/// in a world unlike the model — published `latency` later on the sim clock.
 fn from_sim(
     node: &IpcNode,
     noise: &TrackerNoise,
+    world: &WorldConfig,
     args: &Args,
     stop: &AtomicBool,
     publish: &mut Publish,
@@ -202,6 +217,7 @@ fn from_sim(
     let mut next_frame = 0.0;
     let mut pending: VecDeque<(f64, u64, Vector3<f64>)> = VecDeque::new();
     let mut started: Option<f64> = None;
+    let (offset, early) = (Vector3::from(world.tracker_offset_m), world.tracker_delay_ms * 1e-3);
     while !stop.load(Ordering::SeqCst) {
         let Some(truth) = truths
             .receive()
@@ -225,9 +241,10 @@ fn from_sim(
                 );
                 while next_frame <= now && now > t0 {
                     let s = (next_frame - t0) / (now - t0);
-                    let at = p0 + (p1 - p0) * s;
+                    let at = p0 + (p1 - p0) * s + offset;
                     if let Some(seen) = noise.observe(&at, &mut rng) {
-                        pending.push_back((next_frame + noise.latency, to_ns(next_frame), seen));
+                        let stamp = to_ns(next_frame - early);
+                        pending.push_back((next_frame + noise.latency, stamp, seen));
                     }
                     next_frame += period;
                 }

@@ -43,7 +43,10 @@ struct Backend {
 #[derive(Serialize)]
 struct Status {
     state: &'static str,
+    /// The faults that hold now.
     faults: Vec<&'static str>,
+    /// How often each fault was entered since rallyd started (only those entered).
+    faults_entered: BTreeMap<&'static str, u64>,
     policy_version: u64,
     ticks: u64,
     overruns: u64,
@@ -172,6 +175,12 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
     let status = Status {
         state: t.phase().map_or("unknown", Phase::name),
         faults: faults::names(t.faults).collect(),
+        faults_entered: faults::NAMES
+            .iter()
+            .zip(t.fault_counts)
+            .filter(|(_, count)| *count > 0)
+            .map(|((_, name), count)| (*name, count))
+            .collect(),
         policy_version: t.policy_version,
         ticks: t.ticks,
         overruns: t.overruns,
@@ -242,6 +251,11 @@ pub fn status(args: &StatusArgs) -> Result<(), Failure> {
         status.returned,
         status.target[0],
         status.target[1]
+    )?;
+    writeln!(
+        out,
+        "faults entered since start: {}",
+        counts(&status.faults_entered)
     )?;
     writeln!(
         out,

@@ -1,7 +1,8 @@
 //! The scene (config/sim.toml): physics, the arm's mount and motors, the racket, the
-//! ball, the launcher's throws and the court — read by the simulator and by the learner, which trains
-//! on the same throws with the same ball. Every key has a default; one that is unknown or
-//! out of range is refused.
+//! ball, the launcher's throws and the court — read by the simulator and by the learner,
+//! which trains on the same throws with the same ball. Every key has a default; one that
+//! is unknown or out of range is refused. And the world the simulator plays, which may
+//! differ from the scene the learner believes ([`WorldFile`]).
 
 use crate::ball::{BallKind, ThrowDistribution};
 use crate::check::{self, Checked, Invalid, Validate};
@@ -10,6 +11,9 @@ use crate::robot::DOF;
 use serde::{Deserialize, Serialize};
 
 pub use crate::check::ConfigError;
+pub use world::{WorldConfig, WorldFile};
+
+mod world;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -319,8 +323,8 @@ mod shipped {
     #[test]
     fn the_shipped_throws_clear_the_net() {
         for text in [
-            include_str!("../../config/sim.toml"),
-            include_str!("../../config/shuttlecock/sim.toml"),
+            include_str!("../../../config/sim.toml"),
+            include_str!("../../../config/shuttlecock/sim.toml"),
         ] {
             let config = super::SimConfig::from_toml(text).expect("parses");
             let lowest = lowest_over_the_net(&config, 500);
@@ -335,7 +339,7 @@ mod shipped {
     /// config/sim.toml parses and says what the defaults are.
     #[test]
     fn the_shipped_config_is_the_defaults() {
-        let text = include_str!("../../config/sim.toml");
+        let text = include_str!("../../../config/sim.toml");
         let config = super::SimConfig::from_toml(text).expect("config/sim.toml parses");
         assert_eq!(config, super::SimConfig::default());
     }
