@@ -25,8 +25,8 @@ use self::report::Finished;
 use crate::config::RallydConfig;
 use crate::safety::{Limits, NonFinite, Safety};
 
-/// Observations of a hit ball its flight is judged from: 0.2 s of a 120 Hz tracker.
-const OUTGOING_OBSERVATIONS: usize = 24;
+/// Observations of a hit ball its flight is judged from: 0.5 s of a 120 Hz tracker.
+const OUTGOING_OBSERVATIONS: usize = 60;
 
 /// q, q̇, q̈ of one tick.
 pub type Setpoint = ([f64; DOF], [f64; DOF], [f64; DOF]);
@@ -448,7 +448,8 @@ impl Controller {
         if report.hit == 1 {
             watch.outgoing((*p).into(), net_x);
         }
-        // The first fifth of a second of the outgoing track tells its flight well enough;
+        // Half a second of the outgoing track tells its flight and drag (a fifth left the
+        // judged landings 4-8 cm from the truth, half 6 mm);
         // beyond it a flood of outliers would only cost the tick filter restarts.
         if report.hit == 1 && self.outgoing_seen < OUTGOING_OBSERVATIONS {
             self.outgoing_seen += 1;
