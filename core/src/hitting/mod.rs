@@ -2,8 +2,10 @@
 //! the meta-parameters ρ = [q_hit; q̇_hit] the policy's θ maps to (eqs. 5.6–5.7), the
 //! commit that turns a predicted crossing into a conditioned ProMP, the cost (5.5), and
 //! the task the policy is learned on, with its kinematic contact model, and when to
-//! commit (the timing of a hit, chosen per ball).
+//! commit (the timing of a hit, chosen per ball), and the correction of the aim that
+//! a world unlike the model asks for.
 
+mod aim;
 mod commit;
 mod contact;
 mod cost;
@@ -13,6 +15,7 @@ mod prior;
 mod task;
 mod timing;
 
+pub use aim::{Aim, AimError, AimFit, Landing};
 pub use commit::{CommitError, Committer};
 pub use contact::{Strike, strike};
 pub use cost::{HitOutcome, cost, return_cost};

@@ -36,6 +36,15 @@ impl Features {
         }
     }
 
+    /// The features of an affine map of the state: φ'(s) = φ(A·s + b), exactly, for a
+    /// square A of the context's dimension (the bias map is blind to s: itself).
+    pub fn precomposed(&self, map: &DMatrix<f64>, shift: &DVector<f64>) -> Self {
+        match self {
+            Features::Bias => Features::Bias,
+            Features::RandomFourier(rff) => Features::RandomFourier(rff.precomposed(map, shift)),
+        }
+    }
+
     /// φ(s) into `out` (length [`Features::len`]).
     pub fn evaluate(&self, context: &[f64], out: &mut [f64]) {
         match self {
@@ -110,6 +119,19 @@ impl RandomFourierFeatures {
             phases,
             bandwidth,
         })
+    }
+
+    /// The features of A·s + b evaluated on s: cos(W(As + b)/ν + φ) = cos((WA)s/ν +
+    /// (φ + Wb/ν)), so W' = W·A and φ' = φ + W·b/ν — the same features, exactly, at no
+    /// cost per evaluation (the bias row stays zero).
+    pub fn precomposed(&self, map: &DMatrix<f64>, shift: &DVector<f64>) -> Self {
+        assert_eq!(map.shape(), (self.context_dim(), self.context_dim()));
+        assert_eq!(shift.len(), self.context_dim());
+        Self {
+            weights: &self.weights * map,
+            phases: &self.phases + &self.weights * shift / self.bandwidth,
+            bandwidth: self.bandwidth,
+        }
     }
 
     /// W, features × context dimensions.
@@ -212,6 +234,22 @@ mod tests {
         for (value, phase) in phi.iter().zip(rff.phases.iter()).skip(1) {
             assert!((value - phase.cos()).abs() < 1e-15);
         }
+    }
+
+    /// φ'(s) = φ(As + b) at any s.
+    #[test]
+    fn precomposed_features_are_those_of_the_mapped_state() {
+        let mut rng = SmallRng::seed_from_u64(5);
+        let rff = RandomFourierFeatures::new(20, 3, 0.8, &mut rng);
+        let map = DMatrix::from_row_slice(3, 3, &[1.0, 0.0, 0.0, 0.2, 0.9, -0.1, 0.0, 0.3, 1.1]);
+        let shift = DVector::from_row_slice(&[0.0, 0.4, -0.25]);
+        let mapped = rff.precomposed(&map, &shift);
+        let s = DVector::from_row_slice(&[0.7, -1.3, 2.1]);
+        let (mut a, mut b) = ([0.0; 20], [0.0; 20]);
+        mapped.evaluate(s.as_slice(), &mut a);
+        rff.evaluate((&map * &s + &shift).as_slice(), &mut b);
+        assert!(a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-12));
+        assert_eq!(a[0], 1.0);
     }
 
     #[test]

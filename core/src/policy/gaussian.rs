@@ -133,6 +133,16 @@ impl GaussianPolicy {
         Ok(policy)
     }
 
+    /// This policy played on an affine map of the state, A·s + b: the mean at s is this
+    /// policy's mean at As + b, σ the same — exactly, by precomposing the features
+    /// ([`Features::precomposed`]).
+    pub fn on_mapped_state(&self, map: &DMatrix<f64>, shift: &DVector<f64>) -> Self {
+        Self {
+            features: self.features.precomposed(map, shift),
+            ..self.clone()
+        }
+    }
+
     /// A policy from its JSON (as `rally learn` writes it), checked: unknown fields
     /// refused, sizes that fit together, finite values.
     pub fn from_json(text: &str) -> Result<Self, crate::check::ConfigError> {
