@@ -82,9 +82,11 @@ fn run(args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("reading {}", args.urdf.display()))
         .map_err(refused)?;
     let departures = match &args.world {
-        Some(path) => rally_program::read_parsed(path, WorldFile::from_toml)
-            .map_err(|e| refused(e.into()))?
-            .world,
+        Some(path) => {
+            rally_program::read_parsed(path, WorldFile::from_toml)
+                .map_err(|e| refused(e.into()))?
+                .world
+        }
         None => WorldConfig::default(),
     };
     let period = config.physics.control_period;

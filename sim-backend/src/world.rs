@@ -118,7 +118,10 @@ impl World {
             ),
         };
         let mut motors = config.arm.clone();
-        motors.stiffness.iter_mut().for_each(|k| *k *= departures.motor_stiffness_factor);
+        motors
+            .stiffness
+            .iter_mut()
+            .for_each(|k| *k *= departures.motor_stiffness_factor);
         let damping = departures.motor_damping_factor();
         motors.damping.iter_mut().for_each(|d| *d *= damping);
         // The arm touches the ball only; its links neither collide with each other nor

@@ -217,7 +217,10 @@ fn from_sim(
     let mut next_frame = 0.0;
     let mut pending: VecDeque<(f64, u64, Vector3<f64>)> = VecDeque::new();
     let mut started: Option<f64> = None;
-    let (offset, early) = (Vector3::from(world.tracker_offset_m), world.tracker_delay_ms * 1e-3);
+    let (offset, early) = (
+        Vector3::from(world.tracker_offset_m),
+        world.tracker_delay_ms * 1e-3,
+    );
     while !stop.load(Ordering::SeqCst) {
         let Some(truth) = truths
             .receive()

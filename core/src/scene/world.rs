@@ -67,15 +67,40 @@ impl Default for WorldConfig {
 impl Validate for WorldConfig {
     fn validate(&self) -> Checked {
         let within = check::within;
-        within("racket_restitution_factor", self.racket_restitution_factor, 0.5..=1.25, "")?;
-        within("racket_friction_factor", self.racket_friction_factor, 0.0..=3.0, "")?;
+        within(
+            "racket_restitution_factor",
+            self.racket_restitution_factor,
+            0.5..=1.25,
+            "",
+        )?;
+        within(
+            "racket_friction_factor",
+            self.racket_friction_factor,
+            0.0..=3.0,
+            "",
+        )?;
         check::all_within("racket_tilt_deg", &self.racket_tilt_deg, -10.0..=10.0, "°")?;
         check::all_within("racket_offset_m", &self.racket_offset_m, -0.05..=0.05, "m")?;
         within("drag_factor", self.drag_factor, 0.5..=2.0, "")?;
-        within("torque_limit_factor", self.torque_limit_factor, 0.3..=2.0, "")?;
-        within("motor_stiffness_factor", self.motor_stiffness_factor, 0.1..=3.0, "")?;
+        within(
+            "torque_limit_factor",
+            self.torque_limit_factor,
+            0.3..=2.0,
+            "",
+        )?;
+        within(
+            "motor_stiffness_factor",
+            self.motor_stiffness_factor,
+            0.1..=3.0,
+            "",
+        )?;
         within("command_delay_ms", self.command_delay_ms, 0.0..=50.0, "ms")?;
-        check::all_within("tracker_offset_m", &self.tracker_offset_m, -0.05..=0.05, "m")?;
+        check::all_within(
+            "tracker_offset_m",
+            &self.tracker_offset_m,
+            -0.05..=0.05,
+            "m",
+        )?;
         within("tracker_delay_ms", self.tracker_delay_ms, 0.0..=30.0, "ms")
     }
 }
@@ -128,8 +153,14 @@ mod tests {
         assert_eq!(WorldFile::from_toml("").unwrap(), WorldFile::default());
         for (text, key) in [
             ("[world]\ndrag_factor = 3.0\n", "world.drag_factor"),
-            ("[world]\nracket_tilt_deg = [0.0, 12.0, 0.0]\n", "world.racket_tilt_deg[1]"),
-            ("[world]\ncommand_delay_ms = nan\n", "world.command_delay_ms"),
+            (
+                "[world]\nracket_tilt_deg = [0.0, 12.0, 0.0]\n",
+                "world.racket_tilt_deg[1]",
+            ),
+            (
+                "[world]\ncommand_delay_ms = nan\n",
+                "world.command_delay_ms",
+            ),
             ("[world]\nspin = 1.0\n", "spin"),
         ] {
             let refused = WorldFile::from_toml(text).unwrap_err().to_string();
