@@ -6,6 +6,7 @@
 //! summarises.
 
 mod figures;
+mod online;
 mod policy;
 mod stack;
 
@@ -104,6 +105,14 @@ pub struct Args {
     /// policy, the prior and rallyd know only the model.
     #[arg(long)]
     world: Option<PathBuf>,
+    /// Run the online learner beside the stack from the demo's policy: it learns from
+    /// rallyd's episode reports alone and pushes what it learns as it goes; the summary
+    /// gains the learning curve, per 25 balls, and learning.png.
+    #[arg(long)]
+    online: bool,
+    /// The online learner.
+    #[arg(long, value_enum, default_value_t = online::Learner::Aim, requires = "online")]
+    learner: online::Learner,
 }
 
 /// One ball, as the sim saw it and rallyd reported it.
@@ -133,6 +142,8 @@ pub struct Ball {
     /// says the ball lands (None: not judged).
     pub judged_returned: Option<bool>,
     pub judged_landing: Option<[f64; 3]>,
+    /// The policy version rallyd swung with.
+    pub policy_version: Option<u64>,
 }
 
 /// The run's summary, also the `--json` line.
@@ -171,6 +182,16 @@ struct Summary {
     /// The kinds of fault seen, by name.
     fault_names: Vec<&'static str>,
     policy: String,
+    /// With `--online`: the learner, how the run learnt per 25 balls (by the sim's
+    /// truth), the last 50 balls, and how many of its aims the learner took back.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    online: Option<online::Learner>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    learning_curve: Vec<online::Window>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    last_50: Option<online::Window>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    taken_back: Option<usize>,
     out: PathBuf,
     seconds: f64,
 }
@@ -211,10 +232,13 @@ pub fn run(args: &Args) -> Result<(), Failure> {
 
     let mut stack = Stack::new(root.clone());
     let mode = if lockstep { "--lockstep" } else { "--realtime" };
-    let (sim_config, daemon_config) = (
+    let (sim_config, mut daemon_config) = (
         args.ball.config_file("sim.toml"),
         args.ball.config_file("rallyd.toml"),
     );
+    if args.online && args.learner.explores() {
+        daemon_config = online::exploring_config(&root, &daemon_config, &out)?;
+    }
     if args.view {
         // First, so that it sees the first state and ball.
         let rrd = out.join("demo.rrd").to_string_lossy().into_owned();
@@ -226,7 +250,10 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         )?;
         std::thread::sleep(Duration::from_millis(200));
     }
-    let world = args.world.as_ref().map(|w| w.to_string_lossy().into_owned());
+    let world = args
+        .world
+        .as_ref()
+        .map(|w| w.to_string_lossy().into_owned());
     let world_args: Vec<&str> = world.iter().flat_map(|w| ["--world", w.as_str()]).collect();
     stack.spawn(
         "rally-sim",
@@ -273,6 +300,13 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             "rallyd rejected the policy: {}",
             answer.reason()
         )));
+    }
+    if args.online {
+        let start = out.join("policy.json");
+        let text = serde_json::to_string(&chosen.policy).map_err(|e| Failure::Failed(e.into()))?;
+        std::fs::write(&start, text)
+            .map_err(|e| Failure::Failed(anyhow!("writing {}: {e}", start.display())))?;
+        online::spawn(&mut stack, args.learner, &start, &out, args.throws)?;
     }
     if let Some(target) = args.target {
         let answer = rally_cli::live::target::set_target(&node, target, 5.0)?;
@@ -434,6 +468,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                     .then(|| report.reason().map_or("unknown", EpisodeReason::name));
                 ball.predicted = Some([report.predicted_position[1], report.predicted_position[2]]);
                 ball.cost = Some(report.cost);
+                ball.policy_version = Some(report.policy_version);
                 if report.fate().is_some_and(|f| f != ReturnFate::Unjudged) {
                     ball.judged_returned = Some(report.returned == 1);
                     ball.judged_landing = report.judged_landing[0]
@@ -500,6 +535,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         .filter_map(|b| b.cost)
         .filter(|c| c.is_finite())
         .collect();
+    let learning_curve = if args.online {
+        online::learning_curve(&balls)
+    } else {
+        Vec::new()
+    };
     let summary = Summary {
         mode: &mode[2..],
         throws: balls.len(),
@@ -527,10 +567,17 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         faults,
         fault_names: rally_ipc::messages::faults::names(fault_flags).collect(),
         policy: chosen.source,
+        online: args.online.then_some(args.learner),
+        last_50: args.online.then(|| online::last(&balls, 50)),
+        taken_back: args.online.then(|| online::taken_back(&out)),
+        learning_curve,
         out: out.clone(),
         seconds: started.elapsed().as_secs_f64(),
     };
     figures::write(&out, &balls, &trace, &court)?;
+    if args.online {
+        online::figure(&out, &summary.learning_curve)?;
+    }
     print_summary(&summary, args.json)
 }
 
@@ -638,6 +685,33 @@ fn print_summary(s: &Summary, json: bool) -> Result<(), Failure> {
     ];
     for (name, value) in rows {
         writeln!(out, "{name:>22}  {value}")?;
+    }
+    if let (Some(learner), Some(last)) = (s.online, s.last_50) {
+        writeln!(
+            out,
+            "\nlearning online ({learner:?}; {} aims taken back), per 25 balls:",
+            s.taken_back.unwrap_or(0)
+        )?;
+        writeln!(
+            out,
+            "{:>8} {:>9} {:>9} {:>10} {:>8}",
+            "balls", "returned", "median", "within 20", "policy"
+        )?;
+        for w in s.learning_curve.iter().chain([&last]) {
+            writeln!(
+                out,
+                "{:>8} {:>8.0}% {:>7.2} m {:>9.0}% {:>8}",
+                if std::ptr::eq(w, &last) {
+                    "last 50".to_string()
+                } else {
+                    w.balls.to_string()
+                },
+                100.0 * w.return_rate,
+                w.landing_error_median_m,
+                100.0 * w.within_20cm,
+                w.policy_version
+            )?;
+        }
     }
     writeln!(out, "\nfigures: {}", s.out.display())?;
     Ok(())

@@ -116,10 +116,10 @@ fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
     // balls short, out and into the net, so both answers are tried; one of them may
     // graze the net, which rallyd's flight model does not know, so one disagreement is
     // allowed on a run of few hits.
-    // rallyd flies each landing on from the first 0.2 s of its outgoing track: over 200
-    // balls its median is 5 cm from the sim's, over 20 it was 6.5-11.6 cm in eight runs
-    // (tracker frames fall on different ticks from run to run), so 15 cm; over two or
-    // three hits a median says nothing, so it is held only on runs of ten or more.
+    // rallyd flies each landing on from the first 0.5 s of its outgoing track: over 50
+    // balls its median was 6-8 mm from the sim's (0.2 s of track gave 4-8 cm), so 5 cm;
+    // over two or three hits a median says nothing, so it is held only on runs of ten
+    // or more.
     for run in [&with_model, &with_mean] {
         let hits = run["hits"].as_u64().unwrap() as f64;
         let disagree = ((1.0 - run["judged_agree"].as_f64().unwrap()) * hits).round();
@@ -129,10 +129,54 @@ fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
             "rallyd's judgement differs from the sim's on {disagree} hits: {run}"
         );
         assert!(
-            hits < 10.0 || off < 0.15,
+            hits < 10.0 || off < 0.05,
             "rallyd's landings {off} m from the sim's: {run}"
         );
     }
+}
+
+/// In the lab world (config/worlds/lab.toml) the policy lands far from τ_des; `--online`
+/// runs the aim learner beside the stack on rallyd's reports alone, and the second 25
+/// balls land nearer than the first (measured: a median 0.4-0.6 m over the first 25,
+/// whose first ten are uncorrected, 0.16-0.20 m over the next).
+#[test]
+fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let policy = learn(dir.path(), "model.json", &["--algo", "model"]);
+    let out = dir.path().join("online");
+    let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/lab.toml");
+    let run = rally(&[
+        "demo",
+        "--lockstep",
+        "--targets",
+        "--online",
+        "--world",
+        world,
+        "--throws",
+        "50",
+        "--policy",
+        &policy,
+        "--json",
+        "--quiet",
+        "--out",
+        &out.to_string_lossy(),
+    ]);
+    rally_testkit::success("rally demo --online", &run);
+    let run = last_json(&run);
+    let curve = run["learning_curve"].as_array().expect("a learning curve");
+    assert_eq!(curve.len(), 2, "{run}");
+    let median = |w: &Value| w["landing_error_median_m"].as_f64().unwrap();
+    let version = |w: &Value| w["policy_version"].as_u64().unwrap();
+    assert!(
+        version(&curve[1]) > version(&curve[0]),
+        "the learner pushed: {run}"
+    );
+    assert!(
+        median(&curve[1]) < 0.75 * median(&curve[0]),
+        "the aim's correction brought the landings nearer: {run}"
+    );
+    assert_eq!(run["online"], "aim");
+    assert!(out.join("learning.png").exists() && out.join("learned.json").exists());
 }
 
 /// The pids of `parent`'s children named `name`, from /proc.

@@ -212,6 +212,11 @@ impl LearnConfig {
                      (take ppo, reps, npg, pg, creps or crkr)"
                 )));
             }
+            AlgorithmName::Aim => {
+                return Err(Failure::BadInput(anyhow!(
+                    "--algo aim corrects the aim from the landings rallyd judges: it learns                      with --online only"
+                )));
+            }
         })
     }
 
@@ -260,6 +265,10 @@ pub enum AlgorithmName {
     Crkr,
     /// No learning: the contact-aware prior's strokes, fitted on the policy's features.
     Model,
+    /// Online only: the error-vector correction of the aim — the landings rallyd judged
+    /// against the aim, a Newton step through their fitted Jacobian, baked into the
+    /// policy (rally_core::hitting::Aim).
+    Aim,
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@
 //! - `rally-promp` (run as `rally promp`): synthetic demonstrations, fitting the ProMP
 //!   the strokes come from, conditioning it, and its figures ([`promp`]).
 
+mod aiming;
 pub mod config;
 mod evaluation;
 mod online;

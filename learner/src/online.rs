@@ -14,7 +14,7 @@ use rally_core::policy_search::{Batch, PolicyUpdate};
 use rally_ipc::messages::{EpisodeReason, EpisodeReport, PolicyMessage};
 use rally_ipc::services;
 
-use crate::config::LearnConfig;
+use crate::config::{AlgorithmName, LearnConfig};
 use crate::run::{Args, CurvePoint, fresh_policy, objective, rule, task, write_curve, write_json};
 use rally_cli::failure::Failure;
 use rally_cli::live::link::{Feed, Link};
@@ -22,24 +22,22 @@ use rally_cli::live::poll;
 use rally_cli::progress;
 
 /// One committed episode rallyd played with the policy being learnt.
-struct Episode {
-    context: [f64; rally_core::hitting::CONTEXT_DIM],
-    theta: [f64; 14],
-    cost: f64,
-    hit: bool,
+pub(crate) struct Episode {
+    pub context: [f64; rally_core::hitting::CONTEXT_DIM],
+    pub theta: [f64; 14],
+    pub cost: f64,
+    pub hit: bool,
+    /// Over the net and in, as rallyd judged it from its tracker.
+    pub returned: bool,
+    /// Where rallyd judged it lands, floor x, y (None: not judged, or into the net).
+    pub landing: Option<[f64; 2]>,
 }
 
 pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
-    if args.rollouts < 2 || args.iterations == 0 {
-        return Err(Failure::BadInput(anyhow!(
-            "--rollouts must be ≥ 2 and --iterations ≥ 1"
-        )));
+    if args.algo == AlgorithmName::Aim {
+        return crate::aiming::run(args, config);
     }
-    if !(args.episode_timeout > 0.0 && args.episode_timeout.is_finite()) {
-        return Err(Failure::BadInput(anyhow!(
-            "--episode-timeout must be a positive number of seconds"
-        )));
-    }
+    check_rounds(args)?;
     let objective = objective(args)?;
     let mut algorithm = rule(&config.algorithm(args.algo)?, objective)?;
     let mut policy = starting_policy(args, config)?;
@@ -119,8 +117,26 @@ pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
     Ok(())
 }
 
+/// `--rollouts`, `--iterations` and `--episode-timeout` say how to collect episodes.
+pub(crate) fn check_rounds(args: &Args) -> Result<(), Failure> {
+    if args.rollouts < 2 || args.iterations == 0 {
+        return Err(Failure::BadInput(anyhow!(
+            "--rollouts must be ≥ 2 and --iterations ≥ 1"
+        )));
+    }
+    if !(args.episode_timeout > 0.0 && args.episode_timeout.is_finite()) {
+        return Err(Failure::BadInput(anyhow!(
+            "--episode-timeout must be a positive number of seconds"
+        )));
+    }
+    Ok(())
+}
+
 /// `--from`, or a fresh policy as offline learning starts from (θ = the ProMP's mean).
-fn starting_policy(args: &Args, config: &LearnConfig) -> Result<GaussianPolicy, Failure> {
+pub(crate) fn starting_policy(
+    args: &Args,
+    config: &LearnConfig,
+) -> Result<GaussianPolicy, Failure> {
     let Some(path) = &args.from else {
         let task = task(config)?;
         let algorithm = config.algorithm(args.algo)?;
@@ -136,11 +152,11 @@ fn starting_policy(args: &Args, config: &LearnConfig) -> Result<GaussianPolicy, 
 }
 
 /// How long rallyd has to answer a push, s.
-const PUSH_TIMEOUT: f64 = 2.0;
+pub(crate) const PUSH_TIMEOUT: f64 = 2.0;
 
 /// Pushes `policy` to rallyd, again and again for up to `within` s while it does not
 /// answer (a request sent before its server is up is lost); its version there.
-fn push(link: &Link, policy: &GaussianPolicy, within: f64) -> Result<u64, Failure> {
+pub(crate) fn push(link: &Link, policy: &GaussianPolicy, within: f64) -> Result<u64, Failure> {
     let message = PolicyMessage::from_policy(policy)
         .map_err(|e| Failure::BadInput(anyhow!("the policy does not fit a push: {e}")))?;
     let until = Instant::now() + Duration::from_secs_f64(within);
@@ -164,7 +180,7 @@ fn push(link: &Link, policy: &GaussianPolicy, within: f64) -> Result<u64, Failur
 /// The next `--rollouts` swings played with policy `version`; reports of earlier versions
 /// (a swing under way when the push came), balls let go and swings a fault cut short
 /// are skipped.
-fn collect(
+pub(crate) fn collect(
     subscriber: &Feed<EpisodeReport>,
     version: u64,
     args: &Args,
@@ -197,6 +213,10 @@ fn collect(
                 theta: report.theta,
                 cost: report.cost,
                 hit: report.hit == 1,
+                returned: report.returned == 1,
+                landing: report.judged_landing[0]
+                    .is_finite()
+                    .then(|| [report.judged_landing[0], report.judged_landing[1]]),
             });
             bar.set_message(format!(
                 "{} of {} episodes of version {version}",

@@ -97,7 +97,7 @@ impl Default for TaskConfig {
         Self {
             horizon: [0.60, 0.70],
             target: [5.35, 0.0, 0.0],
-            target_spread: [1.0, 1.0],
+            target_spread: [2.0, 1.75],
             width: 3.0,
             cost: CostKind::Return,
             clearance: super::CLEARANCE,
