@@ -9,6 +9,13 @@
 //! The thesis expects a cautious return to be a high, slow clear and a bold one a flat,
 //! fast drive: the rows say the outgoing speed and elevation, the net clearance, the
 //! landing error and its spread.
+//!
+//! With `--world FILE` the question is asked where it matters: the prior is the model's,
+//! but learning and judging play the world unlike it as far as the kinematic task can —
+//! the strings' restitution, the ball's drag and the racket's mounting in every stroke,
+//! the cameras' offset and latency in every track the EKF commits on, the command delay
+//! as the ball the stroke meets that much further along its flight. The motors'
+//! stiffness and torque are the simulated arm's alone (`rally demo --world`).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -24,6 +31,7 @@ use rally_core::hitting::{HittingTask, Stroke, Timing};
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Algorithm, Pairing, Task};
 use rally_core::risk::Objective;
+use rally_core::scene::{WorldConfig, WorldFile};
 use rally_core::tracking::TrackerNoise;
 use rand::rngs::{SmallRng, StdRng};
 use rand::{RngExt, SeedableRng};
@@ -79,6 +87,10 @@ pub struct Args {
     seeds: u64,
     #[arg(long)]
     config: Option<PathBuf>,
+    /// A world unlike the model (config/worlds/) to learn and judge in; the prior stays
+    /// the model's.
+    #[arg(long)]
+    world: Option<PathBuf>,
     #[command(flatten)]
     output: learning::OutputArgs,
     #[command(flatten)]
@@ -96,6 +108,8 @@ type PredictionError = [f64; 6];
 struct Tracked<'t> {
     task: &'t HittingTask,
     errors: Vec<PredictionError>,
+    /// The world's command delay, s: the racket meets the ball this much later.
+    command_delay: f64,
 }
 
 impl Tracked<'_> {
@@ -108,6 +122,9 @@ impl Tracked<'_> {
             for (b, e) in ball.iter_mut().zip(error) {
                 *b += e;
             }
+        }
+        for k in 0..3 {
+            ball[k] += ball[k + 3] * self.command_delay;
         }
         self.task.evaluate_against(context, theta, &ball)
     }
@@ -265,6 +282,17 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
         .collect::<Result<_, _>>()?;
     let config = LearnConfig::load(args.config.as_deref())?;
     let task = rally_learner::task(&config)?;
+    let departures = match &args.world {
+        Some(path) => {
+            rally_program::read_parsed(path, WorldFile::from_toml)
+                .map_err(|e| Failure::BadInput(e.into()))?
+                .world
+        }
+        None => WorldConfig::default(),
+    };
+    let world_task = task
+        .unlike_the_model(&departures)
+        .map_err(|e| Failure::BadInput(anyhow!("--world: {e}")))?;
     let mut algorithm = config.algorithm(args.algo)?;
     if let Algorithm::Ppo { learning_rate, .. } = &mut algorithm {
         *learning_rate = args.learning_rate;
@@ -300,7 +328,12 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
         |items| {
             let prior = fresh_policy(&task, &config, &algorithm, args.features, args.seed)
                 .with_max_sigma(args.sigma);
-            let rows = play_all(args, &task, &algorithm, &prior, items)?;
+            let world = World {
+                task: &world_task,
+                departures: &departures,
+                model_drag: task.world().ball.drag,
+            };
+            let rows = play_all(args, &world, &algorithm, &prior, items)?;
             Ok((rows, ()))
         },
     )?;
@@ -386,7 +419,7 @@ impl Row {
 /// through them, and every policy judged.
 fn play_all(
     args: &Args,
-    task: &HittingTask,
+    world: &World,
     algorithm: &Algorithm,
     prior: &GaussianPolicy,
     items: &[Item],
@@ -406,8 +439,9 @@ fn play_all(
     let mut rows = Vec::with_capacity(items.len());
     for noise in levels {
         let tracked = Tracked {
-            task,
-            errors: prediction_errors(task, noise, args.tracks, args.seed, &bar),
+            task: world.task,
+            errors: prediction_errors(world, noise, args.tracks, args.seed, &bar),
+            command_delay: world.departures.command_delay_ms * 1e-3,
         };
         if noise > 0.0 && tracked.errors.len() < args.tracks / 2 {
             return Err(Failure::Failed(anyhow!(
@@ -465,10 +499,19 @@ fn play_all(
     Ok(rows)
 }
 
+/// The world the learners learn in and are judged in.
+struct World<'w> {
+    task: &'w HittingTask,
+    departures: &'w WorldConfig,
+    /// The drag the model believes: the EKF's prior.
+    model_drag: f64,
+}
+
 /// The EKF's prediction errors at the commit on `count` tracked throws at `noise`: the
-/// filter and the commit rule rallyd runs by default, the drag prior at the ball's own.
+/// filter and the commit rule rallyd runs by default, the drag prior at the model's,
+/// the observations as the world's cameras give them (offset, stamped early).
 fn prediction_errors(
-    task: &HittingTask,
+    world_of: &World,
     noise: f64,
     count: usize,
     seed: u64,
@@ -478,8 +521,11 @@ fn prediction_errors(
         bar.inc(count as u64);
         return Vec::new();
     }
-    let world = task.world();
+    let world = world_of.task.world();
     let model = FlightModel::new(world.gravity);
+    let cameras = world_of.departures;
+    let offset = nalgebra::Vector3::from(cameras.tracker_offset_m);
+    let early = cameras.tracker_delay_ms * 1e-3;
     // Gaussian noise alone: the default tracker drops and jumps nothing.
     let tracker = TrackerNoise {
         sigma: noise,
@@ -489,7 +535,7 @@ fn prediction_errors(
         measurement_sigma: noise,
         ..EstimatorConfig::rally()
     };
-    estimator.drag_prior.mean = world.ball.drag;
+    estimator.drag_prior.mean = world_of.model_drag;
     let (range, plane_x) = (world.task.horizon, world.throws.plane_x);
     let timing = Timing::Confident { sigma: 0.04 };
     (0..count)
@@ -499,7 +545,12 @@ fn prediction_errors(
             let throw =
                 simulate_tracked_throw(&model, world.ball.drag, &world.throws, &tracker, &mut rng);
             bar.inc(1);
-            let observations = &throw.observations;
+            let observations: Vec<_> = throw
+                .observations
+                .iter()
+                .map(|o| rally_core::tracking::Observation::new(o.t - early, o.position + offset))
+                .collect();
+            let observations = &observations;
             let commit = first_commit(&estimator, observations, plane_x, range, &timing, range[0])?;
             let truth = state_at(&model, &throw.throw, commit.crossing.time);
             let (p, v) = (commit.crossing.position, commit.crossing.velocity);

@@ -107,15 +107,10 @@ impl World {
         physics.integration_parameters.dt = config.physics.step;
         physics.integration_parameters.num_solver_iterations = config.physics.substeps;
         let friction = config.racket.friction * departures.racket_friction_factor;
-        let [roll, pitch, yaw] = departures.racket_tilt_deg.map(f64::to_radians);
-        let [dx, dy, dz] = departures.racket_offset_m;
         let racket = Racket {
             restitution: departures.restitution(config.racket.restitution)?,
             friction,
-            mounting: nalgebra::Isometry3::from_parts(
-                nalgebra::Translation3::new(dx, dy, dz),
-                nalgebra::UnitQuaternion::from_euler_angles(roll, pitch, yaw),
-            ),
+            mounting: departures.racket_mounting(),
         };
         let mut motors = config.arm.clone();
         motors

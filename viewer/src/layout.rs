@@ -17,6 +17,9 @@ pub fn send(rec: &rerun::RecordingStream) -> rerun::RecordingStreamResult<()> {
         TimeSeriesView::new("faults")
             .with_origin("/metrics/faults")
             .into(),
+        TimeSeriesView::new("policy version")
+            .with_origin("/metrics/policy_version")
+            .into(),
         TextLogView::new("episodes").with_origin("/episodes").into(),
     ]);
     let root = Horizontal::new([

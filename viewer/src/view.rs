@@ -203,6 +203,11 @@ impl View {
             "metrics/faults",
             &rerun::Scalars::single(f64::from(t.faults)),
         )?;
+        // A learner pushing as it learns shows as a staircase.
+        self.rec.log(
+            "metrics/policy_version",
+            &rerun::Scalars::single(t.policy_version as f64),
+        )?;
         if self.target != Some(t.target) && t.target.iter().all(|v| v.is_finite()) {
             self.target = Some(t.target);
             self.rec.log(

@@ -159,6 +159,7 @@ fn the_view_records_each_entity_every_ball_truth_sample_and_one_commit_per_commi
             "/world/landing/sim",
             "/metrics/commit_max_us",
             "/metrics/faults",
+            "/metrics/policy_version",
             "/episodes",
         ],
     );

@@ -133,6 +133,17 @@ impl WorldConfig {
         Ok(played)
     }
 
+    /// The racket as mounted against the URDF's, in the flange frame: its tilt (roll,
+    /// pitch, yaw) and its centre's offset.
+    pub fn racket_mounting(&self) -> nalgebra::Isometry3<f64> {
+        let [roll, pitch, yaw] = self.racket_tilt_deg.map(f64::to_radians);
+        let [dx, dy, dz] = self.racket_offset_m;
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(dx, dy, dz),
+            nalgebra::UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+        )
+    }
+
     /// The command delay in whole control periods of `period` s.
     pub fn command_delay_periods(&self, period: f64) -> usize {
         (self.command_delay_ms * 1e-3 / period).round() as usize
