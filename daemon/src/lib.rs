@@ -43,3 +43,4 @@ pub mod run;
 pub mod safety;
 pub mod step;
 pub mod telemetry;
+pub mod worker;

@@ -13,7 +13,7 @@ use std::time::Duration;
 
 use rally_ipc::iceoryx2::port::update_connections::UpdateConnections;
 use rally_ipc::messages::{EpisodeReport, Telemetry};
-use rally_ipc::{IpcError, open_node_with_prefix, services};
+use rally_ipc::{IpcError, services};
 use rtrb::{Consumer, Producer, RingBuffer};
 
 use crate::faults::{FaultChange, describe};
@@ -100,25 +100,16 @@ pub fn start(prefix: Option<&str>) -> Result<(Outbox, JoinHandle<()>), IpcError>
         faults: faults_out,
         errors: errors.clone(),
     };
-    let (ready, started) = std::sync::mpsc::channel::<Result<(), IpcError>>();
-    let prefix = prefix.map(str::to_owned);
-    let worker = move || {
-        let ports = open_node_with_prefix("rallyd-outbox", prefix.as_deref()).and_then(|node| {
-            let telemetry = services::TELEMETRY.publisher(&node)?;
-            let episodes = services::EPISODES.publisher(&node)?;
-            Ok((node, telemetry, episodes))
-        });
-        let (_node, telemetry, episodes) = match ports {
-            Ok(ports) => {
-                let _ = ready.send(Ok(()));
-                ports
-            }
-            Err(e) => {
-                let _ = ready.send(Err(e));
-                return;
-            }
-        };
-        loop {
+    let handle = crate::worker::start(
+        "outbox",
+        "rallyd-outbox",
+        prefix,
+        |node| {
+            let telemetry = services::TELEMETRY.publisher(node)?;
+            let episodes = services::EPISODES.publisher(node)?;
+            Ok((telemetry, episodes))
+        },
+        move |(telemetry, episodes)| loop {
             let stopping = stop.load(Ordering::SeqCst);
             sender.send(&telemetry, &episodes);
             if stopping {
@@ -127,17 +118,8 @@ pub fn start(prefix: Option<&str>) -> Result<(Outbox, JoinHandle<()>), IpcError>
             let _ = telemetry.update_connections();
             let _ = episodes.update_connections();
             std::thread::park_timeout(IDLE);
-        }
-    };
-    let handle = std::thread::Builder::new()
-        .name("outbox".into())
-        .spawn(worker)
-        .map_err(|e| IpcError::new("starting the outbox thread", e))?;
-    match started.recv() {
-        Ok(Ok(())) => {}
-        Ok(Err(e)) => return Err(e),
-        Err(e) => return Err(IpcError::new("the outbox thread died at start", e)),
-    }
+        },
+    )?;
     let outbox = Outbox {
         telemetry,
         episodes,

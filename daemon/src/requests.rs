@@ -12,7 +12,7 @@ use std::time::Duration;
 use rally_core::hitting::{Committer, MAX_TARGET, valid_target};
 use rally_core::policy::GaussianPolicy;
 use rally_ipc::messages::{PolicyAnswer, PolicyMessage, TargetAnswer};
-use rally_ipc::{IpcError, open_node_with_prefix, services};
+use rally_ipc::{IpcError, services};
 
 use crate::mailbox::RequestSide;
 
@@ -35,73 +35,60 @@ pub fn serve(
     log: Option<PolicyLog>,
     stop: Arc<AtomicBool>,
 ) -> Result<std::thread::JoinHandle<()>, IpcError> {
-    let (ready, started) = mpsc::channel::<Result<(), IpcError>>();
-    let prefix = prefix.map(str::to_owned);
-    let worker = move || {
-        let ports = open_node_with_prefix("rallyd-requests", prefix.as_deref()).and_then(|node| {
-            let policies = services::POLICY.server(&node)?;
-            let targets = services::TARGET.server(&node)?;
-            Ok((node, policies, targets))
-        });
-        let (_node, policies, targets) = match ports {
-            Ok(ports) => {
-                let _ = ready.send(Ok(()));
-                ports
-            }
-            Err(e) => {
-                let _ = ready.send(Err(e));
-                return;
-            }
-        };
-        let (mut version, mut target) = (1u64, target);
-        while !stop.load(Ordering::SeqCst) {
-            while let Ok(Some(request)) = policies.receive() {
-                let answer = match check(&request, dof) {
-                    Ok(policy) if !mail.policies.is_full() => {
-                        version += 1;
-                        if let Some(log) = &log {
-                            let _ = log.send((version, policy.clone()));
+    crate::worker::start(
+        "requests",
+        "rallyd-requests",
+        prefix,
+        |node| {
+            Ok((
+                services::POLICY.server(node)?,
+                services::TARGET.server(node)?,
+            ))
+        },
+        move |(policies, targets)| {
+            let (mut version, mut target) = (1u64, target);
+            while !stop.load(Ordering::SeqCst) {
+                while let Ok(Some(request)) = policies.receive() {
+                    let answer = match check(&request, dof) {
+                        Ok(policy) if !mail.policies.is_full() => {
+                            version += 1;
+                            if let Some(log) = &log {
+                                let _ = log.send((version, policy.clone()));
+                            }
+                            let _ = mail.policies.push((version, policy));
+                            PolicyAnswer::accepted(version)
                         }
-                        let _ = mail.policies.push((version, policy));
-                        PolicyAnswer::accepted(version)
-                    }
-                    Ok(_) => PolicyAnswer::rejected(
-                        version,
-                        "two pushes already wait for the episode to end; push again later",
-                    ),
-                    Err(reason) => PolicyAnswer::rejected(version, &reason),
-                };
-                let _ = request.send_copy(answer);
+                        Ok(_) => PolicyAnswer::rejected(
+                            version,
+                            "two pushes already wait for the episode to end; push again later",
+                        ),
+                        Err(reason) => PolicyAnswer::rejected(version, &reason),
+                    };
+                    let _ = request.send_copy(answer);
+                }
+                while let Ok(Some(request)) = targets.receive() {
+                    let [x, y] = request.target.map(rally_core::check::number);
+                    let answer = if !valid_target(request.target) {
+                        let reason = format!(
+                            "τ_des ({x}, {y}) must be finite, x and y within {MAX_TARGET} m"
+                        );
+                        TargetAnswer::rejected(target, &reason)
+                    } else if mail.targets.push(request.target).is_err() {
+                        let reason =
+                            "a target change already waits for the loop; set it again later";
+                        TargetAnswer::rejected(target, reason)
+                    } else {
+                        target = request.target;
+                        TargetAnswer::accepted(target)
+                    };
+                    let _ = request.send_copy(answer);
+                }
+                // Policies the loop replaced are dropped here.
+                while mail.retired.pop().is_ok() {}
+                std::thread::sleep(POLL_PERIOD);
             }
-            while let Ok(Some(request)) = targets.receive() {
-                let [x, y] = request.target.map(rally_core::check::number);
-                let answer = if !valid_target(request.target) {
-                    let reason =
-                        format!("τ_des ({x}, {y}) must be finite, x and y within {MAX_TARGET} m");
-                    TargetAnswer::rejected(target, &reason)
-                } else if mail.targets.push(request.target).is_err() {
-                    let reason = "a target change already waits for the loop; set it again later";
-                    TargetAnswer::rejected(target, reason)
-                } else {
-                    target = request.target;
-                    TargetAnswer::accepted(target)
-                };
-                let _ = request.send_copy(answer);
-            }
-            // Policies the loop replaced are dropped here.
-            while mail.retired.pop().is_ok() {}
-            std::thread::sleep(POLL_PERIOD);
-        }
-    };
-    let handle = std::thread::Builder::new()
-        .name("requests".into())
-        .spawn(worker)
-        .map_err(|e| IpcError::new("starting the request thread", e))?;
-    match started.recv() {
-        Ok(Ok(())) => Ok(handle),
-        Ok(Err(e)) => Err(e),
-        Err(e) => Err(IpcError::new("the request thread died at start", e)),
-    }
+        },
+    )
 }
 
 fn check(message: &PolicyMessage, dof: usize) -> Result<GaussianPolicy, String> {
