@@ -136,9 +136,9 @@ fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
 }
 
 /// In the lab world (config/worlds/lab.toml) the policy lands far from τ_des; `--online`
-/// runs the aim learner beside the stack on rallyd's reports alone, and the second 25
-/// balls land nearer than the first (measured: a median 0.4-0.6 m over the first 25,
-/// whose first ten are uncorrected, 0.16-0.20 m over the next).
+/// runs the aim learner beside the stack on rallyd's reports alone. The first ten balls
+/// play the uncorrected aim (measured: a median 0.7 m from τ_des, the prior's), the last
+/// twenty the corrected one (0.15-0.25 m): at most half the first's.
 #[test]
 fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
     let dir = tempfile::tempdir().unwrap();
@@ -165,15 +165,37 @@ fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
     let run = last_json(&run);
     let curve = run["learning_curve"].as_array().expect("a learning curve");
     assert_eq!(curve.len(), 2, "{run}");
-    let median = |w: &Value| w["landing_error_median_m"].as_f64().unwrap();
     let version = |w: &Value| w["policy_version"].as_u64().unwrap();
     assert!(
         version(&curve[1]) > version(&curve[0]),
         "the learner pushed: {run}"
     );
+    // Each returned ball's landing from its τ_des, by the sim's truth (balls.csv).
+    let csv = std::fs::read_to_string(out.join("balls.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let [returned, lx, ly, tx, ty] =
+        ["returned", "landing_x", "landing_y", "target_x", "target_y"].map(column);
+    let errors: Vec<Option<f64>> = lines
+        .map(|line| {
+            let cells: Vec<&str> = line.split(',').collect();
+            let value = |k: usize| cells[k].parse::<f64>().ok();
+            (cells[returned] == "true")
+                .then(|| Some((value(lx)? - value(tx)?).hypot(value(ly)? - value(ty)?)))
+                .flatten()
+        })
+        .collect();
+    let median = |balls: &[Option<f64>]| {
+        let mut e: Vec<f64> = balls.iter().flatten().copied().collect();
+        e.sort_by(f64::total_cmp);
+        e[e.len() / 2]
+    };
+    let (first, last) = (median(&errors[..10]), median(&errors[30..]));
     assert!(
-        median(&curve[1]) < 0.75 * median(&curve[0]),
-        "the aim's correction brought the landings nearer: {run}"
+        last < 0.5 * first,
+        "the aim's correction brought the landings nearer: first ten {first} m, last twenty \
+         {last} m; {run}"
     );
     assert_eq!(run["online"], "aim");
     assert!(out.join("learning.png").exists() && out.join("learned.json").exists());
