@@ -290,7 +290,7 @@ impl Daemon {
             self.timing.lateness(late);
         }
         self.timing.overruns += wake.missed;
-        let state_count = drain(&self.ports.states, &mut self.states, &mut self.ipc_errors);
+        let state_count = drain_newest(&self.ports.states, &mut self.states, &mut self.ipc_errors);
         let observation_count = drain(
             &self.ports.observations,
             &mut self.observations,
@@ -444,6 +444,43 @@ impl Daemon {
 
 /// Up to `buffer.len()` new samples of `subscriber` into `buffer`, with who sent each;
 /// how many. A receive that fails is counted and ends the drain for this tick.
+/// Takes every waiting sample but keeps only the newest `buffer.len()`, oldest first:
+/// after a stall of rallyd's (a busy machine) the states queued meanwhile are old, and
+/// judging the backend's clock by the oldest would make every fresh observation look
+/// from the future until the backlog drained. In place: nothing allocates.
+fn drain_newest<T: core::fmt::Debug + Copy + ZeroCopySend + 'static>(
+    subscriber: &Subscriber<T>,
+    buffer: &mut [Received<T>],
+    ipc_errors: &mut u32,
+) -> usize {
+    if buffer.is_empty() {
+        return 0;
+    }
+    let mut count = 0;
+    loop {
+        match subscriber.receive() {
+            Ok(Some(sample)) => {
+                let received = Received {
+                    message: *sample,
+                    publisher: publisher_id(sample.header().publisher_id().value()),
+                };
+                if count == buffer.len() {
+                    buffer.rotate_left(1);
+                    count -= 1;
+                }
+                buffer[count] = received;
+                count += 1;
+            }
+            Ok(None) => break,
+            Err(_) => {
+                *ipc_errors += 1;
+                break;
+            }
+        }
+    }
+    count
+}
+
 fn drain<T: core::fmt::Debug + Copy + ZeroCopySend + 'static>(
     subscriber: &Subscriber<T>,
     buffer: &mut [Received<T>],

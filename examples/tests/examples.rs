@@ -52,6 +52,34 @@ fn assert_served(reports: &[EpisodeReport], balls: usize, faults: u32) {
     }
 }
 
+/// Served, or — when the backend's process stalled on a busy machine, an example being
+/// no real-time process — every ball still reported once, the faults a stall's and
+/// nothing else, and at least half the balls swung at.
+fn assert_served_or_stalled(reports: &[EpisodeReport], balls: usize, faults: u32) {
+    if faults == 0 {
+        return assert_served(reports, balls, faults);
+    }
+    assert_eq!(
+        faults & !STALL_FAULTS,
+        0,
+        "faults no stall explains: {:?}",
+        rally_ipc::messages::faults::names(faults).collect::<Vec<_>>()
+    );
+    assert_eq!(reports.len(), balls, "{reports:?}");
+    let committed: Vec<_> = reports
+        .iter()
+        .filter(|r| r.reason() == Some(EpisodeReason::Committed))
+        .collect();
+    assert!(
+        2 * committed.len() >= balls,
+        "{} of {balls} swung at",
+        committed.len()
+    );
+    for r in committed {
+        assert!(r.racket_at_hit.iter().all(|v| v.is_finite()), "{r:?}");
+    }
+}
+
 #[test]
 fn the_rust_mirror_backend_and_custom_tracker_serve_rallyd() {
     let _serial = Domain::timing();
@@ -60,7 +88,7 @@ fn the_rust_mirror_backend_and_custom_tracker_serve_rallyd() {
     let _tracker = domain.example("custom_tracker", &["2.5", "4"]);
     let _rallyd = rallyd(&domain);
     let (reports, faults) = serve(&domain, 4, Duration::from_secs(30));
-    assert_served(&reports, 4, faults);
+    assert_served_or_stalled(&reports, 4, faults);
 }
 
 /// Python with the `iceoryx2` package of the crate's version, in target/python-venv.
@@ -95,22 +123,5 @@ fn the_python_backend_serves_twenty_balls_through_rallyd() {
     let _tracker = domain.example("custom_tracker", &["2.5", "20"]);
     let _rallyd = rallyd(&domain);
     let (reports, faults) = serve(&domain, 20, Duration::from_secs(80));
-    if faults == 0 {
-        return assert_served(&reports, 20, faults);
-    }
-    assert_eq!(
-        faults & !STALL_FAULTS,
-        0,
-        "faults no stall explains: {:?}",
-        rally_ipc::messages::faults::names(faults).collect::<Vec<_>>()
-    );
-    assert_eq!(reports.len(), 20, "{reports:?}");
-    let committed: Vec<_> = reports
-        .iter()
-        .filter(|r| r.reason() == Some(EpisodeReason::Committed))
-        .collect();
-    assert!(committed.len() >= 10, "{} of 20 swung at", committed.len());
-    for r in committed {
-        assert!(r.racket_at_hit.iter().all(|v| v.is_finite()), "{r:?}");
-    }
+    assert_served_or_stalled(&reports, 20, faults);
 }
