@@ -282,14 +282,10 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
         .collect::<Result<_, _>>()?;
     let config = LearnConfig::load(args.config.as_deref())?;
     let task = rally_learner::task(&config)?;
-    let departures = match &args.world {
-        Some(path) => {
-            rally_program::read_parsed(path, WorldFile::from_toml)
-                .map_err(|e| Failure::BadInput(e.into()))?
-                .world
-        }
-        None => WorldConfig::default(),
-    };
+    let departures =
+        rally_program::read_parsed_or_default(args.world.as_deref(), WorldFile::from_toml)
+            .map_err(|e| Failure::BadInput(e.into()))?
+            .world;
     let world_task = task
         .unlike_the_model(&departures)
         .map_err(|e| Failure::BadInput(anyhow!("--world: {e}")))?;

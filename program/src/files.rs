@@ -72,6 +72,15 @@ pub fn read_parsed<T, E: std::fmt::Display>(
     parse(&text).map_err(|e| failed(e.to_string()))
 }
 
+/// [`read_parsed`] of the file a user may name; without one, `T`'s default (a setting
+/// file left out is the defaults).
+pub fn read_parsed_or_default<T: Default, E: std::fmt::Display>(
+    path: Option<&Path>,
+    parse: impl FnOnce(&str) -> Result<T, E>,
+) -> Result<T, FileError> {
+    path.map_or_else(|| Ok(T::default()), |path| read_parsed(path, parse))
+}
+
 /// A file that could not be read or parsed: its path and what is wrong.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct FileError {

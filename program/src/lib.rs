@@ -10,4 +10,4 @@
 pub mod clock;
 pub mod files;
 
-pub use files::{FileError, MAX_FILE_BYTES, read_parsed, read_text};
+pub use files::{FileError, MAX_FILE_BYTES, read_parsed, read_parsed_or_default, read_text};

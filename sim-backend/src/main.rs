@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::Context;
 use clap::Parser;
 use rally_backend_shell::{Pacing, Shell};
-use rally_core::scene::{SimConfig, WorldConfig, WorldFile};
+use rally_core::scene::{SimConfig, WorldFile};
 use rally_ipc::open_node;
 use rally_sim::backend::{Backend, SimPorts};
 use rally_sim::world::World;
@@ -81,14 +81,10 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let urdf = rally_program::read_text(&args.urdf)
         .with_context(|| format!("reading {}", args.urdf.display()))
         .map_err(refused)?;
-    let departures = match &args.world {
-        Some(path) => {
-            rally_program::read_parsed(path, WorldFile::from_toml)
-                .map_err(|e| refused(e.into()))?
-                .world
-        }
-        None => WorldConfig::default(),
-    };
+    let departures =
+        rally_program::read_parsed_or_default(args.world.as_deref(), WorldFile::from_toml)
+            .map_err(|e| refused(e.into()))?
+            .world;
     let period = config.physics.control_period;
     let world = World::unlike_the_model(&urdf, config, departures, args.seed)
         .context("building the world")

@@ -9,7 +9,7 @@ use rand::rngs::SmallRng;
 use rapier3d_f64::prelude::*;
 
 use crate::arm::{ArmError, JointState, Racket, SimArm, vector};
-use rally_core::scene::{SimConfig, WorldConfig};
+use rally_core::scene::{ArmConfig, SimConfig, WorldConfig};
 
 /// What happened to the ball, on the sim clock.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -112,13 +112,7 @@ impl World {
             friction,
             mounting: departures.racket_mounting(),
         };
-        let mut motors = config.arm.clone();
-        motors
-            .stiffness
-            .iter_mut()
-            .for_each(|k| *k *= departures.motor_stiffness_factor);
-        let damping = departures.motor_damping_factor();
-        motors.damping.iter_mut().for_each(|d| *d *= damping);
+        let motors = motors_in(&config.arm, &departures);
         // The arm touches the ball only; its links neither collide with each other nor
         // with the floor (the real one has no floor sensor either).
         let arm = SimArm::build(
@@ -375,4 +369,17 @@ impl World {
         }
         ball.previous = p;
     }
+}
+
+/// The arm's motors in a world unlike the model: the stiffness scaled, the damping by
+/// its square root (the damping ratio kept).
+fn motors_in(arm: &ArmConfig, departures: &WorldConfig) -> ArmConfig {
+    let mut motors = arm.clone();
+    let damping = departures.motor_damping_factor();
+    motors
+        .stiffness
+        .iter_mut()
+        .for_each(|k| *k *= departures.motor_stiffness_factor);
+    motors.damping.iter_mut().for_each(|d| *d *= damping);
+    motors
 }

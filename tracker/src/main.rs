@@ -154,14 +154,10 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         }
         Ok(())
     };
-    let cameras = match &args.world {
-        Some(path) => {
-            rally_program::read_parsed(path, WorldFile::from_toml)
-                .map_err(|e| Failure::BadInput(e.into()))?
-                .world
-        }
-        None => WorldConfig::default(),
-    };
+    let cameras =
+        rally_program::read_parsed_or_default(args.world.as_deref(), WorldFile::from_toml)
+            .map_err(|e| Failure::BadInput(e.into()))?
+            .world;
     match args.source {
         Source::Sim => from_sim(&node, &noise, &cameras, args, &stop, &mut publish)?,
         Source::Natnet => {
