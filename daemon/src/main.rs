@@ -72,7 +72,7 @@ fn main() -> ExitCode {
         config,
         mode,
         record: args.record,
-        prefix: std::env::var(rally_ipc::PREFIX_VARIABLE).ok(),
+        prefix: rally_ipc::prefix_from_env(),
     };
     match run(&options) {
         Ok(summary) => {

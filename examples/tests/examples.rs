@@ -53,8 +53,9 @@ fn assert_served(reports: &[EpisodeReport], balls: usize, faults: u32) {
 }
 
 /// Served, or — when the backend's process stalled on a busy machine, an example being
-/// no real-time process — every ball still reported once, the faults a stall's and
-/// nothing else, and at least half the balls swung at.
+/// no real-time process — the faults a stall's and nothing else, no ball reported twice
+/// (a ball that flies wholly while a fault holds is not tracked and gets no report), and
+/// at least half the balls swung at.
 fn assert_served_or_stalled(reports: &[EpisodeReport], balls: usize, faults: u32) {
     if faults == 0 {
         return assert_served(reports, balls, faults);
@@ -65,7 +66,12 @@ fn assert_served_or_stalled(reports: &[EpisodeReport], balls: usize, faults: u32
         "faults no stall explains: {:?}",
         rally_ipc::messages::faults::names(faults).collect::<Vec<_>>()
     );
-    assert_eq!(reports.len(), balls, "{reports:?}");
+    assert!(reports.len() <= balls, "{reports:?}");
+    // The balls come 2.5 s apart: two reports within a second are one ball's.
+    for pair in reports.windows(2) {
+        let apart = pair[1].timestamp_ns.saturating_sub(pair[0].timestamp_ns);
+        assert!(apart > 1_000_000_000, "one ball, two reports: {pair:?}");
+    }
     let committed: Vec<_> = reports
         .iter()
         .filter(|r| r.reason() == Some(EpisodeReason::Committed))
@@ -109,9 +115,9 @@ const STALL_FAULTS: u32 =
 /// Python is no real-time process: on a machine with both cores busy it stalls for tens
 /// of ms now and then (measured: 100 ms, then 259 commands refused as stale, in a run
 /// beside the whole test suite), and rallyd faults, stops and resumes as it must. Quiet,
-/// it serves all twenty balls without a fault; busy, every ball is still reported once,
-/// the faults are a stall's and nothing else, and at least half the balls are swung at
-/// (measured with two spinning processes beside the suite: 13 of 20).
+/// it serves all twenty balls without a fault; busy, the faults are a stall's and nothing
+/// else, no ball is reported twice, and at least half the balls are swung at (measured
+/// with two spinning processes beside the suite: 13 and 19 of 20).
 #[test]
 fn the_python_backend_serves_twenty_balls_through_rallyd() {
     let python = python();

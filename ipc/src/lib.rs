@@ -19,6 +19,9 @@ pub mod services;
 mod time;
 
 pub use iceoryx2;
-pub use node::{IpcError, Node, PREFIX_VARIABLE, open_node, open_node_with_prefix, remove_domain};
+pub use node::{
+    IpcError, Node, PREFIX_VARIABLE, open_node, open_node_with_prefix, prefix_from_env,
+    remove_domain,
+};
 pub use service::{Client, PubSub, Publisher, RequestResponse, Server, Subscriber};
 pub use time::{to_ns, to_seconds};

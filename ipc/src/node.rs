@@ -42,17 +42,31 @@ fn config(prefix: Option<&str>) -> Result<Config, IpcError> {
     let mut config = Config::default();
     if let Some(prefix) = prefix {
         config.global.prefix = FileName::new(prefix.as_bytes())
-            .map_err(|e| IpcError::new(format!("the prefix {prefix:?}"), e))?;
+            .map_err(|e| {
+                IpcError::new(
+                    format!(
+                        "the prefix {prefix:?} (a file-name part: letters, digits, '_', '-', '.', not empty)"
+                    ),
+                    e,
+                )
+            })?;
     }
     Ok(config)
 }
 
 /// Opens this process's node in the domain of `RALLY_IOX2_PREFIX` (iceoryx2's default
-/// when unset), after removing what dead processes left behind, so a restart after
+/// when unset or empty), after removing what dead processes left behind, so a restart after
 /// `kill -9` needs no manual clean-up. iceoryx2's own signal handling is off: rally's
 /// processes handle SIGINT and SIGTERM themselves.
 pub fn open_node(name: &str) -> Result<Node, IpcError> {
-    open_node_with_prefix(name, std::env::var(PREFIX_VARIABLE).ok().as_deref())
+    open_node_with_prefix(name, prefix_from_env().as_deref())
+}
+
+/// The domain `RALLY_IOX2_PREFIX` names, if it is set and not empty.
+pub fn prefix_from_env() -> Option<String> {
+    std::env::var(PREFIX_VARIABLE)
+        .ok()
+        .filter(|p| !p.is_empty())
 }
 
 /// [`open_node`] in the domain `prefix` (None: iceoryx2's default).

@@ -2,6 +2,7 @@
 //! angles (forward kinematics of the robot model), with the link's URDF visuals — the
 //! cylinders, spheres and boxes config/wam7.urdf draws it with — logged once beneath it.
 
+use crate::rerun;
 use anyhow::{Context, anyhow};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use rally_core::robot::{Arm, RACKET_HEAD};

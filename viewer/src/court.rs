@@ -1,6 +1,7 @@
 //! The court in the view, logged once: the net as a translucent wall with its top edge,
 //! and the opponent's half as its outline on the floor.
 
+use crate::rerun;
 use rally_core::court::Court;
 
 pub fn log(rec: &rerun::RecordingStream, court: &Court) -> anyhow::Result<()> {

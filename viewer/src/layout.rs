@@ -2,6 +2,7 @@
 //! episodes beside it, the side panels folded away. The user may rearrange it; this is
 //! only the default.
 
+use crate::rerun;
 use rerun::blueprint::components::PanelState;
 use rerun::blueprint::{
     Blueprint, BlueprintActivation, BlueprintPanel, Horizontal, SelectionPanel, Spatial3DView,

@@ -7,6 +7,7 @@
 mod arm;
 mod court;
 mod layout;
+mod rerun;
 mod view;
 
 use std::path::PathBuf;

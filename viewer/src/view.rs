@@ -16,6 +16,7 @@
 //! - `metrics/commit_max_us`, `metrics/jitter_max_us`, `metrics/faults`, and `episodes`
 //!   (a line per report).
 
+use crate::rerun;
 use std::collections::VecDeque;
 
 use nalgebra::{Matrix2, SymmetricEigen, UnitQuaternion, Vector3};
