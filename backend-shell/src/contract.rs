@@ -22,8 +22,9 @@ use crate::ArmState;
 /// What the arm side needs to know of its arm.
 #[derive(Clone, Debug)]
 pub struct ContractConfig {
-    /// The joint ranges a Track command's q must lie in, rad.
+    /// The lower ends of the joint ranges a Track command's q must lie in, rad.
     pub lower: [f64; DOF],
+    /// And their upper ends, rad.
     pub upper: [f64; DOF],
     /// Commands older than this on the backend's clock are stale; this long without an
     /// accepted one, the arm stops, ns.
@@ -49,14 +50,22 @@ pub enum Drive {
 /// A setpoint for the arm's joint controller.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Setpoint {
+    /// Joint angles, rad.
     pub q: [f64; DOF],
+    /// Joint speeds, rad/s.
     pub qd: [f64; DOF],
+    /// Joint accelerations, rad/s².
     pub qdd: [f64; DOF],
     /// Feed-forward torque, when the command carried one, N·m.
     pub torque: Option<[f64; DOF]>,
+    /// What the arm is doing while it follows this setpoint.
     pub drive: Drive,
 }
 
+/// The arm side of the backend contract as state: the last accepted command, the
+/// rejections by reason, the drive (track, brake, hold) and the stop under way. The
+/// shell feeds it commands and states; a backend that runs its own loop may use it
+/// alone.
 pub struct Contract {
     config: ContractConfig,
     last_accepted: u64,
@@ -238,6 +247,7 @@ impl Contract {
         }
     }
 
+    /// What the arm is doing now.
     pub fn drive(&self) -> Drive {
         self.drive
     }

@@ -14,6 +14,8 @@
 //!   (a simulator) step its world a period. rally-sim's rapier3d world and the mirror
 //!   example are arms; a hardware adapter is one more (docs/own-robot.md).
 
+#![warn(missing_docs, unreachable_pub)]
+
 mod contract;
 mod shell;
 
@@ -25,8 +27,9 @@ use rally_core::robot::DOF;
 /// The arm as measured.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ArmState {
-    /// Joint angles, rad, and speeds, rad/s.
+    /// Joint angles, rad.
     pub q: [f64; DOF],
+    /// Joint speeds, rad/s.
     pub qd: [f64; DOF],
     /// Joint torques applied, N·m (0 where the arm cannot tell).
     pub torque: [f64; DOF],

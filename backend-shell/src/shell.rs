@@ -27,10 +27,13 @@ pub enum Pacing {
     Lockstep,
 }
 
+/// Why the shell stopped serving.
 #[derive(Debug, thiserror::Error)]
 pub enum ShellError {
+    /// Opening or using an iceoryx2 port failed.
     #[error(transparent)]
     Ipc(#[from] IpcError),
+    /// A joint state could not be published.
     #[error("publishing a joint state: {0}")]
     Publish(String),
 }
@@ -41,6 +44,8 @@ const LOCKSTEP_POLL: Duration = Duration::from_micros(20);
 /// they receive the last state (the history) rather than wait for the next command.
 const LOCKSTEP_CONNECT: Duration = Duration::from_millis(5);
 
+/// The backend process around an [`Arm`]: its ports, the [`Contract`], and the
+/// pacing — real time on absolute deadlines, or lockstep with rallyd's commands.
 pub struct Shell {
     contract: Contract,
     commands: Subscriber<JointCommand>,
@@ -157,6 +162,7 @@ impl Shell {
         Ok(())
     }
 
+    /// The contract's state (counts, drive), for status and tests.
     pub fn contract(&self) -> &Contract {
         &self.contract
     }

@@ -270,7 +270,7 @@ impl Daemon {
         let never = AtomicBool::new(false);
         loop {
             let stopping = self.stop.load(Ordering::SeqCst);
-            if stopping && self.step.controller().is_idle_or_tracking() {
+            if stopping && self.step.controller().may_stop() {
                 return Ok(());
             }
             let states = &self.ports.states;

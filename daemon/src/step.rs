@@ -247,7 +247,7 @@ impl Step {
 
     /// A pushed policy takes effect between episodes, never in a swing.
     fn swap_policy_if_idle(&mut self) {
-        if !self.controller.is_idle() {
+        if !self.controller.between_episodes() {
             return;
         }
         // The request thread checked it against the same task: it fits.

@@ -72,7 +72,7 @@ fn each_state_is_answered_by_a_command_of_its_own_and_silence_is_a_fault() {
         telemetry
             .receive()
             .unwrap()
-            .filter(|t| t.phase == Phase::Fault as u32)
+            .filter(|t| t.phase() == Some(Phase::Fault))
             .map(|t| *t)
     })
     .expect("a fault once states stop");

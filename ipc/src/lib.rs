@@ -8,16 +8,20 @@
 //!   ports through them, so no two can disagree.
 //! - [`open_node`]: the one way a process joins a domain (the iceoryx2 prefix of
 //!   `RALLY_IOX2_PREFIX`), after removing what dead processes left behind.
+//! - [`ask`] and [`poll`]: a request and its awaited answer, and a poll until something
+//!   comes, failing as a program's [`rally_program::Failure`].
 //!
 //! The sizes the wire carries (policy features, the hitting state, θ) are defined by the
 //! algorithms in `rally-core` and only checked here.
 
+mod ask;
 pub mod messages;
 mod node;
 mod service;
 pub mod services;
 mod time;
 
+pub use ask::{ask, ipc_failure, poll};
 pub use iceoryx2;
 pub use node::{
     IpcError, Node, PREFIX_VARIABLE, open_node, open_node_with_prefix, prefix_from_env,

@@ -64,6 +64,15 @@ pub struct Racket {
     pub mounting: Isometry3<f64>,
 }
 
+/// What rides on one body of the multibody: the mass of its links and their colliders,
+/// and — on the last — the racket head's frame.
+struct BodyParts {
+    mass: MassProperties,
+    /// Each collider, and whether it is the racket head's.
+    colliders: Vec<(ColliderBuilder, bool)>,
+    head_in_link: Option<Isometry3<f64>>,
+}
+
 impl SimArm {
     /// Builds the arm of `urdf` (its chain up to `racket_head`) at `config.mount`, in
     /// its rest posture.
@@ -75,127 +84,25 @@ impl SimArm {
         group: InteractionGroups,
     ) -> Result<Self, ArmError> {
         let model = Arm::from_urdf(urdf, rally_core::robot::RACKET_HEAD)?;
-        if model.dof() != 7 {
-            return Err(ArmError::Dof(model.dof()));
-        }
-        for (joint, (value, range)) in config.rest.iter().zip(&model.joints).enumerate() {
-            if !(range.lower..=range.upper).contains(value) {
-                return Err(ArmError::RestOutOfRange {
-                    joint,
-                    value: *value,
-                    lower: range.lower,
-                    upper: range.upper,
-                });
-            }
-        }
+        check_rest(&model, &config.rest)?;
         let robot =
             urdf_rs::read_from_string(urdf).map_err(|e| ModelError::Parse(e.to_string()))?;
         let mount = Isometry3::translation(config.mount[0], config.mount[1], config.mount[2]);
         // Bodies start where the rest posture puts them.
         let mut poses = vec![Isometry3::identity(); 7];
         model.joint_poses(&config.rest, &mut poses);
-        let body_pose =
-            |after: Option<usize>| mount * after.map_or(Isometry3::identity(), |i| poses[i]);
         let mut bodies = Vec::with_capacity(8);
-        let mut head_collider = None;
-        let mut head_in_link = Isometry3::identity();
+        let (mut head_collider, mut head_in_link) = (None, Isometry3::identity());
         for index in 0..=7usize {
             let after = index.checked_sub(1);
-            // Every chain link whose frame rides on this body: its own link and the fixed
-            // ones after it (the racket, its head).
-            let mut mass = MassProperties::default();
-            let mut colliders = Vec::new();
-            let on_body = model.frames.iter().filter(|f| f.after == after);
-            for (k, frame) in on_body.enumerate() {
-                // After the last joint, the frames beyond its own link (the first) are
-                // the racket's, fixed to the flange as this world mounts it.
-                let offset = if index == 7 && k > 0 {
-                    racket.mounting * frame.offset
-                } else {
-                    frame.offset
-                };
-                let link = robot
-                    .links
-                    .iter()
-                    .find(|l| l.name == frame.name)
-                    .ok_or_else(|| ArmError::MissingLink(frame.name.clone()))?;
-                let inertial = offset * pose(&link.inertial.origin);
-                let i = &link.inertial.inertia;
-                let tensor = Matrix3::new(
-                    i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
-                );
-                let rotated = inertial.rotation.to_rotation_matrix()
-                    * tensor
-                    * inertial.rotation.to_rotation_matrix().transpose();
-                mass += MassProperties::with_inertia_matrix(
-                    vector(&inertial.translation.vector),
-                    link.inertial.mass.value,
-                    DMat3::from_cols_slice(rotated.as_slice()),
-                );
-                for collision in &link.collision {
-                    let local = offset * pose(&collision.origin);
-                    if let Some(shape) = collider(&collision.geometry, &local) {
-                        let is_head = frame.name == rally_core::robot::RACKET_HEAD;
-                        if is_head {
-                            head_in_link = offset;
-                        }
-                        colliders.push((shape, is_head));
-                    }
-                }
-            }
-            let builder = if index == 0 {
-                RigidBodyBuilder::fixed()
-            } else {
-                RigidBodyBuilder::dynamic()
-                    .gravity_scale(0.0)
-                    .additional_mass_properties(mass)
-            };
-            let body = world.insert_body(builder.pose(to_pose(&body_pose(after))));
-            for (shape, is_head) in colliders {
-                let shape = shape.density(0.0).collision_groups(group);
-                let shape = if is_head {
-                    shape
-                        .restitution(racket.restitution)
-                        .friction(racket.friction)
-                        .restitution_combine_rule(CoefficientCombineRule::Max)
-                        .active_events(ActiveEvents::COLLISION_EVENTS)
-                } else {
-                    shape
-                };
-                let handle = world.insert_collider(shape, Some(body));
-                if is_head {
-                    head_collider = Some(handle);
-                }
-            }
+            let parts = body_parts(&model, &robot, index, &racket)?;
+            head_in_link = parts.head_in_link.unwrap_or(head_in_link);
+            let pose = mount * after.map_or(Isometry3::identity(), |i| poses[i]);
+            let (body, head) = insert_body(world, index, parts, &pose, &racket, group);
+            head_collider = head.or(head_collider);
             bodies.push(body);
         }
-        // The joints: joint i's frame is its origin in the parent body, and it turns
-        // about the URDF axis, which rapier's revolute takes as the frames' x.
-        let mut joints = Vec::with_capacity(7);
-        for (i, joint) in model.joints.iter().enumerate() {
-            let to_x = UnitQuaternion::rotation_between(&nalgebra::Vector3::x(), &joint.axis)
-                .unwrap_or_else(|| {
-                    UnitQuaternion::from_axis_angle(
-                        &nalgebra::Vector3::z_axis(),
-                        std::f64::consts::PI,
-                    )
-                });
-            let frame1 =
-                joint.origin * Isometry3::from_parts(nalgebra::Translation3::identity(), to_x);
-            let frame2 = Isometry3::from_parts(nalgebra::Translation3::identity(), to_x);
-            let generic = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
-                .local_frame1(to_pose(&frame1))
-                .local_frame2(to_pose(&frame2))
-                .limits(JointAxis::AngX, [joint.lower, joint.upper])
-                .motor_model(JointAxis::AngX, MotorModel::AccelerationBased)
-                .motor_max_force(JointAxis::AngX, joint.effort)
-                .build();
-            let handle = world
-                .multibody_joints
-                .insert(bodies[i], bodies[i + 1], generic, true)
-                .ok_or_else(|| ArmError::MissingLink(joint.name.clone()))?;
-            joints.push(handle);
-        }
+        let joints = insert_joints(world, &model, &bodies)?;
         let arm = Self {
             model,
             bodies,
@@ -349,4 +256,148 @@ pub fn from_pose(p: &Pose) -> Isometry3<f64> {
         nalgebra::Translation3::new(t.x, t.y, t.z),
         UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r.w, r.x, r.y, r.z)),
     )
+}
+
+/// A 7-joint arm whose rest posture is within every joint's range.
+fn check_rest(model: &Arm, rest: &[f64]) -> Result<(), ArmError> {
+    if model.dof() != 7 {
+        return Err(ArmError::Dof(model.dof()));
+    }
+    for (joint, (value, range)) in rest.iter().zip(&model.joints).enumerate() {
+        if !(range.lower..=range.upper).contains(value) {
+            return Err(ArmError::RestOutOfRange {
+                joint,
+                value: *value,
+                lower: range.lower,
+                upper: range.upper,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Body `index`'s parts (0 the fixed base, i the link after joint i): every chain link
+/// whose frame rides on it — its own link and the fixed ones after it (the racket, its
+/// head).
+fn body_parts(
+    model: &Arm,
+    robot: &urdf_rs::Robot,
+    index: usize,
+    racket: &Racket,
+) -> Result<BodyParts, ArmError> {
+    let after = index.checked_sub(1);
+    let mut parts = BodyParts {
+        mass: MassProperties::default(),
+        colliders: Vec::new(),
+        head_in_link: None,
+    };
+    let on_body = model.frames.iter().filter(|f| f.after == after);
+    for (k, frame) in on_body.enumerate() {
+        // After the last joint, the frames beyond its own link (the first) are the
+        // racket's, fixed to the flange as this world mounts it.
+        let offset = if index == 7 && k > 0 {
+            racket.mounting * frame.offset
+        } else {
+            frame.offset
+        };
+        let link = robot
+            .links
+            .iter()
+            .find(|l| l.name == frame.name)
+            .ok_or_else(|| ArmError::MissingLink(frame.name.clone()))?;
+        parts.mass += link_mass(link, &offset);
+        for collision in &link.collision {
+            let local = offset * pose(&collision.origin);
+            if let Some(shape) = collider(&collision.geometry, &local) {
+                let is_head = frame.name == rally_core::robot::RACKET_HEAD;
+                if is_head {
+                    parts.head_in_link = Some(offset);
+                }
+                parts.colliders.push((shape, is_head));
+            }
+        }
+    }
+    Ok(parts)
+}
+
+/// A URDF link's mass and inertia, its frame at `offset` in its body's.
+fn link_mass(link: &urdf_rs::Link, offset: &Isometry3<f64>) -> MassProperties {
+    let inertial = offset * pose(&link.inertial.origin);
+    let i = &link.inertial.inertia;
+    let tensor = Matrix3::new(
+        i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+    );
+    let rotation = inertial.rotation.to_rotation_matrix();
+    let rotated = rotation * tensor * rotation.transpose();
+    MassProperties::with_inertia_matrix(
+        vector(&inertial.translation.vector),
+        link.inertial.mass.value,
+        DMat3::from_cols_slice(rotated.as_slice()),
+    )
+}
+
+/// Body `index` with its colliders at `pose` (the base fixed, the links dynamic and free
+/// of gravity); the racket head's collider, if it is on this body.
+fn insert_body(
+    world: &mut PhysicsWorld,
+    index: usize,
+    parts: BodyParts,
+    pose: &Isometry3<f64>,
+    racket: &Racket,
+    group: InteractionGroups,
+) -> (RigidBodyHandle, Option<ColliderHandle>) {
+    let builder = if index == 0 {
+        RigidBodyBuilder::fixed()
+    } else {
+        RigidBodyBuilder::dynamic()
+            .gravity_scale(0.0)
+            .additional_mass_properties(parts.mass)
+    };
+    let body = world.insert_body(builder.pose(to_pose(pose)));
+    let mut head = None;
+    for (shape, is_head) in parts.colliders {
+        let shape = shape.density(0.0).collision_groups(group);
+        if is_head {
+            let shape = shape
+                .restitution(racket.restitution)
+                .friction(racket.friction)
+                .restitution_combine_rule(CoefficientCombineRule::Max)
+                .active_events(ActiveEvents::COLLISION_EVENTS);
+            head = Some(world.insert_collider(shape, Some(body)));
+        } else {
+            world.insert_collider(shape, Some(body));
+        }
+    }
+    (body, head)
+}
+
+/// The joints: joint i's frame is its origin in the parent body, and it turns about the
+/// URDF axis, which rapier's revolute takes as the frames' x.
+fn insert_joints(
+    world: &mut PhysicsWorld,
+    model: &Arm,
+    bodies: &[RigidBodyHandle],
+) -> Result<Vec<MultibodyJointHandle>, ArmError> {
+    let mut joints = Vec::with_capacity(7);
+    for (i, joint) in model.joints.iter().enumerate() {
+        let to_x = UnitQuaternion::rotation_between(&nalgebra::Vector3::x(), &joint.axis)
+            .unwrap_or_else(|| {
+                UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), std::f64::consts::PI)
+            });
+        let frame1 = joint.origin * Isometry3::from_parts(nalgebra::Translation3::identity(), to_x);
+        let frame2 = Isometry3::from_parts(nalgebra::Translation3::identity(), to_x);
+        let generic = GenericJointBuilder::new(JointAxesMask::LOCKED_REVOLUTE_AXES)
+            .local_frame1(to_pose(&frame1))
+            .local_frame2(to_pose(&frame2))
+            .limits(JointAxis::AngX, [joint.lower, joint.upper])
+            .motor_model(JointAxis::AngX, MotorModel::AccelerationBased)
+            .motor_max_force(JointAxis::AngX, joint.effort)
+            .build();
+        let handle = world
+            .multibody_joints
+            .insert(bodies[i], bodies[i + 1], generic, true)
+            .ok_or_else(|| ArmError::MissingLink(joint.name.clone()))?;
+        joints.push(handle);
+    }
+    Ok(joints)
 }

@@ -145,23 +145,22 @@ impl Backend {
     /// from the launcher's distribution of starts, at the given speed (or the random
     /// flight time).
     pub fn launch(&mut self, request: &LaunchRequest) -> LaunchResponse {
-        let mut rng = if request.has_seed == 1 {
-            SmallRng::seed_from_u64(request.seed)
-        } else {
-            SmallRng::from_rng(&mut self.world.rng)
+        let mut rng = match request.seeded() {
+            Some(seed) => SmallRng::seed_from_u64(seed),
+            None => SmallRng::from_rng(&mut self.world.rng),
         };
         let properties = self.world.ball_properties();
         let model = FlightModel::new(self.world.config.physics.gravity);
         let launcher: ThrowDistribution = self.world.config.launcher.clone();
         let mut throw = launcher.sample(&model, properties.drag, &mut rng);
         let valid = |v: f64| v.is_finite();
-        if request.has_target == 1 && request.target.iter().all(|v| valid(*v)) {
-            throw.target = Vector3::new(launcher.plane_x, request.target[0], request.target[1]);
+        if let Some([y, z]) = request.aimed().filter(|t| t.iter().all(|v| valid(*v))) {
+            throw.target = Vector3::new(launcher.plane_x, y, z);
         }
         if request.speed > 0.0 && valid(request.speed) {
             throw.flight_time = (throw.target - throw.launch.position).norm() / request.speed;
         }
-        if request.has_target == 1 || request.speed > 0.0 {
+        if request.aimed().is_some() || request.speed > 0.0 {
             let velocity = aim(
                 &model,
                 &throw.launch.position,

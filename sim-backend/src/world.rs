@@ -298,6 +298,7 @@ impl World {
         let t = self.time;
         let plane = self.config.launcher.plane_x;
         if !ball.crossed && ball.previous.x > plane && p.x <= plane {
+            // Between the last step and this one, where the chord meets the plane.
             let s = (ball.previous.x - plane) / (ball.previous.x - p.x);
             let dt = self.config.physics.step;
             self.events.push(BallEvent::Crossing {
@@ -350,17 +351,8 @@ impl World {
             self.events.push(BallEvent::Net { t, p });
         }
         if !ball.landed && touching(self.floor) {
-            // Rapier reports the contact a little ahead (its prediction distance): carry
-            // the ball on to where its centre is one radius above the floor.
             ball.landed = true;
-            let above = p.z - ball.properties.radius;
-            let ahead = if v.z < 0.0 {
-                (above / -v.z).max(0.0)
-            } else {
-                0.0
-            };
-            let mut landing = p + v * ahead;
-            landing.z = ball.properties.radius;
+            let (ahead, landing) = touchdown(&p, &v, ball.properties.radius);
             self.events.push(BallEvent::Landing {
                 t: t + ahead,
                 p: landing,
@@ -369,6 +361,21 @@ impl World {
         }
         ball.previous = p;
     }
+}
+
+/// Rapier reports the floor contact a little ahead (its prediction distance): the ball
+/// carried on from `p` at `v` to where its centre is one `radius` above the floor; how
+/// long that takes, s, and where.
+fn touchdown(p: &Vector3<f64>, v: &Vector3<f64>, radius: f64) -> (f64, Vector3<f64>) {
+    let above = p.z - radius;
+    let ahead = if v.z < 0.0 {
+        (above / -v.z).max(0.0)
+    } else {
+        0.0
+    };
+    let mut landing = p + v * ahead;
+    landing.z = radius;
+    (ahead, landing)
 }
 
 /// The arm's motors in a world unlike the model: the stiffness scaled, the damping by

@@ -166,7 +166,7 @@ fn a_launched_ball_crosses_and_lands() {
         while let Some(event) = sim.events.receive().unwrap() {
             if event.launch_id == response.launch_id {
                 kinds.push(event.kind);
-                if event.kind == EventKind::Crossing as u32 {
+                if event.kind() == Some(EventKind::Crossing) {
                     crossing = Some(*event);
                 }
             }

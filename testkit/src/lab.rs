@@ -139,13 +139,13 @@ pub fn thrower(
             ];
             crate::launch(&node, target, seed);
             if let Some(report) = next(&episodes, Duration::from_secs(10)) {
-                if report.committed == 1 {
+                if report.is_committed() {
                     versions.push(report.policy_version);
                 }
                 while telemetry.receive().ok().flatten().is_some() {}
                 crate::within(Duration::from_secs(10), || {
                     next(&telemetry, Duration::from_millis(100))
-                        .filter(|t| t.phase == Phase::Idle as u32)
+                        .filter(|t| t.phase() == Some(Phase::Idle))
                 });
             }
         }

@@ -88,6 +88,29 @@ fn main() {
     let message: Arc<PolicyMessage> =
         Arc::from(PolicyMessage::from_policy(&policy).expect("the policy fits a push"));
     let started = Instant::now();
+    let (flooded, other_outcomes) = flood(&args, flooder, other, message);
+    let report = Report {
+        flooder: summarise(&flooded),
+        other: summarise(&other_outcomes),
+        seconds: started.elapsed().as_secs_f64(),
+        bridge_alive: matches!(bridge.0.try_wait(), Ok(None)),
+    };
+    let _ = std::fs::remove_dir_all(&dir);
+    if args.json {
+        println!("{}", serde_json::to_string(&report).expect("serialisable"));
+    } else {
+        print(&args, &report);
+    }
+}
+
+/// `args.pushes` pushes from `flooder` on `args.threads` threads while `other` pushes
+/// once every 100 ms until they are done: each one's outcomes.
+fn flood(
+    args: &Args,
+    flooder: Arc<Remote>,
+    other: Remote,
+    message: Arc<PolicyMessage>,
+) -> (Vec<Outcome>, Vec<Outcome>) {
     let done = Arc::new(AtomicBool::new(false));
     let left = Arc::new(AtomicI64::new(args.pushes as i64));
     let floods: Vec<_> = (0..args.threads)
@@ -102,11 +125,10 @@ fn main() {
             })
         })
         .collect();
+    let outcomes = Arc::new(Mutex::new(Vec::new()));
     let others = {
-        let (done, message) = (done.clone(), message.clone());
-        let outcomes = Arc::new(Mutex::new(Vec::new()));
-        let sink = outcomes.clone();
-        let thread = std::thread::spawn(move || {
+        let (done, sink) = (done.clone(), outcomes.clone());
+        std::thread::spawn(move || {
             while !done.load(Ordering::Relaxed) {
                 let outcome = push(&other, &message);
                 if let Ok(mut all) = sink.lock() {
@@ -114,27 +136,19 @@ fn main() {
                 }
                 std::thread::sleep(Duration::from_millis(100));
             }
-        });
-        (thread, outcomes)
+        })
     };
     let flooded: Vec<Outcome> = floods
         .into_iter()
         .flat_map(|t| t.join().unwrap_or_default())
         .collect();
     done.store(true, Ordering::Relaxed);
-    let _ = others.0.join();
-    let other_outcomes = others.1.lock().map(|o| o.clone()).unwrap_or_default();
-    let report = Report {
-        flooder: summarise(&flooded),
-        other: summarise(&other_outcomes),
-        seconds: started.elapsed().as_secs_f64(),
-        bridge_alive: matches!(bridge.0.try_wait(), Ok(None)),
-    };
-    let _ = std::fs::remove_dir_all(&dir);
-    if args.json {
-        println!("{}", serde_json::to_string(&report).expect("serialisable"));
-        return;
-    }
+    let _ = others.join();
+    let other_outcomes = outcomes.lock().map(|o| o.clone()).unwrap_or_default();
+    (flooded, other_outcomes)
+}
+
+fn print(args: &Args, report: &Report) {
     println!(
         "{} pushes from one peer on {} threads in {:.1} s; the bridge {}",
         args.pushes,
@@ -171,7 +185,7 @@ fn push(remote: &Remote, message: &PolicyMessage) -> Outcome {
     let answer = remote.ask(&services::POLICY, message, Duration::from_secs(5));
     let ms = start.elapsed().as_secs_f64() * 1e3;
     match answer {
-        Ok(a) if a.accepted == 1 => Outcome::Accepted(ms),
+        Ok(a) if a.is_accepted() => Outcome::Accepted(ms),
         Ok(a) if a.reason().contains("busy") => Outcome::Busy(ms),
         Ok(_) => Outcome::Rejected(ms),
         Err(_) => Outcome::Failed,

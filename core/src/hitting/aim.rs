@@ -21,12 +21,12 @@
 
 use nalgebra::{DMatrix, DVector, Matrix2, SMatrix, Vector2};
 
-use super::{CONTEXT_DIM, TARGET};
+use super::{CONTEXT_DIM, TARGET_INDICES};
 use crate::policy::GaussianPolicy;
 
 /// The state's entries that describe the incoming ball (position, velocity, T): all but
 /// τ_des.
-const BALL: usize = TARGET.start;
+const BALL: usize = TARGET_INDICES.start;
 
 /// The aim a policy is given for a state: τ_aim = A·s + a (τ_des itself at first).
 #[derive(Clone, Debug, PartialEq)]
@@ -89,8 +89,8 @@ impl Aim {
     /// τ_aim = τ_des: the policy as it was learnt.
     pub fn as_asked() -> Self {
         let mut map = SMatrix::<f64, 2, CONTEXT_DIM>::zeros();
-        map[(0, TARGET.start)] = 1.0;
-        map[(1, TARGET.start + 1)] = 1.0;
+        map[(0, TARGET_INDICES.start)] = 1.0;
+        map[(1, TARGET_INDICES.start + 1)] = 1.0;
         Self {
             map,
             shift: Vector2::zeros(),
@@ -106,7 +106,7 @@ impl Aim {
     /// How far the aim lies from τ_des for `context`, m.
     pub fn shift_at(&self, context: &[f64; CONTEXT_DIM]) -> f64 {
         let [x, y] = self.of(context);
-        (x - context[TARGET.start]).hypot(y - context[TARGET.start + 1])
+        (x - context[TARGET_INDICES.start]).hypot(y - context[TARGET_INDICES.start + 1])
     }
 
     /// `base` played with this aim: its mean at s is `base`'s at s with τ_des replaced by
@@ -114,7 +114,7 @@ impl Aim {
     pub fn policy(&self, base: &GaussianPolicy) -> GaussianPolicy {
         let mut map = DMatrix::<f64>::identity(CONTEXT_DIM, CONTEXT_DIM);
         let mut shift = DVector::<f64>::zeros(CONTEXT_DIM);
-        for (row, target) in TARGET.enumerate() {
+        for (row, target) in TARGET_INDICES.enumerate() {
             for j in 0..CONTEXT_DIM {
                 map[(target, j)] = self.map[(row, j)];
             }
@@ -148,7 +148,8 @@ impl Aim {
         let mut map = SMatrix::<f64, 2, CONTEXT_DIM>::zeros();
         map.fixed_columns_mut::<BALL>(0)
             .copy_from(&(-inverse * model.ball));
-        map.fixed_columns_mut::<2>(TARGET.start).copy_from(&inverse);
+        map.fixed_columns_mut::<2>(TARGET_INDICES.start)
+            .copy_from(&inverse);
         let aim = Self {
             map,
             shift: -inverse * model.offset,

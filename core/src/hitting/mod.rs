@@ -55,10 +55,10 @@ pub const CLEARANCE: f64 = 0.6;
 pub const DEMO_CLEARANCE: f64 = 0.4;
 
 /// Where T, the time until the ball reaches the plane, sits in the state.
-pub const HORIZON: usize = 6;
+pub const TO_GO_INDEX: usize = 6;
 
 /// Where τ_des sits in the state (x and y; it lies on the floor).
-pub const TARGET: std::ops::Range<usize> = 7..9;
+pub const TARGET_INDICES: std::ops::Range<usize> = 7..9;
 
 /// The furthest τ_des may lie from the world's origin in x or y, m: a target further
 /// than any ball can fly is a typing error.
@@ -74,7 +74,7 @@ pub fn valid_target(target: [f64; 2]) -> bool {
 /// s = [x_b; ẋ_b; T; τ_des]: the predicted ball at the plane, the time until it gets
 /// there, and where the returned ball should land (thesis ch. 5.6: one policy for
 /// several targets).
-pub fn context(crossing: &Crossing, horizon: f64, target: [f64; 2]) -> [f64; CONTEXT_DIM] {
+pub fn context(crossing: &Crossing, to_go: f64, target: [f64; 2]) -> [f64; CONTEXT_DIM] {
     let (p, v) = (crossing.position, crossing.velocity);
-    [p.x, p.y, p.z, v.x, v.y, v.z, horizon, target[0], target[1]]
+    [p.x, p.y, p.z, v.x, v.y, v.z, to_go, target[0], target[1]]
 }

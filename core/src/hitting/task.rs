@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use super::contact::{Strike, strike};
 use super::meta::{MetaParameterBounds, meta_parameters, meta_parameters_inverse};
 use super::prior::{ContactPrior, NoPlan, ReturnPlan};
-use super::{CONTEXT_DIM, HitOutcome, TARGET, cost, return_cost};
+use super::{CONTEXT_DIM, HitOutcome, TARGET_INDICES, cost, return_cost};
 use crate::ball::throw::Interval;
 use crate::ball::{BallProperties, BallState, FlightModel, ThrowDistribution};
 use crate::court::{Court, Judged};
@@ -317,7 +317,10 @@ impl HittingTask {
         bounds.update(&self.conditioner, duration, self.world.task.width);
         let ball = Vector3::new(context[0], context[1], context[2]);
         let velocity = Vector3::new(context[3], context[4], context[5]);
-        let target = [context[TARGET.start], context[TARGET.start + 1]];
+        let target = [
+            context[TARGET_INDICES.start],
+            context[TARGET_INDICES.start + 1],
+        ];
         let plan = self.prior.plan(&ball, &velocity, target, bounds.mean_q())?;
         let rho: Vec<f64> = plan.q.iter().chain(plan.qd.iter()).copied().collect();
         meta_parameters_inverse(&rho, &bounds, theta);
@@ -327,8 +330,8 @@ impl HittingTask {
     /// τ_des of `context`, on the floor the configured target lies on.
     pub fn target_of(&self, context: &[f64]) -> Vector3<f64> {
         Vector3::new(
-            context[TARGET.start],
-            context[TARGET.start + 1],
+            context[TARGET_INDICES.start],
+            context[TARGET_INDICES.start + 1],
             self.world.task.target[2],
         )
     }
@@ -527,8 +530,8 @@ impl Task for HittingTask {
                 centre
             }
         };
-        out[TARGET.start] = around(x, dx);
-        out[TARGET.start + 1] = around(y, dy);
+        out[TARGET_INDICES.start] = around(x, dx);
+        out[TARGET_INDICES.start + 1] = around(y, dy);
     }
 
     fn rollout(&self, context: &[f64], theta: &[f64], _rng: &mut SmallRng) -> f64 {
@@ -631,7 +634,7 @@ mod tests {
         let mut rng = SmallRng::seed_from_u64(seed);
         let mut context = [0.0; CONTEXT_DIM];
         task.sample_context(&mut rng, &mut context);
-        context[TARGET].copy_from_slice(&[5.35, 0.3]);
+        context[TARGET_INDICES].copy_from_slice(&[5.35, 0.3]);
         let mut theta = [0.0; 14];
         task.model(&context, &mut theta).expect("a plan");
         (context, theta)
@@ -712,7 +715,7 @@ mod tests {
         let near = task.evaluate(&context, &theta);
         let landing = near.outcome.landing.expect("a landing");
         let before = task.target_of(&context);
-        context[TARGET].copy_from_slice(&[6.0, -0.7]);
+        context[TARGET_INDICES].copy_from_slice(&[6.0, -0.7]);
         let far = task.evaluate(&context, &theta);
         assert_eq!(far.outcome.landing, Some(landing));
         let l1 = |t: Vector3<f64>| (t - landing).abs().sum();
@@ -733,8 +736,8 @@ mod tests {
         for _ in 0..500 {
             spread.sample_context(&mut rng, &mut s);
             for k in 0..2 {
-                lo[k] = lo[k].min(s[TARGET.start + k]);
-                hi[k] = hi[k].max(s[TARGET.start + k]);
+                lo[k] = lo[k].min(s[TARGET_INDICES.start + k]);
+                hi[k] = hi[k].max(s[TARGET_INDICES.start + k]);
             }
         }
         // Within centre ± spread, and spanning nearly all of it.
@@ -762,7 +765,7 @@ mod tests {
             assert!(s[1].abs() <= 0.5 + 1e-6 && (s[2] - 1.1).abs() <= 0.25 + 1e-6);
             assert!(s[3] < 0.0, "towards the robot");
             assert!((0.6..=0.7).contains(&s[6]));
-            let [x, y] = [s[TARGET.start], s[TARGET.start + 1]];
+            let [x, y] = [s[TARGET_INDICES.start], s[TARGET_INDICES.start + 1]];
             assert!((x - 5.35).abs() <= 2.0 && y.abs() <= 1.75, "{x}, {y}");
         }
     }

@@ -45,102 +45,43 @@ const MAX_DURATION: f64 = 60.0;
 impl Demonstration {
     /// Parses CSV text with a header `t,q1,...,qn` and one sample per line.
     pub fn parse_csv(text: &str, source: &str) -> Result<Self, DemonstrationError> {
-        let line_error = |line: usize, reason: String| DemonstrationError::Line {
+        let file_error = |reason: String| DemonstrationError::File {
             file: source.to_owned(),
-            line,
             reason,
         };
         let mut lines = text
             .lines()
             .enumerate()
             .filter(|(_, l)| !l.trim().is_empty());
-        let (_, header) = lines.next().ok_or_else(|| DemonstrationError::File {
-            file: source.to_owned(),
-            reason: "is empty".into(),
-        })?;
+        let (_, header) = lines.next().ok_or_else(|| file_error("is empty".into()))?;
         let columns: Vec<&str> = header.split(',').map(str::trim).collect();
         if columns.first() != Some(&"t") || columns.len() < 2 {
             return Err(line_error(
+                source,
                 1,
                 format!("the header must be `t,q1,...,qn`, got `{header}`"),
             ));
         }
         let dof = columns.len() - 1;
-        let mut times = Vec::new();
+        let mut times: Vec<f64> = Vec::new();
         let mut values = Vec::new();
         for (index, line) in lines {
             let number = index + 1;
-            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
-            if fields.len() != dof + 1 {
-                return Err(line_error(
-                    number,
-                    format!("{} values where the header has {}", fields.len(), dof + 1),
-                ));
-            }
-            let mut row = Vec::with_capacity(dof + 1);
-            for (field, name) in fields.iter().zip(&columns) {
-                let value: f64 = field.parse().map_err(|_| {
-                    line_error(number, format!("{name} = `{field}` is not a number"))
-                })?;
-                if !value.is_finite() {
-                    return Err(line_error(
-                        number,
-                        format!("{name} = {value} is not finite"),
-                    ));
-                }
-                let (limit, unit) = if *name == "t" {
-                    (MAX_TIME, "s")
-                } else {
-                    (MAX_ANGLE, "rad")
-                };
-                if value.abs() > limit {
-                    return Err(line_error(
-                        number,
-                        format!(
-                            "{name} = {} is beyond ±{limit} {unit}",
-                            crate::check::number(value)
-                        ),
-                    ));
-                }
-                row.push(value);
-            }
-            if let Some(&last) = times.last()
-                && row[0] <= last
-            {
-                return Err(line_error(
-                    number,
-                    format!("time {} does not increase (previous {last})", row[0]),
-                ));
-            }
-            if let Some(&last) = times.last()
-                && row[0] - last < MIN_STEP
-            {
-                return Err(line_error(
-                    number,
-                    format!(
-                        "time {} is less than {} s after the previous {last}",
-                        crate::check::number(row[0]),
-                        crate::check::number(MIN_STEP)
-                    ),
-                ));
+            let row = parse_row(line, &columns).map_err(|e| line_error(source, number, e))?;
+            if let Some(&last) = times.last() {
+                check_step(last, row[0]).map_err(|e| line_error(source, number, e))?;
             }
             times.push(row[0]);
             values.extend_from_slice(&row[1..]);
         }
         if times.len() < 2 {
-            return Err(DemonstrationError::File {
-                file: source.to_owned(),
-                reason: "has fewer than two samples".into(),
-            });
+            return Err(file_error("has fewer than two samples".into()));
         }
         let duration = times[times.len() - 1] - times[0];
         if !(MIN_DURATION..=MAX_DURATION).contains(&duration) {
-            return Err(DemonstrationError::File {
-                file: source.to_owned(),
-                reason: format!(
-                    "lasts {duration} s; a demonstration lasts {MIN_DURATION} to {MAX_DURATION} s"
-                ),
-            });
+            return Err(file_error(format!(
+                "lasts {duration} s; a demonstration lasts {MIN_DURATION} to {MAX_DURATION} s"
+            )));
         }
         let positions = DMatrix::from_column_slice(dof, times.len(), &values);
         Ok(Self {
@@ -197,6 +138,64 @@ pub fn check_consistent(demos: &[Demonstration]) -> Result<usize, DemonstrationE
         }
     }
     Ok(first.dof())
+}
+
+fn line_error(file: &str, line: usize, reason: String) -> DemonstrationError {
+    DemonstrationError::Line {
+        file: file.to_owned(),
+        line,
+        reason,
+    }
+}
+
+/// One sample line: as many finite numbers as `columns`, the time within ±MAX_TIME s
+/// and the angles within ±MAX_ANGLE rad.
+fn parse_row(line: &str, columns: &[&str]) -> Result<Vec<f64>, String> {
+    let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+    if fields.len() != columns.len() {
+        return Err(format!(
+            "{} values where the header has {}",
+            fields.len(),
+            columns.len()
+        ));
+    }
+    let mut row = Vec::with_capacity(columns.len());
+    for (field, name) in fields.iter().zip(columns) {
+        let value: f64 = field
+            .parse()
+            .map_err(|_| format!("{name} = `{field}` is not a number"))?;
+        if !value.is_finite() {
+            return Err(format!("{name} = {value} is not finite"));
+        }
+        let (limit, unit) = if *name == "t" {
+            (MAX_TIME, "s")
+        } else {
+            (MAX_ANGLE, "rad")
+        };
+        if value.abs() > limit {
+            return Err(format!(
+                "{name} = {} is beyond ±{limit} {unit}",
+                crate::check::number(value)
+            ));
+        }
+        row.push(value);
+    }
+    Ok(row)
+}
+
+/// A sample's time after the previous one's: increasing, by at least MIN_STEP.
+fn check_step(last: f64, time: f64) -> Result<(), String> {
+    if time <= last {
+        return Err(format!("time {time} does not increase (previous {last})"));
+    }
+    if time - last < MIN_STEP {
+        return Err(format!(
+            "time {} is less than {} s after the previous {last}",
+            crate::check::number(time),
+            crate::check::number(MIN_STEP)
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

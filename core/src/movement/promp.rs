@@ -166,57 +166,14 @@ impl ProMp {
             });
         }
         for demo in demos {
-            for (j, range) in joints.iter().enumerate() {
-                for (k, value) in demo.positions.row(j).iter().enumerate() {
-                    if *value < range.lower - DEMO_TOLERANCE
-                        || *value > range.upper + DEMO_TOLERANCE
-                    {
-                        return Err(ProMpError::DemonstrationOutOfRange {
-                            file: demo.source.clone(),
-                            joint: range.name.clone(),
-                            t: demo.times[k],
-                            value: *value,
-                            lower: range.lower,
-                            upper: range.upper,
-                        });
-                    }
-                }
-            }
+            check_in_range(demo, &joints)?;
         }
         let basis = GaussianBasis::new(options.basis_count);
+        let weights = demos
+            .iter()
+            .map(|demo| regress(&basis, demo, options.ridge))
+            .collect::<Result<Vec<_>, _>>()?;
         let n = basis.len();
-        let mut values = BasisValues::new(n);
-        let mut weights = Vec::with_capacity(demos.len());
-        for demo in demos {
-            if demo.times.len() < n {
-                return Err(ProMpError::TooShort {
-                    file: demo.source.clone(),
-                    samples: demo.times.len(),
-                    bases: n,
-                });
-            }
-            let mut phi = DMatrix::zeros(demo.times.len(), n);
-            for (k, z) in demo.phases().enumerate() {
-                basis.evaluate(z, &mut values);
-                for i in 0..n {
-                    phi[(k, i)] = values.phi[i];
-                }
-            }
-            let mut gram = phi.transpose() * &phi;
-            let lambda = options.ridge * gram.trace() / n as f64;
-            for i in 0..n {
-                gram[(i, i)] += lambda;
-            }
-            let rhs = phi.transpose() * demo.positions.transpose(); // n × dof
-            let solution = gram
-                .cholesky()
-                .ok_or(ProMpError::Numerical(
-                    "the regression's normal matrix is singular",
-                ))?
-                .solve(&rhs);
-            // Joint-major stacking: column j of the n × dof solution is w_j.
-            weights.push(DVector::from_column_slice(solution.as_slice()));
-        }
         let count = weights.len() as f64;
         let mean = weights
             .iter()
@@ -373,4 +330,62 @@ impl Trajectory {
             qdd[j] = a * rate2;
         }
     }
+}
+
+/// Every sample of `demo` within its joint's range (give or take DEMO_TOLERANCE).
+fn check_in_range(demo: &Demonstration, joints: &[JointRange]) -> Result<(), ProMpError> {
+    for (j, range) in joints.iter().enumerate() {
+        for (k, value) in demo.positions.row(j).iter().enumerate() {
+            if *value < range.lower - DEMO_TOLERANCE || *value > range.upper + DEMO_TOLERANCE {
+                return Err(ProMpError::DemonstrationOutOfRange {
+                    file: demo.source.clone(),
+                    joint: range.name.clone(),
+                    t: demo.times[k],
+                    value: *value,
+                    lower: range.lower,
+                    upper: range.upper,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One demonstration's weights: the ridge regression of its positions on the bases over
+/// its phase, the ridge `ridge` × the Gram matrix's mean diagonal, stacked joint-major.
+fn regress(
+    basis: &GaussianBasis,
+    demo: &Demonstration,
+    ridge: f64,
+) -> Result<DVector<f64>, ProMpError> {
+    let n = basis.len();
+    if demo.times.len() < n {
+        return Err(ProMpError::TooShort {
+            file: demo.source.clone(),
+            samples: demo.times.len(),
+            bases: n,
+        });
+    }
+    let mut values = BasisValues::new(n);
+    let mut phi = DMatrix::zeros(demo.times.len(), n);
+    for (k, z) in demo.phases().enumerate() {
+        basis.evaluate(z, &mut values);
+        for i in 0..n {
+            phi[(k, i)] = values.phi[i];
+        }
+    }
+    let mut gram = phi.transpose() * &phi;
+    let lambda = ridge * gram.trace() / n as f64;
+    for i in 0..n {
+        gram[(i, i)] += lambda;
+    }
+    let rhs = phi.transpose() * demo.positions.transpose(); // n × dof
+    let solution = gram
+        .cholesky()
+        .ok_or(ProMpError::Numerical(
+            "the regression's normal matrix is singular",
+        ))?
+        .solve(&rhs);
+    // Joint-major stacking: column j of the n × dof solution is w_j.
+    Ok(DVector::from_column_slice(solution.as_slice()))
 }

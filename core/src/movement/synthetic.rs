@@ -103,39 +103,22 @@ pub fn strokes_through(
     order.sort_by(|&a, &b| gap(&hits[a], &anchor).total_cmp(&gap(&hits[b], &anchor)));
     let mut solved: Vec<(Vector6<f64>, DVector<f64>)> = vec![(anchor, reference.q)];
     let mut postures = vec![DVector::zeros(0); hits.len()];
-    // A solution more than this far (rad, any joint) from its neighbour's is another
-    // configuration: the hit moves a tenth of the way to the anchor and tries again.
-    const SAME_CONFIGURATION: f64 = 1.0;
+    let reach = Reach {
+        arm,
+        head,
+        area,
+        ik,
+        centre: *centre,
+        rest,
+    };
     let mut hits = hits.to_vec();
     for k in order {
-        let mut hit = hits[k];
-        let mut found = None;
-        for _ in 0..8 {
-            let seed = solved
-                .iter()
-                .min_by(|a, b| gap(&hit, &a.0).total_cmp(&gap(&hit, &b.0)))
-                .map(|(_, q)| q.clone())
-                .unwrap_or_else(|| DVector::from_column_slice(rest));
-            let near = |q: &DVector<f64>| (q - &seed).amax() < SAME_CONFIGURATION;
-            let solution = area
-                .reach_facing(arm, head, &hit.point, &hit.normal, seed.as_slice(), &ik)
-                .or_else(|| {
-                    let anchor = solved[0].1.as_slice();
-                    area.reach_facing(arm, head, &hit.point, &hit.normal, anchor, &ik)
-                })
-                .map(|(_, s)| s)
-                .filter(|s| near(&s.q));
-            if let Some(solution) = solution {
-                found = Some(solution);
-                break;
-            }
-            hit.point = centre.point + (hit.point - centre.point) * 0.9;
-            hit.normal = (centre.normal + (hit.normal - centre.normal) * 0.9).normalize();
-        }
-        let solution = found.ok_or_else(|| unreachable(&hits[k].point))?;
+        let (hit, q) = reach
+            .solve(hits[k], &solved)
+            .ok_or_else(|| unreachable(&hits[k].point))?;
         hits[k] = hit;
-        solved.push((key(&hit), solution.q.clone()));
-        postures[k] = solution.q;
+        solved.push((key(&hit), q.clone()));
+        postures[k] = q;
     }
     let strokes = hits
         .into_iter()
@@ -143,6 +126,57 @@ pub fn strokes_through(
         .map(|(hit, q)| stroke(arm, head, &hit, q, options, &mut rng))
         .collect();
     Ok(strokes)
+}
+
+/// Reaching the hits outwards from the centre one, in one arm configuration.
+struct Reach<'a> {
+    arm: &'a Arm,
+    head: &'a Frame,
+    area: &'a HittingArea,
+    ik: IkOptions,
+    centre: HitState,
+    rest: &'a [f64],
+}
+
+impl Reach<'_> {
+    /// The posture for `hit`, seeded by the nearest of the hits `solved` so far (their
+    /// keys and postures, the anchor first) and within SAME_CONFIGURATION of that seed;
+    /// where there is none, the hit moves a tenth of the way to the centre and tries
+    /// again, up to eight times. The hit as reached, and its posture.
+    fn solve(
+        &self,
+        mut hit: HitState,
+        solved: &[(Vector6<f64>, DVector<f64>)],
+    ) -> Option<(HitState, DVector<f64>)> {
+        // A solution more than this far (rad, any joint) from its neighbour's is another
+        // configuration.
+        const SAME_CONFIGURATION: f64 = 1.0;
+        let gap = |h: &HitState, k: &Vector6<f64>| (key(h) - k).norm();
+        let (arm, head, area, ik, centre) =
+            (self.arm, self.head, self.area, &self.ik, &self.centre);
+        for _ in 0..8 {
+            let seed = solved
+                .iter()
+                .min_by(|a, b| gap(&hit, &a.0).total_cmp(&gap(&hit, &b.0)))
+                .map(|(_, q)| q.clone())
+                .unwrap_or_else(|| DVector::from_column_slice(self.rest));
+            let near = |q: &DVector<f64>| (q - &seed).amax() < SAME_CONFIGURATION;
+            let solution = area
+                .reach_facing(arm, head, &hit.point, &hit.normal, seed.as_slice(), ik)
+                .or_else(|| {
+                    let anchor = solved[0].1.as_slice();
+                    area.reach_facing(arm, head, &hit.point, &hit.normal, anchor, ik)
+                })
+                .map(|(_, s)| s)
+                .filter(|s| near(&s.q));
+            if let Some(solution) = solution {
+                return Some((hit, solution.q));
+            }
+            hit.point = centre.point + (hit.point - centre.point) * 0.9;
+            hit.normal = (centre.normal + (hit.normal - centre.normal) * 0.9).normalize();
+        }
+        None
+    }
 }
 
 /// A hit as a point in (position, face normal) space, for nearest neighbours.
@@ -161,32 +195,15 @@ fn stroke(
 ) -> SyntheticStroke {
     let dof = arm.dof();
     let spread = options.variation;
-    let point = hit.point;
-    // The least joint velocities that move the strings at the hit's velocity, slowed if
-    // a joint would pass its limit.
-    let mut hit_qd = arm
-        .joint_velocities(hit_q.as_slice(), head, &hit.velocity)
-        .unwrap_or_else(|| DVector::zeros(dof));
-    let worst = arm
-        .joints
-        .iter()
-        .zip(hit_qd.iter())
-        .map(|(j, v)| v.abs() / (0.8 * j.velocity))
-        .fold(0.0, f64::max);
-    if worst > 1.0 {
-        hit_qd /= worst;
-    }
-    let within = |q: DVector<f64>| {
-        DVector::from_fn(dof, |i, _| {
-            let j = &arm.joints[i];
-            q[i].clamp(j.lower + 0.05, j.upper - 0.05)
-        })
-    };
+    let hit_qd = hit_velocities(arm, head, hit, &hit_q);
     // The posture at rest varies by about 1° per joint.
     let posture: Vec<f64> = (0..dof).map(|_| 0.02 * normal(rng)).collect();
-    let rest = within(DVector::from_fn(dof, |i, _| {
-        crate::robot::REST.get(i).copied().unwrap_or(0.0) + posture[i]
-    }));
+    let rest = inside(
+        arm,
+        DVector::from_fn(dof, |i, _| {
+            crate::robot::REST.get(i).copied().unwrap_or(0.0) + posture[i]
+        }),
+    );
     let (hold, up, swing, follow, down) = (
         0.05 * vary(rng, spread),
         0.30 * vary(rng, spread),
@@ -194,7 +211,10 @@ fn stroke(
         0.20 * vary(rng, spread),
         0.45 * vary(rng, spread),
     );
-    let through = within(&hit_q + &hit_qd * (0.5 * follow * vary(rng, spread * 2.0)));
+    let through = inside(
+        arm,
+        &hit_q + &hit_qd * (0.5 * follow * vary(rng, spread * 2.0)),
+    );
     let zero = DVector::zeros(dof);
     // One quintic from rest to the hit: it draws the racket back by itself where the hit
     // is fast and near, and never stops at a backswing (stopping there asked the
@@ -206,23 +226,7 @@ fn stroke(
         (hold + up + swing + follow, &through, &zero),
         (hold + up + swing + follow + down, &rest, &zero),
     ];
-    let end = knots[4].0 + hold;
-    let samples = (end * options.rate).floor() as usize + 1;
-    let mut positions = DMatrix::zeros(dof, samples);
-    let mut times = Vec::with_capacity(samples);
-    for s in 0..samples {
-        let t = s as f64 / options.rate;
-        times.push(t);
-        let segment = knots.windows(2).find(|w| t < w[1].0);
-        // A quintic between knots inside the ranges can still overshoot one near its
-        // limit (the follow-through past a hit at J6's edge): held inside, as the
-        // safety layer would hold it.
-        let q = match segment {
-            Some(w) => within(quintic(w[0], w[1], t)),
-            None => rest.clone(),
-        };
-        positions.set_column(s, &q);
-    }
+    let (times, positions) = sample(arm, &knots, knots[4].0 + hold, options.rate);
     SyntheticStroke {
         demonstration: Demonstration {
             source: String::new(),
@@ -230,10 +234,64 @@ fn stroke(
             positions,
         },
         hit_time: knots[2].0,
-        hit_point: point,
+        hit_point: hit.point,
         hit_q,
         hit_qd,
     }
+}
+
+/// The least joint velocities that move the strings at the hit's velocity, slowed if a
+/// joint would pass 80 % of its velocity limit.
+fn hit_velocities(arm: &Arm, head: &Frame, hit: &HitState, hit_q: &DVector<f64>) -> DVector<f64> {
+    let mut hit_qd = arm
+        .joint_velocities(hit_q.as_slice(), head, &hit.velocity)
+        .unwrap_or_else(|| DVector::zeros(arm.dof()));
+    let worst = arm
+        .joints
+        .iter()
+        .zip(hit_qd.iter())
+        .map(|(j, v)| v.abs() / (0.8 * j.velocity))
+        .fold(0.0, f64::max);
+    if worst > 1.0 {
+        hit_qd /= worst;
+    }
+    hit_qd
+}
+
+/// `q` held 0.05 rad inside every joint's range.
+fn inside(arm: &Arm, q: DVector<f64>) -> DVector<f64> {
+    DVector::from_fn(arm.dof(), |i, _| {
+        let j = &arm.joints[i];
+        q[i].clamp(j.lower + 0.05, j.upper - 0.05)
+    })
+}
+
+/// The stroke through `knots` sampled at `rate` Hz up to `end` s, at rest after the
+/// last knot.
+fn sample(
+    arm: &Arm,
+    knots: &[(f64, &DVector<f64>, &DVector<f64>)],
+    end: f64,
+    rate: f64,
+) -> (Vec<f64>, DMatrix<f64>) {
+    let samples = (end * rate).floor() as usize + 1;
+    let mut positions = DMatrix::zeros(arm.dof(), samples);
+    let mut times = Vec::with_capacity(samples);
+    let rest = knots[knots.len() - 1].1;
+    for s in 0..samples {
+        let t = s as f64 / rate;
+        times.push(t);
+        let segment = knots.windows(2).find(|w| t < w[1].0);
+        // A quintic between knots inside the ranges can still overshoot one near its
+        // limit (the follow-through past a hit at J6's edge): held inside, as the
+        // safety layer would hold it.
+        let q = match segment {
+            Some(w) => inside(arm, quintic(w[0], w[1], t)),
+            None => rest.clone(),
+        };
+        positions.set_column(s, &q);
+    }
+    (times, positions)
 }
 
 /// 1 + `spread`·N(0, 1), clipped.

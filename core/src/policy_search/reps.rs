@@ -53,18 +53,49 @@ pub fn solve_dual(returns: &[f64], epsilon: f64) -> Result<DualSolution, UpdateE
             dual: best,
         });
     }
-    let (mut lo, mut hi) = ((spread * 1e-8).ln(), (spread * 1e8).ln());
-    let mut log_eta = spread.ln();
-    let kl_at = |log_eta: f64, weights: &mut [f64]| -> (f64, f64) {
+    let dual = Dual {
+        returns,
+        best,
+        epsilon,
+    };
+    let log_eta = dual.solve(spread, &mut weights);
+    let (f, _) = dual.kl_excess(log_eta, &mut weights);
+    let eta = log_eta.exp();
+    let log_mean = returns
+        .iter()
+        .map(|r| ((r - best) / eta).exp())
+        .sum::<f64>()
+        .ln()
+        - (returns.len() as f64).ln();
+    Ok(DualSolution {
+        eta,
+        weights,
+        kl: f + epsilon,
+        dual: eta * epsilon + eta * log_mean + best,
+    })
+}
+
+/// The REPS dual's KL condition in log η.
+struct Dual<'r> {
+    returns: &'r [f64],
+    /// The best return: subtracted before exponentiating, so no weight overflows.
+    best: f64,
+    epsilon: f64,
+}
+
+impl Dual<'_> {
+    /// KL(p_η ‖ uniform) − ε and its derivative in log η, with p_η's weights written to
+    /// `weights`.
+    fn kl_excess(&self, log_eta: f64, weights: &mut [f64]) -> (f64, f64) {
         let eta = log_eta.exp();
         let mut sum = 0.0;
-        for (w, r) in weights.iter_mut().zip(returns) {
-            *w = ((r - best) / eta).exp();
+        for (w, r) in weights.iter_mut().zip(self.returns) {
+            *w = ((r - self.best) / eta).exp();
             sum += *w;
         }
         let (mut kl, mut mean, mut second) = (0.0, 0.0, 0.0);
-        let n = returns.len() as f64;
-        for (w, r) in weights.iter_mut().zip(returns) {
+        let n = self.returns.len() as f64;
+        for (w, r) in weights.iter_mut().zip(self.returns) {
             *w /= sum;
             if *w > 0.0 {
                 kl += *w * (*w * n).ln();
@@ -73,15 +104,21 @@ pub fn solve_dual(returns: &[f64], epsilon: f64) -> Result<DualSolution, UpdateE
             second += *w * r * r;
         }
         let variance = (second - mean * mean).max(0.0);
-        (kl - epsilon, -variance / (eta * eta))
-    };
-    if kl_at(lo, &mut weights).0 < 0.0 {
-        // Even the greediest η keeps the KL below ε (ties at the best return).
-        log_eta = lo;
-    } else {
+        (kl - self.epsilon, -variance / (eta * eta))
+    }
+
+    /// The log η at which the KL is ε: Newton's steps kept inside a bracket of
+    /// 10⁻⁸–10⁸ × the returns' `spread`, bisecting where Newton would leave it.
+    fn solve(&self, spread: f64, weights: &mut [f64]) -> f64 {
+        let (mut lo, mut hi) = ((spread * 1e-8).ln(), (spread * 1e8).ln());
+        if self.kl_excess(lo, weights).0 < 0.0 {
+            // Even the greediest η keeps the KL below ε (ties at the best return).
+            return lo;
+        }
+        let mut log_eta = spread.ln();
         for _ in 0..100 {
-            let (f, slope) = kl_at(log_eta, &mut weights);
-            if f.abs() < 1e-12 * epsilon.max(1e-3) {
+            let (f, slope) = self.kl_excess(log_eta, weights);
+            if f.abs() < 1e-12 * self.epsilon.max(1e-3) {
                 break;
             }
             if f > 0.0 {
@@ -99,21 +136,8 @@ pub fn solve_dual(returns: &[f64], epsilon: f64) -> Result<DualSolution, UpdateE
                 break;
             }
         }
+        log_eta
     }
-    let (f, _) = kl_at(log_eta, &mut weights);
-    let eta = log_eta.exp();
-    let log_mean = returns
-        .iter()
-        .map(|r| ((r - best) / eta).exp())
-        .sum::<f64>()
-        .ln()
-        - (returns.len() as f64).ln();
-    Ok(DualSolution {
-        eta,
-        weights,
-        kl: f + epsilon,
-        dual: eta * epsilon + eta * log_mean + best,
-    })
 }
 
 /// REPS with the weighted ML fit of A.6–A.10.

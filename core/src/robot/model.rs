@@ -88,39 +88,13 @@ impl Arm {
             after: None,
             offset: Isometry3::identity(),
         }];
+        // A fixed joint's origin carries on into the next joint's.
         let mut pending = Isometry3::identity();
         for joint in path {
             let origin = pending * pose(&joint.origin);
             match joint.joint_type {
                 urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
-                    let [x, y, z] = joint.axis.xyz.0;
-                    let axis = Unit::try_new(Vector3::new(x, y, z), 1e-12).ok_or_else(|| {
-                        ModelError::ZeroAxis {
-                            joint: joint.name.clone(),
-                        }
-                    })?;
-                    let continuous = joint.joint_type == urdf_rs::JointType::Continuous;
-                    let (lower, upper) = if continuous {
-                        (f64::NEG_INFINITY, f64::INFINITY)
-                    } else {
-                        (joint.limit.lower, joint.limit.upper)
-                    };
-                    if lower > upper {
-                        return Err(ModelError::BadLimits {
-                            joint: joint.name.clone(),
-                            lower,
-                            upper,
-                        });
-                    }
-                    joints.push(Joint {
-                        name: joint.name.clone(),
-                        origin,
-                        axis,
-                        lower,
-                        upper,
-                        velocity: joint.limit.velocity,
-                        effort: joint.limit.effort,
-                    });
+                    joints.push(revolute(joint, origin)?);
                     pending = Isometry3::identity();
                     frames.push(Frame {
                         name: joint.child.link.clone(),
@@ -144,22 +118,7 @@ impl Arm {
                 }
             }
         }
-        let bodies = frames
-            .iter()
-            .filter_map(|frame| {
-                let after = frame.after?;
-                let link = robot.links.iter().find(|l| l.name == frame.name)?;
-                let i = &link.inertial.inertia;
-                (link.inertial.mass.value > 0.0).then(|| Body {
-                    after,
-                    offset: frame.offset * pose(&link.inertial.origin),
-                    mass: link.inertial.mass.value,
-                    inertia: Matrix3::new(
-                        i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
-                    ),
-                })
-            })
-            .collect();
+        let bodies = bodies(&robot, &frames);
         Ok(Self {
             root: link,
             joints,
@@ -204,4 +163,54 @@ fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
         Translation3::new(x, y, z),
         UnitQuaternion::from_euler_angles(roll, pitch, yaw),
     )
+}
+
+/// A revolute or continuous URDF joint at `origin` in its parent's moving frame.
+fn revolute(joint: &urdf_rs::Joint, origin: Isometry3<f64>) -> Result<Joint, ModelError> {
+    let [x, y, z] = joint.axis.xyz.0;
+    let axis = Unit::try_new(Vector3::new(x, y, z), 1e-12).ok_or_else(|| ModelError::ZeroAxis {
+        joint: joint.name.clone(),
+    })?;
+    let continuous = joint.joint_type == urdf_rs::JointType::Continuous;
+    let (lower, upper) = if continuous {
+        (f64::NEG_INFINITY, f64::INFINITY)
+    } else {
+        (joint.limit.lower, joint.limit.upper)
+    };
+    if lower > upper {
+        return Err(ModelError::BadLimits {
+            joint: joint.name.clone(),
+            lower,
+            upper,
+        });
+    }
+    Ok(Joint {
+        name: joint.name.clone(),
+        origin,
+        axis,
+        lower,
+        upper,
+        velocity: joint.limit.velocity,
+        effort: joint.limit.effort,
+    })
+}
+
+/// The links with mass that move (after a joint), with their inertia in their frame.
+fn bodies(robot: &urdf_rs::Robot, frames: &[Frame]) -> Vec<Body> {
+    frames
+        .iter()
+        .filter_map(|frame| {
+            let after = frame.after?;
+            let link = robot.links.iter().find(|l| l.name == frame.name)?;
+            let i = &link.inertial.inertia;
+            (link.inertial.mass.value > 0.0).then(|| Body {
+                after,
+                offset: frame.offset * pose(&link.inertial.origin),
+                mass: link.inertial.mass.value,
+                inertia: Matrix3::new(
+                    i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+                ),
+            })
+        })
+        .collect()
 }

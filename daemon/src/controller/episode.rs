@@ -11,8 +11,9 @@ use rally_ipc::messages::{EpisodeReport, Phase};
 pub enum Episode {
     /// At rest, no ball.
     Idle,
-    /// A ball is tracked; it is hit at this T before its crossing.
-    Tracking { horizon: f64 },
+    /// A ball is tracked; rallyd commits once its crossing is `lead` s ahead or less
+    /// (this ball's T, drawn from `[hitting] horizon`; a timing may commit earlier).
+    Tracking { lead: f64 },
     /// Playing the conditioned stroke.
     Swing(Swing),
     /// Going back to rest along a smooth path.

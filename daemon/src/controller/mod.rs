@@ -180,21 +180,22 @@ impl Controller {
         &self.arm
     }
 
-    /// Whether rallyd may stop now: no swing under way, the arm at rest or held.
-    pub fn is_idle_or_tracking(&self) -> bool {
+    /// Whether rallyd may stop now: no swing or retract under way (at rest, tracking a
+    /// ball, or held).
+    pub fn may_stop(&self) -> bool {
         matches!(
             self.episode,
             Episode::Idle | Episode::Tracking { .. } | Episode::Held
         )
     }
 
-    /// Whether a policy can be swapped in now (between episodes).
-    pub fn is_idle(&self) -> bool {
+    /// Whether a policy can be swapped in now: between episodes (at rest or held).
+    pub fn between_episodes(&self) -> bool {
         matches!(self.episode, Episode::Idle | Episode::Held)
     }
 
     /// Swaps in `policy` as `version` and hands back the old one; only between episodes
-    /// (the caller checks [`Self::is_idle`]).
+    /// (the caller checks [`Self::between_episodes`]).
     pub fn set_policy(
         &mut self,
         policy: GaussianPolicy,
@@ -257,9 +258,9 @@ impl Controller {
     pub fn stop(&mut self, now: f64, measured: Option<&JointState>) {
         self.finish_pending();
         match self.episode {
-            Episode::Tracking { horizon } => {
+            Episode::Tracking { .. } => {
                 if let Some(crossing) = self.predicted_crossing() {
-                    self.report_let_go(EpisodeReason::Fault, now, &crossing, horizon);
+                    self.report_let_go(EpisodeReason::Fault, now, &crossing);
                     self.ignore_until = crossing.time + self.config.episode.let_go_pause;
                 }
             }
@@ -320,7 +321,7 @@ impl Controller {
         }
         self.observe(observations);
         if let Some(pending) = &self.pending
-            && (now >= pending.until || pending.report.has_landing == 1)
+            && (now >= pending.until || pending.report.seen_landing().is_some())
         {
             self.finish_pending();
         }
@@ -440,22 +441,22 @@ impl Controller {
             return;
         };
         watch.least_x = watch.least_x.min(p.x);
-        if report.hit == 0 && p.x > watch.least_x + turnback {
+        if !report.was_hit() && p.x > watch.least_x + turnback {
             report.hit = 1;
             self.outgoing.reset();
             self.outgoing_seen = 0;
         }
-        if report.hit == 1 {
+        if report.was_hit() {
             watch.outgoing((*p).into(), net_x);
         }
         // Half a second of the outgoing track tells its flight and drag (a fifth left the
         // judged landings 4-8 cm from the truth, half 6 mm);
         // beyond it a flood of outliers would only cost the tick filter restarts.
-        if report.hit == 1 && self.outgoing_seen < OUTGOING_OBSERVATIONS {
+        if report.was_hit() && self.outgoing_seen < OUTGOING_OBSERVATIONS {
             self.outgoing_seen += 1;
             let _ = self.outgoing.observe(&Observation::new(t, *p));
         }
-        if report.hit == 1 && report.has_landing == 0 && p.z < landing_height {
+        if report.was_hit() && report.seen_landing().is_none() && p.z < landing_height {
             report.has_landing = 1;
             report.landing = (*p).into();
         }
@@ -473,8 +474,8 @@ impl Controller {
             self.episode = Episode::Idle;
             return;
         };
-        let horizon = match self.episode {
-            Episode::Tracking { horizon } => horizon,
+        let lead = match self.episode {
+            Episode::Tracking { lead } => lead,
             // A new ball: its T.
             _ => {
                 let [lo, hi] = self.config.hitting.horizon;
@@ -486,14 +487,14 @@ impl Controller {
             }
         };
         let was_tracking = matches!(self.episode, Episode::Tracking { .. });
-        self.episode = Episode::Tracking { horizon };
+        self.episode = Episode::Tracking { lead };
         let last_seen = estimate.t;
         if now - last_seen > self.config.control.tracker_timeout {
             // A ball that was coming and went unseen: its report says so.
             let plane_x = self.config.hitting.plane_x;
             if was_tracking && let Some(crossing) = self.predictor.hitting_mean(&estimate, plane_x)
             {
-                self.report_let_go(EpisodeReason::TrackerLost, now, &crossing, horizon);
+                self.report_let_go(EpisodeReason::TrackerLost, now, &crossing);
             }
             self.lose_track(now);
             return;
@@ -513,12 +514,12 @@ impl Controller {
         let plane_sigma = || predictor.hitting_sigma(&estimate, hitting.plane_x);
         if !hitting
             .timing
-            .commit_now(hitting.horizon, horizon, to_go, plane_sigma)
+            .commit_now(hitting.horizon, lead, to_go, plane_sigma)
         {
             return;
         }
-        if to_go < self.config.episode.late_share * horizon || !self.reachable(&crossing) {
-            self.let_go(EpisodeReason::OutOfReach, now, &crossing, to_go);
+        if to_go < self.config.episode.late_share * lead || !self.reachable(&crossing) {
+            self.let_go(EpisodeReason::OutOfReach, now, &crossing);
             return;
         }
         self.commit(now, state, &crossing, to_go);
@@ -538,11 +539,11 @@ impl Controller {
             &mut self.rng,
         );
         let Ok(weights) = committed else {
-            self.let_go(EpisodeReason::CommitFailed, now, crossing, to_go);
+            self.let_go(EpisodeReason::CommitFailed, now, crossing);
             return;
         };
         if !weights.iter().all(|w| w.is_finite()) {
-            self.let_go(EpisodeReason::CommitFailed, now, crossing, to_go);
+            self.let_go(EpisodeReason::CommitFailed, now, crossing);
             return;
         }
         self.trajectory.set(weights, duration);
@@ -578,8 +579,8 @@ impl Controller {
 
     /// Lets this ball go with a report (it was coming), and ignores it until it must be
     /// past the plane — not longer: the next ball may be on its way.
-    fn let_go(&mut self, why: EpisodeReason, now: f64, crossing: &Crossing, horizon: f64) {
-        self.report_let_go(why, now, crossing, horizon);
+    fn let_go(&mut self, why: EpisodeReason, now: f64, crossing: &Crossing) {
+        self.report_let_go(why, now, crossing);
         self.ignore_until = crossing.time + self.config.episode.let_go_pause;
         self.filter.reset();
         self.episode = Episode::Idle;
@@ -593,10 +594,11 @@ impl Controller {
         self.episode = Episode::Idle;
     }
 
-    fn report_let_go(&mut self, why: EpisodeReason, now: f64, crossing: &Crossing, horizon: f64) {
+    /// The report of a ball let go: its context is the state the policy would have seen
+    /// now — the crossing, the time left to it, the target — not the last commit's.
+    fn report_let_go(&mut self, why: EpisodeReason, now: f64, crossing: &Crossing) {
         let mut report = self.report(why, now, crossing);
-        // The state of this ball, not of the last commit.
-        report.context = context(crossing, horizon, self.target);
+        report.context = context(crossing, crossing.time - now, self.target);
         self.finish(report, &Watch::NOTHING_SEEN);
     }
 
@@ -639,7 +641,7 @@ impl Controller {
     /// Judges a hit ball's return from what `watch` saw of it and its outgoing track,
     /// costs the report and queues it.
     fn finish(&mut self, mut report: EpisodeReport, watch: &Watch) {
-        if report.hit == 1
+        if report.was_hit()
             && let Some(estimate) = self.outgoing.estimate()
         {
             report::judge(

@@ -4,7 +4,7 @@ use nalgebra::{Vector2, Vector3};
 use rally_core::ball::FlightModel;
 use rally_core::court::{Court, Fate, Judged};
 use rally_core::estimation::Estimate;
-use rally_core::hitting::{HitOutcome, TARGET, return_cost};
+use rally_core::hitting::{HitOutcome, TARGET_INDICES, return_cost};
 use rally_ipc::messages::{EpisodeReport, ReturnFate};
 
 /// The episode's cost: eq. 5.5 with a return as what a hit was (as the learner's task
@@ -13,20 +13,20 @@ use rally_ipc::messages::{EpisodeReport, ReturnFate};
 /// hit were not measured (a ball let go, a swing cut short).
 pub fn cost(report: &EpisodeReport, target_z: f64) -> f64 {
     let target = Vector3::new(
-        report.context[TARGET.start],
-        report.context[TARGET.start + 1],
+        report.context[TARGET_INDICES.start],
+        report.context[TARGET_INDICES.start + 1],
         target_z,
     );
     let landing = if report.judged_landing[0].is_finite() {
         Some(Vector3::from(report.judged_landing))
     } else {
-        (report.has_landing == 1).then(|| Vector3::from(report.landing))
+        report.seen_landing().map(Vector3::from)
     };
     let outcome = HitOutcome {
         ball_at_hit: Vector3::from(report.ball_at_hit),
         racket_at_hit: Vector3::from(report.racket_at_hit),
         landing,
-        returned: report.returned == 1,
+        returned: report.is_returned(),
     };
     return_cost(&outcome, &target)
 }
@@ -65,8 +65,8 @@ pub fn judge(
     if let Some(landing) = judged.landing {
         report.judged_landing = landing.into();
         let target = Vector2::new(
-            report.context[TARGET.start],
-            report.context[TARGET.start + 1],
+            report.context[TARGET_INDICES.start],
+            report.context[TARGET_INDICES.start + 1],
         );
         report.landing_error = (landing.xy() - target).norm();
     }
@@ -129,8 +129,8 @@ mod tests {
         let t = (v.z + (v.z * v.z + 2.0 * g * (p.z - radius)).sqrt()) / g;
         let landing = p.xy() + v.xy() * t;
         let mut report = EpisodeReport::empty();
-        report.context[TARGET.start] = 5.35;
-        report.context[TARGET.start + 1] = 0.0;
+        report.context[TARGET_INDICES.start] = 5.35;
+        report.context[TARGET_INDICES.start + 1] = 0.0;
         let estimate = Estimate {
             t: 0.0,
             x: Vector7::from_column_slice(&[p.x, p.y, p.z, v.x, v.y, v.z, 0.0]),
@@ -159,7 +159,7 @@ mod tests {
     #[test]
     fn a_flat_drive_into_the_net_is_judged_net() {
         let mut report = EpisodeReport::empty();
-        report.context[TARGET.start] = 5.35;
+        report.context[TARGET_INDICES.start] = 5.35;
         let estimate = Estimate {
             t: 0.0,
             x: Vector7::from_column_slice(&[0.6, 0.0, 1.0, 8.0, 0.0, 0.0, 0.0]),
@@ -190,7 +190,7 @@ mod tests {
         };
         let (court, flight) = (Court::default(), FlightModel::new(9.81));
         let mut report = EpisodeReport::empty();
-        report.context[TARGET.start] = 5.35;
+        report.context[TARGET_INDICES.start] = 5.35;
         judge(&mut report, &estimate, [f64::NAN; 2], &court, &flight, 0.02);
         assert_eq!(report.fate, ReturnFate::In as u32, "unseen: flown on");
         let mut report = EpisodeReport::empty();
@@ -198,7 +198,7 @@ mod tests {
         assert_eq!(report.fate, ReturnFate::Net as u32);
         assert_eq!(report.returned, 0);
         let mut report = EpisodeReport::empty();
-        report.context[TARGET.start] = 5.35;
+        report.context[TARGET_INDICES.start] = 5.35;
         judge(&mut report, &estimate, [0.1, 1.60], &court, &flight, 0.02);
         assert_eq!(report.fate, ReturnFate::In as u32, "over the top");
     }

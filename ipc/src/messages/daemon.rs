@@ -350,6 +350,26 @@ impl EpisodeReport {
         ReturnFate::from_u32(self.fate)
     }
 
+    /// rallyd swung at this ball.
+    pub fn is_committed(&self) -> bool {
+        self.committed == 1
+    }
+
+    /// The racket met the ball.
+    pub fn was_hit(&self) -> bool {
+        self.hit == 1
+    }
+
+    /// rallyd judged the return over the net and in.
+    pub fn is_returned(&self) -> bool {
+        self.returned == 1
+    }
+
+    /// Where the ball was seen to land, if it was.
+    pub fn seen_landing(&self) -> Option<[f64; 3]> {
+        (self.has_landing == 1).then_some(self.landing)
+    }
+
     /// Whether `other` is the same report, bit for bit (NaN, "not measured", equals
     /// itself here, unlike under `==`).
     pub fn same_as(&self, other: &Self) -> bool {
@@ -415,6 +435,11 @@ pub struct TargetAnswer {
 }
 
 impl TargetAnswer {
+    /// rallyd took the target.
+    pub fn is_accepted(&self) -> bool {
+        self.accepted == 1
+    }
+
     pub fn accepted(target: [f64; 2]) -> Self {
         Self {
             accepted: 1,

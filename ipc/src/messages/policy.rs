@@ -49,6 +49,11 @@ pub struct PolicyAnswer {
 }
 
 impl PolicyAnswer {
+    /// rallyd took the policy.
+    pub fn is_accepted(&self) -> bool {
+        self.accepted == 1
+    }
+
     pub fn accepted(version: u64) -> Self {
         Self {
             accepted: 1,

@@ -84,6 +84,18 @@ pub struct LaunchRequest {
     pub seed: u64,
 }
 
+impl LaunchRequest {
+    /// The request names a seed for the throw.
+    pub fn seeded(&self) -> Option<u64> {
+        (self.has_seed == 1).then_some(self.seed)
+    }
+
+    /// The request names where the ball must cross.
+    pub fn aimed(&self) -> Option<[f64; 2]> {
+        (self.has_target == 1).then_some(self.target)
+    }
+}
+
 /// sim → requester.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[type_name("rally::v1::LaunchResponse")]
