@@ -1,9 +1,9 @@
-//! Rewrites the tables of docs/benchmarks.md from a run of benches/run-all: criterion's
+//! Rewrites the tables of docs/results/benchmarks.md from a run of benches/run-all: criterion's
 //! estimates (target/criterion), and the JSON the commit, IPC, latency and jitter
 //! benchmarks wrote into `--results`. Each table sits between `<!-- run-all:NAME -->` and
 //! `<!-- /run-all:NAME -->`; everything outside them is left as written. With `--json`,
 //! one object of the headline figures on stdout.
-//! `target/release/bench-report --results target/bench-results [--docs docs/benchmarks.md] [--json]`
+//! `target/release/bench-report --results target/bench-results [--docs docs/results/benchmarks.md] [--json]`
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -12,7 +12,7 @@ use clap::Parser;
 use serde_json::{Value, json};
 
 #[derive(Debug, Parser)]
-#[command(about = "rewrites docs/benchmarks.md from benches/run-all's results")]
+#[command(about = "rewrites docs/results/benchmarks.md from benches/run-all's results")]
 struct Args {
     /// Where run-all put commit.json, ipc.json, latency.json and jitter.json.
     #[arg(long)]
@@ -20,7 +20,7 @@ struct Args {
     /// criterion's output folder.
     #[arg(long, default_value = "target/criterion")]
     criterion: PathBuf,
-    #[arg(long, default_value = "docs/benchmarks.md")]
+    #[arg(long, default_value = "docs/results/benchmarks.md")]
     docs: PathBuf,
     /// Print the headline figures as one JSON object.
     #[arg(long)]

@@ -1,17 +1,39 @@
 //! Where the live commands talk to: this machine's domain over iceoryx2, or with
 //! `--remote ENDPOINT` a stack on another machine through its bridge (Zenoh). The
 //! commands are written once against [`Link`] and print the same either way.
+//!
+//! The remote side is the `remote` feature (on by default): without it, as the quick
+//! first build makes the CLI, nothing of Zenoh is linked and `--remote` says how to get
+//! it.
 
 use std::path::PathBuf;
+#[cfg(feature = "remote")]
 use std::time::Duration;
 
+#[cfg(feature = "remote")]
 use anyhow::anyhow;
-use rally_bridge::crossing::Message;
-use rally_bridge::{Remote, RemoteSubscriber};
-use rally_ipc::{PubSub, RequestResponse, Subscriber};
-
+use rally_ipc::iceoryx2::prelude::ZeroCopySend;
 use rally_ipc::{Node, ask, ipc_failure, open_node};
+use rally_ipc::{PubSub, RequestResponse, Subscriber};
 use rally_program::failure::Failure;
+#[cfg(feature = "remote")]
+use {rally_bridge::Remote, rally_bridge::RemoteSubscriber};
+
+/// A message a live command sends or receives: an iceoryx2 payload that serde encodes
+/// (what crosses a bridge).
+pub trait Message:
+    core::fmt::Debug + Copy + ZeroCopySend + serde::Serialize + serde::de::DeserializeOwned + 'static
+{
+}
+impl<T> Message for T where
+    T: core::fmt::Debug
+        + Copy
+        + ZeroCopySend
+        + serde::Serialize
+        + serde::de::DeserializeOwned
+        + 'static
+{
+}
 
 /// The options that send a live command to another machine.
 #[derive(Debug, Clone, Default, clap::Args)]
@@ -31,10 +53,15 @@ pub struct RemoteArgs {
 }
 
 /// How long a remote command waits for the connection to the bridge.
+#[cfg(feature = "remote")]
 const CONNECT: Duration = Duration::from_secs(3);
 
+/// This machine's domain, or a session with a remote stack's bridge.
 pub enum Link {
+    /// A node in this machine's domain.
     Local(Node),
+    /// A session with another machine's bridge.
+    #[cfg(feature = "remote")]
     Remote(Remote),
 }
 
@@ -43,13 +70,27 @@ impl Link {
     pub fn open(args: &RemoteArgs, name: &str) -> Result<Self, Failure> {
         match &args.remote {
             None => Ok(Self::Local(open_node(name)?)),
-            Some(endpoint) => Ok(Self::Remote(Remote::connect(
-                endpoint,
-                &args.stack,
-                args.identity.as_deref(),
-                CONNECT,
-            )?)),
+            Some(endpoint) => Self::remote(endpoint, args),
         }
+    }
+
+    #[cfg(feature = "remote")]
+    fn remote(endpoint: &str, args: &RemoteArgs) -> Result<Self, Failure> {
+        Ok(Self::Remote(Remote::connect(
+            endpoint,
+            &args.stack,
+            args.identity.as_deref(),
+            CONNECT,
+        )?))
+    }
+
+    #[cfg(not(feature = "remote"))]
+    fn remote(endpoint: &str, _: &RemoteArgs) -> Result<Self, Failure> {
+        Err(Failure::BadInput(anyhow::anyhow!(
+            "--remote {endpoint}: this program was built without the link to bridges \
+             (its `remote` feature); `cargo build --release -p rally-cli -p rally-learner` \
+             builds it with"
+        )))
     }
 
     /// Sends `request` to `service`'s server and waits up to `timeout` s for its answer;
@@ -63,6 +104,7 @@ impl Link {
     ) -> Result<Res, Failure> {
         match self {
             Self::Local(node) => ask(node, service, request, timeout, what),
+            #[cfg(feature = "remote")]
             Self::Remote(remote) => remote
                 .ask(service, &request, Duration::from_secs_f64(timeout.max(0.0)))
                 .map_err(|e| Failure::from(e).context(what)),
@@ -73,6 +115,7 @@ impl Link {
     pub fn subscribe<T: Message>(&self, service: &PubSub<T>) -> Result<Feed<T>, Failure> {
         match self {
             Self::Local(node) => Ok(Feed::Local(service.subscriber(node)?)),
+            #[cfg(feature = "remote")]
             Self::Remote(remote) => Ok(Feed::Remote(remote.subscribe(service)?)),
         }
     }
@@ -84,6 +127,7 @@ impl Link {
             Self::Local(node) => {
                 Ok(service.open(node)?.dynamic_config().number_of_publishers() > 0)
             }
+            #[cfg(feature = "remote")]
             Self::Remote(_) => Ok(true),
         }
     }
@@ -91,7 +135,10 @@ impl Link {
 
 /// A subscriber of either kind.
 pub enum Feed<T: Message> {
+    /// An iceoryx2 subscriber here.
     Local(Subscriber<T>),
+    /// A Zenoh subscriber through the remote stack's bridge.
+    #[cfg(feature = "remote")]
     Remote(RemoteSubscriber<T>),
 }
 
@@ -103,6 +150,7 @@ impl<T: Message> Feed<T> {
                 .receive()
                 .map(|s| s.map(|s| *s))
                 .map_err(ipc_failure(what)),
+            #[cfg(feature = "remote")]
             Self::Remote(subscriber) => subscriber
                 .receive()
                 .map_err(|e| Failure::Failed(anyhow!(e).context(what))),
