@@ -14,6 +14,8 @@
 //! The sizes the wire carries (policy features, the hitting state, θ) are defined by the
 //! algorithms in `rally-core` and only checked here.
 
+#![warn(missing_docs, unreachable_pub)]
+
 mod ask;
 pub mod messages;
 mod node;

@@ -15,12 +15,15 @@ pub const PREFIX_VARIABLE: &str = "RALLY_IOX2_PREFIX";
 #[derive(Debug, thiserror::Error)]
 #[error("{what}: {source}")]
 pub struct IpcError {
+    /// What was being done.
     pub what: String,
+    /// iceoryx2's error (or rally's own refusal).
     #[source]
     pub source: Box<dyn std::error::Error + Send + Sync>,
 }
 
 impl IpcError {
+    /// What was being done (`what`) and its error.
     pub fn new(
         what: impl Into<String>,
         source: impl std::error::Error + Send + Sync + 'static,

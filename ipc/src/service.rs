@@ -15,9 +15,13 @@ use iceoryx2::service::port_factory::PortFactory;
 
 use crate::node::{IpcError, Node};
 
+/// A publisher of `T` (iceoryx2's, over shared memory between processes).
 pub type Publisher<T> = iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>;
+/// A subscriber to `T`.
 pub type Subscriber<T> = iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>;
+/// A server that answers `Req` with `Res`.
 pub type Server<Req, Res> = iceoryx2::port::server::Server<ipc::Service, Req, (), Res, ()>;
+/// A client that sends `Req` and receives `Res`.
 pub type Client<Req, Res> = iceoryx2::port::client::Client<ipc::Service, Req, (), Res, ()>;
 
 type PubSubFactory<T> =
@@ -29,17 +33,21 @@ type RequestResponseFactory<Req, Res> =
 /// loses its oldest samples and never blocks a publisher (rallyd's loop publishes).
 #[derive(Debug)]
 pub struct PubSub<T> {
+    /// The service's name (`rally/...`).
     pub name: &'static str,
     /// Samples a subscriber that joins late receives at once.
     pub history: usize,
     /// Samples a subscriber holds before its oldest is overwritten.
     pub buffer: usize,
+    /// The most publishers the service takes.
     pub publishers: usize,
+    /// The most subscribers the service takes.
     pub subscribers: usize,
     payload: PhantomData<fn() -> T>,
 }
 
 impl<T> PubSub<T> {
+    /// The descriptor of service `name` with these settings.
     pub const fn new(
         name: &'static str,
         history: usize,
@@ -113,13 +121,17 @@ impl<T: Debug + ZeroCopySend + 'static> PubSub<T> {
 /// A request-response service: requests `Req`, answers `Res`.
 #[derive(Debug)]
 pub struct RequestResponse<Req, Res> {
+    /// The service's name (`rally/...`).
     pub name: &'static str,
+    /// The most servers the service takes.
     pub servers: usize,
+    /// The most clients the service takes.
     pub clients: usize,
     payload: PhantomData<fn() -> (Req, Res)>,
 }
 
 impl<Req, Res> RequestResponse<Req, Res> {
+    /// The descriptor of service `name` with these settings.
     pub const fn new(name: &'static str, servers: usize, clients: usize) -> Self {
         Self {
             name,
@@ -157,6 +169,8 @@ where
         Ok(factory)
     }
 
+    /// A server of the service, which is opened or created with the contract's settings
+    /// (and refused if another process made it with other ones).
     pub fn server(&self, node: &Node) -> Result<Server<Req, Res>, IpcError> {
         self.open(node)?
             .server_builder()
@@ -164,6 +178,7 @@ where
             .map_err(|e| IpcError::new(format!("serving {}", self.name), e))
     }
 
+    /// A client of the service.
     pub fn client(&self, node: &Node) -> Result<Client<Req, Res>, IpcError> {
         self.open(node)?
             .client_builder()
@@ -178,7 +193,7 @@ where
     "it exists with settings the contract does not give it ({wrong}): another process \
      created it first ({who}); stop it, or use a domain of your own (RALLY_IOX2_PREFIX)"
 )]
-pub struct ForeignService {
+pub(crate) struct ForeignService {
     /// The settings that differ, as found against the contract's.
     pub wrong: String,
     /// The processes on the service, by node name and pid.

@@ -28,18 +28,24 @@ pub struct JointCommand {
     pub mode: u32,
     /// 1 when `torque` is to be added as feed-forward.
     pub has_torque: u32,
+    /// Joint angles to track, rad.
     pub q: [f64; DOF],
+    /// Joint speeds to track, rad/s.
     pub qd: [f64; DOF],
+    /// Joint accelerations to track, rad/s².
     pub qdd: [f64; DOF],
+    /// Feed-forward torque, N·m (used when `has_torque` is 1).
     pub torque: [f64; DOF],
     /// For tracing latency (backends ignore both): the sequence of the newest tracker
     /// observation rallyd had taken in when it computed this command (0: none yet), and
     /// when it published it on CLOCK_MONOTONIC, ns.
     pub observation_sequence: u64,
+    /// When rallyd published it, CLOCK_MONOTONIC, ns (0: not stamped).
     pub published_ns: u64,
 }
 
 impl JointCommand {
+    /// Track the setpoints `q`, `qd`, `qdd`, stamped `timestamp_ns` on the backend's clock.
     pub fn track(
         sequence: u64,
         timestamp_ns: u64,
@@ -69,6 +75,7 @@ impl JointCommand {
         }
     }
 
+    /// The command's mode, if it is one ([`CommandMode`]).
     pub fn mode(&self) -> Option<CommandMode> {
         match self.mode {
             1 => Some(CommandMode::Track),
@@ -82,15 +89,20 @@ impl JointCommand {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u32)]
 pub enum CommandRejection {
+    /// No command rejected yet.
     None = 0,
+    /// A setpoint was NaN or infinite.
     NonFinite = 1,
+    /// The mode is neither Track nor Hold.
     UnknownMode = 2,
     /// Older than the command timeout, or not newer than the last accepted one.
     Stale = 3,
+    /// A Track command's q lies outside a joint's range.
     OutOfRange = 4,
 }
 
 impl CommandRejection {
+    /// Every reason, in the order of their values.
     pub const ALL: [Self; 5] = [
         Self::None,
         Self::NonFinite,
@@ -99,10 +111,12 @@ impl CommandRejection {
         Self::OutOfRange,
     ];
 
+    /// The reason of wire value `value`, if it is one.
     pub fn from_u32(value: u32) -> Option<Self> {
         Self::ALL.into_iter().find(|r| *r as u32 == value)
     }
 
+    /// The reason's name as `rally status` prints it.
     pub fn name(self) -> &'static str {
         match self {
             Self::None => "none",
@@ -133,11 +147,14 @@ pub mod status {
 #[type_name("rally::v1::JointState")]
 #[repr(C)]
 pub struct JointState {
+    /// Strictly increasing, one per state.
     pub sequence: u64,
     /// When q and q̇ were measured, on the backend's clock.
     pub timestamp_ns: u64,
+    /// Joint angles, rad (NaN is dropped by rallyd and counted).
     #[serde(with = "super::nan::array")]
     pub q: [f64; DOF],
+    /// Joint speeds, rad/s.
     #[serde(with = "super::nan::array")]
     pub qd: [f64; DOF],
     /// The torque the joint controller applied, N·m.
@@ -191,6 +208,7 @@ impl JointState {
         }
     }
 
+    /// The last rejection's reason, if `last_rejection` is one ([`CommandRejection`]).
     pub fn last_rejection(&self) -> Option<CommandRejection> {
         CommandRejection::from_u32(self.last_rejection)
     }

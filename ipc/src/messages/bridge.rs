@@ -12,9 +12,11 @@ pub const BRIDGE_PEERS: usize = 8;
 #[type_name("rally::v1::BridgeStatus")]
 #[repr(C)]
 pub struct BridgeStatus {
+    /// Strictly increasing, one per status.
     pub sequence: u64,
     /// Peers connected through the open door and through the authenticated (TLS) one.
     pub open_peers: u32,
+    /// Peers connected through the authenticated (TLS) door.
     pub authenticated_peers: u32,
     /// The first [`BRIDGE_PEERS`] peers' Zenoh ids, hex, zero-padded; authenticated ones
     /// first.
@@ -26,15 +28,18 @@ pub struct BridgeStatus {
     pub refused_handshakes: u64,
     /// Samples sent to the network and taken from it.
     pub exported: u64,
+    /// Samples taken from the network and published here.
     pub imported: u64,
     /// Requests passed on and answered, either way; and those no one answered in time.
     pub answered: u64,
+    /// Requests no one answered in time.
     pub unanswered: u64,
     /// Payloads from the network that did not decode as their service's message.
     pub malformed: u64,
 }
 
 impl BridgeStatus {
+    /// A status with every count 0 and no peer.
     pub fn empty() -> Self {
         Self {
             sequence: 0,

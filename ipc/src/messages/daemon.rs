@@ -12,16 +12,22 @@ use super::reason::{self, REASON_BYTES};
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u32)]
 pub enum Phase {
+    /// At rest, no ball.
     Idle = 0,
+    /// A ball is tracked; no swing yet.
     Tracking = 1,
     /// The tick that committed to a swing (its first setpoint).
     Committed = 2,
+    /// Playing the conditioned stroke.
     Swing = 3,
+    /// Going back to rest.
     Retract = 4,
+    /// A fault holds: the arm is braked and held.
     Fault = 5,
 }
 
 impl Phase {
+    /// Every phase, in the order of their values.
     pub const ALL: [Self; 6] = [
         Self::Idle,
         Self::Tracking,
@@ -31,6 +37,7 @@ impl Phase {
         Self::Fault,
     ];
 
+    /// The phase's name as `rally status` prints it.
     pub fn name(self) -> &'static str {
         match self {
             Self::Idle => "idle",
@@ -42,6 +49,7 @@ impl Phase {
         }
     }
 
+    /// The phase of wire value `value`, if it is one.
     pub fn from_u32(value: u32) -> Option<Self> {
         Self::ALL.into_iter().find(|p| *p as u32 == value)
     }
@@ -69,6 +77,7 @@ pub mod faults {
     /// How many kinds there are: the bits 1 << 0 to 1 << (FAULT_KINDS − 1).
     pub const FAULT_KINDS: usize = 7;
 
+    /// Each fault's bit and name, in bit order.
     pub const NAMES: [(u32, &str); FAULT_KINDS] = [
         (BACKEND_STALE, "backend_stale"),
         (NON_FINITE_SETPOINT, "non_finite_setpoint"),
@@ -107,9 +116,11 @@ pub enum DropReason {
     OverBudget = 5,
 }
 
+/// How many [`DropReason`]s there are: the length of the dropped counts.
 pub const DROP_REASONS: usize = 6;
 
 impl DropReason {
+    /// Every reason, in the order of their values.
     pub const ALL: [Self; DROP_REASONS] = [
         Self::NonFinite,
         Self::OutOfBounds,
@@ -119,6 +130,7 @@ impl DropReason {
         Self::OverBudget,
     ];
 
+    /// The reason's name as `rally status` prints it.
     pub fn name(self) -> &'static str {
         match self {
             Self::NonFinite => "non_finite",
@@ -136,6 +148,7 @@ impl DropReason {
 #[type_name("rally::v2::Telemetry")]
 #[repr(C)]
 pub struct Telemetry {
+    /// Strictly increasing, one per sample.
     pub sequence: u64,
     /// The backend's clock at the tick, ns.
     pub timestamp_ns: u64,
@@ -143,18 +156,26 @@ pub struct Telemetry {
     pub phase: u32,
     /// [`faults`] bits: the faults that hold the arm now.
     pub faults: u32,
+    /// The version of the policy rallyd plays.
     pub policy_version: u64,
+    /// Loop ticks since rallyd started.
     pub ticks: u64,
+    /// Ticks that started after the next one's deadline.
     pub overruns: u64,
     /// Tick-start lateness against the deadline, µs (NaN: not measured — no own timer).
     pub jitter_p50_us: f64,
+    /// The 99th percentile of that lateness, µs.
     pub jitter_p99_us: f64,
+    /// The 99.9th percentile, µs.
     pub jitter_p999_us: f64,
+    /// The largest, µs.
     pub jitter_max_us: f64,
     /// How long the ticks that committed took (prediction, policy, ρ, conditioning), µs
     /// (NaN before the first commit).
     pub commit_p99_us: f64,
+    /// The longest committing tick, µs.
     pub commit_max_us: f64,
+    /// Episodes reported since rallyd started.
     pub episodes: u64,
     /// Of those, the hit balls returned: over the net and in.
     pub returned: u64,
@@ -164,14 +185,17 @@ pub struct Telemetry {
     pub target: [f64; 2],
     /// The newest joint state's status bits and last rejection, as the backend sent them.
     pub backend_status: u32,
+    /// The backend's last rejection ([`super::CommandRejection`] as u32).
     pub backend_rejection: u32,
     /// Commands the backend has rejected since it started.
     pub backend_rejections: u64,
     /// The last command sequence rallyd sent, and the last the backend accepted.
     pub command_sequence: u64,
+    /// The last command sequence the backend accepted.
     pub accepted_sequence: u64,
     /// Joint states and observations dropped, by [`DropReason`].
     pub dropped_states: [u64; DROP_REASONS],
+    /// Observations dropped, by [`DropReason`].
     pub dropped_observations: [u64; DROP_REASONS],
     /// Failed sends and receives.
     pub ipc_errors: u64,
@@ -183,6 +207,7 @@ pub struct Telemetry {
 }
 
 impl Telemetry {
+    /// The phase, if `phase` is one ([`Phase`]).
     pub fn phase(&self) -> Option<Phase> {
         Phase::from_u32(self.phase)
     }
@@ -206,6 +231,7 @@ pub enum EpisodeReason {
 }
 
 impl EpisodeReason {
+    /// Every reason, in the order of their values.
     pub const ALL: [Self; 5] = [
         Self::Committed,
         Self::OutOfReach,
@@ -214,10 +240,12 @@ impl EpisodeReason {
         Self::Fault,
     ];
 
+    /// The reason of wire value `value`, if it is one.
     pub fn from_u32(value: u32) -> Option<Self> {
         Self::ALL.into_iter().find(|r| *r as u32 == value)
     }
 
+    /// The reason's name as `rally episodes` prints it.
     pub fn name(self) -> &'static str {
         match self {
             Self::Committed => "committed",
@@ -246,12 +274,15 @@ pub enum ReturnFate {
 }
 
 impl ReturnFate {
+    /// Every fate, in the order of their values.
     pub const ALL: [Self; 5] = [Self::Unjudged, Self::In, Self::Out, Self::Net, Self::Short];
 
+    /// The fate of wire value `value`, if it is one.
     pub fn from_u32(value: u32) -> Option<Self> {
         Self::ALL.into_iter().find(|r| *r as u32 == value)
     }
 
+    /// The fate's name as `rally episodes` prints it.
     pub fn name(self) -> &'static str {
         match self {
             Self::Unjudged => "unjudged",
@@ -268,12 +299,15 @@ impl ReturnFate {
 #[type_name("rally::v1::EpisodeReport")]
 #[repr(C)]
 pub struct EpisodeReport {
+    /// Strictly increasing, one per report.
     pub sequence: u64,
+    /// When the episode ended, on the backend's clock, ns.
     pub timestamp_ns: u64,
     /// 1 when rallyd committed to a swing, 0 when it did not (see `reason`).
     pub committed: u32,
     /// An [`EpisodeReason`] as u32.
     pub reason: u32,
+    /// The version of the policy that played (or would have played) this ball.
     pub policy_version: u64,
     /// s = [x_b; ẋ_b; T; τ_des] for this ball's predicted crossing.
     #[serde(with = "super::nan::array")]
@@ -281,21 +315,26 @@ pub struct EpisodeReport {
     /// θ and ρ of the swing (NaN without one).
     #[serde(with = "super::nan::array")]
     pub theta: [f64; ACTION_DIM],
+    /// ρ = [q_hit; q̇_hit], the meta-parameters θ maps to (NaN without a swing).
     #[serde(with = "super::nan::array")]
     pub rho: [f64; ACTION_DIM],
     /// The predicted crossing: time (ns, backend clock) and position.
     pub predicted_time_ns: u64,
+    /// The predicted crossing's position, world frame, m.
     #[serde(with = "super::nan::array")]
     pub predicted_position: [f64; 3],
     /// The EKF's ball and the racket head (forward kinematics of the measured joints),
     /// world frame, at the planned hitting time (NaN: not measured).
     #[serde(with = "super::nan::array")]
     pub ball_at_hit: [f64; 3],
+    /// The racket head at the planned hitting time, world frame, m.
     #[serde(with = "super::nan::array")]
     pub racket_at_hit: [f64; 3],
     /// 1 when the tracker saw the ball turn back after the hitting time.
     pub hit: u32,
+    /// 1 when the tracker saw the returned ball reach the floor (then `landing` holds where).
     pub has_landing: u32,
+    /// Where the tracker saw the ball land, world frame, m (NaN: not seen).
     #[serde(with = "super::nan::array")]
     pub landing: [f64; 3],
     /// The episode's cost: eq. 5.5 with a return as what a hit was — 100 × the L1 miss
@@ -342,10 +381,12 @@ impl EpisodeReport {
         }
     }
 
+    /// Why the episode ended, if `reason` is one ([`EpisodeReason`]).
     pub fn reason(&self) -> Option<EpisodeReason> {
         EpisodeReason::from_u32(self.reason)
     }
 
+    /// How rallyd judged the return, if `fate` is one ([`ReturnFate`]).
     pub fn fate(&self) -> Option<ReturnFate> {
         ReturnFate::from_u32(self.fate)
     }
@@ -414,6 +455,7 @@ impl EpisodeReport {
 #[type_name("rally::v1::TargetRequest")]
 #[repr(C)]
 pub struct TargetRequest {
+    /// τ_des, x and y on the floor, world frame, m.
     pub target: [f64; 2],
 }
 
@@ -440,6 +482,7 @@ impl TargetAnswer {
         self.accepted == 1
     }
 
+    /// Taken: `target` applies from the next commit.
     pub fn accepted(target: [f64; 2]) -> Self {
         Self {
             accepted: 1,
@@ -457,6 +500,7 @@ impl TargetAnswer {
         }
     }
 
+    /// Why it was refused (empty when taken).
     pub fn reason(&self) -> &str {
         reason::decode(&self.reason)
     }

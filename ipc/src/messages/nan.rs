@@ -5,23 +5,23 @@
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// An f64 that may be NaN, as a number or null.
-pub mod scalar {
+pub(crate) mod scalar {
     use super::*;
 
-    pub fn serialize<S: Serializer>(value: &f64, serializer: S) -> Result<S::Ok, S::Error> {
+    pub(crate) fn serialize<S: Serializer>(value: &f64, serializer: S) -> Result<S::Ok, S::Error> {
         value.is_finite().then_some(*value).serialize(serializer)
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
         Ok(Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN))
     }
 }
 
 /// An array of f64 that may hold NaN, as numbers or nulls.
-pub mod array {
+pub(crate) mod array {
     use super::*;
 
-    pub fn serialize<S: Serializer, const N: usize>(
+    pub(crate) fn serialize<S: Serializer, const N: usize>(
         values: &[f64; N],
         serializer: S,
     ) -> Result<S::Ok, S::Error> {
@@ -29,7 +29,7 @@ pub mod array {
         values.serialize(serializer)
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
         deserializer: D,
     ) -> Result<[f64; N], D::Error> {
         let values = Vec::<Option<f64>>::deserialize(deserializer)?;

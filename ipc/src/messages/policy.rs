@@ -18,20 +18,26 @@ use super::reason::{self, REASON_BYTES};
 #[type_name("rally::v1::PolicyMessage")]
 #[repr(C)]
 pub struct PolicyMessage {
+    /// How many features φ has (at most `MAX_FEATURES`).
     pub features: u32,
+    /// The state's dimension (`CONTEXT_DIM`, or 0 for the bias alone).
     pub context_dim: u32,
+    /// θ's dimension (`ACTION_DIM`).
     pub action_dim: u32,
     /// 1 for random Fourier features, 0 for the bias alone.
     pub fourier: u32,
+    /// The random Fourier features' bandwidth.
     pub bandwidth: f64,
     /// W, row-major: feature f, state dimension c at f·CONTEXT_DIM + c.
     #[serde(with = "BigArray")]
     pub projection: [f64; MAX_FEATURES * CONTEXT_DIM],
+    /// The features' phases b: φ_f(s) = cos(W_f s / bandwidth + b_f).
     #[serde(with = "BigArray")]
     pub phases: [f64; MAX_FEATURES],
     /// M: feature f, action a at f·ACTION_DIM + a.
     #[serde(with = "BigArray")]
     pub weights: [f64; MAX_FEATURES * ACTION_DIM],
+    /// The exploration σ per component of θ.
     pub sigma: [f64; ACTION_DIM],
 }
 
@@ -40,6 +46,7 @@ pub struct PolicyMessage {
 #[type_name("rally::v1::PolicyAnswer")]
 #[repr(C)]
 pub struct PolicyAnswer {
+    /// 1 when rallyd took the policy, 0 when it refused it (see `reason`).
     pub accepted: u32,
     /// The version the policy has (accepted), or the version still running (rejected).
     pub version: u64,
@@ -54,6 +61,7 @@ impl PolicyAnswer {
         self.accepted == 1
     }
 
+    /// Taken as `version`.
     pub fn accepted(version: u64) -> Self {
         Self {
             accepted: 1,
@@ -71,19 +79,26 @@ impl PolicyAnswer {
         }
     }
 
+    /// Why it was refused (empty when taken).
     pub fn reason(&self) -> &str {
         reason::decode(&self.reason)
     }
 }
 
+/// Why a policy does not fit the message.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PolicyMessageError {
+    /// A dimension larger than the message carries.
     #[error("the policy has {got} {what}; a policy message carries {allowed}")]
     Size {
+        /// Which dimension.
         what: &'static str,
+        /// Its size.
         got: usize,
+        /// What the message allows.
         allowed: &'static str,
     },
+    /// The policy itself is not valid.
     #[error(transparent)]
     Policy(#[from] PolicyError),
 }

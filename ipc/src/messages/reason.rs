@@ -5,7 +5,7 @@ pub const REASON_BYTES: usize = 256;
 
 /// `reason` as a field (cut at 255 bytes, on a character boundary, so that it always
 /// ends in a zero).
-pub fn encode(reason: &str) -> [u8; REASON_BYTES] {
+pub(crate) fn encode(reason: &str) -> [u8; REASON_BYTES] {
     let mut bytes = [0u8; REASON_BYTES];
     let mut end = reason.len().min(REASON_BYTES - 1);
     while !reason.is_char_boundary(end) {
@@ -16,7 +16,7 @@ pub fn encode(reason: &str) -> [u8; REASON_BYTES] {
 }
 
 /// The reason a field holds: up to its first zero.
-pub fn decode(field: &[u8; REASON_BYTES]) -> &str {
+pub(crate) fn decode(field: &[u8; REASON_BYTES]) -> &str {
     let end = field.iter().position(|b| *b == 0).unwrap_or(field.len());
     std::str::from_utf8(&field[..end]).unwrap_or("(not UTF-8)")
 }

@@ -8,11 +8,15 @@ use iceoryx2::prelude::ZeroCopySend;
 #[type_name("rally::v1::BallTruth")]
 #[repr(C)]
 pub struct BallTruth {
+    /// Strictly increasing, one per sample.
     pub sequence: u64,
+    /// The sim's time, on the backend's clock, ns.
     pub timestamp_ns: u64,
     /// The launch this ball belongs to (0: no ball).
     pub launch_id: u64,
+    /// The ball's centre, world frame, m.
     pub position: [f64; 3],
+    /// Its velocity, m/s.
     pub velocity: [f64; 3],
 }
 
@@ -20,9 +24,13 @@ pub struct BallTruth {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u32)]
 pub enum EventKind {
+    /// The launcher threw a ball.
     Launch = 1,
+    /// The ball crossed the hitting plane.
     Crossing = 2,
+    /// The racket met the ball.
     Contact = 3,
+    /// The ball first touched the floor.
     Landing = 4,
     /// The ball touched the net (the first touch of each launch).
     Net = 5,
@@ -33,6 +41,7 @@ pub enum EventKind {
 }
 
 impl EventKind {
+    /// Every kind, in the order of their values.
     pub const ALL: [Self; 7] = [
         Self::Launch,
         Self::Crossing,
@@ -43,6 +52,7 @@ impl EventKind {
         Self::Out,
     ];
 
+    /// The kind of wire value `value`, if it is one.
     pub fn from_u32(value: u32) -> Option<Self> {
         Self::ALL.into_iter().find(|k| *k as u32 == value)
     }
@@ -53,17 +63,22 @@ impl EventKind {
 #[type_name("rally::v1::SimEvent")]
 #[repr(C)]
 pub struct SimEvent {
+    /// Strictly increasing, one per event.
     pub sequence: u64,
+    /// When it happened, on the backend's clock, ns.
     pub timestamp_ns: u64,
+    /// The launch the ball belongs to.
     pub launch_id: u64,
     /// An [`EventKind`] as u32.
     pub kind: u32,
+    /// Where it happened, world frame, m.
     pub position: [f64; 3],
     /// Launch: the launch velocity; contact: the velocity leaving the racket.
     pub velocity: [f64; 3],
 }
 
 impl SimEvent {
+    /// The event's kind, if `kind` is one ([`EventKind`]).
     pub fn kind(&self) -> Option<EventKind> {
         EventKind::from_u32(self.kind)
     }
@@ -78,9 +93,11 @@ pub struct LaunchRequest {
     pub speed: f64,
     /// Aim point (y, z) on the hitting plane, used when `has_target` is 1.
     pub target: [f64; 2],
+    /// 1 when `target` is to be used.
     pub has_target: u32,
     /// Draw the throw from this seed when `has_seed` is 1 (else the sim's own stream).
     pub has_seed: u32,
+    /// The throw's random seed (used when `has_seed` is 1).
     pub seed: u64,
 }
 
@@ -103,11 +120,15 @@ impl LaunchRequest {
 pub struct LaunchResponse {
     /// 0 when refused.
     pub launch_id: u64,
+    /// When the ball left the launcher, on the backend's clock, ns.
     pub timestamp_ns: u64,
+    /// Where it left, world frame, m.
     pub position: [f64; 3],
+    /// Its launch velocity, m/s.
     pub velocity: [f64; 3],
     /// The ball's drag k, 1/m, and radius, m.
     pub drag: f64,
+    /// The ball's radius, m.
     pub radius: f64,
     /// The hitting plane x = plane_x the launcher aims through, m.
     pub plane_x: f64,
@@ -118,6 +139,8 @@ pub struct LaunchResponse {
 #[type_name("rally::v1::SimClock")]
 #[repr(C)]
 pub struct SimClock {
+    /// Strictly increasing, one per step.
     pub sequence: u64,
+    /// The sim's time, on the backend's clock, ns.
     pub timestamp_ns: u64,
 }

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 #[type_name("rally::v1::BallObservation")]
 #[repr(C)]
 pub struct BallObservation {
+    /// Strictly increasing, one per observation.
     pub sequence: u64,
     /// When the camera saw it (mid-exposure, not when it was published), on the
     /// backend's clock.
