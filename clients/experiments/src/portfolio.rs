@@ -532,7 +532,7 @@ impl Figures<'_> {
         )
     }
 
-    /// Return distributions: the mixture over seeds of each run's N(E[R], Var[R]).
+    /// Return distributions: the mixture over seeds of each run's N(E\[R\], Var\[R\]).
     fn returns(&self) -> Result<(), Failure> {
         let distributions: Vec<Series> = self
             .parameters
@@ -640,7 +640,7 @@ impl Figures<'_> {
     }
 }
 
-/// The density of the equal mixture of the runs' N(E[R], Var[R]) at 301 points over
+/// The density of the equal mixture of the runs' N(E\[R\], Var\[R\]) at 301 points over
 /// ±4 σ of them all.
 fn mixture_density(runs: &[&RunResult]) -> Vec<(f64, f64)> {
     let lo = runs
