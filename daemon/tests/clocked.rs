@@ -22,9 +22,9 @@ fn each_state_is_answered_by_a_command_of_its_own_and_silence_is_a_fault() {
     let rest: [f64; 7] = std::array::from_fn(|j| RallydConfig::default().control.rest[j]);
     let (mut sent, mut answered) = (HashSet::new(), HashSet::new());
     let (mut strangers, mut twice, mut accepted) = (0, 0, 0);
-    // Sends this test made more than 10 ms after the one before: this process stalled
-    // (a busy machine), and rallyd, clocked by silence past its watchdog, may tick again
-    // on the last state.
+    // The ticks this test's own stalls allow (a busy machine): silent past the 20 ms
+    // watchdog, rallyd ticks on the last state at once and then every 2 ms period
+    // until the next state comes, answering it again each time.
     let (mut stalls, mut last_send) = (0u128, std::time::Instant::now());
     // 2 s of states at 500 Hz, stamped 2 ms apart on the backend's own clock, each
     // naming the last command taken.
@@ -36,9 +36,11 @@ fn each_state_is_answered_by_a_command_of_its_own_and_silence_is_a_fault() {
             ))
             .unwrap();
         sent.insert(stamp);
-        // A stall of n × 10 ms may bring up to n such ticks.
         if sequence > 1 {
-            stalls += last_send.elapsed().as_millis() / 10;
+            let gap_ms = last_send.elapsed().as_millis();
+            if gap_ms > 20 {
+                stalls += 1 + (gap_ms - 20) / 2;
+            }
         }
         last_send = std::time::Instant::now();
         std::thread::sleep(Duration::from_millis(2));
@@ -58,7 +60,7 @@ fn each_state_is_answered_by_a_command_of_its_own_and_silence_is_a_fault() {
     // sent a little over 2 ms apart, twice (only a stall past the 20 ms watchdog may here).
     assert!(
         twice as u128 <= 5 + stalls,
-        "{twice} states answered twice, {stalls} stalls of this test"
+        "{twice} states answered twice; this test's stalls allow {stalls}"
     );
     // Once connected it answers every state (a VM may stall it for a few).
     assert!(

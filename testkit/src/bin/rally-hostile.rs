@@ -127,6 +127,13 @@ fn main() {
     while !stop.load(Ordering::SeqCst) && started.elapsed().as_secs_f64() < args.seconds {
         std::thread::sleep(deadline.saturating_duration_since(Instant::now()));
         deadline += period;
+        // Stalled (a busy machine), it skips the periods it missed, as an arm's
+        // fixed-rate bus does, instead of sending them in a burst after the stall:
+        // rallyd would take the newest of a burst and leave the state a test injected
+        // in it unread.
+        if deadline < Instant::now() {
+            deadline = Instant::now() + period;
+        }
         let t = clock(Instant::now()) as f64 * 1e-9;
         let woke_from_a_gap = if let Some(pause) = backend.gap(&args, t) {
             std::thread::sleep(pause);
