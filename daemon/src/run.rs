@@ -442,66 +442,63 @@ impl Daemon {
     }
 }
 
-/// Up to `buffer.len()` new samples of `subscriber` into `buffer`, with who sent each;
-/// how many. A receive that fails is counted and ends the drain for this tick.
-/// Takes every waiting sample but keeps only the newest `buffer.len()`, oldest first:
-/// after a stall of rallyd's (a busy machine) the states queued meanwhile are old, and
-/// judging the backend's clock by the oldest would make every fresh observation look
-/// from the future until the backlog drained. In place: nothing allocates.
+/// The next sample of `subscriber` with who sent it; None when none waits, or when the
+/// receive failed (counted in `ipc_errors`: it ends the drain for this tick).
+fn receive<T: core::fmt::Debug + Copy + ZeroCopySend + 'static>(
+    subscriber: &Subscriber<T>,
+    ipc_errors: &mut u32,
+) -> Option<Received<T>> {
+    match subscriber.receive() {
+        Ok(sample) => sample.map(|sample| Received {
+            message: *sample,
+            publisher: publisher_id(sample.header().publisher_id().value()),
+        }),
+        Err(_) => {
+            *ipc_errors += 1;
+            None
+        }
+    }
+}
+
+/// Every waiting sample of `subscriber`, of which the newest `buffer.len()` are kept in
+/// `buffer`, oldest first; how many. After a stall of rallyd's (a busy machine) the
+/// states queued meanwhile are old, and judging the backend's clock by the oldest would
+/// make every fresh observation look from the future until the backlog drained. The
+/// buffer is written as a ring and turned once at the end: in place, nothing allocates.
 fn drain_newest<T: core::fmt::Debug + Copy + ZeroCopySend + 'static>(
     subscriber: &Subscriber<T>,
     buffer: &mut [Received<T>],
     ipc_errors: &mut u32,
 ) -> usize {
-    if buffer.is_empty() {
+    let capacity = buffer.len();
+    if capacity == 0 {
         return 0;
     }
-    let mut count = 0;
-    loop {
-        match subscriber.receive() {
-            Ok(Some(sample)) => {
-                let received = Received {
-                    message: *sample,
-                    publisher: publisher_id(sample.header().publisher_id().value()),
-                };
-                if count == buffer.len() {
-                    buffer.rotate_left(1);
-                    count -= 1;
-                }
-                buffer[count] = received;
-                count += 1;
-            }
-            Ok(None) => break,
-            Err(_) => {
-                *ipc_errors += 1;
-                break;
-            }
-        }
+    let mut taken = 0;
+    while let Some(received) = receive(subscriber, ipc_errors) {
+        buffer[taken % capacity] = received;
+        taken += 1;
     }
-    count
+    if taken > capacity {
+        // The oldest kept sample sits where the next would have gone.
+        buffer.rotate_left(taken % capacity);
+    }
+    taken.min(capacity)
 }
 
+/// Up to `buffer.len()` new samples of `subscriber` into `buffer`, oldest first; how
+/// many. The rest wait for the next tick.
 fn drain<T: core::fmt::Debug + Copy + ZeroCopySend + 'static>(
     subscriber: &Subscriber<T>,
     buffer: &mut [Received<T>],
     ipc_errors: &mut u32,
 ) -> usize {
     let mut count = 0;
-    while count < buffer.len() {
-        match subscriber.receive() {
-            Ok(Some(sample)) => {
-                buffer[count] = Received {
-                    message: *sample,
-                    publisher: publisher_id(sample.header().publisher_id().value()),
-                };
-                count += 1;
-            }
-            Ok(None) => break,
-            Err(_) => {
-                *ipc_errors += 1;
-                break;
-            }
-        }
+    while count < buffer.len()
+        && let Some(received) = receive(subscriber, ipc_errors)
+    {
+        buffer[count] = received;
+        count += 1;
     }
     count
 }

@@ -4,16 +4,13 @@
 //! the refusal of a command that may not cross. Each is polled by the bridge's loop and
 //! never waits: requests in flight are kept with their deadline.
 
-use core::fmt::Debug;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use rally_ipc::iceoryx2::active_request::ActiveRequest;
 use rally_ipc::iceoryx2::pending_response::PendingResponse;
-use rally_ipc::iceoryx2::prelude::{ZeroCopySend, ipc};
+use rally_ipc::iceoryx2::prelude::ipc;
 use rally_ipc::{Client, Publisher, Server, Subscriber};
-use serde::Serialize;
-use serde::de::DeserializeOwned;
 use zenoh::Wait;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::query::{Query, Queryable, Reply};
@@ -25,8 +22,7 @@ use crate::log::Counts;
 use crate::versions::{Versions, stack_of};
 
 /// A message that crosses: an iceoryx2 payload that serde encodes.
-pub trait Message: Debug + Copy + ZeroCopySend + Serialize + DeserializeOwned + 'static {}
-impl<T: Debug + Copy + ZeroCopySend + Serialize + DeserializeOwned + 'static> Message for T {}
+pub use rally_ipc::messages::Message;
 
 /// What every crossing's pump sees of the bridge.
 pub struct Context<'a> {

@@ -14,7 +14,7 @@ mod ports;
 mod stack;
 mod summary;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
@@ -126,7 +126,7 @@ pub type PredictionTrace = Vec<(f64, f64, f64)>;
 pub fn run(args: &Args) -> Result<(), Failure> {
     let started = Instant::now();
     let root = repository()?;
-    let out = play::out_folder(&root, &args.out)?;
+    let out = out_folder(&root, &args.out)?;
     let chosen = policy::choose(args.policy.as_deref(), &root, args.ball, args.quiet)?;
     let message = PolicyMessage::from_policy(&chosen.policy)
         .map_err(|e| Failure::BadInput(anyhow!("the policy does not fit rallyd: {e}")))?;
@@ -186,6 +186,18 @@ fn repository() -> Result<PathBuf, Failure> {
         .filter(|root| root.join("config/wam7.urdf").exists())
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(".")))
+}
+
+/// Where the demo's files go: `out` under the repository unless absolute.
+fn out_folder(root: &Path, out: &Path) -> Result<PathBuf, Failure> {
+    let out = if out.is_absolute() {
+        out.to_path_buf()
+    } else {
+        root.join(out)
+    };
+    std::fs::create_dir_all(&out)
+        .map_err(|e| Failure::Failed(anyhow!("creating {}: {e}", out.display())))?;
+    Ok(out)
 }
 
 /// Pushes the demo's policy to rallyd; its version there.

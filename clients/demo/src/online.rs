@@ -15,7 +15,6 @@ use crate::ball::Ball;
 use crate::stack::Stack;
 use crate::summary::{Landings, median};
 use rally_figures::{self as plot, Chart, Scale, Series};
-use rally_program::entry;
 use rally_program::failure::Failure;
 
 /// Which learner runs beside the stack.
@@ -72,7 +71,8 @@ pub fn start(
 }
 
 /// Starts `learner` beside the stack from `policy`, for as many updates as `throws`
-/// balls give; its policy goes to `learned.json` and its log to `learner.log` in `out`.
+/// balls give; its policy goes to `learned.json` and its log to `rally-learn.log` in
+/// `out`.
 fn spawn(
     stack: &mut Stack,
     learner: Learner,
@@ -88,9 +88,8 @@ fn spawn(
         policy.to_string_lossy().into_owned(),
         out.join("learned.json").to_string_lossy().into_owned(),
     );
-    stack.spawn(
+    stack.run(
         "rally-learn",
-        &entry::sibling("rally-learn")?,
         &[
             "--online",
             "--algo",
@@ -107,7 +106,6 @@ fn spawn(
             "600",
             "--quiet",
         ],
-        &out.join("learner.log"),
     )
 }
 
@@ -191,7 +189,7 @@ pub fn last(balls: &[Ball], n: usize) -> Window {
 
 /// How many aims the learner took back, as its log says.
 pub fn taken_back(out: &Path) -> usize {
-    std::fs::read_to_string(out.join("learner.log"))
+    std::fs::read_to_string(out.join("rally-learn.log"))
         .map(|log| log.lines().filter(|l| l.ends_with("taken back")).count())
         .unwrap_or(0)
 }

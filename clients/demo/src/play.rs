@@ -4,7 +4,6 @@
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
@@ -194,18 +193,8 @@ impl<'a> Play<'a> {
         &mut self,
         launched_at: f64,
         plane_x: f64,
-        tracing: Option<&mut PredictionTrace>,
+        mut tracing: Option<&mut PredictionTrace>,
     ) -> Result<(), Failure> {
-        let Some(predictions) = tracing else {
-            while self
-                .ports
-                .observations
-                .receive()
-                .map_err(ipc_failure("observations"))?
-                .is_some()
-            {}
-            return Ok(());
-        };
         while let Some(o) = self
             .ports
             .observations
@@ -213,9 +202,9 @@ impl<'a> Play<'a> {
             .map_err(ipc_failure("observations"))?
         {
             let t = to_seconds(o.timestamp_ns);
-            if t < launched_at {
+            let Some(predictions) = tracing.as_deref_mut().filter(|_| t >= launched_at) else {
                 continue;
-            }
+            };
             let _ = self
                 .filter
                 .observe(&Observation::new(t, Vector3::from(o.position)));
@@ -266,16 +255,4 @@ pub fn set_target(node: &Node, target: [f64; 2], what: &str) -> Result<(), Failu
         )));
     }
     Ok(())
-}
-
-/// Where the demo's files go: `out` under the repository unless absolute.
-pub fn out_folder(root: &Path, out: &Path) -> Result<std::path::PathBuf, Failure> {
-    let out = if out.is_absolute() {
-        out.to_path_buf()
-    } else {
-        root.join(out)
-    };
-    std::fs::create_dir_all(&out)
-        .map_err(|e| Failure::Failed(anyhow!("creating {}: {e}", out.display())))?;
-    Ok(out)
 }

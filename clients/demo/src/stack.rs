@@ -32,11 +32,7 @@ impl Stack {
     /// `--world` if given.
     pub fn start(args: &Args, root: PathBuf, out: &Path) -> Result<Self, Failure> {
         let mut stack = Self::new(root, out);
-        let mode = if args.realtime {
-            "--realtime"
-        } else {
-            "--lockstep"
-        };
+        let mode = format!("--{}", args.mode());
         let sim_config = args.ball.config_file("sim.toml");
         let mut daemon_config = args.ball.config_file("rallyd.toml");
         if args.online && args.learner.explores() {
@@ -54,7 +50,7 @@ impl Stack {
         let world: Vec<&str> = world.iter().flat_map(|w| ["--world", w.as_str()]).collect();
         stack.run(
             "rally-sim",
-            &[&[mode, "--config", &sim_config][..], &world].concat(),
+            &[&[mode.as_str(), "--config", &sim_config][..], &world].concat(),
         )?;
         let record = args
             .record
@@ -85,11 +81,23 @@ impl Stack {
         }
     }
 
-    /// The sibling program `name` as a child, its stderr to `<name>.log` in the output
-    /// folder.
+    /// The sibling program `name` as a child in the stack's domain, run in the
+    /// repository, its stderr to `<name>.log` in the output folder.
     pub fn run(&mut self, name: &'static str, arguments: &[&str]) -> Result<(), Failure> {
+        let program = sibling(name)?;
         let log = self.out.join(format!("{name}.log"));
-        self.spawn(name, &sibling(name)?, arguments, &log)
+        let stderr = std::fs::File::create(&log)
+            .map_err(|e| Failure::Failed(anyhow!("creating {}: {e}", log.display())))?;
+        let child = Command::new(&program)
+            .args(arguments)
+            .current_dir(&self.root)
+            .env(PREFIX_VARIABLE, &self.prefix)
+            .stdout(Stdio::null())
+            .stderr(stderr)
+            .spawn()
+            .map_err(|e| Failure::Failed(anyhow!("starting {}: {e}", program.display())))?;
+        self.children.push((name, child));
+        Ok(())
     }
 
     /// A node of this process in the stack's domain.
@@ -112,28 +120,6 @@ impl Stack {
             }
         }
         Ok(None)
-    }
-
-    /// Starts `program` (a path) as the child `name`, its stderr to `log`.
-    pub fn spawn(
-        &mut self,
-        name: &'static str,
-        program: &Path,
-        arguments: &[&str],
-        log: &Path,
-    ) -> Result<(), Failure> {
-        let stderr = std::fs::File::create(log)
-            .map_err(|e| Failure::Failed(anyhow!("creating {}: {e}", log.display())))?;
-        let child = Command::new(program)
-            .args(arguments)
-            .current_dir(&self.root)
-            .env(PREFIX_VARIABLE, &self.prefix)
-            .stdout(Stdio::null())
-            .stderr(stderr)
-            .spawn()
-            .map_err(|e| Failure::Failed(anyhow!("starting {}: {e}", program.display())))?;
-        self.children.push((name, child));
-        Ok(())
     }
 
     /// An error naming the first child that has exited, if one has, or the user's

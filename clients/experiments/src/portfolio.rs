@@ -507,8 +507,22 @@ impl Figures<'_> {
         self.results.iter().filter(move |r| parameter_of(r) == p)
     }
 
-    fn plot(&self, file: &str, chart: &Chart, series: &[Series]) -> Result<(), Failure> {
-        plot::lines(&self.path(&format!("{file}.png")), chart, series).map_err(Failure::failed)
+    /// `series` drawn to `<prefix>_<file>.png`, titled "Portfolio (`algo`): `what`".
+    fn plot(
+        &self,
+        file: &str,
+        what: &str,
+        (x_label, y_label, x_scale): (&str, &str, Scale),
+        series: &[Series],
+    ) -> Result<(), Failure> {
+        let title = format!("Portfolio ({}): {what}", self.algo);
+        let chart = Chart {
+            title: &title,
+            x_label,
+            y_label,
+            x_scale,
+        };
+        plot::lines(&self.path(&format!("{file}.png")), &chart, series).map_err(Failure::failed)
     }
 
     fn runs_csv(&self) -> Result<(), Failure> {
@@ -542,17 +556,12 @@ impl Figures<'_> {
                 points: mixture_density(&self.by_parameter(p).collect::<Vec<_>>()),
             })
             .collect();
-        let title = format!(
-            "Portfolio ({}): distribution of R of the final policy",
-            self.algo
-        );
-        let chart = Chart {
-            title: &title,
-            x_label: "R",
-            y_label: "density",
-            x_scale: Scale::Linear,
-        };
-        self.plot("returns", &chart, &distributions)
+        self.plot(
+            "returns",
+            "distribution of R of the final policy",
+            ("R", "density", Scale::Linear),
+            &distributions,
+        )
     }
 
     fn moments(&self) -> Result<(), Failure> {
@@ -561,16 +570,6 @@ impl Figures<'_> {
                 .iter()
                 .map(|&p| (p, learning::mean_std(self.by_parameter(p).map(f)).0))
                 .collect::<Vec<_>>()
-        };
-        let title = format!(
-            "Portfolio ({}): E[R] and Var[R] against {}",
-            self.algo, self.name
-        );
-        let chart = Chart {
-            title: &title,
-            x_label: self.name,
-            y_label: "",
-            x_scale: Scale::SymLog,
         };
         let series = [
             Series {
@@ -582,7 +581,12 @@ impl Figures<'_> {
                 points: moments(|r| r.var_r),
             },
         ];
-        self.plot("mean_variance", &chart, &series)
+        self.plot(
+            "mean_variance",
+            &format!("E[R] and Var[R] against {}", self.name),
+            (self.name, "", Scale::SymLog),
+            &series,
+        )
     }
 
     fn allocations(&self, assets: usize) -> Result<(), Failure> {
@@ -604,14 +608,12 @@ impl Figures<'_> {
                 }
             })
             .collect();
-        let title = format!("Portfolio ({}): allocation (asset 1 riskiest)", self.algo);
-        let chart = Chart {
-            title: &title,
-            x_label: "asset",
-            y_label: "share of capital",
-            x_scale: Scale::Linear,
-        };
-        self.plot("allocation", &chart, &allocations)
+        self.plot(
+            "allocation",
+            "allocation (asset 1 riskiest)",
+            ("asset", "share of capital", Scale::Linear),
+            &allocations,
+        )
     }
 
     fn convergence(&self, outcomes: &[RunOutcome], reps: bool) -> Result<(), Failure> {
@@ -626,17 +628,13 @@ impl Figures<'_> {
             |it| it.objective,
             self.name,
         );
-        let title = format!(
-            "Portfolio ({}): objective on each batch, mean over seeds",
-            self.algo
-        );
-        let chart = Chart {
-            title: &title,
-            x_label: "iteration",
-            y_label: if reps { "E[R]" } else { "J_risk" },
-            x_scale: Scale::Linear,
-        };
-        self.plot("convergence", &chart, &convergence)
+        let objective = if reps { "E[R]" } else { "J_risk" };
+        self.plot(
+            "convergence",
+            "objective on each batch, mean over seeds",
+            ("iteration", objective, Scale::Linear),
+            &convergence,
+        )
     }
 }
 

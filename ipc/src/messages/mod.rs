@@ -30,3 +30,26 @@ pub use tracker::BallObservation;
 
 /// The arm's joint count.
 pub const DOF: usize = rally_core::robot::DOF;
+
+/// A message a program sends or receives beyond the iceoryx2 port itself: a payload that
+/// serde encodes as well (what crosses a bridge, and what a live command may ask a
+/// remote stack).
+pub trait Message:
+    core::fmt::Debug
+    + Copy
+    + iceoryx2::prelude::ZeroCopySend
+    + serde::Serialize
+    + serde::de::DeserializeOwned
+    + 'static
+{
+}
+
+impl<T> Message for T where
+    T: core::fmt::Debug
+        + Copy
+        + iceoryx2::prelude::ZeroCopySend
+        + serde::Serialize
+        + serde::de::DeserializeOwned
+        + 'static
+{
+}

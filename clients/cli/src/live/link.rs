@@ -12,28 +12,12 @@ use std::time::Duration;
 
 #[cfg(feature = "remote")]
 use anyhow::anyhow;
-use rally_ipc::iceoryx2::prelude::ZeroCopySend;
+use rally_ipc::messages::Message;
 use rally_ipc::{Node, ask, ipc_failure, open_node};
 use rally_ipc::{PubSub, RequestResponse, Subscriber};
 use rally_program::failure::Failure;
 #[cfg(feature = "remote")]
 use {rally_bridge::Remote, rally_bridge::RemoteSubscriber};
-
-/// A message a live command sends or receives: an iceoryx2 payload that serde encodes
-/// (what crosses a bridge).
-pub trait Message:
-    core::fmt::Debug + Copy + ZeroCopySend + serde::Serialize + serde::de::DeserializeOwned + 'static
-{
-}
-impl<T> Message for T where
-    T: core::fmt::Debug
-        + Copy
-        + ZeroCopySend
-        + serde::Serialize
-        + serde::de::DeserializeOwned
-        + 'static
-{
-}
 
 /// The options that send a live command to another machine.
 #[derive(Debug, Clone, Default, clap::Args)]

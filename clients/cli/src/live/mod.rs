@@ -7,7 +7,3 @@ pub mod link;
 pub mod policy;
 pub mod status;
 pub mod target;
-
-// What these commands share of the wire (ask, poll, an iceoryx2 error as a failure) is
-// rally-ipc's.
-pub use rally_ipc::{ask, ipc_failure, poll};

@@ -9,7 +9,7 @@ use rally_ipc::messages::{PolicyAnswer, PolicyMessage};
 use rally_ipc::services;
 
 use super::link::{Link, RemoteArgs};
-use rally_ipc::{ask, open_node};
+use rally_ipc::ask;
 use rally_program::failure::Failure;
 
 #[derive(Debug, clap::Subcommand)]
@@ -50,13 +50,8 @@ pub fn run(command: &Command) -> Result<(), Failure> {
     }
 }
 
-/// Sends `message` to rallyd's policy slot and waits for the answer.
-pub fn push(message: &PolicyMessage, timeout: f64) -> Result<PolicyAnswer, Failure> {
-    push_from(&open_node("rally-policy")?, message, timeout)
-}
-
-/// [`push`] through `link`: this domain or a remote stack; a bridge's refusal is a
-/// rejection.
+/// Sends `message` to rallyd's policy slot through `link` (this domain or a remote
+/// stack) and waits for the answer; a bridge's refusal is a rejection.
 pub fn push_via(
     link: &Link,
     message: &PolicyMessage,
@@ -65,7 +60,8 @@ pub fn push_via(
     link.ask(&services::POLICY, *message, timeout, "pushing the policy")
 }
 
-/// [`push`] from a node of the caller's (and so its iceoryx2 domain).
+/// Sends `message` to rallyd's policy slot from a node of the caller's (and so its
+/// iceoryx2 domain) and waits for the answer.
 pub fn push_from(
     node: &rally_ipc::Node,
     message: &PolicyMessage,
