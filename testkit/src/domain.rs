@@ -221,8 +221,10 @@ impl Drop for Process {
     }
 }
 
-/// rally binary `name`, built beside the running test or benchmark (`cargo test
-/// --workspace` and `cargo build --workspace` build them all into one folder).
+/// rally binary `name`, built beside the running test or benchmark. `cargo build
+/// --workspace` builds every program; `cargo test --workspace` builds a package's programs
+/// for that package's own integration tests, so every program package keeps at least one
+/// (its start-up refusals).
 pub fn binary(name: &str) -> PathBuf {
     let here = std::env::current_exe().expect("the running binary's path");
     let mut folder = here.parent().expect("a folder").to_path_buf();
@@ -232,7 +234,7 @@ pub fn binary(name: &str) -> PathBuf {
     let binary = folder.join(name);
     assert!(
         binary.exists(),
-        "{} is missing: build the workspace (cargo test --workspace builds every binary)",
+        "{} is missing: build it (`cargo build --release --workspace`), or give its package an integration test so that `cargo test --workspace` builds it",
         binary.display()
     );
     binary

@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
 use clap::Parser;
-use rally_core::scene::SimConfig;
+use rally_core::scene::{SimConfig, WorldFile};
 use rally_ipc::Node;
 use rally_ipc::messages::PolicyMessage;
 use rally_program::args::finite_numbers;
@@ -127,6 +127,12 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let started = Instant::now();
     let root = repository()?;
     let out = out_folder(&root, &args.out)?;
+    // The world file is the sim's and the tracker's to read, but a bad one is refused
+    // here, before the prior's fit, not after it by a child.
+    if let Some(world) = &args.world {
+        rally_program::read_parsed(world, WorldFile::from_toml)
+            .map_err(|e| Failure::BadInput(anyhow!("--world {e}")))?;
+    }
     let chosen = policy::choose(args.policy.as_deref(), &root, args.ball, args.quiet)?;
     let message = PolicyMessage::from_policy(&chosen.policy)
         .map_err(|e| Failure::BadInput(anyhow!("the policy does not fit rallyd: {e}")))?;

@@ -164,7 +164,8 @@ fn replay(view: &mut View, path: &std::path::Path) -> Result<(), Failure> {
             failed = draw(tick).err();
         }
     })
-    .map_err(|e| Failure::BadInput(anyhow!(e)))?;
+    // The error's own line names its cause; as a chain it would say it twice.
+    .map_err(|e| Failure::BadInput(anyhow!("{e}")))?;
     rally_program::errln!(
         "rally-view: replayed {} ticks of {}",
         replayed.ticks,

@@ -1,0 +1,44 @@
+//! rally-demo refuses a world file it cannot use before it fits a prior or starts a
+//! process: exit 2, naming the key or the file.
+
+use rally_testkit::Domain;
+
+/// rally-demo with `--world world`: its exit code and what it said.
+fn demo(domain: &Domain, world: &std::path::Path) -> (Option<i32>, String) {
+    let output = domain
+        .command(
+            "rally-demo",
+            &["--world", world.to_str().unwrap(), "--throws", "3"],
+        )
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    (output.status.code(), stderr)
+}
+
+#[test]
+fn a_world_out_of_range_is_refused_before_anything_starts() {
+    let domain = Domain::new("demo-world");
+    let dir = tempfile::tempdir().unwrap();
+    let world = dir.path().join("world.toml");
+    std::fs::write(&world, "[world]\ndrag_factor = -1.0\n").unwrap();
+    let (code, stderr) = demo(&domain, &world);
+    assert_eq!(code, Some(2), "{stderr}");
+    assert!(stderr.contains("drag_factor"), "{stderr}");
+    // Refused before the policy is chosen (a fit would say so) and before the stack.
+    assert!(
+        !stderr.contains("fitting") && !stderr.contains("rallyd"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn a_world_that_is_not_there_is_named() {
+    let domain = Domain::new("demo-no-world");
+    let dir = tempfile::tempdir().unwrap();
+    let (code, stderr) = demo(&domain, &dir.path().join("no-such-world.toml"));
+    assert_eq!(code, Some(2), "{stderr}");
+    assert!(stderr.contains("no-such-world.toml"), "{stderr}");
+}
