@@ -6,7 +6,13 @@ use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use rally_testkit::fixtures::learn_config;
 use serde_json::Value;
+
+/// The prior fitted on 3 000 states, in a quarter of the shipped 12 000's time. Measured
+/// on 1 000 balls of the fast task: 100 % returned by both, a median 0.14 m from τ_des
+/// against 0.12 m.
+const QUICK_PRIOR: &str = "model_states = 3000";
 
 fn rally(args: &[&str]) -> Output {
     rally_testkit::run("rally", args)
@@ -37,27 +43,6 @@ fn learn(dir: &Path, name: &str, args: &[&str]) -> String {
     out
 }
 
-/// config/learn.toml with the thesis's start (θ = 0, the ProMP's mean) and its files
-/// named absolutely, in `dir`.
-fn promp_mean_config(dir: &Path) -> String {
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../config");
-    let text = std::fs::read_to_string(format!("{root}/learn.toml"))
-        .unwrap()
-        .replace("start = \"model\"", "start = \"promp-mean\"")
-        .replace(
-            "urdf = \"wam7.urdf\"",
-            &format!("urdf = \"{root}/wam7.urdf\""),
-        )
-        .replace(
-            "promp = \"promp.json\"",
-            &format!("promp = \"{root}/promp.json\""),
-        )
-        .replace("sim = \"sim.toml\"", &format!("sim = \"{root}/sim.toml\""));
-    let path = dir.join("learn.toml");
-    std::fs::write(&path, text).unwrap();
-    path.to_string_lossy().into_owned()
-}
-
 fn demo(dir: &Path, policy: &str, throws: &str) -> Value {
     let out = dir.join(format!("demo-{throws}-{}", policy.len()));
     let run = rally(&[
@@ -85,8 +70,14 @@ fn demo(dir: &Path, policy: &str, throws: &str) -> Value {
 #[test]
 fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
     let dir = tempfile::tempdir().unwrap();
-    let model = learn(dir.path(), "model.json", &["--algo", "model"]);
-    let config = promp_mean_config(dir.path());
+    let quick = learn_config(dir.path(), QUICK_PRIOR);
+    let model = learn(
+        dir.path(),
+        "model.json",
+        &["--algo", "model", "--config", &quick],
+    );
+    let mean_dir = tempfile::tempdir().unwrap();
+    let config = learn_config(mean_dir.path(), "start = \"promp-mean\"");
     let mean = learn(
         dir.path(),
         "mean.json",
@@ -143,7 +134,12 @@ fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
 #[test]
 fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
     let dir = tempfile::tempdir().unwrap();
-    let policy = learn(dir.path(), "model.json", &["--algo", "model"]);
+    let quick = learn_config(dir.path(), QUICK_PRIOR);
+    let policy = learn(
+        dir.path(),
+        "model.json",
+        &["--algo", "model", "--config", &quick],
+    );
     let out = dir.path().join("online");
     let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/lab.toml");
     let run = rally(&[

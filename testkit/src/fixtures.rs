@@ -75,3 +75,20 @@ pub fn read(path: &str) -> String {
     let path = workspace_root().join(path);
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
 }
+
+/// A learn config in `dir`: config/learn.toml's defaults with `policy` as its `[policy]`
+/// keys and the shipped files named absolutely (a config's paths are relative to its
+/// folder): a test's prior can be fitted on fewer states (`model_states`) than the
+/// shipped 12 000, which take 20 s of planning.
+pub fn learn_config(dir: &std::path::Path, policy: &str) -> String {
+    let config = workspace_root().join("config");
+    let text = format!(
+        "[policy]\n{policy}\n[files]\nurdf = {:?}\npromp = {:?}\nsim = {:?}\n",
+        config.join("wam7.urdf"),
+        config.join("promp.json"),
+        config.join("sim.toml")
+    );
+    let file = dir.join("learn.toml");
+    std::fs::write(&file, text).unwrap_or_else(|e| panic!("writing {}: {e}", file.display()));
+    file.to_string_lossy().into_owned()
+}

@@ -249,6 +249,8 @@ fn the_exponential_gradient_rests_on_fewer_episodes_as_gamma_grows() {
 /// nothing at zero noise, where it returns as the fast task says it does.
 #[test]
 fn prediction_errors_cost_the_returns_and_none_without_noise() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = rally_testkit::fixtures::learn_config(dir.path(), "model_states = 2000");
     let rows = json_lines(&[
         "exp",
         "returns",
@@ -264,6 +266,8 @@ fn prediction_errors_cost_the_returns_and_none_without_noise() {
         "300",
         "--eval-balls",
         "300",
+        "--config",
+        &config,
         "--json",
         "--quiet",
     ]);
@@ -357,9 +361,13 @@ fn a_sharded_sweep_merges_into_the_whole_sweeps_output() {
 /// EKF's errors — in two shards merges digit for digit.
 #[test]
 fn the_returns_sweep_shards() {
-    let sweep = "returns --gammas 0,1 --noise 0,0.01 --iterations 1 --rollouts 20 \
-                 --features 64 --tracks 100 --eval-balls 50 --quiet";
-    shards_merge_into_the_whole(sweep, 2, 6, &[]);
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = format!(
+        "returns --gammas 0,1 --noise 0,0.01 --iterations 1 --rollouts 20 --features 64 \
+         --tracks 100 --eval-balls 50 --quiet --config {}",
+        rally_testkit::fixtures::learn_config(dir.path(), "model_states = 500")
+    );
+    shards_merge_into_the_whole(&sweep, 2, 6, &[]);
 }
 
 /// The learners' sweep in two shards: the same runs, their wall times aside.

@@ -39,6 +39,9 @@ pub struct PolicyConfig {
     pub min_sigma: f64,
     /// Where θ's mean starts.
     pub start: Start,
+    /// States of the task the contact-aware prior (`start = "model"`) is fitted on: its
+    /// planning, one contact-aware solve per state, is most of a fit's time.
+    pub model_states: usize,
 }
 
 /// A learner's first policy mean.
@@ -113,6 +116,7 @@ impl Default for PolicyConfig {
             sigma: 0.2,
             min_sigma: 0.01,
             start: Start::Model,
+            model_states: 12000,
         }
     }
 }
@@ -143,7 +147,10 @@ impl Validate for LearnConfig {
     fn validate(&self) -> Checked {
         self.task.validate().map_err(|e| e.within("task"))?;
         let PolicyConfig {
-            sigma, min_sigma, ..
+            sigma,
+            min_sigma,
+            model_states,
+            ..
         } = self.policy;
         check::positive("policy.sigma", sigma, 100.0, "")?;
         check::within(
@@ -151,6 +158,14 @@ impl Validate for LearnConfig {
             min_sigma,
             f64::MIN_POSITIVE..=sigma,
             "(up to policy.sigma)",
+        )?;
+        // Fewer than a few hundred states leave most of the features unfitted; more than
+        // a million is hours of planning.
+        check::within(
+            "policy.model_states",
+            model_states as f64,
+            200.0..=1e6,
+            "states",
         )?;
         for (name, algorithm) in [
             ("ppo", &self.ppo),

@@ -406,36 +406,34 @@ pub fn fresh_policy(
         .sigma
         .max(algorithm.min_sigma().unwrap_or(0.0));
     let policy = match config.policy.start {
-        Start::Model => model_policy(task, features, sigma, seed).0,
+        Start::Model => model_policy(task, features, sigma, config.policy.model_states, seed).0,
         Start::PrompMean => initial_policy(task, features, sigma, seed),
     };
     policy.with_min_sigma(config.policy.min_sigma)
 }
 
-/// States the contact-aware prior is fitted on.
-const MODEL_STATES: usize = 12000;
-
 /// What fitting the prior came to.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct ModelFit {
-    /// States the prior planned a return for, of [`MODEL_STATES`].
+    /// States the prior planned a return for, of the states it was fitted on.
     pub planned: usize,
     /// Of those, the ones whose ρ lies beyond the ProMP's ±width σ (taken at the edge).
     pub clamped: usize,
 }
 
-/// The contact-aware prior as a policy on `count` RFFs: its θ for each of
-/// [`MODEL_STATES`] states of the task, fitted by ridge regression (a weighted fit with
-/// equal weights); σ is the fit's residual, at least `sigma`.
+/// The contact-aware prior as a policy on `count` RFFs: its θ for each of `states`
+/// states of the task, fitted by ridge regression (a weighted fit with equal weights);
+/// σ is the fit's residual, at least `sigma`.
 pub fn model_policy(
     task: &HittingTask,
     count: usize,
     sigma: f64,
+    states: usize,
     seed: u64,
 ) -> (GaussianPolicy, ModelFit) {
     let mut policy = initial_policy(task, count, sigma, seed);
     let mut rng = SmallRng::seed_from_u64(0x0DE1 ^ seed);
-    let contexts: Vec<Vec<f64>> = (0..MODEL_STATES)
+    let contexts: Vec<Vec<f64>> = (0..states)
         .map(|_| {
             let mut s = vec![0.0; task.context_dim()];
             task.sample_context(&mut rng, &mut s);
@@ -481,13 +479,20 @@ pub fn model_policy(
 /// `--algo model`: the prior fitted, at the exploration floor, written and evaluated.
 fn model_only(args: &Args, config: &LearnConfig, task: &HittingTask) -> Result<Learned, Failure> {
     let started = Instant::now();
-    let (policy, fit) = model_policy(task, args.features(), config.policy.min_sigma, args.seed);
+    let states = config.policy.model_states;
+    let (policy, fit) = model_policy(
+        task,
+        args.features(),
+        config.policy.min_sigma,
+        states,
+        args.seed,
+    );
     let policy = policy.with_max_sigma(config.policy.min_sigma);
     let seconds = started.elapsed().as_secs_f64();
     write_json(&args.out, &policy)?;
     if !args.quiet {
         rally_program::errln!(
-            "the contact-aware prior planned {} of {MODEL_STATES} states ({} beyond the ProMP's \
+            "the contact-aware prior planned {} of {states} states ({} beyond the ProMP's \
              ±{}σ, taken at its edge); fitted on {} features in {seconds:.1} s",
             fit.planned,
             fit.clamped,
