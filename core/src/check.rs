@@ -17,12 +17,16 @@ use serde::de::DeserializeOwned;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{key} = {value}: {expected}")]
 pub struct Invalid {
+    /// The key, with its section (`task.horizon`, `arm.stiffness[2]`).
     pub key: String,
+    /// The value given, as written back.
     pub value: String,
+    /// What it must be instead.
     pub expected: String,
 }
 
 impl Invalid {
+    /// `key` = `value` is wrong: it must be `expected`.
     pub fn new(key: impl Into<String>, value: impl Display, expected: impl Into<String>) -> Self {
         Self {
             key: key.into(),
@@ -38,18 +42,27 @@ impl Invalid {
     }
 }
 
+/// The result of a [`Validate::validate`]: the first wrong value, named.
 pub type Checked = Result<(), Invalid>;
 
 /// A type whose values can be wrong in ways its type does not say.
 pub trait Validate {
+    /// The first value that is wrong, named by its key.
     fn validate(&self) -> Checked;
 }
 
 /// A configuration text that did not make a valid value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
+    /// Not TOML.
     #[error("line {line}: {message}")]
-    Syntax { line: usize, message: String },
+    Syntax {
+        /// The line of the text the parser stopped at.
+        line: usize,
+        /// What the parser said.
+        message: String,
+    },
+    /// TOML, but a value is wrong.
     #[error(transparent)]
     Invalid(#[from] Invalid),
     /// Refused by the type's own check, which says why.
@@ -78,13 +91,22 @@ fn syntax(text: &str) -> impl Fn(toml::de::Error) -> ConfigError + '_ {
 /// A config file that could not be used: unreadable, or not a valid config.
 #[derive(Debug, thiserror::Error)]
 pub enum LoadError {
+    /// The file could not be read.
     #[error("{}: {source}", path.display())]
     Read {
+        /// The file.
         path: PathBuf,
+        /// Why not.
         source: std::io::Error,
     },
+    /// The file's text is not a valid config.
     #[error("{}: {source}", path.display())]
-    Config { path: PathBuf, source: ConfigError },
+    Config {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong in it.
+        source: ConfigError,
+    },
 }
 
 /// The config `parse` makes of the file at `path`, whose reading gave `text` (the

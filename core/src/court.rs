@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::ball::{BallState, FlightModel};
 use crate::check::{self, Checked, Invalid, Validate};
 
+/// The net and the opponent's half (`[court]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Court {
@@ -74,6 +75,7 @@ pub enum Fate {
 /// A struck ball's flight, judged.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Judged {
+    /// How the flight ended.
     pub fate: Fate,
     /// Where it first reached the floor (its centre one radius above it); None in the net.
     pub landing: Option<Vector3<f64>>,
@@ -83,6 +85,7 @@ pub struct Judged {
 }
 
 impl Judged {
+    /// Whether the ball cleared the net and landed in the opponent's half.
     pub fn returned(&self) -> bool {
         self.fate == Fate::In
     }
@@ -171,6 +174,7 @@ impl Court {
 /// A flight traced through the net.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Traced {
+    /// Where the traced flight first reached the floor, if it did within the trace.
     pub landing: Option<Vector3<f64>>,
     /// As [`Judged::clearance`].
     pub clearance: f64,

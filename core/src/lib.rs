@@ -6,6 +6,8 @@
 //! nothing. The one use of threads is rayon for a batch's rollouts, off the control path
 //! and optional.
 
+#![warn(missing_docs, unreachable_pub)]
+
 pub mod ball;
 pub mod check;
 pub mod court;

@@ -9,7 +9,9 @@ use super::flight::{FlightModel, Matrix7, Vector7};
 /// An axis-aligned plane, crossed when the coordinate `axis` falls through `level`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CrossingPlane {
+    /// The coordinate: 0 for x, 1 for y, 2 for z.
     pub axis: usize,
+    /// The plane's value of that coordinate, m.
     pub level: f64,
 }
 
@@ -51,14 +53,18 @@ pub type CrossingCovariance = SMatrix<f64, 7, 7>;
 pub struct Crossing {
     /// Time of the crossing, on the clock of the state it was predicted from, s.
     pub time: f64,
+    /// Where the ball crosses, m.
     pub position: Vector3<f64>,
+    /// Its velocity there, m/s.
     pub velocity: Vector3<f64>,
 }
 
 /// A predicted crossing with its uncertainty.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CrossingPrediction {
+    /// The crossing from the estimate's mean.
     pub crossing: Crossing,
+    /// Its uncertainty, the estimate's covariance carried to the crossing.
     pub covariance: CrossingCovariance,
 }
 

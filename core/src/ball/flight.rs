@@ -7,7 +7,9 @@
 
 use nalgebra::{Matrix3x4, SMatrix, SVector, Vector3};
 
+/// A ball's filter state: position, velocity and drag coefficient `[p; v; k]`.
 pub type Vector7 = SVector<f64, 7>;
+/// The covariance of a [`Vector7`] state, and the flight's Jacobians.
 pub type Matrix7 = SMatrix<f64, 7, 7>;
 
 /// Index of the drag coefficient in the 7-state.
@@ -16,12 +18,16 @@ pub const DRAG: usize = 6;
 /// Position, velocity and drag coefficient of a ball in flight.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BallState {
+    /// Position, m.
     pub position: Vector3<f64>,
+    /// Velocity, m/s.
     pub velocity: Vector3<f64>,
+    /// Quadratic drag coefficient k (drag acceleration −k‖v‖v), 1/m.
     pub drag: f64,
 }
 
 impl BallState {
+    /// A state of `position`, `velocity` and `drag`.
     pub fn new(position: Vector3<f64>, velocity: Vector3<f64>, drag: f64) -> Self {
         Self {
             position,
@@ -30,11 +36,13 @@ impl BallState {
         }
     }
 
+    /// As the filter's state vector `[p; v; k]`.
     pub fn to_vector(&self) -> Vector7 {
         let (p, v) = (self.position, self.velocity);
         Vector7::from([p.x, p.y, p.z, v.x, v.y, v.z, self.drag])
     }
 
+    /// From the filter's state vector `[p; v; k]`.
     pub fn from_vector(x: &Vector7) -> Self {
         Self {
             position: x.fixed_rows::<3>(0).into(),
@@ -52,6 +60,7 @@ pub struct FlightModel {
 }
 
 impl FlightModel {
+    /// Flight under `gravity` (m/s², positive: it pulls down along −z) and drag.
     pub fn new(gravity: f64) -> Self {
         Self { gravity }
     }

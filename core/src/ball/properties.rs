@@ -9,7 +9,9 @@ pub const STANDARD_GRAVITY: f64 = 9.80665;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum BallKind {
+    /// A 40 mm, 2.7 g table-tennis ball.
     TableTennis,
+    /// A badminton shuttlecock (its drag is much larger: terminal speed ≈ 7 m/s).
     Shuttlecock,
 }
 
@@ -43,6 +45,7 @@ impl BallProperties {
         drag: 0.21,
     };
 
+    /// The preset of `kind`.
     pub fn of(kind: BallKind) -> Self {
         match kind {
             BallKind::TableTennis => Self::TABLE_TENNIS,

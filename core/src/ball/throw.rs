@@ -29,6 +29,7 @@ pub struct ThrowDistribution {
     pub distance: Interval,
     /// Launch y and z, m.
     pub launch_y: Interval,
+    /// Launch z, the height, m.
     pub launch_z: Interval,
     /// Centre (y, z) of the hitting area on the plane, m.
     pub area_center: [f64; 2],
@@ -57,9 +58,11 @@ impl Default for ThrowDistribution {
 /// One throw: the ball at launch (t = 0) and where it was aimed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Throw {
+    /// The ball as it leaves the launcher.
     pub launch: BallState,
     /// The aimed crossing point on the hitting plane.
     pub target: Vector3<f64>,
+    /// Time from launch to the aimed crossing, s.
     pub flight_time: f64,
 }
 

@@ -21,7 +21,9 @@ use crate::tracking::Observation;
 /// An observation in a fit, and whether the fit counts it.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Sample {
+    /// The observation.
     pub observation: Observation,
+    /// Whether the fit counts it (false: an outlier of the last fit).
     pub inlier: bool,
 }
 
@@ -37,18 +39,22 @@ impl From<Observation> for Sample {
 /// The least-squares problem apart from its data.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FitProblem {
+    /// The flight the fit integrates.
     pub model: FlightModel,
     /// Measurement noise per axis, m.
     pub sigma: f64,
+    /// The drag coefficient's prior, a pseudo-observation of k.
     pub drag_prior: DragPrior,
     /// Largest RK4 step between observations, s.
     pub step: f64,
+    /// Levenberg–Marquardt iterations at most.
     pub max_iterations: usize,
     /// Observations whose |r|²/σ² exceeds this after a fit are dropped and the fit redone.
     pub outlier_chi2: f64,
 }
 
 impl FitProblem {
+    /// The problem `config` states (its `[batch]`, noise and drag prior).
     pub fn new(config: &EstimatorConfig) -> Self {
         Self {
             model: config.flight_model(),
@@ -372,6 +378,7 @@ pub struct BatchEstimator {
 }
 
 impl BatchEstimator {
+    /// An estimator with no observations yet, set by `config`.
     pub fn new(config: &EstimatorConfig) -> Self {
         Self {
             problem: FitProblem::new(config),

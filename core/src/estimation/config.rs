@@ -7,6 +7,8 @@ use serde::{Deserialize, Serialize};
 use crate::ball::{BallKind, BallProperties, FlightModel, Integration, Matrix7, STANDARD_GRAVITY};
 use crate::check::{Checked, Invalid, Validate, positive, within};
 
+/// The ball estimators' settings (config/estimator.toml): the flight, the noise, the start,
+/// the gating and the prediction, for the EKF and the batch fit alike.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EstimatorConfig {
@@ -16,11 +18,17 @@ pub struct EstimatorConfig {
     pub gravity: f64,
     /// Tracker noise per axis (the measurement noise R = σ²I), m.
     pub measurement_sigma: f64,
+    /// How far the flight may stray from the drag model per second (`[process_noise]`).
     pub process_noise: ProcessNoise,
+    /// The prior of the drag coefficient k (`[drag_prior]`).
     pub drag_prior: DragPrior,
+    /// How a track starts (`[start]`).
     pub start: Start,
+    /// Which observations are believed (`[gating]`).
     pub gating: Gating,
+    /// How states are flown ahead to the plane (`[prediction]`).
     pub prediction: Prediction,
+    /// The batch estimator's window (`[batch]`).
     pub batch: Batch,
 }
 
@@ -41,10 +49,13 @@ pub struct ProcessNoise {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DragPrior {
+    /// The prior mean of k, 1/m (the ball's preset drag).
     pub mean: f64,
+    /// Its standard deviation, 1/m.
     pub sigma: f64,
 }
 
+/// How a track's first estimate is made.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum StartMethod {
@@ -56,9 +67,11 @@ pub enum StartMethod {
     TwoPoint,
 }
 
+/// How a track starts (`[start]`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Start {
+    /// The start's method.
     pub method: StartMethod,
     /// Observations gathered before the filter starts (at least 2; at least 4 for the
     /// least-squares start).
@@ -67,6 +80,7 @@ pub struct Start {
     pub initial_sigma: [f64; 3],
 }
 
+/// Which observations the filter believes (`[gating]`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Gating {
@@ -90,6 +104,7 @@ impl Gating {
     }
 }
 
+/// How far and how finely a state is flown ahead (`[prediction]`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Prediction {
@@ -99,6 +114,7 @@ pub struct Prediction {
     pub horizon: f64,
 }
 
+/// The batch estimator's window (`[batch]`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Batch {
@@ -254,6 +270,8 @@ impl EstimatorConfig {
         }
     }
 
+    /// The shipped preset `name`: `rally` (the default) or `thesis` (eq. 5.16's start); any
+    /// other name is an error that lists them.
     pub fn preset(name: &str) -> Result<Self, ConfigError> {
         match name {
             "rally" => Ok(Self::rally()),
@@ -280,10 +298,12 @@ impl EstimatorConfig {
         crate::check::from_toml_over(&rest, &preset)
     }
 
+    /// Flight under this config's gravity.
     pub fn flight_model(&self) -> FlightModel {
         FlightModel::new(self.gravity)
     }
 
+    /// The RK4 step and horizon of predictions.
     pub fn integration(&self) -> Integration {
         Integration {
             step: self.prediction.step,
@@ -298,6 +318,7 @@ impl EstimatorConfig {
         Matrix7::from_diagonal(&[p, p, p, v, v, v, k].into())
     }
 
+    /// The measurement noise R's diagonal, σ² per axis, m².
     pub fn measurement_variance(&self) -> Vector3<f64> {
         Vector3::repeat(self.measurement_sigma.powi(2))
     }

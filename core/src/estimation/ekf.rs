@@ -18,6 +18,7 @@ pub trait ProcessModel<const N: usize> {
 
 /// The measurement y = h(x) + v, v ~ N(0, R).
 pub trait MeasurementModel<const N: usize, const M: usize> {
+    /// h(x): the measurement the state `x` would give.
     fn predict(&self, x: &SVector<f64, N>) -> SVector<f64, M>;
     /// C = ∂h/∂x at `x`.
     fn jacobian(&self, x: &SVector<f64, N>) -> SMatrix<f64, M, N>;
@@ -28,7 +29,9 @@ pub trait MeasurementModel<const N: usize, const M: usize> {
 /// Mean and covariance of a Gaussian state estimate.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Ekf<const N: usize> {
+    /// The mean.
     pub x: SVector<f64, N>,
+    /// The covariance.
     pub p: SMatrix<f64, N, N>,
 }
 
@@ -46,6 +49,7 @@ pub struct Innovation<const N: usize, const M: usize> {
 }
 
 impl<const N: usize> Ekf<N> {
+    /// An estimate of mean `x` and covariance `p`.
     pub fn new(x: SVector<f64, N>, p: SMatrix<f64, N, N>) -> Self {
         Self { x, p }
     }

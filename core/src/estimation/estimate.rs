@@ -15,12 +15,16 @@ use super::EstimatorConfig;
 /// A Gaussian estimate of the ball's 7-state at time `t`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Estimate {
+    /// The time it holds at, on the observations' clock, s.
     pub t: f64,
+    /// The mean `[p; v; k]`.
     pub x: Vector7,
+    /// Its covariance.
     pub p: Matrix7,
 }
 
 impl Estimate {
+    /// The mean as a ball state.
     pub fn state(&self) -> BallState {
         BallState::from_vector(&self.x)
     }
@@ -30,13 +34,24 @@ impl Estimate {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Rejection {
     /// A coordinate or the timestamp is NaN or infinite.
-    NonFinite { t: f64 },
+    NonFinite {
+        /// The observation's timestamp, s.
+        t: f64,
+    },
     /// The timestamp is not after the last accepted observation's.
-    OutOfOrder { t: f64, last: f64 },
+    OutOfOrder {
+        /// The observation's timestamp, s.
+        t: f64,
+        /// The last accepted one's, s.
+        last: f64,
+    },
     /// Too far from the prediction: squared Mahalanobis distance above the gate.
     Outlier {
+        /// The observation's timestamp, s.
         t: f64,
+        /// Its squared Mahalanobis distance from the prediction.
         mahalanobis_sq: f64,
+        /// The gate it exceeded (`gating.chi2`).
         gate: f64,
     },
 }
@@ -83,9 +98,13 @@ pub enum Accepted {
 /// How many observations went which way, since construction.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Counters {
+    /// Observations the estimate took in.
     pub accepted: u64,
+    /// Refused for a NaN or infinite value.
     pub non_finite: u64,
+    /// Refused for a timestamp not after the last accepted.
     pub out_of_order: u64,
+    /// Refused as outliers by the gate.
     pub outliers: u64,
     /// Tracks begun: the first observation and every one after a gap.
     pub tracks: u64,
@@ -115,18 +134,23 @@ pub trait BallEstimator {
     /// Forgets the current ball.
     fn reset(&mut self);
 
+    /// How many observations went which way since construction.
     fn counters(&self) -> Counters;
 }
 
 /// Predicts plane crossings from estimates: the open-loop flight with its covariance.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CrossingPredictor {
+    /// The flight the estimate is carried along.
     pub model: FlightModel,
+    /// The process noise density Q_c the covariance grows by, per second.
     pub process_noise: Matrix7,
+    /// The RK4 step and how far ahead a crossing is searched for.
     pub integration: Integration,
 }
 
 impl CrossingPredictor {
+    /// The predictor `config` states.
     pub fn new(config: &EstimatorConfig) -> Self {
         Self {
             model: config.flight_model(),
@@ -135,6 +159,8 @@ impl CrossingPredictor {
         }
     }
 
+    /// Where and when `estimate` crosses `plane`, with its covariance; None if it does not
+    /// within the horizon.
     pub fn predict(&self, estimate: &Estimate, plane: CrossingPlane) -> Option<CrossingPrediction> {
         predict_crossing_with_covariance(
             &self.model,

@@ -15,8 +15,11 @@ use crate::tracking::{Observation, TrackerNoise, simulate_track};
 /// A simulated throw with what the tracker made of it and where it truly crossed.
 #[derive(Clone, Debug)]
 pub struct TrackedThrow {
+    /// The throw as launched.
     pub throw: Throw,
+    /// The tracker's noisy observations of its flight, in time order.
     pub observations: Vec<Observation>,
+    /// Where it truly crossed the hitting plane.
     pub crossing: Crossing,
 }
 
@@ -47,6 +50,7 @@ pub fn simulate_tracked_throw(
 /// The moment a commit rule chose on a track, as rallyd chooses it.
 #[derive(Clone, Debug)]
 pub struct Commit {
+    /// The estimate at the moment of the commit.
     pub estimate: Estimate,
     /// The crossing predicted then.
     pub crossing: Crossing,

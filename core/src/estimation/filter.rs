@@ -27,9 +27,11 @@ use crate::tracking::Observation;
 /// The drag flight as the EKF's process model (eq. 5.12), integrated with RK4.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BallProcess {
+    /// The flight it integrates.
     pub model: FlightModel,
     /// Continuous-time noise density Q_c; Q = Q_c·dt.
     pub noise_density: Matrix7,
+    /// Largest RK4 step of a time update, s.
     pub max_step: f64,
 }
 
@@ -46,6 +48,7 @@ impl ProcessModel<7> for BallProcess {
 /// The tracker sees the ball's position (eq. 5.13).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PositionMeasurement {
+    /// R's diagonal: σ² per axis, m².
     pub variance: Vector3<f64>,
 }
 
@@ -124,6 +127,7 @@ pub struct BallFilter {
 }
 
 impl BallFilter {
+    /// A filter with no ball yet, set by `config`.
     pub fn new(config: &EstimatorConfig) -> Self {
         Self {
             config: config.clone(),
@@ -143,6 +147,7 @@ impl BallFilter {
         }
     }
 
+    /// The settings it was made with.
     pub fn config(&self) -> &EstimatorConfig {
         &self.config
     }

@@ -7,6 +7,7 @@ pub const START_CAPACITY: usize = 32;
 /// Observations the batch estimator keeps: over 4 s at 120 Hz.
 pub const WINDOW_CAPACITY: usize = 512;
 
+/// Up to `CAP` items of `T`, the newest kept when full: a ring buffer in place.
 #[derive(Clone, Debug)]
 pub struct Window<T: Copy + Default, const CAP: usize> {
     items: [T; CAP],
@@ -26,14 +27,17 @@ impl<T: Copy + Default, const CAP: usize> Default for Window<T, CAP> {
 }
 
 impl<T: Copy + Default, const CAP: usize> Window<T, CAP> {
+    /// Items held.
     pub fn len(&self) -> usize {
         self.len
     }
 
+    /// Whether it holds none.
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }
 
+    /// Forgets every item (keeps the room).
     pub fn clear(&mut self) {
         self.head = 0;
         self.len = 0;
@@ -74,6 +78,7 @@ impl<T: Copy + Default, const CAP: usize> Window<T, CAP> {
         }
     }
 
+    /// The `i`-th oldest item, to change it; None past the newest.
     pub fn get_mut(&mut self, i: usize) -> Option<&mut T> {
         if i < self.len {
             Some(&mut self.items[(self.head + i) % CAP])
@@ -82,6 +87,7 @@ impl<T: Copy + Default, const CAP: usize> Window<T, CAP> {
         }
     }
 
+    /// The newest item, if any.
     pub fn newest(&self) -> Option<&T> {
         self.len.checked_sub(1).and_then(|i| self.get(i))
     }

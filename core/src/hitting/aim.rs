@@ -39,8 +39,11 @@ pub struct Aim {
 /// was given for it, and where the ball landed (the tracker's judgement), floor x, y.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Landing {
+    /// The ball's state s when the policy committed (its τ_des included).
     pub context: [f64; CONTEXT_DIM],
+    /// The aim given for it, floor x, y, m.
     pub aim: [f64; 2],
+    /// Where it landed, floor x, y, m.
     pub landing: [f64; 2],
 }
 
@@ -72,16 +75,20 @@ impl Default for AimFit {
     }
 }
 
+/// Why no correction of the aim was fitted.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum AimError {
+    /// There were no landings.
     #[error("no landing to learn from")]
     NoLanding,
+    /// A landing, an aim or a state had a NaN or an infinity.
     #[error("a landing, aim or state is not finite")]
     NotFinite,
     #[error(
         "the landings do not follow the aim (its gain's singular values {0:.2} and {1:.2}): \
          no correction"
     )]
+    /// The landings do not move with the aim: the fitted gain's two singular values.
     NoGain(f64, f64),
 }
 

@@ -10,34 +10,53 @@ use crate::ball::Crossing;
 use crate::movement::{ProMp, ProMpError, ViaPointConditioner};
 use crate::policy::GaussianPolicy;
 
+/// Why a policy cannot be committed with.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CommitError {
+    /// More features than rallyd has room for: the policy's count.
     #[error("the policy has {0} features; rallyd takes at most {max}", max = super::MAX_FEATURES)]
     TooManyFeatures(usize),
     #[error(
         "the policy expects a {0}-dimensional state; the hit's has {CONTEXT_DIM} (s = [x_b; ẋ_b; T; τ_des]; 0 for an episodic policy)"
     )]
+    /// The policy's state is not the hit's: its dimension.
     StateDimensions(usize),
     #[error(
         "the policy has {actions} actions; the hit's θ has {rho} (q and q̇ at the hit per joint)"
     )]
-    ActionDimensions { actions: usize, rho: usize },
+    /// The policy's actions are not the hit's θ.
+    ActionDimensions {
+        /// The policy's actions.
+        actions: usize,
+        /// ρ's dimension, 2 per joint.
+        rho: usize,
+    },
+    /// The ProMP cannot be conditioned.
     #[error(transparent)]
     ProMp(#[from] ProMpError),
+    /// The policy is not valid.
     #[error(transparent)]
     Policy(#[from] crate::policy::PolicyError),
 }
 
+/// The commit of a hitting movement: a ball's state s in, the policy's θ, its ρ = [q; q̇]
+/// at the hit within the ProMP's bounds and the conditioned ProMP's weights out, with no
+/// allocation (its buffers are made once, for the largest policy).
 pub struct Committer {
+    /// The policy θ is drawn from.
     pub policy: GaussianPolicy,
     conditioner: ViaPointConditioner,
     bounds: MetaParameterBounds,
     /// How many σ of the ProMP at the hit ρ may span (3 in the thesis).
     pub width: f64,
     phi: Vec<f64>,
+    /// The last commit's state s.
     pub context: [f64; CONTEXT_DIM],
+    /// The last commit's θ (sigmoid space).
     pub theta: Vec<f64>,
+    /// The last commit's ρ = [q; q̇] at the hit.
     pub rho: Vec<f64>,
+    /// The last commit's conditioned ProMP weights.
     pub weights: Vec<f64>,
 }
 
@@ -124,6 +143,7 @@ impl Committer {
         Ok(&self.weights)
     }
 
+    /// ρ's bounds, ρ_min and ρ_max.
     pub fn bounds(&self) -> &MetaParameterBounds {
         &self.bounds
     }

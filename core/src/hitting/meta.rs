@@ -6,7 +6,9 @@ use crate::movement::ViaPointConditioner;
 /// ρ_min and ρ_max for ρ = [q; q̇] at the via point, for one duration.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MetaParameterBounds {
+    /// ρ_min, per component.
     pub min: Vec<f64>,
+    /// ρ_max, per component.
     pub max: Vec<f64>,
     mean_q: Vec<f64>,
     sd_q: Vec<f64>,

@@ -59,22 +59,28 @@ pub struct ReturnPlan {
     pub racket: RacketState,
     /// ρ = [q; q̇] at the hit.
     pub q: DVector<f64>,
+    /// q̇ of ρ.
     pub qd: DVector<f64>,
 }
 
 /// The racket at the hit.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RacketState {
+    /// The racket's centre, m.
     pub position: Vector3<f64>,
+    /// Its face's unit normal.
     pub normal: Vector3<f64>,
+    /// Its velocity, m/s.
     pub velocity: Vector3<f64>,
 }
 
 /// Why no plan was found.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum NoPlan {
+    /// No flight reaches the target over the net.
     #[error("no flight within {MAX_SPEED} m/s lands on the target over the net")]
     Flight,
+    /// The racket state the flight needs is out of the arm's reach.
     #[error("the racket state is out of the arm's reach")]
     Reach,
 }
@@ -82,16 +88,21 @@ pub enum NoPlan {
 /// The world the prior plans in.
 #[derive(Clone, Debug)]
 pub struct ContactPrior {
+    /// The ball's flight.
     pub flight: FlightModel,
+    /// The net and the half a return must land in.
     pub court: Court,
     /// The ball's radius, m, and drag, 1/m.
     pub radius: f64,
+    /// The ball's drag coefficient k, 1/m.
     pub drag: f64,
     /// The strings' effective restitution (calibrated to the simulator's contact).
     pub restitution: f64,
     /// The least the ball's underside clears the net by, m.
     pub clearance: f64,
+    /// The arm that plays the stroke.
     pub arm: Arm,
+    /// Its racket head frame.
     pub head: Frame,
     /// The arm's root in the world (mounted upright).
     pub mount: Vector3<f64>,

@@ -47,8 +47,11 @@ const EXCESS_COST: f64 = 10.0;
 /// that the learner trains on the launcher's throws and the sim's racket.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HittingWorld {
+    /// The launcher's throws.
     pub throws: ThrowDistribution,
+    /// The ball's properties.
     pub ball: BallProperties,
+    /// Gravity, m/s².
     pub gravity: f64,
     /// Ball on strings: the effective restitution of the sim's contact
     /// (`RacketConfig::effective_restitution`).
@@ -59,6 +62,7 @@ pub struct HittingWorld {
     pub rest: Vec<f64>,
     /// The net a return must clear and the half it must land in.
     pub court: Court,
+    /// The task's settings (cost, horizon, target spread).
     pub task: TaskConfig,
 }
 
@@ -139,16 +143,20 @@ impl Demand {
 /// One evaluated stroke.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Stroke {
+    /// Whether and how the racket met the ball.
     pub outcome: HitOutcome,
+    /// The contact, if the ball was hit.
     pub strike: Option<Strike>,
     /// How the struck ball's flight ended (None: not hit).
     pub judged: Option<Judged>,
     /// What the conditioned stroke asks of the arm beyond its limits.
     pub demand: Demand,
+    /// The stroke's cost, the task's reward negated.
     pub cost: f64,
 }
 
 impl Stroke {
+    /// Whether the racket struck the ball.
     pub fn hit(&self) -> bool {
         self.strike.is_some()
     }
@@ -159,6 +167,9 @@ impl Stroke {
     }
 }
 
+/// The robot-badminton hitting task: a ball's state s, a θ in, the ProMP conditioned on θ's
+/// ρ and played on the arm against the ball's flight, the stroke judged and costed; fast
+/// and pure, for the learners' rollouts.
 pub struct HittingTask {
     world: HittingWorld,
     flight: FlightModel,
@@ -193,18 +204,35 @@ struct Scratch {
     peak_torque: Vec<f64>,
 }
 
+/// Why the task could not be built.
 #[derive(Debug, thiserror::Error)]
 pub enum TaskError {
+    /// The robot model is not valid.
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// The ProMP's joints are not the arm's.
     #[error("the ProMP has {promp} joints, the arm {arm}")]
-    Joints { promp: usize, arm: usize },
+    Joints {
+        /// The ProMP's joints.
+        promp: usize,
+        /// The arm's joints.
+        arm: usize,
+    },
+    /// The ProMP has no hit phase.
     #[error("the ProMP has no hit phase (fit it with `rally promp fit`)")]
     NoHitPhase,
+    /// The rest posture's joints are not the arm's.
     #[error("the rest posture has {got} joints, the arm {arm}")]
-    Rest { got: usize, arm: usize },
+    Rest {
+        /// The rest posture's.
+        got: usize,
+        /// The arm's joints.
+        arm: usize,
+    },
+    /// The horizon range [min, max] is not positive and ordered, s.
     #[error("the horizon range [{0}, {1}] s must be positive and ordered")]
     Horizon(f64, f64),
+    /// The target spread is not two finite values ≥ 0, m.
     #[error("target_spread = {0:?}: want two finite values ≥ 0, m")]
     TargetSpread([f64; 2]),
 }
@@ -304,6 +332,7 @@ impl HittingTask {
         })
     }
 
+    /// The world the task plays.
     pub fn world(&self) -> &HittingWorld {
         &self.world
     }

@@ -8,17 +8,24 @@ use serde::{Deserialize, Serialize};
 
 use crate::ball::throw::Interval;
 
+/// When a ball's hit is (the T of its state s).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Timing {
     /// T drawn per ball, uniformly from the horizon range (as the policy learnt).
     Drawn,
     /// The same T for every ball.
-    Fixed { horizon: f64 },
+    Fixed {
+        /// T, s.
+        horizon: f64,
+    },
     /// As early as the prediction allows: the first moment inside the horizon range at
     /// which the predicted crossing's standard deviation (the larger of y and z) is at
     /// most `sigma`, m; the range's short end if it never is.
-    Confident { sigma: f64 },
+    Confident {
+        /// The predicted crossing's standard deviation to wait for, m.
+        sigma: f64,
+    },
 }
 
 impl Timing {

@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Normalised Gaussian basis functions over the phase z ∈ [0, 1], evenly centred, of one
+/// width (eq. 2.28).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GaussianBasis {
@@ -14,12 +16,16 @@ pub struct GaussianBasis {
 /// φ(z) and its first two derivatives with respect to z.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BasisValues {
+    /// φ(z).
     pub phi: Vec<f64>,
+    /// dφ/dz.
     pub dphi: Vec<f64>,
+    /// d²φ/dz².
     pub ddphi: Vec<f64>,
 }
 
 impl BasisValues {
+    /// Room for `count` basis functions' values.
     pub fn new(count: usize) -> Self {
         Self {
             phi: vec![0.0; count],
@@ -55,6 +61,7 @@ impl GaussianBasis {
         Self { centres, h }
     }
 
+    /// The number of basis functions.
     pub fn len(&self) -> usize {
         self.centres.len()
     }
@@ -77,10 +84,12 @@ impl GaussianBasis {
         check::positive("h", self.h, 10.0, "")
     }
 
+    /// Whether there are none.
     pub fn is_empty(&self) -> bool {
         self.centres.is_empty()
     }
 
+    /// h, the variance of each Gaussian, phase².
     pub fn width(&self) -> f64 {
         self.h
     }

@@ -20,6 +20,7 @@ pub fn dsmoothstep(s: f64) -> f64 {
 /// The offset fades out over the first `fraction` of the stroke.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StartBlend {
+    /// The share of the stroke the offset fades over, (0, 1].
     pub fraction: f64,
 }
 

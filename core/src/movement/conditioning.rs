@@ -93,10 +93,12 @@ impl ViaPointConditioner {
         }
     }
 
+    /// The phase of the via point, z ∈ [0, 1].
     pub fn phase(&self) -> f64 {
         self.phase
     }
 
+    /// Joints of the ProMP conditioned.
     pub fn dof(&self) -> usize {
         self.joints.len()
     }

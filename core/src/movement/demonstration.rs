@@ -8,28 +8,46 @@ use nalgebra::DMatrix;
 pub struct Demonstration {
     /// Where it came from, for messages.
     pub source: String,
+    /// Sample times from the start, s.
     pub times: Vec<f64>,
     /// dof × samples.
     pub positions: DMatrix<f64>,
 }
 
+/// Why a demonstration could not be read.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DemonstrationError {
+    /// A line of the file is not a sample.
     #[error("{file}: line {line}: {reason}")]
     Line {
+        /// The file.
         file: String,
+        /// The line, from 1.
         line: usize,
+        /// What is wrong with it.
         reason: String,
     },
+    /// The file as a whole is not a demonstration.
     #[error("{file}: {reason}")]
-    File { file: String, reason: String },
+    File {
+        /// The file.
+        file: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A demonstration has another number of joints than the first.
     #[error("{file} has {got} joints where {first} has {expected}")]
     JointCount {
+        /// The demonstration's file.
         file: String,
+        /// Its joints.
         got: usize,
+        /// The first demonstration's file.
         first: String,
+        /// Its joints.
         expected: usize,
     },
+    /// No demonstration was given.
     #[error("no demonstrations")]
     Empty,
 }
@@ -109,10 +127,12 @@ impl Demonstration {
         text
     }
 
+    /// Joints of the demonstration.
     pub fn dof(&self) -> usize {
         self.positions.nrows()
     }
 
+    /// Its duration, the last sample's time, s.
     pub fn duration(&self) -> f64 {
         self.times[self.times.len() - 1] - self.times[0]
     }

@@ -13,10 +13,16 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
+/// A dynamic movement primitive for hitting (Kober et al. 2010, eq. 2.24-2.27): a
+/// transformation system per joint that reaches a moving goal with its velocity at T, its
+/// forcing term learnt from one demonstration.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct HittingDmp {
+    /// α of the transformation system's spring.
     pub alpha: f64,
+    /// β of its damper.
     pub beta: f64,
+    /// α_z of the canonical system.
     pub alpha_z: f64,
     centres: Vec<f64>,
     widths: Vec<f64>,
@@ -24,18 +30,24 @@ pub struct HittingDmp {
     weights: DMatrix<f64>,
     /// The demonstration's start (y₀, ẏ₀), goal, final velocity and duration.
     pub start: DVector<f64>,
+    /// ẏ₀.
     pub start_velocity: DVector<f64>,
+    /// The goal g.
     pub goal: DVector<f64>,
+    /// The goal's velocity ġ, the velocity at T.
     pub goal_velocity: DVector<f64>,
+    /// T, s.
     pub duration: f64,
 }
 
 /// A rolled-out movement: samples every `dt`, the last at T.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rollout {
+    /// Sample times, s.
     pub times: Vec<f64>,
     /// dof × samples.
     pub positions: DMatrix<f64>,
+    /// dof × samples.
     pub velocities: DMatrix<f64>,
 }
 
@@ -107,6 +119,7 @@ impl HittingDmp {
         dmp
     }
 
+    /// Joints of the primitive.
     pub fn dof(&self) -> usize {
         self.goal.len()
     }

@@ -14,15 +14,23 @@ use super::demonstration::{Demonstration, DemonstrationError, check_consistent};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JointRange {
+    /// The joint's name in the URDF.
     pub name: String,
+    /// Its lower limit, rad.
     pub lower: f64,
+    /// Its upper limit, rad.
     pub upper: f64,
 }
 
+/// A probabilistic movement primitive (Paraschos et al. 2013, eq. 2.29-2.32): a Gaussian
+/// over the weights of every joint's basis functions, fitted on demonstrations, conditioned
+/// on via points.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProMp {
+    /// The basis functions over the phase.
     pub basis: GaussianBasis,
+    /// The joints, in the weights' order, with their ranges.
     pub joints: Vec<JointRange>,
     /// μ_w = [w₁; …; w_d], joint-major.
     pub mean: DVector<f64>,
@@ -35,8 +43,10 @@ pub struct ProMp {
     pub hit_phase: Option<f64>,
 }
 
+/// How a ProMP is fitted on demonstrations.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FitOptions {
+    /// Basis functions per joint.
     pub basis_count: usize,
     /// λ of the per-demonstration ridge regression, relative to the mean diagonal of ΦᵀΦ.
     pub ridge: f64,
@@ -51,48 +61,87 @@ impl Default for FitOptions {
     }
 }
 
+/// Why a ProMP could not be fitted, conditioned or used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ProMpError {
+    /// A demonstration could not be read.
     #[error(transparent)]
     Demonstration(#[from] DemonstrationError),
+    /// The demonstrations' joints are not the ranges'.
     #[error("the demonstrations have {demos} joints but {ranges} joint ranges were given")]
-    JointRanges { demos: usize, ranges: usize },
+    JointRanges {
+        /// Joints of the demonstrations.
+        demos: usize,
+        /// Joint ranges given.
+        ranges: usize,
+    },
+    /// A demonstration has fewer samples than basis functions.
     #[error("{file}: {samples} samples cannot fit {bases} bases")]
     TooShort {
+        /// The demonstration's file.
         file: String,
+        /// Its samples.
         samples: usize,
+        /// Basis functions to fit.
         bases: usize,
     },
+    /// A via point outside a joint's range.
     #[error("the via point puts joint {joint} at {value:.4}, outside its range [{lower}, {upper}]")]
     OutOfRange {
+        /// The joint.
         joint: String,
+        /// The via point's value, rad.
         value: f64,
+        /// The joint's lower limit, rad.
         lower: f64,
+        /// Its upper limit, rad.
         upper: f64,
     },
+    /// A value that must be finite and positive is not.
     #[error("{what} must be finite and positive, got {value}")]
-    NotPositive { what: &'static str, value: f64 },
+    NotPositive {
+        /// Which value.
+        what: &'static str,
+        /// What it was.
+        value: f64,
+    },
+    /// A via point of another number of joints.
     #[error("the via point has {got} values per q and q̇, the model {expected} joints")]
-    WrongLength { got: usize, expected: usize },
+    WrongLength {
+        /// Its values per q and q̇.
+        got: usize,
+        /// The model's joints.
+        expected: usize,
+    },
+    /// A linear solve failed: which.
     #[error("{0}")]
     Numerical(&'static str),
     #[error(
         "{file}: joint {joint} reaches {value:.3} rad at t = {t} s, outside its range [{lower}, {upper}] by more than {DEMO_TOLERANCE} rad"
     )]
+    /// A demonstration leaves a joint's range by more than 0.05 rad (a measured one
+    /// overshoots a hair; more is a wrong file).
     DemonstrationOutOfRange {
+        /// The demonstration's file.
         file: String,
+        /// The joint.
         joint: String,
+        /// When, s.
         t: f64,
+        /// Its value then, rad.
         value: f64,
+        /// The joint's lower limit, rad.
         lower: f64,
+        /// Its upper limit, rad.
         upper: f64,
     },
+    /// The fitted model's values are not valid.
     #[error("the fitted model is not usable: {0}")]
     Invalid(#[from] crate::check::Invalid),
 }
 
 /// How far a demonstration may leave a joint's range (a measured one overshoots a hair).
-pub const DEMO_TOLERANCE: f64 = 0.05;
+pub(crate) const DEMO_TOLERANCE: f64 = 0.05;
 
 impl crate::check::Validate for ProMp {
     fn validate(&self) -> crate::check::Checked {
@@ -141,8 +190,11 @@ impl crate::check::Validate for ProMp {
 /// The distribution of the joint state at one time (eq. 2.32), Σ_y = 0.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StateDistribution {
+    /// The mean joint positions, rad.
     pub q: DVector<f64>,
+    /// The mean joint velocities, rad/s.
     pub qd: DVector<f64>,
+    /// The mean joint accelerations, rad/s².
     pub qdd: DVector<f64>,
     /// Covariance of [q; q̇; q̈].
     pub covariance: DMatrix<f64>,
@@ -221,10 +273,12 @@ impl ProMp {
         self.hit_phase.unwrap_or(default)
     }
 
+    /// Joints of the primitive.
     pub fn dof(&self) -> usize {
         self.joints.len()
     }
 
+    /// Basis functions per joint.
     pub fn basis_count(&self) -> usize {
         self.basis.len()
     }
@@ -286,6 +340,8 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// The trajectory of `weights` (joint-major, `basis.len()` per joint) over `duration`
+    /// s.
     pub fn new(basis: GaussianBasis, dof: usize, weights: &[f64], duration: f64) -> Self {
         let values = BasisValues::new(basis.len());
         Self {
@@ -297,10 +353,12 @@ impl Trajectory {
         }
     }
 
+    /// Its duration, s.
     pub fn duration(&self) -> f64 {
         self.duration
     }
 
+    /// Its weights, joint-major.
     pub fn weights(&self) -> &[f64] {
         &self.weights
     }

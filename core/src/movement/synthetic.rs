@@ -15,12 +15,14 @@ use rand_distr::{Distribution, StandardNormal};
 use super::demonstration::Demonstration;
 use crate::robot::{Arm, Frame, HittingArea, IkOptions};
 
+/// How synthetic strokes are made.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StrokeOptions {
     /// Samples per second.
     pub rate: f64,
     /// Relative spread (1σ) of durations; amplitudes get twice it.
     pub variation: f64,
+    /// The seed of their variation.
     pub seed: u64,
 }
 
@@ -37,18 +39,27 @@ impl Default for StrokeOptions {
 /// A stroke and its ground truth.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SyntheticStroke {
+    /// The stroke as a demonstration would record it.
     pub demonstration: Demonstration,
+    /// When the racket meets the ball, s from the start.
     pub hit_time: f64,
+    /// Where, m.
     pub hit_point: Point3<f64>,
+    /// The joint positions at the hit, rad.
     pub hit_q: DVector<f64>,
+    /// The joint velocities at the hit, rad/s.
     pub hit_qd: DVector<f64>,
 }
 
+/// No racket pose facing the ball at a point is within reach.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("no racket pose facing the ball at ({x:.3}, {y:.3}, {z:.3}) is within reach")]
 pub struct Unreachable {
+    /// The point's x, m.
     pub x: f64,
+    /// Its y, m.
     pub y: f64,
+    /// Its z, m.
     pub z: f64,
 }
 
@@ -56,8 +67,11 @@ pub struct Unreachable {
 /// normal and the strings' velocity.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HitState {
+    /// The racket's centre, m.
     pub point: Point3<f64>,
+    /// Its face's unit normal.
     pub normal: Vector3<f64>,
+    /// Its strings' velocity, m/s.
     pub velocity: Vector3<f64>,
 }
 
@@ -321,10 +335,13 @@ fn quintic(
     p0 * h_p0 + v0 * (span * h_v0) + v1 * (span * h_v1) + p1 * h_p1
 }
 
+/// Why a synthetic stroke could not be made.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SyntheticError {
+    /// The hit point is out of reach.
     #[error(transparent)]
     Unreachable(#[from] Unreachable),
+    /// The stroke's ProMP could not be conditioned.
     #[error(transparent)]
     ProMp(#[from] super::promp::ProMpError),
 }

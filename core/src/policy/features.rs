@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 pub enum Features {
     /// φ(s) = `[1]`: the episodic upper-level policy (eq. 2.3), blind to the context.
     Bias,
+    /// φ(s) = √(2/D)·cos(W s + b): random Fourier features of the context.
     RandomFourier(RandomFourierFeatures),
 }
 
@@ -24,6 +25,7 @@ impl Features {
         }
     }
 
+    /// Whether there are no features (never: the bias is one).
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -139,26 +141,32 @@ impl RandomFourierFeatures {
         &self.weights
     }
 
+    /// The phases b.
     pub fn phases(&self) -> &DVector<f64> {
         &self.phases
     }
 
+    /// The number of features D.
     pub fn len(&self) -> usize {
         self.phases.len()
     }
 
+    /// Whether there are none (never).
     pub fn is_empty(&self) -> bool {
         false
     }
 
+    /// The context's dimension.
     pub fn context_dim(&self) -> usize {
         self.weights.ncols()
     }
 
+    /// The kernel bandwidth ν.
     pub fn bandwidth(&self) -> f64 {
         self.bandwidth
     }
 
+    /// φ(`context`) into `out` (no allocation).
     pub fn evaluate(&self, context: &[f64], out: &mut [f64]) {
         debug_assert_eq!(context.len(), self.context_dim());
         for (i, value) in out.iter_mut().enumerate().take(self.len()) {

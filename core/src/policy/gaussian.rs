@@ -14,28 +14,64 @@ use super::Features;
 /// ln(2π)/2
 const HALF_LN_TAU: f64 = 0.918_938_533_204_672_8;
 
+/// Why a policy's parameters, fit or features are not usable.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PolicyError {
+    /// Parameters of another length.
     #[error("policy parameters: expected {expected} numbers, got {got}")]
-    WrongLength { expected: usize, got: usize },
+    WrongLength {
+        /// The policy's parameter count.
+        expected: usize,
+        /// The numbers given.
+        got: usize,
+    },
+    /// A parameter is NaN or infinite.
     #[error("policy parameter {index} is not finite ({value})")]
-    NonFinite { index: usize, value: f64 },
+    NonFinite {
+        /// Its index.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// The weighted fit failed: why.
     #[error("weighted fit: {0}")]
     Fit(&'static str),
+    /// A σ is not finite and positive.
     #[error("σ of action {index} is {value}: every σ must be finite and > 0")]
-    NonPositiveSigma { index: usize, value: f64 },
+    NonPositiveSigma {
+        /// The action's index.
+        index: usize,
+        /// Its σ.
+        value: f64,
+    },
+    /// The random Fourier features' projection, phases and bandwidth do not fit together.
     #[error("the random Fourier features do not fit together (projection rows, phases, bandwidth)")]
     BadFeatures,
+    /// No features or no actions.
     #[error("the policy has no features or no actions (an episodic policy has the bias)")]
     Empty,
     #[error(
         "feature {feature} overflows for states within the task's bounds (|W·s|/ν up to {value:e}): its mean would be NaN"
     )]
-    FeatureOverflow { feature: usize, value: f64 },
+    /// A feature overflows within the task's state bounds.
+    FeatureOverflow {
+        /// The feature.
+        feature: usize,
+        /// The largest |W·s|/ν it reaches.
+        value: f64,
+    },
+    /// An action's mean can overflow within the task's state bounds.
     #[error("the mean of action {action} can reach {value:e} (Σ|M| over the features): not finite")]
-    MeanOverflow { action: usize, value: f64 },
+    MeanOverflow {
+        /// The action.
+        action: usize,
+        /// The largest Σ|M| over the features.
+        value: f64,
+    },
 }
 
+/// π(θ|s) = N(Mᵀφ(s), diag(σ²)): a Gaussian policy linear in the features of the state (the
+/// episodic policy when φ = `[1]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GaussianPolicy {
@@ -250,6 +286,7 @@ impl GaussianPolicy {
         self.log_sigma.apply(|l| *l = l.min(ceiling).max(floor));
     }
 
+    /// The features φ.
     pub fn features(&self) -> &Features {
         &self.features
     }
@@ -259,6 +296,7 @@ impl GaussianPolicy {
         self.log_sigma.len()
     }
 
+    /// The number of features.
     pub fn feature_count(&self) -> usize {
         self.weights.nrows()
     }
@@ -268,14 +306,17 @@ impl GaussianPolicy {
         self.weights.len() + self.log_sigma.len()
     }
 
+    /// M, features × actions.
     pub fn weights(&self) -> &DMatrix<f64> {
         &self.weights
     }
 
+    /// σ, per action.
     pub fn sigma(&self) -> DVector<f64> {
         self.log_sigma.map(f64::exp)
     }
 
+    /// The parameters as one vector: M column-major, then log σ.
     pub fn parameters(&self) -> DVector<f64> {
         DVector::from_iterator(
             self.parameter_count(),
@@ -351,6 +392,7 @@ impl GaussianPolicy {
         }
     }
 
+    /// log π(`theta` | s), given φ(s) as `phi`.
     pub fn log_density(&self, phi: &[f64], theta: &[f64]) -> f64 {
         (0..self.action_dim())
             .map(|j| {

@@ -4,11 +4,16 @@
 
 use nalgebra::DVector;
 
+/// Adam (Kingma & Ba 2015): gradient steps scaled by running moments, for PPO's epochs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Adam {
+    /// The step size α.
     pub learning_rate: f64,
+    /// β₁, the first moment's decay.
     pub beta1: f64,
+    /// β₂, the second moment's decay.
     pub beta2: f64,
+    /// ε, against a zero second moment.
     pub epsilon: f64,
     m: DVector<f64>,
     v: DVector<f64>,
@@ -16,6 +21,7 @@ pub struct Adam {
 }
 
 impl Adam {
+    /// Adam of step size `learning_rate` with the paper's β₁, β₂ and ε.
     pub fn new(learning_rate: f64) -> Self {
         Self {
             learning_rate,

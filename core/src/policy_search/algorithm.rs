@@ -9,29 +9,45 @@ use super::{
 };
 use crate::risk::Objective;
 
+/// A policy-search algorithm and its settings (a learn config's `[ppo]`, `[reps]`, …).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Algorithm {
+    /// The vanilla policy gradient (eq. 2.9).
     Pg {
+        /// The step size.
         learning_rate: f64,
     },
+    /// The natural policy gradient (eq. 2.14).
     Npg {
+        /// The KL bound of a step.
         kl_bound: f64,
+        /// Added to the Fisher matrix's diagonal, relative to its mean.
         damping: f64,
     },
+    /// Proximal policy optimisation (eq. 2.21-2.22).
     Ppo {
+        /// The clipped or the adaptive-KL surrogate.
         surrogate: Surrogate,
+        /// Adam epochs per batch.
         epochs: usize,
+        /// Adam's step size.
         learning_rate: f64,
     },
+    /// Relative entropy policy search (eq. 2.17-2.20).
     Reps {
+        /// The KL bound ε of an update.
         epsilon: f64,
+        /// No σ goes below this.
         min_sigma: f64,
+        /// Ridge of the weighted fit, relative to its largest diagonal entry.
         ridge: f64,
     },
     /// Weighted ML with the objective's utility as weights (risk-averse for γ > 0).
     Rwr {
+        /// No σ goes below this.
         min_sigma: f64,
+        /// Ridge of the weighted fit, relative to its largest diagonal entry.
         ridge: f64,
     },
     /// REPS against a value baseline of the context, over the last `memory` batches.
@@ -142,6 +158,7 @@ impl Algorithm {
         }
     }
 
+    /// The algorithm's name in a learn config (`pg`, `ppo`, …).
     pub fn name(&self) -> &'static str {
         match self {
             Algorithm::Pg { .. } => "pg",

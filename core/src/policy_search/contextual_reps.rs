@@ -43,6 +43,7 @@ pub enum Baseline {
 /// The contextual dual's solution for one batch.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ContextualDual {
+    /// η, the dual's temperature.
     pub eta: f64,
     /// v, the baseline's weights on ψ.
     pub value: DVector<f64>,
@@ -50,6 +51,7 @@ pub struct ContextualDual {
     pub weights: Vec<f64>,
     /// KL(p ‖ uniform): ε unless the bound cannot bind.
     pub kl: f64,
+    /// The dual's value at (η, v).
     pub dual: f64,
     /// The ridge α that made the bound bind, in units of the returns' spread (∞: none
     /// did, and these are plain REPS's weights).
@@ -297,10 +299,15 @@ pub fn baseline_features(contexts: &DMatrix<f64>, baseline: Baseline) -> DMatrix
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ContextualReps {
+    /// The KL bound ε of an update.
     pub epsilon: f64,
+    /// The baseline V(s) the advantages are taken against.
     pub baseline: Baseline,
+    /// Past batches' episodes kept and weighed with the new.
     pub memory: usize,
+    /// No σ goes below this.
     pub min_sigma: f64,
+    /// Ridge of the weighted fit, relative to its largest diagonal entry.
     pub ridge: f64,
     /// Draws of θ per episode until the task admits it ([`super::Task::admissible`]): the
     /// weighted fit takes the truncated exploration as it is (the KL bound is then to

@@ -93,6 +93,7 @@ impl CostRegularizedKernelRegression {
 }
 
 impl CrkrState {
+    /// Episodes learnt from so far.
     pub fn episodes(&self) -> u64 {
         self.episodes
     }

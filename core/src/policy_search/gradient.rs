@@ -39,6 +39,7 @@ pub struct PolicyGradient {
 }
 
 impl PolicyGradient {
+    /// The gradient of `objective`, stepped by `learning_rate`.
     pub fn new(learning_rate: f64, objective: Objective) -> Self {
         Self {
             adam: Adam::new(learning_rate),

@@ -73,16 +73,22 @@ impl Update {
     }
 }
 
+/// Why an update was not made (the policy is left as it was).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum UpdateError {
+    /// A return is NaN or infinite: the value.
     #[error("a rollout returned a non-finite return ({0})")]
     NonFiniteReturn(f64),
+    /// The algorithm takes only the risk-neutral objective: its name.
     #[error("{0} is risk-neutral: use γ = 0 (or REPS / PPO for a risk objective)")]
     RiskNeutralOnly(&'static str),
+    /// The objective is not a utility of one return.
     #[error("weighted-ML updates (RWR, REPS) take the neutral or exponential objective")]
     NotAUtility,
+    /// A numerical step failed: which.
     #[error("{0}")]
     Numerical(&'static str),
+    /// The updated policy is not valid.
     #[error(transparent)]
     Policy(#[from] PolicyError),
 }

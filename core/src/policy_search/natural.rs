@@ -9,6 +9,8 @@ use super::{Batch, PolicyUpdate, Update, UpdateError};
 use crate::policy::GaussianPolicy;
 use crate::risk::Objective;
 
+/// The natural policy gradient (eq. 2.14): the gradient through the inverse Fisher matrix,
+/// scaled to a KL bound.
 #[derive(Clone, Debug)]
 pub struct NaturalPolicyGradient {
     /// The KL each step may move the policy, in the Fisher metric.
@@ -16,6 +18,7 @@ pub struct NaturalPolicyGradient {
     /// Added to F's diagonal, relative to its mean diagonal entry: keeps F invertible
     /// when there are fewer samples than parameters or a direction carries no score.
     pub damping: f64,
+    /// The objective J.
     pub objective: Objective,
 }
 

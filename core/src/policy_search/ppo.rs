@@ -10,18 +10,31 @@ use super::{Batch, PolicyUpdate, Update, UpdateError};
 use crate::policy::GaussianPolicy;
 use crate::risk::Objective;
 
+/// PPO's surrogate objective.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Surrogate {
     /// min(rA, clip(r, 1 − ε, 1 + ε)A) (eq. 2.22).
-    Clipped { epsilon: f64 },
+    Clipped {
+        /// ε, the ratio's clip.
+        epsilon: f64,
+    },
     /// rA − β KL(old ‖ new), β doubled or halved towards the target KL δ (eq. 2.21).
-    AdaptiveKl { target: f64, initial_beta: f64 },
+    AdaptiveKl {
+        /// The target KL δ.
+        target: f64,
+        /// β at the first batch.
+        initial_beta: f64,
+    },
 }
 
+/// Proximal policy optimisation (eq. 2.21-2.22): Adam epochs on a surrogate of the batch's
+/// advantages.
 #[derive(Clone, Debug)]
 pub struct Ppo {
+    /// The surrogate.
     pub surrogate: Surrogate,
+    /// Adam epochs per batch.
     pub epochs: usize,
     adam: Adam,
     beta: f64,
@@ -29,6 +42,8 @@ pub struct Ppo {
 }
 
 impl Ppo {
+    /// PPO on `surrogate` for `epochs` Adam epochs of `learning_rate`, maximising
+    /// `objective`.
     pub fn new(
         surrogate: Surrogate,
         epochs: usize,

@@ -19,6 +19,7 @@ use crate::risk::Objective;
 /// The dual's solution for one batch.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DualSolution {
+    /// η, the dual's temperature.
     pub eta: f64,
     /// The normalised weights p_η (sum 1).
     pub weights: Vec<f64>,
@@ -143,12 +144,14 @@ impl Dual<'_> {
 /// REPS with the weighted ML fit of A.6–A.10.
 #[derive(Clone, Debug)]
 pub struct Reps {
+    /// The KL bound ε of an update.
     pub epsilon: f64,
     /// No σ of the refitted policy falls below this: the weights of a tiny η sit on a
     /// handful of samples and would collapse exploration in one step.
     pub min_sigma: f64,
     /// Ridge of the contextual mean regression, relative to its largest diagonal entry.
     pub ridge: f64,
+    /// The objective J the weights come from.
     pub objective: Objective,
 }
 

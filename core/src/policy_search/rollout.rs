@@ -52,9 +52,13 @@ pub enum Pairing {
 /// N episodes, one per column: context s, its features φ(s), θ ~ π(·|s), and R.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Batch {
+    /// The contexts s, one column each.
     pub contexts: DMatrix<f64>,
+    /// Their features φ(s).
     pub features: DMatrix<f64>,
+    /// The θ played.
     pub actions: DMatrix<f64>,
+    /// The returns R.
     pub returns: Vec<f64>,
 }
 
@@ -95,18 +99,22 @@ impl Batch {
         batch
     }
 
+    /// Episodes in the batch.
     pub fn len(&self) -> usize {
         self.returns.len()
     }
 
+    /// Whether it has none.
     pub fn is_empty(&self) -> bool {
         self.returns.is_empty()
     }
 
+    /// φ(s) of `episode`.
     pub fn features_of(&self, episode: usize) -> &[f64] {
         column(&self.features, episode)
     }
 
+    /// θ of `episode`.
     pub fn action_of(&self, episode: usize) -> &[f64] {
         column(&self.actions, episode)
     }

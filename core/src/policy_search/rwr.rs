@@ -17,12 +17,13 @@ pub struct RewardWeightedRegression {
     pub min_sigma: f64,
     /// Ridge of the contextual mean regression, relative to its largest diagonal entry.
     pub ridge: f64,
+    /// The objective J the weights come from.
     pub objective: Objective,
 }
 
 /// γ of the utility a weighted-ML update weighs by: 0 for the neutral objective; no
 /// other objective is a utility of one return.
-pub fn utility_gamma(objective: &Objective) -> Result<f64, UpdateError> {
+pub(crate) fn utility_gamma(objective: &Objective) -> Result<f64, UpdateError> {
     match *objective {
         Objective::Neutral => Ok(0.0),
         Objective::Exponential { gamma } => Ok(gamma),

@@ -7,11 +7,15 @@ use crate::risk::Objective;
 /// What one iteration saw (on the batch it sampled, before its update) and did.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Iteration {
+    /// The iteration's number, from 0.
     pub index: u64,
+    /// The mean return of its batch.
     pub mean_return: f64,
+    /// Their variance.
     pub variance_return: f64,
     /// The objective J on the batch.
     pub objective: f64,
+    /// What the update did.
     pub update: Update,
     /// The mean exploration σ over θ's components after the update.
     pub exploration: f64,
@@ -51,7 +55,9 @@ pub struct Iteration {
 /// assert!((mean - 2.0).abs() < 0.05, "mean {mean}");
 /// ```
 pub struct Trainer<'t, T: Task> {
+    /// The task the episodes are played on.
     pub task: &'t T,
+    /// The policy being learnt.
     pub policy: GaussianPolicy,
     update: Box<dyn PolicyUpdate>,
     batch: Batch,
@@ -64,6 +70,8 @@ pub struct Trainer<'t, T: Task> {
 }
 
 impl<'t, T: Task> Trainer<'t, T> {
+    /// A trainer of `policy` on `task`, `episodes` per batch, updated by `update`, its
+    /// rollouts seeded by `seed`.
     pub fn new(
         task: &'t T,
         policy: GaussianPolicy,

@@ -18,12 +18,21 @@ pub enum Objective {
     /// `E[R]`.
     Neutral,
     /// −1/γ · log E[exp(−γR)] (eq. 3.4 / 3.7).
-    Exponential { gamma: f64 },
+    Exponential {
+        /// γ: > 0 risk-averse, < 0 risk-seeking, 0 the mean.
+        gamma: f64,
+    },
     /// `E[R]` − γ/2 · `Var[R]` (eq. 3.6).
-    MeanVariance { gamma: f64 },
+    MeanVariance {
+        /// γ: > 0 penalises the variance, < 0 rewards it.
+        gamma: f64,
+    },
     /// CVaR_α(R) = E[R | R ≤ VaR_α], the mean of the worst α-fraction of returns, as
     /// sup_v {v − E[(v − R)⁺]/α} (Rockafellar and Uryasev); 0 < α ≤ 1, α = 1 is the mean.
-    Cvar { alpha: f64 },
+    Cvar {
+        /// α, the share of worst returns averaged, (0, 1].
+        alpha: f64,
+    },
     /// max `E[R]` subject to `Var[R]` ≤ `bound` (Tamar et al.'s variance-constrained policy
     /// gradient), through the Lagrangian `E[R]` − λ(`Var[R]` − b): the policy ascends it for
     /// the current λ = `multiplier` (start at 0: the plain mean), and
@@ -32,8 +41,11 @@ pub enum Objective {
     /// down to 0 while it does not. The relative violation is clamped to ≤ 1 so one wild
     /// batch cannot swing λ, and 1/√b gives λ the units of 1/R, so `rate` is scale-free.
     VarianceBound {
+        /// b, the variance allowed.
         bound: f64,
+        /// λ, the Lagrange multiplier now.
         multiplier: f64,
+        /// λ's dual-ascent step.
         rate: f64,
     },
 }

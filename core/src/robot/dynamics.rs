@@ -33,6 +33,7 @@ struct FrameMotion {
 }
 
 impl DynamicsScratch {
+    /// Room for `arm`'s recursive Newton–Euler pass.
     pub fn new(arm: &Arm) -> Self {
         Self {
             poses: vec![Isometry3::identity(); arm.dof()],

@@ -9,6 +9,8 @@ use super::model::{Arm, Frame};
 /// The rolls about the face normal tried in turn when a pose is out of reach, rad.
 const ROLLS: [f64; 9] = [0.0, 0.3, -0.3, 0.6, -0.6, 0.9, -0.9, 1.2, -1.2];
 
+/// Where the arm hits: a rectangle of the hitting plane, and the racket poses that face a
+/// ball there.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HittingArea {
     /// The plane x = plane_x in the arm's root frame, m.

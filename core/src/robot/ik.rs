@@ -7,12 +7,14 @@ use nalgebra::{
 
 use super::model::{Arm, Frame};
 
+/// When damped least-squares IK stops.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct IkOptions {
     /// Stop when the position error is below this, m...
     pub position_tolerance: f64,
     /// ...and the orientation error below this, rad.
     pub orientation_tolerance: f64,
+    /// Iterations at most.
     pub max_iterations: usize,
     /// λ of Δq = Jᵀ(JJᵀ + λ²I)⁻¹e: larger is steadier near singularities, slower.
     pub damping: f64,
@@ -38,9 +40,13 @@ impl Default for IkOptions {
 /// Where IK ended.
 #[derive(Clone, Debug, PartialEq)]
 pub struct IkSolution {
+    /// The joint positions, rad.
     pub q: DVector<f64>,
+    /// The position error left, m.
     pub position_error: f64,
+    /// The orientation error left, rad.
     pub orientation_error: f64,
+    /// Iterations taken.
     pub iterations: usize,
 }
 
@@ -49,10 +55,15 @@ pub struct IkSolution {
     "no joint configuration within the limits reaches the pose: {position_error:.4} m and \
      {orientation_error:.4} rad off after {iterations} iterations"
 )]
+/// IK found no joint configuration within the limits that reaches the pose.
 pub struct IkFailed {
+    /// The best configuration's position error, m.
     pub position_error: f64,
+    /// Its orientation error, rad.
     pub orientation_error: f64,
+    /// Iterations taken.
     pub iterations: usize,
+    /// The best configuration found, rad.
     pub best: DVector<f64>,
 }
 

@@ -7,11 +7,15 @@ use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
 /// before it folded in), its axis, and its limits.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Joint {
+    /// The joint's name in the URDF.
     pub name: String,
+    /// Its origin in the frame of the joint before it (fixed joints folded in).
     pub origin: Isometry3<f64>,
+    /// Its axis, in its own frame.
     pub axis: Unit<Vector3<f64>>,
     /// Position range, rad.
     pub lower: f64,
+    /// Its upper limit, rad.
     pub upper: f64,
     /// |q̇| limit, rad/s.
     pub velocity: f64,
@@ -22,8 +26,11 @@ pub struct Joint {
 /// A link's frame: fixed `offset` from the frame of joint `after` (None: the root).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Frame {
+    /// The link's name in the URDF.
     pub name: String,
+    /// The joint it follows; None: the root.
     pub after: Option<usize>,
+    /// Its fixed offset from that joint's frame.
     pub offset: Isometry3<f64>,
 }
 
@@ -40,7 +47,9 @@ pub struct Body {
 /// The chain from the URDF's root link to a tool link.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Arm {
+    /// The root link's name.
     pub root: String,
+    /// The revolute joints from the root out, fixed joints folded in.
     pub joints: Vec<Joint>,
     /// Every link on the chain, the root and the tool included.
     pub frames: Vec<Frame>,
@@ -48,20 +57,37 @@ pub struct Arm {
     pub bodies: Vec<Body>,
 }
 
+/// Why a URDF is not a robot model rally can use.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ModelError {
+    /// It does not parse: the parser's message.
     #[error("the URDF does not parse: {0}")]
     Parse(String),
+    /// It has no link of the name.
     #[error("the URDF has no link named `{0}`")]
     NoSuchLink(String),
+    /// A joint is neither revolute nor fixed.
     #[error("joint `{joint}` is of type {kind}: only revolute and fixed joints are supported")]
-    UnsupportedJoint { joint: String, kind: String },
+    UnsupportedJoint {
+        /// The joint.
+        joint: String,
+        /// Its type.
+        kind: String,
+    },
+    /// A joint's axis is zero.
     #[error("joint `{joint}` has a zero axis")]
-    ZeroAxis { joint: String },
+    ZeroAxis {
+        /// The joint.
+        joint: String,
+    },
+    /// A joint's lower limit is above its upper.
     #[error("joint `{joint}` has limits lower {lower} > upper {upper}")]
     BadLimits {
+        /// The joint.
         joint: String,
+        /// Its lower limit, rad.
         lower: f64,
+        /// Its upper limit, rad.
         upper: f64,
     },
 }
@@ -127,6 +153,7 @@ impl Arm {
         })
     }
 
+    /// Revolute joints of the chain.
     pub fn dof(&self) -> usize {
         self.joints.len()
     }
@@ -143,6 +170,7 @@ impl Arm {
             .collect()
     }
 
+    /// The frame of the link `name`, if the chain has it.
     pub fn frame(&self, name: &str) -> Option<&Frame> {
         self.frames.iter().find(|f| f.name == name)
     }

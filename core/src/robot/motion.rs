@@ -11,15 +11,20 @@
 /// A joint's position, speed and acceleration (rad, rad/s, rad/s²).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct JointMotion {
+    /// Position, rad.
     pub q: f64,
+    /// Speed, rad/s.
     pub v: f64,
+    /// Acceleration, rad/s².
     pub a: f64,
 }
 
 /// How hard a joint may brake: its acceleration and jerk limits (rad/s², rad/s³).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BrakeLimits {
+    /// |q̈| at most, rad/s².
     pub acceleration: f64,
+    /// |d³q/dt³| at most, rad/s³.
     pub jerk: f64,
 }
 

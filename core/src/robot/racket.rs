@@ -4,6 +4,7 @@ use nalgebra::Point3;
 
 use super::model::ModelError;
 
+/// The racket's strung face, on its head link.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Racket {
     /// The link whose frame is the head's: origin at its centre, x along the handle

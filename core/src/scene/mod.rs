@@ -15,17 +15,26 @@ pub use world::{WorldConfig, WorldFile};
 
 mod world;
 
+/// The simulated scene (config/sim.toml): the physics, the arm, the racket, the ball, the
+/// launcher and the court — what the sim builds and the learner's model believes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimConfig {
+    /// `[physics]`.
     pub physics: PhysicsConfig,
+    /// `[arm]`.
     pub arm: ArmConfig,
+    /// `[racket]`.
     pub racket: RacketConfig,
+    /// `[ball]`.
     pub ball: BallConfig,
+    /// `[launcher]`: the throws.
     pub launcher: ThrowDistribution,
+    /// `[court]`.
     pub court: Court,
 }
 
+/// The physics step and the control period (`[physics]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PhysicsConfig {
@@ -35,9 +44,11 @@ pub struct PhysicsConfig {
     pub substeps: usize,
     /// The control period: a joint command is held for this long, s.
     pub control_period: f64,
+    /// Gravity, m/s², pulling along −z.
     pub gravity: f64,
 }
 
+/// The arm's mount, rest posture, motors and brakes (`[arm]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ArmConfig {
@@ -54,24 +65,30 @@ pub struct ArmConfig {
     /// (brakes, then holds where it stopped), s.
     pub command_timeout: f64,
     /// How hard the arm brakes each joint in a stop (told to hold, or commands
-    /// stopped): |q̈|, rad/s², and |d³q/dt³|, rad/s³, at most; along the arm's path with
-    /// at most this share of each joint's effort limit (the URDF's).
+    /// stopped): |q̈| at most, rad/s².
     pub brake_acceleration: [f64; DOF],
+    /// |d³q/dt³| at most in a stop, rad/s³.
     pub brake_jerk: [f64; DOF],
+    /// The share of each joint's effort limit (the URDF's) a stop may brake with, along the
+    /// arm's path, (0, 1].
     pub brake_torque_share: f64,
 }
 
+/// The strings (`[racket]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RacketConfig {
     /// Normal restitution of ball on strings.
     pub restitution: f64,
+    /// Coulomb friction of ball on strings.
     pub friction: f64,
 }
 
+/// The ball (`[ball]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BallConfig {
+    /// Its kind, and with it its mass, radius and drag.
     pub kind: BallKind,
     /// Overrides the preset's drag k, 1/m (0: a ball in vacuum).
     pub drag: Option<f64>,

@@ -14,9 +14,12 @@ use crate::check::{self, Checked, ConfigError, Invalid, Validate};
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WorldFile {
+    /// `[world]`.
     pub world: WorldConfig,
 }
 
+/// How the simulated world departs from the model (a world file's `[world]`): every factor
+/// 1 and every offset 0 is the model's world.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WorldConfig {

@@ -5,9 +5,12 @@ use rand::rngs::SmallRng;
 
 use crate::policy_search::Task;
 
+/// x = a·u + b (eq. 3.12).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LinearSystem {
+    /// The gain a.
     pub a: f64,
+    /// The offset b.
     pub b: f64,
 }
 

@@ -7,9 +7,12 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::policy_search::Task;
 
+/// The thesis's portfolio (ch. 4.1): assets of Gaussian returns to invest in.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Portfolio {
+    /// The assets' mean returns.
     pub means: DVector<f64>,
+    /// Their standard deviations.
     pub sigmas: DVector<f64>,
 }
 
@@ -30,6 +33,7 @@ impl Portfolio {
         }
     }
 
+    /// The number of assets.
     pub fn assets(&self) -> usize {
         self.means.len()
     }
@@ -165,7 +169,7 @@ impl Portfolio {
 const FRONTIER_LOG_GAMMA: (f64, f64) = (-9.0, 14.0);
 
 /// φ(Φ⁻¹(α))/α: CVaR_α of a Gaussian is its mean less this many standard deviations.
-pub fn cvar_tail_factor(alpha: f64) -> f64 {
+pub(crate) fn cvar_tail_factor(alpha: f64) -> f64 {
     use statrs::distribution::{Continuous, ContinuousCDF, Normal};
     let Ok(normal) = Normal::new(0.0, 1.0) else {
         return f64::NAN;

@@ -11,24 +11,33 @@ use crate::policy_search::Task;
 /// Where the ball starts.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ToyStart {
+    /// The same start every rollout.
     Fixed {
+        /// x₀, m.
         x0: f64,
+        /// y₀, m.
         y0: f64,
     },
     /// s = [x₀, y₀] ~ N(mean, diag(σ²)) each rollout, y₀ folded to ≥ 0 (eq. 4.8 needs it).
     Random {
+        /// The mean of [x₀, y₀], m.
         mean: [f64; 2],
+        /// Their standard deviations, m.
         sigma: [f64; 2],
     },
 }
 
+/// The thesis's badminton toy (ch. 4.2): a ball thrown with θ = [v_x, v_y] plus noise from
+/// s = [x₀, y₀], its cost the distance from τ_des where it lands.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ToyThrow {
+    /// Gravity, m/s².
     pub gravity: f64,
     /// σ_κ per velocity component, m/s.
     pub noise: [f64; 2],
     /// τ_des, m. The thesis does not give it; 5 m is a badminton-sized return.
     pub target: f64,
+    /// Where the ball starts.
     pub start: ToyStart,
 }
 
