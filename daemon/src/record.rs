@@ -31,12 +31,10 @@ use crate::controller::{Controller, StartError};
 use crate::inputs::Received;
 use crate::motion::{self, Motion};
 use crate::safety::Limits;
-use crate::step::{Input, Mode, OBSERVATION_CAPACITY, STATE_CAPACITY, Step};
+use crate::step::{Finished, Input, Mode, OBSERVATION_CAPACITY, STATE_CAPACITY, Step};
 
 /// Ticks the ring holds: 8 s at 500 Hz.
 const RING_TICKS: usize = 4096;
-/// Episode reports a tick publishes at most (the loop takes the rest the next tick).
-pub const EPISODES_PER_TICK: usize = 2;
 
 /// Why a recording could not be written or replayed.
 #[derive(Debug, thiserror::Error)]
@@ -82,7 +80,7 @@ pub struct TickRecord {
     pub target: Option<[f64; 2]>,
     pub ipc_errors: u32,
     pub command: Option<JointCommand>,
-    pub episodes: [Option<EpisodeReport>; EPISODES_PER_TICK],
+    pub episodes: Finished,
 }
 
 /// What a replay needs to rebuild the step.
@@ -225,7 +223,7 @@ fn write_all(
                 target: record.target,
                 ipc_errors: record.ipc_errors,
                 command: record.command,
-                episodes: record.episodes.iter().flatten().copied().collect(),
+                episodes: record.episodes.as_slice().to_vec(),
             })),
         )?;
     }
@@ -272,16 +270,14 @@ fn replay_tick(
         target: line.target,
         ipc_errors: line.ipc_errors,
     });
-    let reports: Vec<EpisodeReport> = (0..EPISODES_PER_TICK)
-        .map_while(|_| step.take_episode())
-        .collect();
+    let reports = output.episodes.as_slice();
     result.ticks += 1;
-    result.episodes.extend(&reports);
+    result.episodes.extend_from_slice(reports);
     on_tick(ReplayedTick {
         states: &line.states,
         observations: &line.observations,
         command: output.command.as_ref(),
-        episodes: &reports,
+        episodes: reports,
     });
     if result.divergence.is_some() {
         return;

@@ -19,7 +19,7 @@ use rally_core::movement::ProMp;
 use rally_core::policy::GaussianPolicy;
 use rally_ipc::iceoryx2::port::update_connections::UpdateConnections;
 use rally_ipc::iceoryx2::prelude::ZeroCopySend;
-use rally_ipc::messages::{BallObservation, EpisodeReport, JointCommand, JointState};
+use rally_ipc::messages::{BallObservation, JointCommand, JointState};
 use rally_ipc::{IpcError, Publisher, Subscriber, open_node_with_prefix, services};
 
 use crate::config::RallydConfig;
@@ -29,9 +29,9 @@ use crate::lock::{ArmLock, LockError};
 use crate::mailbox::{LoopSide, mailboxes};
 use crate::outbox::{self, Outbox};
 use crate::pacer::{OwnTimer, Pacer, StateClocked, Wake};
-use crate::record::{EPISODES_PER_TICK, RecordError, Recorder, Setup, TickRecord};
+use crate::record::{RecordError, Recorder, Setup, TickRecord};
 use crate::requests;
-use crate::step::{Input, Mode, OBSERVATION_CAPACITY, STATE_CAPACITY, Step};
+use crate::step::{Finished, Input, Mode, OBSERVATION_CAPACITY, STATE_CAPACITY, Step};
 use crate::telemetry::LoopTiming;
 use rally_program::clock::{monotonic_ns, setup_realtime};
 
@@ -313,7 +313,7 @@ impl Daemon {
             self.timing.commit(monotonic_ns() - began);
         }
         let command = output.command.map(|command| self.send_command(command));
-        let episodes = self.hand_over();
+        self.hand_over(&output.episodes);
         self.retire_policies();
         if let Some((recorder, _)) = self.recorder.as_mut() {
             recorder.push(&TickRecord {
@@ -327,7 +327,7 @@ impl Daemon {
                 target,
                 ipc_errors,
                 command,
-                episodes,
+                episodes: output.episodes,
             });
         }
         self.timing.ticks += 1;
@@ -340,18 +340,12 @@ impl Daemon {
         Ok(())
     }
 
-    /// Hands the episode reports the step finished (at most a tick's worth), the fault
-    /// changes and, when due, telemetry to the outbox; returns the reports.
-    fn hand_over(&mut self) -> [Option<EpisodeReport>; EPISODES_PER_TICK] {
-        let mut episodes = [None; EPISODES_PER_TICK];
-        let mut handed = false;
-        for slot in &mut episodes {
-            let Some(report) = self.step.take_episode() else {
-                break;
-            };
-            self.outbox.episode(report);
-            *slot = Some(report);
-            handed = true;
+    /// Hands the episode reports the tick finished, the fault changes and, when due,
+    /// telemetry to the outbox.
+    fn hand_over(&mut self, episodes: &Finished) {
+        let mut handed = !episodes.is_empty();
+        for report in episodes.as_slice() {
+            self.outbox.episode(*report);
         }
         while let Some(change) = self.step.take_fault_change() {
             self.outbox.fault(change);
@@ -365,7 +359,6 @@ impl Daemon {
         if handed {
             self.outbox.wake();
         }
-        episodes
     }
 
     /// `command`, stamped and sent; a send that fails is counted (and, in a row, ends

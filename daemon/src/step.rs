@@ -11,13 +11,12 @@
 //! episode reports finished.
 
 use rally_core::policy::GaussianPolicy;
-use rally_ipc::messages::{
-    BallObservation, EpisodeReport, JointCommand, JointState, Phase, Telemetry, faults,
-};
+use rally_ipc::messages::{BallObservation, JointCommand, JointState, Phase, Telemetry, faults};
 use rally_ipc::{to_ns, to_seconds};
 
 use crate::backend::BackendMonitor;
 use crate::controller::Controller;
+pub use crate::controller::Finished;
 use crate::faults::{FaultChange, Faults};
 use crate::inputs::{InputGuard, Received, TakenState};
 use crate::safety::NonFinite;
@@ -48,6 +47,8 @@ pub struct Output {
     pub command: Option<JointCommand>,
     /// Whether this tick committed to a swing (its duration is the commit latency).
     pub committed: bool,
+    /// The episode reports this tick finished, oldest first.
+    pub episodes: Finished,
 }
 
 pub struct Step {
@@ -143,6 +144,7 @@ impl Step {
             return Output {
                 command: None,
                 committed: false,
+                episodes: Finished::new(),
             };
         };
         let state = newest.state;
@@ -168,6 +170,7 @@ impl Step {
         Output {
             command: Some(command),
             committed: self.committed,
+            episodes: self.controller.take_finished(),
         }
     }
 
@@ -280,11 +283,6 @@ impl Step {
     /// Gives back a retired policy the request thread had no room for yet.
     pub fn keep_retired(&mut self, policy: GaussianPolicy) {
         self.retire(policy);
-    }
-
-    /// The oldest episode report finished and not yet taken.
-    pub fn take_episode(&mut self) -> Option<EpisodeReport> {
-        self.controller.take_finished()
     }
 
     /// The episode's phase.

@@ -144,9 +144,7 @@ impl Bench {
                 self.accepted = command.sequence;
                 self.commands.push(command);
             }
-            while let Some(report) = self.step.take_episode() {
-                self.reports.push(report);
-            }
+            self.reports.extend_from_slice(output.episodes.as_slice());
             self.phases.push(self.step.phase());
             self.tick += 1;
         }

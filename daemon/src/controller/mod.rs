@@ -6,6 +6,7 @@
 
 mod episode;
 mod report;
+mod state;
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use rally_core::ball::Crossing;
@@ -17,11 +18,11 @@ use rally_core::robot::{Arm, DOF, Frame, RACKET_HEAD};
 use rally_core::tracking::Observation;
 use rally_ipc::messages::{BallObservation, EpisodeReason, EpisodeReport, JointState, Phase};
 use rally_ipc::{to_ns, to_seconds};
-use rand::rngs::SmallRng;
-use rand::{RngExt, SeedableRng};
+use rand::RngExt;
 
 use self::episode::{Episode, Pending, Retract, Swing, Watch};
-use self::report::Finished;
+pub use self::report::Finished;
+use self::state::State;
 use crate::config::RallydConfig;
 use crate::safety::{Limits, NonFinite, Safety};
 
@@ -57,42 +58,27 @@ pub enum StartError {
     },
 }
 
+/// rallyd's control: the fixed set-up (config, arm, rest), the [`State`] it carries
+/// between ticks, and its parts — the estimators, the committer and the safety layer.
 pub struct Controller {
     config: RallydConfig,
     arm: Arm,
     head: Frame,
     mount: Isometry3<f64>,
     rest: [f64; DOF],
+    hit_phase: f64,
+    state: State,
     filter: BallFilter,
     /// The hit ball on its way out, tracked from the first sign it was hit: its flight,
     /// judged against the court, says whether it was returned.
     outgoing: BallFilter,
-    /// Observations the outgoing filter has taken for the ball now watched.
-    outgoing_seen: usize,
     predictor: CrossingPredictor,
     committer: Committer,
-    hit_phase: f64,
+    /// The stroke being played (its weights rewritten at each commit).
     trajectory: Trajectory,
     safety: Safety,
-    rng: SmallRng,
-    episode: Episode,
-    /// A played swing whose ball is still watched (hit, landing).
-    pending: Option<Pending>,
-    /// Observations before this belong to a ball let go or hit, not to a new one.
-    ignore_until: f64,
-    policy_version: u64,
-    episodes: u64,
-    /// Episodes whose ball was returned (over the net and in).
-    returned: u64,
-    commits: u64,
-    /// The newest observation taken in, whatever became of it (for latency tracing).
-    observation_sequence: u64,
-    /// τ_des of the next commit, x and y on the floor (z is the config's).
-    target: [f64; 2],
-    /// Finished episodes waiting to be published.
+    /// Episodes finished this tick, handed out with its output.
     finished: Finished,
-    /// The EKF's ball, position, velocity and k (NaN when not tracking).
-    estimate: [f64; 7],
 }
 
 impl Controller {
@@ -139,35 +125,27 @@ impl Controller {
             rest,
             filter: BallFilter::new(estimator),
             outgoing: BallFilter::new(estimator),
-            outgoing_seen: 0,
             predictor: CrossingPredictor::new(estimator),
-            rng: SmallRng::seed_from_u64(config.hitting.seed),
+            state: State::new(
+                [config.hitting.target[0], config.hitting.target[1]],
+                config.hitting.seed,
+            ),
             committer,
             hit_phase,
             arm,
             head,
-            episode: Episode::Held,
-            pending: None,
-            ignore_until: f64::NEG_INFINITY,
-            policy_version: 1,
-            episodes: 0,
-            returned: 0,
-            commits: 0,
-            observation_sequence: 0,
-            target: [config.hitting.target[0], config.hitting.target[1]],
             finished: Finished::new(),
-            estimate: [f64::NAN; 7],
             config,
         })
     }
 
     pub fn phase(&self) -> Phase {
-        self.episode.phase()
+        self.state.episode.phase()
     }
 
     /// Whether the controller is held (at start, or in a fault) and must [`Self::resume`].
     pub fn is_held(&self) -> bool {
-        matches!(self.episode, Episode::Held)
+        matches!(self.state.episode, Episode::Held)
     }
 
     /// The config it was built with.
@@ -184,14 +162,14 @@ impl Controller {
     /// ball, or held).
     pub fn may_stop(&self) -> bool {
         matches!(
-            self.episode,
+            self.state.episode,
             Episode::Idle | Episode::Tracking { .. } | Episode::Held
         )
     }
 
     /// Whether a policy can be swapped in now: between episodes (at rest or held).
     pub fn between_episodes(&self) -> bool {
-        matches!(self.episode, Episode::Idle | Episode::Held)
+        matches!(self.state.episode, Episode::Idle | Episode::Held)
     }
 
     /// Swaps in `policy` as `version` and hands back the old one; only between episodes
@@ -202,7 +180,7 @@ impl Controller {
         version: u64,
     ) -> Result<GaussianPolicy, rally_core::hitting::CommitError> {
         let old = self.committer.set_policy(policy)?;
-        self.policy_version = version;
+        self.state.policy_version = version;
         Ok(old)
     }
 
@@ -211,43 +189,44 @@ impl Controller {
     }
 
     pub fn policy_version(&self) -> u64 {
-        self.policy_version
+        self.state.policy_version
     }
 
     /// Returns the balls to `target` (x, y on the floor) from the next commit on; an
     /// episode under way keeps the target it committed for. The caller checks it
     /// ([`rally_core::hitting::valid_target`]).
     pub fn set_target(&mut self, target: [f64; 2]) {
-        self.target = target;
+        self.state.target = target;
     }
 
     pub fn target(&self) -> [f64; 2] {
-        self.target
+        self.state.target
     }
 
     pub fn episodes(&self) -> u64 {
-        self.episodes
+        self.state.counts.episodes
     }
 
     pub fn returned(&self) -> u64 {
-        self.returned
+        self.state.counts.returned
     }
 
     pub fn commits(&self) -> u64 {
-        self.commits
+        self.state.counts.commits
     }
 
     pub fn estimate(&self) -> [f64; 7] {
-        self.estimate
+        self.state.estimate
     }
 
     pub fn observation_sequence(&self) -> u64 {
-        self.observation_sequence
+        self.state.observation_sequence
     }
 
-    /// The oldest finished episode report not yet taken.
-    pub fn take_finished(&mut self) -> Option<EpisodeReport> {
-        self.finished.pop()
+    /// The episode reports finished since the last call (a tick's: the step takes
+    /// them with every tick's output).
+    pub fn take_finished(&mut self) -> Finished {
+        std::mem::take(&mut self.finished)
     }
 
     /// A fault stops the arm: the episode under way ends — a tracked ball is let go with
@@ -257,11 +236,11 @@ impl Controller {
     /// gives the stop's setpoints until [`Self::stopped`].
     pub fn stop(&mut self, now: f64, measured: Option<&JointState>) {
         self.finish_pending();
-        match self.episode {
+        match self.state.episode {
             Episode::Tracking { .. } => {
                 if let Some(crossing) = self.predicted_crossing() {
                     self.report_let_go(EpisodeReason::Fault, now, &crossing);
-                    self.ignore_until = crossing.time + self.config.episode.let_go_pause;
+                    self.state.ignore_until = crossing.time + self.config.episode.let_go_pause;
                 }
             }
             Episode::Swing(swing) => {
@@ -274,8 +253,8 @@ impl Controller {
         self.safety
             .start_stop(measured.map(|state| (&state.q, &state.qd)));
         self.filter.reset();
-        self.estimate = [f64::NAN; 7];
-        self.episode = Episode::Held;
+        self.state.estimate = [f64::NAN; 7];
+        self.state.episode = Episode::Held;
     }
 
     /// The next setpoint of the stop: braked within the limits from the last.
@@ -301,7 +280,7 @@ impl Controller {
             .iter()
             .zip(&self.rest)
             .all(|(q, rest)| (q - rest).abs() <= tolerance);
-        self.episode = if at_rest {
+        self.state.episode = if at_rest {
             Episode::Idle
         } else {
             self.retract_from(now, &state.q)
@@ -316,27 +295,27 @@ impl Controller {
         state: &JointState,
         observations: &[BallObservation],
     ) -> Result<Setpoint, NonFinite> {
-        if let Episode::Swing(swing) = &mut self.episode {
+        if let Episode::Swing(swing) = &mut self.state.episode {
             swing.first_tick = false;
         }
         self.observe(observations);
-        if let Some(pending) = &self.pending
+        if let Some(pending) = &self.state.pending
             && (now >= pending.until || pending.report.seen_landing().is_some())
         {
             self.finish_pending();
         }
-        if matches!(self.episode, Episode::Idle | Episode::Tracking { .. }) {
+        if matches!(self.state.episode, Episode::Idle | Episode::Tracking { .. }) {
             self.track_and_maybe_commit(now, state);
         }
         let (mut q, mut qd, mut qdd) = (self.rest, [0.0; DOF], [0.0; DOF]);
-        match self.episode {
+        match self.state.episode {
             Episode::Swing(swing) if now - swing.start >= swing.duration => {
-                self.pending = Some(Pending {
+                self.state.pending = Some(Pending {
                     report: swing.report,
                     watch: swing.watch,
-                    until: self.ignore_until,
+                    until: self.state.ignore_until,
                 });
-                self.episode = self.retract_from(now, &self.safety.last_position());
+                self.state.episode = self.retract_from(now, &self.safety.last_position());
             }
             Episode::Swing(swing) => {
                 let t = now - swing.start;
@@ -356,7 +335,7 @@ impl Controller {
             }
             _ => {}
         }
-        if let Episode::Retract(retract) = self.episode {
+        if let Episode::Retract(retract) = self.state.episode {
             let s = (now - retract.start) / retract.duration;
             for j in 0..DOF {
                 let span = self.rest[j] - retract.from[j];
@@ -369,7 +348,7 @@ impl Controller {
                 };
             }
             if s >= 1.0 {
-                self.episode = Episode::Idle;
+                self.state.episode = Episode::Idle;
             }
         }
         self.safety.filter(&mut q, &mut qd, &mut qdd)?;
@@ -392,10 +371,10 @@ impl Controller {
 
     fn observe(&mut self, observations: &[BallObservation]) {
         for o in observations {
-            self.observation_sequence = self.observation_sequence.max(o.sequence);
+            self.state.observation_sequence = self.state.observation_sequence.max(o.sequence);
             let t = to_seconds(o.timestamp_ns);
             let p = Vector3::from(o.position);
-            if t < self.ignore_until {
+            if t < self.state.ignore_until {
                 self.watch_committed_ball(t, &p);
                 continue;
             }
@@ -405,14 +384,14 @@ impl Controller {
                 continue;
             }
             if matches!(
-                self.episode,
+                self.state.episode,
                 Episode::Idle | Episode::Tracking { .. } | Episode::Retract(_)
             ) {
                 let _ = self.filter.observe(&Observation::new(t, p));
             }
         }
-        self.estimate = match self.filter.estimate() {
-            Some(estimate) if !matches!(self.episode, Episode::Held) => estimate.x.into(),
+        self.state.estimate = match self.filter.estimate() {
+            Some(estimate) if !matches!(self.state.episode, Episode::Held) => estimate.x.into(),
             _ => [f64::NAN; 7],
         };
     }
@@ -421,7 +400,7 @@ impl Controller {
     /// tracking it (the ball at the hit is the filter's); after it, it tells whether the
     /// ball was hit and where it landed.
     fn watch_committed_ball(&mut self, t: f64, p: &Vector3<f64>) {
-        if let Episode::Swing(swing) = &self.episode
+        if let Episode::Swing(swing) = &self.state.episode
             && !swing.hit_recorded
         {
             let _ = self.filter.observe(&Observation::new(t, *p));
@@ -432,7 +411,7 @@ impl Controller {
             self.config.episode.landing_height,
         );
         let net_x = self.config.court.net_x;
-        let watched = match (&mut self.episode, &mut self.pending) {
+        let watched = match (&mut self.state.episode, &mut self.state.pending) {
             (Episode::Swing(swing), _) => Some((&mut swing.report, &mut swing.watch)),
             (_, Some(pending)) => Some((&mut pending.report, &mut pending.watch)),
             _ => None,
@@ -444,7 +423,7 @@ impl Controller {
         if !report.was_hit() && p.x > watch.least_x + turnback {
             report.hit = 1;
             self.outgoing.reset();
-            self.outgoing_seen = 0;
+            self.state.outgoing_seen = 0;
         }
         if report.was_hit() {
             watch.outgoing((*p).into(), net_x);
@@ -452,8 +431,8 @@ impl Controller {
         // Half a second of the outgoing track tells its flight and drag (a fifth left the
         // judged landings 4-8 cm from the truth, half 6 mm);
         // beyond it a flood of outliers would only cost the tick filter restarts.
-        if report.was_hit() && self.outgoing_seen < OUTGOING_OBSERVATIONS {
-            self.outgoing_seen += 1;
+        if report.was_hit() && self.state.outgoing_seen < OUTGOING_OBSERVATIONS {
+            self.state.outgoing_seen += 1;
             let _ = self.outgoing.observe(&Observation::new(t, *p));
         }
         if report.was_hit() && report.seen_landing().is_none() && p.z < landing_height {
@@ -471,23 +450,23 @@ impl Controller {
 
     fn track_and_maybe_commit(&mut self, now: f64, state: &JointState) {
         let Some(estimate) = self.filter.estimate() else {
-            self.episode = Episode::Idle;
+            self.state.episode = Episode::Idle;
             return;
         };
-        let lead = match self.episode {
+        let lead = match self.state.episode {
             Episode::Tracking { lead } => lead,
             // A new ball: its T.
             _ => {
                 let [lo, hi] = self.config.hitting.horizon;
                 if hi > lo {
-                    self.rng.random_range(lo..=hi)
+                    self.state.rng.random_range(lo..=hi)
                 } else {
                     lo
                 }
             }
         };
-        let was_tracking = matches!(self.episode, Episode::Tracking { .. });
-        self.episode = Episode::Tracking { lead };
+        let was_tracking = matches!(self.state.episode, Episode::Tracking { .. });
+        self.state.episode = Episode::Tracking { lead };
         let last_seen = estimate.t;
         if now - last_seen > self.config.control.tracker_timeout {
             // A ball that was coming and went unseen: its report says so.
@@ -533,10 +512,10 @@ impl Controller {
         let committed = self.committer.commit(
             crossing,
             to_go,
-            self.target,
+            self.state.target,
             duration,
             explore,
-            &mut self.rng,
+            &mut self.state.rng,
         );
         let Ok(weights) = committed else {
             self.let_go(EpisodeReason::CommitFailed, now, crossing);
@@ -556,8 +535,8 @@ impl Controller {
         report.committed = 1;
         report.theta.copy_from_slice(&self.committer.theta);
         report.rho.copy_from_slice(&self.committer.rho);
-        self.commits += 1;
-        self.episode = Episode::Swing(Swing {
+        self.state.counts.commits += 1;
+        self.state.episode = Episode::Swing(Swing {
             start: now,
             duration,
             hit_time: now + to_go,
@@ -567,7 +546,7 @@ impl Controller {
             watch: Watch::NOTHING_SEEN,
             report,
         });
-        self.ignore_until = crossing.time + self.config.episode.hit_window;
+        self.state.ignore_until = crossing.time + self.config.episode.hit_window;
     }
 
     fn reachable(&self, crossing: &Crossing) -> bool {
@@ -581,24 +560,24 @@ impl Controller {
     /// past the plane — not longer: the next ball may be on its way.
     fn let_go(&mut self, why: EpisodeReason, now: f64, crossing: &Crossing) {
         self.report_let_go(why, now, crossing);
-        self.ignore_until = crossing.time + self.config.episode.let_go_pause;
+        self.state.ignore_until = crossing.time + self.config.episode.let_go_pause;
         self.filter.reset();
-        self.episode = Episode::Idle;
+        self.state.episode = Episode::Idle;
     }
 
     /// A track lost or a ball that never heads for the plane: no episode, a moment's
     /// pause, not longer (the next ball may be in the air already).
     fn lose_track(&mut self, now: f64) {
-        self.ignore_until = now + self.config.episode.lost_pause;
+        self.state.ignore_until = now + self.config.episode.lost_pause;
         self.filter.reset();
-        self.episode = Episode::Idle;
+        self.state.episode = Episode::Idle;
     }
 
     /// The report of a ball let go: its context is the state the policy would have seen
     /// now — the crossing, the time left to it, the target — not the last commit's.
     fn report_let_go(&mut self, why: EpisodeReason, now: f64, crossing: &Crossing) {
         let mut report = self.report(why, now, crossing);
-        report.context = context(crossing, crossing.time - now, self.target);
+        report.context = context(crossing, crossing.time - now, self.state.target);
         self.finish(report, &Watch::NOTHING_SEEN);
     }
 
@@ -606,7 +585,7 @@ impl Controller {
         let mut report = EpisodeReport::empty();
         report.timestamp_ns = to_ns(now);
         report.reason = why as u32;
-        report.policy_version = self.policy_version;
+        report.policy_version = self.state.policy_version;
         report.predicted_time_ns = to_ns(crossing.time);
         report.predicted_position = crossing.position.into();
         report.context = self.committer.context;
@@ -624,7 +603,7 @@ impl Controller {
             .filter
             .estimate_at(hit_time)
             .map_or([f64::NAN; 3], |e| [e.x[0], e.x[1], e.x[2]]);
-        if let Episode::Swing(swing) = &mut self.episode {
+        if let Episode::Swing(swing) = &mut self.state.episode {
             swing.hit_recorded = true;
             swing.report.racket_at_hit = racket.coords.into();
             swing.report.ball_at_hit = ball;
@@ -633,7 +612,7 @@ impl Controller {
     }
 
     fn finish_pending(&mut self) {
-        if let Some(pending) = self.pending.take() {
+        if let Some(pending) = self.state.pending.take() {
             self.finish(pending.report, &pending.watch);
         }
     }
@@ -652,11 +631,11 @@ impl Controller {
                 &self.predictor.model,
                 self.config.episode.ball_radius,
             );
-            self.returned += u64::from(report.returned);
+            self.state.counts.returned += u64::from(report.returned);
         }
         report.cost = report::cost(&report, self.config.hitting.target[2]);
-        self.episodes += 1;
-        report.sequence = self.episodes;
+        self.state.counts.episodes += 1;
+        report.sequence = self.state.counts.episodes;
         self.finished.push(report);
     }
 }

@@ -72,17 +72,20 @@ pub fn judge(
     }
 }
 
-/// The reports finished in one tick (rarely more than one: a fault can end a swing's
-/// open report and a tracked ball at once), taken in order.
-#[derive(Clone, Copy, Debug)]
+/// The reports one tick finished, in order: at most two (a fault or a new commit ends
+/// a swing's report still watching its ball, and the ball tracked now is let go). They
+/// come out in the tick's output; the next tick starts with none.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Finished {
     reports: [EpisodeReport; Self::CAPACITY],
     len: usize,
 }
 
 impl Finished {
-    const CAPACITY: usize = 4;
+    /// Reports a tick can finish.
+    pub const CAPACITY: usize = 2;
 
+    /// None finished.
     pub fn new() -> Self {
         Self {
             reports: [EpisodeReport::empty(); Self::CAPACITY],
@@ -90,9 +93,8 @@ impl Finished {
         }
     }
 
-    /// Queues `report`; beyond the capacity the oldest waiting one is dropped (a tick
-    /// never finishes more than two).
-    pub fn push(&mut self, report: EpisodeReport) {
+    /// Adds `report`; past the capacity (which no tick reaches) the oldest is dropped.
+    pub(crate) fn push(&mut self, report: EpisodeReport) {
         if self.len == Self::CAPACITY {
             self.reports.rotate_left(1);
             self.len -= 1;
@@ -101,15 +103,20 @@ impl Finished {
         self.len += 1;
     }
 
-    /// The oldest waiting report.
-    pub fn pop(&mut self) -> Option<EpisodeReport> {
-        if self.len == 0 {
-            return None;
-        }
-        let first = self.reports[0];
-        self.reports.rotate_left(1);
-        self.len -= 1;
-        Some(first)
+    /// The reports, oldest first.
+    pub fn as_slice(&self) -> &[EpisodeReport] {
+        &self.reports[..self.len]
+    }
+
+    /// Whether none finished.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+impl Default for Finished {
+    fn default() -> Self {
+        Self::new()
     }
 }
 
