@@ -8,6 +8,8 @@
 //! one random stream (common random numbers), so neighbouring arrows differ by the
 //! policy, not by the noise.
 
+use std::path::Path;
+
 use nalgebra::{DMatrix, DVector};
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{
@@ -19,6 +21,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::learning;
+use crate::report::{self, Report};
 use rally_figures::{self as plot, Arrow, Chart, Scale};
 use rally_program::failure::Failure;
 use rally_program::progress;
@@ -88,7 +91,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             )));
         }
     }
-    let out = learning::out_dir(&args.output.out)?;
+    // The folder is made before the sweep, so a bad one fails at once.
+    learning::out_dir(&args.output.out)?;
     let panels = panels(args.linear_gamma, args.toy_gamma);
     let bar = progress::bar(
         (panels.len() * args.grid * args.grid) as u64,
@@ -103,16 +107,34 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         })
         .collect();
     bar.finish_and_clear();
-    if args.output.json {
-        let all: Vec<&Cell> = fields.iter().flat_map(|(_, cells)| cells).collect();
-        learning::print_json_lines(&all)?;
-    } else {
-        print_summary(&fields);
+    let fields = Fields {
+        fields: &fields,
+        grid: args.grid,
+    };
+    report::publish(&fields, &args.output)
+}
+
+/// Each panel's field of directions: one cell per grid point.
+struct Fields<'a> {
+    fields: &'a [(Panel, Vec<Cell>)],
+    grid: usize,
+}
+
+impl Report for Fields<'_> {
+    fn print_json(&self) -> Result<(), Failure> {
+        let all: Vec<&Cell> = self.fields.iter().flat_map(|(_, cells)| cells).collect();
+        learning::print_json_lines(&all)
     }
-    if let Some(dir) = out {
-        for (panel, cells) in &fields {
+
+    fn print_table(&self) {
+        print_summary(self.fields);
+    }
+
+    /// Per panel its cells' CSV and its quiver plot.
+    fn write(&self, folder: &Path) -> Result<(), Failure> {
+        for (panel, cells) in self.fields {
             let name = panel_name(panel);
-            learning::write_csv(&dir.join(format!("{name}.csv")), cells.iter())?;
+            learning::write_csv(&folder.join(format!("{name}.csv")), cells.iter())?;
             let (x_label, y_label, what) = match panel.figure {
                 Figure::Linear => ("θ", "σ", "linear system"),
                 Figure::Toy => ("v_x m/s", "v_y m/s", "toy throw"),
@@ -131,20 +153,20 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 })
                 .collect();
             plot::quiver(
-                &dir.join(format!("{name}.png")),
+                &folder.join(format!("{name}.png")),
                 &Chart {
                     title: &title,
                     x_label,
                     y_label,
                     x_scale: Scale::Linear,
                 },
-                spacing(panel.figure, args.grid),
+                spacing(panel.figure, self.grid),
                 &arrows,
             )
             .map_err(Failure::failed)?;
         }
+        Ok(())
     }
-    Ok(())
 }
 
 fn panels(linear_gamma: f64, toy_gamma: f64) -> Vec<Panel> {

@@ -18,10 +18,10 @@ use rally_program::failure::Failure;
 /// Where an experiment's results go.
 #[derive(Debug, clap::Args)]
 pub struct OutputArgs {
-    /// Write CSV and PNG figures into this folder.
+    /// Write the CSV and the figures into this folder.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// One JSON object per run on stdout instead of a table.
+    /// One JSON object per row (a run, an estimator, a cell) on stdout instead of a table.
     #[arg(long)]
     pub json: bool,
     /// No progress bar.

@@ -5,6 +5,7 @@ mod learning;
 mod meta_learning;
 mod portfolio;
 mod prediction;
+mod report;
 mod returns;
 mod risk_measures;
 mod sweep;

@@ -5,7 +5,7 @@
 //! played on one fixed set of fresh throws. The thesis's PPO needed 800 × 100 = 80 000
 //! episodes for 95 %; the goal here is 95 % within a tenth of that.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::anyhow;
@@ -15,7 +15,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::learning;
-use crate::sweep::{self, Source};
+use crate::report::{self, Report};
+use crate::sweep::{self, Gathered, Source};
 use rally_figures::{self as plot, Chart, Scale, Series};
 use rally_learner::config::{AlgorithmName, LearnConfig};
 use rally_learner::{default_features, evaluate, fresh_trainer};
@@ -151,15 +152,35 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
             Ok((runs, ()))
         },
     )?;
-    let runs = &gathered.rows;
-    if args.output.json {
-        gathered.print_json()?;
-    } else {
-        print_table(args, runs);
+    report::publish(
+        &Comparison {
+            args,
+            gathered: &gathered,
+        },
+        &args.output,
+    )
+}
+
+/// The learners' runs, each with its learning curve.
+struct Comparison<'a, O> {
+    args: &'a Args,
+    gathered: &'a Gathered<Run, O>,
+}
+
+impl<O> Report for Comparison<'_, O> {
+    fn print_json(&self) -> Result<(), Failure> {
+        self.gathered.print_json()
     }
-    if let Some(dir) = learning::out_dir(&args.output.out)? {
+
+    fn print_table(&self) {
+        print_table(self.args, &self.gathered.rows);
+    }
+
+    /// One CSV row per point of each run's curve, and the curves' figure.
+    fn write(&self, folder: &Path) -> Result<(), Failure> {
+        let runs = &self.gathered.rows;
         learning::write_csv(
-            &dir.join("meta_learning.csv"),
+            &folder.join("meta_learning.csv"),
             runs.iter().flat_map(|r| {
                 r.curve.iter().map(|p| CurveRow {
                     algo: r.algo,
@@ -170,9 +191,8 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
                 })
             }),
         )?;
-        figure(&dir.join("meta_learning.png"), args, runs)?;
+        figure(&folder.join("meta_learning.png"), self.args, runs)
     }
-    Ok(())
 }
 
 /// Every run of the comparison: each learner with its feature count, on each seed.

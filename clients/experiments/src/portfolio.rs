@@ -3,6 +3,8 @@
 //! mean return over ε (every mean 4, from an equal allocation), and compare each final
 //! policy with the analytic optimum.
 
+use std::path::Path;
+
 use nalgebra::DVector;
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Algorithm, Pairing, Surrogate, Task};
@@ -13,7 +15,8 @@ use rand::rngs::SmallRng;
 use serde::{Deserialize, Serialize};
 
 use crate::learning::{self, RunOutcome, RunSpec};
-use crate::sweep::{self, Source};
+use crate::report::{self, Report};
+use crate::sweep::{self, Gathered, Source};
 use rally_figures::{self as plot, Chart, Scale, Series};
 use rally_program::failure::Failure;
 use rally_program::progress;
@@ -216,7 +219,8 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
             "--samples must be at least 2"
         )));
     }
-    let out = learning::out_dir(&args.output.out)?;
+    // The folder is made before the learning, so a bad one fails at once.
+    learning::out_dir(&args.output.out)?;
     let iterations = args.iterations.unwrap_or(args.algo.iterations());
     let specs = run_specs(args, parameters, iterations);
     let runs = sweep::gather(
@@ -226,22 +230,43 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
         |r: &RunResult| sweep::key(parameter_of(r), r.seed),
         |specs| learn(args, &portfolio, specs, iterations, floor),
     )?;
-    if args.output.json {
-        runs.print_json()?;
-    } else {
-        print_summary(&runs.rows, parameters, reps);
+    let sweep = Sweep {
+        runs: &runs,
+        parameters,
+        reps,
+        portfolio: &portfolio,
+    };
+    report::publish(&sweep, &args.output)
+}
+
+/// The sweep's runs over its parameters (γ, or REPS's ε), each judged on the
+/// portfolio.
+struct Sweep<'a> {
+    runs: &'a Gathered<RunResult>,
+    parameters: &'a [f64],
+    reps: bool,
+    portfolio: &'a Portfolio,
+}
+
+impl Report for Sweep<'_> {
+    fn print_json(&self) -> Result<(), Failure> {
+        self.runs.print_json()
     }
-    if let Some(dir) = out {
+
+    fn print_table(&self) {
+        print_summary(&self.runs.rows, self.parameters, self.reps);
+    }
+
+    fn write(&self, folder: &Path) -> Result<(), Failure> {
         write_outputs(
-            dir,
-            runs.outcomes.as_deref(),
-            &runs.rows,
-            parameters,
-            reps,
-            &portfolio,
-        )?;
+            folder,
+            self.runs.outcomes.as_deref(),
+            &self.runs.rows,
+            self.parameters,
+            self.reps,
+            self.portfolio,
+        )
     }
-    Ok(())
 }
 
 /// Learns the runs of `specs` and judges each.
@@ -455,7 +480,7 @@ struct RunRow<'a> {
 /// here: merged shards bring their results, and their curves stay in each shard's own
 /// `--out` folder).
 fn write_outputs(
-    dir: &std::path::Path,
+    dir: &Path,
     outcomes: Option<&[RunOutcome]>,
     results: &[RunResult],
     parameters: &[f64],

@@ -6,7 +6,7 @@
 //! checked as well.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, anyhow};
 use rally_core::ball::{BallKind, FlightModel, ThrowDistribution};
@@ -21,6 +21,8 @@ use rand::{RngExt, SeedableRng, rngs::StdRng};
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::learning;
+use crate::report::{self, Report};
 use rally_program::config::{self, Ball};
 use rally_program::failure::Failure;
 use rally_program::progress;
@@ -71,15 +73,10 @@ pub struct Args {
     config: Option<PathBuf>,
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Write every throw's errors to DIR/prediction.csv.
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// One JSON object per estimator on stdout instead of a table.
-    #[arg(long)]
-    json: bool,
-    /// No progress bar.
-    #[arg(long)]
-    quiet: bool,
+    /// `--out DIR`: every throw's errors in DIR/prediction.csv; `--json`: one JSON
+    /// object per estimator.
+    #[command(flatten)]
+    output: learning::OutputArgs,
 }
 
 /// An estimator's figures over all throws. Errors are predicted minus true.
@@ -129,7 +126,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     };
     let bar = progress::bar(
         (tracked.len() * args.estimators.len()) as u64,
-        args.quiet,
+        args.output.quiet,
         "scoring",
     );
     let mut table = Vec::new();
@@ -153,21 +150,35 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     }
     bar.finish_and_clear();
 
-    if let Some(dir) = &args.out {
-        write_csv(dir, &table).context("writing the per-throw errors")?;
+    let summaries = table
+        .iter()
+        .map(|(estimator, scores)| summarise(args, *estimator, scores))
+        .collect();
+    let scored = Scored { table, summaries };
+    report::publish(&scored, &args.output)
+}
+
+/// Each estimator's errors on every throw, and its summary.
+struct Scored {
+    table: Vec<(Estimator, Vec<ThrowScore>)>,
+    summaries: Vec<Summary>,
+}
+
+impl Report for Scored {
+    fn print_json(&self) -> Result<(), Failure> {
+        learning::print_json_lines(&self.summaries)
     }
-    for (estimator, scores) in &table {
-        let summary = summarise(args, *estimator, scores);
-        if args.json {
-            rally_program::outln!(
-                "{}",
-                serde_json::to_string(&summary).expect("a summary serialises")
-            );
-        } else {
-            print_row(&summary);
-        }
+
+    fn print_table(&self) {
+        self.summaries.iter().for_each(print_row);
     }
-    Ok(())
+
+    /// Every throw's errors (there is no figure).
+    fn write(&self, folder: &Path) -> Result<(), Failure> {
+        write_csv(folder, &self.table)
+            .context("writing the per-throw errors")
+            .map_err(Failure::Failed)
+    }
 }
 
 fn validate(args: &Args) -> anyhow::Result<()> {

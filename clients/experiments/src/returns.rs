@@ -17,7 +17,7 @@
 //! as the ball the stroke meets that much further along its flight. The motors'
 //! stiffness and torque are the simulated arm's alone (`rally demo --world`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::anyhow;
@@ -39,7 +39,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::learning::{self, RunSpec};
-use crate::sweep::{self, Source};
+use crate::report::{self, Report};
+use crate::sweep::{self, Gathered, Source};
 use rally_figures::{self as plot, Chart, Scale, Series};
 use rally_learner::config::{AlgorithmName, LearnConfig};
 use rally_learner::{fresh_policy, mean_actions};
@@ -276,16 +277,35 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
             started.elapsed().as_secs_f64()
         );
     }
-    if args.output.json {
-        gathered.print_json()?;
-    } else {
-        print_table(args, rows);
+    report::publish(
+        &Returns {
+            args,
+            gathered: &gathered,
+        },
+        &args.output,
+    )
+}
+
+/// The sweep's rows: per noise level the prior, then each γ's runs.
+struct Returns<'a, O> {
+    args: &'a Args,
+    gathered: &'a Gathered<Row, O>,
+}
+
+impl<O> Report for Returns<'_, O> {
+    fn print_json(&self) -> Result<(), Failure> {
+        self.gathered.print_json()
     }
-    if let Some(dir) = learning::out_dir(&args.output.out)? {
-        learning::write_csv(&dir.join("returns.csv"), rows.iter())?;
-        figure(&dir.join("returns.png"), args, rows)?;
+
+    fn print_table(&self) {
+        print_table(self.args, &self.gathered.rows);
     }
-    Ok(())
+
+    fn write(&self, folder: &Path) -> Result<(), Failure> {
+        let rows = &self.gathered.rows;
+        learning::write_csv(&folder.join("returns.csv"), rows.iter())?;
+        figure(&folder.join("returns.png"), self.args, rows)
+    }
 }
 
 /// The counts and scales the sweep needs, each named when wrong.

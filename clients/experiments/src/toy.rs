@@ -2,6 +2,8 @@
 //! noise σ_κ = 0.6 m/s and the absolute-error cost, learnt with risk-sensitive NPG over
 //! γ; the figure is Fig. 4.8 (v₀, e, C, `Var[C]`, `Var[x₁]` against γ).
 
+use std::path::Path;
+
 use nalgebra::DVector;
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Algorithm, Pairing};
@@ -12,6 +14,7 @@ use rand::rngs::SmallRng;
 use serde::{Deserialize, Serialize};
 
 use crate::learning::{self, RunOutcome, RunSpec};
+use crate::report::{self, Report};
 use crate::sweep::{self, Gathered, Source};
 use rally_figures::{self as plot, Chart, Scale, Series};
 use rally_program::failure::Failure;
@@ -60,7 +63,8 @@ pub struct RunResult {
 
 pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
     check_sweep(&args.gammas, args.samples)?;
-    let out = learning::out_dir(&args.output.out)?;
+    // The folder is made before the learning, so a bad one fails at once.
+    learning::out_dir(&args.output.out)?;
     let toy = ToyThrow::thesis();
     let npg = Algorithm::Npg {
         kl_bound: args.kl_bound,
@@ -80,11 +84,13 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
             outcomes,
         ))
     })?;
-    report(&args.output, &runs, &args.gammas)?;
-    if let Some(dir) = out {
-        write_outputs(dir, "toy", "Toy throw (NPG)", &runs, &args.gammas)?;
-    }
-    Ok(())
+    let sweep = Sweep {
+        prefix: "toy",
+        title: "Toy throw (NPG)",
+        runs: &runs,
+        gammas: &args.gammas,
+    };
+    report::publish(&sweep, &args.output)
 }
 
 /// The runs of a γ sweep from `source` (`learn` runs the specs given it).
@@ -140,15 +146,35 @@ pub fn check_sweep(gammas: &[f64], samples: usize) -> Result<(), Failure> {
     Ok(())
 }
 
-/// JSON lines, or a table of the means over seeds.
-pub fn report(
-    output: &learning::OutputArgs,
-    runs: &Gathered<RunResult>,
-    gammas: &[f64],
-) -> Result<(), Failure> {
-    if output.json {
-        return runs.print_json();
+/// A γ sweep of the toy throw, episodic or contextual: its runs, shown as a table of
+/// the means over seeds, and written as `{prefix}_*.csv` and figures titled `title`.
+pub struct Sweep<'a> {
+    /// The files' stem.
+    pub prefix: &'a str,
+    /// The figures' title.
+    pub title: &'a str,
+    /// The runs.
+    pub runs: &'a Gathered<RunResult>,
+    /// The γ swept.
+    pub gammas: &'a [f64],
+}
+
+impl Report for Sweep<'_> {
+    fn print_json(&self) -> Result<(), Failure> {
+        self.runs.print_json()
     }
+
+    fn print_table(&self) {
+        print_table(self.runs, self.gammas);
+    }
+
+    fn write(&self, folder: &Path) -> Result<(), Failure> {
+        write_outputs(folder, self.prefix, self.title, self.runs, self.gammas)
+    }
+}
+
+/// The means over seeds, per γ.
+fn print_table(runs: &Gathered<RunResult>, gammas: &[f64]) {
     let results = &runs.rows;
     rally_program::outln!(
         "{:>8} {:>8} {:>9} {:>8} {:>8} {:>8}",
@@ -169,7 +195,6 @@ pub fn report(
             row.var_x1
         );
     }
-    Ok(())
 }
 
 /// u ~ N([3, 3], I): short of the 5 m target, so learning has somewhere to go.
@@ -235,8 +260,8 @@ pub fn summary(gammas: &[f64], results: &[RunResult]) -> Vec<(f64, RunResult)> {
 /// `{prefix}_runs.csv`, `{prefix}_convergence.csv` and the figures of Fig. 4.8 / 4.10
 /// (quantities against γ) and A.5 (objective and exploration per iteration).
 /// The runs' CSV and figures; the learning curves only for runs learnt here.
-pub fn write_outputs(
-    dir: &std::path::Path,
+fn write_outputs(
+    dir: &Path,
     prefix: &str,
     title: &str,
     runs: &Gathered<RunResult>,

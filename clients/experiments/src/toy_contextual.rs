@@ -10,6 +10,7 @@ use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
 use crate::learning::{self, RunOutcome};
+use crate::report;
 use crate::sweep::{self, Source};
 use crate::toy::{self, RunResult};
 use rally_program::failure::Failure;
@@ -51,7 +52,8 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
             "--features must be at least 1 (the bias)"
         )));
     }
-    let out = learning::out_dir(&args.output.out)?;
+    // The folder is made before the learning, so a bad one fails at once.
+    learning::out_dir(&args.output.out)?;
     let task = ToyThrow::contextual();
     let ppo = Algorithm::Ppo {
         surrogate: Surrogate::Clipped { epsilon: 0.2 },
@@ -75,17 +77,13 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
         let results: Vec<RunResult> = outcomes.iter().map(|o| evaluate(&task, o)).collect();
         Ok((results, outcomes))
     })?;
-    toy::report(&args.output, &runs, &args.gammas)?;
-    if let Some(dir) = out {
-        toy::write_outputs(
-            dir,
-            "toy_contextual",
-            "Contextual toy throw (PPO)",
-            &runs,
-            &args.gammas,
-        )?;
-    }
-    Ok(())
+    let sweep = toy::Sweep {
+        prefix: "toy_contextual",
+        title: "Contextual toy throw (PPO)",
+        runs: &runs,
+        gammas: &args.gammas,
+    };
+    report::publish(&sweep, &args.output)
 }
 
 /// u ~ N([3, 3], I) in every context, on `count` RFFs drawn from `seed` with the

@@ -9,7 +9,7 @@ use rally_core::risk::Objective;
 use rally_core::tasks::{Portfolio, softmax};
 use serde::Serialize;
 
-use super::{Args, learn_all, report, variance_bound};
+use super::{Args, learn_all, publish_part, variance_bound};
 use crate::learning::{self, RunOutcome};
 use crate::portfolio::initial_policy;
 use rally_figures::{self as plot, Chart, Scale, Series};
@@ -47,7 +47,7 @@ struct Row {
     sigma: f64,
 }
 
-pub fn run(args: &Args, out: Option<&Path>) -> Result<(), Failure> {
+pub fn run(args: &Args) -> Result<(), Failure> {
     let portfolio = Portfolio::thesis();
     let algorithm = Algorithm::Pg {
         learning_rate: 0.01,
@@ -68,10 +68,13 @@ pub fn run(args: &Args, out: Option<&Path>) -> Result<(), Failure> {
     )?;
     let rows: Vec<Row> = outcomes.iter().map(|o| evaluate(&portfolio, o)).collect();
     let csv = "risk_measures_constrained.csv";
-    if let Some(dir) = report(&rows, args, out, csv, |rows| summary(rows, start.elapsed()))? {
-        frontier_figure(&dir.join("risk_measures_frontier.png"), &portfolio, &rows)?;
-    }
-    Ok(())
+    publish_part(
+        &rows,
+        args,
+        csv,
+        |rows| summary(rows, start.elapsed()),
+        |dir| frontier_figure(&dir.join("risk_measures_frontier.png"), &portfolio, &rows),
+    )
 }
 
 fn evaluate(portfolio: &Portfolio, outcome: &RunOutcome) -> Row {

@@ -20,6 +20,7 @@ use rally_core::policy_search::{Algorithm, Pairing, Task};
 use rally_core::risk::Objective;
 
 use crate::learning::{self, RunOutcome, RunSpec};
+use crate::report::{self, Report};
 use rally_program::failure::Failure;
 use rally_program::progress;
 use serde::Serialize;
@@ -71,7 +72,8 @@ pub struct Args {
 
 pub fn run(args: &Args) -> Result<(), Failure> {
     check(args)?;
-    let out = learning::out_dir(&args.output.out)?;
+    // The folder is made before the learning, so a bad one fails at once.
+    learning::out_dir(&args.output.out)?;
     let parts = if args.parts.is_empty() {
         vec![Part::Constrained, Part::Toy, Part::Rwr]
     } else {
@@ -79,9 +81,9 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     };
     for part in parts {
         match part {
-            Part::Constrained => constrained::run(args, out)?,
-            Part::Toy => toy::run(args, out)?,
-            Part::Rwr => rwr::run(args, out)?,
+            Part::Constrained => constrained::run(args)?,
+            Part::Toy => toy::run(args)?,
+            Part::Rwr => rwr::run(args)?,
         }
     }
     Ok(())
@@ -148,23 +150,49 @@ fn learn_all<T: Task>(
 }
 
 /// Shows a part's `rows` (JSON lines, or its `summary`) and, given an output folder,
-/// writes them to `csv` there; returns the folder for the part's figures.
-fn report<'o, R: Serialize>(
+/// writes them to `csv` there with the part's `figures`.
+fn publish_part<R: Serialize>(
     rows: &[R],
     args: &Args,
-    out: Option<&'o Path>,
     csv: &str,
-    summary: impl FnOnce(&[R]),
-) -> Result<Option<&'o Path>, Failure> {
-    if args.output.json {
-        learning::print_json_lines(rows)?;
-    } else {
-        summary(rows);
+    summary: impl Fn(&[R]),
+    figures: impl Fn(&Path) -> Result<(), Failure>,
+) -> Result<(), Failure> {
+    let part = PartReport {
+        rows,
+        csv,
+        summary,
+        figures,
+    };
+    report::publish(&part, &args.output)
+}
+
+/// One part's rows, its summary and its files.
+struct PartReport<'a, R, S, F> {
+    rows: &'a [R],
+    csv: &'a str,
+    summary: S,
+    figures: F,
+}
+
+impl<R, S, F> Report for PartReport<'_, R, S, F>
+where
+    R: Serialize,
+    S: Fn(&[R]),
+    F: Fn(&Path) -> Result<(), Failure>,
+{
+    fn print_json(&self) -> Result<(), Failure> {
+        learning::print_json_lines(self.rows)
     }
-    if let Some(dir) = out {
-        learning::write_csv(&dir.join(csv), rows.iter())?;
+
+    fn print_table(&self) {
+        (self.summary)(self.rows);
     }
-    Ok(out)
+
+    fn write(&self, folder: &Path) -> Result<(), Failure> {
+        learning::write_csv(&folder.join(self.csv), self.rows.iter())?;
+        (self.figures)(folder)
+    }
 }
 
 /// The variance bound, from the plain mean (λ = 0).

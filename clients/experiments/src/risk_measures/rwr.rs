@@ -13,7 +13,7 @@ use rally_core::risk::Objective;
 use rally_core::tasks::{Portfolio, softmax};
 use serde::Serialize;
 
-use super::{Args, learn_all, report};
+use super::{Args, learn_all, publish_part};
 use crate::learning::{self, RunOutcome, RunSpec};
 use crate::portfolio::initial_policy;
 use rally_figures::{self as plot, Chart, Scale};
@@ -45,7 +45,7 @@ struct Row {
     sigma: f64,
 }
 
-pub fn run(args: &Args, out: Option<&Path>) -> Result<(), Failure> {
+pub fn run(args: &Args) -> Result<(), Failure> {
     let portfolio = Portfolio::equal_means();
     let rwr = Algorithm::Rwr {
         min_sigma: MIN_SIGMA,
@@ -70,47 +70,55 @@ pub fn run(args: &Args, out: Option<&Path>) -> Result<(), Failure> {
     })?;
     let rows: Vec<Row> = outcomes.iter().map(|o| evaluate(&portfolio, o)).collect();
     let csv = "risk_measures_rwr.csv";
-    if let Some(dir) = report(&rows, args, out, csv, |rows| summary(rows, start.elapsed()))? {
-        let mut curves = Vec::new();
-        for name in ["rwr", "reps", "reps-neutral"] {
-            // Runs of another algorithm sweep NaN, which matches no γ.
-            let swept = |spec: &RunSpec| {
-                if algo(spec) == name {
-                    parameter(spec)
-                } else {
-                    f64::NAN
-                }
-            };
-            let mut gammas: Vec<f64> = outcomes
-                .iter()
-                .filter(|o| algo(&o.spec) == name)
-                .map(|o| parameter(&o.spec))
-                .collect();
-            gammas.dedup();
-            curves.extend(
-                learning::mean_curves(&outcomes, &gammas, swept, |it| it.variance_return, "γ")
-                    .into_iter()
-                    .map(|mut series| {
-                        series.name = format!("{name}, {}", series.name);
-                        series
-                    }),
-            );
-        }
-        plot::lines(
-            &dir.join("risk_measures_rwr.png"),
-            &Chart {
-                title: &format!(
-                    "Equal means: Var[R] of each batch (RWR, and REPS at ε = {REPS_EPSILON})"
-                ),
-                x_label: "iteration",
-                y_label: "Var[R]",
-                x_scale: Scale::Linear,
-            },
-            &curves,
-        )
-        .map_err(Failure::failed)?;
+    publish_part(
+        &rows,
+        args,
+        csv,
+        |rows| summary(rows, start.elapsed()),
+        |dir| figure(dir, &outcomes),
+    )
+}
+
+/// Var[R] of each batch, per algorithm and γ, over the iterations.
+fn figure(dir: &Path, outcomes: &[RunOutcome]) -> Result<(), Failure> {
+    let mut curves = Vec::new();
+    for name in ["rwr", "reps", "reps-neutral"] {
+        // Runs of another algorithm sweep NaN, which matches no γ.
+        let swept = |spec: &RunSpec| {
+            if algo(spec) == name {
+                parameter(spec)
+            } else {
+                f64::NAN
+            }
+        };
+        let mut gammas: Vec<f64> = outcomes
+            .iter()
+            .filter(|o| algo(&o.spec) == name)
+            .map(|o| parameter(&o.spec))
+            .collect();
+        gammas.dedup();
+        curves.extend(
+            learning::mean_curves(outcomes, &gammas, swept, |it| it.variance_return, "γ")
+                .into_iter()
+                .map(|mut series| {
+                    series.name = format!("{name}, {}", series.name);
+                    series
+                }),
+        );
     }
-    Ok(())
+    plot::lines(
+        &dir.join("risk_measures_rwr.png"),
+        &Chart {
+            title: &format!(
+                "Equal means: Var[R] of each batch (RWR, and REPS at ε = {REPS_EPSILON})"
+            ),
+            x_label: "iteration",
+            y_label: "Var[R]",
+            x_scale: Scale::Linear,
+        },
+        &curves,
+    )
+    .map_err(Failure::failed)
 }
 
 fn parameter(spec: &RunSpec) -> f64 {

@@ -11,7 +11,7 @@ use rally_core::risk::Objective;
 use rally_core::tasks::ToyThrow;
 use serde::Serialize;
 
-use super::{Args, learn_all, report, variance_bound};
+use super::{Args, learn_all, publish_part, variance_bound};
 use crate::learning;
 use crate::toy::{self as thesis_toy, RunResult};
 use rally_figures::{self as plot, Chart, Scale, Series};
@@ -35,7 +35,7 @@ struct Row {
     var_x1: f64,
 }
 
-pub fn run(args: &Args, out: Option<&Path>) -> Result<(), Failure> {
+pub fn run(args: &Args) -> Result<(), Failure> {
     let toy = ToyThrow::thesis();
     let npg = Algorithm::Npg {
         kl_bound: 0.02,
@@ -97,10 +97,9 @@ pub fn run(args: &Args, out: Option<&Path>) -> Result<(), Failure> {
         row(r, "variance-bound", args.toy_gammas[i], Some(bounds[i]))
     }));
     let show = |rows: &[Row]| summary(&toy, rows, &args.toy_gammas, start.elapsed());
-    if let Some(dir) = report(&rows, args, out, "risk_measures_toy.csv", show)? {
-        figure(&dir.join("risk_measures_toy.png"), &rows)?;
-    }
-    Ok(())
+    publish_part(&rows, args, "risk_measures_toy.csv", show, |dir| {
+        figure(&dir.join("risk_measures_toy.png"), &rows)
+    })
 }
 
 fn row(r: &RunResult, objective: &'static str, gamma: f64, bound: Option<f64>) -> Row {
