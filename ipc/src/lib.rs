@@ -10,6 +10,7 @@
 //!   `RALLY_IOX2_PREFIX`), after removing what dead processes left behind.
 //! - [`ask`] and [`poll`]: a request and its awaited answer, and a poll until something
 //!   comes, failing as a program's [`rally_program::Failure`].
+//! - [`children`]: programs started as children in a domain of their own, and stopped.
 //!
 //! The sizes the wire carries (policy features, the hitting state, θ) are defined by the
 //! algorithms in `rally-core` and only checked here.
@@ -17,6 +18,7 @@
 #![warn(missing_docs, unreachable_pub)]
 
 mod ask;
+pub mod children;
 pub mod messages;
 mod node;
 mod service;

@@ -7,7 +7,7 @@ use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use rally_ipc::messages::{LaunchRequest, LaunchResponse};
-use rally_ipc::{Node, PREFIX_VARIABLE, open_node_with_prefix, remove_domain, services};
+use rally_ipc::{Node, children, open_node_with_prefix, remove_domain, services};
 
 use crate::wait::within;
 
@@ -47,13 +47,8 @@ impl Domain {
     /// rally binary `name` with `args` in this domain, run from the workspace root (it
     /// reads config/ there); its stderr goes to `target/test-logs/<prefix><n>-<name>.log`.
     pub fn command(&self, name: &str, args: &[&str]) -> Command {
-        let mut command = Command::new(binary(name));
-        command
-            .current_dir(workspace_root())
-            .args(args)
-            .env(PREFIX_VARIABLE, &self.prefix)
-            .stdout(Stdio::null())
-            .stderr(self.log(name));
+        let mut command = children::in_domain(&binary(name), &self.prefix, &workspace_root());
+        command.args(args).stderr(self.log(name));
         command
     }
 
@@ -75,11 +70,8 @@ impl Domain {
 
     /// `program` with `args` in this domain, started; its stderr logged as `name`'s.
     pub fn program(&self, program: &Path, name: &str, args: &[&str]) -> Process {
-        let child = Command::new(program)
-            .current_dir(workspace_root())
+        let child = children::in_domain(program, &self.prefix, &workspace_root())
             .args(args)
-            .env(PREFIX_VARIABLE, &self.prefix)
-            .stdout(Stdio::null())
             .stderr(self.log(name))
             .spawn()
             .unwrap_or_else(|e| panic!("starting {}: {e}", program.display()));
@@ -185,8 +177,7 @@ pub struct Process(pub Child);
 
 impl Process {
     pub fn signal(&mut self, signal: i32) {
-        // SAFETY: kill(2) on our own child, not yet reaped.
-        unsafe { libc::kill(self.0.id() as libc::pid_t, signal) };
+        children::signal(&mut self.0, signal);
     }
 
     /// SIGTERM, and how it ended and how long that took.
@@ -211,13 +202,7 @@ impl Process {
 
 impl Drop for Process {
     fn drop(&mut self) {
-        if matches!(self.0.try_wait(), Ok(None)) {
-            self.signal(libc::SIGTERM);
-            if self.exited_within(Duration::from_secs(2)).is_none() {
-                let _ = self.0.kill();
-            }
-        }
-        let _ = self.0.wait();
+        children::stop_all([&mut self.0], Duration::from_secs(2));
     }
 }
 

@@ -3,13 +3,13 @@
 //! and stopped however the demo ends (Ctrl-C included).
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
-use rally_ipc::{Node, PREFIX_VARIABLE, open_node_with_prefix, poll, remove_domain};
+use rally_ipc::{Node, children, open_node_with_prefix, poll, remove_domain};
 use rally_program::entry::sibling;
 use rally_program::failure::Failure;
 
@@ -88,11 +88,8 @@ impl Stack {
         let log = self.out.join(format!("{name}.log"));
         let stderr = std::fs::File::create(&log)
             .map_err(|e| Failure::Failed(anyhow!("creating {}: {e}", log.display())))?;
-        let child = Command::new(&program)
+        let child = children::in_domain(&program, &self.prefix, &self.root)
             .args(arguments)
-            .current_dir(&self.root)
-            .env(PREFIX_VARIABLE, &self.prefix)
-            .stdout(Stdio::null())
             .stderr(stderr)
             .spawn()
             .map_err(|e| Failure::Failed(anyhow!("starting {}: {e}", program.display())))?;
@@ -142,23 +139,13 @@ impl Stack {
 }
 
 impl Drop for Stack {
-    /// SIGTERM to every child, a second to finish (rallyd retracts the arm), then SIGKILL;
-    /// then the domain's shared memory is removed.
+    /// Every child stopped together, with 3 s to finish (rallyd retracts the arm); then
+    /// the domain's shared memory is removed.
     fn drop(&mut self) {
-        for (_, child) in &mut self.children {
-            // SAFETY: kill(2) on a child's pid; it has not been reaped yet.
-            unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
-        }
-        let until = Instant::now() + Duration::from_secs(3);
-        for (_, child) in &mut self.children {
-            while matches!(child.try_wait(), Ok(None)) && Instant::now() < until {
-                std::thread::sleep(Duration::from_millis(10));
-            }
-            if matches!(child.try_wait(), Ok(None)) {
-                let _ = child.kill();
-                let _ = child.wait();
-            }
-        }
+        children::stop_all(
+            self.children.iter_mut().map(|(_, child)| child),
+            Duration::from_secs(3),
+        );
         let _ = remove_domain(&self.prefix);
     }
 }
