@@ -62,9 +62,13 @@ fn each_state_is_answered_by_a_command_of_its_own_and_silence_is_a_fault() {
         twice as u128 <= 5 + stalls,
         "{twice} states answered twice; this test's stalls allow {stalls}"
     );
-    // Once connected it answers every state (a VM may stall it for a few).
+    // It answers the newest state each tick: quiet, that is every state; when rallyd
+    // wakes late (in the tests it runs without SCHED_FIFO) two states have come and the
+    // older is superseded unanswered, as a robot's bus drops a late reply. Measured with
+    // two spinning processes on both cores: 841 and 894 of 1000. Answering on a timer of
+    // its own, or every other state, would fall far below this.
     assert!(
-        answered.len() > 900,
+        answered.len() >= 700,
         "{} of 1000 states answered",
         answered.len()
     );

@@ -77,28 +77,44 @@ fn stop_after(name: &str, fault: &[&str], expected: u32) {
                 seen.telemetry.len()
             )
         });
-    assert_decelerations_within_the_limit(name, &seen.commands);
+    assert_decelerations_within_the_limit(name, &seen.commands, &seen.states);
     let holds = assert_comes_to_rest(name, &seen.commands, onset.command_sequence);
     assert_holds_the_measured_posture(name, &seen.states, &holds);
 }
 
 /// Every command is one tick of a motion within the acceleration limit: |Δq̇| ≤ A·Δt
-/// from each command to the next, through swings, stops and holds alike.
-fn assert_decelerations_within_the_limit(name: &str, commands: &[JointCommand]) {
+/// from each command to the next, through swings, stops and holds alike — or, where a
+/// stop begins, from the arm as measured, which is where rallyd starts it (an arm that
+/// lags its commands, as one does on a busy machine, is braked from the speed it has,
+/// not the one it was told).
+fn assert_decelerations_within_the_limit(
+    name: &str,
+    commands: &[JointCommand],
+    states: &[JointState],
+) {
+    let within = |from: &[f64; 7], to: &[f64; 7]| {
+        (0..7).all(|j| (to[j] - from[j]).abs() / PERIOD <= ACCELERATION * (1.0 + 1e-9) + 1e-6)
+    };
     for pair in commands.windows(2) {
         let (a, b) = (&pair[0], &pair[1]);
-        if b.sequence != a.sequence + 1 {
+        if b.sequence != a.sequence + 1 || within(&a.qd, &b.qd) {
             continue;
         }
-        for j in 0..7 {
-            let rate = (b.qd[j] - a.qd[j]).abs() / PERIOD;
-            assert!(
-                rate <= ACCELERATION * (1.0 + 1e-9) + 1e-6,
-                "{name}: joint {j} from command {} to {}: {rate} rad/s²",
-                a.sequence,
-                b.sequence
-            );
-        }
+        // The arm as measured when `b` was planned: the newest state stamped before it.
+        let measured = states
+            .iter()
+            .filter(|s| s.timestamp_ns <= b.timestamp_ns)
+            .max_by_key(|s| s.timestamp_ns);
+        assert!(
+            measured.is_some_and(|s| within(&s.qd, &b.qd)),
+            "{name}: command {} to {}: q̇ {:?} to {:?}, and from the arm as measured {:?}: over \
+             {ACCELERATION} rad/s²",
+            a.sequence,
+            b.sequence,
+            a.qd,
+            b.qd,
+            measured.map(|s| s.qd)
+        );
     }
 }
 
