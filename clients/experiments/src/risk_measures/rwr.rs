@@ -79,7 +79,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     )
 }
 
-/// Var[R] of each batch, per algorithm and γ, over the iterations.
+/// `Var[R]` of each batch, per algorithm and γ, over the iterations.
 fn figure(dir: &Path, outcomes: &[RunOutcome]) -> Result<(), Failure> {
     let mut curves = Vec::new();
     for name in ["rwr", "reps", "reps-neutral"] {
