@@ -58,7 +58,7 @@ pub enum StartError {
     },
 }
 
-/// rallyd's control: the fixed set-up (config, arm, rest), the [`State`] it carries
+/// rallyd's control: the fixed set-up (config, arm, rest), the state it carries
 /// between ticks, and its parts — the estimators, the committer and the safety layer.
 pub struct Controller {
     config: RallydConfig,
