@@ -5,16 +5,9 @@
 use rally_testkit::corpus::path as corpus;
 use rally_testkit::{Domain, workspace_root};
 
-/// `program --config CONFIG` (a config of `keys`), run until it exits.
+/// `program --config CONFIG`, run until it exits.
 fn start(domain: &Domain, program: &str, config: &str) -> (Option<i32>, String) {
-    let output = domain
-        .command(program, &["--config", config])
-        .stderr(std::process::Stdio::piped())
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
-    assert!(!stderr.contains("panicked"), "{program} panicked: {stderr}");
-    (output.status.code(), stderr)
+    domain.exit_of(program, &["--config", config])
 }
 
 fn assert_refused(domain: &Domain, program: &str, config: &str, said: &str) {

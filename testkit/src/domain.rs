@@ -87,6 +87,19 @@ impl Domain {
         Process(child)
     }
 
+    /// Program `name` with `args`, run to its end: its exit code and what it wrote to
+    /// stderr. A panic fails the test whatever the code.
+    pub fn exit_of(&self, name: &str, args: &[&str]) -> (Option<i32>, String) {
+        let output = self
+            .command(name, args)
+            .stderr(Stdio::piped())
+            .output()
+            .unwrap_or_else(|e| panic!("running {name}: {e}"));
+        let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+        assert!(!stderr.contains("panicked"), "{name} panicked: {stderr}");
+        (output.status.code(), stderr)
+    }
+
     /// `rally` with `args`, run to its end; stdout and stderr captured.
     pub fn rally(&self, args: &[&str]) -> Output {
         self.command("rally", args)

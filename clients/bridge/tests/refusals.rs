@@ -4,16 +4,9 @@
 
 use rally_testkit::Domain;
 
-/// rally-bridge with a config of `keys`: its exit code and what it said.
+/// rally-bridge with `config`: its exit code and what it said.
 fn bridge(domain: &Domain, config: &std::path::Path) -> (Option<i32>, String) {
-    let output = domain
-        .command("rally-bridge", &["--config", config.to_str().unwrap()])
-        .stderr(std::process::Stdio::piped())
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    (output.status.code(), stderr)
+    domain.exit_of("rally-bridge", &["--config", config.to_str().unwrap()])
 }
 
 #[test]

@@ -5,17 +5,8 @@ use rally_testkit::Domain;
 
 /// rally-demo with `--world world`: its exit code and what it said.
 fn demo(domain: &Domain, world: &std::path::Path) -> (Option<i32>, String) {
-    let output = domain
-        .command(
-            "rally-demo",
-            &["--world", world.to_str().unwrap(), "--throws", "3"],
-        )
-        .stderr(std::process::Stdio::piped())
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    (output.status.code(), stderr)
+    let world = world.to_str().unwrap();
+    domain.exit_of("rally-demo", &["--world", world, "--throws", "3"])
 }
 
 #[test]

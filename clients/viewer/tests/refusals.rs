@@ -2,17 +2,6 @@
 
 use rally_testkit::Domain;
 
-fn view(domain: &Domain, args: &[&str]) -> (Option<i32>, String) {
-    let output = domain
-        .command("rally-view", args)
-        .stderr(std::process::Stdio::piped())
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    (output.status.code(), stderr)
-}
-
 #[test]
 fn a_replay_or_a_scene_it_cannot_read_is_named() {
     let domain = Domain::new("view-refusals");
@@ -20,8 +9,8 @@ fn a_replay_or_a_scene_it_cannot_read_is_named() {
     let rrd = dir.path().join("view.rrd");
     let rrd = rrd.to_str().unwrap();
     let missing = dir.path().join("no-such-recording.jsonl");
-    let (code, stderr) = view(
-        &domain,
+    let (code, stderr) = domain.exit_of(
+        "rally-view",
         &["--replay", missing.to_str().unwrap(), "--save", rrd],
     );
     assert_eq!(code, Some(2), "{stderr}");
@@ -34,8 +23,8 @@ fn a_replay_or_a_scene_it_cannot_read_is_named() {
 
     let scene = dir.path().join("sim.toml");
     std::fs::write(&scene, "[physics]\ncontrol_period = -1.0\n").unwrap();
-    let (code, stderr) = view(
-        &domain,
+    let (code, stderr) = domain.exit_of(
+        "rally-view",
         &[
             "--sim-config",
             scene.to_str().unwrap(),
