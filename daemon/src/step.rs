@@ -67,7 +67,6 @@ pub struct Step {
     pending_policy: Option<(u64, GaussianPolicy)>,
     retired: [Option<GaussianPolicy>; 2],
     taken: [BallObservation; OBSERVATION_CAPACITY],
-    committed: bool,
 }
 
 /// How the loop is paced, as far as a tick cares: whether the backend's clock stands
@@ -114,7 +113,6 @@ impl Step {
                 timestamp_ns: 0,
                 position: [0.0; 3],
             }; OBSERVATION_CAPACITY],
-            committed: false,
         }
     }
 
@@ -166,10 +164,9 @@ impl Step {
                 self.stop(now_ns, &state, took_state)
             })
         };
-        self.committed = self.controller.commits() != commits;
         Output {
             command: Some(command),
-            committed: self.committed,
+            committed: self.controller.commits() != commits,
             episodes: self.controller.take_finished(),
         }
     }
