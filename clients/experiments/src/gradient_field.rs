@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::learning;
-use crate::report::{self, Report};
+use crate::report;
 use rally_figures::{self as plot, Arrow, Chart, Scale};
 use rally_program::failure::Failure;
 use rally_program::progress;
@@ -107,66 +107,53 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         })
         .collect();
     bar.finish_and_clear();
-    let fields = Fields {
-        fields: &fields,
-        grid: args.grid,
-    };
-    report::publish(&fields, &args.output)
+    report::publish(
+        &args.output,
+        || {
+            let all: Vec<&Cell> = fields.iter().flat_map(|(_, cells)| cells).collect();
+            learning::print_json_lines(&all)
+        },
+        || print_summary(&fields),
+        |folder| write_panels(folder, &fields, args.grid),
+    )
 }
 
-/// Each panel's field of directions: one cell per grid point.
-struct Fields<'a> {
-    fields: &'a [(Panel, Vec<Cell>)],
-    grid: usize,
-}
-
-impl Report for Fields<'_> {
-    fn print_json(&self) -> Result<(), Failure> {
-        let all: Vec<&Cell> = self.fields.iter().flat_map(|(_, cells)| cells).collect();
-        learning::print_json_lines(&all)
+/// Per panel its cells' CSV and its quiver plot.
+fn write_panels(folder: &Path, fields: &[(Panel, Vec<Cell>)], grid: usize) -> Result<(), Failure> {
+    for (panel, cells) in fields {
+        let name = panel_name(panel);
+        learning::write_csv(&folder.join(format!("{name}.csv")), cells.iter())?;
+        let (x_label, y_label, what) = match panel.figure {
+            Figure::Linear => ("θ", "σ", "linear system"),
+            Figure::Toy => ("v_x m/s", "v_y m/s", "toy throw"),
+        };
+        let title = format!(
+            "{} directions, {what}, {} (shade: J, bright = better)",
+            if panel.natural { "NPG" } else { "PG" },
+            risk_label(&panel.objective),
+        );
+        let arrows: Vec<Arrow> = cells
+            .iter()
+            .map(|c| Arrow {
+                at: (c.x, c.y),
+                direction: (c.dx, c.dy),
+                value: c.objective,
+            })
+            .collect();
+        plot::quiver(
+            &folder.join(format!("{name}.png")),
+            &Chart {
+                title: &title,
+                x_label,
+                y_label,
+                x_scale: Scale::Linear,
+            },
+            spacing(panel.figure, grid),
+            &arrows,
+        )
+        .map_err(Failure::failed)?;
     }
-
-    fn print_table(&self) {
-        print_summary(self.fields);
-    }
-
-    /// Per panel its cells' CSV and its quiver plot.
-    fn write(&self, folder: &Path) -> Result<(), Failure> {
-        for (panel, cells) in self.fields {
-            let name = panel_name(panel);
-            learning::write_csv(&folder.join(format!("{name}.csv")), cells.iter())?;
-            let (x_label, y_label, what) = match panel.figure {
-                Figure::Linear => ("θ", "σ", "linear system"),
-                Figure::Toy => ("v_x m/s", "v_y m/s", "toy throw"),
-            };
-            let title = format!(
-                "{} directions, {what}, {} (shade: J, bright = better)",
-                if panel.natural { "NPG" } else { "PG" },
-                risk_label(&panel.objective),
-            );
-            let arrows: Vec<Arrow> = cells
-                .iter()
-                .map(|c| Arrow {
-                    at: (c.x, c.y),
-                    direction: (c.dx, c.dy),
-                    value: c.objective,
-                })
-                .collect();
-            plot::quiver(
-                &folder.join(format!("{name}.png")),
-                &Chart {
-                    title: &title,
-                    x_label,
-                    y_label,
-                    x_scale: Scale::Linear,
-                },
-                spacing(panel.figure, self.grid),
-                &arrows,
-            )
-            .map_err(Failure::failed)?;
-        }
-        Ok(())
-    }
+    Ok(())
 }
 
 fn panels(linear_gamma: f64, toy_gamma: f64) -> Vec<Panel> {

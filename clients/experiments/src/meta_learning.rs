@@ -5,7 +5,7 @@
 //! played on one fixed set of fresh throws. The thesis's PPO needed 800 × 100 = 80 000
 //! episodes for 95 %; the goal here is 95 % within a tenth of that.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::anyhow;
@@ -15,8 +15,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::learning;
-use crate::report::{self, Report};
-use crate::sweep::{self, Gathered, Source};
+use crate::report;
+use crate::sweep::{self, Source};
 use rally_figures::{self as plot, Chart, Scale, Series};
 use rally_learner::config::{AlgorithmName, LearnConfig};
 use rally_learner::{default_features, evaluate, fresh_trainer};
@@ -152,47 +152,28 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
             Ok((runs, ()))
         },
     )?;
+    let runs = &gathered.rows;
     report::publish(
-        &Comparison {
-            args,
-            gathered: &gathered,
-        },
         &args.output,
+        || gathered.print_json(),
+        || print_table(args, runs),
+        // One CSV row per point of each run's curve, and the curves' figure.
+        |folder| {
+            learning::write_csv(
+                &folder.join("meta_learning.csv"),
+                runs.iter().flat_map(|r| {
+                    r.curve.iter().map(|p| CurveRow {
+                        algo: r.algo,
+                        seed: r.seed,
+                        episodes: p.episodes,
+                        hit_rate: p.hit_rate,
+                        mean_cost: p.mean_cost,
+                    })
+                }),
+            )?;
+            figure(&folder.join("meta_learning.png"), args, runs)
+        },
     )
-}
-
-/// The learners' runs, each with its learning curve.
-struct Comparison<'a, O> {
-    args: &'a Args,
-    gathered: &'a Gathered<Run, O>,
-}
-
-impl<O> Report for Comparison<'_, O> {
-    fn print_json(&self) -> Result<(), Failure> {
-        self.gathered.print_json()
-    }
-
-    fn print_table(&self) {
-        print_table(self.args, &self.gathered.rows);
-    }
-
-    /// One CSV row per point of each run's curve, and the curves' figure.
-    fn write(&self, folder: &Path) -> Result<(), Failure> {
-        let runs = &self.gathered.rows;
-        learning::write_csv(
-            &folder.join("meta_learning.csv"),
-            runs.iter().flat_map(|r| {
-                r.curve.iter().map(|p| CurveRow {
-                    algo: r.algo,
-                    seed: r.seed,
-                    episodes: p.episodes,
-                    hit_rate: p.hit_rate,
-                    mean_cost: p.mean_cost,
-                })
-            }),
-        )?;
-        figure(&folder.join("meta_learning.png"), self.args, runs)
-    }
 }
 
 /// Every run of the comparison: each learner with its feature count, on each seed.

@@ -15,8 +15,8 @@ use rand::rngs::SmallRng;
 use serde::{Deserialize, Serialize};
 
 use crate::learning::{self, RunOutcome, RunSpec};
-use crate::report::{self, Report};
-use crate::sweep::{self, Gathered, Source};
+use crate::report;
+use crate::sweep::{self, Source};
 use rally_figures::{self as plot, Chart, Scale, Series};
 use rally_program::failure::Failure;
 use rally_program::progress;
@@ -230,43 +230,21 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
         |r: &RunResult| sweep::key(parameter_of(r), r.seed),
         |specs| learn(args, &portfolio, specs, iterations, floor),
     )?;
-    let sweep = Sweep {
-        runs: &runs,
-        parameters,
-        reps,
-        portfolio: &portfolio,
-    };
-    report::publish(&sweep, &args.output)
-}
-
-/// The sweep's runs over its parameters (γ, or REPS's ε), each judged on the
-/// portfolio.
-struct Sweep<'a> {
-    runs: &'a Gathered<RunResult>,
-    parameters: &'a [f64],
-    reps: bool,
-    portfolio: &'a Portfolio,
-}
-
-impl Report for Sweep<'_> {
-    fn print_json(&self) -> Result<(), Failure> {
-        self.runs.print_json()
-    }
-
-    fn print_table(&self) {
-        print_summary(&self.runs.rows, self.parameters, self.reps);
-    }
-
-    fn write(&self, folder: &Path) -> Result<(), Failure> {
-        write_outputs(
-            folder,
-            self.runs.outcomes.as_deref(),
-            &self.runs.rows,
-            self.parameters,
-            self.reps,
-            self.portfolio,
-        )
-    }
+    report::publish(
+        &args.output,
+        || runs.print_json(),
+        || print_summary(&runs.rows, parameters, reps),
+        |folder| {
+            write_outputs(
+                folder,
+                runs.outcomes.as_deref(),
+                &runs.rows,
+                parameters,
+                reps,
+                &portfolio,
+            )
+        },
+    )
 }
 
 /// Learns the runs of `specs` and judges each.

@@ -6,7 +6,7 @@
 //! checked as well.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, anyhow};
 use rally_core::ball::{BallKind, FlightModel, ThrowDistribution};
@@ -22,7 +22,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::learning;
-use crate::report::{self, Report};
+use crate::report;
 use rally_program::config::{self, Ball};
 use rally_program::failure::Failure;
 use rally_program::progress;
@@ -150,35 +150,21 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     }
     bar.finish_and_clear();
 
-    let summaries = table
+    let summaries: Vec<Summary> = table
         .iter()
         .map(|(estimator, scores)| summarise(args, *estimator, scores))
         .collect();
-    let scored = Scored { table, summaries };
-    report::publish(&scored, &args.output)
-}
-
-/// Each estimator's errors on every throw, and its summary.
-struct Scored {
-    table: Vec<(Estimator, Vec<ThrowScore>)>,
-    summaries: Vec<Summary>,
-}
-
-impl Report for Scored {
-    fn print_json(&self) -> Result<(), Failure> {
-        learning::print_json_lines(&self.summaries)
-    }
-
-    fn print_table(&self) {
-        self.summaries.iter().for_each(print_row);
-    }
-
-    /// Every throw's errors (there is no figure).
-    fn write(&self, folder: &Path) -> Result<(), Failure> {
-        write_csv(folder, &self.table)
-            .context("writing the per-throw errors")
-            .map_err(Failure::Failed)
-    }
+    report::publish(
+        &args.output,
+        || learning::print_json_lines(&summaries),
+        || summaries.iter().for_each(print_row),
+        // Every throw's errors (there is no figure).
+        |folder| {
+            write_csv(folder, &table)
+                .context("writing the per-throw errors")
+                .map_err(Failure::Failed)
+        },
+    )
 }
 
 fn validate(args: &Args) -> anyhow::Result<()> {

@@ -17,7 +17,7 @@
 //! as the ball the stroke meets that much further along its flight. The motors'
 //! stiffness and torque are the simulated arm's alone (`rally demo --world`).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::anyhow;
@@ -39,8 +39,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::learning::{self, RunSpec};
-use crate::report::{self, Report};
-use crate::sweep::{self, Gathered, Source};
+use crate::report;
+use crate::sweep::{self, Source};
 use rally_figures::{self as plot, Chart, Scale, Series};
 use rally_learner::config::{AlgorithmName, LearnConfig};
 use rally_learner::{fresh_policy, mean_actions};
@@ -278,34 +278,14 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
         );
     }
     report::publish(
-        &Returns {
-            args,
-            gathered: &gathered,
-        },
         &args.output,
+        || gathered.print_json(),
+        || print_table(args, rows),
+        |folder| {
+            learning::write_csv(&folder.join("returns.csv"), rows.iter())?;
+            figure(&folder.join("returns.png"), args, rows)
+        },
     )
-}
-
-/// The sweep's rows: per noise level the prior, then each γ's runs.
-struct Returns<'a, O> {
-    args: &'a Args,
-    gathered: &'a Gathered<Row, O>,
-}
-
-impl<O> Report for Returns<'_, O> {
-    fn print_json(&self) -> Result<(), Failure> {
-        self.gathered.print_json()
-    }
-
-    fn print_table(&self) {
-        print_table(self.args, &self.gathered.rows);
-    }
-
-    fn write(&self, folder: &Path) -> Result<(), Failure> {
-        let rows = &self.gathered.rows;
-        learning::write_csv(&folder.join("returns.csv"), rows.iter())?;
-        figure(&folder.join("returns.png"), self.args, rows)
-    }
 }
 
 /// The counts and scales the sweep needs, each named when wrong.

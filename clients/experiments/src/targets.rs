@@ -7,7 +7,7 @@
 //! its landings with the target (slope 1 against the target); one that cannot stays put
 //! (slope 0).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::anyhow;
@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::learning;
-use crate::report::{self, Report};
+use crate::report;
 use rally_figures::{self as plot, Chart, Scale, Series};
 use rally_learner::config::{AlgorithmName, LearnConfig};
 use rally_learner::{default_features, fresh_trainer, mean_strokes};
@@ -128,47 +128,26 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 .map(|&target| play(task, policy, *which, target, centre, args.eval_balls))
         })
         .collect();
-    let grid = Grid {
-        args,
-        targets: &targets,
-        cells: &cells,
-        seconds,
-    };
-    report::publish(&grid, &args.output)
-}
-
-/// Each policy's cells over the grid of targets, and how long learning took.
-struct Grid<'a> {
-    args: &'a Args,
-    targets: &'a [[f64; 2]],
-    cells: &'a [Cell],
-    seconds: f64,
-}
-
-impl Report for Grid<'_> {
-    fn print_json(&self) -> Result<(), Failure> {
-        learning::print_json_lines(self.cells)
-    }
-
-    fn print_table(&self) {
-        print_table(self.args, self.cells, self.seconds);
-    }
-
-    fn write(&self, folder: &Path) -> Result<(), Failure> {
-        learning::write_csv(
-            &folder.join("targets.csv"),
-            self.cells.iter().map(|c| Row {
-                policy: c.policy,
-                target_x: c.target[0],
-                target_y: c.target[1],
-                hit_rate: c.hit_rate,
-                landing_error: c.landing_error,
-                landing_x: c.landing[0],
-                landing_y: c.landing[1],
-            }),
-        )?;
-        figure(&folder.join("targets.png"), self.targets, self.cells)
-    }
+    report::publish(
+        &args.output,
+        || learning::print_json_lines(&cells),
+        || print_table(args, &cells, seconds),
+        |folder| {
+            learning::write_csv(
+                &folder.join("targets.csv"),
+                cells.iter().map(|c| Row {
+                    policy: c.policy,
+                    target_x: c.target[0],
+                    target_y: c.target[1],
+                    hit_rate: c.hit_rate,
+                    landing_error: c.landing_error,
+                    landing_x: c.landing[0],
+                    landing_y: c.landing[1],
+                }),
+            )?;
+            figure(&folder.join("targets.png"), &targets, &cells)
+        },
+    )
 }
 
 /// One policy learnt on `config`'s task for the whole budget.

@@ -5,7 +5,7 @@
 //! ball meets it at the planned instant (the learner's kinematic contact model). Hit
 //! rate and cost per rule and tracker noise, all rules on the very same tracks.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::anyhow;
 use rally_core::ball::FlightModel;
@@ -23,7 +23,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::learning;
-use crate::report::{self, Report};
+use crate::report;
 use rally_figures::{self as plot, Chart, Scale, Series};
 use rally_learner::config::LearnConfig;
 use rally_program::failure::Failure;
@@ -144,25 +144,15 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         }
     }
     bar.finish_and_clear();
-    report::publish(&Timings(&rows), &args.output)
-}
-
-/// Each timing rule's row per noise level.
-struct Timings<'a>(&'a [Row]);
-
-impl Report for Timings<'_> {
-    fn print_json(&self) -> Result<(), Failure> {
-        learning::print_json_lines(self.0)
-    }
-
-    fn print_table(&self) {
-        print_table(self.0);
-    }
-
-    fn write(&self, folder: &Path) -> Result<(), Failure> {
-        learning::write_csv(&folder.join("timing.csv"), self.0.iter())?;
-        figure(&folder.join("timing.png"), self.0)
-    }
+    report::publish(
+        &args.output,
+        || learning::print_json_lines(&rows),
+        || print_table(&rows),
+        |folder| {
+            learning::write_csv(&folder.join("timing.csv"), rows.iter())?;
+            figure(&folder.join("timing.png"), &rows)
+        },
+    )
 }
 
 /// One throw under one rule: the EKF takes the observations in order; after each, the

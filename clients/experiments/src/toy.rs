@@ -14,7 +14,7 @@ use rand::rngs::SmallRng;
 use serde::{Deserialize, Serialize};
 
 use crate::learning::{self, RunOutcome, RunSpec};
-use crate::report::{self, Report};
+use crate::report;
 use crate::sweep::{self, Gathered, Source};
 use rally_figures::{self as plot, Chart, Scale, Series};
 use rally_program::failure::Failure;
@@ -84,13 +84,7 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
             outcomes,
         ))
     })?;
-    let sweep = Sweep {
-        prefix: "toy",
-        title: "Toy throw (NPG)",
-        runs: &runs,
-        gammas: &args.gammas,
-    };
-    report::publish(&sweep, &args.output)
+    publish(&args.output, "toy", "Toy throw (NPG)", &runs, &args.gammas)
 }
 
 /// The runs of a γ sweep from `source` (`learn` runs the specs given it).
@@ -148,29 +142,19 @@ pub fn check_sweep(gammas: &[f64], samples: usize) -> Result<(), Failure> {
 
 /// A γ sweep of the toy throw, episodic or contextual: its runs, shown as a table of
 /// the means over seeds, and written as `{prefix}_*.csv` and figures titled `title`.
-pub struct Sweep<'a> {
-    /// The files' stem.
-    pub prefix: &'a str,
-    /// The figures' title.
-    pub title: &'a str,
-    /// The runs.
-    pub runs: &'a Gathered<RunResult>,
-    /// The γ swept.
-    pub gammas: &'a [f64],
-}
-
-impl Report for Sweep<'_> {
-    fn print_json(&self) -> Result<(), Failure> {
-        self.runs.print_json()
-    }
-
-    fn print_table(&self) {
-        print_table(self.runs, self.gammas);
-    }
-
-    fn write(&self, folder: &Path) -> Result<(), Failure> {
-        write_outputs(folder, self.prefix, self.title, self.runs, self.gammas)
-    }
+pub fn publish(
+    output: &learning::OutputArgs,
+    prefix: &str,
+    title: &str,
+    runs: &Gathered<RunResult>,
+    gammas: &[f64],
+) -> Result<(), Failure> {
+    report::publish(
+        output,
+        || runs.print_json(),
+        || print_table(runs, gammas),
+        |folder| write_outputs(folder, prefix, title, runs, gammas),
+    )
 }
 
 /// The means over seeds, per γ.

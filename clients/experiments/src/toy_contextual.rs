@@ -10,7 +10,6 @@ use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
 use crate::learning::{self, RunOutcome};
-use crate::report;
 use crate::sweep::{self, Source};
 use crate::toy::{self, RunResult};
 use rally_program::failure::Failure;
@@ -77,13 +76,13 @@ pub fn run(args: &Args, source: Source) -> Result<(), Failure> {
         let results: Vec<RunResult> = outcomes.iter().map(|o| evaluate(&task, o)).collect();
         Ok((results, outcomes))
     })?;
-    let sweep = toy::Sweep {
-        prefix: "toy_contextual",
-        title: "Contextual toy throw (PPO)",
-        runs: &runs,
-        gammas: &args.gammas,
-    };
-    report::publish(&sweep, &args.output)
+    toy::publish(
+        &args.output,
+        "toy_contextual",
+        "Contextual toy throw (PPO)",
+        &runs,
+        &args.gammas,
+    )
 }
 
 /// u ~ N([3, 3], I) in every context, on `count` RFFs drawn from `seed` with the

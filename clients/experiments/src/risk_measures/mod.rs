@@ -20,7 +20,7 @@ use rally_core::policy_search::{Algorithm, Pairing, Task};
 use rally_core::risk::Objective;
 
 use crate::learning::{self, RunOutcome, RunSpec};
-use crate::report::{self, Report};
+use crate::report;
 use rally_program::failure::Failure;
 use rally_program::progress;
 use serde::Serialize;
@@ -155,44 +155,18 @@ fn publish_part<R: Serialize>(
     rows: &[R],
     args: &Args,
     csv: &str,
-    summary: impl Fn(&[R]),
-    figures: impl Fn(&Path) -> Result<(), Failure>,
+    summary: impl FnOnce(&[R]),
+    figures: impl FnOnce(&Path) -> Result<(), Failure>,
 ) -> Result<(), Failure> {
-    let part = PartReport {
-        rows,
-        csv,
-        summary,
-        figures,
-    };
-    report::publish(&part, &args.output)
-}
-
-/// One part's rows, its summary and its files.
-struct PartReport<'a, R, S, F> {
-    rows: &'a [R],
-    csv: &'a str,
-    summary: S,
-    figures: F,
-}
-
-impl<R, S, F> Report for PartReport<'_, R, S, F>
-where
-    R: Serialize,
-    S: Fn(&[R]),
-    F: Fn(&Path) -> Result<(), Failure>,
-{
-    fn print_json(&self) -> Result<(), Failure> {
-        learning::print_json_lines(self.rows)
-    }
-
-    fn print_table(&self) {
-        (self.summary)(self.rows);
-    }
-
-    fn write(&self, folder: &Path) -> Result<(), Failure> {
-        learning::write_csv(&folder.join(self.csv), self.rows.iter())?;
-        (self.figures)(folder)
-    }
+    report::publish(
+        &args.output,
+        || learning::print_json_lines(rows),
+        || summary(rows),
+        |folder| {
+            learning::write_csv(&folder.join(csv), rows.iter())?;
+            figures(folder)
+        },
+    )
 }
 
 /// The variance bound, from the plain mean (λ = 0).
