@@ -11,6 +11,7 @@ mod hostile;
 mod launch;
 mod lockstep;
 mod many_stacks;
+mod natnet;
 mod online;
 mod policy;
 mod record;
