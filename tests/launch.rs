@@ -60,6 +60,51 @@ fn rally_launch_reports_the_throws_events() {
     assert!(String::from_utf8_lossy(&output.stderr).contains("is rally-sim running"));
 }
 
+/// `--spin`: the ball leaves spinning at the rate asked, about the axis its kind says
+/// (topspin: horizontal, across the launcher's line of flight), and still crosses where
+/// it was aimed — the
+/// launcher aims through the Magnus force, so a topspin ball must leave higher than the
+/// same throw without spin, which the Magnus force would not pull down.
+#[test]
+fn rally_launch_spins_the_ball_and_still_crosses_where_aimed() {
+    let domain = Domain::new("launch_spin");
+    let _sim = sim(&domain);
+    let throw = |spin: &str| {
+        json(&domain.rally(&[
+            "launch",
+            "--target=-0.2,1.0",
+            "--seed",
+            "5",
+            "--spin",
+            spin,
+            "--json",
+        ]))
+    };
+    let (spun, plain) = (throw("topspin:150"), throw("none:0"));
+    let w: Vec<f64> = (0..3).map(|i| number(&spun["spin"][i])).collect();
+    let v: Vec<f64> = (0..3).map(|i| number(&spun["launch"]["v"][i])).collect();
+    // Topspin about ẑ × (−x̂), the launcher's direction of flight: −ŷ.
+    assert!(
+        w[0].abs() < 1e-9 && (w[1] + 150.0).abs() < 1e-9 && w[2].abs() < 1e-9,
+        "{spun}"
+    );
+    for report in [&spun, &plain] {
+        let crossing = &report["crossing"]["p"];
+        assert!(
+            (number(&crossing[1]) + 0.2).abs() < 0.01 && (number(&crossing[2]) - 1.0).abs() < 0.01,
+            "{report}"
+        );
+    }
+    assert!(
+        v[2] > number(&plain["launch"]["v"][2]) + 0.1,
+        "topspin leaves higher: {spun} vs {plain}"
+    );
+    assert_eq!(number(&plain["spin"][0]), 0.0);
+    let bad = domain.rally(&["launch", "--spin", "curl:100"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("curl"));
+}
+
 /// The sim source: frames on the 120 Hz grid of the sim clock with the configured noise
 /// and dropout rate; a replay of the recording publishes exactly the same observations.
 #[test]

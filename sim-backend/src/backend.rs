@@ -143,7 +143,7 @@ impl Backend {
 
     /// Throws a ball as asked: at the target (or a random one) of the launcher's area,
     /// from the launcher's distribution of starts, at the given speed (or the random
-    /// flight time).
+    /// flight time), spinning as asked (or as the launcher does).
     pub fn launch(&mut self, request: &LaunchRequest) -> LaunchResponse {
         let mut rng = match request.seeded() {
             Some(seed) => SmallRng::seed_from_u64(seed),
@@ -152,7 +152,10 @@ impl Backend {
         let properties = self.world.ball_properties();
         let model =
             FlightModel::new(self.world.config.physics.gravity).with_magnus(properties.magnus);
-        let launcher: ThrowDistribution = self.world.config.launcher.clone();
+        let mut launcher: ThrowDistribution = self.world.config.launcher.clone();
+        if let Some(spin) = request.spin() {
+            (launcher.spin_kind, launcher.spin_rad_s) = (spin.kind, spin.rate);
+        }
         let mut throw = launcher.sample(&model, properties.drag, &mut rng);
         let valid = |v: f64| v.is_finite();
         if let Some([y, z]) = request.aimed().filter(|t| t.iter().all(|v| valid(*v))) {
@@ -184,6 +187,7 @@ impl Backend {
             drag: properties.drag,
             radius: properties.radius,
             plane_x: launcher.plane_x,
+            spin: throw.spin.into(),
         }
     }
 }

@@ -268,11 +268,11 @@ pub fn launch(node: &Node, target: [f64; 2], seed: u64) -> LaunchResponse {
     let client = services::LAUNCH.client(node).expect("a launch client");
     let pending = client
         .send_copy(LaunchRequest {
-            speed: 0.0,
             target,
             has_target: 1,
             has_seed: 1,
             seed,
+            ..LaunchRequest::LAUNCHERS
         })
         .expect("the launch request is sent");
     within(Duration::from_secs(5), || {

@@ -125,11 +125,9 @@ impl<'a> Play<'a> {
 
     fn launch(&mut self, seed: u64) -> Result<LaunchResponse, Failure> {
         let request = LaunchRequest {
-            speed: 0.0,
-            target: [0.0; 2],
-            has_target: 0,
             has_seed: 1,
             seed,
+            ..LaunchRequest::LAUNCHERS
         };
         let pending = self
             .ports

@@ -2,6 +2,7 @@
 //! ball events and launches.
 
 use iceoryx2::prelude::ZeroCopySend;
+use rally_core::ball::{SpinDraw, SpinKind};
 
 /// sim → tracker feed and scoring: the ball's true state, every control period.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
@@ -86,7 +87,7 @@ impl SimEvent {
 
 /// operator / learner → sim: throw a ball.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
-#[type_name("rally::v1::LaunchRequest")]
+#[type_name("rally::v2::LaunchRequest")]
 #[repr(C)]
 pub struct LaunchRequest {
     /// Launch speed, m/s; 0 for the launcher's random flight time.
@@ -99,9 +100,35 @@ pub struct LaunchRequest {
     pub has_seed: u32,
     /// The throw's random seed (used when `has_seed` is 1).
     pub seed: u64,
+    /// How to spin the ball: 0 as the launcher's `[launcher]` says, else a
+    /// [`SpinKind`]'s code ([`LaunchRequest::SPIN_KINDS`]) with the rate drawn from
+    /// `spin_rad_s`.
+    pub spin_kind: u32,
+    /// The spin's rate range [lo, hi], rad/s (with a `spin_kind`).
+    pub spin_rad_s: [f64; 2],
 }
 
 impl LaunchRequest {
+    /// The spin kinds' codes on the wire: 1 + the index here.
+    pub const SPIN_KINDS: [SpinKind; 5] = [
+        SpinKind::None,
+        SpinKind::Topspin,
+        SpinKind::Backspin,
+        SpinKind::Sidespin,
+        SpinKind::Random,
+    ];
+
+    /// A request of the launcher's own ball: no target, speed, seed or spin.
+    pub const LAUNCHERS: Self = Self {
+        speed: 0.0,
+        target: [0.0; 2],
+        has_target: 0,
+        has_seed: 0,
+        seed: 0,
+        spin_kind: 0,
+        spin_rad_s: [0.0; 2],
+    };
+
     /// The request names a seed for the throw.
     pub fn seeded(&self) -> Option<u64> {
         (self.has_seed == 1).then_some(self.seed)
@@ -111,11 +138,35 @@ impl LaunchRequest {
     pub fn aimed(&self) -> Option<[f64; 2]> {
         (self.has_target == 1).then_some(self.target)
     }
+
+    /// The spin the request asks for; None for the launcher's own, and for a code or a
+    /// rate range that is not one (finite, 0 ≤ lo ≤ hi).
+    pub fn spin(&self) -> Option<SpinDraw> {
+        let kind = *Self::SPIN_KINDS.get(self.spin_kind.checked_sub(1)? as usize)?;
+        let [lo, hi] = self.spin_rad_s;
+        (lo.is_finite() && hi.is_finite() && 0.0 <= lo && lo <= hi).then_some(SpinDraw {
+            kind,
+            rate: [lo, hi],
+        })
+    }
+
+    /// This request spinning its ball as `draw` says.
+    pub fn spinning(self, draw: SpinDraw) -> Self {
+        let code = Self::SPIN_KINDS
+            .iter()
+            .position(|k| *k == draw.kind)
+            .map_or(0, |i| i as u32 + 1);
+        Self {
+            spin_kind: code,
+            spin_rad_s: draw.rate,
+            ..self
+        }
+    }
 }
 
 /// sim → requester.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
-#[type_name("rally::v1::LaunchResponse")]
+#[type_name("rally::v2::LaunchResponse")]
 #[repr(C)]
 pub struct LaunchResponse {
     /// 0 when refused.
@@ -132,6 +183,8 @@ pub struct LaunchResponse {
     pub radius: f64,
     /// The hitting plane x = plane_x the launcher aims through, m.
     pub plane_x: f64,
+    /// The ball's spin at launch, rad/s (world frame).
+    pub spin: [f64; 3],
 }
 
 /// sim → everyone in lockstep: the time to follow.

@@ -151,11 +151,11 @@ fn a_launched_ball_crosses_and_lands() {
     let domain = Domain::new("launch");
     let mut sim = Sim::start(&domain, "--lockstep");
     let response = sim.launch(LaunchRequest {
-        speed: 0.0,
         target: [-0.4, 0.9],
         has_target: 1,
         has_seed: 1,
         seed: 3,
+        ..LaunchRequest::LAUNCHERS
     });
     assert_eq!(response.launch_id, 1);
     assert!(response.drag > 0.1 && response.radius == 0.02);

@@ -4,6 +4,7 @@ use std::io::Write;
 use std::time::Duration;
 
 use anyhow::anyhow;
+use rally_core::ball::SpinDraw;
 use rally_ipc::messages::{EventKind, LaunchRequest, LaunchResponse, SimEvent};
 use rally_ipc::{Client, services, to_seconds};
 use serde::Serialize;
@@ -23,6 +24,10 @@ pub struct Args {
     /// Seed of the throw [default: the sim's own random stream].
     #[arg(long)]
     seed: Option<u64>,
+    /// Spin the ball: `KIND:RAD_S` or `KIND:LO-HI`, KIND none, topspin, backspin,
+    /// sidespin or random [default: as the sim's `[launcher]` says].
+    #[arg(long)]
+    spin: Option<SpinDraw>,
     /// Give up waiting for the landing after this many seconds of wall time.
     #[arg(long, default_value_t = 10.0)]
     timeout: f64,
@@ -46,6 +51,8 @@ struct Report {
     launch: Point,
     k: f64,
     radius: f64,
+    /// The ball's spin at launch, rad/s.
+    spin: [f64; 3],
     crossing: Option<Point>,
     contact: Option<Point>,
     landing: Option<Point>,
@@ -66,6 +73,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         has_target: u32::from(args.target.is_some()),
         has_seed: u32::from(args.seed.is_some()),
         seed: args.seed.unwrap_or(0),
+        ..LaunchRequest::LAUNCHERS
+    };
+    let request = match args.spin {
+        Some(spin) => request.spinning(spin),
+        None => request,
     };
     let pending = client
         .send_copy(request)
@@ -108,6 +120,7 @@ impl Report {
             },
             k: response.drag,
             radius: response.radius,
+            spin: response.spin,
             crossing: None,
             contact: None,
             landing: None,
@@ -147,9 +160,10 @@ impl Report {
                 )
             })
         };
+        let [wx, wy, wz] = self.spin;
         writeln!(
             out,
-            "launch {launch_id} (k {:.3} 1/m, radius {} m)",
+            "launch {launch_id} (k {:.3} 1/m, radius {} m, spin ({wx:.0}, {wy:.0}, {wz:.0}) rad/s)",
             self.k, self.radius
         )?;
         writeln!(out, "crossing {}", show(&self.crossing))?;
