@@ -66,16 +66,23 @@ fn good_policies_are_taken_and_bad_ones_refused_with_the_reason() {
             && text.contains("version 2 keeps running"),
         "{text}"
     );
-    // A policy of the state before τ_des joined it, [x_b; ẋ_b; T].
-    let old = dir.path().join("old.json");
-    std::fs::write(&old, serde_json::to_string(&policy_over(7, 14)).unwrap()).unwrap();
-    let output = push_file(&domain, &old);
-    let text = String::from_utf8_lossy(&output.stdout);
-    assert_eq!(output.status.code(), Some(3));
-    assert!(
-        text.contains("7-dimensional state") && text.contains("has 9"),
-        "{text}"
-    );
+    // Policies of the states before τ_des joined it, [x_b; ẋ_b; T], and before the spin
+    // did, [x_b; ẋ_b; T; τ_des].
+    for before in [7, 9] {
+        let old = dir.path().join(format!("old-{before}.json"));
+        std::fs::write(
+            &old,
+            serde_json::to_string(&policy_over(before, 14)).unwrap(),
+        )
+        .unwrap();
+        let output = push_file(&domain, &old);
+        let text = String::from_utf8_lossy(&output.stdout);
+        assert_eq!(output.status.code(), Some(3));
+        assert!(
+            text.contains(&format!("{before}-dimensional state")) && text.contains("has 12"),
+            "{text}"
+        );
+    }
     // Finite, well-formed, and NaN for states the task has: refused at the push.
     let huge = rally_testkit::workspace_root().join("testkit/corpus/policy-projection-1e308.json");
     let output = push_file(&domain, &huge);

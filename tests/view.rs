@@ -153,6 +153,7 @@ fn the_view_records_each_entity_every_ball_truth_sample_and_one_commit_per_commi
             "/world/commit/crossing",
             "/world/commit/covariance",
             "/world/commit/racket",
+            "/world/commit/spin",
             "/world/court/net",
             "/world/court/opponent",
             "/world/target",

@@ -328,6 +328,7 @@ impl Step {
             ipc_errors: self.ipc_errors,
             loop_allocations: 0,
             fault_counts: self.faults.entered(),
+            ball_spin: self.controller.spin(),
         }
     }
 

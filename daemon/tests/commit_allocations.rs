@@ -21,6 +21,7 @@ fn a_commit_allocates_nothing() {
         time: 0.8,
         position: Vector3::new(0.6, 0.1, 1.1),
         velocity: Vector3::new(-6.0, 0.2, -1.0),
+        spin: Vector3::new(0.0, -100.0, 0.0),
     };
     committer
         .commit(&crossing, 0.3, [5.0, 0.0], 1.5, true, &mut rng)

@@ -212,8 +212,16 @@ impl World {
                 .can_sleep(false),
         );
         let collider = self.physics.insert_collider(
+            // A shell, not rapier's solid ball: its inertia sets what friction does to
+            // its spin on the strings and the floor.
             ColliderBuilder::ball(properties.radius)
-                .mass(properties.mass)
+                .mass_properties(MassProperties::new(
+                    vector(&Vector3::zeros()),
+                    properties.mass,
+                    vector(&Vector3::repeat(
+                        properties.inertia_factor * properties.mass * properties.radius.powi(2),
+                    )),
+                ))
                 .restitution(0.0)
                 .friction(self.friction)
                 .collision_groups(InteractionGroups::new(
@@ -257,6 +265,13 @@ impl World {
         let body = &self.physics.bodies[ball.body];
         let (p, v) = (body.translation(), body.linvel());
         Some((Vector3::new(p.x, p.y, p.z), Vector3::new(v.x, v.y, v.z)))
+    }
+
+    /// The ball's angular velocity, rad/s, if one is in play.
+    pub fn ball_spin(&self) -> Option<Vector3<f64>> {
+        let ball = self.ball.as_ref()?;
+        let w = self.physics.bodies[ball.body].angvel();
+        Some(Vector3::new(w.x, w.y, w.z))
     }
 
     /// The events since the last call.

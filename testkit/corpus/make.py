@@ -7,7 +7,7 @@ import json
 import random
 
 random.seed(1)
-FEATURES, STATE, ACTIONS = 10, 9, 14
+FEATURES, STATE, ACTIONS = 10, 12, 14
 
 
 def matrix(rows, cols, value=None):

@@ -44,3 +44,35 @@ pub fn write(
         .map_err(|e| Failure::Failed(anyhow!("writing {}: {e}", written.display())))?;
     Ok(written.to_string_lossy().into_owned())
 }
+
+/// The sim's and the learner's configs of this run (relative to `root`, or written to
+/// `out`): the shipped ones, or with `--spin` a sim whose launcher spins its balls and a
+/// learner whose prior is fitted on those balls (so that its policy knows their spin).
+pub fn sim_and_learner(
+    args: &crate::Args,
+    root: &Path,
+    out: &Path,
+) -> Result<(String, String), Failure> {
+    let (sim, learn) = (
+        args.ball.config_file("sim.toml"),
+        args.ball.config_file("learn.toml"),
+    );
+    let Some(spin) = args.spin else {
+        return Ok((sim, learn));
+    };
+    let kind = toml::Value::try_from(spin.kind).map_err(|e| Failure::Failed(e.into()))?;
+    let rate = toml::Value::Array(spin.rate.map(toml::Value::Float).to_vec());
+    let keys = [
+        ("launcher", "spin_kind", kind),
+        ("launcher", "spin_rad_s", rate),
+    ];
+    let spun = write(root, &sim, out, "sim-spin.toml", &keys)?;
+    let spun = std::path::absolute(&spun).map_err(|e| Failure::Failed(e.into()))?;
+    let keys = [(
+        "files",
+        "sim",
+        toml::Value::String(spun.to_string_lossy().into_owned()),
+    )];
+    let learn = write(root, &learn, out, "learn-spin.toml", &keys)?;
+    Ok((spun.to_string_lossy().into_owned(), learn))
+}

@@ -150,13 +150,13 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         rally_program::read_parsed(world, WorldFile::from_toml)
             .map_err(|e| Failure::BadInput(anyhow!("--world {e}")))?;
     }
-    let chosen = policy::choose(args.policy.as_deref(), &root, args.ball, args.quiet)?;
+    let (sim_config, learn_config) = derived::sim_and_learner(args, &root, &out)?;
+    let chosen = policy::choose(args.policy.as_deref(), &root, &learn_config, args.quiet)?;
     let message = PolicyMessage::from_policy(&chosen.policy)
         .map_err(|e| Failure::BadInput(anyhow!("the policy does not fit rallyd: {e}")))?;
-    let sim_config = args.ball.config_file("sim.toml");
     let court = scene(&root.join(&sim_config))?.court;
 
-    let mut stack = Stack::start(args, root, &out)?;
+    let mut stack = Stack::start(args, root, &out, &sim_config)?;
     let node = stack.node("rally-demo")?;
     let mut ports = Ports::open(&node)?;
     // rallyd is up when it publishes telemetry; then the policy goes in.

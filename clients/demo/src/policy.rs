@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use rally_core::policy::GaussianPolicy;
 
 use rally_learner::{self as learn, config::LearnConfig};
-use rally_program::config::Ball;
 use rally_program::failure::Failure;
 
 /// The policy and where it came from, for the demo to say.
@@ -15,10 +14,12 @@ pub struct Chosen {
     pub source: String,
 }
 
+/// The policy `given`, or the prior's fitted with the learner's config `learn_config`
+/// (relative to `root`, or absolute).
 pub fn choose(
     given: Option<&Path>,
     root: &Path,
-    ball: Ball,
+    learn_config: &str,
     quiet: bool,
 ) -> Result<Chosen, Failure> {
     if let Some(path) = given {
@@ -28,7 +29,7 @@ pub fn choose(
         });
     }
     // Its files are relative to its folder, so they resolve from wherever we run.
-    let config = LearnConfig::load(Some(&root.join(ball.config_file("learn.toml"))))?;
+    let config = LearnConfig::load(Some(&root.join(learn_config)))?;
     let args = learn_args(cache_path(&config)?);
     if let Ok(text) = std::fs::read_to_string(&args.out)
         && let Ok(policy) = GaussianPolicy::from_json(&text)

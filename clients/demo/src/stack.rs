@@ -29,23 +29,18 @@ pub struct Stack {
 impl Stack {
     /// The stack `args` asks for: the view first when asked (so that it sees the first
     /// state and ball), then rally-sim, rallyd and rally-tracker, in the world of
-    /// `--world` if given.
-    pub fn start(args: &Args, root: PathBuf, out: &Path) -> Result<Self, Failure> {
+    /// `--world` if given, the sim on `sim_config`.
+    pub fn start(
+        args: &Args,
+        root: PathBuf,
+        out: &Path,
+        sim_config: &str,
+    ) -> Result<Self, Failure> {
         let mut stack = Self::new(root, out);
         let mode = format!("--{}", args.mode());
-        let mut sim_config = args.ball.config_file("sim.toml");
         let mut daemon_config = args.ball.config_file("rallyd.toml");
         if args.online && args.learner.explores() {
             daemon_config = online::exploring_config(&stack.root, &daemon_config, out)?;
-        }
-        if let Some(spin) = args.spin {
-            let kind = toml::Value::try_from(spin.kind).map_err(|e| Failure::Failed(e.into()))?;
-            let rate = toml::Value::Array(spin.rate.map(toml::Value::Float).to_vec());
-            let keys = [
-                ("launcher", "spin_kind", kind),
-                ("launcher", "spin_rad_s", rate),
-            ];
-            sim_config = derived::write(&stack.root, &sim_config, out, "sim-spin.toml", &keys)?;
         }
         if let Some(filter) = args.filter {
             let filter = toml::Value::try_from(filter).map_err(|e| Failure::Failed(e.into()))?;
@@ -60,7 +55,7 @@ impl Stack {
         }
         if args.view {
             let rrd = out.join("demo.rrd").to_string_lossy().into_owned();
-            stack.run("rally-view", &["--save", &rrd, "--sim-config", &sim_config])?;
+            stack.run("rally-view", &["--save", &rrd, "--sim-config", sim_config])?;
             std::thread::sleep(Duration::from_millis(200));
         }
         let world = args
@@ -70,7 +65,7 @@ impl Stack {
         let world: Vec<&str> = world.iter().flat_map(|w| ["--world", w.as_str()]).collect();
         stack.run(
             "rally-sim",
-            &[&[mode.as_str(), "--config", &sim_config][..], &world].concat(),
+            &[&[mode.as_str(), "--config", sim_config][..], &world].concat(),
         )?;
         let record = args
             .record

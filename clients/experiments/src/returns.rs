@@ -21,13 +21,13 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::anyhow;
-use nalgebra::Vector2;
+use nalgebra::{Vector2, Vector3};
 use rally_core::ball::FlightModel;
 use rally_core::ball::throw::state_at;
 use rally_core::court::Fate;
 use rally_core::estimation::EstimatorConfig;
 use rally_core::estimation::evaluation::{first_commit, simulate_tracked_throw};
-use rally_core::hitting::{HittingTask, Stroke, Timing};
+use rally_core::hitting::{HittingTask, Stroke, Timing, incoming_of};
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Algorithm, Pairing, Task};
 use rally_core::risk::Objective;
@@ -117,16 +117,13 @@ impl Tracked<'_> {
     /// The stroke θ plays for the predicted ball of `context`, met by that ball plus an
     /// error drawn with `rng`.
     fn stroke(&self, context: &[f64], theta: &[f64], rng: &mut SmallRng) -> Stroke {
-        let mut ball: [f64; 6] = std::array::from_fn(|i| context[i]);
+        let mut ball = incoming_of(context);
         if !self.errors.is_empty() {
             let error = &self.errors[rng.random_range(0..self.errors.len())];
-            for (b, e) in ball.iter_mut().zip(error) {
-                *b += e;
-            }
+            ball.position += Vector3::new(error[0], error[1], error[2]);
+            ball.velocity += Vector3::new(error[3], error[4], error[5]);
         }
-        for k in 0..3 {
-            ball[k] += ball[k + 3] * self.command_delay;
-        }
+        ball.position += ball.velocity * self.command_delay;
         self.task.evaluate_against(context, theta, &ball)
     }
 }

@@ -8,13 +8,14 @@
 use std::path::PathBuf;
 
 use anyhow::anyhow;
+use nalgebra::Vector3;
 use rally_core::ball::FlightModel;
 use rally_core::ball::throw::state_at;
 use rally_core::estimation::evaluation::{
     Commit, TrackedThrow, first_commit, simulate_tracked_throw,
 };
 use rally_core::estimation::{CrossingPredictor, EstimatorConfig};
-use rally_core::hitting::{HittingTask, Timing, context};
+use rally_core::hitting::{HittingTask, Incoming, Timing, context};
 use rally_core::policy::GaussianPolicy;
 use rally_core::tracking::TrackerNoise;
 use rand::rngs::StdRng;
@@ -193,7 +194,11 @@ fn play(
     let theta = policy.mean_of(&s);
     // The true ball at the instant the stroke was planned to meet it.
     let truth = state_at(model, &throw.throw, crossing.time);
-    let ball: [f64; 6] = std::array::from_fn(|i| truth[i]);
+    let ball = Incoming {
+        position: Vector3::new(truth[0], truth[1], truth[2]),
+        velocity: Vector3::new(truth[3], truth[4], truth[5]),
+        spin: throw.throw.spin,
+    };
     let stroke = task.evaluate_against(&s, &theta, &ball);
     let error = ((crossing.position.y - throw.crossing.position.y).powi(2)
         + (crossing.position.z - throw.crossing.position.z).powi(2))

@@ -153,7 +153,9 @@ fn sample_efficient_learners_learn_to_hit() {
 
 /// With τ_des in the state, one policy moves its returns with the target
 /// (here in depth, x: the direction PPO found); the policy learnt for the centre alone,
-/// told the centre, lands in one place whatever the target.
+/// told the centre, lands in one place whatever the target. 40 000 episodes: at 20 000
+/// PPO had not settled, and where it stopped hung on float-level changes to the task
+/// (the strings' friction, or the same contact computed in another order).
 #[test]
 fn a_policy_told_the_target_lands_nearer_it() {
     let cells = json_lines(&[
@@ -162,7 +164,7 @@ fn a_policy_told_the_target_lands_nearer_it() {
         "--algo",
         "ppo",
         "--episodes",
-        "20000",
+        "40000",
         "--grid",
         "2",
         "--eval-balls",

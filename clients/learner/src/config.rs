@@ -243,6 +243,7 @@ impl LearnConfig {
             ball: sim.ball.properties(),
             gravity: sim.physics.gravity,
             restitution: sim.racket.effective_restitution(),
+            friction: sim.racket.effective_friction(),
             mount: sim.arm.mount,
             rest: sim.arm.rest,
             throws: sim.launcher,

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::{Context, anyhow};
 use nalgebra::{DMatrix, DVector};
-use rally_core::hitting::HittingTask;
+use rally_core::hitting::{HittingTask, STATE_RESOLUTION};
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures, mean_pairwise_distance};
 use rally_core::policy_search::{Algorithm, PolicyUpdate, Task, Trainer};
 use rally_core::risk::Objective;
@@ -528,11 +528,20 @@ pub fn initial_policy(task: &HittingTask, count: usize, sigma: f64, seed: u64) -
     let mean: Vec<f64> = (0..dim)
         .map(|j| states.iter().map(|s| s[j]).sum::<f64>() / n)
         .collect();
-    // A dimension that does not vary (one target) keeps its units.
+    // A dimension that does not vary (one target, a launcher without spin) tells the
+    // policy nothing: its features are blind to it (an infinite scale), so that a spin
+    // the filter reads into a spinless ball cannot turn them. One that varies is
+    // resolved no finer than rallyd knows it (a launcher's 150 rad/s of topspin varies
+    // by 1 rad/s between throws; its estimate by 20).
     let scale: Vec<f64> = (0..dim)
         .map(|j| {
             let var = states.iter().map(|s| (s[j] - mean[j]).powi(2)).sum::<f64>() / n;
-            if var > 1e-12 { var.sqrt() } else { 1.0 }
+            let resolution = STATE_RESOLUTION.get(j).copied().unwrap_or(0.0);
+            if var > 1e-12 {
+                var.sqrt().max(resolution)
+            } else {
+                f64::INFINITY
+            }
         })
         .collect();
     let standardized: Vec<DVector<f64>> = states

@@ -10,8 +10,9 @@
 //!   and config);
 //! - `world/commit/crossing`, `world/commit/covariance` (2σ on the hitting plane, from
 //!   the EKF at the commit instant), `world/commit/predicted_path` (the EKF's flight from
-//!   there to the plane) and `world/commit/racket` (the racket at the planned ρ), one
-//!   each per committed episode, at its commit;
+//!   there to the plane), `world/commit/racket` (the racket at the planned ρ) and
+//!   `world/commit/spin` (the spin rallyd's filter estimated, an arrow along its axis,
+//!   1 mm per rad/s), one each per committed episode, at its commit;
 //! - `world/target`, `world/landing/sim`, `world/landing/judged`, `world/court/…`;
 //! - `metrics/commit_max_us`, `metrics/jitter_max_us`, `metrics/faults`, and `episodes`
 //!   (a line per report).
@@ -242,10 +243,11 @@ impl View {
         self.rec.log(
             "episodes",
             &rerun::TextLog::new(format!(
-                "episode {}: {reason}, hit {}, {fate}, cost {:.3}",
+                "episode {}: {reason}, hit {}, {fate}, cost {:.3}, spin {:.0} rad/s",
                 r.sequence,
                 r.was_hit(),
-                r.cost
+                r.cost,
+                spin_of(r).norm()
             )),
         )?;
         if r.is_returned() || r.judged_landing.iter().all(|v| v.is_finite()) {
@@ -316,6 +318,14 @@ impl View {
                 .with_colors([rerun::Color::from_unmultiplied_rgba(255, 220, 0, 120)]),
             )?;
         }
+        // The spin rallyd's filter estimated, as its axis: 1 mm per rad/s.
+        let spin = spin_of(r) * SPIN_ARROW_M_PER_RAD_S;
+        self.rec.log(
+            "world/commit/spin",
+            &rerun::Arrows3D::from_vectors([[spin.x as f32, spin.y as f32, spin.z as f32]])
+                .with_origins([point(r.predicted_position)])
+                .with_colors([rerun::Color::from_rgb(255, 120, 0)]),
+        )?;
         let q_hit: Vec<f64> = r.rho[..rally_core::robot::DOF].to_vec();
         if let Some(racket) = self.arm.racket_in_world(&q_hit) {
             self.rec.log(
@@ -341,4 +351,14 @@ fn dot(at: [f32; 3], radius: f32, rgb: [u8; 3]) -> rerun::Points3D {
 
 fn point(p: [f64; 3]) -> [f32; 3] {
     p.map(|v| v as f32)
+}
+
+/// The spin axis's arrow in the view, m per rad/s.
+const SPIN_ARROW_M_PER_RAD_S: f64 = 0.001;
+
+/// The ball's spin as rallyd's filter estimated it for `r`'s state, rad/s (zero from the
+/// 7-state filter; NaN-free).
+fn spin_of(r: &EpisodeReport) -> nalgebra::Vector3<f64> {
+    let s = &r.context[rally_core::hitting::SPIN_INDICES];
+    nalgebra::Vector3::new(s[0], s[1], s[2]).map(|v| if v.is_finite() { v } else { 0.0 })
 }

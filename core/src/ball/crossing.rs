@@ -57,6 +57,8 @@ pub struct Crossing {
     pub position: Vector3<f64>,
     /// Its velocity there, m/s.
     pub velocity: Vector3<f64>,
+    /// The spin it flew with, rad/s (zero from a flight without spin).
+    pub spin: Vector3<f64>,
 }
 
 /// A predicted crossing with its uncertainty.
@@ -85,7 +87,7 @@ pub fn predict_crossing(
     integration: Integration,
 ) -> Option<Crossing> {
     let (offset, state) = integrate_to_plane(model, x, plane, integration, |_, _| {})?;
-    Some(crossing_at(t + offset, &state))
+    Some(crossing_at(model, t + offset, &state))
 }
 
 /// The crossing of `plane` by a ball in state `x` with covariance `p` at time `t`. The
@@ -120,16 +122,17 @@ pub fn predict_crossing_with_covariance(
     }
     let covariance = jacobian * covariance * jacobian.transpose();
     Some(CrossingPrediction {
-        crossing: crossing_at(t + offset, &state),
+        crossing: crossing_at(model, t + offset, &state),
         covariance: 0.5 * (covariance + covariance.transpose()),
     })
 }
 
-fn crossing_at(time: f64, x: &Vector7) -> Crossing {
+fn crossing_at(model: &FlightModel, time: f64, x: &Vector7) -> Crossing {
     Crossing {
         time,
         position: x.fixed_rows::<3>(0).into(),
         velocity: x.fixed_rows::<3>(3).into(),
+        spin: model.spin,
     }
 }
 

@@ -36,7 +36,14 @@ pub struct BallProperties {
     /// The Magnus coefficient c of the flight's lift c·(ω × v), dimensionless
     /// ([`FlightModel`](super::FlightModel) says the model).
     pub magnus: f64,
+    /// α of its moment of inertia α·m·R² about a diameter, which sets how much spin a
+    /// contact's friction gives it and takes.
+    pub inertia_factor: f64,
 }
+
+/// α of a thin spherical shell, I = ⅔·m·R²: a table-tennis ball (0.4 mm of celluloid or
+/// plastic on a 20 mm radius) within 2 %.
+pub const THIN_SHELL: f64 = 2.0 / 3.0;
 
 impl BallProperties {
     /// A 40 mm, 2.7 g table-tennis ball; k ≈ 0.11 1/m (ρ·C_D·A / 2m with C_D ≈ 0.4).
@@ -45,6 +52,7 @@ impl BallProperties {
         radius: 0.020,
         drag: 0.11,
         magnus: TABLE_TENNIS_MAGNUS,
+        inertia_factor: THIN_SHELL,
     };
 
     /// A feather shuttlecock of 5.1 g (4.74–5.50 g allowed), skirt 68 mm across;
@@ -54,6 +62,9 @@ impl BallProperties {
         radius: 0.034,
         drag: 0.21,
         magnus: 0.0,
+        // Its mass sits in the cork, near the contact; its spin does not lift and is
+        // taken as a shell's, which only the strings' friction sees.
+        inertia_factor: THIN_SHELL,
     };
 
     /// The preset of `kind`.

@@ -306,6 +306,9 @@ mod tests {
             0.4,
             5.35 + rng.random_range(-1.0..1.0),
             rng.random_range(-1.0..1.0),
+            0.0,
+            0.0,
+            0.0,
         ]
     }
 

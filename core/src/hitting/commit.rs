@@ -17,7 +17,7 @@ pub enum CommitError {
     #[error("the policy has {0} features; rallyd takes at most {max}", max = super::MAX_FEATURES)]
     TooManyFeatures(usize),
     #[error(
-        "the policy expects a {0}-dimensional state; the hit's has {CONTEXT_DIM} (s = [x_b; ẋ_b; T; τ_des]; 0 for an episodic policy)"
+        "the policy expects a {0}-dimensional state; the hit's has {CONTEXT_DIM} (s = [x_b; ẋ_b; T; τ_des; ω_b]; 0 for an episodic policy)"
     )]
     /// The policy's state is not the hit's: its dimension.
     StateDimensions(usize),
@@ -61,7 +61,7 @@ pub struct Committer {
 }
 
 impl Committer {
-    /// For `promp` hit at phase `hit_phase`, with `policy` over s = [x_b; ẋ_b; T; τ_des] and
+    /// For `promp` hit at phase `hit_phase`, with `policy` over s = [x_b; ẋ_b; T; τ_des; ω_b] and
     /// θ of 2·dof values.
     pub fn new(promp: &ProMp, hit_phase: f64, policy: GaussianPolicy) -> Result<Self, CommitError> {
         let dof = promp.dof();

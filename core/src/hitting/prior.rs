@@ -6,12 +6,14 @@
 //!    under the ball's own drag, clearing the net: for each elevation of a grid, Newton
 //!    on speed and azimuth; of those that clear the net by the asked margin, the slowest
 //!    (the least the arm must do), its elevation then refined between the grid's steps.
-//! 2. **Contact.** Strings that reverse the normal part of the relative velocity scaled
-//!    by the restitution e change the ball's velocity along the face normal only, so the
-//!    normal is n ∝ v_out − v_in; the racket's speed along n follows from
-//!    (v_out − v_r)·n = −e (v_in − v_r)·n. The racket also moves with the ball's
-//!    tangential velocity, so that nothing slides on the strings and their friction has
-//!    nothing to act on — the fast model and rapier's frictional contact then agree.
+//! 2. **Contact.** The racket moves with the ball's tangential velocity, so that only
+//!    the ball's spin slips on the strings. The normal impulse is along the face normal,
+//!    the friction impulse j_t (from the spin's slip, contact.rs) across it, so
+//!    n ∝ v_out − v_in − j_t: a fixed point in n, found in a few steps from the spinless
+//!    n ∝ v_out − v_in. That closes the face against topspin (whose slip throws the ball
+//!    up) and opens it against backspin. The racket's speed along n follows from
+//!    (v_out − v_r)·n = −e (v_in − v_r)·n. The ball leaves with the spin the friction
+//!    left it, and step 1 is flown again with that spin until the two agree.
 //! 3. **Arm.** IK puts the head there with the face along n (the roll about n is free:
 //!    of all such postures the one nearest the ProMP's mean), and the least-norm q̇ = J_v⁺ v_r
 //!    moves it at v_r (the face may turn: the ball meets the strings near their centre,
@@ -29,6 +31,7 @@ use rand::{RngExt, SeedableRng};
 
 use crate::ball::{BallState, FlightModel, ThrowDistribution};
 use crate::court::Court;
+use crate::hitting::contact::{Incoming, StringContact};
 use crate::robot::{Arm, Frame, HittingArea, IkOptions, ModelError, RACKET_HEAD};
 use crate::scene::SimConfig;
 
@@ -48,11 +51,22 @@ const ELEVATION_TOLERANCE: f64 = 1e-5;
 /// The fastest ball a stroke is asked to send, m/s.
 const MAX_SPEED: f64 = 30.0;
 
+/// Passes of flight and contact for a spinning ball (each flies the spin the last one's
+/// contact left), and the change of that spin at which they stop, rad/s.
+const SPIN_PASSES: usize = 6;
+const SPIN_TOLERANCE: f64 = 0.01;
+
+/// Steps of the fixed point in the face normal, and the change at which they stop.
+const NORMAL_STEPS: usize = 30;
+const NORMAL_TOLERANCE: f64 = 1e-13;
+
 /// What the prior plans for one ball.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ReturnPlan {
     /// The ball's velocity leaving the strings.
     pub outgoing: Vector3<f64>,
+    /// Its spin leaving them, rad/s: what the flight to τ_des was planned with.
+    pub spin: Vector3<f64>,
     /// How far its underside passes over the net, m.
     pub clearance: f64,
     /// The strings' centre, face normal and velocity at the hit (world frame).
@@ -96,8 +110,8 @@ pub struct ContactPrior {
     pub radius: f64,
     /// The ball's drag coefficient k, 1/m.
     pub drag: f64,
-    /// The strings' effective restitution (calibrated to the simulator's contact).
-    pub restitution: f64,
+    /// The ball on the strings (their restitution calibrated to the simulator's contact).
+    pub strings: StringContact,
     /// The least the ball's underside clears the net by, m.
     pub clearance: f64,
     /// The arm that plays the stroke.
@@ -109,25 +123,49 @@ pub struct ContactPrior {
 }
 
 impl ContactPrior {
-    /// The stroke that sends the ball arriving at `ball` with `velocity` to the floor
-    /// at `target` (x, y), with the arm's posture near `near`.
+    /// The stroke that sends `ball` (as it arrives at the hitting point) to the floor at
+    /// `target` (x, y), with the arm's posture near `near`.
     pub fn plan(
         &self,
-        ball: &Vector3<f64>,
-        velocity: &Vector3<f64>,
+        ball: &Incoming,
         target: [f64; 2],
         near: &[f64],
     ) -> Result<ReturnPlan, NoPlan> {
-        let (outgoing, clearance) = self.outgoing(ball, target).ok_or(NoPlan::Flight)?;
-        let racket = self.racket(ball, velocity, &outgoing);
+        let (outgoing, clearance, racket, spin) = self.flight_and_contact(ball, target)?;
         let (q, qd) = self.joints(&racket, near).ok_or(NoPlan::Reach)?;
         Ok(ReturnPlan {
             outgoing,
+            spin,
             clearance,
             racket,
             q,
             qd,
         })
+    }
+
+    /// Steps 1 and 2: the outgoing velocity, its clearance, the racket state that gives
+    /// it and the spin the ball leaves with, flown with that spin.
+    fn flight_and_contact(
+        &self,
+        ball: &Incoming,
+        target: [f64; 2],
+    ) -> Result<(Vector3<f64>, f64, RacketState, Vector3<f64>), NoPlan> {
+        let mut spin = Vector3::zeros();
+        let mut planned = None;
+        for _ in 0..SPIN_PASSES {
+            let flight = self.flight.with_spin(spin);
+            let (outgoing, clearance) = self
+                .outgoing_flying(&flight, &ball.position, target)
+                .ok_or(NoPlan::Flight)?;
+            let (racket, leaving) = self.racket(ball, &outgoing);
+            let settled = (leaving - spin).norm() < SPIN_TOLERANCE;
+            planned = Some((outgoing, clearance, racket, leaving));
+            spin = leaving;
+            if settled {
+                break;
+            }
+        }
+        planned.ok_or(NoPlan::Flight)
     }
 
     /// The slowest velocity from `from` that lands on `target` and clears the net by
@@ -137,9 +175,19 @@ impl ContactPrior {
     /// averages neighbouring states' flights, and two flights a grid step apart that
     /// both land on τ_des average to one that does not).
     pub fn outgoing(&self, from: &Vector3<f64>, target: [f64; 2]) -> Option<(Vector3<f64>, f64)> {
+        self.outgoing_flying(&self.flight, from, target)
+    }
+
+    /// [`Self::outgoing`] for a ball that flies as `flight` says (with its spin).
+    fn outgoing_flying(
+        &self,
+        model: &FlightModel,
+        from: &Vector3<f64>,
+        target: [f64; 2],
+    ) -> Option<(Vector3<f64>, f64)> {
         let goal = Vector2::from(target);
         let flights: Vec<Option<Flight>> = ELEVATIONS
-            .map(|k| self.flight_at(from, &goal, k as f64 * ELEVATION_STEP, None))
+            .map(|k| self.flight_at(model, from, &goal, k as f64 * ELEVATION_STEP, None))
             .collect();
         let clears = |f: &Option<Flight>| f.as_ref().is_some_and(|f| f.clearance >= self.clearance);
         let (best, flight) = flights
@@ -153,11 +201,11 @@ impl ContactPrior {
         let refined = match (below, above) {
             // The net decides: the least elevation that clears it by the margin.
             (Some(low), _) if low.clearance < self.clearance => {
-                self.clearing_elevation(from, &goal, low, flight)
+                self.clearing_elevation(model, from, &goal, low, flight)
             }
             // Both neighbours clear and are faster: the speed's minimum lies between.
             (Some(low), Some(high)) if clears(&Some(*high)) => {
-                self.slowest_elevation(from, &goal, low, flight, high)
+                self.slowest_elevation(model, from, &goal, low, flight, high)
             }
             _ => None,
         };
@@ -171,6 +219,7 @@ impl ContactPrior {
     /// the vacuum solution.
     fn flight_at(
         &self,
+        model: &FlightModel,
         from: &Vector3<f64>,
         goal: &Vector2<f64>,
         elevation: f64,
@@ -186,15 +235,15 @@ impl ContactPrior {
                 if lift <= 0.0 {
                     return None;
                 }
-                let speed = (self.flight.gravity * distance * distance
+                let speed = (model.gravity * distance * distance
                     / (2.0 * elevation.cos().powi(2) * lift))
                     .sqrt();
                 Vector2::new(speed, offset.y.atan2(offset.x))
             }
         };
-        let solved = self.solve(from, elevation, start, goal)?;
+        let solved = self.solve(model, from, elevation, start, goal)?;
         let velocity = launch(solved, elevation);
-        let (_, clearance) = self.trace(from, &velocity);
+        let (_, clearance) = self.trace(model, from, &velocity);
         Some(Flight {
             elevation,
             solved,
@@ -207,6 +256,7 @@ impl ContactPrior {
     /// which the flight clears the net by exactly the margin: regula falsi (Illinois).
     fn clearing_elevation(
         &self,
+        model: &FlightModel,
         from: &Vector3<f64>,
         goal: &Vector2<f64>,
         low: &Flight,
@@ -224,7 +274,7 @@ impl ContactPrior {
             let s = f_low / (f_low - f_high);
             let elevation = low.elevation + s * (high.elevation - low.elevation);
             let start = low.solved + (high.solved - low.solved) * s;
-            let mid = self.flight_at(from, goal, elevation, Some(start))?;
+            let mid = self.flight_at(model, from, goal, elevation, Some(start))?;
             let f_mid = mid.clearance - self.clearance;
             if f_mid >= 0.0 {
                 high = mid;
@@ -243,6 +293,7 @@ impl ContactPrior {
     /// successive parabolic interpolation of the speed in the elevation.
     fn slowest_elevation(
         &self,
+        model: &FlightModel,
         from: &Vector3<f64>,
         goal: &Vector2<f64>,
         low: &Flight,
@@ -268,7 +319,7 @@ impl ContactPrior {
             } else {
                 b.solved.lerp(&c.solved, (x - xb) / (xc - xb))
             };
-            let new = self.flight_at(from, goal, x, Some(start))?;
+            let new = self.flight_at(model, from, goal, x, Some(start))?;
             // Keep the three points bracketing the minimum.
             if new.speed() < fb {
                 if x < xb {
@@ -289,12 +340,13 @@ impl ContactPrior {
     /// Newton on (speed, azimuth) at one elevation, from `start`.
     fn solve(
         &self,
+        model: &FlightModel,
         from: &Vector3<f64>,
         elevation: f64,
         start: Vector2<f64>,
         goal: &Vector2<f64>,
     ) -> Option<Vector2<f64>> {
-        let landing = |p: Vector2<f64>| self.trace(from, &launch(p, elevation)).0;
+        let landing = |p: Vector2<f64>| self.trace(model, from, &launch(p, elevation)).0;
         let mut p = start;
         for _ in 0..12 {
             let at = landing(p)?;
@@ -316,29 +368,55 @@ impl ContactPrior {
 
     /// Where a ball leaving `from` with `velocity` lands (ignoring the net), and how
     /// far it passes over the net.
-    fn trace(&self, from: &Vector3<f64>, velocity: &Vector3<f64>) -> (Option<Vector2<f64>>, f64) {
+    fn trace(
+        &self,
+        model: &FlightModel,
+        from: &Vector3<f64>,
+        velocity: &Vector3<f64>,
+    ) -> (Option<Vector2<f64>>, f64) {
         let state = BallState::new(*from, *velocity, self.drag);
-        let flight = self.court.trace(&self.flight, &state, self.radius);
+        let flight = self.court.trace(model, &state, self.radius);
         (flight.landing.map(|l| l.xy()), flight.clearance)
     }
 
-    /// The racket state at `ball` that turns `incoming` into `outgoing` (step 2 above).
-    pub fn racket(
-        &self,
-        ball: &Vector3<f64>,
-        incoming: &Vector3<f64>,
-        outgoing: &Vector3<f64>,
-    ) -> RacketState {
-        let normal = (outgoing - incoming).normalize();
-        let e = self.restitution;
-        let normal_speed = (outgoing.dot(&normal) + e * incoming.dot(&normal)) / (1.0 + e);
+    /// The racket state that turns `ball` into one leaving at `outgoing` (step 2 above),
+    /// and the spin the ball leaves with.
+    pub fn racket(&self, ball: &Incoming, outgoing: &Vector3<f64>) -> (RacketState, Vector3<f64>) {
+        let incoming = ball.velocity;
+        let change = outgoing - incoming;
+        let mut normal = change.normalize();
+        let mut friction = Vector3::zeros();
+        for _ in 0..NORMAL_STEPS {
+            // With the racket at the ball's tangential velocity, the ball's centre
+            // slips nowhere on the strings: the spin's surface does.
+            let normal_impulse = change.dot(&normal).max(0.0);
+            friction = self.strings.tangential_impulse(
+                &normal,
+                &Vector3::zeros(),
+                &ball.spin,
+                normal_impulse,
+            );
+            let next = (change - friction).normalize();
+            let settled = (next - normal).norm() < NORMAL_TOLERANCE;
+            normal = next;
+            if settled {
+                break;
+            }
+        }
+        let e = self.strings.restitution;
+        let along = (change - friction).dot(&normal);
+        let normal_speed = incoming.dot(&normal) + along / (1.0 + e);
         let tangential = incoming - normal * incoming.dot(&normal);
-        RacketState {
+        let racket = RacketState {
             // The ball's surface, not its centre, meets the strings.
-            position: ball - normal * self.radius,
+            position: ball.position - normal * self.radius,
             normal,
             velocity: normal * normal_speed + tangential,
-        }
+        };
+        (
+            racket,
+            ball.spin + self.strings.spin_change(&normal, &friction),
+        )
     }
 
     /// ρ = [q; q̇] that puts the strings in `racket`'s state (step 3 above).
@@ -400,11 +478,15 @@ impl ContactPrior {
             .ok_or_else(|| ModelError::NoSuchLink(RACKET_HEAD.into()))?;
         let ball = scene.ball.properties();
         Ok(Self {
-            flight: FlightModel::new(scene.physics.gravity),
+            flight: FlightModel::new(scene.physics.gravity).with_magnus(ball.magnus),
             court: scene.court.clone(),
             radius: ball.radius,
             drag: ball.drag,
-            restitution: scene.racket.effective_restitution(),
+            strings: StringContact::new(
+                scene.racket.effective_restitution(),
+                scene.racket.effective_friction(),
+                &ball,
+            ),
             clearance,
             arm,
             head,
@@ -427,13 +509,19 @@ impl ContactPrior {
         (0..count)
             .filter_map(|_| {
                 let throw = throws.sample(&self.flight, self.drag, &mut rng);
-                let at = self
-                    .flight
-                    .propagate(&throw.launch.to_vector(), throw.flight_time, 0.01);
+                let at = self.flight.with_spin(throw.spin).propagate(
+                    &throw.launch.to_vector(),
+                    throw.flight_time,
+                    0.01,
+                );
                 let target = [rng.random_range(x0..=x1), rng.random_range(y0..=y1)];
-                let ball = Vector3::new(at[0], at[1], at[2]);
-                let (outgoing, _) = self.outgoing(&ball, target)?;
-                Some(self.racket(&ball, &Vector3::new(at[3], at[4], at[5]), &outgoing))
+                let ball = Incoming {
+                    position: Vector3::new(at[0], at[1], at[2]),
+                    velocity: Vector3::new(at[3], at[4], at[5]),
+                    spin: throw.spin,
+                };
+                let (_, _, racket, _) = self.flight_and_contact(&ball, target).ok()?;
+                Some(racket)
             })
             .collect()
     }
@@ -484,7 +572,7 @@ mod tests {
             court: Court::default(),
             radius: ball.radius,
             drag: ball.drag,
-            restitution: 0.8,
+            strings: StringContact::new(0.8, 0.3, &ball),
             clearance: 0.2,
             arm,
             head,
@@ -540,55 +628,110 @@ mod tests {
         assert!(at_margin > 100, "the net decided only {at_margin} of 201");
     }
 
+    /// The pose and twist of a racket in `racket`'s state, not turning.
+    fn pose_and_twist(racket: &RacketState) -> (nalgebra::Isometry3<f64>, Vector6<f64>) {
+        let rotation =
+            nalgebra::UnitQuaternion::rotation_between(&Vector3::z(), &racket.normal).unwrap();
+        let v = racket.velocity;
+        (
+            nalgebra::Isometry3::from_parts(racket.position.into(), rotation),
+            Vector6::new(v.x, v.y, v.z, 0.0, 0.0, 0.0),
+        )
+    }
+
+    fn strung() -> Racket {
+        Racket {
+            head_link: RACKET_HEAD.into(),
+            semi_axes: (0.14, 0.11),
+        }
+    }
+
+    /// A ball arriving at the hitting point of these tests, spinning at `spin`.
+    fn arriving(spin: Vector3<f64>) -> Incoming {
+        Incoming {
+            position: Vector3::new(0.6, 0.0, 1.1),
+            velocity: Vector3::new(-3.5, 0.4, -4.3),
+            spin,
+        }
+    }
+
     /// The planned racket state, played through the fast contact model, sends the ball
-    /// off with the planned velocity: the closed form inverts the contact law.
+    /// off with the planned velocity and spin, for a ball without spin and with
+    /// 150 rad/s about each axis: the fixed point inverts the contact law.
     #[test]
     fn the_racket_state_inverts_the_contact_model() {
         let prior = prior();
-        let ball = Vector3::new(0.6, 0.0, 1.1);
-        let incoming = Vector3::new(-3.5, 0.4, -4.3);
-        let (outgoing, _) = prior.outgoing(&ball, [5.35, 0.5]).unwrap();
-        let racket = prior.racket(&ball, &incoming, &outgoing);
-        let rotation =
-            nalgebra::UnitQuaternion::rotation_between(&Vector3::z(), &racket.normal).unwrap();
-        let pose = nalgebra::Isometry3::from_parts(racket.position.into(), rotation);
-        let twist = Vector6::new(
-            racket.velocity.x,
-            racket.velocity.y,
-            racket.velocity.z,
-            0.0,
-            0.0,
-            0.0,
-        );
-        let strings = Racket {
-            head_link: RACKET_HEAD.into(),
-            semi_axes: (0.14, 0.11),
+        for spin in [
+            Vector3::zeros(),
+            Vector3::new(0.0, 150.0, 0.0),
+            Vector3::new(0.0, -150.0, 0.0),
+            Vector3::new(0.0, 0.0, 150.0),
+            Vector3::new(150.0, 0.0, 0.0),
+        ] {
+            let ball = arriving(spin);
+            let (outgoing, _) = prior.outgoing(&ball.position, [5.35, 0.5]).unwrap();
+            let (racket, leaving) = prior.racket(&ball, &outgoing);
+            let (pose, twist) = pose_and_twist(&racket);
+            // The ball a radius in front of the strings; its centre point meets them
+            // radius / closing speed later, moving with the racket meanwhile.
+            let hit = strike(&strung(), &pose, &twist, &ball, &prior.strings, 0.02).expect("a hit");
+            assert!(
+                (hit.velocity - outgoing).norm() < 1e-9,
+                "{spin}: {} vs {outgoing}",
+                hit.velocity
+            );
+            assert!(
+                (hit.spin - leaving).norm() < 1e-7,
+                "{spin}: {} vs {leaving}",
+                hit.spin
+            );
+            // The centre slides nowhere: the relative velocity is along the normal.
+            let relative = ball.velocity - racket.velocity;
+            assert!((relative - racket.normal * relative.dot(&racket.normal)).norm() < 1e-9);
+        }
+    }
+
+    /// Against topspin the face closes (its normal turns down, towards the floor) and
+    /// against backspin it opens, as a player's does; the ball, flown with the spin the
+    /// strings leave it, lands on the target all the same.
+    #[test]
+    fn topspin_closes_the_face_backspin_opens_it_and_both_land_on_the_target() {
+        let prior = prior();
+        let target = [5.35, 0.5];
+        let face = |spin_y: f64| {
+            let ball = arriving(Vector3::new(0.0, spin_y, 0.0));
+            let (outgoing, _, racket, leaving) = prior.flight_and_contact(&ball, target).unwrap();
+            let judged = prior.court.judge(
+                &prior.flight.with_spin(leaving),
+                &BallState::new(ball.position, outgoing, prior.drag),
+                prior.radius,
+            );
+            let landing = judged.landing.expect("a landing").xy();
+            assert!(
+                (landing - Vector2::from(target)).norm() < 2e-3,
+                "{spin_y}: {landing}"
+            );
+            racket.normal.z
         };
-        // The ball a radius in front of the strings; its centre point meets them
-        // radius / closing speed later, moving with the racket meanwhile.
-        let hit = strike(&strings, &pose, &twist, &ball, &incoming, 0.8, 0.02).expect("a hit");
+        // The ball flies −x: a spin about −y turns its top forward (topspin).
+        let (topspin, none, backspin) = (face(-150.0), face(0.0), face(150.0));
         assert!(
-            (hit.velocity - outgoing).norm() < 1e-9,
-            "{} vs {outgoing}",
-            hit.velocity
+            topspin < none - 0.05 && backspin > none + 0.05,
+            "n_z: topspin {topspin}, none {none}, backspin {backspin}"
         );
-        // Nothing slides: the relative velocity is along the normal.
-        let relative = incoming - racket.velocity;
-        assert!((relative - racket.normal * relative.dot(&racket.normal)).norm() < 1e-9);
     }
 
     /// The arm's ρ puts the head where the racket state says, moving as it says.
     #[test]
     fn the_joints_reach_the_racket_state() {
         let prior = prior();
-        let ball = Vector3::new(0.6, 0.2, 1.15);
+        let ball = Incoming {
+            position: Vector3::new(0.6, 0.2, 1.15),
+            velocity: Vector3::new(-3.5, 0.0, -4.3),
+            spin: Vector3::zeros(),
+        };
         let plan = prior
-            .plan(
-                &ball,
-                &Vector3::new(-3.5, 0.0, -4.3),
-                [5.35, 0.0],
-                &crate::robot::REST,
-            )
+            .plan(&ball, [5.35, 0.0], &crate::robot::REST)
             .expect("a plan");
         let pose = prior.arm.pose(plan.q.as_slice(), &prior.head);
         let at = pose.translation.vector + prior.mount;

@@ -18,10 +18,12 @@ use rand::RngExt;
 use rand::rngs::SmallRng;
 use serde::{Deserialize, Serialize};
 
-use super::contact::{Strike, strike};
+use super::contact::{Incoming, Strike, StringContact, strike};
 use super::meta::{MetaParameterBounds, meta_parameters, meta_parameters_inverse};
 use super::prior::{ContactPrior, NoPlan, ReturnPlan};
-use super::{CONTEXT_DIM, HitOutcome, TARGET_INDICES, cost, return_cost};
+use super::{
+    CONTEXT_DIM, HitOutcome, SPIN_INDICES, TARGET_INDICES, cost, incoming_of, return_cost,
+};
 use crate::ball::throw::Interval;
 use crate::ball::{BallProperties, BallState, FlightModel, ThrowDistribution};
 use crate::court::{Court, Judged};
@@ -56,6 +58,9 @@ pub struct HittingWorld {
     /// Ball on strings: the effective restitution of the sim's contact
     /// (`RacketConfig::effective_restitution`).
     pub restitution: f64,
+    /// Ball on strings: the effective Coulomb friction of the sim's contact
+    /// (`RacketConfig::effective_friction`).
+    pub friction: f64,
     /// The arm's shoulder (URDF root) in the world; the arm is mounted upright.
     pub mount: [f64; 3],
     /// Where the arm waits for a ball and starts each stroke from, rad.
@@ -64,6 +69,13 @@ pub struct HittingWorld {
     pub court: Court,
     /// The task's settings (cost, horizon, target spread).
     pub task: TaskConfig,
+}
+
+impl HittingWorld {
+    /// The ball on the strings.
+    pub fn strings(&self) -> StringContact {
+        StringContact::new(self.restitution, self.friction, &self.ball)
+    }
 }
 
 /// The learning task's own settings (config/learn.toml's `[task]`).
@@ -269,12 +281,13 @@ impl HittingTask {
             return Err(TaskError::TargetSpread(spread));
         }
         let [mx, my, mz] = world.mount;
+        let flight = FlightModel::new(world.gravity).with_magnus(world.ball.magnus);
         let prior = ContactPrior {
-            flight: FlightModel::new(world.gravity),
+            flight,
             court: world.court.clone(),
             radius: world.ball.radius,
             drag: world.ball.drag,
-            restitution: world.restitution,
+            strings: world.strings(),
             clearance: world.task.clearance,
             arm: arm.clone(),
             head: head.clone(),
@@ -282,7 +295,7 @@ impl HittingTask {
         };
         Ok(Self {
             prior,
-            flight: FlightModel::new(world.gravity),
+            flight,
             mount: Isometry3::from_parts(Translation3::new(mx, my, mz), Default::default()),
             conditioner: ViaPointConditioner::new(promp, hit_phase),
             velocity_limits: arm.joints.iter().map(|j| j.velocity).collect(),
@@ -312,6 +325,7 @@ impl HittingTask {
     ) -> Result<Self, crate::check::Invalid> {
         let mut world = self.world.clone();
         world.restitution = departures.restitution(self.world.restitution)?;
+        world.friction *= departures.racket_friction_factor;
         world.ball.drag *= departures.drag_factor;
         let mut head = self.head.clone();
         head.offset = departures.racket_mounting() * self.head.offset;
@@ -344,13 +358,13 @@ impl HittingTask {
         let duration = context[6] / self.hit_phase;
         let mut bounds = MetaParameterBounds::new(self.arm.dof());
         bounds.update(&self.conditioner, duration, self.world.task.width);
-        let ball = Vector3::new(context[0], context[1], context[2]);
-        let velocity = Vector3::new(context[3], context[4], context[5]);
         let target = [
             context[TARGET_INDICES.start],
             context[TARGET_INDICES.start + 1],
         ];
-        let plan = self.prior.plan(&ball, &velocity, target, bounds.mean_q())?;
+        let plan = self
+            .prior
+            .plan(&incoming_of(context), target, bounds.mean_q())?;
         let rho: Vec<f64> = plan.q.iter().chain(plan.qd.iter()).copied().collect();
         meta_parameters_inverse(&rho, &bounds, theta);
         Ok(plan)
@@ -370,16 +384,16 @@ impl HittingTask {
         2 * self.arm.dof()
     }
 
-    /// The stroke θ plays on the ball of `context` (s = [x_b; ẋ_b; T; τ_des]), scored.
+    /// The stroke θ plays on the ball of `context` (s = [x_b; ẋ_b; T; τ_des; ω_b]),
+    /// scored.
     pub fn evaluate(&self, context: &[f64], theta: &[f64]) -> Stroke {
-        let ball: [f64; 6] = std::array::from_fn(|i| context[i]);
-        self.evaluate_against(context, theta, &ball)
+        self.evaluate_against(context, theta, &incoming_of(context))
     }
 
     /// The stroke θ plays for the predicted ball of `context`, met by the true ball:
     /// `ball` is its position and velocity at the instant the stroke was planned to hit
     /// (the commit plus T). A prediction error is a miss when it leaves the strings.
-    pub fn evaluate_against(&self, context: &[f64], theta: &[f64], ball: &[f64; 6]) -> Stroke {
+    pub fn evaluate_against(&self, context: &[f64], theta: &[f64], ball: &Incoming) -> Stroke {
         let mut scratch = self.take_scratch();
         let stroke = self.evaluate_with(&mut scratch, context, theta, ball);
         if let Ok(mut pool) = self.scratch.lock() {
@@ -393,7 +407,7 @@ impl HittingTask {
         scratch: &mut Scratch,
         context: &[f64],
         theta: &[f64],
-        ball: &[f64; 6],
+        ball: &Incoming,
     ) -> Stroke {
         let dof = self.arm.dof();
         let horizon = context[6];
@@ -406,26 +420,18 @@ impl HittingTask {
         let (q, qd) = scratch.rho.split_at(dof);
         let pose = self.mount * self.arm.pose(q, &self.head);
         let twist = self.arm.twist(q, qd, &self.head);
-        let ball_velocity = Vector3::new(ball[3], ball[4], ball[5]);
-        let ball = Vector3::new(ball[0], ball[1], ball[2]);
-        let strike = strike(
-            &self.racket,
-            &pose,
-            &twist,
-            &ball,
-            &ball_velocity,
-            self.world.restitution,
-            CONTACT_WINDOW,
-        )
-        .filter(|_| demand.speed == 0.0);
+        let strings = self.world.strings();
+        let strike = strike(&self.racket, &pose, &twist, ball, &strings, CONTACT_WINDOW)
+            .filter(|_| demand.speed == 0.0);
         let judged = strike.map(|s| {
             let state = BallState::new(s.point, s.velocity, self.world.ball.drag);
+            let flight = self.flight.with_spin(s.spin);
             self.world
                 .court
-                .judge(&self.flight, &state, self.world.ball.radius)
+                .judge(&flight, &state, self.world.ball.radius)
         });
         let outcome = HitOutcome {
-            ball_at_hit: ball,
+            ball_at_hit: ball.position,
             racket_at_hit: pose.translation.vector,
             landing: judged.and_then(|j| j.landing),
             returned: judged.is_some_and(|j| j.returned()),
@@ -540,10 +546,13 @@ impl Task for HittingTask {
             .world
             .throws
             .sample(&self.flight, self.world.ball.drag, rng);
-        let at_plane = self
-            .flight
-            .propagate(&throw.launch.to_vector(), throw.flight_time, 0.01);
+        let at_plane = self.flight.with_spin(throw.spin).propagate(
+            &throw.launch.to_vector(),
+            throw.flight_time,
+            0.01,
+        );
         out[..6].copy_from_slice(&at_plane.as_slice()[..6]);
+        out[SPIN_INDICES].copy_from_slice(throw.spin.as_slice());
         let [lo, hi] = self.world.task.horizon;
         out[6] = if hi > lo {
             rng.random_range(lo..=hi)
@@ -650,6 +659,7 @@ mod tests {
             ball: BallProperties::TABLE_TENNIS,
             gravity: 9.81,
             restitution: 0.8,
+            friction: 0.3,
             mount: [0.0, 0.0, 1.3],
             rest: crate::robot::REST.to_vec(),
             court: Court::default(),

@@ -91,7 +91,8 @@ impl RandomFourierFeatures {
     /// `count` features of the standardised state zⱼ = (sⱼ − μⱼ)/σⱼ with bandwidth ν in z,
     /// folded into W and the phases (Wᵢⱼ/σⱼ, φᵢ − Σⱼ Wᵢⱼ μⱼ/(σⱼ ν)) so that they are
     /// evaluated on s itself: a state whose dimensions vary on different scales (metres,
-    /// m/s, a tenth of a second) is resolved along each. `scale` must be positive.
+    /// m/s, a tenth of a second) is resolved along each. `scale` must be positive; an
+    /// infinite one leaves the features blind to its dimension.
     pub fn standardized(
         count: usize,
         mean: &[f64],
@@ -223,6 +224,33 @@ mod tests {
         assert!(
             a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-12),
             "{a:?} {b:?}"
+        );
+    }
+
+    /// A dimension of infinite scale is one the features do not see: moving it by any
+    /// finite amount (a spin of 500 rad/s, where the fit saw none) changes no feature,
+    /// while the same move in a finite dimension does.
+    #[test]
+    fn an_infinite_scale_leaves_the_features_blind_to_its_dimension() {
+        let (mean, scale) = ([1.0, 0.0], [0.3, f64::INFINITY]);
+        let rff = RandomFourierFeatures::standardized(
+            8,
+            &mean,
+            &scale,
+            1.5,
+            &mut rand::rngs::SmallRng::seed_from_u64(4),
+        );
+        let features = |s: [f64; 2]| {
+            let mut out = [0.0; 8];
+            rff.evaluate(&s, &mut out);
+            out
+        };
+        assert_eq!(features([1.1, 0.0]), features([1.1, 500.0]));
+        assert!(
+            features([1.1, 0.0])
+                .iter()
+                .zip(features([1.6, 0.0]))
+                .any(|(a, b)| (a - b).abs() > 1e-3)
         );
     }
 

@@ -166,10 +166,24 @@ impl RacketConfig {
     pub fn effective_restitution(&self) -> f64 {
         self.restitution * MULTIBODY_RESTITUTION
     }
+
+    /// The friction a ball meets on the strings in the simulator, μ ×
+    /// [`MULTIBODY_FRICTION`]: what the learner and the prior use for the strings'
+    /// friction, as for their restitution.
+    pub fn effective_friction(&self) -> f64 {
+        self.friction * MULTIBODY_FRICTION
+    }
 }
 
 /// The share of the strings' restitution rapier's multibody racket returns.
 pub const MULTIBODY_RESTITUTION: f64 = 0.90;
+
+/// The share of the strings' Coulomb friction rapier's multibody racket applies in an
+/// impact: its solver bounds the friction impulse by μ times each substep's normal
+/// impulse, 0.145–0.15 of the whole at μ 0.1–0.3 at the rest posture (measured;
+/// tests/world.rs in rally-sim checks a spinning ball against it). Other postures and a
+/// swinging racket give more, not by one factor (docs/sim.md).
+pub const MULTIBODY_FRICTION: f64 = 0.15;
 
 impl BallConfig {
     /// The preset, its drag overridden if asked.

@@ -36,6 +36,7 @@ fn crossing() -> Crossing {
         time: 0.8,
         position: Vector3::new(0.6, 0.1, 1.1),
         velocity: Vector3::new(-6.0, 0.2, -1.0),
+        spin: Vector3::new(0.0, -120.0, 5.0),
     }
 }
 
@@ -54,8 +55,8 @@ fn a_zero_policy_commits_to_the_promps_own_mean() {
         .unwrap();
     assert_eq!(
         committer.context[6..],
-        [0.3, 4.0, -0.5],
-        "s ends with T and τ_des"
+        [0.3, 4.0, -0.5, 0.0, -120.0, 5.0],
+        "s ends with T, τ_des and the spin"
     );
     let at = promp.distribution(phase, duration);
     let mean: Vec<f64> = at.q.iter().chain(at.qd.iter()).copied().collect();

@@ -219,6 +219,11 @@ impl Controller {
         self.state.estimate
     }
 
+    /// The spin the estimate flies with, rad/s (NaN when not tracking).
+    pub fn spin(&self) -> [f64; 3] {
+        self.state.spin
+    }
+
     pub fn observation_sequence(&self) -> u64 {
         self.state.observation_sequence
     }
@@ -254,6 +259,7 @@ impl Controller {
             .start_stop(measured.map(|state| (&state.q, &state.qd)));
         self.filter.reset();
         self.state.estimate = [f64::NAN; 7];
+        self.state.spin = [f64::NAN; 3];
         self.state.episode = Episode::Held;
     }
 
@@ -390,9 +396,11 @@ impl Controller {
                 let _ = self.filter.observe(&Observation::new(t, p));
             }
         }
-        self.state.estimate = match self.filter.estimate() {
-            Some(estimate) if !matches!(self.state.episode, Episode::Held) => estimate.x.into(),
-            _ => [f64::NAN; 7],
+        (self.state.estimate, self.state.spin) = match self.filter.estimate() {
+            Some(estimate) if !matches!(self.state.episode, Episode::Held) => {
+                (estimate.x.into(), estimate.omega().into())
+            }
+            _ => ([f64::NAN; 7], [f64::NAN; 3]),
         };
     }
 

@@ -26,6 +26,8 @@ pub(super) struct State {
     pub(super) observation_sequence: u64,
     /// The EKF's ball, position, velocity and k (NaN when not tracking).
     pub(super) estimate: [f64; 7],
+    /// The spin that estimate flies with, rad/s (NaN with it).
+    pub(super) spin: [f64; 3],
     /// Observations the outgoing filter has taken for the ball now watched.
     pub(super) outgoing_seen: usize,
     pub(super) counts: Counts,
@@ -55,6 +57,7 @@ impl State {
             policy_version: 1,
             observation_sequence: 0,
             estimate: [f64::NAN; 7],
+            spin: [f64::NAN; 3],
             outgoing_seen: 0,
             counts: Counts::default(),
         }

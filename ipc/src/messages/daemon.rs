@@ -145,7 +145,7 @@ impl DropReason {
 
 /// rallyd → operator, 10 Hz and at once when the phase or the faults change.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("rally::v2::Telemetry")]
+#[type_name("rally::v3::Telemetry")]
 #[repr(C)]
 pub struct Telemetry {
     /// Strictly increasing, one per sample.
@@ -204,6 +204,9 @@ pub struct Telemetry {
     pub loop_allocations: u64,
     /// Times each fault was entered since rallyd started, by bit position ([`faults`]).
     pub fault_counts: [u64; faults::FAULT_KINDS],
+    /// The spin the filter flies the ball with, rad/s (0 from the 7-state filter; NaN
+    /// when not tracking).
+    pub ball_spin: [f64; 3],
 }
 
 impl Telemetry {
@@ -296,7 +299,7 @@ impl ReturnFate {
 
 /// rallyd → learner: one ball's episode.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("rally::v1::EpisodeReport")]
+#[type_name("rally::v2::EpisodeReport")]
 #[repr(C)]
 pub struct EpisodeReport {
     /// Strictly increasing, one per report.
@@ -309,7 +312,7 @@ pub struct EpisodeReport {
     pub reason: u32,
     /// The version of the policy that played (or would have played) this ball.
     pub policy_version: u64,
-    /// s = [x_b; ẋ_b; T; τ_des] for this ball's predicted crossing.
+    /// s = [x_b; ẋ_b; T; τ_des; ω_b] for this ball's predicted crossing.
     #[serde(with = "super::nan::array")]
     pub context: [f64; CONTEXT_DIM],
     /// θ and ρ of the swing (NaN without one).
@@ -515,7 +518,7 @@ mod layout {
 
     #[test]
     fn the_documented_layouts_are_the_code_s() {
-        assert_eq!((size_of::<Telemetry>(), align_of::<Telemetry>()), (384, 8));
+        assert_eq!((size_of::<Telemetry>(), align_of::<Telemetry>()), (408, 8));
         let telemetry = [
             offset_of!(Telemetry, phase),
             offset_of!(Telemetry, faults),
@@ -534,16 +537,17 @@ mod layout {
             offset_of!(Telemetry, ipc_errors),
             offset_of!(Telemetry, loop_allocations),
             offset_of!(Telemetry, fault_counts),
+            offset_of!(Telemetry, ball_spin),
         ];
         assert_eq!(
             telemetry,
             [
-                16, 20, 24, 48, 80, 96, 104, 112, 168, 184, 192, 200, 216, 264, 312, 320, 328
+                16, 20, 24, 48, 80, 96, 104, 112, 168, 184, 192, 200, 216, 264, 312, 320, 328, 384
             ]
         );
         assert_eq!(
             (size_of::<EpisodeReport>(), align_of::<EpisodeReport>()),
-            (488, 8)
+            (512, 8)
         );
         let report = [
             offset_of!(EpisodeReport, committed),
@@ -568,8 +572,8 @@ mod layout {
         assert_eq!(
             report,
             [
-                16, 20, 24, 32, 104, 216, 328, 336, 360, 384, 408, 412, 416, 440, 448, 452, 456,
-                480
+                16, 20, 24, 32, 128, 240, 352, 360, 384, 408, 432, 436, 440, 464, 472, 476, 480,
+                504
             ]
         );
     }

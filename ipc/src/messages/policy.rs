@@ -15,7 +15,7 @@ use super::reason::{self, REASON_BYTES};
 /// N(Mᵀφ(s), diag(σ²)) with φ the bias alone (`features` = 1, `context_dim` = 0) or
 /// random Fourier features of the state.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("rally::v1::PolicyMessage")]
+#[type_name("rally::v2::PolicyMessage")]
 #[repr(C)]
 pub struct PolicyMessage {
     /// How many features φ has (at most `MAX_FEATURES`).
@@ -118,10 +118,10 @@ fn check_size(
 }
 
 const FEATURES_ALLOWED: &str = "1 to 1024 features";
-const STATE_ALLOWED: &str = "a state of 0 to 9 dimensions";
+const STATE_ALLOWED: &str = "a state of 0 to 12 dimensions";
 const ACTIONS_ALLOWED: &str = "1 to 14 actions";
 
-const _: () = assert!(MAX_FEATURES == 1024 && CONTEXT_DIM == 9 && ACTION_DIM == 14);
+const _: () = assert!(MAX_FEATURES == 1024 && CONTEXT_DIM == 12 && ACTION_DIM == 14);
 
 /// A policy's sizes against what the message carries: pushed or received, the same check.
 fn check_sizes(features: usize, context: usize, actions: usize) -> Result<(), PolicyMessageError> {

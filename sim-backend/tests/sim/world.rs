@@ -276,6 +276,64 @@ fn a_ball_bounces_off_the_still_racket_by_its_restitution() {
     assert!((t - expected).abs() < 0.004, "contact at {t} vs {expected}");
 }
 
+/// A spinning ball on the still strings, against the fast model's grip-or-slide contact
+/// (`rally_core::hitting::StringContact`) at the calibrated restitution and friction:
+/// 150 rad/s of topspin about an axis in the face slips 3 m/s on the strings. Coulomb's
+/// law with the strings' μ = 0.3 would stop that slip (1.3 m/s across the face); rapier's
+/// multibody contact limits its friction by a fraction of the normal impulse
+/// (`MULTIBODY_FRICTION`, 0.15: 0.124 m/s at μ 0.1 and 0.384 m/s at 0.3 measured here),
+/// so the ball slides, leaving with 0.38 m/s across the face and 20 % less spin. Rapier's
+/// tangential change is checked against the model's within 15 %, the spin within 5 % of
+/// its own.
+#[test]
+fn a_spinning_ball_leaves_the_still_racket_as_the_fast_model_says() {
+    use rally_core::hitting::StringContact;
+    let mut world = world(SimConfig::default());
+    let head = world.head_pose_in_world();
+    let normal = head * Vector3::z();
+    let across = head * Vector3::x();
+    let speed = 5.0;
+    let start = head.translation.vector + normal * 0.3;
+    let spin = across * 150.0;
+    world.launch(&Throw {
+        spin,
+        ..throw(start, -normal * speed, 0.0)
+    });
+    let rest: [f64; 7] = std::array::from_fn(|i| world.config.arm.rest[i]);
+    let Some(BallEvent::Contact { v_in, v_out, .. }) =
+        contact_of(&mut world, 200, |_| (rest, [0.0; 7]))
+    else {
+        panic!("the ball hits the racket")
+    };
+    let spin_out = world.ball_spin().expect("the ball");
+    let racket = &world.config.racket;
+    let strings = StringContact::new(
+        racket.effective_restitution(),
+        racket.effective_friction(),
+        &world.config.ball.properties(),
+    );
+    let model = strings.rebound(&normal, &Vector3::zeros(), &v_in, &spin);
+    let tangential = |v: Vector3<f64>| v - normal * v.dot(&normal);
+    let (sim_kick, model_kick) = (tangential(v_out - v_in), tangential(model.velocity - v_in));
+    eprintln!(
+        "spinning contact: across the face rapier {:.3} m/s, the model {:.3} m/s; spin rapier {:.1}, the model {:.1} rad/s",
+        sim_kick.norm(),
+        model_kick.norm(),
+        spin_out.norm(),
+        model.spin.norm()
+    );
+    assert!(model_kick.norm() > 0.25, "the model's kick {model_kick}");
+    assert!(
+        (sim_kick - model_kick).norm() < 0.15 * model_kick.norm(),
+        "across the face: rapier {sim_kick}, the model {model_kick}"
+    );
+    assert!(
+        (spin_out - model.spin).norm() < 0.05 * spin.norm(),
+        "spin: rapier {spin_out}, the model {}",
+        model.spin
+    );
+}
+
 /// The same with the racket swinging into the ball: J1 turning at 1 rad/s.
 #[test]
 fn a_ball_bounces_off_the_swinging_racket_by_its_restitution() {

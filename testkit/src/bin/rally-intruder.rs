@@ -160,5 +160,6 @@ fn zeroed_telemetry() -> Telemetry {
         ipc_errors: 0,
         loop_allocations: 0,
         fault_counts: [0; 7],
+        ball_spin: [0.0; 3],
     }
 }

@@ -64,6 +64,9 @@ struct Status {
     time: f64,
     /// null when not tracking.
     ball: [f64; 7],
+    /// The spin the filter flies the ball with, rad/s (0 from the 7-state filter; null
+    /// when not tracking).
+    ball_spin: [f64; 3],
     /// τ_des of the next commit, m.
     target: [f64; 2],
     backend: Backend,
@@ -247,6 +250,7 @@ impl Status {
             returned: t.returned,
             time: to_seconds(t.timestamp_ns),
             ball: t.ball,
+            ball_spin: t.ball_spin,
             target: t.target,
             backend: Backend {
                 status: backend_status(t.backend_status),
@@ -283,6 +287,15 @@ impl Status {
             self.target[0],
             self.target[1]
         )?;
+        if self.ball.iter().all(|v| v.is_finite()) {
+            let b = &self.ball;
+            let w = self.ball_spin.map(|w| if w.is_finite() { w } else { 0.0 });
+            writeln!(
+                out,
+                "ball at ({:.2}, {:.2}, {:.2}) m, ({:.2}, {:.2}, {:.2}) m/s, spin ({:.0}, {:.0}, {:.0}) rad/s",
+                b[0], b[1], b[2], b[3], b[4], b[5], w[0], w[1], w[2]
+            )?;
+        }
         writeln!(
             out,
             "faults entered since start: {}",
@@ -333,6 +346,8 @@ pub struct Episode {
     reason: &'static str,
     policy_version: u64,
     context: [f64; rally_core::hitting::CONTEXT_DIM],
+    /// The ball's spin as rallyd's filter estimated it (the state's last three), rad/s.
+    spin: [f64; 3],
     theta: [f64; 14],
     rho: [f64; 14],
     predicted_t: f64,
@@ -360,6 +375,7 @@ impl From<&EpisodeReport> for Episode {
             reason: r.reason().map_or("unknown", EpisodeReason::name),
             policy_version: r.policy_version,
             context: r.context,
+            spin: std::array::from_fn(|i| r.context[rally_core::hitting::SPIN_INDICES.start + i]),
             theta: r.theta,
             rho: r.rho,
             predicted_t: to_seconds(r.predicted_time_ns),
