@@ -8,7 +8,7 @@ use std::collections::VecDeque;
 
 use nalgebra::Vector3;
 use rally_backend_shell::{Arm, ArmState, ContractConfig, Setpoint};
-use rally_core::ball::{BallState, FlightModel, Throw, ThrowDistribution, throw::aim};
+use rally_core::ball::{BallState, Throw, ThrowDistribution, throw::aim};
 use rally_core::robot::{BrakeLimits, DOF, StopPlanner};
 use rally_ipc::messages::{
     BallTruth, EventKind, JointState, LaunchRequest, LaunchResponse, SimClock, SimEvent,
@@ -150,8 +150,7 @@ impl Backend {
             None => SmallRng::from_rng(&mut self.world.rng),
         };
         let properties = self.world.ball_properties();
-        let model =
-            FlightModel::new(self.world.config.physics.gravity).with_magnus(properties.magnus);
+        let model = self.world.config.flight();
         let mut launcher: ThrowDistribution = self.world.config.launcher.clone();
         if let Some(spin) = request.spin() {
             (launcher.spin_kind, launcher.spin_rad_s) = (spin.kind, spin.rate);

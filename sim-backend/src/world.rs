@@ -3,7 +3,7 @@
 //! contract — checks, timeouts, stops — is the backend shell's; the world only moves.
 
 use nalgebra::Vector3;
-use rally_core::ball::{BallProperties, FlightModel, Throw};
+use rally_core::ball::{BallProperties, Throw};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 use rapier3d_f64::prelude::*;
@@ -250,8 +250,7 @@ impl World {
     /// A throw drawn from the launcher's distribution (seeded), with this ball's drag and
     /// Magnus coefficient.
     pub fn random_throw(&mut self) -> Throw {
-        let model =
-            FlightModel::new(self.config.physics.gravity).with_magnus(self.ball_properties.magnus);
+        let model = self.config.flight();
         let drag = self.ball_properties.drag;
         self.config
             .launcher

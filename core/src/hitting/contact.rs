@@ -88,8 +88,7 @@ impl StringContact {
         } else {
             -normal
         };
-        let approach = n.dot(&relative);
-        let normal_impulse = -(1.0 + self.restitution) * approach.min(0.0);
+        let normal_impulse = -(1.0 + self.restitution) * n.dot(&relative);
         let tangential = self.tangential_impulse(&n, &relative, spin, normal_impulse);
         Rebound {
             velocity: velocity + n * normal_impulse + tangential,

@@ -106,11 +106,10 @@ pub struct ContactPrior {
     pub flight: FlightModel,
     /// The net and the half a return must land in.
     pub court: Court,
-    /// The ball's radius, m, and drag, 1/m.
-    pub radius: f64,
     /// The ball's drag coefficient k, 1/m.
     pub drag: f64,
-    /// The ball on the strings (their restitution calibrated to the simulator's contact).
+    /// The ball on the strings (their restitution calibrated to the simulator's contact),
+    /// and with it the ball's radius.
     pub strings: StringContact,
     /// The least the ball's underside clears the net by, m.
     pub clearance: f64,
@@ -231,7 +230,7 @@ impl ContactPrior {
             Some(start) => start,
             None => {
                 // The vacuum solution: D = s cos α t, h + D tan α = g D²/(2 s² cos² α).
-                let lift = from.z - self.radius + distance * elevation.tan();
+                let lift = from.z - self.strings.radius + distance * elevation.tan();
                 if lift <= 0.0 {
                     return None;
                 }
@@ -375,7 +374,7 @@ impl ContactPrior {
         velocity: &Vector3<f64>,
     ) -> (Option<Vector2<f64>>, f64) {
         let state = BallState::new(*from, *velocity, self.drag);
-        let flight = self.court.trace(model, &state, self.radius);
+        let flight = self.court.trace(model, &state, self.strings.radius);
         (flight.landing.map(|l| l.xy()), flight.clearance)
     }
 
@@ -409,7 +408,7 @@ impl ContactPrior {
         let tangential = incoming - normal * incoming.dot(&normal);
         let racket = RacketState {
             // The ball's surface, not its centre, meets the strings.
-            position: ball.position - normal * self.radius,
+            position: ball.position - normal * self.strings.radius,
             normal,
             velocity: normal * normal_speed + tangential,
         };
@@ -478,9 +477,8 @@ impl ContactPrior {
             .ok_or_else(|| ModelError::NoSuchLink(RACKET_HEAD.into()))?;
         let ball = scene.ball.properties();
         Ok(Self {
-            flight: FlightModel::new(scene.physics.gravity).with_magnus(ball.magnus),
+            flight: scene.flight(),
             court: scene.court.clone(),
-            radius: ball.radius,
             drag: ball.drag,
             strings: StringContact::new(
                 scene.racket.effective_restitution(),
@@ -570,7 +568,6 @@ mod tests {
         ContactPrior {
             flight: FlightModel::new(9.81),
             court: Court::default(),
-            radius: ball.radius,
             drag: ball.drag,
             strings: StringContact::new(0.8, 0.3, &ball),
             clearance: 0.2,
@@ -590,7 +587,7 @@ mod tests {
             let judged = prior.court.judge(
                 &prior.flight,
                 &BallState::new(from, v, prior.drag),
-                prior.radius,
+                prior.strings.radius,
             );
             assert!(judged.returned(), "{target:?}: {judged:?}");
             let landing = judged.landing.unwrap();
@@ -704,7 +701,7 @@ mod tests {
             let judged = prior.court.judge(
                 &prior.flight.with_spin(leaving),
                 &BallState::new(ball.position, outgoing, prior.drag),
-                prior.radius,
+                prior.strings.radius,
             );
             let landing = judged.landing.expect("a landing").xy();
             assert!(

@@ -285,7 +285,6 @@ impl HittingTask {
         let prior = ContactPrior {
             flight,
             court: world.court.clone(),
-            radius: world.ball.radius,
             drag: world.ball.drag,
             strings: world.strings(),
             clearance: world.task.clearance,

@@ -197,6 +197,12 @@ impl BallConfig {
 }
 
 impl SimConfig {
+    /// The flight of this scene's ball: its gravity and its Magnus coefficient.
+    pub fn flight(&self) -> crate::ball::FlightModel {
+        crate::ball::FlightModel::new(self.physics.gravity)
+            .with_magnus(self.ball.properties().magnus)
+    }
+
     /// Reads a config: every key not in `text` keeps its default (a section may name only
     /// some of its keys); unknown keys and out-of-range values are refused by name.
     pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
