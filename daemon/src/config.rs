@@ -112,12 +112,30 @@ pub struct HittingConfig {
     pub area_size: [f64; 2],
     /// Observations below this height, m, start or feed no track (a ball on the floor).
     pub track_above: f64,
+    /// Whether and how long a stroke under way follows the ball's prediction.
+    pub reaim: Reaim,
     /// Sample θ from the policy (learning) or take its mean (evaluation).
     pub explore: bool,
     /// τ_des, where the ball should land, m: in the policy's state (x, y) and the cost.
     /// The start-up value; `rally target` moves it while rallyd runs.
     pub target: [f64; 3],
     pub seed: u64,
+}
+
+/// Aiming a stroke under way anew: rallyd commits T ahead, when a spinning ball's
+/// predicted crossing can still be centimetres off; as the tracker sees more of the
+/// flight, the stroke follows the prediction (the policy's θ for the new state, with the
+/// commit's exploration), handed over smoothly from the setpoint the arm was last told.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Reaim {
+    pub enabled: bool,
+    /// The stroke follows the prediction until this long before the hit, s (the arm
+    /// needs the rest to get there).
+    pub until: f64,
+    /// A new aim once the predicted crossing has moved this far from the one aimed at
+    /// (its shift in time counted at the ball's speed), m.
+    pub moved: f64,
 }
 
 /// The thresholds of the episode state machine.
@@ -221,6 +239,11 @@ impl Default for HittingConfig {
             area_center: [0.0, 1.1],
             area_size: [1.2, 0.7],
             track_above: 0.3,
+            reaim: Reaim {
+                enabled: true,
+                until: 0.15,
+                moved: 0.005,
+            },
             explore: false,
             target: [5.35, 0.0, 0.0],
             seed: 1,
@@ -405,6 +428,13 @@ impl Validate for HittingConfig {
         check::positive("area_size[0]", self.area_size[0], 10.0, "m")?;
         check::positive("area_size[1]", self.area_size[1], 10.0, "m")?;
         check::within("track_above", self.track_above, -1.0..=10.0, "m")?;
+        check::within(
+            "reaim.until",
+            self.reaim.until,
+            0.0..=self.horizon[1],
+            "s (within T)",
+        )?;
+        check::positive("reaim.moved", self.reaim.moved, 1.0, "m")?;
         let max = rally_core::hitting::MAX_TARGET;
         check::all_within("target", &self.target, -max..=max, "m")
     }

@@ -45,7 +45,8 @@ pub struct Input<'a> {
 pub struct Output {
     /// None until the first joint state.
     pub command: Option<JointCommand>,
-    /// Whether this tick committed to a swing (its duration is the commit latency).
+    /// Whether this tick committed to a swing or aimed one anew (its duration is the
+    /// commit latency).
     pub committed: bool,
     /// The episode reports this tick finished, oldest first.
     pub episodes: Finished,
@@ -153,7 +154,8 @@ impl Step {
             .guard
             .take_observations(input.observations, now_ns, wall, &mut self.taken);
         let causes = self.input_faults(since, wall, input.ipc_errors);
-        let commits = self.controller.commits();
+        let aims = |step: &Self| step.controller.commits() + step.controller.reaims();
+        let aimed = aims(self);
         let stopping = |step: &Self| step.controller.is_held() && !step.controller.stopped();
         let command = if self.faults.update(causes, wall, now_ns) != 0 || stopping(self) {
             self.stop(now_ns, &state, took_state)
@@ -166,7 +168,7 @@ impl Step {
         };
         Output {
             command: Some(command),
-            committed: self.controller.commits() != commits,
+            committed: aims(self) != aimed,
             episodes: self.controller.take_finished(),
         }
     }

@@ -54,6 +54,9 @@ pub struct Committer {
     pub context: [f64; CONTEXT_DIM],
     /// The last commit's θ (sigmoid space).
     pub theta: Vec<f64>,
+    /// The last commit's exploration, θ less the policy's mean at its state (zeros when
+    /// it took the mean): a re-aim keeps it.
+    exploration: Vec<f64>,
     /// The last commit's ρ = [q; q̇] at the hit.
     pub rho: Vec<f64>,
     /// The last commit's conditioned ProMP weights.
@@ -72,6 +75,7 @@ impl Committer {
         Ok(Self {
             phi,
             theta: vec![0.0; 2 * dof],
+            exploration: vec![0.0; 2 * dof],
             rho: vec![0.0; 2 * dof],
             weights: vec![0.0; promp.mean.len()],
             conditioner: ViaPointConditioner::new(promp, hit_phase),
@@ -125,14 +129,32 @@ impl Committer {
         explore: bool,
         rng: &mut impl Rng,
     ) -> Result<&[f64], CommitError> {
+        if explore {
+            self.policy.exploration(rng, &mut self.exploration);
+        } else {
+            self.exploration.fill(0.0);
+        }
+        self.reaim(crossing, horizon, target, duration)
+    }
+
+    /// Aims the committed stroke anew at `crossing` (the prediction moved while the
+    /// stroke was under way), its hit `horizon` s after the stroke's start: θ is the
+    /// policy's mean at the new state plus the commit's own exploration, so that a
+    /// learning episode stays one draw of the policy, at the state it was played for.
+    pub fn reaim(
+        &mut self,
+        crossing: &Crossing,
+        horizon: f64,
+        target: [f64; 2],
+        duration: f64,
+    ) -> Result<&[f64], CommitError> {
         self.context = context(crossing, horizon, target);
         self.policy
             .features()
             .evaluate(&self.context, &mut self.phi);
-        if explore {
-            self.policy.sample(&self.phi, rng, &mut self.theta);
-        } else {
-            self.policy.mean(&self.phi, &mut self.theta);
+        self.policy.mean(&self.phi, &mut self.theta);
+        for (theta, exploration) in self.theta.iter_mut().zip(&self.exploration) {
+            *theta += exploration;
         }
         self.bounds.update(&self.conditioner, duration, self.width);
         meta_parameters(&self.theta, &self.bounds, &mut self.rho);

@@ -6,6 +6,7 @@ mod blend;
 mod conditioning;
 mod demonstration;
 mod dmp;
+mod handover;
 mod promp;
 mod synthetic;
 
@@ -14,6 +15,7 @@ pub use blend::{StartBlend, dsmoothstep, smoothstep};
 pub use conditioning::ViaPointConditioner;
 pub use demonstration::{Demonstration, DemonstrationError, check_consistent};
 pub use dmp::{HittingDmp, Rollout};
+pub use handover::Handover;
 pub use promp::{FitOptions, JointRange, ProMp, ProMpError, StateDistribution, Trajectory};
 pub use synthetic::{
     HitState, StrokeOptions, SyntheticError, SyntheticStroke, Unreachable, strokes_through,

@@ -378,6 +378,15 @@ impl GaussianPolicy {
         }
     }
 
+    /// The exploration of one draw, θ less its mean (σ·z per action), into `out`: what
+    /// [`Self::sample`] adds to the mean, from the same random stream.
+    pub fn exploration(&self, rng: &mut impl Rng, out: &mut [f64]) {
+        for (value, log_sigma) in out.iter_mut().zip(self.log_sigma.iter()) {
+            let z: f64 = StandardNormal.sample(rng);
+            *value = log_sigma.exp() * z;
+        }
+    }
+
     fn sample_scaled(
         &self,
         phi: &[f64],
@@ -601,6 +610,19 @@ mod tests {
         let mut phi = vec![0.0; 5];
         policy.features().evaluate(&[0.4, -0.3], &mut phi);
         (policy, phi, vec![0.7, -1.1])
+    }
+
+    #[test]
+    fn a_draw_is_its_mean_plus_its_exploration_from_the_same_stream() {
+        let (policy, phi, _) = contextual();
+        let (mut drawn, mut mean, mut exploration) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        policy.sample(&phi, &mut SmallRng::seed_from_u64(3), &mut drawn);
+        policy.mean(&phi, &mut mean);
+        policy.exploration(&mut SmallRng::seed_from_u64(3), &mut exploration);
+        for j in 0..2 {
+            assert_eq!(drawn[j], mean[j] + exploration[j]);
+        }
+        assert!(exploration.iter().all(|e| *e != 0.0));
     }
 
     #[test]

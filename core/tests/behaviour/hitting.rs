@@ -3,7 +3,7 @@
 
 use nalgebra::{DVector, Vector3};
 use rally_core::ball::Crossing;
-use rally_core::hitting::{CONTEXT_DIM, Committer, MetaParameterBounds, meta_parameters};
+use rally_core::hitting::{CONTEXT_DIM, Committer, MetaParameterBounds, context, meta_parameters};
 use rally_core::hitting::{ContactPrior, aimed_promp};
 use rally_core::movement::{ProMp, ViaPointConditioner};
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
@@ -122,6 +122,59 @@ fn a_sampled_commit_passes_through_its_meta_parameters() {
         committer
             .commit(&crossing(), 0.3, [5.0, 0.0], duration, true, &mut rng)
             .unwrap(),
+    );
+    let mut trajectory = promp.trajectory(&weights, duration);
+    let (mut q, mut qd, mut qdd) = ([0.0; 7], [0.0; 7], [0.0; 7]);
+    trajectory.setpoint(phase * duration, &mut q, &mut qd, &mut qdd);
+    for j in 0..7 {
+        assert!((q[j] - committer.rho[j]).abs() < 1e-9);
+        assert!((qd[j] - committer.rho[7 + j]).abs() < 1e-9);
+    }
+}
+
+/// A re-aim at a moved crossing keeps the commit's exploration (θ less the policy's mean
+/// at the state aimed at is the same draw), aims with the new state, and its stroke passes
+/// through its new ρ at the hit.
+#[test]
+fn a_reaim_keeps_the_draw_and_passes_through_its_new_meta_parameters() {
+    let promp = promp();
+    let phase = 0.52;
+    let mut policy = policy(100, 0.5);
+    let omega = policy.parameters();
+    let varied = DVector::from_fn(omega.len(), |i, _| omega[i] + 0.3 * (0.7 * i as f64).sin());
+    policy.set_parameters(varied.as_slice()).unwrap();
+    let mut committer = Committer::new(&promp, phase, policy.clone()).unwrap();
+    let mut rng = SmallRng::seed_from_u64(2);
+    let target = [5.0, 0.0];
+    committer
+        .commit(&crossing(), 0.3, target, 1.4, true, &mut rng)
+        .unwrap();
+    let committed = committer.theta.clone();
+    let drawn = |committer: &Committer| -> Vec<f64> {
+        let mean = policy.mean_of(&committer.context);
+        committer
+            .theta
+            .iter()
+            .zip(&mean)
+            .map(|(t, m)| t - m)
+            .collect()
+    };
+    let draw = drawn(&committer);
+    let mut moved = crossing();
+    moved.position.y += 0.05;
+    moved.time += 0.01;
+    let duration = 1.42;
+    let weights =
+        DVector::from_column_slice(committer.reaim(&moved, 0.31, target, duration).unwrap());
+    assert_eq!(committer.context, context(&moved, 0.31, target));
+    for (before, after) in draw.iter().zip(drawn(&committer)) {
+        assert!((before - after).abs() < 1e-12, "{before} vs {after}");
+    }
+    assert!(
+        committed
+            .iter()
+            .zip(&committer.theta)
+            .any(|(a, b)| (a - b).abs() > 1e-6)
     );
     let mut trajectory = promp.trajectory(&weights, duration);
     let (mut q, mut qd, mut qdd) = ([0.0; 7], [0.0; 7], [0.0; 7]);

@@ -1,5 +1,6 @@
 //! Where an episode stands: each phase carries what it needs, and only that.
 
+use rally_core::movement::Handover;
 use rally_core::robot::DOF;
 use rally_ipc::messages::{EpisodeReport, Phase};
 
@@ -32,6 +33,12 @@ pub struct Swing {
     pub hit_time: f64,
     /// The arm's posture less the stroke's start: faded out over the start blend.
     pub offset: [f64; DOF],
+    /// The crossing the stroke is aimed at (its time is `hit_time`), m.
+    pub aimed: [f64; 3],
+    /// The filter's newest observation when it was aimed, s: a re-aim needs a newer one.
+    pub aimed_seen: f64,
+    /// The last re-aim's hand-over from the stroke before it (in the stroke's time).
+    pub handover: Handover<DOF>,
     /// Whether this is the commit's own tick (observable as `Phase::Committed`).
     pub first_tick: bool,
     /// Whether the hitting time has passed (ball and racket recorded).

@@ -5,6 +5,7 @@
 //! allocates nothing (tests/allocations.rs counts).
 
 mod episode;
+mod reaim;
 mod report;
 mod state;
 
@@ -12,7 +13,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use rally_core::ball::Crossing;
 use rally_core::estimation::{BallEstimator, ChosenFilter, CrossingPredictor, EstimatorConfig};
 use rally_core::hitting::{CONTEXT_DIM, Committer, context};
-use rally_core::movement::{ProMp, StartBlend, Trajectory, dsmoothstep, smoothstep};
+use rally_core::movement::{Handover, ProMp, StartBlend, Trajectory, dsmoothstep, smoothstep};
 use rally_core::policy::GaussianPolicy;
 use rally_core::robot::{Arm, DOF, Frame, RACKET_HEAD};
 use rally_core::tracking::Observation;
@@ -215,6 +216,11 @@ impl Controller {
         self.state.counts.commits
     }
 
+    /// Strokes under way aimed anew at a moved crossing.
+    pub fn reaims(&self) -> u64 {
+        self.state.counts.reaims
+    }
+
     pub fn estimate(&self) -> [f64; 7] {
         self.state.estimate
     }
@@ -313,6 +319,7 @@ impl Controller {
         if matches!(self.state.episode, Episode::Idle | Episode::Tracking { .. }) {
             self.track_and_maybe_commit(now, state);
         }
+        self.maybe_reaim(now);
         let (mut q, mut qd, mut qdd) = (self.rest, [0.0; DOF], [0.0; DOF]);
         match self.state.episode {
             Episode::Swing(swing) if now - swing.start >= swing.duration => {
@@ -324,17 +331,7 @@ impl Controller {
                 self.state.episode = self.retract_from(now, &self.safety.last_position());
             }
             Episode::Swing(swing) => {
-                let t = now - swing.start;
-                self.trajectory.setpoint(t, &mut q, &mut qd, &mut qdd);
-                // The setpoint starts where the arm is.
-                StartBlend::RALLYD.apply(
-                    t,
-                    swing.duration,
-                    &swing.offset,
-                    &mut q,
-                    &mut qd,
-                    &mut qdd,
-                );
+                self.stroke_setpoint(&swing, now - swing.start, &mut q, &mut qd, &mut qdd);
                 if !swing.hit_recorded && now >= swing.hit_time {
                     self.record_hit(state, swing.hit_time);
                 }
@@ -359,6 +356,21 @@ impl Controller {
         }
         self.safety.filter(&mut q, &mut qd, &mut qdd)?;
         Ok((q, qd, qdd))
+    }
+
+    /// The swing's setpoint `t` s into its stroke: the stroke, started where the arm
+    /// was and handed over from the stroke before the last re-aim.
+    fn stroke_setpoint(
+        &mut self,
+        swing: &Swing,
+        t: f64,
+        q: &mut [f64; DOF],
+        qd: &mut [f64; DOF],
+        qdd: &mut [f64; DOF],
+    ) {
+        self.trajectory.setpoint(t, q, qd, qdd);
+        StartBlend::RALLYD.apply(t, swing.duration, &swing.offset, q, qd, qdd);
+        swing.handover.apply(t, q, qd, qdd);
     }
 
     /// A retract from `from` to rest, long enough that no joint needs more than half its
@@ -509,12 +521,14 @@ impl Controller {
             self.let_go(EpisodeReason::OutOfReach, now, &crossing);
             return;
         }
-        self.commit(now, state, &crossing, to_go);
+        self.commit(now, state, &crossing, last_seen);
     }
 
     /// The commit: the policy's stroke for this crossing, conditioned and time-scaled,
-    /// started from where the arm stands; or the ball let go if it cannot be had.
-    fn commit(&mut self, now: f64, state: &JointState, crossing: &Crossing, to_go: f64) {
+    /// started from where the arm stands; or the ball let go if it cannot be had. `seen`
+    /// is the filter's newest observation (a re-aim waits for a newer one).
+    fn commit(&mut self, now: f64, state: &JointState, crossing: &Crossing, seen: f64) {
+        let to_go = crossing.time - now;
         let duration = to_go / self.hit_phase;
         let explore = self.config.hitting.explore;
         let committed = self.committer.commit(
@@ -549,6 +563,9 @@ impl Controller {
             duration,
             hit_time: now + to_go,
             offset,
+            aimed: crossing.position.into(),
+            aimed_seen: seen,
+            handover: Handover::NONE,
             first_tick: true,
             hit_recorded: false,
             watch: Watch::NOTHING_SEEN,

@@ -42,6 +42,8 @@ pub(super) struct Counts {
     pub(super) returned: u64,
     /// Swings committed to.
     pub(super) commits: u64,
+    /// Strokes under way aimed anew.
+    pub(super) reaims: u64,
 }
 
 impl State {

@@ -29,6 +29,8 @@ struct Bench {
     tick: u64,
     /// Balls in the air: launch time, throw.
     balls: Vec<(f64, Throw)>,
+    /// The flight they fly (spin and all).
+    flight: FlightModel,
     next_frame: f64,
     observation_sequence: u64,
     reports: Vec<EpisodeReport>,
@@ -38,7 +40,10 @@ struct Bench {
 
 impl Bench {
     fn new(start: [f64; 7], start_speed: [f64; 7]) -> Self {
-        let config = RallydConfig::default();
+        Self::with_config(RallydConfig::default(), start, start_speed)
+    }
+
+    fn with_config(config: RallydConfig, start: [f64; 7], start_speed: [f64; 7]) -> Self {
         let controller = Controller::new(
             config,
             &fixtures::urdf(),
@@ -55,6 +60,7 @@ impl Bench {
             accepted: 0,
             tick: 0,
             balls: Vec::new(),
+            flight: FlightModel::new(9.80665),
             next_frame: 0.0,
             observation_sequence: 0,
             reports: Vec::new(),
@@ -69,13 +75,13 @@ impl Bench {
 
     /// A ball aimed at (0.6, y, z), launched now from 3 m, 0.85 s from the plane.
     fn throw(&mut self, y: f64, z: f64) {
-        let model = FlightModel::new(9.80665);
+        let model = self.flight;
         let start = Vector3::new(3.6, 0.0, 1.2);
         let target = Vector3::new(0.6, y, z);
         let throw = Throw {
             launch: BallState::new(start, aim(&model, &start, 0.11, &target, 0.85), 0.11),
             target,
-            spin: Vector3::zeros(),
+            spin: model.spin,
             flight_time: 0.85,
         };
         self.balls.push((self.now(), throw));
@@ -89,7 +95,7 @@ impl Bench {
 
     /// [`Self::run`]; without `seeing`, the tracker sees nothing (the balls fly on).
     fn run_seeing(&mut self, ticks: u64, silent: bool, seeing: bool) {
-        let model = FlightModel::new(9.80665);
+        let model = self.flight;
         for _ in 0..ticks {
             let now = self.now();
             let mut observations = Vec::new();
@@ -293,4 +299,67 @@ fn the_first_command_starts_from_the_arm_as_measured_within_the_limits() {
         last.q
     );
     assert!(bench.reports.is_empty());
+}
+
+/// A sidespinning ball, tracked by the 7-state filter (which flies no spin): its
+/// crossing, predicted at the commit, moves as the ball curves. The stroke under way
+/// follows it: aimed anew, its hit comes close to where and when the ball truly crosses
+/// (the last aim is the report's), and the arm, told the handed-over setpoints, is at
+/// the stroke's ρ at that moment — the hand-over has faded out, and the safety layer had
+/// nothing to cut. Without re-aiming, the stroke meets the commit's prediction,
+/// decimetres off.
+#[test]
+fn a_stroke_under_way_follows_the_prediction_to_the_balls_crossing() {
+    let played = |reaim: bool| {
+        let mut config = RallydConfig::default();
+        config.hitting.reaim.enabled = reaim;
+        let mut bench = Bench::with_config(config, REST, [0.0; 7]);
+        bench.flight = FlightModel::new(9.80665)
+            .with_magnus(0.0022)
+            .with_spin(Vector3::new(0.0, 0.0, 150.0));
+        bench.run(50, false);
+        bench.throw(0.0, 1.1);
+        bench.run(1200, false);
+        assert_eq!(bench.reports.len(), 1, "{:?}", bench.reports);
+        let report = bench.reports[0];
+        assert_eq!(report.reason(), Some(EpisodeReason::Committed));
+        assert_eq!(report.context[..3], report.predicted_position);
+        // Where and when the ball truly crosses x = 0.6.
+        let (launched, throw) = bench.balls[0];
+        let mut t = launched;
+        let mut x = throw.launch.to_vector();
+        while x[0] > 0.6 {
+            x = bench.flight.step(&x, 1e-5);
+            t += 1e-5;
+        }
+        let hit_time = to_seconds(report.predicted_time_ns);
+        let off = (Vector3::from(report.predicted_position) - Vector3::new(x[0], x[1], x[2]))
+            .norm()
+            + (hit_time - t).abs() * 6.0;
+        // The commanded posture at the hit against the stroke's ρ.
+        let tick = (hit_time / PERIOD).round() as usize;
+        let at_hit = bench.commands[tick].q;
+        let from_rho = (0..7)
+            .map(|j| (at_hit[j] - report.rho[j]).abs())
+            .fold(0.0, f64::max);
+        (off, from_rho, bench.step.controller().reaims())
+    };
+    let (followed, from_rho, reaims) = played(true);
+    let (committed, _, none) = played(false);
+    assert_eq!(none, 0);
+    assert!(reaims > 0, "no re-aim");
+    // The premise: the crossing predicted at the commit is far off (the spin's curve).
+    assert!(
+        committed > 0.1,
+        "the commit's prediction is {committed} m off"
+    );
+    // What is left is the 7-state filter's error 0.15 s ahead of a curving ball.
+    assert!(
+        followed < 0.25 * committed,
+        "re-aimed {followed} m off, committed {committed} m off"
+    );
+    assert!(
+        from_rho < 0.02,
+        "the arm is {from_rho} rad from ρ at the hit"
+    );
 }

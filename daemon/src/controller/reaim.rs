@@ -1,0 +1,106 @@
+//! Aiming the stroke under way anew as the ball's prediction firms (see
+//! [`crate::config::Reaim`]): the commit is T ahead, when a spinning ball's crossing can
+//! still be centimetres off, and the tracker keeps seeing the ball until the hit.
+
+use nalgebra::Vector3;
+use rally_core::ball::Crossing;
+use rally_core::estimation::BallEstimator;
+use rally_core::movement::Handover;
+use rally_core::robot::DOF;
+use rally_ipc::to_ns;
+
+use super::Controller;
+use super::episode::Episode;
+
+impl Controller {
+    /// In a swing before the hit, with an observation newer than the last aim's: the
+    /// stroke aimed anew at the crossing now predicted, if that moved by more than
+    /// `[hitting] reaim.moved` and the hit is more than `reaim.until` away.
+    pub(super) fn maybe_reaim(&mut self, now: f64) {
+        let reaim = self.config.hitting.reaim;
+        let Episode::Swing(swing) = &self.state.episode else {
+            return;
+        };
+        if !reaim.enabled || swing.hit_recorded || swing.hit_time - now <= reaim.until {
+            return;
+        }
+        let (aimed, aimed_time, aimed_seen) = (swing.aimed, swing.hit_time, swing.aimed_seen);
+        let Some(estimate) = self.filter.estimate() else {
+            return;
+        };
+        if estimate.t <= aimed_seen {
+            return;
+        }
+        let crossing = self
+            .predictor
+            .hitting_mean(&estimate, self.config.hitting.plane_x);
+        let moved = crossing.as_ref().map(|crossing| {
+            (crossing.position - Vector3::from(aimed)).norm()
+                + (crossing.time - aimed_time).abs() * crossing.velocity.norm()
+        });
+        match crossing {
+            Some(crossing)
+                if moved.is_some_and(|moved| moved >= reaim.moved)
+                    && crossing.time - now > reaim.until
+                    && self.reachable(&crossing) =>
+            {
+                self.reaim(now, &crossing, estimate.t);
+            }
+            _ => {
+                if let Episode::Swing(swing) = &mut self.state.episode {
+                    swing.aimed_seen = estimate.t;
+                }
+            }
+        }
+    }
+
+    /// The stroke aimed at `crossing`: the policy's θ for the new state (the commit's
+    /// exploration kept), the ProMP conditioned on its ρ with the hit at the new crossing
+    /// time, and the difference from the setpoint the old stroke gives now handed over
+    /// until the hit. A stroke that cannot be aimed anew plays on as it was.
+    fn reaim(&mut self, now: f64, crossing: &Crossing, seen: f64) {
+        let Episode::Swing(mut swing) = self.state.episode else {
+            return;
+        };
+        swing.aimed_seen = seen;
+        let t = now - swing.start;
+        let (mut old_q, mut old_qd, mut scratch) = ([0.0; DOF], [0.0; DOF], [0.0; DOF]);
+        self.stroke_setpoint(&swing, t, &mut old_q, &mut old_qd, &mut scratch);
+        // The hit stays at the stroke's hit phase: the stroke stretches or shrinks to it.
+        let horizon = crossing.time - swing.start;
+        let duration = horizon / self.hit_phase;
+        let aimed = self
+            .committer
+            .reaim(crossing, horizon, self.state.target, duration);
+        match aimed {
+            Ok(weights) if weights.iter().all(|w| w.is_finite()) => {
+                self.trajectory.set(weights, duration);
+            }
+            _ => {
+                self.state.episode = Episode::Swing(swing);
+                return;
+            }
+        }
+        swing.duration = duration;
+        swing.hit_time = crossing.time;
+        swing.aimed = crossing.position.into();
+        swing.handover = Handover::NONE;
+        let (mut q, mut qd) = ([0.0; DOF], [0.0; DOF]);
+        self.stroke_setpoint(&swing, t, &mut q, &mut qd, &mut scratch);
+        swing.handover = Handover {
+            start: t,
+            span: crossing.time - now,
+            position: std::array::from_fn(|j| old_q[j] - q[j]),
+            velocity: std::array::from_fn(|j| old_qd[j] - qd[j]),
+        };
+        let report = &mut swing.report;
+        report.context = self.committer.context;
+        report.theta.copy_from_slice(&self.committer.theta);
+        report.rho.copy_from_slice(&self.committer.rho);
+        report.predicted_time_ns = to_ns(crossing.time);
+        report.predicted_position = crossing.position.into();
+        self.state.episode = Episode::Swing(swing);
+        self.state.ignore_until = crossing.time + self.config.episode.hit_window;
+        self.state.counts.reaims += 1;
+    }
+}
