@@ -492,6 +492,14 @@ mod tests {
         refused("[hitting]\nhorizon = [0.6, inf]\n", "hitting.horizon");
         refused("[hitting]\nhorizon = [0.6, nan]\n", "hitting.horizon");
         refused(
+            "[hitting]\nreaim = { enabled = true, until = 0.9, moved = 0.005 }\n",
+            "hitting.reaim.until",
+        );
+        refused(
+            "[hitting]\nreaim = { enabled = true, until = 0.1, moved = 0.0 }\n",
+            "hitting.reaim.moved",
+        );
+        refused(
             "[realtime]\nfifo_priority = 120\n",
             "realtime.fifo_priority",
         );

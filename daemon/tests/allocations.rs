@@ -1,5 +1,5 @@
 //! The live loop allocates and frees nothing once rallyd is set up: a whole episode —
-//! tracking, commit, swing, retract — through [`Daemon::tick`] on real iceoryx2 ports,
+//! tracking, commit, swing aimed anew on the way, retract — through [`Daemon::tick`] on real iceoryx2 ports,
 //! with two policy pushes and a target change through the real request thread, the
 //! recorder running, and a status poller subscribing to telemetry and episodes and
 //! leaving again every 20 ms, as `rally status` and a learner do, and a fault (the
@@ -99,14 +99,17 @@ fn episode(name: &str, timing: Timing) {
     let polling = Arc::new(AtomicBool::new(true));
     let poller = poll_status(&domain.prefix, polling.clone());
     // A ball aimed at (0.6, 0, 1.1), launched at 1 s and 0.8 s from the plane, seen
-    // every 1/120 s.
-    let model = FlightModel::new(9.80665);
+    // every 1/120 s; it sidespins, so its crossing moves after the commit and the stroke
+    // is aimed anew on the way.
+    let model = FlightModel::new(9.80665)
+        .with_magnus(0.0022)
+        .with_spin(Vector3::new(0.0, 0.0, 150.0));
     let start = Vector3::new(3.6, 0.0, 1.2);
     let target = Vector3::new(0.6, 0.0, 1.1);
     let throw = Throw {
         launch: BallState::new(start, aim(&model, &start, 0.11, &target, 0.8), 0.11),
         target,
-        spin: Vector3::zeros(),
+        spin: model.spin,
         flight_time: 0.8,
     };
     let launched = 1.0;
@@ -204,6 +207,7 @@ fn episode(name: &str, timing: Timing) {
         "the second push taken once the episode ended"
     );
     assert_eq!(status.episodes, 1);
+    assert!(daemon.step().controller().reaims() > 0, "no re-aim");
     assert_eq!(status.faults, 0, "{status:?}");
     assert_eq!(
         status.fault_counts[2], 1,

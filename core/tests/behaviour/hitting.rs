@@ -110,6 +110,23 @@ fn meta_parameters_stay_within_three_sigma() {
     );
 }
 
+/// The ProMP of `weights` over `duration` is at ρ = [q; q̇] at the hit phase.
+fn passes_through_rho(
+    promp: &ProMp,
+    weights: &DVector<f64>,
+    phase: f64,
+    duration: f64,
+    rho: &[f64],
+) {
+    let mut trajectory = promp.trajectory(weights, duration);
+    let (mut q, mut qd, mut qdd) = ([0.0; 7], [0.0; 7], [0.0; 7]);
+    trajectory.setpoint(phase * duration, &mut q, &mut qd, &mut qdd);
+    for j in 0..7 {
+        assert!((q[j] - rho[j]).abs() < 1e-9);
+        assert!((qd[j] - rho[7 + j]).abs() < 1e-9);
+    }
+}
+
 /// A sampled θ gives a ProMP that passes through its ρ at the hit.
 #[test]
 fn a_sampled_commit_passes_through_its_meta_parameters() {
@@ -123,13 +140,7 @@ fn a_sampled_commit_passes_through_its_meta_parameters() {
             .commit(&crossing(), 0.3, [5.0, 0.0], duration, true, &mut rng)
             .unwrap(),
     );
-    let mut trajectory = promp.trajectory(&weights, duration);
-    let (mut q, mut qd, mut qdd) = ([0.0; 7], [0.0; 7], [0.0; 7]);
-    trajectory.setpoint(phase * duration, &mut q, &mut qd, &mut qdd);
-    for j in 0..7 {
-        assert!((q[j] - committer.rho[j]).abs() < 1e-9);
-        assert!((qd[j] - committer.rho[7 + j]).abs() < 1e-9);
-    }
+    passes_through_rho(&promp, &weights, phase, duration, &committer.rho);
 }
 
 /// A re-aim at a moved crossing keeps the commit's exploration (θ less the policy's mean
@@ -176,13 +187,7 @@ fn a_reaim_keeps_the_draw_and_passes_through_its_new_meta_parameters() {
             .zip(&committer.theta)
             .any(|(a, b)| (a - b).abs() > 1e-6)
     );
-    let mut trajectory = promp.trajectory(&weights, duration);
-    let (mut q, mut qd, mut qdd) = ([0.0; 7], [0.0; 7], [0.0; 7]);
-    trajectory.setpoint(phase * duration, &mut q, &mut qd, &mut qdd);
-    for j in 0..7 {
-        assert!((q[j] - committer.rho[j]).abs() < 1e-9);
-        assert!((qd[j] - committer.rho[7 + j]).abs() < 1e-9);
-    }
+    passes_through_rho(&promp, &weights, phase, duration, &committer.rho);
 }
 
 #[test]
