@@ -4,15 +4,11 @@
 
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use rally_testkit::fixtures::learn_config;
+use rally_testkit::fixtures::{QUICK_PRIOR, learn_config};
 use serde_json::Value;
-
-/// The prior fitted on 3 000 states, in a quarter of the shipped 12 000's time. Measured
-/// on 1 000 balls of the fast task: 100 % returned by both, a median 0.14 m from τ_des
-/// against 0.12 m.
-const QUICK_PRIOR: &str = "model_states = 3000";
 
 fn rally(args: &[&str]) -> Output {
     rally_testkit::run("rally", args)
@@ -23,6 +19,19 @@ fn last_json(output: &Output) -> Value {
     let line = stdout.lines().last().unwrap_or_default();
     serde_json::from_str(line)
         .unwrap_or_else(|e| panic!("{e}: {stdout}\n{}", String::from_utf8_lossy(&output.stderr)))
+}
+
+/// The quick prior's policy (`rally learn --algo model` on [`QUICK_PRIOR`]), fitted once
+/// for every test here that plays it, in cargo's scratch folder for this run.
+fn quick_model() -> &'static str {
+    static MODEL: OnceLock<String> = OnceLock::new();
+    MODEL.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("quick-model-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let quick = learn_config(&dir, QUICK_PRIOR);
+        learn(&dir, "model.json", &["--algo", "model", "--config", &quick])
+    })
 }
 
 /// A policy from `rally learn` with `args`, written into `dir`.
@@ -70,12 +79,7 @@ fn demo(dir: &Path, policy: &str, throws: &str) -> Value {
 #[test]
 fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
     let dir = tempfile::tempdir().unwrap();
-    let quick = learn_config(dir.path(), QUICK_PRIOR);
-    let model = learn(
-        dir.path(),
-        "model.json",
-        &["--algo", "model", "--config", &quick],
-    );
+    let model = quick_model();
     let mean_dir = tempfile::tempdir().unwrap();
     let config = learn_config(mean_dir.path(), "start = \"promp-mean\"");
     let mean = learn(
@@ -84,7 +88,7 @@ fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
         &["--iterations", "1", "--config", &config],
     );
     let throws = "20";
-    let with_model = demo(dir.path(), &model, throws);
+    let with_model = demo(dir.path(), model, throws);
     let with_mean = demo(dir.path(), &mean, throws);
     let returns = |v: &Value| v["returns"].as_u64().unwrap();
     for run in [&with_model, &with_mean] {
@@ -134,12 +138,7 @@ fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
 #[test]
 fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
     let dir = tempfile::tempdir().unwrap();
-    let quick = learn_config(dir.path(), QUICK_PRIOR);
-    let policy = learn(
-        dir.path(),
-        "model.json",
-        &["--algo", "model", "--config", &quick],
-    );
+    let policy = quick_model();
     let out = dir.path().join("online");
     let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/lab.toml");
     let run = rally(&[
@@ -152,7 +151,7 @@ fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
         "--throws",
         "60",
         "--policy",
-        &policy,
+        policy,
         "--json",
         "--quiet",
         "--out",
@@ -221,7 +220,11 @@ fn children(parent: u32, name: &str) -> Vec<i32> {
 #[test]
 fn a_child_that_dies_mid_demo_ends_it_with_an_error_and_nothing_left_behind() {
     let dir = tempfile::tempdir().unwrap();
-    let policy = learn(dir.path(), "policy.json", &["--iterations", "1"]);
+    // Any policy will do (the demo is stopped before it matters): the ProMP's mean stroke.
+    let policy = dir.path().join("policy.json");
+    let zero = serde_json::to_string(&rally_testkit::fixtures::zero_policy()).unwrap();
+    std::fs::write(&policy, zero).unwrap();
+    let policy = policy.to_string_lossy().into_owned();
     let mut demo = Command::new(rally_testkit::binary("rally"))
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .args([

@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 use rally_core::policy::GaussianPolicy;
 use rally_ipc::messages::Phase;
 use rally_ipc::services;
+use rally_testkit::fixtures::{QUICK_PRIOR, learn_config};
 use rally_testkit::{Domain, Process, binary, launch, next, within};
 
 /// What one online run gave: the learner's output and the (policy version, committed) of
@@ -131,6 +132,8 @@ fn offline_policy(dir: &std::path::Path) -> String {
             "50",
             "--eval-balls",
             "10",
+            "--config",
+            &learn_config(dir, QUICK_PRIOR),
         ])
         .args(["--quiet", "--out", &path])
         .output()

@@ -76,6 +76,11 @@ pub fn read(path: &str) -> String {
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
 }
 
+/// The `[policy]` of a test's prior: fitted on 3 000 states, in a quarter of the shipped
+/// 12 000's time. Measured on 1 000 balls of the fast task: 100 % returned by both, a
+/// median 0.14 m from τ_des against 0.12 m.
+pub const QUICK_PRIOR: &str = "model_states = 3000";
+
 /// A learn config in `dir`: config/learn.toml's defaults with `policy` as its `[policy]`
 /// keys and the shipped files named absolutely (a config's paths are relative to its
 /// folder): a test's prior can be fitted on fewer states (`model_states`) than the
