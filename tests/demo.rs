@@ -117,15 +117,19 @@ fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
     // or more.
     for run in [&with_model, &with_mean] {
         let hits = run["hits"].as_u64().unwrap() as f64;
+        if hits == 0.0 {
+            continue; // nothing to judge
+        }
         let disagree = ((1.0 - run["judged_agree"].as_f64().unwrap()) * hits).round();
-        let off = run["judged_landing_error_m"].as_f64().unwrap();
+        // None when no hit landed where both saw it (the mean's may all go into the net).
+        let off = run["judged_landing_error_m"].as_f64();
         assert!(
             disagree <= (0.1 * hits).max(1.0),
             "rallyd's judgement differs from the sim's on {disagree} hits: {run}"
         );
         assert!(
-            hits < 10.0 || off < 0.05,
-            "rallyd's landings {off} m from the sim's: {run}"
+            hits < 10.0 || off.is_some_and(|off| off < 0.05),
+            "rallyd's landings {off:?} m from the sim's: {run}"
         );
     }
 }
