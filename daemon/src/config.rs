@@ -129,6 +129,7 @@ pub struct HittingConfig {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Reaim {
+    /// Whether a stroke under way follows the prediction at all.
     pub enabled: bool,
     /// The stroke follows the prediction until this long before the hit, s (the arm
     /// needs the rest to get there).

@@ -31,22 +31,21 @@ impl Controller {
         if estimate.t <= aimed_seen {
             return;
         }
-        let crossing = self
-            .predictor
-            .hitting_mean(&estimate, self.config.hitting.plane_x);
-        let moved = crossing.as_ref().map(|crossing| {
+        let moved = |crossing: &Crossing| {
             (crossing.position - Vector3::from(aimed)).norm()
                 + (crossing.time - aimed_time).abs() * crossing.velocity.norm()
-        });
-        match crossing {
-            Some(crossing)
-                if moved.is_some_and(|moved| moved >= reaim.moved)
+        };
+        let moved_away = self
+            .predictor
+            .hitting_mean(&estimate, self.config.hitting.plane_x)
+            .filter(|crossing| {
+                moved(crossing) >= reaim.moved
                     && crossing.time - now > reaim.until
-                    && self.reachable(&crossing) =>
-            {
-                self.reaim(now, &crossing, estimate.t);
-            }
-            _ => {
+                    && self.reachable(crossing)
+            });
+        match moved_away {
+            Some(crossing) => self.reaim(now, &crossing, estimate.t),
+            None => {
                 if let Episode::Swing(swing) = &mut self.state.episode {
                     swing.aimed_seen = estimate.t;
                 }
