@@ -35,8 +35,6 @@ pub struct Swing {
     pub offset: [f64; DOF],
     /// The crossing the stroke is aimed at (its time is `hit_time`), m.
     pub aimed: [f64; 3],
-    /// The filter's newest observation when it was aimed, s: a re-aim needs a newer one.
-    pub aimed_seen: f64,
     /// The last re-aim's hand-over from the stroke before it (in the stroke's time).
     pub handover: Handover<DOF>,
     /// Whether this is the commit's own tick (observable as `Phase::Committed`).

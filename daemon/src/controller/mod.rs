@@ -310,7 +310,7 @@ impl Controller {
         if let Episode::Swing(swing) = &mut self.state.episode {
             swing.first_tick = false;
         }
-        self.observe(observations);
+        let fresh = self.observe(observations);
         if let Some(pending) = &self.state.pending
             && (now >= pending.until || pending.report.seen_landing().is_some())
         {
@@ -319,7 +319,9 @@ impl Controller {
         if matches!(self.state.episode, Episode::Idle | Episode::Tracking { .. }) {
             self.track_and_maybe_commit(now, state);
         }
-        self.maybe_reaim(now);
+        if fresh {
+            self.maybe_reaim(now);
+        }
         let (mut q, mut qd, mut qdd) = (self.rest, [0.0; DOF], [0.0; DOF]);
         match self.state.episode {
             Episode::Swing(swing) if now - swing.start >= swing.duration => {
@@ -387,13 +389,15 @@ impl Controller {
         })
     }
 
-    fn observe(&mut self, observations: &[BallObservation]) {
+    /// Takes the tick's observations; whether the filter accepted a new one.
+    fn observe(&mut self, observations: &[BallObservation]) -> bool {
+        let mut fresh = false;
         for o in observations {
             self.state.observation_sequence = self.state.observation_sequence.max(o.sequence);
             let t = to_seconds(o.timestamp_ns);
             let p = Vector3::from(o.position);
             if t < self.state.ignore_until {
-                self.watch_committed_ball(t, &p);
+                fresh |= self.watch_committed_ball(t, &p);
                 continue;
             }
             // A ball on or near the floor (the last one rolling) is no incoming ball and
@@ -405,7 +409,7 @@ impl Controller {
                 self.state.episode,
                 Episode::Idle | Episode::Tracking { .. } | Episode::Retract(_)
             ) {
-                let _ = self.filter.observe(&Observation::new(t, p));
+                fresh |= self.filter.observe(&Observation::new(t, p)).is_ok();
             }
         }
         (self.state.estimate, self.state.spin) = match self.filter.estimate() {
@@ -414,17 +418,17 @@ impl Controller {
             }
             _ => ([f64::NAN; 7], [f64::NAN; 3]),
         };
+        fresh
     }
 
     /// An observation of the ball swung at: before the hitting time the filter keeps
     /// tracking it (the ball at the hit is the filter's); after it, it tells whether the
-    /// ball was hit and where it landed.
-    fn watch_committed_ball(&mut self, t: f64, p: &Vector3<f64>) {
+    /// ball was hit and where it landed. Whether the filter took it.
+    fn watch_committed_ball(&mut self, t: f64, p: &Vector3<f64>) -> bool {
         if let Episode::Swing(swing) = &self.state.episode
             && !swing.hit_recorded
         {
-            let _ = self.filter.observe(&Observation::new(t, *p));
-            return;
+            return self.filter.observe(&Observation::new(t, *p)).is_ok();
         }
         let (turnback, landing_height) = (
             self.config.episode.turnback,
@@ -437,7 +441,7 @@ impl Controller {
             _ => None,
         };
         let Some((report, watch)) = watched else {
-            return;
+            return false;
         };
         watch.least_x = watch.least_x.min(p.x);
         if !report.was_hit() && p.x > watch.least_x + turnback {
@@ -459,6 +463,7 @@ impl Controller {
             report.has_landing = 1;
             report.landing = (*p).into();
         }
+        false
     }
 
     /// The crossing of the ball the filter tracks, if it heads for the plane.
@@ -521,13 +526,12 @@ impl Controller {
             self.let_go(EpisodeReason::OutOfReach, now, &crossing);
             return;
         }
-        self.commit(now, state, &crossing, last_seen);
+        self.commit(now, state, &crossing);
     }
 
     /// The commit: the policy's stroke for this crossing, conditioned and time-scaled,
-    /// started from where the arm stands; or the ball let go if it cannot be had. `seen`
-    /// is the filter's newest observation (a re-aim waits for a newer one).
-    fn commit(&mut self, now: f64, state: &JointState, crossing: &Crossing, seen: f64) {
+    /// started from where the arm stands; or the ball let go if it cannot be had.
+    fn commit(&mut self, now: f64, state: &JointState, crossing: &Crossing) {
         let to_go = crossing.time - now;
         let duration = to_go / self.hit_phase;
         let explore = self.config.hitting.explore;
@@ -564,7 +568,6 @@ impl Controller {
             hit_time: now + to_go,
             offset,
             aimed: crossing.position.into(),
-            aimed_seen: seen,
             handover: Handover::NONE,
             first_tick: true,
             hit_recorded: false,

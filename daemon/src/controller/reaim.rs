@@ -13,24 +13,25 @@ use super::Controller;
 use super::episode::Episode;
 
 impl Controller {
-    /// In a swing before the hit, with an observation newer than the last aim's: the
-    /// stroke aimed anew at the crossing now predicted, if that moved by more than
+    /// On a tick whose observation the filter took, in a swing before the hit (not the
+    /// commit's own tick): the stroke aimed anew at the crossing now predicted, if that moved by more than
     /// `[hitting] reaim.moved` and the hit is more than `reaim.until` away.
     pub(super) fn maybe_reaim(&mut self, now: f64) {
         let reaim = self.config.hitting.reaim;
         let Episode::Swing(swing) = &self.state.episode else {
             return;
         };
-        if !reaim.enabled || swing.hit_recorded || swing.hit_time - now <= reaim.until {
+        if !reaim.enabled
+            || swing.first_tick
+            || swing.hit_recorded
+            || swing.hit_time - now <= reaim.until
+        {
             return;
         }
-        let (aimed, aimed_time, aimed_seen) = (swing.aimed, swing.hit_time, swing.aimed_seen);
+        let (aimed, aimed_time) = (swing.aimed, swing.hit_time);
         let Some(estimate) = self.filter.estimate() else {
             return;
         };
-        if estimate.t <= aimed_seen {
-            return;
-        }
         let moved = |crossing: &Crossing| {
             (crossing.position - Vector3::from(aimed)).norm()
                 + (crossing.time - aimed_time).abs() * crossing.velocity.norm()
@@ -43,13 +44,8 @@ impl Controller {
                     && crossing.time - now > reaim.until
                     && self.reachable(crossing)
             });
-        match moved_away {
-            Some(crossing) => self.reaim(now, &crossing, estimate.t),
-            None => {
-                if let Episode::Swing(swing) = &mut self.state.episode {
-                    swing.aimed_seen = estimate.t;
-                }
-            }
+        if let Some(crossing) = moved_away {
+            self.reaim(now, &crossing);
         }
     }
 
@@ -57,11 +53,10 @@ impl Controller {
     /// exploration kept), the ProMP conditioned on its ρ with the hit at the new crossing
     /// time, and the difference from the setpoint the old stroke gives now handed over
     /// until the hit. A stroke that cannot be aimed anew plays on as it was.
-    fn reaim(&mut self, now: f64, crossing: &Crossing, seen: f64) {
+    fn reaim(&mut self, now: f64, crossing: &Crossing) {
         let Episode::Swing(mut swing) = self.state.episode else {
             return;
         };
-        swing.aimed_seen = seen;
         let t = now - swing.start;
         let (mut old_q, mut old_qd, mut scratch) = ([0.0; DOF], [0.0; DOF], [0.0; DOF]);
         self.stroke_setpoint(&swing, t, &mut old_q, &mut old_qd, &mut scratch);
