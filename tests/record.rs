@@ -1,7 +1,7 @@
-//! Record and replay with the real processes: rallyd records two episodes in lockstep,
-//! with a policy pushed and τ_des moved between them; `rallyd --replay` reproduces both reports bit for
-//! bit from the file alone, and a recording with one observation moved by a centimetre
-//! departs from it.
+//! Record and replay with the real processes: rallyd records two balls in lockstep,
+//! with a policy pushed and τ_des moved between them; `rallyd --replay` reproduces every
+//! report it sent bit for bit from the file alone, and a recording with one observation
+//! moved by a centimetre departs from it.
 
 use std::path::Path;
 use std::process::Command;
@@ -62,11 +62,25 @@ fn a_recorded_run_replays_bit_for_bit_and_a_changed_one_departs() {
     assert_eq!(moved.status.code(), Some(0), "{moved:?}");
     std::thread::sleep(Duration::from_millis(300));
     launch(&node, [0.1, 1.0], 6);
-    let second = next_report();
+    // The second ball's report is the first played with the pushed policy. A report of
+    // the first ball's remains (say, one that fell off the net back towards the robot and
+    // was let go) can come before it, from the policy before the push.
+    let mut reports = vec![first];
+    let second = loop {
+        let report = next_report();
+        reports.push(report);
+        if report.policy_version != 1 {
+            break report;
+        }
+    };
     assert_eq!(second.policy_version, 2);
     assert_eq!(second.context[TARGET_INDICES], [1.25, 0.5]);
     let (status, _) = rallyd.terminate();
     assert!(status.success());
+    // And whatever it sent after it, up to its exit.
+    while let Some(report) = next(&episodes, Duration::from_millis(200)) {
+        reports.push(report);
+    }
 
     let output = replay(&recording);
     let stderr = String::from_utf8_lossy(&output.stderr);
@@ -77,7 +91,7 @@ fn a_recorded_run_replays_bit_for_bit_and_a_changed_one_departs() {
         .collect();
     // As JSON: a field not measured is NaN, which equals nothing, and null in JSON.
     let json = |reports: &[EpisodeReport]| serde_json::to_string(reports).unwrap();
-    assert_eq!(json(&replayed), json(&[first, second]));
+    assert_eq!(json(&replayed), json(&reports));
 
     // One observation of the first ball a centimetre off: the filter, the commit and
     // every command after it change.
