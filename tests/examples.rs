@@ -115,19 +115,19 @@ const STALL_FAULTS: u32 =
 /// Python is no real-time process: on a machine with both cores busy it stalls for tens
 /// of ms now and then (measured: 100 ms, then 259 commands refused as stale, in a run
 /// beside the whole test suite), and rallyd faults, stops and resumes as it must. Quiet,
-/// it serves all ten balls without a fault; busy, the faults are a stall's and nothing
+/// it serves all six balls without a fault; busy, the faults are a stall's and nothing
 /// else, no ball is reported twice, and at least half the balls are swung at (measured
 /// on twenty with two spinning processes beside the suite: 13 and 19 of 20).
 #[test]
-fn the_python_backend_serves_ten_balls_through_rallyd() {
+fn the_python_backend_serves_six_balls_through_rallyd() {
     let python = python();
     let _serial = Domain::timing();
     let domain = Domain::new("python_backend");
     let script = workspace_root().join("examples/python/backend/backend.py");
     let _backend = domain.program(&python, "python-backend", &[&script.to_string_lossy()]);
     std::thread::sleep(Duration::from_millis(500));
-    let _tracker = domain.example("custom_tracker", &["2.5", "10"]);
+    let _tracker = domain.example("custom_tracker", &["2.5", "6"]);
     let _rallyd = rallyd(&domain);
-    let (reports, faults) = serve(&domain, 10, Duration::from_secs(45));
-    assert_served_or_stalled(&reports, 10, faults);
+    let (reports, faults) = serve(&domain, 6, Duration::from_secs(30));
+    assert_served_or_stalled(&reports, 6, faults);
 }

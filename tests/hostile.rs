@@ -153,13 +153,23 @@ fn a_stream_of_nan_joint_states_is_a_stale_fault_that_recovers_on_the_last_good_
 #[test]
 fn states_from_the_future_the_past_and_zero_are_dropped_and_the_backend_keeps_accepting() {
     let _serial = Domain::timing();
-    for (fault, reason) in [
+    let faults = [
         ("future", DropReason::FromTheFuture),
         ("backwards", DropReason::OutOfOrder),
         ("zero", DropReason::OutOfOrder),
         ("huge", DropReason::OutOfBounds),
-    ] {
-        let (t, swings, reports) = with_a_bad_state(fault);
+    ];
+    // Four stacks at once, each in its own domain: one wait of 4.7 s, not four.
+    let runs: Vec<_> = std::thread::scope(|scope| {
+        let runs: Vec<_> = faults
+            .iter()
+            .map(|(fault, _)| scope.spawn(|| with_a_bad_state(fault)))
+            .collect();
+        runs.into_iter()
+            .map(|run| run.join().expect("a stack ran"))
+            .collect()
+    });
+    for ((fault, reason), (t, swings, reports)) in faults.into_iter().zip(runs) {
         assert_eq!(t.dropped_states[reason as usize], 1, "{fault}: {t:?}");
         assert_eq!(
             t.backend_rejections, 0,
