@@ -82,6 +82,11 @@ pub struct RacketConfig {
     pub restitution: f64,
     /// Coulomb friction of ball on strings.
     pub friction: f64,
+    /// The share of `friction` the fast model and the prior plan with: rapier's
+    /// multibody racket applies a fraction of Coulomb's friction in an impact, one that
+    /// varies with the posture and the racket's speed (docs/sim.md). The simulated
+    /// world applies `friction` and never reads this.
+    pub model_friction_share: f64,
 }
 
 /// The ball (`[ball]`).
@@ -144,6 +149,7 @@ impl Default for RacketConfig {
         Self {
             restitution: 0.8,
             friction: 0.3,
+            model_friction_share: STROKE_FRICTION,
         }
     }
 }
@@ -167,11 +173,11 @@ impl RacketConfig {
         self.restitution * MULTIBODY_RESTITUTION
     }
 
-    /// The friction a ball meets on the strings in the simulator, μ ×
-    /// [`MULTIBODY_FRICTION`]: what the learner and the prior use for the strings'
-    /// friction, as for their restitution.
+    /// The friction the learner and the prior use for the strings, μ ×
+    /// `model_friction_share` ([`STROKE_FRICTION`] unless set): what a ball meets on
+    /// them in the simulator's strokes, as for their restitution.
     pub fn effective_friction(&self) -> f64 {
-        self.friction * MULTIBODY_FRICTION
+        self.friction * self.model_friction_share
     }
 }
 
@@ -179,11 +185,17 @@ impl RacketConfig {
 pub const MULTIBODY_RESTITUTION: f64 = 0.90;
 
 /// The share of the strings' Coulomb friction rapier's multibody racket applies in an
-/// impact: its solver bounds the friction impulse by μ times each substep's normal
-/// impulse, 0.145–0.15 of the whole at μ 0.1–0.3 at the rest posture (measured;
-/// tests/world.rs in rally-sim checks a spinning ball against it). Other postures and a
-/// swinging racket give more, not by one factor (docs/sim.md).
+/// impact on the still racket at the rest posture: its solver bounds the friction
+/// impulse by μ times each substep's normal impulse, 0.145–0.15 of the whole at μ
+/// 0.1–0.3 (measured; tests/world.rs in rally-sim checks a spinning ball against it).
+/// Other postures and a swinging racket give more, not by one factor (docs/sim.md).
 pub const MULTIBODY_FRICTION: f64 = 0.15;
+
+/// The share the model plans with unless told otherwise: what rapier applies, on the
+/// whole, in the strokes rallyd plays — the share at which returns of topspin balls
+/// through the whole stack land with no median offset (0.15 left them 0.31 m short,
+/// 0.22 0.15 m short, 0.30 0.02 m long; docs/results/spin.md).
+pub const STROKE_FRICTION: f64 = 0.30;
 
 impl BallConfig {
     /// The preset, its drag overridden if asked.
@@ -266,6 +278,12 @@ impl Validate for SimConfig {
         let r = &self.racket;
         check::within("racket.restitution", r.restitution, 0.0..=1.0, "")?;
         check::within("racket.friction", r.friction, 0.0..=10.0, "")?;
+        check::within(
+            "racket.model_friction_share",
+            r.model_friction_share,
+            0.0..=1.0,
+            "",
+        )?;
         let b = &self.ball;
         if let Some(drag) = b.drag {
             check::within("ball.drag", drag, 0.0..=10.0, "1/m")?;
@@ -297,6 +315,10 @@ mod tests {
             (
                 "[ball]\nfloor_restitution = 5.0\n",
                 "ball.floor_restitution",
+            ),
+            (
+                "[racket]\nmodel_friction_share = 1.5\n",
+                "racket.model_friction_share",
             ),
             ("[ball]\ndrag = -0.1\n", "ball.drag"),
             ("[ball]\ndrag = 1e300\n", "ball.drag"),

@@ -309,7 +309,7 @@ fn a_spinning_ball_leaves_the_still_racket_as_the_fast_model_says() {
     let racket = &world.config.racket;
     let strings = StringContact::new(
         racket.effective_restitution(),
-        racket.effective_friction(),
+        racket.friction * rally_core::scene::MULTIBODY_FRICTION,
         &world.config.ball.properties(),
     );
     let model = strings.rebound(&normal, &Vector3::zeros(), &v_in, &spin);
