@@ -161,12 +161,13 @@ fn states_from_the_future_the_past_and_zero_are_dropped_and_the_backend_keeps_ac
     ];
     // Four stacks at once, each in its own domain: one wait of 4.7 s, not four.
     let runs: Vec<_> = std::thread::scope(|scope| {
-        let runs: Vec<_> = faults
+        let stacks: Vec<_> = faults
             .iter()
             .map(|(fault, _)| scope.spawn(|| with_a_bad_state(fault)))
             .collect();
-        runs.into_iter()
-            .map(|run| run.join().expect("a stack ran"))
+        stacks
+            .into_iter()
+            .map(|stack| stack.join().expect("a stack ran"))
             .collect()
     });
     for ((fault, reason), (t, swings, reports)) in faults.into_iter().zip(runs) {

@@ -14,8 +14,9 @@ use super::episode::Episode;
 
 impl Controller {
     /// On a tick whose observation the filter took, in a swing before the hit (not the
-    /// commit's own tick): the stroke aimed anew at the crossing now predicted, if that moved by more than
-    /// `[hitting] reaim.moved` and the hit is more than `reaim.until` away.
+    /// commit's own tick): the stroke aimed anew at the crossing now predicted, if that
+    /// moved by more than `[hitting] reaim.moved` and the hit is more than `reaim.until`
+    /// away.
     pub(super) fn maybe_reaim(&mut self, now: f64) {
         let reaim = self.config.hitting.reaim;
         let Episode::Swing(swing) = &self.state.episode else {
