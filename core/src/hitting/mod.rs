@@ -2,10 +2,11 @@
 //! the meta-parameters ρ = [q_hit; q̇_hit] the policy's θ maps to (eqs. 5.6–5.7), the
 //! commit that turns a predicted crossing into a conditioned ProMP, the cost (5.5), and
 //! the task the policy is learned on, with its kinematic contact model, and when to
-//! commit (the timing of a hit, chosen per ball), and the correction of the aim that
-//! a world unlike the model asks for.
+//! commit (the timing of a hit, chosen per ball), and what a world unlike the model
+//! asks for: the correction of the aim, and the calibration of the model's unknowns.
 
 mod aim;
+mod calibration;
 mod commit;
 mod contact;
 mod cost;
@@ -16,6 +17,7 @@ mod task;
 mod timing;
 
 pub use aim::{Aim, AimError, AimFit, Landing};
+pub use calibration::{Calibrated, CalibrationError, CalibrationFit, Trial, UNKNOWNS, calibrate};
 pub use commit::{CommitError, Committer};
 pub use contact::{Incoming, Rebound, Strike, StringContact, strike};
 pub use cost::{HitOutcome, cost, return_cost};

@@ -322,12 +322,36 @@ impl HittingTask {
         &self,
         departures: &crate::scene::WorldConfig,
     ) -> Result<Self, crate::check::Invalid> {
+        self.departing(departures, false)
+    }
+
+    /// The model itself changed by `departures` (as [`Self::unlike_the_model`] plays
+    /// them), its prior too: the prior then plans its strokes for that world — the model
+    /// re-planned once a robot's episodes have calibrated its unknowns.
+    pub fn replanned(
+        &self,
+        departures: &crate::scene::WorldConfig,
+    ) -> Result<Self, crate::check::Invalid> {
+        self.departing(departures, true)
+    }
+
+    fn departing(
+        &self,
+        departures: &crate::scene::WorldConfig,
+        replan: bool,
+    ) -> Result<Self, crate::check::Invalid> {
         let mut world = self.world.clone();
         world.restitution = departures.restitution(self.world.restitution)?;
         world.friction *= departures.racket_friction_factor;
         world.ball.drag *= departures.drag_factor;
         let mut head = self.head.clone();
         head.offset = departures.racket_mounting() * self.head.offset;
+        let mut prior = self.prior.clone();
+        if replan {
+            prior.strings = world.strings();
+            prior.drag = world.ball.drag;
+            prior.head = head.clone();
+        }
         Ok(Self {
             world,
             flight: self.flight,
@@ -340,7 +364,7 @@ impl HittingTask {
             velocity_limits: self.velocity_limits.clone(),
             ranges: self.ranges.clone(),
             hit_phase: self.hit_phase,
-            prior: self.prior.clone(),
+            prior,
             scratch: Mutex::new(Vec::new()),
         })
     }
@@ -583,10 +607,11 @@ impl Task for HittingTask {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
 
-    fn task() -> HittingTask {
+    /// The shipped arm, racket and ProMP in the nominal world.
+    pub(in crate::hitting) fn task() -> HittingTask {
         task_in(world()).unwrap()
     }
 
