@@ -14,6 +14,7 @@ use std::time::Instant;
 
 use anyhow::anyhow;
 use rally_core::hitting::{Aim, AimFit, Landing};
+use rally_core::policy::GaussianPolicy;
 use rally_ipc::services;
 use serde::Serialize;
 
@@ -35,6 +36,8 @@ struct Round {
     landing_error_median_m: f64,
     /// This round's aim was worse than the standing one's and was taken back.
     taken_back: bool,
+    /// After this round the model was calibrated and its prior re-planned.
+    replanned: bool,
 }
 
 impl Round {
@@ -56,6 +59,7 @@ impl Round {
             return_rate: returned as f64 / batch.len().max(1) as f64,
             landing_error_median_m: errors.get(errors.len() / 2).copied().unwrap_or(f64::NAN),
             taken_back: false,
+            replanned: false,
         }
     }
 
@@ -73,67 +77,55 @@ impl Round {
 }
 
 pub fn run(args: &Args, _config: &LearnConfig) -> Result<(), Failure> {
+    correct(args, base(args)?, |_| Ok(None))
+}
+
+/// The policy `--from` names, whose aim is corrected.
+pub(crate) fn base(args: &Args) -> Result<GaussianPolicy, Failure> {
     check_rounds(args)?;
     let Some(from) = &args.from else {
         return Err(Failure::BadInput(anyhow!(
-            "--algo aim corrects the aim of a policy: give it with --from (one from `rally \
-             learn --algo model`, or the demo's)"
+            "--algo aim and --algo calibrate correct a policy: give it with --from (one \
+             from `rally learn --algo model`, or the demo's)"
         )));
     };
-    let base = rally_program::policy_file::read(from)?;
-    let fit = AimFit::default();
+    rally_program::policy_file::read(from)
+}
+
+/// The aim's loop from `base`. After each round `replan` is shown every episode so far
+/// that landed; a policy it returns replaces the base (the aim starts again as asked on
+/// it, its landings set aside: they were of the old strokes) — and is taken back, the old
+/// base and aim restored, when its first round is worse than the round before it.
+pub(crate) fn correct(
+    args: &Args,
+    base: GaussianPolicy,
+    mut replan: impl FnMut(&[Episode]) -> Result<Option<GaussianPolicy>, Failure>,
+) -> Result<(), Failure> {
     let link = Link::open(&args.remote, "rally-learn")?;
     let episodes = link.subscribe(&services::EPISODES)?;
     let bar = progress::bar(args.iterations, args.quiet, "correcting the aim");
     let started = Instant::now();
     let mut rounds: Vec<Round> = Vec::new();
-    let mut landings: Vec<Landing> = Vec::new();
-    // The aim in play, and the standing one (the last not taken back) with its round.
-    let mut playing = Aim::as_asked();
-    let mut standing: Option<(Aim, Round)> = None;
-    let mut version = push(&link, &base, args.episode_timeout)?;
+    let mut landed: Vec<Episode> = Vec::new();
+    let mut correction = Correction::from(base);
+    let mut version = push(&link, &correction.base, args.episode_timeout)?;
     for _ in 0..args.iterations {
         let batch = collect(&episodes, version, args, &bar)?;
         let mut round = Round::of(&batch, version);
-        landings.extend(batch.iter().filter_map(|e| {
-            Some(Landing {
-                context: e.context,
-                aim: playing.of(&e.context),
-                landing: e.landing?,
-            })
-        }));
-        // A standing aim played again after a take-back is judged by itself alone.
-        let next = match &standing {
-            Some((aim, best)) if *aim != playing && round.worse_than(best) => {
-                round.taken_back = true;
-                bar.suspend(|| {
-                    rally_program::errln!(
-                        "rally learn: policy version {version} returned {:.0} %, landing a \
-                         median {:.2} m off, against {:.0} % and {:.2} m: taken back",
-                        100.0 * round.return_rate,
-                        round.landing_error_median_m,
-                        100.0 * best.return_rate,
-                        best.landing_error_median_m
-                    )
-                });
-                aim.clone()
-            }
-            _ => {
-                standing = Some((playing.clone(), round));
-                match Aim::fitted(&landings, &fit) {
-                    Ok(aim) => aim,
-                    Err(e) => {
-                        bar.suspend(|| rally_program::errln!("rally learn: {e}; the aim stays"));
-                        playing.clone()
-                    }
-                }
-            }
+        landed.extend(batch.iter().filter(|e| e.landing.is_some()).copied());
+        let replanned = match correction.replaced {
+            None => bar.suspend(|| replan(&landed))?,
+            Some(_) => None,
+        };
+        let next = match replanned {
+            Some(replanned) => correction.replan(&mut round, replanned),
+            None => bar.suspend(|| correction.after(&mut round, &batch)),
         };
         rounds.push(round);
-        let policy = next.policy(&base);
+        let policy = next.policy(&correction.base);
         write_json(&args.out, &policy)?;
         version = push(&link, &policy, PUSH_TIMEOUT)?;
-        playing = next;
+        correction.playing = next;
         bar.set_message(format!(
             "returned {:.0} %, median {:.2} m; policy version {version}",
             100.0 * round.return_rate,
@@ -143,6 +135,97 @@ pub fn run(args: &Args, _config: &LearnConfig) -> Result<(), Failure> {
     }
     bar.finish_and_clear();
     report(args, &rounds, version, started)
+}
+
+/// The aim's correction as it stands: the base policy, the aim in play, the standing one
+/// (the last not taken back) with its round, and the landings the aim is fitted on.
+struct Correction {
+    base: GaussianPolicy,
+    playing: Aim,
+    standing: Option<(Aim, Round)>,
+    landings: Vec<Landing>,
+    fit: AimFit,
+    /// What a re-planned base replaced — the old base, its aim and landings, and the
+    /// last round played with them — until the new base's first round is judged.
+    replaced: Option<(GaussianPolicy, Aim, Vec<Landing>, Round)>,
+}
+
+impl From<GaussianPolicy> for Correction {
+    fn from(base: GaussianPolicy) -> Self {
+        Self {
+            base,
+            playing: Aim::as_asked(),
+            standing: None,
+            landings: Vec::new(),
+            fit: AimFit::default(),
+            replaced: None,
+        }
+    }
+}
+
+impl Correction {
+    /// `replanned` takes the base's place after `round`; the aim to play on it.
+    fn replan(&mut self, round: &mut Round, replanned: GaussianPolicy) -> Aim {
+        round.replanned = true;
+        let base = std::mem::replace(&mut self.base, replanned);
+        let landings = std::mem::take(&mut self.landings);
+        self.replaced = Some((base, self.playing.clone(), landings, *round));
+        self.standing = None;
+        Aim::as_asked()
+    }
+
+    /// The aim to play after `round`, whose episodes are `batch`.
+    fn after(&mut self, round: &mut Round, batch: &[Episode]) -> Aim {
+        if let Some((base, aim, landings, before)) = self.replaced.take()
+            && round.worse_than(&before)
+        {
+            round.taken_back = true;
+            say_taken_back("the re-planned prior", round, &before);
+            (self.base, self.landings) = (base, landings);
+            self.standing = Some((aim.clone(), before));
+            return aim;
+        }
+        self.landings.extend(batch.iter().filter_map(|e| {
+            Some(Landing {
+                context: e.context,
+                aim: self.playing.of(&e.context),
+                landing: e.landing?,
+            })
+        }));
+        // A standing aim played again after a take-back is judged by itself alone.
+        if let Some((aim, best)) = &self.standing
+            && *aim != self.playing
+            && round.worse_than(best)
+        {
+            round.taken_back = true;
+            say_taken_back(
+                &format!("policy version {}", round.policy_version),
+                round,
+                best,
+            );
+            return aim.clone();
+        }
+        self.standing = Some((self.playing.clone(), *round));
+        match Aim::fitted(&self.landings, &self.fit) {
+            Ok(aim) => aim,
+            Err(e) => {
+                rally_program::errln!("rally learn: {e}; the aim stays");
+                self.playing.clone()
+            }
+        }
+    }
+}
+
+/// Says on stderr that `what` is taken back: its round against the standing one.
+fn say_taken_back(what: &str, round: &Round, standing: &Round) {
+    rally_program::errln!(
+        "rally learn: {what} returned {:.0} %, landing a median {:.2} m off, against {:.0} % \
+         and {:.2} m: taken back",
+        100.0 * round.return_rate,
+        round.landing_error_median_m,
+        100.0 * standing.return_rate,
+        standing.landing_error_median_m
+    );
 }
 
 fn report(args: &Args, rounds: &[Round], version: u64, started: Instant) -> Result<(), Failure> {
@@ -175,7 +258,13 @@ fn report(args: &Args, rounds: &[Round], version: u64, started: Instant) -> Resu
             r.policy_version,
             100.0 * r.return_rate,
             r.landing_error_median_m,
-            if r.taken_back { "taken back" } else { "" }
+            if r.taken_back {
+                "taken back"
+            } else if r.replanned {
+                "re-planned"
+            } else {
+                ""
+            }
         )?;
     }
     writeln!(

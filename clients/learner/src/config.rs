@@ -227,9 +227,10 @@ impl LearnConfig {
                      (take ppo, reps, npg, pg, creps or crkr)"
                 )));
             }
-            AlgorithmName::Aim => {
+            AlgorithmName::Aim | AlgorithmName::Calibrate => {
                 return Err(Failure::BadInput(anyhow!(
-                    "--algo aim corrects the aim from the landings rallyd judges: it learns                      with --online only"
+                    "--algo aim and --algo calibrate learn from the landings rallyd judges: \
+                     they learn with --online only"
                 )));
             }
         })
@@ -285,6 +286,10 @@ pub enum AlgorithmName {
     /// against the aim, a Newton step through their fitted Jacobian, baked into the
     /// policy (rally_core::hitting::Aim).
     Aim,
+    /// Online only: the model's unknowns calibrated from the landings rallyd judged
+    /// (rally_core::hitting::calibrate), the prior re-planned in the calibrated model and
+    /// fitted anew, then the aim corrected on it as `aim` does.
+    Calibrate,
 }
 
 #[cfg(test)]

@@ -10,6 +10,7 @@
 //!   the strokes come from, conditioning it, and its figures ([`promp`]).
 
 mod aiming;
+mod calibrating;
 pub mod config;
 mod evaluation;
 mod online;

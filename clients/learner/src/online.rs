@@ -22,6 +22,7 @@ use rally_program::failure::Failure;
 use rally_program::progress;
 
 /// One committed episode rallyd played with the policy being learnt.
+#[derive(Clone, Copy, Debug)]
 pub(crate) struct Episode {
     pub context: [f64; rally_core::hitting::CONTEXT_DIM],
     pub theta: [f64; 14],
@@ -34,8 +35,10 @@ pub(crate) struct Episode {
 }
 
 pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
-    if args.algo == AlgorithmName::Aim {
-        return crate::aiming::run(args, config);
+    match args.algo {
+        AlgorithmName::Aim => return crate::aiming::run(args, config),
+        AlgorithmName::Calibrate => return crate::calibrating::run(args, config),
+        _ => {}
     }
     check_rounds(args)?;
     let objective = objective(args)?;

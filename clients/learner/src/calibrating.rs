@@ -1,0 +1,90 @@
+//! `rally learn --online --algo calibrate`: the model's unknowns calibrated from the
+//! landings rallyd judges, the prior re-planned in the calibrated model.
+//!
+//! Every landed episode is a trial of the world: the ball's state, the θ rallyd played
+//! and where its tracker saw the ball land, whatever policy played it. Once
+//! [`CALIBRATE_AT`] landings are in, the restitution, friction, racket mounting and drag
+//! that predict them best are found ([`rally_core::hitting::calibrate`]), the
+//! contact-aware prior plans its strokes in that model and is fitted on the policy's
+//! features anew, as `rally learn --algo model` fits the shipped one, and pushed; the
+//! aim's correction ([`crate::aiming`]) then takes out what the calibrated model still
+//! gets wrong. The calibration is repeated on all landings at each count in the list.
+
+use anyhow::anyhow;
+use rally_core::hitting::{CalibrationFit, Trial, calibrate};
+use rally_core::policy::GaussianPolicy;
+
+use crate::aiming;
+use crate::config::LearnConfig;
+use crate::online::Episode;
+use crate::run::{Args, model_policy, task};
+use rally_program::failure::Failure;
+
+/// The landings after which the model is calibrated and its prior re-planned.
+pub const CALIBRATE_AT: [usize; 2] = [30, 100];
+
+pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
+    let base = aiming::base(args)?;
+    let task = task(config)?;
+    let fit = CalibrationFit::default();
+    let features = base.feature_count();
+    let mut due = CALIBRATE_AT.iter().copied().peekable();
+    aiming::correct(args, base, |landed: &[Episode]| {
+        if due.next_if(|&at| landed.len() >= at).is_none() {
+            return Ok(None);
+        }
+        let trials: Vec<Trial> = landed
+            .iter()
+            .filter_map(|e| {
+                Some(Trial {
+                    context: e.context,
+                    theta: e.theta,
+                    landing: e.landing?,
+                })
+            })
+            .collect();
+        let calibrated = match calibrate(&task, &trials, &fit) {
+            Ok(calibrated) => calibrated,
+            Err(e) => {
+                rally_program::errln!("rally learn: {e}; the model stays");
+                return Ok(None);
+            }
+        };
+        let w = &calibrated.world;
+        let [before, after] = calibrated.median_error;
+        rally_program::errln!(
+            "rally learn: calibrated on {} landings: restitution × {:.3}, friction × {:.2}, \
+             tilt ({:.2}, {:.2}, {:.2})°, offset ({:.1}, {:.1}, {:.1}) mm, drag × {:.3}; the \
+             model's landings {before:.3} m → {after:.3} m off (median); re-planning the prior",
+            calibrated.trials,
+            w.racket_restitution_factor,
+            w.racket_friction_factor,
+            w.racket_tilt_deg[0],
+            w.racket_tilt_deg[1],
+            w.racket_tilt_deg[2],
+            1e3 * w.racket_offset_m[0],
+            1e3 * w.racket_offset_m[1],
+            1e3 * w.racket_offset_m[2],
+            w.drag_factor,
+        );
+        let planner = task
+            .replanned(w)
+            .map_err(|e| Failure::Failed(anyhow!("the calibrated model: {e}")))?;
+        Ok(Some(replanned_policy(
+            &planner, config, features, args.seed,
+        )))
+    })
+}
+
+/// The prior of `planner` fitted on `features` RFFs, as the shipped policy is (σ at the
+/// exploration floor: rallyd plays its mean).
+fn replanned_policy(
+    planner: &rally_core::hitting::HittingTask,
+    config: &LearnConfig,
+    features: usize,
+    seed: u64,
+) -> GaussianPolicy {
+    let sigma = config.policy.min_sigma;
+    let (policy, _) = model_policy(planner, features, sigma, config.policy.model_states, seed);
+    policy.with_max_sigma(sigma)
+}
