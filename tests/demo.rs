@@ -134,9 +134,9 @@ fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
     }
 }
 
-/// In the lab world (config/worlds/lab.toml) the policy lands far from τ_des; `--online`
-/// runs the aim learner beside the stack on rallyd's reports alone. The first ten balls
-/// play the uncorrected aim (measured: a median 0.7 m from τ_des, the prior's), the last
+/// In the lab world (config/worlds/lab.toml) the policy lands far from τ_des; `--online
+/// --learner aim` runs the aim learner beside the stack on rallyd's reports alone. The
+/// first ten balls play the uncorrected aim (measured: a median 0.7 m from τ_des, the prior's), the last
 /// twenty of sixty the corrected one (0.2 m quiet, 0.39 m after fewer corrections with
 /// both cores busy): under 0.7 of the first's (the prior alone: 0.95).
 #[test]
@@ -150,6 +150,8 @@ fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
         "--lockstep",
         "--targets",
         "--online",
+        "--learner",
+        "aim",
         "--world",
         world,
         "--throws",
@@ -170,28 +172,8 @@ fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
         version(&curve[1]) > version(&curve[0]),
         "the learner pushed: {run}"
     );
-    // Each returned ball's landing from its τ_des, by the sim's truth (balls.csv).
-    let csv = std::fs::read_to_string(out.join("balls.csv")).unwrap();
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    let [returned, lx, ly, tx, ty] =
-        ["returned", "landing_x", "landing_y", "target_x", "target_y"].map(column);
-    let errors: Vec<Option<f64>> = lines
-        .map(|line| {
-            let cells: Vec<&str> = line.split(',').collect();
-            let value = |k: usize| cells[k].parse::<f64>().ok();
-            (cells[returned] == "true")
-                .then(|| Some((value(lx)? - value(tx)?).hypot(value(ly)? - value(ty)?)))
-                .flatten()
-        })
-        .collect();
-    let median = |balls: &[Option<f64>]| {
-        let mut e: Vec<f64> = balls.iter().flatten().copied().collect();
-        e.sort_by(f64::total_cmp);
-        e[e.len() / 2]
-    };
-    let (first, last) = (median(&errors[..10]), median(&errors[40..]));
+    let errors = landing_errors(&out);
+    let (first, last) = (median_of(&errors[..10]), median_of(&errors[40..]));
     assert!(
         last < 0.7 * first,
         "the aim's correction brought the landings nearer: first ten {first} m, last twenty \
@@ -199,6 +181,96 @@ fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
     );
     assert_eq!(run["online"], "aim");
     assert!(out.join("learning.png").exists() && out.join("learned.json").exists());
+}
+
+/// Each ball's landing distance from its τ_des when it was returned, by the sim's truth
+/// (balls.csv in the demo's output folder `out`).
+fn landing_errors(out: &Path) -> Vec<Option<f64>> {
+    let csv = std::fs::read_to_string(out.join("balls.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let [returned, lx, ly, tx, ty] =
+        ["returned", "landing_x", "landing_y", "target_x", "target_y"].map(column);
+    lines
+        .map(|line| {
+            let cells: Vec<&str> = line.split(',').collect();
+            let value = |k: usize| cells[k].parse::<f64>().ok();
+            (cells[returned] == "true")
+                .then(|| Some((value(lx)? - value(tx)?).hypot(value(ly)? - value(ty)?)))
+                .flatten()
+        })
+        .collect()
+}
+
+/// The median of the balls' landing errors that there are.
+fn median_of(balls: &[Option<f64>]) -> f64 {
+    let mut e: Vec<f64> = balls.iter().flatten().copied().collect();
+    e.sort_by(f64::total_cmp);
+    e[e.len() / 2]
+}
+
+/// `--learner calibrate` (the default) calibrates the model's unknowns on rallyd's
+/// reports after 30 landings and re-plans the prior in the calibrated model. The truth is
+/// the lab world's file: its strings' restitution × 0.9 and drag × 1.27, which the
+/// kinematic model plays as they are (measured on 300 balls: 0.902 and 1.267 from 30
+/// landings), so the calibration must find them; and the balls after the re-plan land
+/// nearer than the first ten (measured: 0.45 m before, 0.12 m after).
+#[test]
+fn online_calibration_finds_the_worlds_physics_and_replans_the_prior() {
+    let dir = tempfile::tempdir().unwrap();
+    let policy = quick_model();
+    let config = learn_config(dir.path(), QUICK_PRIOR);
+    let out = dir.path().join("calibrate");
+    let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/lab.toml");
+    let run = rally(&[
+        "demo",
+        "--lockstep",
+        "--targets",
+        "--online",
+        "--world",
+        world,
+        "--throws",
+        "70",
+        "--policy",
+        policy,
+        "--learn-config",
+        &config,
+        "--json",
+        "--quiet",
+        "--out",
+        &out.to_string_lossy(),
+    ]);
+    rally_testkit::success("rally demo --online", &run);
+    let run = last_json(&run);
+    assert_eq!(run["online"], "calibrate");
+    let log = std::fs::read_to_string(out.join("rally-learn.log")).unwrap();
+    let found = |key: &str| -> f64 {
+        let after = log
+            .split(key)
+            .nth(1)
+            .unwrap_or_else(|| panic!("no {key:?}: {log}"));
+        let number: String = after
+            .chars()
+            .take_while(|c| c.is_ascii_digit() || *c == '.')
+            .collect();
+        number
+            .parse()
+            .unwrap_or_else(|e| panic!("{key:?} {number:?}: {e}; {log}"))
+    };
+    let (restitution, drag) = (found("restitution × "), found("drag × "));
+    assert!(
+        (restitution - 0.9).abs() < 0.05 && (drag - 1.27).abs() < 0.12,
+        "calibrated restitution × {restitution}, drag × {drag}: {log}"
+    );
+    assert!(log.contains("re-planning the prior"), "{log}");
+    let errors = landing_errors(&out);
+    let (first, last) = (median_of(&errors[..10]), median_of(&errors[50..]));
+    assert!(
+        last < 0.6 * first,
+        "the re-planned prior lands nearer: first ten {first} m, last twenty {last} m; \
+         {run}; {log}"
+    )
 }
 
 /// The pids of `parent`'s children named `name`, from /proc.

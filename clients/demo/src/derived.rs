@@ -53,10 +53,11 @@ pub fn sim_and_learner(
     root: &Path,
     out: &Path,
 ) -> Result<(String, String), Failure> {
-    let (sim, learn) = (
-        args.ball.config_file("sim.toml"),
-        args.ball.config_file("learn.toml"),
-    );
+    let learn = match &args.learn_config {
+        Some(given) => given.to_string_lossy().into_owned(),
+        None => args.ball.config_file("learn.toml"),
+    };
+    let sim = args.ball.config_file("sim.toml");
     let Some(spin) = args.spin else {
         return Ok((sim, learn));
     };

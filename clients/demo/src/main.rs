@@ -107,8 +107,12 @@ pub struct Args {
     #[arg(long)]
     online: bool,
     /// The online learner.
-    #[arg(long, value_enum, default_value_t = online::Learner::Aim, requires = "online")]
+    #[arg(long, value_enum, default_value_t = online::Learner::Calibrate, requires = "online")]
     learner: online::Learner,
+    /// The learner's config (the prior's fit, and the model the online learner
+    /// calibrates) [default: the ball's learn.toml].
+    #[arg(long)]
+    learn_config: Option<PathBuf>,
     /// The launcher spins its balls: `KIND:RAD_S` or `KIND:LO-HI`, KIND none, topspin,
     /// backspin, sidespin or random (the sim's `[launcher] spin_kind` and `spin_rad_s`).
     #[arg(long)]
@@ -165,7 +169,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         .ok_or_else(|| Failure::Failed(anyhow!("rallyd sent no telemetry within 20 s")))?;
     let version = push(&node, &message)?;
     if args.online {
-        online::start(&mut stack, args, &chosen.policy, &out)?;
+        online::start(&mut stack, args, &chosen.policy, &learn_config, &out)?;
     }
     if let Some(target) = args.target {
         set_target(&node, target, "--target")?;

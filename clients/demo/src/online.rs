@@ -25,6 +25,10 @@ pub enum Learner {
     /// through the Jacobian of landing against aim fitted on the judged landings,
     /// every 10 balls; rallyd plays the policy's mean.
     Aim,
+    /// The model's unknowns calibrated from the judged landings after 30 and 100 balls,
+    /// the prior re-planned in the calibrated model, and the aim corrected on it
+    /// (`--algo calibrate`).
+    Calibrate,
     /// Contextual REPS from the demo's policy (`--algo creps`), 25 episodes an update;
     /// rallyd explores (samples θ).
     Creps,
@@ -36,6 +40,7 @@ impl Learner {
     fn algo(self) -> &'static str {
         match self {
             Learner::Aim => "aim",
+            Learner::Calibrate => "calibrate",
             Learner::Creps => "creps",
             Learner::Crkr => "crkr",
         }
@@ -44,30 +49,32 @@ impl Learner {
     /// Episodes per update.
     fn rollouts(self) -> usize {
         match self {
-            Learner::Aim => 10,
+            Learner::Aim | Learner::Calibrate => 10,
             Learner::Creps | Learner::Crkr => 25,
         }
     }
 
     /// Whether rallyd must sample θ for it.
     pub fn explores(self) -> bool {
-        self != Learner::Aim
+        !matches!(self, Learner::Aim | Learner::Calibrate)
     }
 }
 
 /// Starts the learner of `args` beside the stack from `policy` (the demo's, as pushed,
-/// written to `policy.json` in `out`).
+/// written to `policy.json` in `out`), with the learner's config `learn_config` (the
+/// model it may calibrate).
 pub fn start(
     stack: &mut Stack,
     args: &Args,
     policy: &GaussianPolicy,
+    learn_config: &str,
     out: &Path,
 ) -> Result<(), Failure> {
     let start = out.join("policy.json");
     let text = serde_json::to_string(policy).map_err(|e| Failure::Failed(e.into()))?;
     std::fs::write(&start, text)
         .map_err(|e| Failure::Failed(anyhow!("writing {}: {e}", start.display())))?;
-    spawn(stack, args.learner, &start, out, args.throws)
+    spawn(stack, args.learner, &start, learn_config, out, args.throws)
 }
 
 /// Starts `learner` beside the stack from `policy`, for as many updates as `throws`
@@ -77,6 +84,7 @@ fn spawn(
     stack: &mut Stack,
     learner: Learner,
     policy: &Path,
+    learn_config: &str,
     out: &Path,
     throws: usize,
 ) -> Result<(), Failure> {
@@ -104,6 +112,8 @@ fn spawn(
             &iterations,
             "--episode-timeout",
             "600",
+            "--config",
+            learn_config,
             "--quiet",
         ],
     )
