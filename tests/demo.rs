@@ -144,25 +144,7 @@ fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
     let dir = tempfile::tempdir().unwrap();
     let policy = quick_model();
     let out = dir.path().join("online");
-    let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/lab.toml");
-    let run = rally(&[
-        "demo",
-        "--lockstep",
-        "--targets",
-        "--online",
-        "--learner",
-        "aim",
-        "--world",
-        world,
-        "--throws",
-        "60",
-        "--policy",
-        policy,
-        "--json",
-        "--quiet",
-        "--out",
-        &out.to_string_lossy(),
-    ]);
+    let run = online_in_the_lab(&out, &["--learner", "aim", "--policy", policy], "60");
     rally_testkit::success("rally demo --online", &run);
     let run = last_json(&run);
     let curve = run["learning_curve"].as_array().expect("a learning curve");
@@ -181,6 +163,29 @@ fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
     );
     assert_eq!(run["online"], "aim");
     assert!(out.join("learning.png").exists() && out.join("learned.json").exists());
+}
+
+/// `rally demo --online` with `args` in the lab world (config/worlds/lab.toml), lockstep,
+/// `throws` balls at targets spread, its output in `out`.
+fn online_in_the_lab(out: &Path, args: &[&str], throws: &str) -> Output {
+    let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/lab.toml");
+    let out = out.to_string_lossy();
+    let mut all = vec![
+        "demo",
+        "--lockstep",
+        "--targets",
+        "--online",
+        "--world",
+        world,
+        "--throws",
+        throws,
+        "--json",
+        "--quiet",
+        "--out",
+        &out,
+    ];
+    all.extend_from_slice(args);
+    rally(&all)
 }
 
 /// Each ball's landing distance from its τ_des when it was returned, by the sim's truth
@@ -222,25 +227,8 @@ fn online_calibration_finds_the_worlds_physics_and_replans_the_prior() {
     let policy = quick_model();
     let config = learn_config(dir.path(), QUICK_PRIOR);
     let out = dir.path().join("calibrate");
-    let world = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/worlds/lab.toml");
-    let run = rally(&[
-        "demo",
-        "--lockstep",
-        "--targets",
-        "--online",
-        "--world",
-        world,
-        "--throws",
-        "70",
-        "--policy",
-        policy,
-        "--learn-config",
-        &config,
-        "--json",
-        "--quiet",
-        "--out",
-        &out.to_string_lossy(),
-    ]);
+    let given = ["--policy", policy, "--learn-config", &config];
+    let run = online_in_the_lab(&out, &given, "70");
     rally_testkit::success("rally demo --online", &run);
     let run = last_json(&run);
     assert_eq!(run["online"], "calibrate");
