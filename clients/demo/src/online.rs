@@ -29,6 +29,9 @@ pub enum Learner {
     /// the prior re-planned in the calibrated model, and the aim corrected on it
     /// (`--algo calibrate`).
     Calibrate,
+    /// The calibration and the re-planned prior alone, the aim left as asked (`--algo
+    /// replan`).
+    Replan,
     /// Contextual REPS from the demo's policy (`--algo creps`), 25 episodes an update;
     /// rallyd explores (samples θ).
     Creps,
@@ -41,6 +44,7 @@ impl Learner {
         match self {
             Learner::Aim => "aim",
             Learner::Calibrate => "calibrate",
+            Learner::Replan => "replan",
             Learner::Creps => "creps",
             Learner::Crkr => "crkr",
         }
@@ -49,14 +53,14 @@ impl Learner {
     /// Episodes per update.
     fn rollouts(self) -> usize {
         match self {
-            Learner::Aim | Learner::Calibrate => 10,
+            Learner::Aim | Learner::Calibrate | Learner::Replan => 10,
             Learner::Creps | Learner::Crkr => 25,
         }
     }
 
     /// Whether rallyd must sample θ for it.
     pub fn explores(self) -> bool {
-        !matches!(self, Learner::Aim | Learner::Calibrate)
+        !matches!(self, Learner::Aim | Learner::Calibrate | Learner::Replan)
     }
 }
 

@@ -77,7 +77,7 @@ impl Round {
 }
 
 pub fn run(args: &Args, _config: &LearnConfig) -> Result<(), Failure> {
-    correct(args, base(args)?, |_| Ok(None))
+    correct(args, base(args)?, Some(AimFit::default()), |_| Ok(None))
 }
 
 /// The policy `--from` names, whose aim is corrected.
@@ -85,20 +85,22 @@ pub(crate) fn base(args: &Args) -> Result<GaussianPolicy, Failure> {
     check_rounds(args)?;
     let Some(from) = &args.from else {
         return Err(Failure::BadInput(anyhow!(
-            "--algo aim and --algo calibrate correct a policy: give it with --from (one \
+            "--algo aim, calibrate and replan correct a policy: give it with --from (one \
              from `rally learn --algo model`, or the demo's)"
         )));
     };
     rally_program::policy_file::read(from)
 }
 
-/// The aim's loop from `base`. After each round `replan` is shown every episode so far
-/// that landed; a policy it returns replaces the base (the aim starts again as asked on
+/// The aim's loop from `base`, the aim fitted with `fit` (None: it stays as asked, and
+/// only `replan` changes the policy). After each round `replan` is shown every episode so
+/// far that landed; a policy it returns replaces the base (the aim starts again as asked on
 /// it, its landings set aside: they were of the old strokes) — and is taken back, the old
 /// base and aim restored, when its first round is worse than the round before it.
 pub(crate) fn correct(
     args: &Args,
     base: GaussianPolicy,
+    fit: Option<AimFit>,
     mut replan: impl FnMut(&[Episode]) -> Result<Option<GaussianPolicy>, Failure>,
 ) -> Result<(), Failure> {
     let link = Link::open(&args.remote, "rally-learn")?;
@@ -107,7 +109,7 @@ pub(crate) fn correct(
     let started = Instant::now();
     let mut rounds: Vec<Round> = Vec::new();
     let mut landed: Vec<Episode> = Vec::new();
-    let mut correction = Correction::from(base);
+    let mut correction = Correction::new(base, fit);
     let mut version = push(&link, &correction.base, args.episode_timeout)?;
     for _ in 0..args.iterations {
         let batch = collect(&episodes, version, args, &bar)?;
@@ -144,26 +146,25 @@ struct Correction {
     playing: Aim,
     standing: Option<(Aim, Round)>,
     landings: Vec<Landing>,
-    fit: AimFit,
+    /// How the aim is fitted (None: it is not).
+    fit: Option<AimFit>,
     /// What a re-planned base replaced — the old base, its aim and landings, and the
     /// last round played with them — until the new base's first round is judged.
     replaced: Option<(GaussianPolicy, Aim, Vec<Landing>, Round)>,
 }
 
-impl From<GaussianPolicy> for Correction {
-    fn from(base: GaussianPolicy) -> Self {
+impl Correction {
+    fn new(base: GaussianPolicy, fit: Option<AimFit>) -> Self {
         Self {
             base,
             playing: Aim::as_asked(),
             standing: None,
             landings: Vec::new(),
-            fit: AimFit::default(),
+            fit,
             replaced: None,
         }
     }
-}
 
-impl Correction {
     /// `replanned` takes the base's place after `round`; the aim to play on it.
     fn replan(&mut self, round: &mut Round, replanned: GaussianPolicy) -> Aim {
         round.replanned = true;
@@ -185,6 +186,9 @@ impl Correction {
             self.standing = Some((aim.clone(), before));
             return aim;
         }
+        let Some(fit) = &self.fit else {
+            return Aim::as_asked();
+        };
         self.landings.extend(batch.iter().filter_map(|e| {
             Some(Landing {
                 context: e.context,
@@ -206,7 +210,7 @@ impl Correction {
             return aim.clone();
         }
         self.standing = Some((self.playing.clone(), *round));
-        match Aim::fitted(&self.landings, &self.fit) {
+        match Aim::fitted(&self.landings, fit) {
             Ok(aim) => aim,
             Err(e) => {
                 rally_program::errln!("rally learn: {e}; the aim stays");

@@ -227,9 +227,9 @@ impl LearnConfig {
                      (take ppo, reps, npg, pg, creps or crkr)"
                 )));
             }
-            AlgorithmName::Aim | AlgorithmName::Calibrate => {
+            AlgorithmName::Aim | AlgorithmName::Calibrate | AlgorithmName::Replan => {
                 return Err(Failure::BadInput(anyhow!(
-                    "--algo aim and --algo calibrate learn from the landings rallyd judges: \
+                    "--algo aim, calibrate and replan learn from the landings rallyd judges: \
                      they learn with --online only"
                 )));
             }
@@ -290,6 +290,9 @@ pub enum AlgorithmName {
     /// (rally_core::hitting::calibrate), the prior re-planned in the calibrated model and
     /// fitted anew, then the aim corrected on it as `aim` does.
     Calibrate,
+    /// Online only: `calibrate` without the aim's correction — the calibration and the
+    /// re-planned prior alone.
+    Replan,
 }
 
 #[cfg(test)]

@@ -37,7 +37,8 @@ pub(crate) struct Episode {
 pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
     match args.algo {
         AlgorithmName::Aim => return crate::aiming::run(args, config),
-        AlgorithmName::Calibrate => return crate::calibrating::run(args, config),
+        AlgorithmName::Calibrate => return crate::calibrating::run(args, config, true),
+        AlgorithmName::Replan => return crate::calibrating::run(args, config, false),
         _ => {}
     }
     check_rounds(args)?;
