@@ -7,7 +7,9 @@
 //! plays its mean all along (rallyd's `[hitting] explore = false`): it plays to win
 //! while it learns. An aim whose round returns fewer balls or lands farther than the
 //! standing one's is taken back — the standing aim is pushed again — and the learner
-//! says so; its landings still teach the next fit.
+//! says so; its landings still teach the next fit. `--algo calibrate` and `replan`
+//! ([`crate::calibrating`]) run this loop too, swapping the policy itself for one
+//! re-planned in a calibrated model.
 
 use std::io::Write;
 use std::time::Instant;
