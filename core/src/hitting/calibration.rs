@@ -21,6 +21,7 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
 use super::{ACTION_DIM, CONTEXT_DIM, HittingTask};
+use crate::check::Validate;
 use crate::scene::WorldConfig;
 
 /// The unknowns: restitution and friction factors, the racket's tilt (roll, pitch, yaw,
@@ -87,6 +88,8 @@ pub struct Calibrated {
 fn world_of(x: &DVector<f64>) -> WorldConfig {
     WorldConfig {
         racket_restitution_factor: x[0],
+        // The friction factor barely moves a landing (the ball mostly grips the
+        // strings): kept at its range's floor rather than let a step refuse the world.
         racket_friction_factor: x[1].max(0.0),
         racket_tilt_deg: [x[2], x[3], x[4]],
         racket_offset_m: [x[5], x[6], x[7]],
@@ -146,9 +149,15 @@ pub fn calibrate(
 }
 
 /// Where the trials' strokes land in the world of `x` (None: not hit, into the net, or
-/// a world the task refuses).
+/// a world outside the documented ranges or refused by the task — so the search never
+/// ends in one).
 fn landings(task: &HittingTask, x: &DVector<f64>, trials: &[Trial]) -> Vec<Option<[f64; 2]>> {
-    let Ok(world) = task.unlike_the_model(&world_of(x)) else {
+    let departures = world_of(x);
+    let world = match departures.validate() {
+        Ok(()) => task.unlike_the_model(&departures).ok(),
+        Err(_) => None,
+    };
+    let Some(world) = world else {
         return vec![None; trials.len()];
     };
     trials
