@@ -8,8 +8,8 @@
 //! contact-aware prior plans its strokes in that model and is fitted on the policy's
 //! features anew, as `rally learn --algo model` fits the shipped one, and pushed; the
 //! aim's correction ([`crate::aiming`]) then takes out what the calibrated model still
-//! gets wrong (`--algo replan`: not, the calibration alone). The calibration is repeated
-//! on all landings at each count in the list.
+//! gets wrong (with `--algo replan` it does not: the calibration alone). The calibration
+//! is repeated on all landings at each count in the list.
 
 use anyhow::anyhow;
 use rally_core::hitting::{AimFit, CalibrationFit, Trial, calibrate};
@@ -24,15 +24,14 @@ use rally_program::failure::Failure;
 /// The landings after which the model is calibrated and its prior re-planned.
 pub const CALIBRATE_AT: [usize; 2] = [30, 100];
 
-/// `--algo calibrate`, or with `aim` false `--algo replan` (the aim left as asked: the
-/// calibration alone).
-pub fn run(args: &Args, config: &LearnConfig, aim: bool) -> Result<(), Failure> {
+/// `--algo calibrate`, the aim corrected on the re-planned prior with `aiming`; or with
+/// None `--algo replan`, the aim left as asked (the calibration alone).
+pub fn run(args: &Args, config: &LearnConfig, aiming: Option<AimFit>) -> Result<(), Failure> {
     let base = aiming::base(args)?;
     let task = task(config)?;
     let fit = CalibrationFit::default();
     let features = base.feature_count();
     let mut due = CALIBRATE_AT.iter().copied().peekable();
-    let aiming = aim.then(AimFit::default);
     aiming::correct(args, base, aiming, |landed: &[Episode]| {
         if due.next_if(|&at| landed.len() >= at).is_none() {
             return Ok(None);

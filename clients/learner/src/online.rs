@@ -9,6 +9,7 @@ use std::io::Write;
 use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
+use rally_core::hitting::AimFit;
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Batch, PolicyUpdate};
 use rally_ipc::messages::{EpisodeReason, EpisodeReport, PolicyMessage};
@@ -37,8 +38,10 @@ pub(crate) struct Episode {
 pub fn run(args: &Args, config: &LearnConfig) -> Result<(), Failure> {
     match args.algo {
         AlgorithmName::Aim => return crate::aiming::run(args, config),
-        AlgorithmName::Calibrate => return crate::calibrating::run(args, config, true),
-        AlgorithmName::Replan => return crate::calibrating::run(args, config, false),
+        AlgorithmName::Calibrate => {
+            return crate::calibrating::run(args, config, Some(AimFit::default()));
+        }
+        AlgorithmName::Replan => return crate::calibrating::run(args, config, None),
         _ => {}
     }
     check_rounds(args)?;
