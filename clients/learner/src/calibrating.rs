@@ -13,12 +13,11 @@
 
 use anyhow::anyhow;
 use rally_core::hitting::{AimFit, CalibrationFit, Trial, calibrate};
-use rally_core::policy::GaussianPolicy;
 
 use crate::aiming;
 use crate::config::LearnConfig;
 use crate::online::Episode;
-use crate::run::{Args, model_policy, task};
+use crate::run::{Args, prior_policy, task};
 use rally_program::failure::Failure;
 
 /// The landings after which the model is calibrated and its prior re-planned.
@@ -73,21 +72,6 @@ pub fn run(args: &Args, config: &LearnConfig, aiming: Option<AimFit>) -> Result<
         let planner = task
             .replanned(w)
             .map_err(|e| Failure::Failed(anyhow!("the calibrated model: {e}")))?;
-        Ok(Some(replanned_policy(
-            &planner, config, features, args.seed,
-        )))
+        Ok(Some(prior_policy(&planner, config, features, args.seed).0))
     })
-}
-
-/// The prior of `planner` fitted on `features` RFFs, as the shipped policy is (σ at the
-/// exploration floor: rallyd plays its mean).
-fn replanned_policy(
-    planner: &rally_core::hitting::HittingTask,
-    config: &LearnConfig,
-    features: usize,
-    seed: u64,
-) -> GaussianPolicy {
-    let sigma = config.policy.min_sigma;
-    let (policy, _) = model_policy(planner, features, sigma, config.policy.model_states, seed);
-    policy.with_max_sigma(sigma)
 }

@@ -476,18 +476,24 @@ pub fn model_policy(
     (policy, fit)
 }
 
+/// The prior of `task` as `--algo model` ships it: fitted on `features` RFFs over
+/// `[policy] model_states` states, σ at the exploration floor (rallyd plays its mean).
+pub(crate) fn prior_policy(
+    task: &HittingTask,
+    config: &LearnConfig,
+    features: usize,
+    seed: u64,
+) -> (GaussianPolicy, ModelFit) {
+    let sigma = config.policy.min_sigma;
+    let (policy, fit) = model_policy(task, features, sigma, config.policy.model_states, seed);
+    (policy.with_max_sigma(sigma), fit)
+}
+
 /// `--algo model`: the prior fitted, at the exploration floor, written and evaluated.
 fn model_only(args: &Args, config: &LearnConfig, task: &HittingTask) -> Result<Learned, Failure> {
     let started = Instant::now();
     let states = config.policy.model_states;
-    let (policy, fit) = model_policy(
-        task,
-        args.features(),
-        config.policy.min_sigma,
-        states,
-        args.seed,
-    );
-    let policy = policy.with_max_sigma(config.policy.min_sigma);
+    let (policy, fit) = prior_policy(task, config, args.features(), args.seed);
     let seconds = started.elapsed().as_secs_f64();
     write_json(&args.out, &policy)?;
     if !args.quiet {

@@ -88,9 +88,7 @@ pub struct Calibrated {
 fn world_of(x: &DVector<f64>) -> WorldConfig {
     WorldConfig {
         racket_restitution_factor: x[0],
-        // The friction factor barely moves a landing (the ball mostly grips the
-        // strings): kept at its range's floor rather than let a step refuse the world.
-        racket_friction_factor: x[1].max(0.0),
+        racket_friction_factor: x[1],
         racket_tilt_deg: [x[2], x[3], x[4]],
         racket_offset_m: [x[5], x[6], x[7]],
         drag_factor: x[8],
@@ -127,19 +125,18 @@ pub fn calibrate(
     }
     let x0 = nominal();
     // Only trials the model's stroke lands for: a miss says little of the unknowns.
-    let usable: Vec<Trial> = {
-        let predicted = landings(task, &x0, trials);
-        trials
-            .iter()
-            .zip(&predicted)
-            .filter(|(_, p)| p.is_some())
-            .map(|(t, _)| *t)
-            .collect()
-    };
+    let (usable, errors): (Vec<Trial>, Vec<f64>) = trials
+        .iter()
+        .zip(landings(task, &x0, trials))
+        .filter_map(|(t, p)| {
+            let [x, y] = p?;
+            Some((*t, (x - t.landing[0]).hypot(y - t.landing[1])))
+        })
+        .unzip();
     if usable.len() < UNKNOWNS {
         return Err(CalibrationError::TooFewTrials(usable.len()));
     }
-    let before = median_error(task, &x0, &usable);
+    let before = median(errors);
     let x = levenberg_marquardt(task, &usable, fit, x0);
     Ok(Calibrated {
         median_error: [before, median_error(task, &x, &usable)],
@@ -190,18 +187,26 @@ fn residuals(
     r
 }
 
+/// The trials' median landing error in the world of `x` (a landing it does not predict
+/// counts [`NO_LANDING`]).
 fn median_error(task: &HittingTask, x: &DVector<f64>, trials: &[Trial]) -> f64 {
-    let mut errors: Vec<f64> = landings(task, x, trials)
-        .iter()
-        .zip(trials)
-        .map(|(p, t)| {
-            p.map_or(NO_LANDING, |[x, y]| {
-                (x - t.landing[0]).hypot(y - t.landing[1])
+    let predicted = landings(task, x, trials);
+    median(
+        predicted
+            .iter()
+            .zip(trials)
+            .map(|(p, t)| {
+                p.map_or(NO_LANDING, |[x, y]| {
+                    (x - t.landing[0]).hypot(y - t.landing[1])
+                })
             })
-        })
-        .collect();
-    errors.sort_by(f64::total_cmp);
-    errors.get(errors.len() / 2).copied().unwrap_or(f64::NAN)
+            .collect(),
+    )
+}
+
+fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values.get(values.len() / 2).copied().unwrap_or(f64::NAN)
 }
 
 /// Levenberg–Marquardt with Marquardt's diagonal scaling, the Jacobian by forward

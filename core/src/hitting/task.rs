@@ -322,36 +322,12 @@ impl HittingTask {
         &self,
         departures: &crate::scene::WorldConfig,
     ) -> Result<Self, crate::check::Invalid> {
-        self.departing(departures, false)
-    }
-
-    /// The model itself changed by `departures` (as [`Self::unlike_the_model`] plays
-    /// them), its prior too: the prior then plans its strokes for that world — the model
-    /// re-planned once a robot's episodes have calibrated its unknowns.
-    pub fn replanned(
-        &self,
-        departures: &crate::scene::WorldConfig,
-    ) -> Result<Self, crate::check::Invalid> {
-        self.departing(departures, true)
-    }
-
-    fn departing(
-        &self,
-        departures: &crate::scene::WorldConfig,
-        replan: bool,
-    ) -> Result<Self, crate::check::Invalid> {
         let mut world = self.world.clone();
         world.restitution = departures.restitution(self.world.restitution)?;
         world.friction *= departures.racket_friction_factor;
         world.ball.drag *= departures.drag_factor;
         let mut head = self.head.clone();
         head.offset = departures.racket_mounting() * self.head.offset;
-        let mut prior = self.prior.clone();
-        if replan {
-            prior.strings = world.strings();
-            prior.drag = world.ball.drag;
-            prior.head = head.clone();
-        }
         Ok(Self {
             world,
             flight: self.flight,
@@ -364,9 +340,23 @@ impl HittingTask {
             velocity_limits: self.velocity_limits.clone(),
             ranges: self.ranges.clone(),
             hit_phase: self.hit_phase,
-            prior,
+            prior: self.prior.clone(),
             scratch: Mutex::new(Vec::new()),
         })
+    }
+
+    /// The model itself changed by `departures` (as [`Self::unlike_the_model`] plays
+    /// them), its prior too: the prior then plans its strokes for that world — the model
+    /// re-planned once a robot's episodes have calibrated its unknowns.
+    pub fn replanned(
+        &self,
+        departures: &crate::scene::WorldConfig,
+    ) -> Result<Self, crate::check::Invalid> {
+        let mut task = self.unlike_the_model(departures)?;
+        task.prior.strings = task.world.strings();
+        task.prior.drag = task.world.ball.drag;
+        task.prior.head = task.head.clone();
+        Ok(task)
     }
 
     /// The world the task plays.
