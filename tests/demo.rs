@@ -223,6 +223,9 @@ fn median_of(balls: &[Option<f64>]) -> f64 {
 /// nearer than the first ten (measured: 0.45 m before, 0.12 m after).
 #[test]
 fn online_calibration_finds_the_worlds_physics_and_replans_the_prior() {
+    // The re-plan's fit takes both cores for seconds: the wall-clock tests must not share
+    // them with it (seen once: a real-time stack beside it missed its balls).
+    let _serial = rally_testkit::Domain::timing();
     let dir = tempfile::tempdir().unwrap();
     let policy = quick_model();
     let config = learn_config(dir.path(), QUICK_PRIOR);
