@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::{Context, anyhow};
 use nalgebra::{DMatrix, DVector};
-use rally_core::hitting::{HittingTask, STATE_RESOLUTION};
+use rally_core::hitting::{CONTEXT_DIM, HittingTask, STATE_RESOLUTION};
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures, mean_pairwise_distance};
 use rally_core::policy_search::{Algorithm, PolicyUpdate, Task, Trainer};
 use rally_core::risk::Objective;
@@ -407,7 +407,7 @@ pub fn fresh_policy(
         .max(algorithm.min_sigma().unwrap_or(0.0));
     let policy = match config.policy.start {
         Start::Model => model_policy(task, features, sigma, config.policy.model_states, seed).0,
-        Start::PrompMean => initial_policy(task, features, sigma, seed),
+        Start::PrompMean => initial_policy(task, features, sigma, seed, &ISOTROPIC),
     };
     policy.with_min_sigma(config.policy.min_sigma)
 }
@@ -431,7 +431,7 @@ pub fn model_policy(
     states: usize,
     seed: u64,
 ) -> (GaussianPolicy, ModelFit) {
-    let mut policy = initial_policy(task, count, sigma, seed);
+    let mut policy = initial_policy(task, count, sigma, seed, &PRIOR_LENGTH_SCALES);
     let mut rng = SmallRng::seed_from_u64(0x0DE1 ^ seed);
     let contexts: Vec<Vec<f64>> = (0..states)
         .map(|_| {
@@ -454,26 +454,32 @@ pub fn model_policy(
             .filter(|(_, t)| t.iter().any(|v| v.abs() > 6.0))
             .count(),
     };
+    fit_plans(&mut policy, &planned, sigma);
+    (policy, fit)
+}
+
+/// `policy`'s mean fitted to the planned θ of each state (least squares: a ridge too
+/// small to shrink), σ the residual's, at least `sigma`.
+fn fit_plans<S: AsRef<[f64]>>(policy: &mut GaussianPolicy, planned: &[(S, Vec<f64>)], sigma: f64) {
     // A ρ beyond the ProMP's reach (θ at the squashing's edge) is no stroke the policy can
     // play; fitted, its extreme θ would pull its neighbours' strokes off theirs.
     let planned: Vec<_> = planned
-        .into_iter()
+        .iter()
         .filter(|(_, t)| t.iter().all(|v| v.abs() <= 6.0))
         .collect();
-    if planned.len() < 2 {
-        return (policy, fit);
-    }
+    let Some((_, first)) = planned.first().filter(|_| planned.len() >= 2) else {
+        return;
+    };
     let mut features = DMatrix::zeros(policy.feature_count(), planned.len());
     let mut phi = vec![0.0; policy.feature_count()];
     for (i, (s, _)) in planned.iter().enumerate() {
-        policy.features().evaluate(s, &mut phi);
+        policy.features().evaluate(s.as_ref(), &mut phi);
         features.column_mut(i).copy_from_slice(&phi);
     }
-    let actions = DMatrix::from_fn(task.action_dim(), planned.len(), |j, i| planned[i].1[j]);
+    let actions = DMatrix::from_fn(first.len(), planned.len(), |j, i| planned[i].1[j]);
     let weights = vec![1.0; planned.len()];
     // A fit that fails (it does not for these sizes) leaves θ = 0, the thesis's start.
     let _ = policy.fit_weighted(&features, &actions, &weights, sigma, 1e-9);
-    (policy, fit)
 }
 
 /// The prior of `task` as `--algo model` ships it: fitted on `features` RFFs over
@@ -516,11 +522,32 @@ fn model_only(args: &Args, config: &LearnConfig, task: &HittingTask) -> Result<L
     })
 }
 
+/// Every dimension of the state at its own spread: what a learner starting from nothing
+/// knows of how the stroke varies.
+pub const ISOTROPIC: [f64; CONTEXT_DIM] = [1.0; CONTEXT_DIM];
+
+/// How quickly the contact-aware prior's stroke changes along each dimension of the
+/// state, in units of that dimension's spread: the posture at the hit follows where the
+/// ball crosses the plane (y and z at a fifth and three tenths of their spread) and
+/// barely how fast it comes (its velocity at two to three spreads). Found by a
+/// coordinate search on held-out plans; on 1024 features it lands the fitted prior a
+/// median 3.9 cm from τ_des in the model's world against 7.5 cm with every dimension at
+/// its spread (docs/results/learning.md).
+pub const PRIOR_LENGTH_SCALES: [f64; CONTEXT_DIM] =
+    [1.0, 0.2, 0.3, 3.0, 2.0, 3.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0];
+
 /// θ = 0 (the ProMP's mean at the hit) in every state, exploration `sigma`, on `count`
 /// RFFs of the standardised state (each dimension scaled by its spread over sampled
-/// states, so that T's tenth of a second counts as much as a metre of target) with the
-/// thesis's bandwidth rule in those units: the mean pairwise distance of the states.
-pub fn initial_policy(task: &HittingTask, count: usize, sigma: f64, seed: u64) -> GaussianPolicy {
+/// states, so that T's tenth of a second counts as much as a metre of target, times its
+/// `length_scales` entry) with the thesis's bandwidth rule in those units: the mean
+/// pairwise distance of the states.
+pub fn initial_policy(
+    task: &HittingTask,
+    count: usize,
+    sigma: f64,
+    seed: u64,
+    length_scales: &[f64; CONTEXT_DIM],
+) -> GaussianPolicy {
     let mut rng = SmallRng::seed_from_u64(0xFEA7 ^ seed);
     let dim = task.context_dim();
     let states: Vec<DVector<f64>> = (0..200)
@@ -544,7 +571,7 @@ pub fn initial_policy(task: &HittingTask, count: usize, sigma: f64, seed: u64) -
             let var = states.iter().map(|s| (s[j] - mean[j]).powi(2)).sum::<f64>() / n;
             let resolution = STATE_RESOLUTION.get(j).copied().unwrap_or(0.0);
             if var > 1e-12 {
-                var.sqrt().max(resolution)
+                (var.sqrt() * length_scales[j]).max(resolution)
             } else {
                 f64::INFINITY
             }
@@ -658,4 +685,65 @@ pub(super) fn write_curve(out: &Path, curve: &[CurvePoint]) -> Result<PathBuf, F
     };
     plot::lines(&png, &chart, &series).map_err(Failure::failed)?;
     Ok(png)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::evaluation::mean_strokes;
+
+    /// The median distance from τ_des at which `policy`'s mean lands on fresh balls.
+    fn landing_median(task: &HittingTask, policy: &GaussianPolicy) -> f64 {
+        let mut errors: Vec<f64> = mean_strokes(task, policy, 400, 0x7E57, None)
+            .iter()
+            .filter_map(|(context, stroke)| {
+                Some(
+                    (stroke.outcome.landing? - task.target_of(context))
+                        .xy()
+                        .norm(),
+                )
+            })
+            .collect();
+        assert!(errors.len() > 380, "{} of 400 landed", errors.len());
+        errors.sort_by(f64::total_cmp);
+        errors[errors.len() / 2]
+    }
+
+    /// The same plans, fitted on features at the prior's length scales and at every
+    /// dimension's spread: the first land nearer τ_des (they resolve where the ball
+    /// crosses the plane, which decides the posture at the hit).
+    #[test]
+    fn the_priors_length_scales_fit_its_strokes_nearer_than_isotropic_features() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/learn.toml");
+        let config = LearnConfig::load(Some(&root)).unwrap();
+        let task = task(&config).unwrap();
+        let fitted = |scales: &[f64; CONTEXT_DIM]| {
+            let mut policy = initial_policy(&task, 1024, 0.01, 1, scales);
+            let mut rng = SmallRng::seed_from_u64(5);
+            let states: Vec<Vec<f64>> = (0..3000)
+                .map(|_| {
+                    let mut s = vec![0.0; CONTEXT_DIM];
+                    task.sample_context(&mut rng, &mut s);
+                    s
+                })
+                .collect();
+            let plans: Vec<(Vec<f64>, Vec<f64>)> = states
+                .into_par_iter()
+                .filter_map(|s| {
+                    let mut theta = vec![0.0; task.action_dim()];
+                    task.model(&s, &mut theta).ok().map(|_| (s, theta))
+                })
+                .collect();
+            fit_plans(&mut policy, &plans, 0.01);
+            landing_median(&task, &policy)
+        };
+        let (scaled, isotropic) = (fitted(&PRIOR_LENGTH_SCALES), fitted(&ISOTROPIC));
+        println!(
+            "landing median on 3000 plans: {scaled:.3} m at the prior's length scales, {isotropic:.3} m isotropic"
+        );
+        assert!(
+            scaled < 0.8 * isotropic,
+            "at the prior's length scales {scaled:.3} m, isotropic {isotropic:.3} m"
+        );
+    }
 }
