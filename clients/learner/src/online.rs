@@ -12,7 +12,7 @@ use anyhow::anyhow;
 use rally_core::hitting::AimFit;
 use rally_core::policy::GaussianPolicy;
 use rally_core::policy_search::{Batch, PolicyUpdate};
-use rally_ipc::messages::{EpisodeReason, EpisodeReport, PolicyMessage};
+use rally_ipc::messages::{EpisodeReason, EpisodeReport, PolicyMessage, ReturnFate};
 use rally_ipc::services;
 
 use crate::config::{AlgorithmName, LearnConfig};
@@ -31,7 +31,10 @@ pub(crate) struct Episode {
     pub hit: bool,
     /// Over the net and in, as rallyd judged it from its tracker.
     pub returned: bool,
-    /// Where rallyd judged it lands, floor x, y (None: not judged, or into the net).
+    /// Where rallyd judged it lands, floor x, y: only for a ball it saw pass the net's
+    /// line (None: not judged, into the net, or short of it — a ball that drops off the
+    /// net's mesh looks short to the tracker, and where it comes down says nothing of
+    /// where its flight would have landed).
     pub landing: Option<[f64; 2]>,
 }
 
@@ -232,9 +235,9 @@ pub(crate) fn collect(
                 cost: report.cost,
                 hit: report.was_hit(),
                 returned: report.is_returned(),
-                landing: report.judged_landing[0]
-                    .is_finite()
-                    .then(|| [report.judged_landing[0], report.judged_landing[1]]),
+                landing: (matches!(report.fate(), Some(ReturnFate::In | ReturnFate::Out))
+                    && report.judged_landing[..2].iter().all(|v| v.is_finite()))
+                .then(|| [report.judged_landing[0], report.judged_landing[1]]),
             });
             bar.set_message(format!(
                 "{} of {} episodes of version {version}",

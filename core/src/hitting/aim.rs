@@ -8,7 +8,9 @@
 //!   L ≈ J·τ_aim + K·b + c,   the model's belief being J = I, K = 0, c = 0,
 //!
 //! fitted here by ridge regression of the error vector L − τ_aim (so every coefficient
-//! is shrunk toward the model's belief: a few episodes move it little). A Newton step
+//! is shrunk toward the model's belief: a few episodes move it little), under Huber's
+//! loss (a mishit, or a ball that dropped off the net, counts as one a little off). A
+//! Newton step
 //! through it asks the policy for the aim that lands on τ_des:
 //!
 //!   τ_aim = J⁻¹(τ_des − K·b − c),
@@ -62,6 +64,10 @@ pub struct AimFit {
     /// J's singular values must lie within [1/this, this]: outside, the landings do not
     /// follow the aim and no Newton step is taken.
     pub max_gain: f64,
+    /// A landing farther than this from the fitted model's, m, is weighted down to count
+    /// as one this far off (Huber's loss, by one reweighted refit): a mishit does not
+    /// turn the aim.
+    pub outlier_threshold: f64,
 }
 
 impl Default for AimFit {
@@ -71,6 +77,7 @@ impl Default for AimFit {
             forgetting: 0.995,
             max_shift: 1.5,
             max_gain: 3.0,
+            outlier_threshold: 0.3,
         }
     }
 }
@@ -143,7 +150,16 @@ impl Aim {
     /// the aim that lands on τ_des as far as they tell, at most `fit.max_shift` from it
     /// at every state they saw.
     pub fn fitted(landings: &[Landing], fit: &AimFit) -> Result<Self, AimError> {
-        let model = LandingModel::fit(landings, fit)?;
+        // Huber's loss by iteratively reweighted least squares: a few refits settle it.
+        let mut robust = vec![1.0; landings.len()];
+        let mut model = LandingModel::fit(landings, fit, &robust)?;
+        for _ in 0..REWEIGHTS {
+            for (w, l) in robust.iter_mut().zip(landings) {
+                let off = (Vector2::from(l.landing) - model.landing(l)).norm();
+                *w = (fit.outlier_threshold / off).min(1.0);
+            }
+            model = LandingModel::fit(landings, fit, &robust)?;
+        }
         let (sigma_max, sigma_min) = model.gain_singular_values();
         if sigma_min < 1.0 / fit.max_gain || sigma_max > fit.max_gain {
             return Err(AimError::NoGain(sigma_max, sigma_min));
@@ -173,6 +189,9 @@ impl Aim {
     }
 }
 
+/// Huber's reweighted refits of the landing model.
+const REWEIGHTS: usize = 3;
+
 /// L ≈ J·τ_aim + K·b + c.
 struct LandingModel {
     gain: Matrix2<f64>,
@@ -182,10 +201,10 @@ struct LandingModel {
 
 impl LandingModel {
     /// Ridge regression of the error vector e = L − τ_aim on the standardised regressors
-    /// x = [b; τ_aim] (weighted by recency, intercept free), mapped back to J = I + ∂e/∂τ_aim,
-    /// K = ∂e/∂b, c. A regressor that does not vary over the landings is left out (its
-    /// coefficient the model's).
-    fn fit(landings: &[Landing], fit: &AimFit) -> Result<Self, AimError> {
+    /// x = [b; τ_aim] (weighted by recency times `robust`, intercept free), mapped back to
+    /// J = I + ∂e/∂τ_aim, K = ∂e/∂b, c. A regressor that does not vary over the landings
+    /// is left out (its coefficient the model's).
+    fn fit(landings: &[Landing], fit: &AimFit, robust: &[f64]) -> Result<Self, AimError> {
         const X: usize = BALL + 2;
         if landings.is_empty() {
             return Err(AimError::NoLanding);
@@ -211,7 +230,7 @@ impl LandingModel {
         };
         let n = landings.len();
         let weights: Vec<f64> = (0..n)
-            .map(|i| fit.forgetting.powi((n - 1 - i) as i32))
+            .map(|i| fit.forgetting.powi((n - 1 - i) as i32) * robust[i])
             .collect();
         let total: f64 = weights.iter().sum();
         let mut mean_x = [0.0; X];
@@ -263,6 +282,12 @@ impl LandingModel {
             ball: slope.fixed_columns::<BALL>(0).into_owned(),
             offset,
         })
+    }
+
+    /// Where the model says `l`'s ball lands.
+    fn landing(&self, l: &Landing) -> Vector2<f64> {
+        let ball = SMatrix::<f64, BALL, 1>::from_column_slice(&l.context[..BALL]);
+        self.gain * Vector2::from(l.aim) + self.ball * ball + self.offset
     }
 
     /// J's largest and smallest singular values.
@@ -360,6 +385,58 @@ mod tests {
         assert!(
             errors[5] < 0.05 && errors.windows(2).all(|w| w[1] < w[0] + 0.01),
             "shrunk, it closes in round by round: {errors:?}"
+        );
+    }
+
+    /// A tenth of the landings far off (balls that dropped off the net, mishits) barely
+    /// turn the aim; fitted by least squares alone, they would.
+    #[test]
+    fn landings_far_off_barely_turn_the_aim() {
+        let mut rng = SmallRng::seed_from_u64(12);
+        let landings: Vec<Landing> = (0..60)
+            .map(|i| {
+                let s = context(&mut rng);
+                let aim = [s[7], s[8]];
+                let landing = if i % 10 == 3 {
+                    [1.85, s[8]]
+                } else {
+                    world(aim, &s)
+                };
+                Landing {
+                    context: s,
+                    aim,
+                    landing,
+                }
+            })
+            .collect();
+        let miss = |fit: &AimFit| {
+            let aim = Aim::fitted(&landings, fit).unwrap();
+            let mut rng = SmallRng::seed_from_u64(13);
+            (0..100)
+                .map(|_| {
+                    let s = context(&mut rng);
+                    let l = world(aim.of(&s), &s);
+                    (l[0] - s[7]).hypot(l[1] - s[8])
+                })
+                .sum::<f64>()
+                / 100.0
+        };
+        let exact = AimFit {
+            max_shift: 5.0,
+            forgetting: 1.0,
+            ridge: 1e-9,
+            ..AimFit::default()
+        };
+        let (robust, squares) = (
+            miss(&exact),
+            miss(&AimFit {
+                outlier_threshold: f64::INFINITY,
+                ..exact
+            }),
+        );
+        assert!(
+            robust < 0.1 && squares > 0.3,
+            "{robust:.3} m off with Huber's loss, {squares:.3} m with least squares"
         );
     }
 

@@ -6,9 +6,11 @@
 //! [`HittingTask::unlike_the_model`]) and says where it lands, L(s, θ; w). The
 //! calibration is the maximum a posteriori w,
 //!
-//!   min_w Σᵢ ‖L(sᵢ, θᵢ; w) − Lᵢ‖² / σ_L² + Σₖ ((wₖ − 1·or·0) / σₖ)²,
+//!   min_w Σᵢ H(‖L(sᵢ, θᵢ; w) − Lᵢ‖ / σ_L) + Σₖ ((wₖ − 1·or·0) / σₖ)²,
 //!
-//! by Levenberg–Marquardt on finite differences (the task is a program, not a formula),
+//! H Huber's loss (the square up to a threshold, linear beyond: a mishit among the
+//! trials does not drag the unknowns after it), by Levenberg–Marquardt on finite
+//! differences (the task is a program, not a formula),
 //! the prior pulling each unknown toward the model's value by the spread a lab's
 //! departures have (docs/sim.md). What the model cannot play (motors, delays, cameras)
 //! lands in the unknowns it can as effective values: the calibration is of the model
@@ -47,6 +49,10 @@ pub struct CalibrationFit {
     /// Each unknown's prior spread about the model's value (σₖ): the factors', the
     /// tilt's in degrees, the offset's in metres.
     pub prior_spread: [f64; UNKNOWNS],
+    /// A landing farther than this many σ_L from its prediction counts by its distance,
+    /// not its square (Huber's loss): a mishit, or a ball the tracker lost, then moves
+    /// the unknowns no more than a landing this far off would.
+    pub outlier_threshold: f64,
     /// Levenberg–Marquardt iterations at most.
     pub iterations: usize,
 }
@@ -56,6 +62,7 @@ impl Default for CalibrationFit {
         Self {
             landing_scatter: 0.1,
             prior_spread: [0.15, 0.5, 2.0, 2.0, 2.0, 0.01, 0.01, 0.01, 0.3],
+            outlier_threshold: 3.0,
             iterations: 20,
         }
     }
@@ -166,7 +173,8 @@ fn landings(task: &HittingTask, x: &DVector<f64>, trials: &[Trial]) -> Vec<Optio
         .collect()
 }
 
-/// The whitened residuals at `x`: the landings' errors over σ_L, then the prior's.
+/// The whitened residuals at `x`: the landings' errors over σ_L, each trial's pair
+/// shortened so that its square is Huber's loss of its length, then the prior's.
 fn residuals(
     task: &HittingTask,
     trials: &[Trial],
@@ -178,8 +186,17 @@ fn residuals(
     let mut r = DVector::zeros(2 * trials.len() + UNKNOWNS);
     for (i, (t, p)) in trials.iter().zip(&predicted).enumerate() {
         let [x, y] = p.unwrap_or([t.landing[0] + NO_LANDING, t.landing[1] + NO_LANDING]);
-        r[2 * i] = (x - t.landing[0]) / fit.landing_scatter;
-        r[2 * i + 1] = (y - t.landing[1]) / fit.landing_scatter;
+        let (dx, dy) = (x - t.landing[0], y - t.landing[1]);
+        let length = dx.hypot(dy) / fit.landing_scatter;
+        // ‖r‖² = Huber(‖r‖): quadratic within the threshold δ, 2δ‖r‖ − δ² beyond.
+        let delta = fit.outlier_threshold;
+        let shorten = if length > delta {
+            (2.0 * delta * length - delta * delta).sqrt() / length
+        } else {
+            1.0
+        };
+        r[2 * i] = shorten * dx / fit.landing_scatter;
+        r[2 * i + 1] = shorten * dy / fit.landing_scatter;
     }
     for k in 0..UNKNOWNS {
         r[2 * trials.len() + k] = (x[k] - prior[k]) / fit.prior_spread[k];
@@ -347,6 +364,23 @@ mod tests {
             model_miss > 0.3 && replanned_miss < 0.08,
             "the prior misses by {model_miss:.3} m, re-planned by {replanned_miss:.3} m"
         );
+    }
+
+    /// A tenth of the landings far off (balls that dropped off the net, mishits) leave
+    /// the calibration where the rest put it.
+    #[test]
+    fn landings_far_off_do_not_pull_the_calibration() {
+        let task = super::super::task::tests::task();
+        let world = task.unlike_the_model(&lab()).unwrap();
+        let mut trials = trials(&task, &world, 40, 1);
+        for (i, t) in trials.iter_mut().enumerate().filter(|(i, _)| i % 10 == 3) {
+            t.landing = [1.85, 0.3 * i as f64 / 40.0];
+        }
+        let w = calibrate(&task, &trials, &CalibrationFit::default())
+            .unwrap()
+            .world;
+        assert!((w.racket_restitution_factor - 0.9).abs() < 0.03, "{w:?}");
+        assert!((w.drag_factor - 1.27).abs() < 0.1, "{w:?}");
     }
 
     /// The nominal world's landings calibrate to the model itself (within the noise),
