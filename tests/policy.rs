@@ -15,9 +15,11 @@ use rally_testkit::{Domain, binary, within};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 
+/// `rally policy push FILE`, waiting long for rallyd's answer: what it answers is under
+/// test, not how fast (on a loaded machine rallyd, just started, answered after 2 s).
 fn push_file(domain: &Domain, file: &Path) -> Output {
     Command::new(binary("rally"))
-        .args(["policy", "push"])
+        .args(["policy", "push", "--timeout", "20"])
         .arg(file)
         .env(PREFIX_VARIABLE, &domain.prefix)
         .output()
