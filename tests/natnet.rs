@@ -145,11 +145,14 @@ fn natnet_frames_become_observations_on_the_backends_clock() {
         // Motive's (x, y up, z) is rally's (x, −z, y), then the origin.
         assert_eq!(o.position, [0.75, 0.75, 1.5]);
         // Stamped at the exposure: the receipt on the backend's clock less the 40 ms
-        // Motive held the frame; the receipt follows the send within a few ms.
+        // Motive held the frame; the receipt follows the send within a few ms. The
+        // tracker reads the backend's clock off the last state it received, which a
+        // loaded machine delivers late: that moves the stamp a few ms either way (3 ms
+        // early was seen beside a build), still far from the 40 ms held.
         let exposure = backend_ns(*sent) as i64 - (HELD_TICKS * 1_000_000_000 / CLOCK_HZ) as i64;
         let off = o.timestamp_ns as i64 - exposure;
         assert!(
-            (-1_000_000..20_000_000).contains(&off),
+            (-10_000_000..20_000_000).contains(&off),
             "stamped {off} ns after the exposure"
         );
     }
