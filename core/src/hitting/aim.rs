@@ -9,9 +9,8 @@
 //!
 //! fitted here by ridge regression of the error vector L − τ_aim (so every coefficient
 //! is shrunk toward the model's belief: a few episodes move it little), under Huber's
-//! loss (a mishit, or a ball that dropped off the net, counts as one a little off). A
-//! Newton step
-//! through it asks the policy for the aim that lands on τ_des:
+//! loss (a mishit counts as a landing a little off). A Newton step through it asks the
+//! policy for the aim that lands on τ_des:
 //!
 //!   τ_aim = J⁻¹(τ_des − K·b − c),
 //!
@@ -65,8 +64,8 @@ pub struct AimFit {
     /// follow the aim and no Newton step is taken.
     pub max_gain: f64,
     /// A landing farther than this from the fitted model's, m, is weighted down to count
-    /// as one this far off (Huber's loss, by one reweighted refit): a mishit does not
-    /// turn the aim.
+    /// as one this far off (Huber's loss, by reweighted refits): a mishit does not turn
+    /// the aim.
     pub outlier_threshold: f64,
 }
 

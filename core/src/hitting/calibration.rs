@@ -367,7 +367,7 @@ mod tests {
     }
 
     /// A tenth of the landings far off (balls that dropped off the net, mishits) leave
-    /// the calibration where the rest put it.
+    /// the calibration where the rest put it; by least squares alone they pull it away.
     #[test]
     fn landings_far_off_do_not_pull_the_calibration() {
         let task = super::super::task::tests::task();
@@ -376,11 +376,21 @@ mod tests {
         for (i, t) in trials.iter_mut().enumerate().filter(|(i, _)| i % 10 == 3) {
             t.landing = [1.85, 0.3 * i as f64 / 40.0];
         }
-        let w = calibrate(&task, &trials, &CalibrationFit::default())
-            .unwrap()
-            .world;
-        assert!((w.racket_restitution_factor - 0.9).abs() < 0.03, "{w:?}");
-        assert!((w.drag_factor - 1.27).abs() < 0.1, "{w:?}");
+        // How far the calibrated restitution and drag lie from the lab's, in units of
+        // 0.03 and 0.1.
+        let off = |fit: &CalibrationFit| {
+            let w = calibrate(&task, &trials, fit).unwrap().world;
+            let e = (w.racket_restitution_factor - 0.9).abs() / 0.03;
+            let drag = (w.drag_factor - 1.27).abs() / 0.1;
+            (e.max(drag), w)
+        };
+        let (robust, w) = off(&CalibrationFit::default());
+        assert!(robust < 1.0, "{w:?}");
+        let (squares, w) = off(&CalibrationFit {
+            outlier_threshold: f64::INFINITY,
+            ..CalibrationFit::default()
+        });
+        assert!(squares > 1.0, "least squares stayed near the lab: {w:?}");
     }
 
     /// The nominal world's landings calibrate to the model itself (within the noise),
