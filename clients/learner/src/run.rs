@@ -432,21 +432,7 @@ pub fn model_policy(
     seed: u64,
 ) -> (GaussianPolicy, ModelFit) {
     let mut policy = initial_policy(task, count, sigma, seed, &PRIOR_LENGTH_SCALES);
-    let mut rng = SmallRng::seed_from_u64(0x0DE1 ^ seed);
-    let contexts: Vec<Vec<f64>> = (0..states)
-        .map(|_| {
-            let mut s = vec![0.0; task.context_dim()];
-            task.sample_context(&mut rng, &mut s);
-            s
-        })
-        .collect();
-    let planned: Vec<(&Vec<f64>, Vec<f64>)> = contexts
-        .par_iter()
-        .filter_map(|s| {
-            let mut theta = vec![0.0; task.action_dim()];
-            task.model(s, &mut theta).ok().map(|_| (s, theta))
-        })
-        .collect();
+    let planned = plans(task, states, seed);
     let fit = ModelFit {
         planned: planned.len(),
         clamped: planned
@@ -458,9 +444,29 @@ pub fn model_policy(
     (policy, fit)
 }
 
+/// The prior's θ for `states` states of the task drawn from `seed`, each with its state
+/// (those it plans no return for left out).
+fn plans(task: &HittingTask, states: usize, seed: u64) -> Vec<(Vec<f64>, Vec<f64>)> {
+    let mut rng = SmallRng::seed_from_u64(0x0DE1 ^ seed);
+    let contexts: Vec<Vec<f64>> = (0..states)
+        .map(|_| {
+            let mut s = vec![0.0; task.context_dim()];
+            task.sample_context(&mut rng, &mut s);
+            s
+        })
+        .collect();
+    contexts
+        .into_par_iter()
+        .filter_map(|s| {
+            let mut theta = vec![0.0; task.action_dim()];
+            task.model(&s, &mut theta).ok().map(|_| (s, theta))
+        })
+        .collect()
+}
+
 /// `policy`'s mean fitted to the planned θ of each state (least squares: a ridge too
 /// small to shrink), σ the residual's, at least `sigma`.
-fn fit_plans<S: AsRef<[f64]>>(policy: &mut GaussianPolicy, planned: &[(S, Vec<f64>)], sigma: f64) {
+fn fit_plans(policy: &mut GaussianPolicy, planned: &[(Vec<f64>, Vec<f64>)], sigma: f64) {
     // A ρ beyond the ProMP's reach (θ at the squashing's edge) is no stroke the policy can
     // play; fitted, its extreme θ would pull its neighbours' strokes off theirs.
     let planned: Vec<_> = planned
@@ -473,7 +479,7 @@ fn fit_plans<S: AsRef<[f64]>>(policy: &mut GaussianPolicy, planned: &[(S, Vec<f6
     let mut features = DMatrix::zeros(policy.feature_count(), planned.len());
     let mut phi = vec![0.0; policy.feature_count()];
     for (i, (s, _)) in planned.iter().enumerate() {
-        policy.features().evaluate(s.as_ref(), &mut phi);
+        policy.features().evaluate(s, &mut phi);
         features.column_mut(i).copy_from_slice(&phi);
     }
     let actions = DMatrix::from_fn(first.len(), planned.len(), |j, i| planned[i].1[j]);
@@ -719,22 +725,7 @@ mod tests {
         let task = task(&config).unwrap();
         let fitted = |scales: &[f64; CONTEXT_DIM]| {
             let mut policy = initial_policy(&task, 1024, 0.01, 1, scales);
-            let mut rng = SmallRng::seed_from_u64(5);
-            let states: Vec<Vec<f64>> = (0..3000)
-                .map(|_| {
-                    let mut s = vec![0.0; CONTEXT_DIM];
-                    task.sample_context(&mut rng, &mut s);
-                    s
-                })
-                .collect();
-            let plans: Vec<(Vec<f64>, Vec<f64>)> = states
-                .into_par_iter()
-                .filter_map(|s| {
-                    let mut theta = vec![0.0; task.action_dim()];
-                    task.model(&s, &mut theta).ok().map(|_| (s, theta))
-                })
-                .collect();
-            fit_plans(&mut policy, &plans, 0.01);
+            fit_plans(&mut policy, &plans(&task, 3000, 5), 0.01);
             landing_median(&task, &policy)
         };
         let (scaled, isotropic) = (fitted(&PRIOR_LENGTH_SCALES), fitted(&ISOTROPIC));

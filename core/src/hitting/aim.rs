@@ -308,6 +308,17 @@ mod tests {
     use rand::rngs::SmallRng;
     use rand::{RngExt, SeedableRng};
 
+    /// A fit without shrinkage, forgetting or a bound on the shift: exact in an affine
+    /// world.
+    fn exact() -> AimFit {
+        AimFit {
+            max_shift: 5.0,
+            forgetting: 1.0,
+            ridge: 1e-9,
+            ..AimFit::default()
+        }
+    }
+
     /// A world whose landing is an affine function of the aim and the ball.
     fn world(aim: [f64; 2], context: &[f64; CONTEXT_DIM]) -> [f64; 2] {
         let (j, k_vy, c) = (
@@ -343,12 +354,7 @@ mod tests {
     #[test]
     fn in_an_affine_world_the_corrected_aim_lands_on_target() {
         let mut rng = SmallRng::seed_from_u64(11);
-        let exact = AimFit {
-            max_shift: 5.0,
-            forgetting: 1.0,
-            ridge: 1e-9,
-            ..AimFit::default()
-        };
+        let exact = exact();
         let shrunk = AimFit {
             max_shift: 5.0,
             ..AimFit::default()
@@ -420,12 +426,7 @@ mod tests {
                 .sum::<f64>()
                 / 100.0
         };
-        let exact = AimFit {
-            max_shift: 5.0,
-            forgetting: 1.0,
-            ridge: 1e-9,
-            ..AimFit::default()
-        };
+        let exact = exact();
         let (robust, squares) = (
             miss(&exact),
             miss(&AimFit {
