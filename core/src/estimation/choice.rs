@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::EstimatorConfig;
+use super::config::DragPrior;
 use super::estimate::{Accepted, BallEstimator, Counters, Estimate, Rejection};
 use super::filter::BallFilter;
 use super::spin_filter::SpinFilter;
@@ -47,6 +48,14 @@ impl ChosenFilter {
         match self {
             Self::Ekf(f) => f.estimate_at(t),
             Self::EkfSpin(f) => f.estimate_at(t),
+        }
+    }
+
+    /// The drag prior the next track starts from.
+    pub fn set_drag_prior(&mut self, prior: DragPrior) {
+        match self {
+            Self::Ekf(f) => f.set_drag_prior(prior),
+            Self::EkfSpin(f) => f.set_drag_prior(prior),
         }
     }
 

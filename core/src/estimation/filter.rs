@@ -17,11 +17,12 @@ use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 use super::EstimatorConfig;
 use super::batch::{FitProblem, Sample, could_be_one_ball, fit_state};
-use super::config::StartMethod;
+use super::config::{DragPrior, StartMethod};
 use super::ekf::{Ekf, MeasurementModel, ProcessModel};
 use super::estimate::{Accepted, BallEstimator, Counters, Estimate, Rejection, check_order};
 use super::state::StateSpace;
 use super::window::{START_CAPACITY, Window};
+use crate::ball::flight::DRAG;
 use crate::ball::{FlightModel, SpinFlight};
 use crate::tracking::Observation;
 
@@ -178,9 +179,17 @@ impl<S: StateSpace<N>, const N: usize> Filter<S, N> {
         self.evidence = 0.0;
     }
 
-    /// The settings it was made with.
+    /// The settings it was made with (its drag prior as last set).
     pub fn config(&self) -> &EstimatorConfig {
         &self.config
+    }
+
+    /// The drag prior the next track starts from (a [`super::LearnedDragPrior`]'s, say);
+    /// the track under way keeps its own.
+    pub fn set_drag_prior(&mut self, prior: DragPrior) {
+        self.config.drag_prior = prior;
+        self.start.prior_mean[DRAG] = prior.mean;
+        self.start.prior_precision[DRAG] = prior.sigma.powi(-2);
     }
 
     /// The estimate predicted forward (or back) to `t`, without changing the filter.

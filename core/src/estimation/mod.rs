@@ -5,6 +5,7 @@
 pub mod batch;
 pub mod choice;
 pub mod config;
+pub mod drag_prior;
 pub mod ekf;
 pub mod estimate;
 pub mod evaluation;
@@ -15,7 +16,8 @@ pub mod window;
 
 pub use batch::{BatchEstimator, SpinBatchEstimator};
 pub use choice::{ChosenFilter, FilterKind};
-pub use config::{ConfigError, EstimatorConfig, StartMethod};
+pub use config::{ConfigError, DragPrior, EstimatorConfig, StartMethod};
+pub use drag_prior::LearnedDragPrior;
 pub use estimate::{
     Accepted, BallEstimator, Counters, CrossingPredictor, Estimate, Rejection, SpinEstimate,
 };

@@ -13,6 +13,7 @@
 //! does not switch flight mid-air). Nothing here allocates.
 
 use super::EstimatorConfig;
+use super::config::DragPrior;
 use super::estimate::{Accepted, BallEstimator, Counters, Estimate, Rejection};
 use super::filter::{BallFilter, SpinStateFilter};
 use crate::tracking::Observation;
@@ -42,6 +43,12 @@ impl SpinFilter {
     /// the drag flight's ([`SPIN_EVIDENCE`]).
     pub fn believes_spin(&self) -> bool {
         self.spinning.evidence() - self.plain.evidence() > SPIN_EVIDENCE
+    }
+
+    /// The drag prior both filters start the next track from.
+    pub fn set_drag_prior(&mut self, prior: DragPrior) {
+        self.spinning.set_drag_prior(prior);
+        self.plain.set_drag_prior(prior);
     }
 
     /// The estimate predicted to `t`, from the filter believed.
