@@ -138,7 +138,8 @@ fn the_priors_strokes_return_balls_over_the_net_through_the_whole_stack() {
 /// --learner aim` runs the aim learner beside the stack on rallyd's reports alone. The
 /// first ten balls play the uncorrected aim (measured: a median 0.7 m from τ_des, the prior's), the last
 /// twenty of sixty the corrected one (0.2 m quiet, 0.39 m after fewer corrections with
-/// both cores busy): under 0.7 of the first's (the prior alone: 0.95).
+/// both cores busy): under 0.7 of the first's (the prior alone: 0.95). Meanwhile rallyd
+/// learns the lab's drag from its own tracks.
 #[test]
 fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
     let dir = tempfile::tempdir().unwrap();
@@ -163,6 +164,16 @@ fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
     );
     assert_eq!(run["online"], "aim");
     assert!(out.join("learning.png").exists() && out.join("learned.json").exists());
+    // rallyd learnt the world's drag from its own tracks: the lab's k is 1.27 times the
+    // preset's 0.11 1/m.
+    let (k, balls) = (
+        run["drag_prior"][0].as_f64(),
+        run["drag_prior_balls"].as_u64(),
+    );
+    assert!(
+        k.is_some_and(|k| (k - 1.27 * 0.11).abs() < 0.05 * 1.27 * 0.11) && balls >= Some(5),
+        "rallyd's drag prior {k:?} from {balls:?} balls: {run}"
+    );
 }
 
 /// `rally demo --online` with `args` in the lab world (config/worlds/lab.toml), lockstep,

@@ -34,11 +34,24 @@ pub struct RallydConfig {
 }
 
 /// Which ball filter tracks the incoming and the outgoing ball (`[estimator]`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EstimatorChoice {
     /// `ekf` (7 states, no spin) or `ekf-spin` (the spin filter).
     pub filter: rally_core::estimation::FilterKind,
+    /// Each ball's track starts from the drag the last balls' tracks ended with
+    /// ([`rally_core::estimation::LearnedDragPrior`]); false: always the estimator
+    /// config's `[drag_prior]`.
+    pub learn_drag: bool,
+}
+
+impl Default for EstimatorChoice {
+    fn default() -> Self {
+        Self {
+            filter: Default::default(),
+            learn_drag: true,
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -110,6 +123,10 @@ pub struct HittingConfig {
     /// width, height), m.
     pub area_center: [f64; 2],
     pub area_size: [f64; 2],
+    /// A crossing predicted outside the area by at most this many of its σ in the plane
+    /// is swung at, aimed at the area's nearest point: early in a flight the prediction
+    /// is uncertain, and the re-aim follows it as it firms. 0: only crossings inside.
+    pub area_sigmas: f64,
     /// Observations below this height, m, start or feed no track (a ball on the floor).
     pub track_above: f64,
     /// Whether and how long a stroke under way follows the ball's prediction.
@@ -239,6 +256,7 @@ impl Default for HittingConfig {
             timing: rally_core::hitting::Timing::Confident { sigma: 0.04 },
             area_center: [0.0, 1.1],
             area_size: [1.2, 0.7],
+            area_sigmas: 2.0,
             track_above: 0.3,
             reaim: Reaim {
                 enabled: true,
@@ -428,6 +446,7 @@ impl Validate for HittingConfig {
         check::all_within("area_center", &self.area_center, -10.0..=10.0, "m")?;
         check::positive("area_size[0]", self.area_size[0], 10.0, "m")?;
         check::positive("area_size[1]", self.area_size[1], 10.0, "m")?;
+        check::within("area_sigmas", self.area_sigmas, 0.0..=10.0, "σ")?;
         check::within("track_above", self.track_above, -1.0..=10.0, "m")?;
         check::within(
             "reaim.until",

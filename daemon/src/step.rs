@@ -331,6 +331,8 @@ impl Step {
             loop_allocations: 0,
             fault_counts: self.faults.entered(),
             ball_spin: self.controller.spin(),
+            drag_prior: self.controller.drag_prior(),
+            drag_prior_balls: self.controller.drag_prior_balls(),
         }
     }
 

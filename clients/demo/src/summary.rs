@@ -42,6 +42,10 @@ pub struct Summary {
     slope_x: f64,
     slope_y: f64,
     mean_cost: f64,
+    /// The drag prior rallyd started its last track from, mean and σ (1/m), and how many
+    /// balls' tracks it was taken from (0: the estimator config's).
+    drag_prior: [f64; 2],
+    drag_prior_balls: u64,
     commit_p99_us: f64,
     jitter_p99_us: f64,
     overruns: u64,
@@ -136,6 +140,8 @@ impl Summary {
             slope_x: slope(landings.pairs.iter().map(|(t, l)| (t[0], l[0]))),
             slope_y: slope(landings.pairs.iter().map(|(t, l)| (t[1], l[1]))),
             mean_cost: mean(&costs),
+            drag_prior: t.drag_prior,
+            drag_prior_balls: t.drag_prior_balls,
             commit_p99_us: t.commit_p99_us,
             jitter_p99_us: t.jitter_p99_us,
             overruns: t.overruns,
@@ -223,9 +229,17 @@ impl Summary {
     }
 
     /// What rallyd's loop did, and how long it all took.
-    fn timing_rows(&self) -> [(&'static str, String); 6] {
+    fn timing_rows(&self) -> [(&'static str, String); 7] {
+        let [k, sigma] = self.drag_prior;
         [
             ("mean cost (eq. 5.5)", format!("{:.2}", self.mean_cost)),
+            (
+                "rallyd's drag prior",
+                match self.drag_prior_balls {
+                    0 => format!("k {k:.3} ± {sigma:.3} 1/m (the estimator config's)"),
+                    n => format!("k {k:.3} ± {sigma:.3} 1/m (from the last {n} balls)"),
+                },
+            ),
             (
                 "commit latency p99",
                 format!("{:.1} µs", self.commit_p99_us),

@@ -11,7 +11,9 @@ mod state;
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use rally_core::ball::Crossing;
-use rally_core::estimation::{BallEstimator, ChosenFilter, CrossingPredictor, EstimatorConfig};
+use rally_core::estimation::{
+    BallEstimator, ChosenFilter, CrossingPredictor, Estimate, EstimatorConfig, LearnedDragPrior,
+};
 use rally_core::hitting::{CONTEXT_DIM, Committer, context};
 use rally_core::movement::{Handover, ProMp, StartBlend, Trajectory, dsmoothstep, smoothstep};
 use rally_core::policy::GaussianPolicy;
@@ -74,6 +76,8 @@ pub struct Controller {
     /// judged against the court, says whether it was returned.
     outgoing: ChosenFilter,
     predictor: CrossingPredictor,
+    /// The drag the last balls' tracks ended with: the next track's prior.
+    drag_prior: LearnedDragPrior,
     committer: Committer,
     /// The stroke being played (its weights rewritten at each commit).
     trajectory: Trajectory,
@@ -127,6 +131,7 @@ impl Controller {
             filter: ChosenFilter::new(config.estimator.filter, estimator),
             outgoing: ChosenFilter::new(config.estimator.filter, estimator),
             predictor: CrossingPredictor::new(estimator),
+            drag_prior: LearnedDragPrior::new(estimator.drag_prior),
             state: State::new(
                 [config.hitting.target[0], config.hitting.target[1]],
                 config.hitting.seed,
@@ -223,6 +228,18 @@ impl Controller {
 
     pub fn estimate(&self) -> [f64; 7] {
         self.state.estimate
+    }
+
+    /// The drag prior the next track starts from, mean and σ, 1/m (the estimator
+    /// config's unless `[estimator] learn_drag` has taught it).
+    pub fn drag_prior(&self) -> [f64; 2] {
+        let prior = self.drag_prior.prior();
+        [prior.mean, prior.sigma]
+    }
+
+    /// How many balls that prior is taken from (0: the estimator config's).
+    pub fn drag_prior_balls(&self) -> u64 {
+        self.drag_prior.balls() as u64
     }
 
     /// The spin the estimate flies with, rad/s (NaN when not tracking).
@@ -522,11 +539,36 @@ impl Controller {
         {
             return;
         }
-        if to_go < self.config.episode.late_share * lead || !self.reachable(&crossing) {
-            self.let_go(EpisodeReason::OutOfReach, now, &crossing);
-            return;
+        let within_reach = self.within_reach(&estimate, &crossing);
+        match within_reach {
+            Some(aim) if to_go >= self.config.episode.late_share * lead => {
+                self.commit(now, state, &aim)
+            }
+            _ => self.let_go(EpisodeReason::OutOfReach, now, &crossing),
         }
-        self.commit(now, state, &crossing);
+    }
+
+    /// The crossing to commit to: `crossing` itself inside the area; the area's nearest
+    /// point if the crossing lies outside by at most `[hitting] area_sigmas` of its σ in
+    /// the plane (a prediction still uncertain; the re-aim follows it as it firms); None
+    /// beyond.
+    fn within_reach(&self, estimate: &Estimate, crossing: &Crossing) -> Option<Crossing> {
+        if self.reachable(crossing) {
+            return Some(*crossing);
+        }
+        let h = &self.config.hitting;
+        let mut nearest = *crossing;
+        for (axis, (centre, size)) in [1, 2]
+            .into_iter()
+            .zip(h.area_center.iter().zip(h.area_size))
+        {
+            let half = 0.5 * size;
+            nearest.position[axis] = crossing.position[axis].clamp(centre - half, centre + half);
+        }
+        let outside = (crossing.position - nearest.position).norm();
+        // The covariance's propagation, only for a crossing outside the area.
+        let sigma = self.predictor.hitting_sigma(estimate, h.plane_x);
+        (outside <= h.area_sigmas * sigma).then_some(nearest)
     }
 
     /// The commit: the policy's stroke for this crossing, conditioned and time-scaled,
@@ -636,7 +678,21 @@ impl Controller {
             swing.report.racket_at_hit = racket.coords.into();
             swing.report.ball_at_hit = ball;
         }
+        self.learn_drag();
         self.filter.reset();
+    }
+
+    /// A ball tracked to the hit tells its drag: both filters start the next ball from
+    /// what the last balls told (`[estimator] learn_drag`).
+    fn learn_drag(&mut self) {
+        if self.config.estimator.learn_drag
+            && let Some(ended) = self.filter.estimate()
+            && self.drag_prior.learn(&ended)
+        {
+            let prior = self.drag_prior.prior();
+            self.filter.set_drag_prior(prior);
+            self.outgoing.set_drag_prior(prior);
+        }
     }
 
     fn finish_pending(&mut self) {

@@ -2,8 +2,9 @@
 //! arm follows each command exactly; balls fly the drag model, seen at 120 Hz): what is
 //! reported and when — a fault while idle reports nothing and does not hold up the next
 //! ball, a ball lost to a fault is reported with the `fault` reason, a ball let go is
-//! reported with its own state, the ball at the hit is the filter's at the hit, and the
-//! first command starts from the arm as measured, within the limits.
+//! reported with its own state, one just past the area's edge is swung at the edge, the
+//! ball at the hit is the filter's at the hit, and the first command starts from the arm
+//! as measured, within the limits.
 
 use nalgebra::Vector3;
 use rally_core::ball::{BallState, FlightModel, Throw, throw::aim};
@@ -259,6 +260,31 @@ fn a_ball_let_go_is_reported_with_its_own_state() {
     assert_eq!(report.context[..3], report.predicted_position);
     assert!((report.predicted_position[1] - 0.95).abs() < 0.05);
     assert!(report.theta.iter().all(|v| v.is_nan()), "no swing, no θ");
+}
+
+/// A ball crossing 3 cm above the area's top edge, 1.45 m: its prediction at the commit is
+/// still centimetres uncertain, so it is swung at — aimed at the area's nearest point, on
+/// its edge — unless `area_sigmas` is 0, which lets it go as out of reach.
+#[test]
+fn a_ball_predicted_just_past_the_areas_edge_is_swung_at_the_edge() {
+    let played = |area_sigmas: f64| {
+        let mut config = RallydConfig::default();
+        config.hitting.area_sigmas = area_sigmas;
+        let mut bench = Bench::with_config(config, REST, [0.0; 7]);
+        bench.run(50, false);
+        bench.throw(0.1, 1.48);
+        bench.run(1200, false);
+        assert_eq!(bench.reports.len(), 1, "{:?}", bench.reports);
+        bench.reports[0]
+    };
+    let swung = played(2.0);
+    assert_eq!(swung.reason(), Some(EpisodeReason::Committed));
+    let [_, y, z] = swung.predicted_position;
+    assert!((z - 1.45).abs() < 1e-9, "aimed at z = {z}, not the edge");
+    assert!((y - 0.1).abs() < 0.02, "aimed at y = {y}");
+    let let_go = played(0.0);
+    assert_eq!(let_go.reason(), Some(EpisodeReason::OutOfReach));
+    assert!((let_go.predicted_position[2] - 1.48).abs() < 0.02);
 }
 
 #[test]

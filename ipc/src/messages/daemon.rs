@@ -145,7 +145,7 @@ impl DropReason {
 
 /// rallyd → operator, 10 Hz and at once when the phase or the faults change.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("rally::v3::Telemetry")]
+#[type_name("rally::v4::Telemetry")]
 #[repr(C)]
 pub struct Telemetry {
     /// Strictly increasing, one per sample.
@@ -207,6 +207,11 @@ pub struct Telemetry {
     /// The spin the filter flies the ball with, rad/s (0 from the 7-state filter; NaN
     /// when not tracking).
     pub ball_spin: [f64; 3],
+    /// The drag prior each track starts from, mean and σ, 1/m: what the last balls'
+    /// tracks ended with, or the estimator config's while too few have.
+    pub drag_prior: [f64; 2],
+    /// How many balls that prior is taken from (0: the configured one).
+    pub drag_prior_balls: u64,
 }
 
 impl Telemetry {
@@ -518,7 +523,7 @@ mod layout {
 
     #[test]
     fn the_documented_layouts_are_the_code_s() {
-        assert_eq!((size_of::<Telemetry>(), align_of::<Telemetry>()), (408, 8));
+        assert_eq!((size_of::<Telemetry>(), align_of::<Telemetry>()), (432, 8));
         let telemetry = [
             offset_of!(Telemetry, phase),
             offset_of!(Telemetry, faults),
@@ -538,11 +543,14 @@ mod layout {
             offset_of!(Telemetry, loop_allocations),
             offset_of!(Telemetry, fault_counts),
             offset_of!(Telemetry, ball_spin),
+            offset_of!(Telemetry, drag_prior),
+            offset_of!(Telemetry, drag_prior_balls),
         ];
         assert_eq!(
             telemetry,
             [
-                16, 20, 24, 48, 80, 96, 104, 112, 168, 184, 192, 200, 216, 264, 312, 320, 328, 384
+                16, 20, 24, 48, 80, 96, 104, 112, 168, 184, 192, 200, 216, 264, 312, 320, 328, 384,
+                408, 424
             ]
         );
         assert_eq!(

@@ -161,5 +161,7 @@ fn zeroed_telemetry() -> Telemetry {
         loop_allocations: 0,
         fault_counts: [0; 7],
         ball_spin: [0.0; 3],
+        drag_prior: [0.11, 0.03],
+        drag_prior_balls: 0,
     }
 }

@@ -67,6 +67,10 @@ struct Status {
     /// The spin the filter flies the ball with, rad/s (0 from the 7-state filter; null
     /// when not tracking).
     ball_spin: [f64; 3],
+    /// The drag prior each track starts from, mean and σ, 1/m.
+    drag_prior: [f64; 2],
+    /// How many balls it is taken from (0: the estimator config's).
+    drag_prior_balls: u64,
     /// τ_des of the next commit, m.
     target: [f64; 2],
     backend: Backend,
@@ -251,6 +255,8 @@ impl Status {
             time: to_seconds(t.timestamp_ns),
             ball: t.ball,
             ball_spin: t.ball_spin,
+            drag_prior: t.drag_prior,
+            drag_prior_balls: t.drag_prior_balls,
             target: t.target,
             backend: Backend {
                 status: backend_status(t.backend_status),
@@ -296,6 +302,12 @@ impl Status {
                 b[0], b[1], b[2], b[3], b[4], b[5], w[0], w[1], w[2]
             )?;
         }
+        let [k, sigma] = self.drag_prior;
+        let from = match self.drag_prior_balls {
+            0 => "the estimator config's".to_owned(),
+            balls => format!("from the last {balls} balls"),
+        };
+        writeln!(out, "drag prior k {k:.4} ± {sigma:.4} 1/m, {from}")?;
         writeln!(
             out,
             "faults entered since start: {}",
