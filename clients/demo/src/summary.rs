@@ -228,7 +228,7 @@ impl Summary {
         ]
     }
 
-    /// What rallyd's loop did, and how long it all took.
+    /// What rallyd's loop did and learnt, and how long it all took.
     fn timing_rows(&self) -> [(&'static str, String); 7] {
         let [k, sigma] = self.drag_prior;
         [

@@ -1,10 +1,10 @@
 //! The drag prior the balls themselves tell. A track starts from `[drag_prior]`, the
-//! ball's preset k; the balls of a real day fly with their own (a worn ball, the air's
-//! density: 10–50 % more drag than the preset is ordinary). Early in a flight the start
-//! has too few observations to see the difference, so it takes the prior's k — and a
-//! crossing predicted 0.6 s ahead on that k lands 10–30 cm off. A ball tracked to the hit
-//! ends with its k known to a few per cent: the median of the last such balls, with their
-//! spread as its σ, is the prior of the next one.
+//! ball's preset k; the balls of a real day fly with their own (a worn or a new ball, the
+//! air's density and humidity). Early in a flight the start has too few observations to
+//! see the difference, so it keeps near the prior's k — and a crossing predicted 0.6 s
+//! ahead on it is centimetres to decimetres off (8 cm rms with 27 % more drag, the test
+//! below). A ball tracked to the hit ends with its k known to a few per cent: the median
+//! of the last such balls, with their spread as its σ, is the prior of the next one.
 //!
 //! Fixed-size and allocation-free: the 500 Hz loop holds one and feeds it once a ball.
 
@@ -20,6 +20,8 @@ pub struct LearnedDragPrior {
     recent: [f64; Self::RECENT],
     len: usize,
     next: usize,
+    /// The prior they give, made anew by each ball that told its k.
+    current: DragPrior,
 }
 
 impl LearnedDragPrior {
@@ -42,6 +44,7 @@ impl LearnedDragPrior {
             recent: [0.0; Self::RECENT],
             len: 0,
             next: 0,
+            current: configured,
         }
     }
 
@@ -57,6 +60,7 @@ impl LearnedDragPrior {
             self.recent[self.next] = k;
             self.next = (self.next + 1) % Self::RECENT;
             self.len = (self.len + 1).min(Self::RECENT);
+            self.current = self.of_recent();
         }
         told
     }
@@ -66,6 +70,10 @@ impl LearnedDragPrior {
     /// [`Self::SIGMA_FLOOR_SHARE`] of k and at most the configured σ; the configured prior
     /// until [`Self::FIRST`] balls have told theirs.
     pub fn prior(&self) -> DragPrior {
+        self.current
+    }
+
+    fn of_recent(&self) -> DragPrior {
         if self.len < Self::FIRST {
             return self.configured;
         }
