@@ -11,6 +11,7 @@ use crate::Args;
 use crate::ball::Ball;
 use crate::online;
 use crate::play::Record;
+use rally_cli::live::status::drag_prior;
 use rally_program::failure::Failure;
 
 /// The run's summary, also the `--json` line.
@@ -230,15 +231,11 @@ impl Summary {
 
     /// What rallyd's loop did and learnt, and how long it all took.
     fn timing_rows(&self) -> [(&'static str, String); 7] {
-        let [k, sigma] = self.drag_prior;
         [
             ("mean cost (eq. 5.5)", format!("{:.2}", self.mean_cost)),
             (
                 "rallyd's drag prior",
-                match self.drag_prior_balls {
-                    0 => format!("k {k:.3} ± {sigma:.3} 1/m (the estimator config's)"),
-                    n => format!("k {k:.3} ± {sigma:.3} 1/m (from the last {n} balls)"),
-                },
+                drag_prior(self.drag_prior, self.drag_prior_balls),
             ),
             (
                 "commit latency p99",

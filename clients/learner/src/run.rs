@@ -473,16 +473,16 @@ fn fit_plans(policy: &mut GaussianPolicy, planned: &[(Vec<f64>, Vec<f64>)], sigm
         .iter()
         .filter(|(_, t)| t.iter().all(|v| v.abs() <= 6.0))
         .collect();
-    let Some((_, first)) = planned.first().filter(|_| planned.len() >= 2) else {
+    if planned.len() < 2 {
         return;
-    };
+    }
     let mut features = DMatrix::zeros(policy.feature_count(), planned.len());
     let mut phi = vec![0.0; policy.feature_count()];
     for (i, (s, _)) in planned.iter().enumerate() {
         policy.features().evaluate(s, &mut phi);
         features.column_mut(i).copy_from_slice(&phi);
     }
-    let actions = DMatrix::from_fn(first.len(), planned.len(), |j, i| planned[i].1[j]);
+    let actions = DMatrix::from_fn(policy.action_dim(), planned.len(), |j, i| planned[i].1[j]);
     let weights = vec![1.0; planned.len()];
     // A fit that fails (it does not for these sizes) leaves θ = 0, the thesis's start.
     let _ = policy.fit_weighted(&features, &actions, &weights, sigma, 1e-9);

@@ -9,10 +9,12 @@ mod reaim;
 mod report;
 mod state;
 
+use std::cell::OnceCell;
+
 use nalgebra::{Isometry3, Point3, Vector3};
 use rally_core::ball::Crossing;
 use rally_core::estimation::{
-    BallEstimator, ChosenFilter, CrossingPredictor, Estimate, EstimatorConfig, LearnedDragPrior,
+    BallEstimator, ChosenFilter, CrossingPredictor, EstimatorConfig, LearnedDragPrior,
 };
 use rally_core::hitting::{CONTEXT_DIM, Committer, context};
 use rally_core::movement::{Handover, ProMp, StartBlend, Trajectory, dsmoothstep, smoothstep};
@@ -531,15 +533,18 @@ impl Controller {
         };
         let to_go = crossing.time - now;
         let (hitting, predictor) = (&self.config.hitting, &self.predictor);
-        // The crossing's σ in the plane (with its covariance), for a timing that asks.
-        let plane_sigma = || predictor.hitting_sigma(&estimate, hitting.plane_x);
+        // The crossing's σ in the plane (with its covariance), for a timing or a reach test
+        // that asks: propagated once a tick at most.
+        let sigma = OnceCell::new();
+        let plane_sigma =
+            || *sigma.get_or_init(|| predictor.hitting_sigma(&estimate, hitting.plane_x));
         if !hitting
             .timing
             .commit_now(hitting.horizon, lead, to_go, plane_sigma)
         {
             return;
         }
-        let within_reach = self.within_reach(&estimate, &crossing);
+        let within_reach = self.within_reach(&crossing, plane_sigma);
         match within_reach {
             Some(aim) if to_go >= self.config.episode.late_share * lead => {
                 self.commit(now, state, &aim)
@@ -552,23 +557,27 @@ impl Controller {
     /// point if the crossing lies outside by at most `[hitting] area_sigmas` of its σ in
     /// the plane (a prediction still uncertain; the re-aim follows it as it firms); None
     /// beyond.
-    fn within_reach(&self, estimate: &Estimate, crossing: &Crossing) -> Option<Crossing> {
-        if self.reachable(crossing) {
-            return Some(*crossing);
-        }
-        let h = &self.config.hitting;
-        let mut nearest = *crossing;
-        for (axis, (centre, size)) in [1, 2]
-            .into_iter()
-            .zip(h.area_center.iter().zip(h.area_size))
-        {
-            let half = 0.5 * size;
-            nearest.position[axis] = crossing.position[axis].clamp(centre - half, centre + half);
-        }
+    fn within_reach(&self, crossing: &Crossing, sigma: impl FnOnce() -> f64) -> Option<Crossing> {
+        let nearest = Crossing {
+            position: self.nearest_in_area(&crossing.position),
+            ..*crossing
+        };
         let outside = (crossing.position - nearest.position).norm();
-        // The covariance's propagation, only for a crossing outside the area.
-        let sigma = self.predictor.hitting_sigma(estimate, h.plane_x);
-        (outside <= h.area_sigmas * sigma).then_some(nearest)
+        // The covariance is asked for only when the crossing lies outside the area.
+        (outside == 0.0 || outside <= self.config.hitting.area_sigmas * sigma()).then_some(nearest)
+    }
+
+    /// The point of the area (`[hitting] area_center` ± `area_size`/2 in y and z) nearest
+    /// `p`: `p` itself inside it.
+    fn nearest_in_area(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        let h = &self.config.hitting;
+        let clamp =
+            |v: f64, centre: f64, size: f64| v.clamp(centre - 0.5 * size, centre + 0.5 * size);
+        Vector3::new(
+            p.x,
+            clamp(p.y, h.area_center[0], h.area_size[0]),
+            clamp(p.z, h.area_center[1], h.area_size[1]),
+        )
     }
 
     /// The commit: the policy's stroke for this crossing, conditioned and time-scaled,
@@ -620,10 +629,7 @@ impl Controller {
     }
 
     fn reachable(&self, crossing: &Crossing) -> bool {
-        let h = &self.config.hitting;
-        let c = crossing.position;
-        (c.y - h.area_center[0]).abs() <= 0.5 * h.area_size[0]
-            && (c.z - h.area_center[1]).abs() <= 0.5 * h.area_size[1]
+        self.nearest_in_area(&crossing.position) == crossing.position
     }
 
     /// Lets this ball go with a report (it was coming), and ignores it until it must be

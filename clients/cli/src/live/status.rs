@@ -187,6 +187,14 @@ fn shown(value: f64) -> String {
     }
 }
 
+/// Telemetry's drag prior in words: `k … ± … 1/m` and where it comes from.
+pub fn drag_prior([k, sigma]: [f64; 2], balls: u64) -> String {
+    match balls {
+        0 => format!("k {k:.4} ± {sigma:.4} 1/m (the estimator config's)"),
+        n => format!("k {k:.4} ± {sigma:.4} 1/m (from the last {n} balls)"),
+    }
+}
+
 pub fn status(args: &StatusArgs) -> Result<(), Failure> {
     let link = Link::open(&args.remote, "rally-status")?;
     let feed = link.subscribe(&services::TELEMETRY)?;
@@ -302,12 +310,11 @@ impl Status {
                 b[0], b[1], b[2], b[3], b[4], b[5], w[0], w[1], w[2]
             )?;
         }
-        let [k, sigma] = self.drag_prior;
-        let from = match self.drag_prior_balls {
-            0 => "the estimator config's".to_owned(),
-            balls => format!("from the last {balls} balls"),
-        };
-        writeln!(out, "drag prior k {k:.4} ± {sigma:.4} 1/m, {from}")?;
+        writeln!(
+            out,
+            "drag prior {}",
+            drag_prior(self.drag_prior, self.drag_prior_balls)
+        )?;
         writeln!(
             out,
             "faults entered since start: {}",
