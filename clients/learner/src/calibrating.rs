@@ -23,7 +23,8 @@ use rally_core::policy::GaussianPolicy;
 use crate::aiming;
 use crate::config::LearnConfig;
 use crate::online::Episode;
-use crate::run::{Args, prior_policy, task};
+use crate::prior::prior_policy;
+use crate::run::{Args, task};
 use rally_program::failure::Failure;
 
 /// The landings after which the model is calibrated and its prior re-planned.
@@ -103,5 +104,15 @@ fn replan(
     let planner = task
         .replanned(w)
         .map_err(|e| Failure::Failed(anyhow!("the calibrated model: {e}")))?;
-    Ok(Some(prior_policy(&planner, config, features, seed).0))
+    let (policy, fit) = prior_policy(&planner, config, features, seed);
+    rally_program::errln!(
+        "rally learn: the re-planned prior: {} of its {} plans beyond the ProMP's edge, \
+         fitted {} (fresh states a median {:.3} m from τ_des; {:.3} m the other way)",
+        fit.clamped,
+        fit.planned,
+        fit.edge.describe(),
+        fit.held_out_median_m[fit.edge as usize],
+        fit.held_out_median_m[1 - fit.edge as usize],
+    );
+    Ok(Some(policy))
 }

@@ -14,6 +14,7 @@ mod calibrating;
 pub mod config;
 mod evaluation;
 mod online;
+mod prior;
 pub mod promp;
 mod run;
 

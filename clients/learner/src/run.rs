@@ -5,19 +5,16 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, anyhow};
-use nalgebra::{DMatrix, DVector};
-use rally_core::hitting::{CONTEXT_DIM, HittingTask, STATE_RESOLUTION};
-use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures, mean_pairwise_distance};
-use rally_core::policy_search::{Algorithm, PolicyUpdate, Task, Trainer};
+use rally_core::hitting::HittingTask;
+use rally_core::policy::GaussianPolicy;
+use rally_core::policy_search::{Algorithm, PolicyUpdate, Trainer};
 use rally_core::risk::Objective;
 use rally_ipc::messages::PolicyAnswer;
-use rand::SeedableRng;
-use rand::rngs::SmallRng;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::config::{AlgorithmName, LearnConfig, Start};
 use crate::evaluation::{self, Evaluation, evaluate};
+use crate::prior::{ISOTROPIC, initial_policy, model_policy, prior_policy};
 use rally_figures::{self as plot, Chart, Scale, Series};
 use rally_program::failure::Failure;
 use rally_program::progress;
@@ -412,95 +409,6 @@ pub fn fresh_policy(
     policy.with_min_sigma(config.policy.min_sigma)
 }
 
-/// What fitting the prior came to.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
-pub struct ModelFit {
-    /// States the prior planned a return for, of the states it was fitted on.
-    pub planned: usize,
-    /// Of those, the ones whose ρ lies beyond the ProMP's ±width σ (taken at the edge).
-    pub clamped: usize,
-}
-
-/// The contact-aware prior as a policy on `count` RFFs: its θ for each of `states`
-/// states of the task, fitted by ridge regression (a weighted fit with equal weights);
-/// σ is the fit's residual, at least `sigma`.
-pub fn model_policy(
-    task: &HittingTask,
-    count: usize,
-    sigma: f64,
-    states: usize,
-    seed: u64,
-) -> (GaussianPolicy, ModelFit) {
-    let mut policy = initial_policy(task, count, sigma, seed, &PRIOR_LENGTH_SCALES);
-    let planned = plans(task, states, seed);
-    let fit = ModelFit {
-        planned: planned.len(),
-        clamped: planned
-            .iter()
-            .filter(|(_, t)| t.iter().any(|v| v.abs() > 6.0))
-            .count(),
-    };
-    fit_plans(&mut policy, &planned, sigma);
-    (policy, fit)
-}
-
-/// The prior's θ for `states` states of the task drawn from `seed`, each with its state
-/// (those it plans no return for left out).
-fn plans(task: &HittingTask, states: usize, seed: u64) -> Vec<(Vec<f64>, Vec<f64>)> {
-    let mut rng = SmallRng::seed_from_u64(0x0DE1 ^ seed);
-    let contexts: Vec<Vec<f64>> = (0..states)
-        .map(|_| {
-            let mut s = vec![0.0; task.context_dim()];
-            task.sample_context(&mut rng, &mut s);
-            s
-        })
-        .collect();
-    contexts
-        .into_par_iter()
-        .filter_map(|s| {
-            let mut theta = vec![0.0; task.action_dim()];
-            task.model(&s, &mut theta).ok().map(|_| (s, theta))
-        })
-        .collect()
-}
-
-/// `policy`'s mean fitted to the planned θ of each state (least squares: a ridge too
-/// small to shrink), σ the residual's, at least `sigma`.
-fn fit_plans(policy: &mut GaussianPolicy, planned: &[(Vec<f64>, Vec<f64>)], sigma: f64) {
-    // A ρ beyond the ProMP's reach (θ at the squashing's edge) is no stroke the policy can
-    // play; fitted, its extreme θ would pull its neighbours' strokes off theirs.
-    let planned: Vec<_> = planned
-        .iter()
-        .filter(|(_, t)| t.iter().all(|v| v.abs() <= 6.0))
-        .collect();
-    if planned.len() < 2 {
-        return;
-    }
-    let mut features = DMatrix::zeros(policy.feature_count(), planned.len());
-    let mut phi = vec![0.0; policy.feature_count()];
-    for (i, (s, _)) in planned.iter().enumerate() {
-        policy.features().evaluate(s, &mut phi);
-        features.column_mut(i).copy_from_slice(&phi);
-    }
-    let actions = DMatrix::from_fn(policy.action_dim(), planned.len(), |j, i| planned[i].1[j]);
-    let weights = vec![1.0; planned.len()];
-    // A fit that fails (it does not for these sizes) leaves θ = 0, the thesis's start.
-    let _ = policy.fit_weighted(&features, &actions, &weights, sigma, 1e-9);
-}
-
-/// The prior of `task` as `--algo model` ships it: fitted on `features` RFFs over
-/// `[policy] model_states` states, σ at the exploration floor (rallyd plays its mean).
-pub(crate) fn prior_policy(
-    task: &HittingTask,
-    config: &LearnConfig,
-    features: usize,
-    seed: u64,
-) -> (GaussianPolicy, ModelFit) {
-    let sigma = config.policy.min_sigma;
-    let (policy, fit) = model_policy(task, features, sigma, config.policy.model_states, seed);
-    (policy.with_max_sigma(sigma), fit)
-}
-
 /// `--algo model`: the prior fitted, at the exploration floor, written and evaluated.
 fn model_only(args: &Args, config: &LearnConfig, task: &HittingTask) -> Result<Learned, Failure> {
     let started = Instant::now();
@@ -511,11 +419,15 @@ fn model_only(args: &Args, config: &LearnConfig, task: &HittingTask) -> Result<L
     if !args.quiet {
         rally_program::errln!(
             "the contact-aware prior planned {} of {states} states ({} beyond the ProMP's \
-             ±{}σ, taken at its edge); fitted on {} features in {seconds:.1} s",
+             ±{}σ, taken at its edge); fitted on {} features in {seconds:.1} s {} (fresh \
+             states a median {:.3} m from τ_des; {:.3} m the other way)",
             fit.planned,
             fit.clamped,
             config.task.width,
-            args.features()
+            args.features(),
+            fit.edge.describe(),
+            fit.held_out_median_m[fit.edge as usize],
+            fit.held_out_median_m[1 - fit.edge as usize],
         );
     }
     let evaluation = evaluate(task, &policy, args.eval_balls, args.seed ^ 0xE7A1);
@@ -526,77 +438,6 @@ fn model_only(args: &Args, config: &LearnConfig, task: &HittingTask) -> Result<L
         evaluation,
         seconds,
     })
-}
-
-/// Every dimension of the state at its own spread: what a learner starting from nothing
-/// knows of how the stroke varies.
-pub const ISOTROPIC: [f64; CONTEXT_DIM] = [1.0; CONTEXT_DIM];
-
-/// How quickly the contact-aware prior's stroke changes along each dimension of the
-/// state, in units of that dimension's spread: the posture at the hit follows where the
-/// ball crosses the plane (y and z at a fifth and three tenths of their spread) and
-/// barely how fast it comes (its velocity at two to three spreads). Found by a
-/// coordinate search on held-out plans; on 1024 features it lands the fitted prior a
-/// median 3.9 cm from τ_des in the model's world against 7.5 cm with every dimension at
-/// its spread (docs/results/learning.md).
-pub const PRIOR_LENGTH_SCALES: [f64; CONTEXT_DIM] =
-    [1.0, 0.2, 0.3, 3.0, 2.0, 3.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0];
-
-/// θ = 0 (the ProMP's mean at the hit) in every state, exploration `sigma`, on `count`
-/// RFFs of the standardised state (each dimension scaled by its spread over sampled
-/// states, so that T's tenth of a second counts as much as a metre of target, times its
-/// `length_scales` entry) with the thesis's bandwidth rule in those units: the mean
-/// pairwise distance of the states.
-pub fn initial_policy(
-    task: &HittingTask,
-    count: usize,
-    sigma: f64,
-    seed: u64,
-    length_scales: &[f64; CONTEXT_DIM],
-) -> GaussianPolicy {
-    let mut rng = SmallRng::seed_from_u64(0xFEA7 ^ seed);
-    let dim = task.context_dim();
-    let states: Vec<DVector<f64>> = (0..200)
-        .map(|_| {
-            let mut s = DVector::zeros(dim);
-            task.sample_context(&mut rng, s.as_mut_slice());
-            s
-        })
-        .collect();
-    let n = states.len() as f64;
-    let mean: Vec<f64> = (0..dim)
-        .map(|j| states.iter().map(|s| s[j]).sum::<f64>() / n)
-        .collect();
-    // A dimension that does not vary (one target, a launcher without spin) tells the
-    // policy nothing: its features are blind to it (an infinite scale), so that a spin
-    // the filter reads into a spinless ball cannot turn them. One that varies is
-    // resolved no finer than rallyd knows it (a launcher's 150 rad/s of topspin varies
-    // by 1 rad/s between throws; its estimate by 20).
-    let scale: Vec<f64> = (0..dim)
-        .map(|j| {
-            let var = states.iter().map(|s| (s[j] - mean[j]).powi(2)).sum::<f64>() / n;
-            let resolution = STATE_RESOLUTION.get(j).copied().unwrap_or(0.0);
-            if var > 1e-12 {
-                (var.sqrt() * length_scales[j]).max(resolution)
-            } else {
-                f64::INFINITY
-            }
-        })
-        .collect();
-    let standardized: Vec<DVector<f64>> = states
-        .iter()
-        .map(|s| DVector::from_fn(dim, |j, _| (s[j] - mean[j]) / scale[j]))
-        .collect();
-    let bandwidth = mean_pairwise_distance(&standardized).unwrap_or(1.0);
-    let features = Features::RandomFourier(RandomFourierFeatures::standardized(
-        count, &mean, &scale, bandwidth, &mut rng,
-    ));
-    let actions = task.action_dim();
-    GaussianPolicy::contextual(
-        features,
-        &DVector::zeros(actions),
-        &DVector::from_element(actions, sigma),
-    )
 }
 
 fn resume(args: &Args, path: &Path) -> Result<Option<Checkpoint>, Failure> {
@@ -691,50 +532,4 @@ pub(super) fn write_curve(out: &Path, curve: &[CurvePoint]) -> Result<PathBuf, F
     };
     plot::lines(&png, &chart, &series).map_err(Failure::failed)?;
     Ok(png)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::evaluation::mean_strokes;
-
-    /// The median distance from τ_des at which `policy`'s mean lands on fresh balls.
-    fn landing_median(task: &HittingTask, policy: &GaussianPolicy) -> f64 {
-        let mut errors: Vec<f64> = mean_strokes(task, policy, 400, 0x7E57, None)
-            .iter()
-            .filter_map(|(context, stroke)| {
-                Some(
-                    (stroke.outcome.landing? - task.target_of(context))
-                        .xy()
-                        .norm(),
-                )
-            })
-            .collect();
-        assert!(errors.len() > 380, "{} of 400 landed", errors.len());
-        errors.sort_by(f64::total_cmp);
-        errors[errors.len() / 2]
-    }
-
-    /// The same plans, fitted on features at the prior's length scales and at every
-    /// dimension's spread: the first land nearer τ_des (they resolve where the ball
-    /// crosses the plane, which decides the posture at the hit).
-    #[test]
-    fn the_priors_length_scales_fit_its_strokes_nearer_than_isotropic_features() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/learn.toml");
-        let config = LearnConfig::load(Some(&root)).unwrap();
-        let task = task(&config).unwrap();
-        let fitted = |scales: &[f64; CONTEXT_DIM]| {
-            let mut policy = initial_policy(&task, 1024, 0.01, 1, scales);
-            fit_plans(&mut policy, &plans(&task, 3000, 5), 0.01);
-            landing_median(&task, &policy)
-        };
-        let (scaled, isotropic) = (fitted(&PRIOR_LENGTH_SCALES), fitted(&ISOTROPIC));
-        println!(
-            "landing median on 3000 plans: {scaled:.3} m at the prior's length scales, {isotropic:.3} m isotropic"
-        );
-        assert!(
-            scaled < 0.8 * isotropic,
-            "at the prior's length scales {scaled:.3} m, isotropic {isotropic:.3} m"
-        );
-    }
 }
