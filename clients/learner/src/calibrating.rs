@@ -105,14 +105,6 @@ fn replan(
         .replanned(w)
         .map_err(|e| Failure::Failed(anyhow!("the calibrated model: {e}")))?;
     let (policy, fit) = prior_policy(&planner, config, features, seed);
-    rally_program::errln!(
-        "rally learn: the re-planned prior: {} of its {} plans beyond the ProMP's edge, \
-         fitted {} (fresh states a median {:.3} m from τ_des; {:.3} m the other way)",
-        fit.clamped,
-        fit.planned,
-        fit.edge.describe(),
-        fit.held_out_median_m[fit.edge as usize],
-        fit.held_out_median_m[1 - fit.edge as usize],
-    );
+    rally_program::errln!("rally learn: the re-planned prior: {}", fit.edge_choice());
     Ok(Some(policy))
 }

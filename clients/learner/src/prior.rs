@@ -99,6 +99,29 @@ pub struct ModelFit {
     pub held_out_median_m: [f64; 2],
 }
 
+impl ModelFit {
+    /// How the edge's plans were fitted and what that came to, in words.
+    pub fn edge_choice(&self) -> String {
+        let (how, chosen, other) = match self.edge {
+            EdgePlans::LeftOut => (
+                "left out",
+                self.held_out_median_m[0],
+                self.held_out_median_m[1],
+            ),
+            EdgePlans::AtTheEdge => (
+                "at the edge",
+                self.held_out_median_m[1],
+                self.held_out_median_m[0],
+            ),
+        };
+        format!(
+            "{} of {} plans beyond the ProMP's edge, fitted with them {how} (fresh states a \
+             median {chosen:.3} m from τ_des; {other:.3} m the other way)",
+            self.clamped, self.planned
+        )
+    }
+}
+
 /// The contact-aware prior as a policy on `count` RFFs: its θ for each of `states`
 /// states of the task, fitted by ridge regression ([`fit_plans`]); σ is the fit's
 /// residual, at least `sigma`.
@@ -153,27 +176,17 @@ pub enum EdgePlans {
     /// Left out: their extreme θ would pull their neighbours' strokes off theirs. Right
     /// where few strokes need the edge (the nominal world: 8 %).
     #[default]
-    LeftOut = 0,
+    LeftOut,
     /// Fitted at |θ| ≤ [`EDGE_THETA`], the edge all but reached: where most strokes need
     /// it (a lively drag, slack strings), leaving them out leaves the policy to
     /// extrapolate into the very states that need the edge.
-    AtTheEdge = 1,
-}
-
-impl EdgePlans {
-    /// How the fit took the edge's plans, in words.
-    pub fn describe(self) -> &'static str {
-        match self {
-            EdgePlans::LeftOut => "with them left out",
-            EdgePlans::AtTheEdge => "with them at the edge",
-        }
-    }
+    AtTheEdge,
 }
 
 /// The θ an edge plan is fitted at: the squashing's sigmoid at 98 % of the way to the
-/// edge, a value the fit can follow from its neighbours' (on the plans of a world whose
-/// strokes need the edge three times in four, ±3 and ±5 fitted its held-out strokes
-/// farther than ±4 did; docs/results/learning.md).
+/// edge, a value the fit can follow from its neighbours' (on the balls of a world whose
+/// strokes need the edge three times in four, ±4 landed the most within 20 cm of τ_des:
+/// 79 % against 73 % at ±3 and 76 % at ±5; docs/results/learning.md).
 pub const EDGE_THETA: f64 = 4.0;
 
 /// Fresh states each way of fitting is judged on: the one whose mean lands nearer τ_des

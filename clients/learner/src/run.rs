@@ -418,16 +418,12 @@ fn model_only(args: &Args, config: &LearnConfig, task: &HittingTask) -> Result<L
     write_json(&args.out, &policy)?;
     if !args.quiet {
         rally_program::errln!(
-            "the contact-aware prior planned {} of {states} states ({} beyond the ProMP's \
-             ±{}σ, taken at its edge); fitted on {} features in {seconds:.1} s {} (fresh \
-             states a median {:.3} m from τ_des; {:.3} m the other way)",
+            "the contact-aware prior planned {} of {states} states and was fitted on {} \
+             features in {seconds:.1} s (the ProMP's edge at ±{}σ); {}",
             fit.planned,
-            fit.clamped,
-            config.task.width,
             args.features(),
-            fit.edge.describe(),
-            fit.held_out_median_m[fit.edge as usize],
-            fit.held_out_median_m[1 - fit.edge as usize],
+            config.task.width,
+            fit.edge_choice(),
         );
     }
     let evaluation = evaluate(task, &policy, args.eval_balls, args.seed ^ 0xE7A1);
