@@ -90,7 +90,8 @@ pub fn initial_policy(
 pub struct ModelFit {
     /// States the prior planned a return for, of the states it was fitted on.
     pub planned: usize,
-    /// Of those, the ones whose ρ lies beyond the ProMP's ±width σ (taken at the edge).
+    /// Of those, the ones whose ρ lies beyond the ProMP's ±width σ (a stroke the ProMP
+    /// can play only at its edge).
     pub clamped: usize,
     /// How the fit took those.
     pub edge: EdgePlans,
@@ -134,10 +135,7 @@ pub fn model_policy(
 ) -> (GaussianPolicy, ModelFit) {
     let mut policy = initial_policy(task, count, sigma, seed, &PRIOR_LENGTH_SCALES);
     let planned = plans(task, states, seed);
-    let clamped = planned
-        .iter()
-        .filter(|(_, t)| t.iter().any(|v| v.abs() > 6.0))
-        .count();
+    let clamped = planned.iter().filter(|(_, t)| beyond_the_edge(t)).count();
     let (edge, held_out_median_m) = fit_plans(task, &mut policy, &planned, sigma, seed);
     let fit = ModelFit {
         planned: planned.len(),
@@ -174,13 +172,20 @@ pub(crate) fn plans(task: &HittingTask, states: usize, seed: u64) -> Vec<(Vec<f6
 #[serde(rename_all = "snake_case")]
 pub enum EdgePlans {
     /// Left out: their extreme θ would pull their neighbours' strokes off theirs. Right
-    /// where few strokes need the edge (the nominal world: 8 %).
+    /// where few strokes need the edge (the nominal world: 7–8 %).
     #[default]
     LeftOut,
     /// Fitted at |θ| ≤ [`EDGE_THETA`], the edge all but reached: where most strokes need
     /// it (a lively drag, slack strings), leaving them out leaves the policy to
     /// extrapolate into the very states that need the edge.
     AtTheEdge,
+}
+
+/// Whether a plan's θ has a ρ at or beyond the ProMP's edge: the inverse squashing puts
+/// such a ρ at |θ| = ln(999) ≈ 6.9 (`meta_parameters_inverse`); |θ| > 6 is a ρ within a
+/// quarter of a percent of the edge, or past it.
+fn beyond_the_edge(theta: &[f64]) -> bool {
+    theta.iter().any(|v| v.abs() > 6.0)
 }
 
 /// The θ an edge plan is fitted at: the squashing's sigmoid at 98 % of the way to the
@@ -205,7 +210,6 @@ fn fit_plans(
     sigma: f64,
     seed: u64,
 ) -> (EdgePlans, [f64; 2]) {
-    let beyond = |t: &[f64]| t.iter().any(|v| v.abs() > 6.0);
     let mut features = DMatrix::zeros(policy.feature_count(), planned.len());
     let mut phi = vec![0.0; policy.feature_count()];
     for (i, (s, _)) in planned.iter().enumerate() {
@@ -222,7 +226,7 @@ fn fit_plans(
         });
         let weights: Vec<f64> = planned
             .iter()
-            .map(|(_, t)| if beyond(t) { edge_weight } else { 1.0 })
+            .map(|(_, t)| if beyond_the_edge(t) { edge_weight } else { 1.0 })
             .collect();
         let mut candidate = policy.clone();
         // A fit that fails (too few plans) leaves θ = 0, the thesis's start, which the
@@ -247,7 +251,7 @@ fn fit_plans(
 }
 
 /// The median distance from τ_des at which `policy`'s mean lands on [`HELD_OUT`] fresh
-/// states (a ball not returned counts as infinitely far), m.
+/// states (a ball it misses counts as infinitely far), m.
 fn held_out_median(task: &HittingTask, policy: &GaussianPolicy, seed: u64) -> f64 {
     let mut errors: Vec<f64> = mean_strokes(task, policy, HELD_OUT, 0x4E1D ^ seed, None)
         .iter()
@@ -346,10 +350,7 @@ mod tests {
             .unwrap();
         for (name, task) in [("slack", &slack), ("nominal", &nominal)] {
             let planned = plans(task, 3000, 5);
-            let edge = planned
-                .iter()
-                .filter(|(_, t)| t.iter().any(|v| v.abs() > 6.0))
-                .count() as f64
+            let edge = planned.iter().filter(|(_, t)| beyond_the_edge(t)).count() as f64
                 / planned.len() as f64;
             let mut chosen = initial_policy(task, 1024, 0.01, 1, &PRIOR_LENGTH_SCALES);
             let (choice, held_out) = fit_plans(task, &mut chosen, &planned, 0.01, 1);
