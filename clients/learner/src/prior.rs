@@ -103,17 +103,10 @@ pub struct ModelFit {
 impl ModelFit {
     /// How the edge's plans were fitted and what that came to, in words.
     pub fn edge_choice(&self) -> String {
+        let [left_out, at_edge] = self.held_out_median_m;
         let (how, chosen, other) = match self.edge {
-            EdgePlans::LeftOut => (
-                "left out",
-                self.held_out_median_m[0],
-                self.held_out_median_m[1],
-            ),
-            EdgePlans::AtTheEdge => (
-                "at the edge",
-                self.held_out_median_m[1],
-                self.held_out_median_m[0],
-            ),
+            EdgePlans::LeftOut => ("left out", left_out, at_edge),
+            EdgePlans::AtTheEdge => ("at the edge", at_edge, left_out),
         };
         format!(
             "{} of {} plans beyond the ProMP's edge, fitted with them {how} (fresh states a \
@@ -202,7 +195,7 @@ const HELD_OUT: usize = 500;
 /// small to shrink), σ the residual's, at least `sigma`: with the edge plans left out and
 /// with them at the edge, whichever lands a lower median from τ_des on [`HELD_OUT`] fresh
 /// states of `task` drawn from `seed` (a world unlike the nominal one can need the edge
-/// for most of its strokes). Returns the choice and both medians, m, indexed by it.
+/// for most of its strokes). Returns the choice and both medians (left out, at the edge), m.
 fn fit_plans(
     task: &HittingTask,
     policy: &mut GaussianPolicy,
@@ -253,7 +246,19 @@ fn fit_plans(
 /// The median distance from τ_des at which `policy`'s mean lands on [`HELD_OUT`] fresh
 /// states (a ball it misses counts as infinitely far), m.
 fn held_out_median(task: &HittingTask, policy: &GaussianPolicy, seed: u64) -> f64 {
-    let mut errors: Vec<f64> = mean_strokes(task, policy, HELD_OUT, 0x4E1D ^ seed, None)
+    let errors = landing_errors(task, policy, HELD_OUT, 0x4E1D ^ seed);
+    errors[errors.len() / 2]
+}
+
+/// How far from τ_des `policy`'s mean lands on `balls` fresh states drawn from `seed`,
+/// nearest first (a ball it misses at infinity), m.
+fn landing_errors(
+    task: &HittingTask,
+    policy: &GaussianPolicy,
+    balls: usize,
+    seed: u64,
+) -> Vec<f64> {
+    let mut errors: Vec<f64> = mean_strokes(task, policy, balls, seed, None)
         .iter()
         .map(|(context, stroke)| {
             stroke
@@ -263,7 +268,7 @@ fn held_out_median(task: &HittingTask, policy: &GaussianPolicy, seed: u64) -> f6
         })
         .collect();
     errors.sort_by(f64::total_cmp);
-    errors[errors.len() / 2]
+    errors
 }
 
 /// The prior of `task` as `--algo model` ships it: fitted on `features` RFFs over
@@ -295,19 +300,10 @@ mod tests {
     /// The median distance from τ_des at which `policy`'s mean lands on fresh balls
     /// (other balls than those a fit is judged on).
     fn landing_median(task: &HittingTask, policy: &GaussianPolicy) -> f64 {
-        let mut errors: Vec<f64> = mean_strokes(task, policy, 400, 0x7E57, None)
-            .iter()
-            .filter_map(|(context, stroke)| {
-                Some(
-                    (stroke.outcome.landing? - task.target_of(context))
-                        .xy()
-                        .norm(),
-                )
-            })
-            .collect();
-        assert!(errors.len() > 380, "{} of 400 landed", errors.len());
-        errors.sort_by(f64::total_cmp);
-        errors[errors.len() / 2]
+        let errors = landing_errors(task, policy, 400, 0x7E57);
+        let landed = errors.partition_point(|e| e.is_finite());
+        assert!(landed > 380, "{landed} of 400 landed");
+        errors[landed / 2]
     }
 
     /// The same plans, fitted on features at the prior's length scales and at every
