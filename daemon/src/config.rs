@@ -91,6 +91,10 @@ pub struct ControlConfig {
     /// each joint's effort limit (the URDF's), within the limits above: a stop the
     /// motors can follow.
     pub stop_torque_share: f64,
+    /// Play each stroke ahead of its plan by the lag the arm follows the setpoints with,
+    /// as rallyd measures it on its swings (command path, drives, servo): the racket
+    /// then meets the ball on time. False: the lag is measured and reported only.
+    pub lead_commands: bool,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -232,6 +236,7 @@ impl Default for ControlConfig {
             acceleration_limits: [100.0; DOF],
             jerk_limits: [8000.0; DOF],
             stop_torque_share: 0.5,
+            lead_commands: true,
         }
     }
 }

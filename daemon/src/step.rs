@@ -333,6 +333,8 @@ impl Step {
             ball_spin: self.controller.spin(),
             drag_prior: self.controller.drag_prior(),
             drag_prior_balls: self.controller.drag_prior_balls(),
+            command_lag: self.controller.command_lag().0,
+            command_lag_swings: self.controller.command_lag().1,
         }
     }
 

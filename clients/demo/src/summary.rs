@@ -11,7 +11,7 @@ use crate::Args;
 use crate::ball::Ball;
 use crate::online;
 use crate::play::Record;
-use rally_cli::live::status::drag_prior;
+use rally_cli::live::status::{command_lag, drag_prior};
 use rally_program::failure::Failure;
 
 /// The run's summary, also the `--json` line.
@@ -47,6 +47,10 @@ pub struct Summary {
     /// balls' tracks it was taken from (0: the estimator config's).
     drag_prior: [f64; 2],
     drag_prior_balls: u64,
+    /// How late the arm followed rallyd's setpoints, s, as its swings told (null before
+    /// one did; strokes are played that much early), and from how many swings.
+    command_lag: f64,
+    command_lag_swings: u64,
     commit_p99_us: f64,
     jitter_p99_us: f64,
     overruns: u64,
@@ -143,6 +147,8 @@ impl Summary {
             mean_cost: mean(&costs),
             drag_prior: t.drag_prior,
             drag_prior_balls: t.drag_prior_balls,
+            command_lag: t.command_lag,
+            command_lag_swings: t.command_lag_swings,
             commit_p99_us: t.commit_p99_us,
             jitter_p99_us: t.jitter_p99_us,
             overruns: t.overruns,
@@ -230,12 +236,16 @@ impl Summary {
     }
 
     /// What rallyd's loop did and learnt, and how long it all took.
-    fn timing_rows(&self) -> [(&'static str, String); 7] {
+    fn timing_rows(&self) -> [(&'static str, String); 8] {
         [
             ("mean cost (eq. 5.5)", format!("{:.2}", self.mean_cost)),
             (
                 "rallyd's drag prior",
                 drag_prior(self.drag_prior, self.drag_prior_balls),
+            ),
+            (
+                "rallyd's command lag",
+                command_lag(self.command_lag, self.command_lag_swings),
             ),
             (
                 "commit latency p99",

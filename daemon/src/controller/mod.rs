@@ -5,6 +5,7 @@
 //! allocates nothing (tests/allocations.rs counts).
 
 mod episode;
+mod lag;
 mod reaim;
 mod report;
 mod state;
@@ -26,6 +27,7 @@ use rally_ipc::{to_ns, to_seconds};
 use rand::RngExt;
 
 use self::episode::{Episode, Pending, Retract, Swing, Watch};
+use self::lag::CommandLag;
 pub use self::report::Finished;
 use self::state::State;
 use crate::config::RallydConfig;
@@ -80,6 +82,8 @@ pub struct Controller {
     predictor: CrossingPredictor,
     /// The drag the last balls' tracks ended with: the next track's prior.
     drag_prior: LearnedDragPrior,
+    /// How late the arm follows the setpoints: the strokes are played that much early.
+    lag: CommandLag,
     committer: Committer,
     /// The stroke being played (its weights rewritten at each commit).
     trajectory: Trajectory,
@@ -134,6 +138,7 @@ impl Controller {
             outgoing: ChosenFilter::new(config.estimator.filter, estimator),
             predictor: CrossingPredictor::new(estimator),
             drag_prior: LearnedDragPrior::new(estimator.drag_prior),
+            lag: CommandLag::new(c.period, c.lead_commands),
             state: State::new(
                 [config.hitting.target[0], config.hitting.target[1]],
                 config.hitting.seed,
@@ -244,6 +249,12 @@ impl Controller {
         self.drag_prior.balls() as u64
     }
 
+    /// How late the arm follows rallyd's setpoints, s, as its swings told (NaN before
+    /// one has), and from how many swings.
+    pub fn command_lag(&self) -> (f64, u64) {
+        (self.lag.lag(), self.lag.swings() as u64)
+    }
+
     /// The spin the estimate flies with, rad/s (NaN when not tracking).
     pub fn spin(&self) -> [f64; 3] {
         self.state.spin
@@ -280,6 +291,7 @@ impl Controller {
             }
             _ => {}
         }
+        self.lag.interrupt();
         self.safety
             .start_stop(measured.map(|state| (&state.q, &state.qd)));
         self.filter.reset();
@@ -328,6 +340,9 @@ impl Controller {
     ) -> Result<Setpoint, NonFinite> {
         if let Episode::Swing(swing) = &mut self.state.episode {
             swing.first_tick = false;
+            if !swing.hit_recorded {
+                self.lag.measured(state.sequence, &state.q);
+            }
         }
         let fresh = self.observe(observations);
         if let Some(pending) = &self.state.pending
@@ -343,7 +358,8 @@ impl Controller {
         }
         let (mut q, mut qd, mut qdd) = (self.rest, [0.0; DOF], [0.0; DOF]);
         match self.state.episode {
-            Episode::Swing(swing) if now - swing.start >= swing.duration => {
+            Episode::Swing(swing) if self.stroke_time(&swing, now) >= swing.duration => {
+                self.lag.swing_ended();
                 self.state.pending = Some(Pending {
                     report: swing.report,
                     watch: swing.watch,
@@ -352,7 +368,8 @@ impl Controller {
                 self.state.episode = self.retract_from(now, &self.safety.last_position());
             }
             Episode::Swing(swing) => {
-                self.stroke_setpoint(&swing, now - swing.start, &mut q, &mut qd, &mut qdd);
+                let t = self.stroke_time(&swing, now);
+                self.stroke_setpoint(&swing, t, &mut q, &mut qd, &mut qdd);
                 if !swing.hit_recorded && now >= swing.hit_time {
                     self.record_hit(state, swing.hit_time);
                 }
@@ -376,7 +393,14 @@ impl Controller {
             }
         }
         self.safety.filter(&mut q, &mut qd, &mut qdd)?;
+        self.lag.sent(&q);
         Ok((q, qd, qdd))
+    }
+
+    /// Where in its stroke a swing's setpoint is at `now`: the command path's lag ahead
+    /// of the plan, so that the arm is where the plan puts it at the plan's time.
+    fn stroke_time(&self, swing: &Swing, now: f64) -> f64 {
+        now - swing.start + self.lag.lead()
     }
 
     /// The swing's setpoint `t` s into its stroke: the stroke, started where the arm

@@ -58,7 +58,7 @@ impl Controller {
         let Episode::Swing(mut swing) = self.state.episode else {
             return;
         };
-        let t = now - swing.start;
+        let t = self.stroke_time(&swing, now);
         let (mut old_q, mut old_qd, mut scratch) = ([0.0; DOF], [0.0; DOF], [0.0; DOF]);
         self.stroke_setpoint(&swing, t, &mut old_q, &mut old_qd, &mut scratch);
         // The hit stays at the stroke's hit phase: the stroke stretches or shrinks to it.

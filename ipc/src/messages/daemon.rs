@@ -145,7 +145,7 @@ impl DropReason {
 
 /// rallyd → operator, 10 Hz and at once when the phase or the faults change.
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("rally::v4::Telemetry")]
+#[type_name("rally::v5::Telemetry")]
 #[repr(C)]
 pub struct Telemetry {
     /// Strictly increasing, one per sample.
@@ -212,6 +212,11 @@ pub struct Telemetry {
     pub drag_prior: [f64; 2],
     /// How many balls that prior is taken from (0: the configured one).
     pub drag_prior_balls: u64,
+    /// How late the arm follows rallyd's setpoints, s, as its swings told (NaN before
+    /// the first): with `[control] lead_commands`, strokes are played this much early.
+    pub command_lag: f64,
+    /// How many swings that lag is learned from.
+    pub command_lag_swings: u64,
 }
 
 impl Telemetry {
@@ -523,7 +528,7 @@ mod layout {
 
     #[test]
     fn the_documented_layouts_are_the_code_s() {
-        assert_eq!((size_of::<Telemetry>(), align_of::<Telemetry>()), (432, 8));
+        assert_eq!((size_of::<Telemetry>(), align_of::<Telemetry>()), (448, 8));
         let telemetry = [
             offset_of!(Telemetry, phase),
             offset_of!(Telemetry, faults),
@@ -545,12 +550,14 @@ mod layout {
             offset_of!(Telemetry, ball_spin),
             offset_of!(Telemetry, drag_prior),
             offset_of!(Telemetry, drag_prior_balls),
+            offset_of!(Telemetry, command_lag),
+            offset_of!(Telemetry, command_lag_swings),
         ];
         assert_eq!(
             telemetry,
             [
                 16, 20, 24, 48, 80, 96, 104, 112, 168, 184, 192, 200, 216, 264, 312, 320, 328, 384,
-                408, 424
+                408, 424, 432, 440
             ]
         );
         assert_eq!(

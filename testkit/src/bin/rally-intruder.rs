@@ -163,5 +163,7 @@ fn zeroed_telemetry() -> Telemetry {
         ball_spin: [0.0; 3],
         drag_prior: [0.11, 0.03],
         drag_prior_balls: 0,
+        command_lag: f64::NAN,
+        command_lag_swings: 0,
     }
 }

@@ -71,6 +71,10 @@ struct Status {
     drag_prior: [f64; 2],
     /// How many balls it is taken from (0: the estimator config's).
     drag_prior_balls: u64,
+    /// How late the arm follows rallyd's setpoints, s (null before a swing told it),
+    /// and from how many swings.
+    command_lag: f64,
+    command_lag_swings: u64,
     /// τ_des of the next commit, m.
     target: [f64; 2],
     backend: Backend,
@@ -195,6 +199,15 @@ pub fn drag_prior([k, sigma]: [f64; 2], balls: u64) -> String {
     }
 }
 
+/// Telemetry's command lag in words: `… ms (from the last … swings)`.
+pub fn command_lag(lag: f64, swings: u64) -> String {
+    if lag.is_finite() {
+        format!("{:.1} ms (from {swings} swings)", lag * 1e3)
+    } else {
+        "– (no swing has told it yet)".to_owned()
+    }
+}
+
 pub fn status(args: &StatusArgs) -> Result<(), Failure> {
     let link = Link::open(&args.remote, "rally-status")?;
     let feed = link.subscribe(&services::TELEMETRY)?;
@@ -265,6 +278,8 @@ impl Status {
             ball_spin: t.ball_spin,
             drag_prior: t.drag_prior,
             drag_prior_balls: t.drag_prior_balls,
+            command_lag: t.command_lag,
+            command_lag_swings: t.command_lag_swings,
             target: t.target,
             backend: Backend {
                 status: backend_status(t.backend_status),
@@ -314,6 +329,11 @@ impl Status {
             out,
             "drag prior {}",
             drag_prior(self.drag_prior, self.drag_prior_balls)
+        )?;
+        writeln!(
+            out,
+            "command lag {}",
+            command_lag(self.command_lag, self.command_lag_swings)
         )?;
         writeln!(
             out,
