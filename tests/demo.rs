@@ -54,7 +54,13 @@ fn learn(dir: &Path, name: &str, args: &[&str]) -> String {
 
 fn demo(dir: &Path, policy: &str, throws: &str) -> Value {
     let out = dir.join(format!("demo-{throws}-{}", policy.len()));
-    let run = rally(&[
+    demo_in(&out, policy, throws, &[])
+}
+
+/// `rally demo` in lockstep with `args` besides, its output in `out`.
+fn demo_in(out: &Path, policy: &str, throws: &str, args: &[&str]) -> Value {
+    let folder = out.to_string_lossy();
+    let mut all = vec![
         "demo",
         "--lockstep",
         "--throws",
@@ -64,8 +70,10 @@ fn demo(dir: &Path, policy: &str, throws: &str) -> Value {
         "--json",
         "--quiet",
         "--out",
-        &out.to_string_lossy(),
-    ]);
+        &folder,
+    ];
+    all.extend_from_slice(args);
+    let run = rally(&all);
     rally_testkit::success("rally demo", &run);
     for figure in ["hitting_plane.png", "landing.png", "balls.csv"] {
         assert!(out.join(figure).exists(), "{figure} written");
@@ -174,6 +182,83 @@ fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
         k.is_some_and(|k| (k - 1.27 * 0.11).abs() < 0.05 * 1.27 * 0.11) && balls >= Some(5),
         "rallyd's drag prior {k:?} from {balls:?} balls: {run}"
     );
+}
+
+/// rallyd learns how late the arm follows its setpoints and plays the strokes that much
+/// early. The truth is the world's own command delay: in a world whose commands reach the
+/// motors 10 ms late (and nothing else unlike the model), the lag rallyd learns is the
+/// nominal arm's plus 10 ms (measured: 2.00 and 11.92 ms). Played ahead, the racket meets
+/// the ball as near as in the nominal world, by rallyd's own view at the planned hit
+/// (measured: 0.018 m in both; with `lead_commands = false` in the late world, 0.046 m).
+#[test]
+fn rallyd_learns_the_command_paths_lag_and_plays_ahead_of_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let policy = quick_model();
+    let world = dir.path().join("late.toml");
+    std::fs::write(&world, "[world]\ncommand_delay_ms = 10.0\n").unwrap();
+    let nominal_out = dir.path().join("nominal");
+    let late_out = dir.path().join("late");
+    let nominal = demo_in(&nominal_out, policy, "12", &[]);
+    let late = demo_in(
+        &late_out,
+        policy,
+        "12",
+        &["--world", &world.to_string_lossy()],
+    );
+    let lag = |run: &Value| {
+        let swings = run["command_lag_swings"].as_u64().unwrap_or(0);
+        assert!(swings >= 8, "the lag from {swings} swings: {run}");
+        run["command_lag"].as_f64().unwrap_or(f64::NAN)
+    };
+    let (nominal_lag, late_lag) = (lag(&nominal), lag(&late));
+    assert!(
+        ((late_lag - nominal_lag) - 0.010).abs() < 0.001,
+        "the lag grew by {} ms with a 10 ms command delay ({nominal_lag} s to {late_lag} s)",
+        (late_lag - nominal_lag) * 1e3
+    );
+    let (nominal_miss, late_miss) = (racket_miss(&nominal_out), racket_miss(&late_out));
+    println!(
+        "command lag {:.2} ms nominal, {:.2} ms 10 ms late; racket from the ball at the hit \
+         {nominal_miss:.3} m and {late_miss:.3} m",
+        nominal_lag * 1e3,
+        late_lag * 1e3
+    );
+    assert!(
+        late_miss < nominal_miss + 0.01,
+        "played ahead, the racket met the ball {late_miss} m from it at the planned hit \
+         against {nominal_miss} m with no delay"
+    );
+}
+
+/// The median distance of the racket from the ball at the planned hit, as rallyd saw
+/// them (its episode reports, episodes.jsonl in the demo's output folder `out`).
+fn racket_miss(out: &Path) -> f64 {
+    let reports = std::fs::read_to_string(out.join("episodes.jsonl")).unwrap();
+    let mut misses: Vec<f64> = reports
+        .lines()
+        .filter_map(|line| {
+            let report: Value = serde_json::from_str(line).ok()?;
+            let point = |key: &str| -> Option<Vec<f64>> {
+                report[key].as_array()?.iter().map(Value::as_f64).collect()
+            };
+            let (racket, ball) = (point("racket_at_hit")?, point("ball_at_hit")?);
+            Some(
+                racket
+                    .iter()
+                    .zip(&ball)
+                    .map(|(r, b)| (r - b).powi(2))
+                    .sum::<f64>()
+                    .sqrt(),
+            )
+        })
+        .collect();
+    assert!(
+        misses.len() >= 8,
+        "{} swings recorded: {reports}",
+        misses.len()
+    );
+    misses.sort_by(f64::total_cmp);
+    misses[misses.len() / 2]
 }
 
 /// `rally demo --online` with `args` in the lab world (config/worlds/lab.toml), lockstep,
