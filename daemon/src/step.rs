@@ -302,6 +302,7 @@ impl Step {
     /// Telemetry of the step: everything but the loop's timing, which
     /// [`LoopTiming`](crate::telemetry::LoopTiming) adds (0, or NaN where not measured).
     pub fn telemetry(&self) -> Telemetry {
+        let (command_lag, command_lag_swings) = self.controller.command_lag();
         Telemetry {
             sequence: 0,
             timestamp_ns: self.newest.map_or(0, |n| n.state.timestamp_ns),
@@ -333,8 +334,8 @@ impl Step {
             ball_spin: self.controller.spin(),
             drag_prior: self.controller.drag_prior(),
             drag_prior_balls: self.controller.drag_prior_balls(),
-            command_lag: self.controller.command_lag().0,
-            command_lag_swings: self.controller.command_lag().1,
+            command_lag,
+            command_lag_swings,
         }
     }
 

@@ -26,8 +26,8 @@ const SWINGS: usize = 7;
 /// approach is 0.3–0.6 s: 150–300 ticks).
 const MIN_TICKS: u32 = 50;
 
-/// Below this mean squared joint error per tick at the best shift's neighbours, rad², the
-/// arm did not move enough for its lag to show (a swing that barely left rest).
+/// The best shift must fit better than its neighbours by this much, rad² per tick: else
+/// the arm did not move enough for its lag to show (a swing that barely left rest).
 const MIN_CONTRAST: f64 = 1e-10;
 
 pub struct CommandLag {
@@ -140,8 +140,9 @@ impl CommandLag {
     }
 
     /// The shift that fits this swing best, s: the least error's tick refined by the
-    /// parabola through it and its neighbours; None when the swing told too little or
-    /// its best fit lies at the end of the shifts tried.
+    /// parabola through it and its neighbours (at the newest setpoint, one period: the
+    /// least a tick-by-tick comparison tells); None when the swing told too little or its
+    /// best fit lies at the end of the shifts tried.
     fn swing_lag(&self) -> Option<f64> {
         if self.ticks < MIN_TICKS {
             return None;
