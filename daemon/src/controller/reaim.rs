@@ -84,7 +84,8 @@ impl Controller {
         self.stroke_setpoint(&swing, t, &mut q, &mut qd, &mut scratch);
         swing.handover = Handover {
             start: t,
-            span: crossing.time - now,
+            // Faded out by the hit in the stroke's time, which runs the lead ahead.
+            span: crossing.time - swing.start - t,
             position: std::array::from_fn(|j| old_q[j] - q[j]),
             velocity: std::array::from_fn(|j| old_qd[j] - qd[j]),
         };
