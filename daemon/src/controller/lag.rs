@@ -17,7 +17,7 @@ use rally_core::robot::DOF;
 
 /// Shifts tried, in ticks: up to 64 ms at 500 Hz, beyond any command path a stroke can
 /// be played through.
-pub const MAX_LAG_TICKS: usize = 32;
+const MAX_LAG_TICKS: usize = 32;
 
 /// Swings whose lags the lead is the median of.
 const SWINGS: usize = 7;
