@@ -10,6 +10,7 @@
 
 use super::Estimate;
 use super::config::DragPrior;
+use super::window::median;
 use crate::ball::flight::DRAG;
 
 /// The drag prior the last tracked balls tell, the configured one until enough have.
@@ -95,17 +96,6 @@ impl LearnedDragPrior {
     /// How many balls the prior is taken from now (0 while it is the configured one).
     pub fn balls(&self) -> usize {
         if self.len < Self::FIRST { 0 } else { self.len }
-    }
-}
-
-/// The median of a non-empty slice, sorting it in place.
-fn median(values: &mut [f64]) -> f64 {
-    values.sort_unstable_by(f64::total_cmp);
-    let n = values.len();
-    if n % 2 == 1 {
-        values[n / 2]
-    } else {
-        0.5 * (values[n / 2 - 1] + values[n / 2])
     }
 }
 

@@ -98,9 +98,44 @@ impl<T: Copy + Default, const CAP: usize> Window<T, CAP> {
     }
 }
 
+impl<const CAP: usize> Window<f64, CAP> {
+    /// The median of the items held (None when empty), sorted in a copy on the stack.
+    pub fn median(&self) -> Option<f64> {
+        let mut sorted = [0.0; CAP];
+        for (slot, item) in sorted.iter_mut().zip(self.iter()) {
+            *slot = *item;
+        }
+        (!self.is_empty()).then(|| median(&mut sorted[..self.len]))
+    }
+}
+
+/// The median of a non-empty slice, sorting it in place (no allocation).
+pub fn median(values: &mut [f64]) -> f64 {
+    values.sort_unstable_by(f64::total_cmp);
+    let n = values.len();
+    if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        0.5 * (values[n / 2 - 1] + values[n / 2])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_median_is_of_the_newest_items_held() {
+        let mut w = Window::<f64, 4>::default();
+        assert_eq!(w.median(), None);
+        for x in [9.0, 1.0, 3.0, 2.0, 7.0] {
+            w.push(x);
+        }
+        // 9 has been dropped: the median of 1, 3, 2, 7.
+        assert_eq!(w.median(), Some(2.5));
+        w.push(5.0);
+        assert_eq!(w.median(), Some(4.0));
+    }
 
     #[test]
     fn keeps_the_newest_in_order() {

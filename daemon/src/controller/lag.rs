@@ -13,6 +13,7 @@
 //! The lag is measured against what was sent, not against the plan, so leading by it
 //! leaves it unchanged: the estimate does not chase its own correction.
 
+use rally_core::estimation::window::Window;
 use rally_core::robot::DOF;
 
 /// Shifts tried, in ticks: up to 64 ms at 500 Hz, beyond any command path a stroke can
@@ -33,19 +34,17 @@ const MIN_CONTRAST: f64 = 1e-10;
 pub struct CommandLag {
     period: f64,
     lead_commands: bool,
-    /// The setpoints' q of the last ticks, the newest at `newest`.
-    sent: [[f64; DOF]; MAX_LAG_TICKS],
-    newest: usize,
-    /// How many of `sent` are filled since the last interruption.
-    filled: usize,
+    /// The setpoints' q of the last ticks, oldest first.
+    sent: Window<[f64; DOF], MAX_LAG_TICKS>,
     /// This swing's Σ‖q_measured − q_sent(k + 1 ticks before)‖² per shift k.
     errors: [f64; MAX_LAG_TICKS],
     ticks: u32,
     /// The joint state last measured (a state seen twice is counted once).
     last_sequence: u64,
-    /// The last swings' lags, s, and how many there are.
-    recent: [f64; SWINGS],
+    /// The last swings' lags, s, and how many swings have told one in all.
+    recent: Window<f64, SWINGS>,
     swings: usize,
+    /// Their median (NaN before the first).
     lag: f64,
 }
 
@@ -56,13 +55,11 @@ impl CommandLag {
         Self {
             period,
             lead_commands,
-            sent: [[0.0; DOF]; MAX_LAG_TICKS],
-            newest: 0,
-            filled: 0,
+            sent: Window::default(),
             errors: [0.0; MAX_LAG_TICKS],
             ticks: 0,
             last_sequence: u64::MAX,
-            recent: [0.0; SWINGS],
+            recent: Window::default(),
             swings: 0,
             lag: f64::NAN,
         }
@@ -89,20 +86,18 @@ impl CommandLag {
 
     /// The setpoint sent this tick.
     pub fn sent(&mut self, q: &[f64; DOF]) {
-        self.newest = (self.newest + 1) % MAX_LAG_TICKS;
-        self.sent[self.newest] = *q;
-        self.filled = (self.filled + 1).min(MAX_LAG_TICKS);
+        self.sent.push(*q);
     }
 
     /// The arm as measured (joint state `sequence`), on a tick of a swing's approach to
     /// the hit, before this tick's setpoint is sent.
     pub fn measured(&mut self, sequence: u64, q: &[f64; DOF]) {
-        if sequence == self.last_sequence || self.filled < MAX_LAG_TICKS {
+        if sequence == self.last_sequence || self.sent.len() < MAX_LAG_TICKS {
             return;
         }
         self.last_sequence = sequence;
-        for (k, error) in self.errors.iter_mut().enumerate() {
-            let sent = &self.sent[(self.newest + MAX_LAG_TICKS - k) % MAX_LAG_TICKS];
+        // Newest first: shift k is the setpoint sent k + 1 ticks ago.
+        for (error, sent) in self.errors.iter_mut().zip(self.sent.iter().rev()) {
             *error += q
                 .iter()
                 .zip(sent)
@@ -115,26 +110,21 @@ impl CommandLag {
     /// The swing's approach is over: its lag, if it told one, joins the last swings'.
     pub fn swing_ended(&mut self) {
         if let Some(lag) = self.swing_lag() {
-            self.recent[self.swings % SWINGS] = lag;
+            self.recent.push(lag);
             self.swings += 1;
-            let n = self.swings.min(SWINGS);
-            let mut sorted = self.recent;
-            // In place, on the stack: the tick allocates nothing.
-            sorted[..n].sort_unstable_by(f64::total_cmp);
-            self.lag = if n % 2 == 1 {
-                sorted[n / 2]
-            } else {
-                0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
-            };
+            self.lag = self.recent.median().unwrap_or(f64::NAN);
         }
-        self.errors = [0.0; MAX_LAG_TICKS];
-        self.ticks = 0;
+        self.restart_swing();
     }
 
     /// A fault or a hold broke the stream of setpoints: what was sent before it, and the
     /// swing under way, say nothing of the lag.
     pub fn interrupt(&mut self) {
-        self.filled = 0;
+        self.sent.clear();
+        self.restart_swing();
+    }
+
+    fn restart_swing(&mut self) {
         self.errors = [0.0; MAX_LAG_TICKS];
         self.ticks = 0;
     }
