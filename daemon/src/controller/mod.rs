@@ -357,8 +357,9 @@ impl Controller {
             self.maybe_reaim(now);
         }
         let (mut q, mut qd, mut qdd) = (self.rest, [0.0; DOF], [0.0; DOF]);
-        match self.state.episode {
-            Episode::Swing(swing) if self.stroke_time(&swing, now) >= swing.duration => {
+        if let Episode::Swing(swing) = self.state.episode {
+            let t = self.stroke_time(&swing, now);
+            if t >= swing.duration {
                 self.lag.swing_ended();
                 self.state.pending = Some(Pending {
                     report: swing.report,
@@ -366,15 +367,12 @@ impl Controller {
                     until: self.state.ignore_until,
                 });
                 self.state.episode = self.retract_from(now, &self.safety.last_position());
-            }
-            Episode::Swing(swing) => {
-                let t = self.stroke_time(&swing, now);
+            } else {
                 self.stroke_setpoint(&swing, t, &mut q, &mut qd, &mut qdd);
                 if !swing.hit_recorded && now >= swing.hit_time {
                     self.record_hit(state, swing.hit_time);
                 }
             }
-            _ => {}
         }
         if let Episode::Retract(retract) = self.state.episode {
             let s = (now - retract.start) / retract.duration;
