@@ -187,9 +187,10 @@ fn online_the_aim_closes_the_gap_of_a_world_unlike_the_model() {
 /// rallyd learns how late the arm follows its setpoints and plays the strokes that much
 /// early. The truth is the world's own command delay: in a world whose commands reach the
 /// motors 10 ms late (and nothing else unlike the model), the lag rallyd learns is the
-/// nominal arm's plus 10 ms (measured: 2.00 and 11.92 ms). Played ahead, the racket meets
-/// the ball as near as in the nominal world, by rallyd's own view at the planned hit
-/// (measured: 0.018 m in both; with `lead_commands = false` in the late world, 0.046 m).
+/// nominal arm's plus 10 ms (measured over four runs: 2.00 and 11.87–11.93 ms). Played
+/// ahead, the racket meets the ball as near as in the nominal world, by rallyd's own view
+/// at the planned hit (measured: 0.018 m nominal, 0.016–0.019 m late; with
+/// `lead_commands = false` in the late world, 0.046 m).
 #[test]
 fn rallyd_learns_the_command_paths_lag_and_plays_ahead_of_it() {
     let dir = tempfile::tempdir().unwrap();
@@ -216,6 +217,12 @@ fn rallyd_learns_the_command_paths_lag_and_plays_ahead_of_it() {
         "the lag grew by {} ms with a 10 ms command delay ({nominal_lag} s to {late_lag} s)",
         (late_lag - nominal_lag) * 1e3
     );
+    let racket_miss = |out: &Path| {
+        let misses = racket_misses(out);
+        let swung = misses.iter().flatten().count();
+        assert!(swung >= 8, "{swung} swings recorded in {}", out.display());
+        median_of(&misses)
+    };
     let (nominal_miss, late_miss) = (racket_miss(&nominal_out), racket_miss(&late_out));
     println!(
         "command lag {:.2} ms nominal, {:.2} ms 10 ms late; racket from the ball at the hit \
@@ -230,35 +237,23 @@ fn rallyd_learns_the_command_paths_lag_and_plays_ahead_of_it() {
     );
 }
 
-/// The median distance of the racket from the ball at the planned hit, as rallyd saw
-/// them (its episode reports, episodes.jsonl in the demo's output folder `out`).
-fn racket_miss(out: &Path) -> f64 {
+/// Each episode's distance of the racket from the ball at the planned hit, as rallyd saw
+/// them (its episode reports, episodes.jsonl in the demo's output folder `out`); None
+/// for a ball not swung at.
+fn racket_misses(out: &Path) -> Vec<Option<f64>> {
     let reports = std::fs::read_to_string(out.join("episodes.jsonl")).unwrap();
-    let mut misses: Vec<f64> = reports
+    reports
         .lines()
-        .filter_map(|line| {
+        .map(|line| {
             let report: Value = serde_json::from_str(line).ok()?;
             let point = |key: &str| -> Option<Vec<f64>> {
                 report[key].as_array()?.iter().map(Value::as_f64).collect()
             };
             let (racket, ball) = (point("racket_at_hit")?, point("ball_at_hit")?);
-            Some(
-                racket
-                    .iter()
-                    .zip(&ball)
-                    .map(|(r, b)| (r - b).powi(2))
-                    .sum::<f64>()
-                    .sqrt(),
-            )
+            let squared = racket.iter().zip(&ball).map(|(r, b)| (r - b).powi(2));
+            Some(squared.sum::<f64>().sqrt())
         })
-        .collect();
-    assert!(
-        misses.len() >= 8,
-        "{} swings recorded: {reports}",
-        misses.len()
-    );
-    misses.sort_by(f64::total_cmp);
-    misses[misses.len() / 2]
+        .collect()
 }
 
 /// `rally demo --online` with `args` in the lab world (config/worlds/lab.toml), lockstep,
@@ -304,7 +299,7 @@ fn landing_errors(out: &Path) -> Vec<Option<f64>> {
         .collect()
 }
 
-/// The median of the balls' landing errors that there are.
+/// The median of the values that there are (a landing error, a racket's miss; None left out).
 fn median_of(balls: &[Option<f64>]) -> f64 {
     let mut e: Vec<f64> = balls.iter().flatten().copied().collect();
     e.sort_by(f64::total_cmp);
