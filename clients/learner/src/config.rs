@@ -33,7 +33,7 @@ pub struct LearnConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct PolicyConfig {
     /// The initial exploration σ of every θ component (θ lives in sigmoid space: θ = 0
-    /// is the ProMP's mean at the hit, ±2 spans most of ±3σ of it).
+    /// is the ProMP's mean at the hit, ±2 spans most of its ±`WIDTH` σ).
     pub sigma: f64,
     /// No σ goes below this.
     pub min_sigma: f64,

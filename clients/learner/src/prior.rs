@@ -90,7 +90,7 @@ pub fn initial_policy(
 pub struct ModelFit {
     /// States the prior planned a return for, of the states it was fitted on.
     pub planned: usize,
-    /// Of those, the ones whose ρ lies beyond the ProMP's ±width σ (a stroke the ProMP
+    /// Of those, the ones whose ρ lies beyond the ProMP's ±`WIDTH` σ (a stroke the ProMP
     /// can play only at its edge).
     pub clamped: usize,
     /// How the fit took those.

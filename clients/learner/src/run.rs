@@ -422,7 +422,7 @@ fn model_only(args: &Args, config: &LearnConfig, task: &HittingTask) -> Result<L
              features in {seconds:.1} s (the ProMP's edge at ±{}σ); {}",
             fit.planned,
             args.features(),
-            config.task.width,
+            rally_core::hitting::WIDTH,
             fit.edge_choice(),
         );
     }

@@ -47,8 +47,6 @@ pub struct Committer {
     pub policy: GaussianPolicy,
     conditioner: ViaPointConditioner,
     bounds: MetaParameterBounds,
-    /// How many σ of the ProMP at the hit ρ may span (3 in the thesis).
-    pub width: f64,
     phi: Vec<f64>,
     /// The last commit's state s.
     pub context: [f64; CONTEXT_DIM],
@@ -80,7 +78,6 @@ impl Committer {
             weights: vec![0.0; promp.mean.len()],
             conditioner: ViaPointConditioner::new(promp, hit_phase),
             bounds: MetaParameterBounds::new(dof),
-            width: 3.0,
             context: [0.0; CONTEXT_DIM],
             policy,
         })
@@ -156,7 +153,7 @@ impl Committer {
         for (theta, exploration) in self.theta.iter_mut().zip(&self.exploration) {
             *theta += exploration;
         }
-        self.bounds.update(&self.conditioner, duration, self.width);
+        self.bounds.update(&self.conditioner, duration, super::WIDTH);
         meta_parameters(&self.theta, &self.bounds, &mut self.rho);
         let dof = self.conditioner.dof();
         let (q, qd) = self.rho.split_at(dof);

@@ -1,4 +1,4 @@
-//! θ → ρ: the policy's output squashed into ±3σ of the ProMP at the hit (eqs. 5.6–5.7),
+//! θ → ρ: the policy's output squashed into ±`WIDTH` σ of the ProMP at the hit (eqs. 5.6–5.7),
 //! so a via point never leaves what the demonstrations cover.
 
 use crate::movement::ViaPointConditioner;
@@ -34,7 +34,7 @@ impl MetaParameterBounds {
         &self.mean_q
     }
 
-    /// The ±`width`σ interval (the thesis takes 3) of `conditioner`'s ProMP at its phase
+    /// The ±`width` σ interval (rally takes `WIDTH`) of `conditioner`'s ProMP at its phase
     /// for a movement of `duration`, positions kept inside the joint ranges, without
     /// allocating.
     pub fn update(&mut self, conditioner: &ViaPointConditioner, duration: f64, width: f64) {

@@ -69,6 +69,13 @@ pub const CLEARANCE: f64 = 0.6;
 /// to them) were made with, m: `rally promp demos`'s default.
 pub const DEMO_CLEARANCE: f64 = 0.4;
 
+/// ρ spans ±`WIDTH` σ of the ProMP at the hit (eqs. 5.6–5.7). The thesis takes 3; at 3
+/// the deep returns of high balls that a stiff, late arm needs lay beyond the edge and
+/// landed short, while 4 still keeps the via point among what the demonstrations cover.
+/// A policy's θ means a stroke only through this width, so the learner and rallyd share
+/// it as one constant rather than each reading a setting.
+pub const WIDTH: f64 = 4.0;
+
 /// Where T, the time until the ball reaches the plane, sits in the state.
 pub const TO_GO_INDEX: usize = 6;
 

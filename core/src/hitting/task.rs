@@ -1,5 +1,5 @@
 //! The hitting task as the learner sees it (thesis ch. 5.3): contexts from the launcher's
-//! own throw distribution, θ → ρ within ±3σ of the ProMP at the hit, and a fast
+//! own throw distribution, θ → ρ within ±`WIDTH` σ of the ProMP at the hit, and a fast
 //! kinematic evaluation of the stroke — the racket head's pose and twist at the hit from
 //! forward kinematics and the Jacobian, the contact with the strung ellipse, the ball's
 //! drag flight to the floor — scored by eq. 5.5.
@@ -89,8 +89,6 @@ pub struct TaskConfig {
     pub target: [f64; 3],
     /// τ_des drawn per episode from `target` ± this in x and y, m (0: one target).
     pub target_spread: [f64; 2],
-    /// ρ spans this many σ of the ProMP at the hit (3 in the thesis).
-    pub width: f64,
     /// What an episode's landing term scores.
     pub cost: CostKind,
     /// The contact-aware prior's returns clear the net by at least this, m.
@@ -114,7 +112,6 @@ impl Default for TaskConfig {
             horizon: [0.60, 0.70],
             target: [5.35, 0.0, 0.0],
             target_spread: [2.0, 1.75],
-            width: 3.0,
             cost: CostKind::Return,
             clearance: super::CLEARANCE,
         }
@@ -123,12 +120,11 @@ impl Default for TaskConfig {
 
 impl crate::check::Validate for TaskConfig {
     fn validate(&self) -> crate::check::Checked {
-        use crate::check::{all_within, ordered, positive};
+        use crate::check::{all_within, ordered};
         let max = super::MAX_TARGET;
         ordered("horizon", self.horizon, 0.05..=2.0, "s")?;
         all_within("target", &self.target, -max..=max, "m")?;
         all_within("target_spread", &self.target_spread, 0.0..=max, "m")?;
-        positive("width", self.width, 10.0, "σ")?;
         crate::check::within("clearance", self.clearance, 0.0..=5.0, "m")
     }
 }
@@ -365,12 +361,12 @@ impl HittingTask {
     }
 
     /// The contact-aware prior's stroke for the ball of `context` (its plan), and its θ
-    /// into `theta`: ρ mapped back through eq. 5.7, a ρ beyond the ProMP's ±width σ
+    /// into `theta`: ρ mapped back through eq. 5.7, a ρ beyond the ProMP's ±`WIDTH` σ
     /// taken at the edge.
     pub fn model(&self, context: &[f64], theta: &mut [f64]) -> Result<ReturnPlan, NoPlan> {
         let duration = context[6] / self.hit_phase;
         let mut bounds = MetaParameterBounds::new(self.arm.dof());
-        bounds.update(&self.conditioner, duration, self.world.task.width);
+        bounds.update(&self.conditioner, duration, super::WIDTH);
         let target = [
             context[TARGET_INDICES.start],
             context[TARGET_INDICES.start + 1],
@@ -427,7 +423,7 @@ impl HittingTask {
         let duration = horizon / self.hit_phase;
         scratch
             .bounds
-            .update(&self.conditioner, duration, self.world.task.width);
+            .update(&self.conditioner, duration, super::WIDTH);
         meta_parameters(theta, &scratch.bounds, &mut scratch.rho);
         let demand = self.demand(scratch, duration);
         let (q, qd) = scratch.rho.split_at(dof);
@@ -694,7 +690,7 @@ pub(super) mod tests {
     }
 
     /// The prior's stroke, played through the fast task, returns the ball onto τ_des
-    /// whenever the arm can play it as planned (within the ProMP's ±3σ, no limit
+    /// whenever the arm can play it as planned (within the ProMP's ±`WIDTH` σ, no limit
     /// passed): its landing cost is the L1 distance there and nothing else.
     #[test]
     fn the_priors_stroke_returns_the_ball_to_its_target() {

@@ -3,7 +3,9 @@
 
 use nalgebra::{DVector, Vector3};
 use rally_core::ball::Crossing;
-use rally_core::hitting::{CONTEXT_DIM, Committer, MetaParameterBounds, context, meta_parameters};
+use rally_core::hitting::{
+    CONTEXT_DIM, Committer, MetaParameterBounds, WIDTH, context, meta_parameters,
+};
 use rally_core::hitting::{ContactPrior, aimed_promp};
 use rally_core::movement::{ProMp, ViaPointConditioner};
 use rally_core::policy::{Features, GaussianPolicy, RandomFourierFeatures};
@@ -81,14 +83,14 @@ fn a_zero_policy_commits_to_the_promps_own_mean() {
     assert!((DVector::from_vec(weights) - &promp.mean).amax() < 1e-8);
 }
 
-/// ρ always lies inside ±3σ of the ProMP at the hit (and the joint ranges), reaching the
-/// bounds only as θ → ±∞.
+/// ρ always lies inside ±`WIDTH` σ of the ProMP at the hit (and the joint ranges),
+/// reaching the bounds only as θ → ±∞.
 #[test]
-fn meta_parameters_stay_within_three_sigma() {
+fn meta_parameters_stay_within_their_width() {
     let promp = promp();
     let conditioner = ViaPointConditioner::new(&promp, 0.52);
     let mut bounds = MetaParameterBounds::new(7);
-    bounds.update(&conditioner, 1.2, 3.0);
+    bounds.update(&conditioner, 1.2, WIDTH);
     let at = promp.distribution(0.52, 1.2);
     let mut rho = vec![0.0; 14];
     for theta in [-50.0, -2.0, 0.3, 4.0, 50.0] {
@@ -98,8 +100,8 @@ fn meta_parameters_stay_within_three_sigma() {
                 at.covariance[(j, j)].sqrt(),
                 at.covariance[(7 + j, 7 + j)].sqrt(),
             );
-            assert!((rho[j] - at.q[j]).abs() <= 3.0 * sd_q + 1e-9);
-            assert!((rho[7 + j] - at.qd[j]).abs() <= 3.0 * sd_qd + 1e-9);
+            assert!((rho[j] - at.q[j]).abs() <= WIDTH * sd_q + 1e-9);
+            assert!((rho[7 + j] - at.qd[j]).abs() <= WIDTH * sd_qd + 1e-9);
         }
     }
     meta_parameters(&[50.0; 14], &bounds, &mut rho);
