@@ -75,6 +75,11 @@ fn demo_in(out: &Path, policy: &str, throws: &str, args: &[&str]) -> Value {
     all.extend_from_slice(args);
     let run = rally(&all);
     rally_testkit::success("rally demo", &run);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        !stderr.contains("stays in /dev/shm"),
+        "the demo left its shared memory: {stderr}"
+    );
     for figure in ["hitting_plane.png", "landing.png", "balls.csv"] {
         assert!(out.join(figure).exists(), "{figure} written");
     }

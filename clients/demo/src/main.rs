@@ -193,6 +193,9 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let mut play = Play::new(&mut stack, &node, ports, args, first)?;
     let balls = play.all(args, targets)?;
     let record = play.finish()?;
+    // The demo's own node first: the stack removes the domain's shared memory only once
+    // none of its nodes lives.
+    drop(node);
     drop(stack);
 
     let summary = Summary::new(args, &balls, &record, chosen.source, &out, started);

@@ -161,6 +161,8 @@ impl Drop for Stack {
             self.children.iter_mut().map(|(_, child)| child),
             Duration::from_secs(3),
         );
-        let _ = remove_domain(&self.prefix);
+        if let Err(e) = remove_domain(&self.prefix) {
+            rally_program::errln!("rally demo: {e} (its file stays in /dev/shm)");
+        }
     }
 }
