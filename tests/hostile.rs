@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use rally_ipc::messages::{
     DROP_REASONS, DropReason, EpisodeReport, JointCommand, Telemetry, faults,
 };
-use rally_ipc::{Subscriber, services};
+use rally_ipc::{Node, Subscriber, services};
 use rally_testkit::{Domain, Process};
 
 /// Everything rallyd says while a test runs.
@@ -18,6 +18,10 @@ struct Watch {
     seen: Vec<Telemetry>,
     sent: Vec<JointCommand>,
     reports: Vec<EpisodeReport>,
+    /// The node the subscribers are ports of: dropped after them (fields drop in order)
+    /// and before the test's domain, which removes its shared memory only once no node
+    /// of it lives.
+    _node: Node,
 }
 
 impl Watch {
@@ -30,16 +34,15 @@ impl Watch {
 
     fn new(domain: &Domain) -> Self {
         let node = domain.node();
-        let watch = Self {
+        Self {
             telemetry: services::TELEMETRY.subscriber(&node).unwrap(),
             commands: services::JOINT_COMMAND.subscriber(&node).unwrap(),
             episodes: services::EPISODES.subscriber(&node).unwrap(),
             seen: Vec::new(),
             sent: Vec::new(),
             reports: Vec::new(),
-        };
-        std::mem::forget(node);
-        watch
+            _node: node,
+        }
     }
 
     /// Gathers for `duration`, or until `done` holds for a telemetry message.
