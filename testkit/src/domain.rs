@@ -13,7 +13,7 @@ use crate::wait::within;
 
 /// A test's iceoryx2 domain: every process it starts shares the prefix, nothing else
 /// sees them, and the domain's last file is removed when it is dropped — declare it
-/// before the processes, so they stop first.
+/// before the processes and nodes, so they stop first.
 pub struct Domain {
     pub prefix: String,
     /// Processes started so far (each has a log of its own).
@@ -171,8 +171,15 @@ impl Domain {
 }
 
 impl Drop for Domain {
+    /// A node of the domain still alive here (a process not stopped, a node leaked) would
+    /// leave the domain's shared memory in /dev/shm for good: the test fails for it,
+    /// unless it is failing already.
     fn drop(&mut self) {
-        let _ = remove_domain(&self.prefix);
+        if let Err(e) = remove_domain(&self.prefix)
+            && !std::thread::panicking()
+        {
+            panic!("the test's domain stays in /dev/shm: {e}");
+        }
     }
 }
 
