@@ -153,8 +153,7 @@ impl Committer {
         for (theta, exploration) in self.theta.iter_mut().zip(&self.exploration) {
             *theta += exploration;
         }
-        self.bounds
-            .update(&self.conditioner, duration, super::WIDTH);
+        self.bounds.update(&self.conditioner, duration);
         meta_parameters(&self.theta, &self.bounds, &mut self.rho);
         let dof = self.conditioner.dof();
         let (q, qd) = self.rho.split_at(dof);

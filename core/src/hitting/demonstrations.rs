@@ -1,7 +1,8 @@
 //! Demonstrations that aim returns: the contact-aware prior's racket states for a sample
 //! of the launcher's throws, each aimed at a target in a rectangle of the opponent's
 //! half, made into strokes (`movement::strokes_through`). Their ProMP spans the face
-//! tilts and speeds a return anywhere in the rectangle needs, so θ's ±`WIDTH` σ reaches them.
+//! tilts and speeds a return anywhere in the rectangle needs, so θ's ±`WIDTH` σ reaches
+//! them.
 
 use nalgebra::Point3;
 

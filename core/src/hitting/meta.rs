@@ -1,5 +1,5 @@
-//! θ → ρ: the policy's output squashed into ±`WIDTH` σ of the ProMP at the hit (eqs. 5.6–5.7),
-//! so a via point never leaves what the demonstrations cover.
+//! θ → ρ: the policy's output squashed into ±`WIDTH` σ of the ProMP at the hit
+//! (eqs. 5.6–5.7), so a via point never leaves what the demonstrations cover.
 
 use crate::movement::ViaPointConditioner;
 
@@ -34,11 +34,10 @@ impl MetaParameterBounds {
         &self.mean_q
     }
 
-    /// The ±`width` σ interval (rally takes `WIDTH`) of `conditioner`'s ProMP at its phase
-    /// for a movement of `duration`, positions kept inside the joint ranges, without
-    /// allocating.
-    pub fn update(&mut self, conditioner: &ViaPointConditioner, duration: f64, width: f64) {
-        let dof = conditioner.dof();
+    /// The ±`WIDTH` σ interval of `conditioner`'s ProMP at its phase for a movement of
+    /// `duration`, positions kept inside the joint ranges, without allocating.
+    pub fn update(&mut self, conditioner: &ViaPointConditioner, duration: f64) {
+        let (dof, width) = (conditioner.dof(), super::WIDTH);
         conditioner.prior(
             duration,
             &mut self.mean_q,

@@ -366,7 +366,7 @@ impl HittingTask {
     pub fn model(&self, context: &[f64], theta: &mut [f64]) -> Result<ReturnPlan, NoPlan> {
         let duration = context[6] / self.hit_phase;
         let mut bounds = MetaParameterBounds::new(self.arm.dof());
-        bounds.update(&self.conditioner, duration, super::WIDTH);
+        bounds.update(&self.conditioner, duration);
         let target = [
             context[TARGET_INDICES.start],
             context[TARGET_INDICES.start + 1],
@@ -421,9 +421,7 @@ impl HittingTask {
         let dof = self.arm.dof();
         let horizon = context[6];
         let duration = horizon / self.hit_phase;
-        scratch
-            .bounds
-            .update(&self.conditioner, duration, super::WIDTH);
+        scratch.bounds.update(&self.conditioner, duration);
         meta_parameters(theta, &scratch.bounds, &mut scratch.rho);
         let demand = self.demand(scratch, duration);
         let (q, qd) = scratch.rho.split_at(dof);

@@ -90,7 +90,7 @@ fn meta_parameters_stay_within_their_width() {
     let promp = promp();
     let conditioner = ViaPointConditioner::new(&promp, 0.52);
     let mut bounds = MetaParameterBounds::new(7);
-    bounds.update(&conditioner, 1.2, WIDTH);
+    bounds.update(&conditioner, 1.2);
     let at = promp.distribution(0.52, 1.2);
     let mut rho = vec![0.0; 14];
     for theta in [-50.0, -2.0, 0.3, 4.0, 50.0] {
