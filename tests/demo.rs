@@ -304,9 +304,9 @@ fn landing_errors(out: &Path) -> Vec<Option<f64>> {
         .collect()
 }
 
-/// The median of the values that there are (a landing error, a racket's miss; None left out).
-fn median_of(balls: &[Option<f64>]) -> f64 {
-    let mut e: Vec<f64> = balls.iter().flatten().copied().collect();
+/// The median of the values there are (landing errors, racket misses; None left out).
+fn median_of(values: &[Option<f64>]) -> f64 {
+    let mut e: Vec<f64> = values.iter().flatten().copied().collect();
     e.sort_by(f64::total_cmp);
     e[e.len() / 2]
 }
